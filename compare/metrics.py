@@ -1,0 +1,361 @@
+"""Distances between two samples, with bootstrap intervals that say whether a difference is real.
+
+A *sample* here is a 1-D array of one scalar quantity observed in two sources (a simulation run
+and a tracked video): ball speeds in m/s, normal impact velocities in m/s, ... The functions
+
+* :func:`wasserstein_1d` -- earth mover's distance, in the unit of the sample (m/s for speeds);
+* :func:`ks_statistic`   -- Kolmogorov-Smirnov statistic, the largest gap between the two empirical
+  CDFs (dimensionless, in [0, 1]);
+* :func:`jensen_shannon` -- Jensen-Shannon distance (base 2, in [0, 1]) between the histograms of
+  both samples on common bins (:func:`common_bins`);
+
+all return exactly 0.0 when a sample is compared with itself (the CDF differences are accumulated
+in integers, so ties cancel exactly).
+
+:func:`bootstrap_distances` puts an interval on each distance and a null level next to it:
+
+* the *interval* resamples both samples with replacement (seeded) and recomputes the distance;
+* the *null* pools both samples, draws two resamples of the original sizes from the pool and
+  computes their distance: what the distance looks like when there is no difference at all, at
+  these sample sizes. A difference is called real when the observed distance is above the null's
+  upper quantile (``significant``); ``p_value`` is the fraction of null draws at or above it.
+
+Every batched kernel works on a (n_boot, n) array at once (no Python loop over resamples).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = [
+    "DistanceResult",
+    "auto_bin_count",
+    "bootstrap_distances",
+    "common_bins",
+    "jensen_shannon",
+    "ks_statistic",
+    "wasserstein_1d",
+]
+
+#: Distances offered by :func:`bootstrap_distances`, by name.
+DISTANCES = ("wasserstein", "ks", "js")
+
+
+def _as_sample(x, name: str) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64).ravel()
+    if a.size == 0:
+        raise ValueError(f"{name}: empty sample; need at least one finite value")
+    if not np.all(np.isfinite(a)):
+        bad = int(np.count_nonzero(~np.isfinite(a)))
+        raise ValueError(f"{name}: {bad} non-finite values (NaN or inf); drop them before comparing")
+    return a
+
+
+def _cdf_gaps(a: np.ndarray, b: np.ndarray):
+    """Merged sorted values and scaled CDF differences, batched over the leading axis.
+
+    Parameters
+    ----------
+    a : ndarray, shape (B, na)
+    b : ndarray, shape (B, nb)
+
+    Returns
+    -------
+    values : ndarray, shape (B, na + nb)
+        Both samples merged and sorted per row.
+    gap : ndarray of int64, shape (B, na + nb)
+        ``na * nb * (F_a - F_b)`` just after each merged value (exact integers).
+    """
+    na, nb = a.shape[1], b.shape[1]
+    both = np.concatenate([a, b], axis=1)
+    order = np.argsort(both, axis=1, kind="stable")
+    values = np.take_along_axis(both, order, axis=1)
+    step = np.where(order < na, np.int64(nb), np.int64(-na))
+    return values, np.cumsum(step, axis=1)
+
+
+def _wasserstein_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    na, nb = a.shape[1], b.shape[1]
+    values, gap = _cdf_gaps(a, b)
+    # W1 = integral |F_a - F_b| dx; between consecutive merged values the CDFs are constant.
+    return np.sum(np.abs(gap[:, :-1]) * np.diff(values, axis=1), axis=1) / (na * nb)
+
+
+def _ks_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    na, nb = a.shape[1], b.shape[1]
+    values, gap = _cdf_gaps(a, b)
+    # Only the end of a run of tied values is a point where both CDFs are evaluated.
+    end_of_tie = np.ones(values.shape, dtype=bool)
+    end_of_tie[:, :-1] = values[:, 1:] > values[:, :-1]
+    return np.max(np.where(end_of_tie, np.abs(gap), 0), axis=1) / (na * nb)
+
+
+def _histogram_rows(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Counts of every row of ``x`` (B, n) in the bins ``edges``; values outside are dropped."""
+    n_bins = edges.size - 1
+    idx = np.searchsorted(edges, x, side="right") - 1
+    idx[x == edges[-1]] = n_bins - 1  # the last bin is closed, as in numpy.histogram
+    inside = (idx >= 0) & (idx < n_bins)
+    rows = np.broadcast_to(np.arange(x.shape[0])[:, None], x.shape)
+    flat = rows[inside] * n_bins + idx[inside]
+    return np.bincount(flat, minlength=x.shape[0] * n_bins).reshape(x.shape[0], n_bins)
+
+
+def _js_from_counts(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Jensen-Shannon distance (base 2) between rows of two count or weight arrays (B, K)."""
+    p = p / np.sum(p, axis=-1, keepdims=True)
+    q = q / np.sum(q, axis=-1, keepdims=True)
+    m = 0.5 * (p + q)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kl_p = np.where(p > 0, p * np.log2(p / m), 0.0)
+        kl_q = np.where(q > 0, q * np.log2(q / m), 0.0)
+    div = 0.5 * np.sum(kl_p, axis=-1) + 0.5 * np.sum(kl_q, axis=-1)
+    # Round-off can leave -1e-17 where p == q; the distance is the root of a non-negative number.
+    return np.sqrt(np.maximum(div, 0.0))
+
+
+def auto_bin_count(na: int, nb: int) -> int:
+    """Rice rule on the smaller sample, ``2 n^(1/3)``, kept within [5, 50].
+
+    Fine bins on small samples make the Jensen-Shannon distance mostly sampling noise.
+    """
+    return int(np.clip(round(2.0 * min(na, nb) ** (1.0 / 3.0)), 5, 50))
+
+
+def common_bins(a, b, n_bins: int | None = None, *, log: bool = False) -> np.ndarray:
+    """Bin edges that cover both samples, for histograms that can be compared bin by bin.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (na,), (nb,)
+        The two samples (same unit).
+    n_bins : int, optional
+        Number of bins (>= 1); default :func:`auto_bin_count`.
+    log : bool
+        Logarithmic bins (for impact velocities spanning decades); needs positive values.
+
+    Returns
+    -------
+    edges : ndarray, shape (n_bins + 1,)
+        Increasing edges from the smallest to the largest value of both samples.
+    """
+    a, b = _as_sample(a, "a"), _as_sample(b, "b")
+    if n_bins is None:
+        n_bins = auto_bin_count(a.size, b.size)
+    if int(n_bins) != n_bins or n_bins < 1:
+        raise ValueError(f"n_bins = {n_bins!r}: must be a positive integer")
+    both = np.concatenate([a, b])
+    lo, hi = float(both.min()), float(both.max())
+    if log:
+        if lo <= 0:
+            raise ValueError(f"log bins: smallest value {lo!r} must be > 0; use log=False")
+        if hi == lo:
+            hi = lo * (1 + 1e-9)
+        return np.geomspace(lo, hi, int(n_bins) + 1)
+    if hi == lo:
+        lo, hi = lo - 0.5, hi + 0.5
+    return np.linspace(lo, hi, int(n_bins) + 1)
+
+
+def wasserstein_1d(a, b) -> float:
+    """First Wasserstein (earth mover's) distance between two 1-D samples.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (na,), (nb,)
+        Samples in the same unit (e.g. speeds in m/s).
+
+    Returns
+    -------
+    float
+        ``integral |F_a(x) - F_b(x)| dx``, in the unit of the samples; 0.0 exactly for ``a`` vs ``a``.
+    """
+    a, b = _as_sample(a, "a"), _as_sample(b, "b")
+    return float(_wasserstein_rows(a[None, :], b[None, :])[0])
+
+
+def ks_statistic(a, b) -> float:
+    """Two-sample Kolmogorov-Smirnov statistic ``sup_x |F_a(x) - F_b(x)|`` (in [0, 1])."""
+    a, b = _as_sample(a, "a"), _as_sample(b, "b")
+    return float(_ks_rows(a[None, :], b[None, :])[0])
+
+
+def jensen_shannon(a, b, edges=None, n_bins: int | None = None) -> float:
+    """Jensen-Shannon distance (base 2, in [0, 1]) between the histograms of two samples.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (na,), (nb,)
+        Samples in the same unit.
+    edges : array_like, shape (K + 1,), optional
+        Common bin edges; default :func:`common_bins` (a, b, n_bins). Values outside are dropped.
+    n_bins : int, optional
+        Number of bins when ``edges`` is not given (default :func:`auto_bin_count`).
+
+    Returns
+    -------
+    float
+        The square root of the Jensen-Shannon divergence of the normalised histograms.
+    """
+    a, b = _as_sample(a, "a"), _as_sample(b, "b")
+    edges = common_bins(a, b, n_bins) if edges is None else _check_edges(edges)
+    p = _histogram_rows(a[None, :], edges)
+    q = _histogram_rows(b[None, :], edges)
+    if p.sum() == 0 or q.sum() == 0:
+        raise ValueError("edges: no value of one sample falls inside the bins; widen the edges")
+    return float(_js_from_counts(p.astype(float), q.astype(float))[0])
+
+
+def _check_edges(edges) -> np.ndarray:
+    e = np.asarray(edges, dtype=np.float64).ravel()
+    if e.size < 2 or not np.all(np.diff(e) > 0):
+        raise ValueError(f"edges: need at least 2 strictly increasing values, got {e.size} values")
+    return e
+
+
+@dataclass(frozen=True)
+class DistanceResult:
+    """One distance between two samples with its bootstrap interval and its null level.
+
+    Attributes
+    ----------
+    name : str
+        ``"wasserstein"`` (unit of the sample), ``"ks"`` or ``"js"`` (dimensionless).
+    value : float
+        The distance between the two samples as given.
+    ci_low, ci_high : float
+        Percentile bootstrap interval of the distance (both samples resampled).
+    null_high : float
+        Upper quantile of the distance between two resamples of the pooled sample.
+    p_value : float
+        Fraction of null draws at or above ``value`` (with the +1 correction).
+    significant : bool
+        ``value > null_high``: the difference is larger than resampling noise.
+    """
+
+    name: str
+    value: float
+    ci_low: float
+    ci_high: float
+    null_high: float
+    p_value: float
+    significant: bool
+
+    def to_dict(self) -> dict:
+        """Plain-Python dict for JSON."""
+        return {k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in asdict(self).items()}
+
+
+def _batched(name: str, a: np.ndarray, b: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    if name == "wasserstein":
+        return _wasserstein_rows(a, b)
+    if name == "ks":
+        return _ks_rows(a, b)
+    p = _histogram_rows(a, edges).astype(float)
+    q = _histogram_rows(b, edges).astype(float)
+    return _js_from_counts(p, q)
+
+
+def bootstrap_distances(
+    a,
+    b,
+    *,
+    n_boot: int = 500,
+    seed: int = 0,
+    level: float = 0.95,
+    distances=DISTANCES,
+    n_bins: int | None = None,
+    edges=None,
+    max_batch_values: int = 4_000_000,
+) -> dict[str, DistanceResult]:
+    """Distances between two samples with seeded bootstrap intervals and a no-difference level.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (na,), (nb,)
+        The two samples, same unit (e.g. simulated and tracked ball speeds in m/s).
+    n_boot : int
+        Number of bootstrap resamples (for the interval and for the null, each).
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives the same intervals.
+    level : float
+        Two-sided level of the interval in (0, 1); the null level is its upper quantile.
+    distances : sequence of str
+        Any of ``"wasserstein"``, ``"ks"``, ``"js"``.
+    n_bins, edges :
+        Bins of the Jensen-Shannon distance (default :func:`common_bins` of both samples).
+    max_batch_values : int
+        Resamples are processed in blocks of about this many values, to bound memory.
+
+    Returns
+    -------
+    dict of str to DistanceResult
+        Keyed by distance name.
+
+    Notes
+    -----
+    Distances are non-negative, so the bootstrap distribution of a distance is biased upwards
+    (two samples from one population are never at distance 0); that is why the decision uses the
+    null level from the pooled sample rather than whether the interval contains 0.
+    """
+    a, b = _as_sample(a, "a"), _as_sample(b, "b")
+    if int(n_boot) != n_boot or n_boot < 10:
+        raise ValueError(f"n_boot = {n_boot!r}: must be an integer >= 10")
+    if not 0 < level < 1:
+        raise ValueError(f"level = {level!r}: must be within (0, 1), e.g. 0.95")
+    names = tuple(distances)
+    for name in names:
+        if name not in DISTANCES:
+            raise ValueError(f"distances: unknown {name!r}; allowed: {', '.join(DISTANCES)}")
+    edges = common_bins(a, b, n_bins) if edges is None else _check_edges(edges)
+    # One generator per index stream, so results do not depend on the block size.
+    g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    na, nb = a.size, b.size
+    pooled = np.concatenate([a, b])
+    boot = {n: np.empty(int(n_boot)) for n in names}
+    null = {n: np.empty(int(n_boot)) for n in names}
+    block = max(1, int(max_batch_values) // (na + nb))
+    for start in range(0, int(n_boot), block):
+        stop = min(int(n_boot), start + block)
+        k = stop - start
+        ra = a[g_a.integers(0, na, size=(k, na))]
+        rb = b[g_b.integers(0, nb, size=(k, nb))]
+        pa = pooled[g_pa.integers(0, na + nb, size=(k, na))]
+        pb = pooled[g_pb.integers(0, na + nb, size=(k, nb))]
+        for n in names:
+            boot[n][start:stop] = _batched(n, ra, rb, edges)
+            null[n][start:stop] = _batched(n, pa, pb, edges)
+    alpha = 1.0 - level
+    out = {}
+    for n in names:
+        value = float(_batched(n, a[None, :], b[None, :], edges)[0])
+        lo, hi = np.quantile(boot[n], [alpha / 2, 1 - alpha / 2])
+        null_high = float(np.quantile(null[n], 1 - alpha / 2))
+        p = (1 + np.count_nonzero(null[n] >= value)) / (1 + null[n].size)
+        out[n] = DistanceResult(n, value, float(lo), float(hi), null_high, float(p), bool(value > null_high))
+    return out
+
+
+# Occupancy maps and the steady-state series live in their own modules; they are re-exported here
+# so that ``compare.metrics`` is the one place to import every comparison quantity from.
+from compare.occupancy import drum_grid, occupancy_distance, occupancy_map  # noqa: E402
+from compare.steady import (  # noqa: E402
+    SteadyState,
+    median_filter3,
+    median_speed_series,
+    time_to_steady_state,
+    track_speeds,
+)
+
+__all__ += [
+    "SteadyState",
+    "drum_grid",
+    "median_filter3",
+    "median_speed_series",
+    "occupancy_distance",
+    "occupancy_map",
+    "time_to_steady_state",
+    "track_speeds",
+]

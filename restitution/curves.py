@@ -15,7 +15,8 @@ Keys
 ``model``
     ``"table"``, ``"constant"``, ``"power"``, ``"viscoelastic"``, ``"thornton"``
     or ``"exponential"``; ``params`` holds the parameters named in
-    :data:`restitution.models.PARAM_NAMES` (SI). A table's ``params`` is ``{}``
+    :data:`restitution.models.PARAM_NAMES` (SI; a constant's ``value`` may
+    also be spelled as the quantity, ``{"e_n": 0.9}``). A table's ``params`` is ``{}``
     or ``{"fallback": {"model": NAME, "params": {...}}}``: the analytic law used
     outside the table when ``extrapolation`` is ``"model"``.
 ``v_range_mps``
@@ -205,6 +206,9 @@ def _check_params(model, params, quantity, origin, key="params"):
     names = PARAM_NAMES[mid]
     if not isinstance(params, dict):
         raise ValueError(f"{key} = {params!r}{_where(origin)}: must be an object with {', '.join(names)}")
+    if mid == ModelId.CONSTANT and quantity in params and "value" not in params:
+        # {"e_n": 0.9} (or {"e_t": ...}) is accepted as the constant's value.
+        params = {("value" if k == quantity else k): v for k, v in params.items()}
     unknown = sorted(set(params) - set(names))
     if unknown:
         raise ValueError(
@@ -227,7 +231,7 @@ def _check_params(model, params, quantity, origin, key="params"):
             raise ValueError(f"{key}.{name} = {values[name]!r}{_where(origin)}: must be {allowed}")
 
     if mid == ModelId.CONSTANT:
-        need(lo <= values["e"] <= hi, "e", f"within [{lo:g}, {hi:g}] for {quantity}")
+        need(lo <= values["value"] <= hi, "value", f"within [{lo:g}, {hi:g}] for {quantity}")
     elif mid == ModelId.POWER:
         need(values["v_c_mps"] > 0, "v_c_mps", "> 0 (m/s)")
         need(values["p"] >= 0, "p", ">= 0")
@@ -556,7 +560,7 @@ def make_curve(model, params=None, *, quantity="e_n", pair="ball-plate", v_range
 
 def constant_curve(value, quantity="e_n", pair="ball-plate"):
     """A constant curve, so that callers can treat a plain number like a curve file."""
-    return make_curve("constant", {"e": float(value)}, quantity=quantity, pair=pair)
+    return make_curve("constant", {"value": float(value)}, quantity=quantity, pair=pair)
 
 
 def _plain(obj):

@@ -11,7 +11,7 @@ Laws (formulas and references in docs/physics.md, section 2):
 ========================  ==========================================  =======================
 model                      e_n(v)                                      params (SI)
 ========================  ==========================================  =======================
-``CONSTANT``               e                                           [e]
+``CONSTANT``               value                                       [value]
 ``POWER``                  min(1, (v / v_c)^-p)                        [v_c_mps, p]
 ``VISCOELASTIC``           rational form in x = sqrt(beta_v) v^(1/10)  [beta_v]  ((s/m)^(1/5))
 ``THORNTON``               e_el * Thornton (1997) for v > v_y, e_el    [v_y_mps, e_el]
@@ -48,7 +48,7 @@ class ModelId(IntEnum):
 
 #: Parameter-vector layout of each analytic law (names as in curve files).
 PARAM_NAMES = {
-    ModelId.CONSTANT: ("e",),
+    ModelId.CONSTANT: ("value",),
     ModelId.POWER: ("v_c_mps", "p"),
     ModelId.VISCOELASTIC: ("beta_v",),
     ModelId.THORNTON: ("v_y_mps", "e_el"),
@@ -90,9 +90,9 @@ _SQRT_6SQRT3_OVER_5 = np.sqrt(6.0 * np.sqrt(3.0) / 5.0)
 
 
 @njit(cache=True)
-def constant(v, e):
-    """e_n = e at every speed ``v`` (m/s)."""
-    return e
+def constant(v, value):
+    """The same coefficient ``value`` at every speed ``v`` (m/s)."""
+    return value
 
 
 @njit(cache=True)

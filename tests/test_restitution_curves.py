@@ -22,7 +22,7 @@ def base(**kw):
 
 
 @pytest.mark.parametrize("model, params", [
-    ("constant", {"e": 0.9}),
+    ("constant", {"value": 0.9}),
     ("power", {"v_c_mps": 0.2, "p": 0.1}),
     ("viscoelastic", {"beta_v": 0.05}),
     ("thornton", {"v_y_mps": 0.4, "e_el": 0.97}),
@@ -97,6 +97,12 @@ def test_kernel_matches_evaluate_inside_njit():
         np.testing.assert_allclose(out, cur.evaluate(v), rtol=1e-15)
 
 
+def test_constant_accepts_quantity_name_as_value():
+    assert c.curve_from_dict(base(model="constant", params={"e_n": 0.8})).params == {"value": 0.8}
+    et = c.curve_from_dict(base(quantity="e_t", model="constant", params={"e_t": -0.2}))
+    assert et.evaluate(2.0) == -0.2
+
+
 def test_constant_curve_helper():
     cur = c.constant_curve(0.5, quantity="e_t")
     assert cur.evaluate(7.0) == 0.5 and cur.covers(0, 1e9)
@@ -114,7 +120,8 @@ def test_constant_curve_helper():
     ({"params": {"v_c_mps": "fast", "p": 0.1}}, r"params.v_c_mps = 'fast'.*number"),
     ({"v_range_mps": [2, 1]}, r"v_range_mps = \[2, 1\].*lo <= hi"),
     ({"colour": "red"}, r"colour.*unknown key"),
-    ({"model": "constant", "params": {"e": 1.2}}, r"params.e = 1.2.*\[0, 1\]"),
+    ({"model": "constant", "params": {"value": 1.2}}, r"params.value = 1.2.*\[0, 1\]"),
+    ({"model": "constant", "params": {"e": 0.9}}, r"params.e.*unknown.*allowed: value"),
     ({"model": "table", "params": {}}, r"table.*missing"),
     ({"model": "table", "params": {}, "table": {"v_mps": [1, 0.5], "value": [0.9, 0.9]}}, r"strictly increasing"),
     ({"model": "table", "params": {}, "table": {"v_mps": [1, 2], "value": [0.9]}}, r"table.value has 1"),

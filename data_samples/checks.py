@@ -1,0 +1,61 @@
+"""Validation of renderer options: one-line errors that name the option, the value and what is allowed.
+
+Every public render function validates all its options with these helpers
+before it creates any file.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def number(name: str, value, *, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False, hi_open: bool = False, unit: str = "") -> float:
+    """Return ``value`` as a finite float within the given bounds, or raise ValueError."""
+    if isinstance(value, bool):
+        raise ValueError(f"{name} = {value!r}: must be a number")
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a number") from None
+    u = f" {unit}" if unit else ""
+    if not math.isfinite(x):
+        raise ValueError(f"{name} = {value!r}: must be a finite number")
+    if lo is not None and (x < lo or (lo_open and x == lo)):
+        raise ValueError(f"{name} = {value!r}: must be {'>' if lo_open else '>='} {lo:g}{u}"
+                         + (f" and {'<' if hi_open else '<='} {hi:g}{u}" if hi is not None else ""))
+    if hi is not None and (x > hi or (hi_open and x == hi)):
+        raise ValueError(f"{name} = {value!r}: must be {'<' if hi_open else '<='} {hi:g}{u}"
+                         + (f" and {'>' if lo_open else '>='} {lo:g}{u}" if lo is not None else ""))
+    return x
+
+
+def positive(name: str, value, unit: str = "") -> float:
+    """A finite number > 0."""
+    return number(name, value, lo=0.0, lo_open=True, unit=unit)
+
+
+def integer(name: str, value, *, lo: int | None = None, hi: int | None = None) -> int:
+    """Return ``value`` as an int within [lo, hi], or raise ValueError."""
+    if isinstance(value, bool) or not _is_num(value) or not float(value).is_integer():
+        raise ValueError(f"{name} = {value!r}: must be an integer")
+    n = int(value)
+    if (lo is not None and n < lo) or (hi is not None and n > hi):
+        rng = f"within [{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise ValueError(f"{name} = {value!r}: must be an integer {rng}")
+    return n
+
+
+def _is_num(value) -> bool:
+    try:
+        float(value)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def choice(name: str, value, allowed) -> str:
+    """``value`` must be one of ``allowed``."""
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r}: allowed are {', '.join(map(repr, allowed))}")
+    return value

@@ -1,0 +1,496 @@
+"""Earliest future contact of a flying ball with the rotor: hub and turning blades (physics.md 3.4-3.5).
+
+Contract
+--------
+A ball is given by its centre ``r0`` (m) and velocity ``v0`` (m/s) at its local time ``t0`` (s); it flies
+on the parabola ``r(t) = r0 + v0 (t - t0) + g_vec (t - t0)**2 / 2`` with ``g_vec = (0, 0, -g)``. The search
+covers only ``[t0, t_hi]``, where ``t_hi`` is the ball's current earliest other event. Every kernel writes
+into a preallocated ``out`` array (``OUT_SIZE`` float64, indices ``OUT_*``) and returns a
+:class:`Status`:
+
+* ``HIT``: contact at ``out[OUT_T]`` with blade ``out[OUT_BLADE]`` (-1 for the hub) on feature
+  ``out[OUT_FEATURE]`` (codes of :mod:`simulator.rotor_geometry`); ``out[OUT_N:OUT_N+3]`` is the lab unit
+  normal from the rotor towards the ball centre and ``out[OUT_C:OUT_C+3]`` the contact point
+  ``r - R n`` (m).
+* ``NONE``: no contact in ``[t0, t_hi]``.
+* ``RECHECK``: the search hit its iteration cap; no contact exists before ``out[OUT_T]``, predict again
+  from there (a conservative lower bound, never a fake hit).
+* ``OVERLAP``: the ball centre is deep inside a blade (more than half a radius): an error for the driver.
+
+Contacts follow the logical-state rule (physics.md 3.0): a contact is the first time the gap ``h`` is
+<= 0 while ``dh/dt < 0``; a ball starting in (round-off) contact and approaching collides now, one
+starting in contact and receding does not collide until it approaches again. Only approaching contacts
+are returned. The gap rate of a blade equals the normal contact velocity ``g_n`` of physics.md 0, so
+a ball that has just been given ``g_n > 0`` by the response is never re-collided.
+
+Method
+------
+Hub: the gap ``y**2 + z**2 - (r_hub + R)**2`` is a quartic in time; its monotone pieces come from the
+derivative cascade (the quadratic second derivative splits the first derivative into monotone parts whose
+roots are bracketed), and the first piece with a sign change is refined by bisection. No closed form.
+
+Blades: cheap rejection first (the axial window where the ball is within reach of the blade's x range
+is exact, because axial motion is linear; then the first time the ball comes within the radius of the
+blade's tip corners plus R, again a quartic). Inside that window, conservative advancement: at each
+point the gap ``h`` and its exact rate ``h'`` are known, and over a window of length ``D`` the second
+derivative is bounded by ``A2 = g + 2 Omega |v_p|max + Omega**2 rho_max + (|v|max + Omega rho_max)**2 / d_min``
+(the distance to a convex box is 1-Lipschitz with Hessian at most 1/d), so no contact happens before
+the positive root of ``h + h' t - A2 t**2 / 2``, nor before ``h / V1``. The steps never pass a root, so
+the first stop with ``h <= 1e-10 R`` and ``h' < 0`` is the earliest contact (physics.md 3.5 steps 1-3, 5;
+step 4 is not needed because no step jumps over a root). Near a grazing touch with ``h' >= 0`` steps
+shrink; a floor step moves the blade relative to the ball by at most ``1e-10 R``.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+import numpy as np
+from numba import njit
+
+from simulator.rotor_geometry import FEATURE_HUB, blade_root_s, box_signed_distance
+
+
+class Status(IntEnum):
+    """Outcome of a rotor prediction."""
+
+    NONE = 0
+    HIT = 1
+    RECHECK = 2
+    OVERLAP = 3
+
+
+STATUS_NONE = 0
+STATUS_HIT = 1
+STATUS_RECHECK = 2
+STATUS_OVERLAP = 3
+
+OUT_T = 0  # event time (s)
+OUT_BLADE = 1  # blade index, -1 for the hub
+OUT_FEATURE = 2  # feature code
+OUT_N = 3  # 3 entries: lab normal, from rotor towards the ball centre
+OUT_C = 6  # 3 entries: contact point (m)
+OUT_ITER = 9  # advancement steps spent (all blades of this call)
+OUT_SEARCHED = 10  # number of blades that survived the cheap rejection
+OUT_SIZE = 11
+
+H_TOL_REL = 1e-10  # a contact is declared at a gap <= H_TOL_REL * R while approaching
+FLOOR_REL = 1e-10  # floor step: relative blade-ball motion of at most FLOOR_REL * R
+MAX_ITER = 4000  # advancement steps per blade before a RECHECK is returned
+_MARGIN_REL = 1e-9  # widening of the cheap-rejection ranges, relative to R
+
+
+def new_out():
+    """A fresh output array for the kernels, shape (OUT_SIZE,), float64."""
+    return np.zeros(OUT_SIZE)
+
+
+# --- polynomial root isolation (derivative cascade) ---------------------------------------------
+
+@njit(cache=True)
+def _p4(c4, c3, c2, c1, c0, t):
+    return (((c4 * t + c3) * t + c2) * t + c1) * t + c0
+
+
+@njit(cache=True)
+def _dp4(c4, c3, c2, c1, t):
+    return ((4.0 * c4 * t + 3.0 * c3) * t + 2.0 * c2) * t + c1
+
+
+@njit(cache=True)
+def _quadratic_roots(a, b, c):
+    """Real roots (r1 <= r2) of a t^2 + b t + c; count 0, 1 or 2 (stable form)."""
+    if a == 0.0:
+        if b == 0.0:
+            return 0, 0.0, 0.0
+        r = -c / b
+        return 1, r, r
+    disc = b * b - 4.0 * a * c
+    if disc <= 0.0:
+        # a double root of f'' does not change the monotonicity of f'; ignore it
+        return 0, 0.0, 0.0
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    r1 = q / a
+    r2 = c / q if q != 0.0 else r1
+    if r1 > r2:
+        r1, r2 = r2, r1
+    return 2, r1, r2
+
+
+@njit(cache=True)
+def _bisect_dp4(c4, c3, c2, c1, a, b):
+    """Root of the (monotone on [a, b]) derivative of the quartic, by bisection."""
+    fa = _dp4(c4, c3, c2, c1, a)
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        fm = _dp4(c4, c3, c2, c1, m)
+        if (fm > 0.0) == (fa > 0.0):
+            a, fa = m, fm
+        else:
+            b = m
+    return 0.5 * (a + b)
+
+
+@njit(cache=True)
+def _bisect_p4(c4, c3, c2, c1, c0, a, b):
+    """Left end of a tiny bracket around the crossing, with f(a) > 0 >= f(b) (safe side)."""
+    for _ in range(200):
+        m = 0.5 * (a + b)
+        if m <= a or m >= b:
+            break
+        if _p4(c4, c3, c2, c1, c0, m) > 0.0:
+            a = m
+        else:
+            b = m
+    return a
+
+
+@njit(cache=True)
+def quartic_first_root(c4, c3, c2, c1, c0, lo, hi, logical):
+    """Earliest contact time of the gap polynomial ``f(t) = c4 t^4 + ... + c0`` on [lo, hi].
+
+    With ``logical`` true this is the logical-state rule: the first t where f <= 0 while f is
+    decreasing (f' < 0). With ``logical`` false: simply the first t with f(t) <= 0 (conservative,
+    returns the last point where f > 0). Returns -1.0 if there is none.
+    """
+    if hi < lo:
+        return -1.0
+    # breakpoints: roots of f' inside (lo, hi), found inside the monotone pieces of f'
+    n2, q1, q2 = _quadratic_roots(12.0 * c4, 6.0 * c3, 2.0 * c2)
+    knots = np.empty(4)
+    nk = 0
+    knots[nk] = lo
+    nk += 1
+    if n2 >= 1 and lo < q1 < hi:
+        knots[nk] = q1
+        nk += 1
+    if n2 == 2 and q2 > q1 and lo < q2 < hi:
+        knots[nk] = q2
+        nk += 1
+    knots[nk] = hi
+    nk += 1
+    pts = np.empty(5)
+    npts = 0
+    pts[npts] = lo
+    npts += 1
+    for i in range(nk - 1):
+        a = knots[i]
+        b = knots[i + 1]
+        da = _dp4(c4, c3, c2, c1, a)
+        db = _dp4(c4, c3, c2, c1, b)
+        if (da < 0.0 < db) or (db < 0.0 < da):
+            pts[npts] = _bisect_dp4(c4, c3, c2, c1, a, b)
+            npts += 1
+    pts[npts] = hi
+    npts += 1
+    for i in range(npts - 1):
+        a = pts[i]
+        b = pts[i + 1]
+        fa = _p4(c4, c3, c2, c1, c0, a)
+        fb = _p4(c4, c3, c2, c1, c0, b)
+        if logical:
+            if not fb < fa:
+                continue  # f not decreasing on this piece: no approaching contact
+        if fa <= 0.0:
+            return a
+        if fb <= 0.0:
+            return _bisect_p4(c4, c3, c2, c1, c0, a, b)
+    return -1.0
+
+
+@njit(cache=True)
+def _radial_quartic(r0, v0, g, rc):
+    """Coefficients of y(t)^2 + z(t)^2 - rc^2 for the ball's flight (t from its local time)."""
+    y0 = r0[1]
+    z0 = r0[2]
+    vy = v0[1]
+    vz = v0[2]
+    rho = math.hypot(y0, z0)
+    c0 = (rho - rc) * (rho + rc)  # no cancellation near contact
+    return 0.25 * g * g, -g * vz, vy * vy + vz * vz - g * z0, 2.0 * (y0 * vy + z0 * vz), c0
+
+
+# --- hub ----------------------------------------------------------------------------------------
+
+@njit(cache=True)
+def predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out):
+    """Earliest approaching contact of the ball with the hub cylinder on [t0, t_hi].
+
+    Parameters
+    ----------
+    r0, v0 : ndarray, (3,)
+        Ball centre (m) and velocity (m/s) at ``t0`` (s).
+    t_hi : float
+        End of the search (s).
+    radius : float
+        Ball radius R (m).
+    g : float
+        Gravity (m/s^2), acting along -z.
+    hub_radius : float
+        Hub radius (m).
+    out : ndarray, (OUT_SIZE,)
+        Filled on a hit (blade index -1, feature ``FEATURE_HUB``).
+
+    Returns
+    -------
+    int
+        ``STATUS_HIT`` or ``STATUS_NONE``.
+    """
+    c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, hub_radius + radius)
+    tau = quartic_first_root(c4, c3, c2, c1, c0, 0.0, t_hi - t0, True)
+    if tau < 0.0:
+        return STATUS_NONE
+    px = r0[0] + v0[0] * tau
+    py = r0[1] + v0[1] * tau
+    pz = r0[2] + v0[2] * tau - 0.5 * g * tau * tau
+    rho = math.hypot(py, pz)
+    ny = py / rho
+    nz = pz / rho
+    out[OUT_T] = t0 + tau
+    out[OUT_BLADE] = -1.0
+    out[OUT_FEATURE] = FEATURE_HUB
+    out[OUT_N] = 0.0
+    out[OUT_N + 1] = ny
+    out[OUT_N + 2] = nz
+    out[OUT_C] = px
+    out[OUT_C + 1] = py - radius * ny
+    out[OUT_C + 2] = pz - radius * nz
+    return STATUS_HIT
+
+
+# --- one blade ----------------------------------------------------------------------------------
+
+@njit(cache=True)
+def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi):
+    """Cheap rejection: the part of [0, tau_hi] where the ball can reach the blade, or (-1, -1)."""
+    margin = _MARGIN_REL * radius
+    # axial range: exact, x is linear in time
+    x0 = r0[0]
+    vx = v0[0]
+    a = x_lo - radius - margin
+    b = x_hi + radius + margin
+    if vx == 0.0:
+        if x0 < a or x0 > b:
+            return -1.0, -1.0
+        lo, hi = 0.0, tau_hi
+    else:
+        t1 = (a - x0) / vx
+        t2 = (b - x0) / vx
+        if t1 > t2:
+            t1, t2 = t2, t1
+        lo = max(0.0, t1)
+        hi = min(tau_hi, t2)
+        if hi < lo:
+            return -1.0, -1.0
+    # radial range: the ball must come within the tip corners' radius plus R
+    reach = math.hypot(tip_radius, half_thickness) + radius + margin
+    rho0 = math.hypot(r0[1], r0[2])
+    vp = math.hypot(v0[1], v0[2])
+    if rho0 - vp * hi - 0.5 * g * hi * hi > reach:
+        return -1.0, -1.0
+    c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, reach)
+    entry = quartic_first_root(c4, c3, c2, c1, c0, lo, hi, False)
+    if entry < 0.0:
+        return -1.0, -1.0
+    return entry, hi
+
+
+@njit(cache=True)
+def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi):
+    """Gap h, its rate h', distance d, feature, blade-frame normal and local kinematics at tau."""
+    px = r0[0] + v0[0] * tau
+    py = r0[1] + v0[1] * tau
+    pz = r0[2] + v0[2] * tau - 0.5 * g * tau * tau
+    vx = v0[0]
+    vy = v0[1]
+    vz = v0[2] - g * tau
+    th = phase0 + omega * tau
+    c = math.cos(th)
+    sn = math.sin(th)
+    s = py * c + pz * sn
+    w = -py * sn + pz * c
+    d, nx, ns, nw, feat = box_signed_distance(px, s, w, x_lo, x_hi, s_lo, tip_radius, half_thickness)
+    sdot = vy * c + vz * sn + omega * w
+    wdot = -vy * sn + vz * c - omega * s
+    hdot = nx * vx + ns * sdot + nw * wdot
+    return d - radius, hdot, d, feat, nx, ns, nw, c, sn, px, py, pz
+
+
+@njit(cache=True)
+def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius,
+                  tip_radius, x_lo, x_hi, out):
+    """Earliest approaching contact of the ball with one turning blade on [t0, t_hi].
+
+    Parameters
+    ----------
+    r0, v0 : ndarray, (3,)
+        Ball centre (m) and velocity (m/s) at ``t0`` (s).
+    t_hi : float
+        End of the search (s).
+    radius, g : float
+        Ball radius (m); gravity (m/s^2) along -z.
+    omega : float
+        Rotor speed about +x (rad/s).
+    theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi : float
+        The blade (rad, m): angle at t = 0 and box extent, as in :class:`~simulator.rotor_geometry.Rotor`.
+    out : ndarray, (OUT_SIZE,)
+        Filled on a hit (blade index left to the caller) or with the recheck time;
+        ``out[OUT_ITER]`` is incremented by the steps spent, ``out[OUT_SEARCHED]`` by 1 if the blade
+        survived the cheap rejection.
+
+    Returns
+    -------
+    int
+        A :class:`Status` value.
+    """
+    tau_hi = t_hi - t0
+    if tau_hi < 0.0:
+        return STATUS_NONE
+    tau, tau_end = _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi)
+    if tau < 0.0:
+        return STATUS_NONE
+    out[OUT_SEARCHED] += 1.0
+    phase0 = theta0 + omega * t0
+    phase0 -= 2.0 * math.pi * math.floor(phase0 / (2.0 * math.pi))
+    s_lo = blade_root_s(half_thickness, root_radius)
+    aw = abs(omega)
+    h_tol = H_TOL_REL * radius
+    step_prev = 0.0
+    for it in range(MAX_ITER):
+        h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz = _blade_gap(
+            r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi)
+        if h < -0.5 * radius:
+            out[OUT_T] = t0 + tau
+            out[OUT_ITER] += it + 1
+            return STATUS_OVERLAP
+        if h <= h_tol and hd < 0.0:
+            ny = ns * c - nw * sn
+            nz = ns * sn + nw * c
+            out[OUT_T] = t0 + tau
+            out[OUT_FEATURE] = feat
+            out[OUT_N] = nx
+            out[OUT_N + 1] = ny
+            out[OUT_N + 2] = nz
+            out[OUT_C] = px - radius * nx
+            out[OUT_C + 1] = py - radius * ny
+            out[OUT_C + 2] = pz - radius * nz
+            out[OUT_ITER] += it + 1
+            return STATUS_HIT
+        rem = tau_end - tau
+        if rem <= 0.0:
+            out[OUT_ITER] += it + 1
+            return STATUS_NONE
+        # local kinematics and bounds over the window [tau, tau + win]
+        vz = v0[2] - g * tau
+        vp = math.hypot(v0[1], vz)
+        vv = math.hypot(v0[0], vp)
+        rho = math.hypot(py, pz)
+        vrel = vv + aw * rho
+        win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
+        vp_max = vp + g * win
+        v_max = vv + g * win
+        rho_max = rho + vp * win + 0.5 * g * win * win
+        v1 = v_max + aw * rho_max
+        if h > h_tol:
+            d_min = max(radius, d - v1 * win)
+        else:
+            d_min = min(radius, d)
+        a2 = g + 2.0 * aw * vp_max + aw * aw * rho_max + v1 * v1 / d_min
+        if h > h_tol:
+            # no root before the positive root of h + hd t - a2 t^2 / 2, nor before h / v1
+            disc = math.sqrt(hd * hd + 2.0 * a2 * h)
+            if hd > 0.0:
+                step = (hd + disc) / a2
+            else:
+                step = 2.0 * h / (disc - hd)
+            step = max(step, h / v1)
+        elif h >= 0.0:
+            # touching and not approaching: wait while the gap provably stays positive
+            step = (hd + math.sqrt(hd * hd + 2.0 * a2 * h)) / a2
+        else:
+            # slightly inside and receding: no event while h' stays >= 0
+            step = hd / a2
+        floor = FLOOR_REL * radius / v1
+        if step < floor:
+            step = floor
+        if step > win:
+            step = win
+        tau += step
+        step_prev = step
+        if tau >= tau_end:
+            out[OUT_ITER] += it + 1
+            return STATUS_NONE
+    out[OUT_T] = t0 + tau
+    out[OUT_ITER] += MAX_ITER
+    return STATUS_RECHECK
+
+
+# --- the whole rotor ----------------------------------------------------------------------------
+
+@njit(cache=True)
+def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_thickness,
+                  root_radius, tip_radius, x_lo, x_hi, out):
+    """Earliest approaching contact of the ball with the hub or any blade on [t0, t_hi].
+
+    Parameters
+    ----------
+    r0, v0 : ndarray, (3,)
+        Ball centre (m) and velocity (m/s) at ``t0`` (s).
+    t_hi : float
+        End of the search (s): the ball's current earliest other event.
+    radius, g, omega, hub_radius : float
+        Ball radius (m), gravity (m/s^2, along -z), rotor speed about +x (rad/s), hub radius (m).
+    theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi : ndarray, (N,)
+        The blades, as in :class:`~simulator.rotor_geometry.Rotor` (rad, m).
+    out : ndarray, (OUT_SIZE,)
+        Result (see module docstring); ``out[OUT_ITER]`` and ``out[OUT_SEARCHED]`` are reset here.
+
+    Returns
+    -------
+    int
+        A :class:`Status` value. The hub wins ties; a RECHECK before any hit is returned as such.
+    """
+    out[OUT_ITER] = 0.0
+    out[OUT_SEARCHED] = 0.0
+    status = predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out)
+    t_best = out[OUT_T] if status == STATUS_HIT else t_hi
+    tmp = np.empty(OUT_SIZE)
+    for k in range(theta0.shape[0]):
+        tmp[OUT_ITER] = 0.0
+        tmp[OUT_SEARCHED] = 0.0
+        st = predict_blade(r0, v0, t0, t_best, radius, g, omega, theta0[k], half_thickness[k],
+                           root_radius[k], tip_radius[k], x_lo[k], x_hi[k], tmp)
+        out[OUT_ITER] += tmp[OUT_ITER]
+        out[OUT_SEARCHED] += tmp[OUT_SEARCHED]
+        if st == STATUS_NONE:
+            continue
+        if st == STATUS_OVERLAP:
+            out[OUT_T] = tmp[OUT_T]
+            out[OUT_BLADE] = k
+            return STATUS_OVERLAP
+        if tmp[OUT_T] < t_best or status == STATUS_NONE:
+            for j in range(OUT_ITER):
+                out[j] = tmp[j]
+            out[OUT_BLADE] = k
+            t_best = tmp[OUT_T]
+            status = st
+    return status
+
+
+def predict_rotor_contact(rotor, r0, v0, t0, t_hi, radius, g=9.81):
+    """Python convenience wrapper of :func:`predict_rotor` for one ball.
+
+    Returns
+    -------
+    status : Status
+    out : ndarray, (OUT_SIZE,)
+    """
+    out = new_out()
+    st = predict_rotor(np.asarray(r0, dtype=np.float64), np.asarray(v0, dtype=np.float64),
+                       float(t0), float(t_hi), float(radius), float(g), float(rotor.omega_radps),
+                       float(rotor.hub_radius_m), rotor.theta0_rad, rotor.half_thickness_m,
+                       rotor.root_radius_m, rotor.tip_radius_m, rotor.x_lo_m, rotor.x_hi_m, out)
+    return Status(st), out

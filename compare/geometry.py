@@ -1,0 +1,117 @@
+"""The mill as the compare package needs it: drum, rotor hub and blades, and the rotor angle.
+
+Sim frame (physics.md section 0): drum axis along x through the origin, gravity -z, the drum
+spans ``-L/2 <= x <= +L/2``, the transparent end wall is at ``x = +L/2``. Blade k is the box
+``hub_radius_m <= s <= tip_radius_m``, ``|w| <= blade_half_thickness_m``,
+``blade_x_lo_m[k] <= x <= blade_x_hi_m[k]`` in the rotor frame, where at time t, with
+``theta_k(t) = blade_angle0_rad[k] + omega_rad_s * t``, ``s = y cos(theta) + z sin(theta)``
+(radial, along the blade) and ``w = -y sin(theta) + z cos(theta)`` (blade normal), as in
+physics.md section 3.5.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["MillGeometry"]
+
+
+@dataclass(frozen=True)
+class MillGeometry:
+    """Drum and rotor dimensions, m, and the rotor's angular velocity, rad/s.
+
+    Attributes
+    ----------
+    drum_radius_m, drum_length_m : float
+        Inner radius and length of the drum, m.
+    hub_radius_m : float
+        Radius of the rotor shaft (hub), m; blades start there.
+    tip_radius_m : float
+        Radius of the blade tips, m.
+    blade_half_thickness_m : float
+        Half the blade thickness (``h_b``), m.
+    blade_angle0_rad : ndarray, shape (K,)
+        Angle of every blade at t = 0, rad, counterclockwise from +y towards +z.
+    blade_x_lo_m, blade_x_hi_m : ndarray, shape (K,)
+        Axial extent of every blade, m.
+    omega_rad_s : float
+        Rotor angular velocity about +x, rad/s (``2 pi rpm / 60``).
+    """
+
+    drum_radius_m: float
+    drum_length_m: float
+    hub_radius_m: float = 0.0
+    tip_radius_m: float = 0.0
+    blade_half_thickness_m: float = 0.0
+    blade_angle0_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    blade_x_lo_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    blade_x_hi_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    omega_rad_s: float = 0.0
+
+    def __post_init__(self):
+        for name in ("blade_angle0_rad", "blade_x_lo_m", "blade_x_hi_m"):
+            object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64)))
+        k = self.blade_angle0_rad.size
+        if self.blade_x_lo_m.size != k or self.blade_x_hi_m.size != k:
+            raise ValueError(
+                f"blades: blade_angle0_rad has {k} values but blade_x_lo_m {self.blade_x_lo_m.size} "
+                f"and blade_x_hi_m {self.blade_x_hi_m.size}; give one per blade"
+            )
+        if not self.drum_radius_m > 0 or not self.drum_length_m > 0:
+            raise ValueError(
+                f"drum_radius_m = {self.drum_radius_m!r}, drum_length_m = {self.drum_length_m!r}: must be > 0 m"
+            )
+        if k and not (0 <= self.hub_radius_m < self.tip_radius_m <= self.drum_radius_m):
+            raise ValueError(
+                f"hub_radius_m = {self.hub_radius_m!r}, tip_radius_m = {self.tip_radius_m!r}: need "
+                f"0 <= hub < tip <= drum_radius_m = {self.drum_radius_m!r}"
+            )
+        if np.any(self.blade_x_hi_m < self.blade_x_lo_m):
+            raise ValueError("blade_x_hi_m: every blade needs blade_x_lo_m <= blade_x_hi_m")
+
+    @property
+    def wall_x_m(self) -> float:
+        """x of the transparent end wall, m (``+L/2``)."""
+        return 0.5 * self.drum_length_m
+
+    @property
+    def n_blades(self) -> int:
+        return int(self.blade_angle0_rad.size)
+
+    def blade_angles(self, t_s) -> np.ndarray:
+        """Blade angles at the given times, rad, shape ``t_s.shape + (K,)``."""
+        t = np.asarray(t_s, dtype=np.float64)
+        return self.blade_angle0_rad + self.omega_rad_s * t[..., None]
+
+    @classmethod
+    def simple_rotor(
+        cls,
+        drum_radius_m: float = 0.065,
+        drum_length_m: float = 0.15,
+        hub_radius_m: float = 0.015,
+        tip_radius_m: float = 0.050,
+        blade_thickness_m: float = 0.005,
+        blade_width_m: float = 0.025,
+        n_blades: int = 4,
+        rpm: float = 1000.0,
+    ) -> "MillGeometry":
+        """Blades evenly spaced along the shaft, each turned 360/n degrees from the previous one.
+
+        Defaults are physics.md section 6's assumed chamber (0.13 m x 0.15 m, four 5 mm x 25 mm
+        paddles staggered 90 degrees along the shaft).
+        """
+        k = np.arange(n_blades)
+        centres = -0.5 * drum_length_m + (k + 0.5) * drum_length_m / n_blades
+        return cls(
+            drum_radius_m=drum_radius_m,
+            drum_length_m=drum_length_m,
+            hub_radius_m=hub_radius_m,
+            tip_radius_m=tip_radius_m,
+            blade_half_thickness_m=0.5 * blade_thickness_m,
+            blade_angle0_rad=2 * np.pi * k / n_blades,
+            blade_x_lo_m=centres - 0.5 * blade_width_m,
+            blade_x_hi_m=centres + 0.5 * blade_width_m,
+            omega_rad_s=2 * np.pi * rpm / 60.0,
+        )

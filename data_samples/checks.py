@@ -21,12 +21,16 @@ def number(name: str, value, *, lo: float | None = None, hi: float | None = None
     u = f" {unit}" if unit else ""
     if not math.isfinite(x):
         raise ValueError(f"{name} = {value!r}: must be a finite number")
-    if lo is not None and (x < lo or (lo_open and x == lo)):
-        raise ValueError(f"{name} = {value!r}: must be {'>' if lo_open else '>='} {lo:g}{u}"
-                         + (f" and {'<' if hi_open else '<='} {hi:g}{u}" if hi is not None else ""))
-    if hi is not None and (x > hi or (hi_open and x == hi)):
-        raise ValueError(f"{name} = {value!r}: must be {'<' if hi_open else '<='} {hi:g}{u}"
-                         + (f" and {'>' if lo_open else '>='} {lo:g}{u}" if lo is not None else ""))
+    below = lo is not None and (x < lo or (lo_open and x == lo))
+    above = hi is not None and (x > hi or (hi_open and x == hi))
+    if below or above:
+        if lo is not None and hi is not None:
+            allowed = f"within {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{u}"
+        elif lo is not None:
+            allowed = f"{'>' if lo_open else '>='} {lo:g}{u}"
+        else:
+            allowed = f"{'<' if hi_open else '<='} {hi:g}{u}"
+        raise ValueError(f"{name} = {value!r}: must be {allowed}")
     return x
 
 

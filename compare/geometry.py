@@ -28,10 +28,10 @@ class MillGeometry:
         Inner radius and length of the drum, m.
     hub_radius_m : float
         Radius of the rotor shaft (hub), m; blades start there.
-    tip_radius_m : float
-        Radius of the blade tips, m.
-    blade_half_thickness_m : float
-        Half the blade thickness (``h_b``), m.
+    tip_radius_m : float or ndarray, shape (K,)
+        Radius of the blade tips, m (stored per blade).
+    blade_half_thickness_m : float or ndarray, shape (K,)
+        Half the blade thickness (``h_b``), m (stored per blade).
     blade_angle0_rad : ndarray, shape (K,)
         Angle of every blade at t = 0, rad, counterclockwise from +y towards +z.
     blade_x_lo_m, blade_x_hi_m : ndarray, shape (K,)
@@ -43,8 +43,8 @@ class MillGeometry:
     drum_radius_m: float
     drum_length_m: float
     hub_radius_m: float = 0.0
-    tip_radius_m: float = 0.0
-    blade_half_thickness_m: float = 0.0
+    tip_radius_m: float | np.ndarray = 0.0
+    blade_half_thickness_m: float | np.ndarray = 0.0
     blade_angle0_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
     blade_x_lo_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     blade_x_hi_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -54,6 +54,13 @@ class MillGeometry:
         for name in ("blade_angle0_rad", "blade_x_lo_m", "blade_x_hi_m"):
             object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=np.float64)))
         k = self.blade_angle0_rad.size
+        for name in ("tip_radius_m", "blade_half_thickness_m"):
+            v = np.asarray(getattr(self, name), dtype=np.float64)
+            if v.ndim == 0:
+                v = np.full(k, float(v))
+            if v.shape != (k,):
+                raise ValueError(f"{name}: need a number or one value per blade ({k}), got shape {v.shape}")
+            object.__setattr__(self, name, v)
         if self.blade_x_lo_m.size != k or self.blade_x_hi_m.size != k:
             raise ValueError(
                 f"blades: blade_angle0_rad has {k} values but blade_x_lo_m {self.blade_x_lo_m.size} "
@@ -63,7 +70,8 @@ class MillGeometry:
             raise ValueError(
                 f"drum_radius_m = {self.drum_radius_m!r}, drum_length_m = {self.drum_length_m!r}: must be > 0 m"
             )
-        if k and not (0 <= self.hub_radius_m < self.tip_radius_m <= self.drum_radius_m):
+        if k and not np.all((0 <= self.hub_radius_m) & (self.hub_radius_m < self.tip_radius_m)
+                            & (self.tip_radius_m <= self.drum_radius_m)):
             raise ValueError(
                 f"hub_radius_m = {self.hub_radius_m!r}, tip_radius_m = {self.tip_radius_m!r}: need "
                 f"0 <= hub < tip <= drum_radius_m = {self.drum_radius_m!r}"
@@ -84,6 +92,22 @@ class MillGeometry:
         """Blade angles at the given times, rad, shape ``t_s.shape + (K,)``."""
         t = np.asarray(t_s, dtype=np.float64)
         return self.blade_angle0_rad + self.omega_rad_s * t[..., None]
+
+    @classmethod
+    def from_rotor(cls, rotor, drum_radius_m: float, drum_length_m: float) -> "MillGeometry":
+        """From the simulator's rotor description (any object with its ``Rotor`` attributes:
+        ``omega_radps, hub_radius_m, theta0_rad, half_thickness_m, tip_radius_m, x_lo_m, x_hi_m``)."""
+        return cls(
+            drum_radius_m=float(drum_radius_m),
+            drum_length_m=float(drum_length_m),
+            hub_radius_m=float(rotor.hub_radius_m),
+            tip_radius_m=np.asarray(rotor.tip_radius_m, dtype=np.float64),
+            blade_half_thickness_m=np.asarray(rotor.half_thickness_m, dtype=np.float64),
+            blade_angle0_rad=np.asarray(rotor.theta0_rad, dtype=np.float64),
+            blade_x_lo_m=np.asarray(rotor.x_lo_m, dtype=np.float64),
+            blade_x_hi_m=np.asarray(rotor.x_hi_m, dtype=np.float64),
+            omega_rad_s=float(rotor.omega_radps),
+        )
 
     @classmethod
     def simple_rotor(

@@ -58,9 +58,9 @@ def _blocked_by_blades(p_yz: np.ndarray, x: np.ndarray, geom: MillGeometry, thet
     with np.errstate(divide="ignore", invalid="ignore"):
         rc = rho * cos_d
         lo = np.where(rc > 0, geom.hub_radius_m / rc, np.inf)
-        hi = np.where(rc > 0, geom.tip_radius_m / rc, -np.inf)
+        hi = np.where(rc > 0, geom.tip_radius_m[None, :] / rc, -np.inf)
         rs = rho * np.abs(sin_d)
-        hi = np.minimum(hi, np.where(rs > 0, geom.blade_half_thickness_m / rs, np.inf))
+        hi = np.minimum(hi, np.where(rs > 0, geom.blade_half_thickness_m[None, :] / rs, np.inf))
     lo = np.maximum(lo, lam_lo)
     hi = np.minimum(hi, lam_hi)
     return np.any(in_slab & (lo <= hi), axis=1)

@@ -37,10 +37,10 @@ def chamber_image(cam, geom, t_s=0.0, balls_yz=(), ball_r_m=0.0025, size=(480, 5
         r0, r1 = np.searchsorted(ys, [by - r_px - 1, by + r_px + 1])
         win = np.hypot(y[r0:r1, c0:c1] - yb, z[r0:r1, c0:c1] - zb) <= ball_r_m
         val[r0:r1, c0:c1][win] = 110.0
-    for th in geom.blade_angles(t_s):
+    for k, th in enumerate(geom.blade_angles(t_s)):
         s = y * np.cos(th) + z * np.sin(th)
         wv = -y * np.sin(th) + z * np.cos(th)
-        blade = (s >= 0) & (s <= geom.tip_radius_m) & (np.abs(wv) <= geom.blade_half_thickness_m)
+        blade = (s >= 0) & (s <= geom.tip_radius_m[k]) & (np.abs(wv) <= geom.blade_half_thickness_m[k])
         val[blade] = 60.0
     val[rr <= geom.hub_radius_m] = 40.0
     img = val.reshape(h, ss, w, ss).mean(axis=(1, 3)) + np.random.default_rng(seed).normal(0, noise, (h, w))
@@ -172,7 +172,7 @@ def naive_visible(p, r, cam, geom, t, depth, steps=400):
                     continue
                 s = yy * np.cos(th) + zz * np.sin(th)
                 w = -yy * np.sin(th) + zz * np.cos(th)
-                if geom.hub_radius_m <= s <= geom.tip_radius_m and abs(w) <= geom.blade_half_thickness_m:
+                if geom.hub_radius_m <= s <= geom.tip_radius_m[k] and abs(w) <= geom.blade_half_thickness_m[k]:
                     blocked = True
         for j in range(len(p)):
             if p[j, 0] > x and np.hypot(*(px[i] - px[j])) < rpx[j]:
@@ -219,6 +219,25 @@ def test_blade_in_front_hides_and_blade_behind_does_not():
         False,
         True,
     ]
+
+
+def test_geometry_from_the_simulator_rotor_and_per_blade_sizes():
+    from simulator.rotor_geometry import Rotor
+
+    rotor = Rotor(
+        omega_radps=50.0, hub_radius_m=0.015, theta0_rad=np.array([0.0, np.pi]),
+        half_thickness_m=np.array([0.002, 0.004]), root_radius_m=np.array([0.015, 0.015]),
+        tip_radius_m=np.array([0.05, 0.04]), x_lo_m=np.array([0.0, 0.03]), x_hi_m=np.array([0.02, 0.05]),
+    )
+    g = MillGeometry.from_rotor(rotor, 0.065, 0.15)
+    assert g.n_blades == 2 and g.wall_x_m == 0.075
+    assert np.allclose(g.blade_angles(0.01), [0.5, np.pi + 0.5])
+    cam = ChamberCamera(px_per_m=3000.0, cx_px=0.0, cy_px=0.0, wall_x_m=g.wall_x_m)
+    # blade 1 points along -y, is 0.04 m long and 8 mm thick
+    pts = [[0.01, -0.035, 0.0035], [0.01, -0.045, 0.0], [0.01, -0.035, 0.0045]]
+    assert list(visible_balls(pts, 0.001, cam, g, 0.0, depth_m=0.1)) == [False, True, True]
+    with pytest.raises(ValueError, match="tip_radius_m"):
+        MillGeometry(0.065, 0.15, 0.015, [0.05], 0.002, [0.0, 1.0], [0.0, 0.0], [0.01, 0.01])
 
 
 def test_observe_trajectories_is_visible_balls_frame_by_frame(rng):

@@ -64,6 +64,39 @@ class ChamberCamera:
         if self.distance_m is not None and not self.distance_m > 0:
             raise ValueError(f"distance_m = {self.distance_m!r}: must be > 0 m, or None for orthographic")
 
+    def to_dict(self) -> dict:
+        """JSON-ready description, with the keys the renderer's ``truth.json`` camera uses."""
+        d = {
+            "model": "orthographic" if self.distance_m is None else "perspective",
+            "px_per_m": float(self.px_per_m),
+            "centre_px": [float(self.cx_px), float(self.cy_px)],
+            "wall_x_m": float(self.wall_x_m),
+            "distance_m": None if self.distance_m is None else float(self.distance_m),
+            "roll_rad": float(self.roll_rad),
+        }
+        if self.width_px is not None and self.height_px is not None:
+            d["width_px"], d["height_px"] = int(self.width_px), int(self.height_px)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, width_px: int | None = None, height_px: int | None = None) -> "ChamberCamera":
+        """Camera from :meth:`to_dict` output or a renderer ``truth.json`` ``camera`` object."""
+        try:
+            cx, cy = d["centre_px"]
+            return cls(
+                px_per_m=float(d["px_per_m"]),
+                cx_px=float(cx),
+                cy_px=float(cy),
+                wall_x_m=float(d.get("wall_x_m", 0.0)),
+                roll_rad=float(d.get("roll_rad", 0.0)),
+                distance_m=None if d.get("distance_m") is None else float(d["distance_m"]),
+                width_px=d.get("width_px", width_px),
+                height_px=d.get("height_px", height_px),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"camera: need px_per_m and centre_px [cx, cy] (and optionally wall_x_m, "
+                             f"distance_m, roll_rad); got {d!r} ({exc})") from None
+
     def scale_at(self, x_m) -> np.ndarray:
         """Scale in px/m at axial position ``x_m`` (m); constant for orthographic."""
         x = np.asarray(x_m, dtype=np.float64)

@@ -262,3 +262,53 @@ def test_observe_trajectories_is_visible_balls_frame_by_frame(rng):
         assert list(seen.particle) == list(g.particle[vis])
         assert np.allclose(seen[["x_px", "y_px"]].to_numpy(), cam.project(g[["x_m", "y_m", "z_m"]].to_numpy()[vis]))
     assert 0 < len(out) < len(traj)
+
+
+def test_camera_dict_round_trip():
+    cam = ChamberCamera(px_per_m=1234.5, cx_px=3.5, cy_px=7.25, wall_x_m=0.075, roll_rad=0.1, distance_m=0.3,
+                        width_px=64, height_px=48)
+    assert ChamberCamera.from_dict(cam.to_dict()) == cam
+    with pytest.raises(ValueError, match="centre_px"):
+        ChamberCamera.from_dict({"px_per_m": 1.0})
+
+
+# ---------------------------------------------------------------- the renderer's chamber clips
+
+
+@pytest.mark.parametrize("distance_m, video_format", [(None, "png"), (0.4, "mp4")])
+def test_fit_on_a_rendered_clip_maps_truth_within_half_a_pixel(distance_m, video_format, tmp_path, rng):
+    render = pytest.importorskip("data_samples.render")
+    if not hasattr(render, "render_chamber"):
+        pytest.skip("data_samples.render.render_chamber is not available")
+    import cv2
+
+    n = 80
+    phi, rad = rng.uniform(0, 2 * np.pi, n), rng.uniform(0.02, 0.062, n)
+    x = rng.uniform(0.075 - 0.03, 0.075 - 0.0025, n)
+    df = pd.concat(
+        pd.DataFrame({"frame": f, "t_s": f / 2000, "particle": np.arange(n), "x_m": x,
+                      "y_m": rad * np.cos(phi + 0.02 * f), "z_m": rad * np.sin(phi + 0.02 * f)})
+        for f in range(2)
+    )
+    res = render.render_chamber(tmp_path / "clip", df, fps=2000.0, width_px=360, height_px=330,
+                                distance_m=distance_m, video_format=video_format, progress=False)
+    cam_truth = ChamberCamera.from_dict(res.truth["camera"])
+    geo = res.truth["geometry"]
+    if video_format == "png":
+        frame = cv2.imread(str(sorted(res.video_path.iterdir())[1]), cv2.IMREAD_UNCHANGED)
+    else:
+        cap = cv2.VideoCapture(str(res.video_path))
+        cap.read()
+        ok, frame = cap.read()
+        cap.release()
+        assert ok
+    fit = fit_camera_from_image(frame, geo["drum_radius_m"], wall_x_m=cam_truth.wall_x_m,
+                                distance_m=distance_m, hub_radius_m=geo["hub_radius_m"])
+    truth = pd.read_csv(res.truth_tracks_path)
+    truth = truth[truth.frame == 1]
+    err = np.hypot(*(fit.camera.project(truth[["x_m", "y_m", "z_m"]].to_numpy())
+                     - truth[["x_px", "y_px"]].to_numpy()).T)
+    assert err.max() < 0.5
+    assert fit.rotor_offset_px < 0.5
+    # the renderer's own camera maps the truth positions the same way (same convention)
+    assert np.allclose(cam_truth.project(truth[["x_m", "y_m", "z_m"]].to_numpy()), truth[["x_px", "y_px"]], atol=1e-6)

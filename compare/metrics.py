@@ -8,6 +8,8 @@ and a tracked video): ball speeds in m/s, normal impact velocities in m/s, ... T
   CDFs (dimensionless, in [0, 1]);
 * :func:`jensen_shannon` -- Jensen-Shannon distance (base 2, in [0, 1]) between the histograms of
   both samples on common bins (:func:`common_bins`);
+* :func:`binned_distances` -- the same three for data that exist only as histograms on common bins
+  (the simulator's impact-velocity histograms), with a multinomial bootstrap;
 
 all return exactly 0.0 when a sample is compared with itself (the CDF differences are accumulated
 in integers, so ties cancel exactly).
@@ -32,6 +34,7 @@ import numpy as np
 __all__ = [
     "DistanceResult",
     "auto_bin_count",
+    "binned_distances",
     "bootstrap_distances",
     "common_bins",
     "jensen_shannon",
@@ -301,14 +304,7 @@ def bootstrap_distances(
     null level from the pooled sample rather than whether the interval contains 0.
     """
     a, b = _as_sample(a, "a"), _as_sample(b, "b")
-    if int(n_boot) != n_boot or n_boot < 10:
-        raise ValueError(f"n_boot = {n_boot!r}: must be an integer >= 10")
-    if not 0 < level < 1:
-        raise ValueError(f"level = {level!r}: must be within (0, 1), e.g. 0.95")
-    names = tuple(distances)
-    for name in names:
-        if name not in DISTANCES:
-            raise ValueError(f"distances: unknown {name!r}; allowed: {', '.join(DISTANCES)}")
+    names = _check_bootstrap_args(n_boot, level, distances)
     edges = common_bins(a, b, n_bins) if edges is None else _check_edges(edges)
     # One generator per index stream, so results do not depend on the block size.
     g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
@@ -327,14 +323,107 @@ def bootstrap_distances(
         for n in names:
             boot[n][start:stop] = _batched(n, ra, rb, edges)
             null[n][start:stop] = _batched(n, pa, pb, edges)
+    values = {n: float(_batched(n, a[None, :], b[None, :], edges)[0]) for n in names}
+    return {n: _summarise(n, values[n], boot[n], null[n], level) for n in names}
+
+
+def _summarise(name: str, value: float, boot: np.ndarray, null: np.ndarray, level: float) -> DistanceResult:
     alpha = 1.0 - level
+    lo, hi = np.quantile(boot, [alpha / 2, 1 - alpha / 2])
+    null_high = float(np.quantile(null, 1 - alpha / 2))
+    p = (1 + np.count_nonzero(null >= value)) / (1 + null.size)
+    return DistanceResult(name, value, float(lo), float(hi), null_high, float(p), bool(value > null_high))
+
+
+def _check_bootstrap_args(n_boot, level, distances) -> tuple:
+    if int(n_boot) != n_boot or n_boot < 10:
+        raise ValueError(f"n_boot = {n_boot!r}: must be an integer >= 10")
+    if not 0 < level < 1:
+        raise ValueError(f"level = {level!r}: must be within (0, 1), e.g. 0.95")
+    names = tuple(distances)
+    for name in names:
+        if name not in DISTANCES:
+            raise ValueError(f"distances: unknown {name!r}; allowed: {', '.join(DISTANCES)}")
+    return names
+
+
+# --------------------------------------------------------------------------- binned samples
+
+
+def _binned_rows(name: str, edges: np.ndarray, ca: np.ndarray, cb: np.ndarray) -> np.ndarray:
+    """Distance between rows of two count arrays (B, K) on ``edges`` (K + 1,).
+
+    Mass is spread uniformly inside each bin, so both CDFs are piecewise linear between edges:
+    KS is the largest gap at an edge and W1 integrates |F_a - F_b| exactly bin by bin.
+    """
+    if name == "js":
+        return _js_from_counts(ca, cb)
+    fa = np.cumsum(ca, axis=1) / np.sum(ca, axis=1, keepdims=True)
+    fb = np.cumsum(cb, axis=1) / np.sum(cb, axis=1, keepdims=True)
+    zero = np.zeros((ca.shape[0], 1))
+    d = np.concatenate([zero, fa - fb], axis=1)  # gap at every edge
+    if name == "ks":
+        return np.max(np.abs(d), axis=1)
+    d0, d1 = d[:, :-1], d[:, 1:]
+    w = np.diff(edges)[None, :]
+    s = np.abs(d0) + np.abs(d1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossing = np.where(s > 0, (d0 * d0 + d1 * d1) / (2 * s), 0.0)
+    return np.sum(w * np.where(d0 * d1 >= 0, 0.5 * s, crossing), axis=1)
+
+
+def binned_distances(
+    edges,
+    counts_a,
+    counts_b,
+    *,
+    n_boot: int = 500,
+    seed: int = 0,
+    level: float = 0.95,
+    distances=DISTANCES,
+) -> dict[str, DistanceResult]:
+    """Distances between two histograms on the same bins, with multinomial bootstrap intervals.
+
+    For quantities a simulation stores as histograms (``histograms.parquet``: impact velocities
+    per collision type) held against a sample binned on the same edges (``numpy.histogram``).
+
+    Parameters
+    ----------
+    edges : array_like, shape (K + 1,)
+        Common bin edges, in the unit of the quantity (e.g. m/s; log-spaced is fine).
+    counts_a, counts_b : array_like, shape (K,)
+        Non-negative counts (integers: they set the bootstrap's sample sizes).
+    n_boot, seed, level, distances :
+        As in :func:`bootstrap_distances`. Resamples are multinomial draws with each histogram's
+        own total and shape (interval) or the pooled shape (null).
+
+    Returns
+    -------
+    dict of str to DistanceResult
+        ``wasserstein`` (unit of the edges; mass uniform within each bin), ``ks``, ``js``.
+    """
+    e = _check_edges(edges)
+    names = _check_bootstrap_args(n_boot, level, distances)
+    ca = np.asarray(counts_a, dtype=np.float64).ravel()
+    cb = np.asarray(counts_b, dtype=np.float64).ravel()
+    for label, c in (("counts_a", ca), ("counts_b", cb)):
+        if c.size != e.size - 1:
+            raise ValueError(f"{label}: {c.size} bins, but edges define {e.size - 1}")
+        if np.any(c < 0) or not np.all(np.isfinite(c)) or c.sum() <= 0:
+            raise ValueError(f"{label}: need finite non-negative counts with a positive total")
+        if np.any(c != np.round(c)):
+            raise ValueError(f"{label}: counts must be whole numbers (they set the bootstrap sample size)")
+    na, nb = int(ca.sum()), int(cb.sum())
+    g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    pooled = (ca + cb) / (na + nb)
+    ra = g_a.multinomial(na, ca / na, size=int(n_boot)).astype(np.float64)
+    rb = g_b.multinomial(nb, cb / nb, size=int(n_boot)).astype(np.float64)
+    pa = g_pa.multinomial(na, pooled, size=int(n_boot)).astype(np.float64)
+    pb = g_pb.multinomial(nb, pooled, size=int(n_boot)).astype(np.float64)
     out = {}
     for n in names:
-        value = float(_batched(n, a[None, :], b[None, :], edges)[0])
-        lo, hi = np.quantile(boot[n], [alpha / 2, 1 - alpha / 2])
-        null_high = float(np.quantile(null[n], 1 - alpha / 2))
-        p = (1 + np.count_nonzero(null[n] >= value)) / (1 + null[n].size)
-        out[n] = DistanceResult(n, value, float(lo), float(hi), null_high, float(p), bool(value > null_high))
+        value = float(_binned_rows(n, e, ca[None, :], cb[None, :])[0])
+        out[n] = _summarise(n, value, _binned_rows(n, e, ra, rb), _binned_rows(n, e, pa, pb), level)
     return out
 
 

@@ -292,3 +292,53 @@ def test_time_to_steady_state_needs_power_balance_when_given():
     res = M.time_to_steady_state(t, 1 + t, window_s=1.0)  # never steady
     assert not res and "no window" in res.reason
     assert not M.time_to_steady_state(t[:10], m[:10])
+
+
+# ---------------------------------------------------------------- binned data (simulator histograms)
+
+
+def naive_binned_w1_ks(edges, ca, cb, n_grid=200_001):
+    """Dense-grid integral of |F_a - F_b| with CDFs linear inside bins; KS as the max on the grid."""
+    x = np.union1d(np.linspace(edges[0], edges[-1], n_grid), edges)
+    fa = np.interp(x, edges, np.r_[0, np.cumsum(ca)] / np.sum(ca))
+    fb = np.interp(x, edges, np.r_[0, np.cumsum(cb)] / np.sum(cb))
+    d = np.abs(fa - fb)
+    return np.sum(0.5 * (d[1:] + d[:-1]) * np.diff(x)), d.max()
+
+
+def test_binned_distances_match_dense_integration(rng):
+    edges = np.geomspace(0.01, 10.0, 25)  # log bins, as for impact velocities
+    ca = rng.integers(0, 50, 24)
+    cb = rng.integers(0, 50, 24)
+    res = M.binned_distances(edges, ca, cb, n_boot=50)
+    w1, ks = naive_binned_w1_ks(edges, ca, cb)
+    assert res["wasserstein"].value == pytest.approx(w1, rel=1e-6)
+    assert res["ks"].value == pytest.approx(ks, rel=1e-6)
+    assert res["js"].value == pytest.approx(ssd.jensenshannon(ca / ca.sum(), cb / cb.sum(), base=2))
+
+
+def test_binned_self_zero_and_difference_detected(rng):
+    edges = np.linspace(0, 5, 21)
+    a = np.histogram(rng.rayleigh(1.0, 3000), edges)[0]
+    b = np.histogram(rng.rayleigh(1.1, 3000), edges)[0]
+    same = M.binned_distances(edges, a, a, n_boot=200, seed=1)
+    assert all(r.value == 0.0 and not r.significant for r in same.values())
+    diff = M.binned_distances(edges, a, b, n_boot=200, seed=1)
+    assert all(r.significant for r in diff.values())
+    assert diff == M.binned_distances(edges, a, b, n_boot=200, seed=1)
+    # fine bins: the binned W1 approaches the sample W1 of the underlying draws
+    g = np.random.default_rng(9)
+    xa, xb = g.rayleigh(1.0, 4000), g.rayleigh(1.2, 4000)
+    fine = np.linspace(0, 8, 801)
+    w_bin = M.binned_distances(fine, np.histogram(xa, fine)[0], np.histogram(xb, fine)[0], n_boot=10)
+    assert w_bin["wasserstein"].value == pytest.approx(M.wasserstein_1d(xa, xb), abs=0.005)
+
+
+def test_binned_distances_refuse_bad_counts():
+    e = np.linspace(0, 1, 4)
+    with pytest.raises(ValueError, match="edges define 3"):
+        M.binned_distances(e, [1, 2], [1, 2, 3])
+    with pytest.raises(ValueError, match="whole numbers"):
+        M.binned_distances(e, [1, 2.5, 3], [1, 2, 3])
+    with pytest.raises(ValueError, match="positive total"):
+        M.binned_distances(e, [0, 0, 0], [1, 2, 3])

@@ -1,0 +1,232 @@
+"""Cheap candidate detection: where in a frame might balls be?
+
+A candidate is a rough centre and radius, good enough to start the sub-pixel
+fit of :mod:`tracking.refine` (within about a third of a radius).  The
+detector works on a reduced copy of the frame (``downscale``) so it costs a
+fraction of a millisecond even on large frames:
+
+1. background: a median over a coarse grid (a ball covers a minority of each
+   median's support), interpolated back, so uneven light and vignetting drop
+   out;
+2. contrast ``|frame - background|`` against the noise, estimated from the
+   median absolute deviation of the contrast itself;
+3. threshold, a small closing (so a highlight or a dark rim does not split a
+   ball), connected components; blobs of the wrong size or shape are dropped.
+
+Both polarities are found at once: dark silhouettes on a backlight and
+shaded, partly bright, partly dark front-lit balls.  Touching balls (chamber
+mode) are split by :func:`split_blob` with the distance transform.
+
+:func:`find_plate_line` finds the edge of the plate a drop test bounces on:
+the strongest straight, nearly horizontal intensity step across the frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def to_uint8(frame: np.ndarray, bit_depth: int) -> np.ndarray:
+    """A uint8 view of the data for the cheap stages (drops the low bits of 16-bit data)."""
+    if frame.dtype == np.uint8:
+        return frame
+    shift = max(bit_depth - 8, 0)
+    return np.minimum(frame >> shift, 255).astype(np.uint8)
+
+
+def background(small: np.ndarray, cell_px: int = 8, median_k: int = 7) -> np.ndarray:
+    """Smooth background estimate of a uint8 image.
+
+    The image is reduced by ``cell_px`` (area average), median filtered with a
+    ``median_k`` square and enlarged again; objects narrower than about
+    ``cell_px * median_k / 2`` pixels disappear from it.
+
+    Returns
+    -------
+    ndarray, same shape as ``small``, uint8
+    """
+    import cv2
+
+    h, w = small.shape
+    ch, cw = max(1, h // cell_px), max(1, w // cell_px)
+    coarse = cv2.resize(small, (cw, ch), interpolation=cv2.INTER_AREA)
+    k = min(median_k, 2 * (min(ch, cw) // 2) - 1)
+    if k >= 3:
+        coarse = cv2.medianBlur(coarse, k)
+    return cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
+
+
+def noise_sigma(diff: np.ndarray) -> float:
+    """Robust standard deviation (1.4826 * median absolute deviation) of an int image."""
+    sub = diff[::4, ::4].ravel()
+    med = np.median(sub)
+    return float(1.4826 * np.median(np.abs(sub - med)))
+
+
+def find_candidates(frame: np.ndarray, *, bit_depth: int = 8, r_min_px: float = 3.0,
+                    r_max_px: float = 80.0, downscale: int = 2, threshold_sigma: float = 6.0,
+                    min_contrast: float = 0.03, mask: np.ndarray | None = None,
+                    bg: np.ndarray | None = None, split: bool = False,
+                    r_hint_px: float | None = None) -> np.ndarray:
+    """Find ball candidates in one frame.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), uint8 or uint16
+    bit_depth : int
+        Significant bits of the samples.
+    r_min_px, r_max_px : float
+        Radii accepted [px] (full-resolution pixels).
+    downscale : int
+        Work on a copy reduced by this factor (1 = full resolution).
+    threshold_sigma : float
+        Contrast threshold in units of the noise.
+    min_contrast : float
+        Lowest contrast accepted, as a fraction of full scale (guards clean
+        renders whose noise estimate is 0).
+    mask : ndarray of uint8, shape (H, W), optional
+        Only pixels with ``mask != 0`` are searched.
+    bg : ndarray, optional
+        Background at the reduced size (from a previous call, see
+        :func:`background`); computed if not given.
+    split : bool
+        Split blobs larger than one ball into several (touching balls).
+    r_hint_px : float, optional
+        Expected radius [px], used when splitting.
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        ``x_px, y_px, r_px, contrast`` per candidate (full-resolution pixel
+        convention of design.md; contrast as a fraction of full scale).
+    """
+    import cv2
+
+    f = max(1, int(downscale))
+    img8 = to_uint8(frame, bit_depth)
+    h, w = img8.shape
+    small = cv2.resize(img8, (w // f, h // f), interpolation=cv2.INTER_AREA) if f > 1 else img8
+    if bg is None:
+        bg = background(small)
+    diff = cv2.absdiff(small, bg)
+    if mask is not None:
+        msmall = cv2.resize(mask, (small.shape[1], small.shape[0]), interpolation=cv2.INTER_NEAREST) \
+            if f > 1 else mask
+        diff[msmall == 0] = 0
+    sigma = noise_sigma(diff)
+    thr = max(threshold_sigma * sigma, min_contrast * 255.0, 2.0)
+    binary = (diff > thr).astype(np.uint8)
+    binary = cv2.morphologyEx(binary, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    rmin = r_min_px / f
+    rmax = r_max_px / f
+    out = []
+    for i in range(1, n):
+        x0, y0, bw, bh, area = stats[i]
+        short = min(bw, bh) / 2.0
+        if short < 0.6 * rmin or short > 1.3 * rmax + 1:
+            continue
+        fill = area / float(bw * bh)
+        if fill < 0.35:
+            continue
+        long_ = max(bw, bh) / 2.0
+        contrast = float(diff[y0:y0 + bh, x0:x0 + bw][labels[y0:y0 + bh, x0:x0 + bw] == i].max()) / 255.0
+        r_one = r_hint_px / f if r_hint_px else short
+        if split and area > 1.6 * math.pi * r_one * r_one:
+            for cx, cy, rr in split_blob(labels[y0:y0 + bh, x0:x0 + bw] == i, r_one):
+                out.append(((x0 + cx + 0.5) * f - 0.5, (y0 + cy + 0.5) * f - 0.5, rr * f, contrast))
+            continue
+        if long_ > 4.0 * short + 2:  # a line (plate edge, blade), not a ball
+            continue
+        # bounding-box centre: unlike the blob centroid it ignores how the
+        # contrast is distributed inside (highlight, dark rim)
+        cx = x0 + bw / 2.0
+        cy = y0 + bh / 2.0
+        out.append((cx * f - 0.5, cy * f - 0.5, (short + 0.25) * f, contrast))
+    if not out:
+        return np.zeros((0, 4))
+    return np.array(out, dtype=np.float64)
+
+
+def split_blob(blob: np.ndarray, r_px: float) -> list[tuple[float, float, float]]:
+    """Split a blob of touching balls of radius about ``r_px`` into ball centres.
+
+    Peaks of the distance transform at least ``r_px`` apart are taken, the
+    highest first.  Coordinates are in the blob's own pixel frame.
+    """
+    import cv2
+
+    pad = np.pad(blob.astype(np.uint8), 1)
+    dist = cv2.distanceTransform(pad, cv2.DIST_L2, 3)[1:-1, 1:-1]
+    k = max(3, int(2 * round(0.6 * r_px) + 1))
+    peaks = (dist >= cv2.dilate(dist, np.ones((k, k), np.uint8))) & (dist >= 0.55 * r_px)
+    ys, xs = np.nonzero(peaks)
+    order = np.argsort(-dist[ys, xs])
+    taken: list[tuple[float, float, float]] = []
+    for j in order:
+        x, y = float(xs[j]), float(ys[j])
+        if all((x - a) ** 2 + (y - b) ** 2 > (0.9 * r_px) ** 2 for a, b, _ in taken):
+            taken.append((x, y, r_px))
+    return taken
+
+
+def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16,
+                    lower_frac: float = 0.3, min_step_sigma: float = 8.0):
+    """Find the plate's top edge as a straight line ``y = y0 + slope * x``.
+
+    Each of ``n_strips`` vertical strips gives the row of its strongest
+    vertical intensity step (median over the strip's columns, so a ball in it
+    does not matter), refined to sub-pixel by a parabola through the peak; a
+    line is fitted through the strips that agree.  Only the lower part of the
+    frame (below ``lower_frac`` of the height) is searched: the plate is below
+    the ball.
+
+    Returns
+    -------
+    (y0_px, slope) or None
+        ``None`` when no step is strong and straight enough across the frame.
+    """
+    img = frame.astype(np.float32)
+    h, w = img.shape
+    y_lo = int(h * lower_frac)
+    sw = w // n_strips
+    if sw < 2 or h - y_lo < 8:
+        return None
+    xs, ys, steps = [], [], []
+    noise = []
+    for k in range(n_strips):
+        strip = img[y_lo:, k * sw:(k + 1) * sw]
+        prof = np.median(strip, axis=1)
+        prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
+        grad = np.abs(prof[2:] - prof[:-2]) / 2.0
+        grad[:2] = 0
+        grad[-2:] = 0
+        i = int(np.argmax(grad))
+        g0, g1, g2 = grad[i - 1], grad[i], grad[i + 1]
+        den = g0 - 2 * g1 + g2
+        off = 0.5 * (g0 - g2) / den if den < 0 else 0.0
+        xs.append(k * sw + (sw - 1) / 2.0)
+        ys.append(y_lo + i + 1 + off)
+        steps.append(g1)
+        noise.append(np.median(np.abs(np.diff(strip[:, :4], axis=0))))
+    xs, ys, steps = np.array(xs), np.array(ys), np.array(steps)
+    sig = max(float(np.median(noise)) * 1.4826, 0.5 * (2 ** (bit_depth - 8) if bit_depth > 8 else 1))
+    good = steps > min_step_sigma * sig / 3.0  # median of 3-row smoothed strip: noise shrinks
+    if good.sum() < max(4, n_strips // 2):
+        return None
+    keep = good.copy()
+    for _ in range(3):
+        a, b = np.polyfit(xs[keep], ys[keep], 1)
+        res = np.abs(ys - (a * xs + b))
+        keep = good & (res < 1.5)
+        if keep.sum() < max(4, n_strips // 2):
+            return None
+    a, b = np.polyfit(xs[keep], ys[keep], 1)
+    if abs(a) > 0.2:
+        return None
+    return float(b), float(a)
+
+
+__all__ = ["find_candidates", "find_plate_line", "background", "split_blob", "to_uint8"]

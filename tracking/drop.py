@@ -1,0 +1,326 @@
+"""Drop-test mode: one ball (or a few) bouncing on a plate, searched only near where it will be.
+
+Per frame, each active track is predicted (free flight under the track's
+acceleration; a prediction that would go through the plate is reflected at
+it, as a bounce does) and the edge-blurred disk model is fitted starting at
+the prediction, on the frame's pixels around it only.  If that fit fails or
+lands too far from the prediction, the window around the prediction is
+searched with the cheap detector and the nearest candidate is fitted.  The
+whole frame is scanned only at the start, when no ball is being followed, and
+every ``rescan_every`` frames (for balls entering the view).
+
+The plate line is found in the first frame (:func:`tracking.detect.find_plate_line`);
+pixels below it never enter a fit, so the ball's mirror image in a polished
+plate neither pulls the fit nor starts a track.  Without a visible plate line,
+mirror tracks are recognised afterwards: a track that stays below another,
+at the same x, moving the opposite way vertically.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .detect import find_candidates, find_plate_line
+from .link import Track, estimate_accel
+from .refine import OK, fit_disks
+
+
+def _plate_y(plate, x):
+    return plate[0] + plate[1] * x
+
+
+def _bounce(plate, x, y, r, restitution_guess=0.8):
+    """Reflect a predicted centre that went through the plate back above it."""
+    if plate is None:
+        return y
+    y_contact = _plate_y(plate, x) - r
+    if y > y_contact:
+        return y_contact - restitution_guess * (y - y_contact)
+    return y
+
+
+class DropTracker:
+    """Follow a few balls through a drop-test video; see the module notes.
+
+    Parameters
+    ----------
+    bit_depth : int
+        Significant bits of the samples.
+    accel : (ax, ay) or None
+        Acceleration in the image [px/frame^2] (gravity); None: estimated.
+    r_min_px, r_max_px : float
+        Ball radii accepted by the detector [px].
+    max_balls : int
+        At most this many simultaneous tracks.
+    rescan_every : int
+        Full-frame scan period [frames] while balls are being followed.
+    max_gap : int
+        Frames a track may go undetected before it ends.
+    downscale : int
+        Reduction of the full-frame scans.
+    refine : bool
+        Fit the disk model (else the detector's centre is used: faster, coarse).
+    window_scale : float
+        Search window half-size in ball radii around the prediction, for the
+        fallback search.
+    plate_line : (y0_px, slope) or None or "auto"
+        The plate's top edge; "auto" finds it in the first frame.
+    inner_frac : float
+        Inner edge of the fitted band (fraction of r), see :func:`fit_disks`.
+    """
+
+    def __init__(self, *, bit_depth=8, accel=None, r_min_px=3.0, r_max_px=80.0, max_balls=4,
+                 rescan_every=50, max_gap=8, downscale=2, refine=True, window_scale=2.5,
+                 plate_line="auto", inner_frac=0.5):
+        self.bits = bit_depth
+        self.scale = 1.0 / (2**bit_depth - 1)
+        self._fixed_accel = accel
+        self.accel = accel if accel is not None else (0.0, 0.0)
+        self.r_min = r_min_px
+        self.r_max = r_max_px
+        self.max_balls = max_balls
+        self.rescan_every = rescan_every
+        self.max_gap = max_gap
+        self.downscale = downscale
+        self.refine = refine
+        self.window_scale = window_scale
+        self.plate = plate_line
+        self.inner_frac = inner_frac
+        self.active: list[Track] = []
+        self.finished: list[Track] = []
+        self._next = 0
+        self._last_scan = -10**9
+        self.n_scans = 0
+        self.n_fallbacks = 0
+
+    # -- helpers -------------------------------------------------------------
+    def _fit(self, frame, cands, max_shift):
+        if not self.refine:
+            out = np.zeros((len(cands), 10))
+            out[:, :3] = cands[:, :3]
+            return out
+        return fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
+                         inner_frac=self.inner_frac, max_shift_px=max_shift)
+
+    def _below_plate(self, x, y, r):
+        return self.plate is not None and y > _plate_y(self.plate, x) - 0.5 * r
+
+    def _scan(self, frame, i):
+        self.n_scans += 1
+        self._last_scan = i
+        c = find_candidates(frame, bit_depth=self.bits, r_min_px=self.r_min, r_max_px=self.r_max,
+                            downscale=self.downscale)
+        if len(c) == 0:
+            return
+        keep = []
+        for row in c:
+            x, y, r = row[:3]
+            if self._below_plate(x, y, r):
+                continue  # mirror image in the plate
+            near = any(math.hypot(x - t.x[-1], y - t.y[-1]) < 1.5 * (r + t.radius) for t in self.active)
+            if not near:
+                keep.append(row)
+        if not keep:
+            return
+        keep = np.array(keep)[: max(0, self.max_balls - len(self.active))]
+        if len(keep) == 0:
+            return
+        out = self._fit(frame, np.column_stack([keep[:, :3], np.full(len(keep), 0.7)]),
+                        max_shift=float(keep[:, 2].max()))
+        for row in out:
+            if row[9] != OK or self._below_plate(row[0], row[1], row[2]):
+                continue
+            t = Track(self._next)
+            self._next += 1
+            t.add(i, row[0], row[1], row[2])
+            t.s = row[3] if self.refine else 0.7
+            self.active.append(t)
+
+    def _search_window(self, frame, t, px, py, i):
+        """Fallback: cheap detection in a window around the prediction."""
+        self.n_fallbacks += 1
+        r = t.radius
+        vx, vy = t.velocity(self.accel)
+        half = self.window_scale * r + 2.0 * math.hypot(vx, vy) + 4.0
+        h, w = frame.shape
+        x0 = max(0, int(px - half))
+        x1 = min(w, int(px + half) + 1)
+        y0 = max(0, int(py - half))
+        y1 = min(h, int(py + half) + 1)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        crop = frame[y0:y1, x0:x1]
+        c = find_candidates(crop, bit_depth=self.bits, r_min_px=0.6 * r, r_max_px=1.6 * r, downscale=1)
+        if len(c) == 0:
+            return None
+        c[:, 0] += x0
+        c[:, 1] += y0
+        c = np.array([row for row in c if not self._below_plate(row[0], row[1], row[2])])
+        if len(c) == 0:
+            return None
+        j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
+        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r)
+        if out[0, 9] != OK:
+            return None
+        return out[0]
+
+    # -- main loop -----------------------------------------------------------
+    def step(self, frame: np.ndarray, i: int) -> None:
+        """Process frame ``i``."""
+        if isinstance(self.plate, str):
+            self.plate = find_plate_line(frame, bit_depth=self.bits)
+        if self._fixed_accel is None and i % 20 == 0:
+            a = estimate_accel(self.active + self.finished[-4:])
+            if a is not None:
+                self.accel = a
+        if self.active:
+            preds = []
+            for t in self.active:
+                px, py = t.predict(i, self.accel)
+                py = _bounce(self.plate, px, py, t.radius)
+                preds.append((px, py, t.radius, t.s))
+            preds = np.array(preds)
+            if self.refine:
+                out = self._fit(frame, preds, max_shift=float(0.5 * preds[:, 2].max() + 1.0))
+            else:
+                out = np.full((len(preds), 10), np.nan)
+                out[:, 9] = -1
+            for t, p, row in zip(self.active, preds, out):
+                good = (row[9] == OK and abs(row[2] - p[2]) < 0.25 * p[2] + 1.0
+                        and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
+                if not good:
+                    row = self._search_window(frame, t, p[0], p[1], i)
+                if row is not None:
+                    t.add(i, row[0], row[1], row[2])
+                    if self.refine:
+                        t.s = float(row[3])
+            still = []
+            for t in self.active:
+                if t.frames[-1] != i:
+                    t.misses += 1
+                (self.finished if t.misses > self.max_gap else still).append(t)
+            self.active = still
+            self._drop_duplicates()
+        if (not self.active) or (i - self._last_scan >= self.rescan_every
+                                 and len(self.active) < self.max_balls):
+            self._scan(frame, i)
+
+    def _drop_duplicates(self):
+        """Two tracks that converged on the same ball: keep the older."""
+        keep = []
+        for t in sorted(self.active, key=lambda t: t.pid):
+            if any(abs(t.x[-1] - k.x[-1]) < 0.5 * t.radius and abs(t.y[-1] - k.y[-1]) < 0.5 * t.radius
+                   and k.frames[-1] == t.frames[-1] for k in keep):
+                self.finished.append(t)
+                continue
+            keep.append(t)
+        self.active = keep
+
+    def tracks(self, min_length: int = 5) -> list[Track]:
+        """Tracks after removing short ones and mirror images."""
+        all_t = [t for t in self.finished + self.active if len(t.frames) >= min_length]
+        if self.plate is not None:
+            all_t = [t for t in all_t
+                     if np.median(np.asarray(t.y) - _plate_y(self.plate, np.asarray(t.x))) < 0]
+        return remove_mirror_tracks(all_t)
+
+
+def remove_mirror_tracks(tracks: list[Track]) -> list[Track]:
+    """Drop tracks that are mirror images of another (below it, same x, opposite vertical motion)."""
+    out = []
+    for t in tracks:
+        ft = np.asarray(t.frames)
+        mirrored = False
+        for o in tracks:
+            if o is t:
+                continue
+            fo = np.asarray(o.frames)
+            common, it, io = np.intersect1d(ft, fo, return_indices=True)
+            if len(common) < 5:
+                continue
+            xt, yt = np.asarray(t.x)[it], np.asarray(t.y)[it]
+            xo, yo = np.asarray(o.x)[io], np.asarray(o.y)[io]
+            if np.median(np.abs(xt - xo)) > 0.5 * t.radius or not np.all(yt > yo):
+                continue
+            dyt, dyo = np.diff(yt), np.diff(yo)
+            moving = np.abs(dyo) > 0.05
+            if moving.sum() >= 3 and np.mean(np.sign(dyt[moving]) == -np.sign(dyo[moving])) > 0.8:
+                mirrored = True
+                break
+        if not mirrored:
+            out.append(t)
+    return out
+
+
+def flight_segments(frames: np.ndarray, y: np.ndarray, min_len: int = 6):
+    """Split a track into flights between bounces: index ranges [a, b) of consecutive frames.
+
+    A bounce is where the vertical velocity turns from downwards (+y) to
+    upwards within a frame, or where frames are missing.
+    """
+    n = len(frames)
+    cuts = [0]
+    for k in range(1, n - 1):
+        if frames[k + 1] - frames[k] != 1 or frames[k] - frames[k - 1] != 1:
+            cuts.append(k + 1 if frames[k + 1] - frames[k] != 1 else k)
+            continue
+        if y[k] - y[k - 1] > 0 and y[k + 1] - y[k] < 0:
+            cuts.append(k + 1)  # k is the last frame before the bounce; k+1 starts the next flight
+    cuts.append(n)
+    segs = []
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        # keep clear of the bounce frame itself
+        if b - a >= min_len:
+            segs.append((a, b))
+    return segs
+
+
+def estimate_roll(tracks: list[Track], fps: float | None = None):
+    """Camera roll and gravity in the image from the flights' parabolas.
+
+    Each flight (between bounces) of each track is fitted with quadratics in
+    time for x and y; the accelerations, weighted by flight length cubed (their
+    precision), give the gravity vector in the image.  With y down, an upright
+    camera sees ``(0, +g)``; the roll is the angle of the measured vector from
+    that, counter-clockwise in the picture positive.
+
+    Returns
+    -------
+    dict with ``roll_deg``, ``g_px_per_frame2`` (magnitude), ``n_flights``;
+    ``g_px_s2`` if ``fps`` is given.  None if no flight is long enough.
+    """
+    acc = np.zeros(2)
+    wsum = 0.0
+    n = 0
+    for t in tracks:
+        f = np.asarray(t.frames, float)
+        x = np.asarray(t.x)
+        y = np.asarray(t.y)
+        for a, b in flight_segments(np.asarray(t.frames), y):
+            # drop the first and last point: they may straddle a bounce
+            ff, xx, yy = f[a + 1:b - 1], x[a + 1:b - 1], y[a + 1:b - 1]
+            if len(ff) < 6:
+                continue
+            tt = ff - ff.mean()
+            cx = np.polyfit(tt, xx, 2)
+            cy = np.polyfit(tt, yy, 2)
+            w = len(ff) ** 3
+            acc += w * 2.0 * np.array([cx[0], cy[0]])
+            wsum += w
+            n += 1
+    if n == 0:
+        return None
+    ax, ay = acc / wsum
+    # picture rotated counter-clockwise by roll: gravity (0, +g) in y-down pixels turns to
+    # (g sin(roll), g cos(roll)) ... with y down a counter-clockwise turn maps (0, 1) to (sin, cos)
+    roll = math.degrees(math.atan2(ax, ay))
+    g = math.hypot(ax, ay)
+    res = {"roll_deg": roll, "g_px_per_frame2": g, "n_flights": n}
+    if fps:
+        res["g_px_s2"] = g * fps * fps
+    return res
+
+
+__all__ = ["DropTracker", "remove_mirror_tracks", "estimate_roll", "flight_segments"]

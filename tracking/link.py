@@ -1,0 +1,191 @@
+"""Linking detections into tracks: motion model, gating, optimal assignment.
+
+Motion model: free flight with a constant acceleration (gravity, in px per
+frame squared, known from the calibration or estimated from the tracks), so
+the next position is ``p1 + v1 k + a k^2 / 2`` from the last detection ``p1``
+``k`` frames ago, with ``v1`` from the last two detections.  Only the last two
+detections are used, so one frame after a bounce (a sudden velocity change)
+the prediction is good again; a bounce itself is absorbed by the gate.
+
+Assignment between predicted tracks and new detections minimises the total
+squared distance (``scipy.optimize.linear_sum_assignment``) among pairs
+within the gate; a track may go unmatched for up to ``max_gap`` frames (a ball
+hidden behind a blade, a missed detection) and keeps its id when it is found
+again near its predicted position.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Track:
+    """State of one track while linking (positions in px, frames as indices)."""
+
+    pid: int
+    frames: list = field(default_factory=list)
+    x: list = field(default_factory=list)
+    y: list = field(default_factory=list)
+    r: list = field(default_factory=list)
+    s: float = 0.7
+    misses: int = 0
+
+    def add(self, frame: int, x: float, y: float, r: float) -> None:
+        self.frames.append(frame)
+        self.x.append(x)
+        self.y.append(y)
+        self.r.append(r)
+        self.misses = 0
+
+    @property
+    def radius(self) -> float:
+        """Median of the recent radii [px]."""
+        return float(np.median(self.r[-9:]))
+
+    def velocity(self, accel=(0.0, 0.0)) -> tuple[float, float]:
+        """Velocity at the last detection [px/frame] from the last two detections."""
+        if len(self.frames) < 2:
+            return 0.0, 0.0
+        dt = self.frames[-1] - self.frames[-2]
+        vx = (self.x[-1] - self.x[-2]) / dt + accel[0] * dt / 2.0
+        vy = (self.y[-1] - self.y[-2]) / dt + accel[1] * dt / 2.0
+        return vx, vy
+
+    def predict(self, frame: int, accel=(0.0, 0.0)) -> tuple[float, float]:
+        """Predicted centre [px] at ``frame`` under constant acceleration ``accel`` [px/frame^2]."""
+        k = frame - self.frames[-1]
+        if len(self.frames) < 2:
+            return self.x[-1], self.y[-1]
+        vx, vy = self.velocity(accel)
+        return (self.x[-1] + vx * k + 0.5 * accel[0] * k * k,
+                self.y[-1] + vy * k + 0.5 * accel[1] * k * k)
+
+
+def estimate_accel(tracks, min_points: int = 6) -> tuple[float, float] | None:
+    """Median second difference over consecutive detections of all tracks [px/frame^2].
+
+    Second differences across a bounce are outliers; the median ignores them.
+    Returns None when there are too few.
+    """
+    ax, ay = [], []
+    for t in tracks:
+        f = np.asarray(t.frames[-60:])
+        if len(f) < 3:
+            continue
+        x = np.asarray(t.x[-60:])
+        y = np.asarray(t.y[-60:])
+        ok = (np.diff(f)[1:] == 1) & (np.diff(f)[:-1] == 1)
+        ax.extend((x[2:] - 2 * x[1:-1] + x[:-2])[ok])
+        ay.extend((y[2:] - 2 * y[1:-1] + y[:-2])[ok])
+    if len(ax) < min_points:
+        return None
+    return float(np.median(ax)), float(np.median(ay))
+
+
+def assign(pred: np.ndarray, det: np.ndarray, gate: np.ndarray):
+    """Optimal one-to-one matching of predictions to detections within per-track gates.
+
+    Parameters
+    ----------
+    pred : ndarray, shape (m, 2)
+        Predicted positions [px].
+    det : ndarray, shape (n, 2)
+        Detected positions [px].
+    gate : ndarray, shape (m,)
+        Largest distance [px] at which track i may take a detection.
+
+    Returns
+    -------
+    list of (i, j)
+        Matched track and detection indices.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    if len(pred) == 0 or len(det) == 0:
+        return []
+    d2 = ((pred[:, None, :] - det[None, :, :]) ** 2).sum(axis=2)
+    allowed = d2 <= (gate[:, None] ** 2)
+    if not allowed.any():
+        return []
+    big = 1e12
+    cost = np.where(allowed, d2, big)
+    # only rows and columns that have an allowed pair take part
+    rows = np.nonzero(allowed.any(axis=1))[0]
+    cols = np.nonzero(allowed.any(axis=0))[0]
+    sub = cost[np.ix_(rows, cols)]
+    ri, ci = linear_sum_assignment(sub)
+    return [(int(rows[a]), int(cols[b])) for a, b in zip(ri, ci) if sub[a, b] < big]
+
+
+class Linker:
+    """Frame-by-frame linker with gap bridging; see the module notes.
+
+    Parameters
+    ----------
+    gate_px : float
+        Base gate [px]; a track's gate is ``gate_px + gate_speed * |v|``.
+    gate_speed : float
+        Gate growth with the track's speed [px per px/frame].
+    max_gap : int
+        Frames a track may go undetected and still continue.
+    accel : (ax, ay) or None
+        Acceleration [px/frame^2]; None: estimated from the tracks as they grow.
+    """
+
+    def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None):
+        self.gate_px = float(gate_px)
+        self.gate_speed = float(gate_speed)
+        self.max_gap = int(max_gap)
+        self._fixed_accel = accel
+        self.accel = accel if accel is not None else (0.0, 0.0)
+        self.active: list[Track] = []
+        self.finished: list[Track] = []
+        self._next_id = 0
+        self._frames_seen = 0
+
+    def new_track(self) -> Track:
+        t = Track(self._next_id)
+        self._next_id += 1
+        return t
+
+    def step(self, frame: int, det: np.ndarray) -> None:
+        """Link the detections ``det`` (rows ``x_px, y_px, r_px, ...``) of ``frame``."""
+        self._frames_seen += 1
+        if self._fixed_accel is None and self._frames_seen % 25 == 0:
+            a = estimate_accel(self.active)
+            if a is not None:
+                self.accel = a
+        det = np.asarray(det, dtype=float).reshape(-1, det.shape[1] if np.ndim(det) == 2 else 3)
+        m = len(self.active)
+        taken = np.zeros(len(det), bool)
+        if m and len(det):
+            pred = np.array([t.predict(frame, self.accel) for t in self.active])
+            speed = np.array([np.hypot(*t.velocity(self.accel)) for t in self.active])
+            gaps = np.array([frame - t.frames[-1] for t in self.active])
+            gate = self.gate_px + self.gate_speed * speed * gaps
+            for i, j in assign(pred, det[:, :2], gate):
+                self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])
+                taken[j] = True
+        still = []
+        for t in self.active:
+            if t.frames[-1] != frame:
+                t.misses += 1
+            if t.misses > self.max_gap:
+                self.finished.append(t)
+            else:
+                still.append(t)
+        self.active = still
+        for j in np.nonzero(~taken)[0]:
+            t = self.new_track()
+            t.add(frame, det[j, 0], det[j, 1], det[j, 2])
+            self.active.append(t)
+
+    def tracks(self) -> list[Track]:
+        """All tracks, finished and active."""
+        return self.finished + self.active
+
+
+__all__ = ["Track", "Linker", "assign", "estimate_accel"]

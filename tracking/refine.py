@@ -1,0 +1,506 @@
+"""Sub-pixel ball centres: a least-squares fit of an edge-blurred disk model.
+
+The model of the image near one ball is
+
+    I(x, y) = bg + gx (x - x0) + gy (y - y0)
+              + E((r - d) / s) * (amp + q sqrt(1 - d^2 / r^2) + lx (x - cx) / r + ly (y - cy) / r),
+    d = sqrt((x - cx)^2 + (y - cy)^2),  E(u) = 1 / (1 + exp(-1.702 u)),
+
+a disk of radius ``r`` centred at ``(cx, cy)`` whose edge is blurred by
+about a Gaussian of width ``s`` (the logistic E is within 1 % of the normal
+distribution function) (optics, pixel integration, slight defocus) on a
+background with a linear gradient (uneven light).  ``amp`` is the ball's
+contrast at its rim, negative for a dark ball on a bright background (backlit)
+and positive for a bright one.  ``q, lx, ly`` shade the ball like a matte
+sphere, whose brightness is the dot product of the light direction with the
+surface normal ``(dx/r, dy/r, sqrt(1 - d^2/r^2))``: a front-lit ball is
+brighter towards the light and dark at the rim on the far side, where its
+edge may be darker than the background on one side and brighter on the
+other.  (Clamping of the shadow side is not modelled; the robust weights take
+care of it and of the specular highlight.)
+
+Only pixels in a band around the edge enter the fit (``inner_frac * r`` to
+``r + outer``): the centre is set by the edge, so a specular highlight or
+shading inside the ball, which would pull an intensity centroid, has no say.
+After the first convergence the fit is repeated with Tukey weights on the
+residuals, which discounts what the model cannot explain (a blade edge, a
+neighbouring ball, a highlight that reaches the rim).  Pixels can be kept out
+of the fit altogether: by a mask (e.g. outside the drum), below a plate line
+(the mirror image in a polished plate), or when they lie closer to another
+candidate's disk than to this one's (touching and overlapping balls).
+
+Coordinates follow the pixel convention of design.md: x right, y down,
+integer values at pixel centres, origin at the centre of the top-left pixel.
+
+The kernel works on the whole frame in its native type (uint8, uint16 or
+float32) and a scale factor, so nothing is copied or converted per frame.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Columns of the array returned by :func:`fit_disks`.
+FIT_COLUMNS = ("x_px", "y_px", "r_px", "s_px", "bg", "amp", "rms", "n_pix", "n_iter", "status")
+N_FIT = len(FIT_COLUMNS)
+
+#: Status codes of a fit (column ``status``).
+OK = 0
+TOO_FEW_PIXELS = 1
+SINGULAR = 2
+MOVED_TOO_FAR = 3
+BAD_SHAPE = 4
+
+_K_LOGISTIC = 1.702  # logistic(1.702 u) ~ standard normal CDF of u
+_NP = 11  # parameters: cx, cy, r, s, bg, amp, gx, gy, q, lx, ly
+_S_MIN = 0.2
+_SQ_MIN = 0.01  # sqrt(1 - rho) is clamped at 0.1 so its slope stays finite at the rim
+_S_MAX_FRAC = 0.5  # edge width at most half the radius
+
+
+@njit(cache=True)
+def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, self_idx, use_excl,
+            plate, xs, ys, vs, cap):
+    """Collect the pixels of the edge band around (cx, cy, r); return how many."""
+    h, w = img.shape
+    ro = r + outer
+    ri = inner_frac * r
+    x_lo = max(0, int(math.floor(cx - ro)))
+    x_hi = min(w - 1, int(math.ceil(cx + ro)))
+    y_lo = max(0, int(math.floor(cy - ro)))
+    y_hi = min(h - 1, int(math.ceil(cy + ro)))
+    n = 0
+    ncand = cands.shape[0]
+    for y in range(y_lo, y_hi + 1):
+        dy = y - cy
+        for x in range(x_lo, x_hi + 1):
+            dx = x - cx
+            d = math.sqrt(dx * dx + dy * dy)
+            if d > ro or d < ri:
+                continue
+            if use_mask and mask[y, x] == 0:
+                continue
+            if plate[0] != 0.0 and y > plate[1] + plate[2] * x - 0.5:
+                continue
+            if use_excl:
+                own = d - r
+                taken = False
+                for j in range(ncand):
+                    if j == self_idx:
+                        continue
+                    ex = x - cands[j, 0]
+                    ey = y - cands[j, 1]
+                    rj = cands[j, 2]
+                    lim = rj + 1.5
+                    if abs(ex) > lim or abs(ey) > lim:
+                        continue
+                    dj = math.sqrt(ex * ex + ey * ey)
+                    if dj < lim and dj - rj < own:
+                        taken = True
+                        break
+                if taken:
+                    continue
+            if n < cap:
+                xs[n] = x
+                ys[n] = y
+                vs[n] = img[y, x] * scale
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _model_terms(p, x, y, x0, y0, jac):
+    """Model value at (x, y) and its gradient with respect to p (written into jac)."""
+    dx = x - p[0]
+    dy = y - p[1]
+    d = math.sqrt(dx * dx + dy * dy)
+    if d < 1e-9:
+        d = 1e-9
+    s = p[3]
+    r = p[2]
+    u = (r - d) / s
+    # logistic edge: within 1 % of the Gaussian-blurred step, one exp instead of erf + exp
+    e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
+    g = _K_LOGISTIC * e * (1.0 - e)
+    rho = d * d / (r * r)
+    sq = math.sqrt(max(1.0 - rho, _SQ_MIN))
+    level = p[5] + p[8] * sq + (p[9] * dx + p[10] * dy) / r
+    a_g_s = level * g / s
+    # d(sq)/d(cx) = dx / (sq r^2); d(sq)/dr = rho / (sq r)  (zero where clamped)
+    eq = e * p[8] / (sq * r * r) if rho < 1.0 - _SQ_MIN else 0.0
+    jac[0] = a_g_s * dx / d + eq * dx - e * p[9] / r
+    jac[1] = a_g_s * dy / d + eq * dy - e * p[10] / r
+    jac[2] = a_g_s + eq * rho * r - e * (p[9] * dx + p[10] * dy) / (r * r)
+    jac[3] = -a_g_s * u
+    jac[4] = 1.0
+    jac[5] = e
+    jac[6] = x - x0
+    jac[7] = y - y0
+    jac[8] = e * sq
+    jac[9] = e * dx / r
+    jac[10] = e * dy / r
+    return p[4] + p[6] * (x - x0) + p[7] * (y - y0) + level * e
+
+
+@njit(cache=True)
+def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, a, b, jm, rw):
+    """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
+
+    ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through
+    BLAS.  The model is written out here (not called) because this loop is
+    where the time goes; :func:`_model_terms` is the same model.
+    """
+    ss = 0.0
+    cx = p[0]
+    cy = p[1]
+    r = p[2]
+    s = p[3]
+    inv_r = 1.0 / r
+    inv_r2 = inv_r * inv_r
+    for t in range(n):
+        x = xs[t]
+        y = ys[t]
+        dx = x - cx
+        dy = y - cy
+        d = math.sqrt(dx * dx + dy * dy)
+        if d < 1e-9:
+            d = 1e-9
+        u = (r - d) / s
+        e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
+        g = _K_LOGISTIC * e * (1.0 - e)
+        rho = d * d * inv_r2
+        tilt = (p[9] * dx + p[10] * dy) * inv_r
+        sq = math.sqrt(max(1.0 - rho, _SQ_MIN))
+        level = p[5] + p[8] * sq + tilt
+        a_g_s = level * g / s
+        eq = e * p[8] * inv_r2 / sq if rho < 1.0 - _SQ_MIN else 0.0
+        m = p[4] + p[6] * (x - x0) + p[7] * (y - y0) + level * e
+        sw = math.sqrt(wts[t])
+        res = sw * (vs[t] - m)
+        rw[t] = res
+        ss += res * res
+        jm[t, 0] = sw * (a_g_s * dx / d + eq * dx - e * p[9] * inv_r)
+        jm[t, 1] = sw * (a_g_s * dy / d + eq * dy - e * p[10] * inv_r)
+        jm[t, 2] = sw * (a_g_s + eq * rho * r - e * tilt * inv_r)
+        jm[t, 3] = -sw * a_g_s * u
+        jm[t, 4] = sw
+        jm[t, 5] = sw * e
+        jm[t, 6] = sw * (x - x0)
+        jm[t, 7] = sw * (y - y0)
+        jm[t, 8] = sw * e * sq
+        jm[t, 9] = sw * e * dx * inv_r
+        jm[t, 10] = sw * e * dy * inv_r
+    jn = jm[:n]
+    a[:, :] = np.dot(jn.T, jn)
+    b[:] = np.dot(jn.T, rw[:n])
+    return ss
+
+
+@njit(cache=True)
+def _solve(a, b, lam, out):
+    """Solve (A + lam diag A) x = b by Cholesky; return False if not positive definite."""
+    m = np.empty((_NP, _NP))
+    for i in range(_NP):
+        for k in range(_NP):
+            m[i, k] = a[i, k]
+        m[i, i] += lam * a[i, i] + 1e-12
+    for j in range(_NP):
+        sdiag = m[j, j]
+        for k in range(j):
+            sdiag -= m[j, k] * m[j, k]
+        if sdiag <= 0.0:
+            return False
+        m[j, j] = math.sqrt(sdiag)
+        for i in range(j + 1, _NP):
+            sv = m[i, j]
+            for k in range(j):
+                sv -= m[i, k] * m[j, k]
+            m[i, j] = sv / m[j, j]
+    y = np.empty(_NP)
+    for i in range(_NP):
+        sv = b[i]
+        for k in range(i):
+            sv -= m[i, k] * y[k]
+        y[i] = sv / m[i, i]
+    for i in range(_NP - 1, -1, -1):
+        sv = y[i]
+        for k in range(i + 1, _NP):
+            sv -= m[k, i] * out[k]
+        out[i] = sv / m[i, i]
+    return True
+
+
+@njit(cache=True)
+def _clamp(p, r_lo, r_hi):
+    if p[3] < _S_MIN:
+        p[3] = _S_MIN
+    if p[2] < r_lo:
+        p[2] = r_lo
+    if p[2] > r_hi:
+        p[2] = r_hi
+    if p[3] > _S_MAX_FRAC * p[2] + _S_MIN:
+        p[3] = _S_MAX_FRAC * p[2] + _S_MIN
+
+
+@njit(cache=True)
+def _lm(p, xs, ys, vs, wts, n, x0, y0, max_iter, r_lo, r_hi, tol, jm, rw):
+    """Levenberg-Marquardt on p in place; return the number of passes over the pixels.
+
+    Each pass evaluates the normal equations at a trial point; a trial that
+    raises the cost is undone and the damping raised.
+    """
+    a = np.empty((_NP, _NP))
+    b = np.empty(_NP)
+    a_t = np.empty((_NP, _NP))
+    b_t = np.empty(_NP)
+    step = np.empty(_NP)
+    trial = np.empty(_NP)
+    lam = 1e-3
+    it = 1
+    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, a, b, jm, rw)
+    while it < max_iter:
+        if not _solve(a, b, lam, step):
+            lam *= 10.0
+            if lam > 1e8:
+                break
+            continue
+        for i in range(_NP):
+            trial[i] = p[i] + step[i]
+        _clamp(trial, r_lo, r_hi)
+        it += 1
+        ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, a_t, b_t, jm, rw)
+        if ss_new <= ss:
+            for i in range(_NP):
+                p[i] = trial[i]
+                b[i] = b_t[i]
+                for k in range(_NP):
+                    a[i, k] = a_t[i, k]
+            ss = ss_new
+            lam = max(lam * 0.3, 1e-7)
+            if abs(step[0]) < tol and abs(step[1]) < tol and abs(step[2]) < tol:
+                break
+        else:
+            lam *= 4.0
+            if lam > 1e8:
+                break
+    return it
+
+
+@njit(cache=True)
+def _start_levels(p, xs, ys, vs, n):
+    """Initial background (outside the disk) and amplitude (inside minus outside)."""
+    so = 0.0
+    no = 0
+    si = 0.0
+    ni = 0
+    for t in range(n):
+        dx = xs[t] - p[0]
+        dy = ys[t] - p[1]
+        d = math.sqrt(dx * dx + dy * dy)
+        if d > p[2] + 1.0:
+            so += vs[t]
+            no += 1
+        elif d < p[2] - 1.0:
+            si += vs[t]
+            ni += 1
+    if no == 0 or ni == 0:
+        return False
+    p[4] = so / no
+    p[5] = si / ni - p[4]
+    p[6] = 0.0
+    p[7] = 0.0
+    p[8] = 0.0
+    p[9] = 0.0
+    p[10] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
+             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, xs, ys, vs, wts, jm, rw, out):
+    cx0 = cands[idx, 0]
+    cy0 = cands[idx, 1]
+    r0 = cands[idx, 2]
+    s0 = cands[idx, 3]
+    p = np.empty(_NP)
+    p[0] = cx0
+    p[1] = cy0
+    p[2] = r0
+    p[3] = max(s0, _S_MIN)
+    cap = xs.shape[0]
+    # the radius may move by a limited factor: a bright highlight inside a
+    # shaded ball is itself disk-like and must not capture the fit
+    r_lo = max(0.5, r_frac_lo * r0)
+    r_hi = min(r_max, r_frac_hi * r0)
+    total_it = 0
+    status = OK
+    n = 0
+    rounds = 2
+    for rnd in range(rounds):
+        # the pixel set follows the current estimate (a motion-blurred ball is longer than r)
+        n = _select(img, scale, mask, use_mask, p[0], p[1], p[2], inner_frac, outer + p[3],
+                    cands, idx, use_excl, plate, xs, ys, vs, cap)
+        if n < 12:
+            status = TOO_FEW_PIXELS
+            break
+        if rnd == 0:
+            if not _start_levels(p, xs, ys, vs, n):
+                status = TOO_FEW_PIXELS
+                break
+        for t in range(n):
+            wts[t] = 1.0
+        if robust and rnd == rounds - 1:
+            # Tukey biweight on residuals scaled by their median absolute deviation
+            jac = np.empty(_NP)
+            res = np.empty(n)
+            for t in range(n):
+                res[t] = abs(vs[t] - _model_terms(p, xs[t], ys[t], cx0, cy0, jac))
+            mad = np.median(res) * 1.4826
+            c = 4.685 * max(mad, 1e-6)
+            for t in range(n):
+                q = res[t] / c
+                wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
+        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, max_iter, r_lo, r_hi, 2e-3, jm, rw)
+        if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
+            status = MOVED_TOO_FAR
+            break
+    if status == OK and (p[2] <= r_lo * 1.0001 or p[2] >= r_hi * 0.9999
+                         or not math.isfinite(p[0] + p[1] + p[2])):
+        status = BAD_SHAPE
+    ss = 0.0
+    sw = 0.0
+    if n > 0:
+        jac = np.empty(_NP)
+        for t in range(n):
+            res = vs[t] - _model_terms(p, xs[t], ys[t], cx0, cy0, jac)
+            ss += wts[t] * res * res
+            sw += wts[t]
+    out[0] = p[0]
+    out[1] = p[1]
+    out[2] = p[2]
+    out[3] = p[3]
+    out[4] = p[4]
+    out[5] = p[5]
+    out[6] = math.sqrt(ss / sw) if sw > 0 else np.nan
+    out[7] = n
+    out[8] = total_it
+    out[9] = status
+
+
+@njit(cache=True)
+def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, out):
+    """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
+
+    Returns the number of fits with status OK.
+    """
+    cap = 64
+    for i in range(cands.shape[0]):
+        ro = cands[i, 2] + outer + 2.0 * cands[i, 3] + max_shift + 3.0
+        c = int(4.0 * ro * ro + 8.0 * ro + 16.0)
+        if c > cap:
+            cap = c
+    xs = np.empty(cap)
+    ys = np.empty(cap)
+    vs = np.empty(cap)
+    wts = np.empty(cap)
+    jm = np.empty((cap, _NP))
+    rw = np.empty(cap)
+    n_ok = 0
+    for i in range(cands.shape[0]):
+        _fit_one(img, scale, mask, use_mask, cands, i, use_excl, plate, inner_frac, outer,
+                 max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, xs, ys, vs, wts, jm, rw, out[i])
+        if out[i, 9] == OK:
+            n_ok += 1
+    return n_ok
+
+
+_EMPTY_MASK = np.ones((1, 1), np.uint8)
+_NO_PLATE = np.zeros(3)
+
+
+def fit_disks(
+    frame: np.ndarray,
+    candidates: np.ndarray,
+    *,
+    scale: float = 1.0,
+    mask: np.ndarray | None = None,
+    exclude_neighbours: bool = False,
+    plate_line: tuple[float, float] | None = None,
+    inner_frac: float = 0.5,
+    outer_px: float = 3.0,
+    max_iter: int = 20,
+    robust: bool = True,
+    max_shift_px: float | None = None,
+    r_max_px: float | None = None,
+    r_range: tuple[float, float] = (0.7, 1.4),
+) -> np.ndarray:
+    """Refine ball candidates to sub-pixel centres and radii.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), uint8, uint16 or float32
+        One video frame.
+    candidates : ndarray, shape (n, 3) or (n, 4)
+        Starting guesses ``x_px, y_px, r_px[, s_px]`` (``s_px``: edge blur width
+        [px], default 0.7).
+    scale : float
+        Multiplies sample values (e.g. ``1 / (2**bits - 1)`` to work in [0, 1]).
+    mask : ndarray of uint8, shape (H, W), optional
+        Pixels where ``mask == 0`` are ignored (e.g. outside the drum).
+    exclude_neighbours : bool
+        Ignore pixels that lie closer to another candidate's disk (many balls).
+    plate_line : (y0_px, slope), optional
+        Ignore pixels below the line ``y = y0_px + slope * x`` (mirror image).
+    inner_frac : float
+        Inner edge of the fitted band as a fraction of the radius (0 fits the
+        whole disk; 0.5 keeps highlights out).
+    outer_px : float
+        Band reaches this far outside the radius [px] (plus the edge width).
+    max_iter : int
+        Levenberg-Marquardt iterations per round.
+    robust : bool
+        Add a final round with Tukey weights on the residuals.
+    max_shift_px : float, optional
+        A fit whose centre moves further than this from its start fails
+        (status ``MOVED_TOO_FAR``); default the starting radius.
+    r_max_px : float, optional
+        Largest radius accepted [px]; default three times the largest start.
+    r_range : (lo, hi)
+        The fitted radius stays within these factors of its start; a fit that
+        ends on a bound fails (status ``BAD_SHAPE``).
+
+    Returns
+    -------
+    ndarray, shape (n, 10), float64
+        Columns :data:`FIT_COLUMNS`: ``x_px, y_px, r_px, s_px, bg, amp, rms, n_pix,
+        n_iter, status``; ``bg``, ``amp``, ``rms`` in scaled sample units.
+    """
+    cands = np.asarray(candidates, dtype=np.float64)
+    if cands.ndim != 2 or cands.shape[1] not in (3, 4):
+        raise ValueError(f"candidates of shape {cands.shape}: need (n, 3) or (n, 4)")
+    if cands.shape[1] == 3:
+        cands = np.column_stack([cands, np.full(len(cands), 0.7)])
+    cands = np.ascontiguousarray(cands)
+    out = np.zeros((len(cands), N_FIT))
+    if len(cands) == 0:
+        return out
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _EMPTY_MASK
+    plate = _NO_PLATE if plate_line is None else np.array([1.0, plate_line[0], plate_line[1]])
+    if max_shift_px is None:
+        max_shift_px = float(max(2.0, cands[:, 2].max()))
+    if r_max_px is None:
+        r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
+    fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
+                     float(inner_frac), float(outer_px), int(max_iter), bool(robust),
+                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), out)
+    return out
+
+
+__all__ = ["fit_disks", "fit_disks_kernel", "FIT_COLUMNS", "OK"]

@@ -1,0 +1,218 @@
+"""The public tracking function and the tracks file.
+
+``track(video, ...)`` streams a video through the detector, the sub-pixel
+fit and the linker of the chosen mode and returns the tracks table of
+design.md: one row per detection with ``frame`` (int, 0-based), ``t_s``
+(``frame / fps``, the middle of the exposure), ``particle`` (int, stable
+along a track), ``x_px``, ``y_px``, ``r_px`` and, given ``px_per_m``, ``x_m``,
+``y_m`` (``x_m = x_px / S``, ``y_m = (H - 1 - y_px) / S``: y up, origin at the
+centre of the bottom-left pixel).  What was learnt on the way (plate line,
+camera roll, gravity in the image, frame rate and where it came from) is in
+``DataFrame.attrs``.
+
+``write_tracks`` writes CSV or Parquet through a temporary name, so a file
+that exists under the final name is complete.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+COLUMNS = ["frame", "t_s", "particle", "x_px", "y_px", "r_px"]
+METRIC_COLUMNS = ["x_m", "y_m"]
+MODES = ("drop", "chamber")
+G_MPS2 = 9.81
+
+
+def _progress(total, enabled, desc):
+    from tqdm import tqdm
+
+    if enabled is None:
+        enabled = sys.stderr.isatty()
+    return tqdm(total=total, desc=desc, unit="frame", disable=not enabled, file=sys.stderr,
+                mininterval=0.5)
+
+
+def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = None) -> pd.DataFrame:
+    """Build the tracks table from linked tracks (renumbered 0.. in order of first appearance)."""
+    rows_f, rows_p, rows_x, rows_y, rows_r = [], [], [], [], []
+    order = sorted(tracks, key=lambda t: (t.frames[0], t.pid))
+    for pid, t in enumerate(order):
+        rows_f.extend(t.frames)
+        rows_p.extend([pid] * len(t.frames))
+        rows_x.extend(t.x)
+        rows_y.extend(t.y)
+        rows_r.extend(t.r)
+    df = pd.DataFrame({
+        "frame": np.asarray(rows_f, dtype=np.int64),
+        "t_s": np.asarray(rows_f, dtype=np.float64) / fps,
+        "particle": np.asarray(rows_p, dtype=np.int64),
+        "x_px": np.asarray(rows_x, dtype=np.float64),
+        "y_px": np.asarray(rows_y, dtype=np.float64),
+        "r_px": np.asarray(rows_r, dtype=np.float64),
+    })
+    if px_per_m:
+        df["x_m"] = df["x_px"] / px_per_m
+        df["y_m"] = (height_px - 1 - df["y_px"]) / px_per_m
+    return df.sort_values(["frame", "particle"], kind="stable").reset_index(drop=True)
+
+
+def track(video, *, fps: float | None = None, px_per_m: float | None = None, mode: str = "drop",
+          r_min_px: float = 3.0, r_max_px: float = 80.0, max_balls: int | None = None,
+          refine: bool = True, downscale: int = 2, inner_frac: float | None = None,
+          plate_line="auto", drum=None, min_length: int = 5, max_frames: int | None = None,
+          preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
+    """Track balls in a video and return the tracks table.
+
+    Parameters
+    ----------
+    video : str or Path
+        ``.mp4``, ``.avi``, ``.mkv`` file or a folder of numbered PNG/TIFF frames.
+    fps : float, optional
+        Frame rate [1/s]; needed for frame folders without a ``video.json``
+        sidecar; overrides sidecar and container.
+    px_per_m : float, optional
+        Image scale S [px/m]; adds ``x_m``, ``y_m`` and fixes gravity in the
+        image for the motion model (``9.81 * S / fps**2`` px per frame squared).
+    mode : {"drop", "chamber"}
+        A few balls followed in windows around their predicted positions, or
+        many balls detected in every frame and linked.
+    r_min_px, r_max_px : float
+        Range of ball radii to look for [px].
+    max_balls : int, optional
+        Drop mode: at most this many balls at once (default 4).
+    refine : bool
+        Sub-pixel fit of the disk model (off: the detector's coarse centres).
+    downscale : int
+        Reduction factor of full-frame detection.
+    inner_frac : float, optional
+        Inner edge of the fitted edge band as a fraction of the radius
+        (default 0.5 in drop mode, 0.6 in chamber mode).
+    plate_line : "auto", None or (y0_px, slope)
+        Drop mode: the plate's top edge ``y = y0 + slope * x``; "auto" finds it.
+    drum : "auto", None or (x_px, y_px, r_px)
+        Chamber mode: the drum's interior circle; "auto" (default) finds the rim.
+    min_length : int
+        Tracks with fewer detections are dropped as spurious.
+    max_frames : int, optional
+        Stop after this many frames.
+    preview : path, optional
+        Also write an annotated preview video (``.mp4`` or ``.avi``).
+    progress : bool, optional
+        Progress bar on stderr (default: only if stderr is a terminal).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``frame, t_s, particle, x_px, y_px, r_px`` (and ``x_m, y_m``);
+        ``attrs`` has ``fps``, ``fps_source``, ``width_px``, ``height_px``,
+        ``bit_depth``, ``mode`` and, in drop mode, ``plate_line_px`` and
+        ``roll`` (or None), in chamber mode ``drum_px``.
+    """
+    from .video import open_video
+
+    if mode not in MODES:
+        raise ValueError(f"--mode {mode!r}: must be one of {', '.join(MODES)}")
+    if px_per_m is not None and not (np.isfinite(px_per_m) and px_per_m > 0):
+        raise ValueError(f"--px-per-m {px_per_m}: must be a positive scale in px/m")
+    if not (0 < r_min_px < r_max_px):
+        raise ValueError(f"radius range {r_min_px}..{r_max_px} px: need 0 < r_min_px < r_max_px")
+    if downscale < 1:
+        raise ValueError(f"downscale {downscale}: must be an integer >= 1")
+    with open_video(video, fps=fps) as rd:
+        info = rd.info
+        accel = None
+        if px_per_m:
+            accel = (0.0, G_MPS2 * px_per_m / info.fps**2)
+        total = info.n_frames if max_frames is None else min(max_frames, info.n_frames or max_frames)
+        attrs = {"fps": info.fps, "fps_source": info.fps_source, "width_px": info.width_px,
+                 "height_px": info.height_px, "bit_depth": info.bit_depth, "mode": mode,
+                 "video": str(info.path)}
+        writer = None
+        if preview is not None:
+            from .preview import PreviewWriter
+
+            writer = PreviewWriter(preview, info)
+        try:
+            if mode == "drop":
+                from .drop import DropTracker, estimate_roll
+
+                tr = DropTracker(bit_depth=info.bit_depth, accel=accel, r_min_px=r_min_px,
+                                 r_max_px=r_max_px, max_balls=max_balls or 4, refine=refine,
+                                 downscale=downscale, plate_line=plate_line,
+                                 inner_frac=0.5 if inner_frac is None else inner_frac)
+                with _progress(total, progress, "track drop") as bar:
+                    for i, frame in rd:
+                        if max_frames is not None and i >= max_frames:
+                            break
+                        tr.step(frame, i)
+                        if writer is not None:
+                            writer.write(frame, i, tr.active)
+                        bar.update(1)
+                tracks = tr.tracks(min_length=min_length)
+                attrs["plate_line_px"] = None if tr.plate is None else list(tr.plate)
+                attrs["roll"] = estimate_roll(tracks, info.fps)
+            else:
+                from .chamber import ChamberTracker
+
+                tr = ChamberTracker(bit_depth=info.bit_depth, r_min_px=r_min_px, r_max_px=r_max_px,
+                                    refine=refine, downscale=downscale, drum=drum,
+                                    inner_frac=0.6 if inner_frac is None else inner_frac)
+                with _progress(total, progress, "track chamber") as bar:
+                    for i, frame in rd:
+                        if max_frames is not None and i >= max_frames:
+                            break
+                        tr.step(frame, i)
+                        if writer is not None:
+                            writer.write(frame, i, tr.linker.active)
+                        bar.update(1)
+                tracks = tr.tracks(min_length=min_length)
+                attrs["drum_px"] = None if tr.drum is None else list(tr.drum)
+        except BaseException:
+            if writer is not None:
+                writer.abort()
+            raise
+        if writer is not None:
+            writer.close()
+    df = tracks_table(tracks, info.fps, info.height_px, px_per_m)
+    if px_per_m:
+        attrs["px_per_m"] = float(px_per_m)
+    df.attrs.update(attrs)
+    return df
+
+
+def write_tracks(df: pd.DataFrame, path, *, force: bool = False) -> Path:
+    """Write the tracks table to ``.csv`` or ``.parquet``, atomically.
+
+    Raises ``FileExistsError`` if ``path`` exists and not ``force``;
+    ``ValueError`` for another suffix.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise ValueError(f"--out {path}: suffix must be .csv or .parquet")
+    if path.exists() and not force:
+        raise FileExistsError(f"--out {path}: exists; pass --force to replace it")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
+    os.close(fd)
+    try:
+        if suffix == ".csv":
+            df.to_csv(tmp, index=False)
+        else:
+            df.to_parquet(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+__all__ = ["track", "write_tracks", "tracks_table", "COLUMNS", "METRIC_COLUMNS"]

@@ -1,0 +1,591 @@
+"""From tracks to one row per impact: the drop-test pipeline.
+
+For each tracks source (a file or a DataFrame; one camera, one plate):
+
+1. positions to metres (x right, y up) and times ``t = frame / fps``;
+2. candidate impacts from upward jumps of the velocity (:func:`flights.find_impacts`)
+   along the image's up axis, then one acceleration vector fitted to every
+   flight of the source (:func:`flights.fit_gravity`): its direction is "up"
+   for a rolled camera, its magnitude is checked against ``g_mps2``
+   (a wrong fps or px/m shows here);
+3. in the plate frame (z normal, s along the plate) each flight is fitted with
+   known gravity, never using a frame within ``guard_intervals`` frame
+   intervals (or half an exposure) of an impact;
+4. the contact line ``z_c`` (the centre height at contact) is the weighted
+   mean of the heights where consecutive flights meet, over all impacts of
+   the track; the impact instant is where the incoming and outgoing parabolas
+   cross ``z_c``; approach and rebound speeds are the fitted normal speeds
+   there; steps 3-4 are repeated with the refined impact times;
+5. ``e_n = v_out / v_in`` with a 1-sigma error propagated from the flight
+   covariances and the error of ``z_c``.
+
+Tangential restitution (oblique impacts) assumes that **the ball does not
+spin during the first measured flight of its track** (a ball released without
+spin). Each impact's tangential impulse changes the spin of a solid sphere
+(q = 2/5) by ``R dw = (5/2) dvt``, so the contact-point slip before impact k is
+``u_in = 3.5 vt_k - 2.5 vt_0`` (vt_0: tangential speed in the first measured
+flight) and ``e_t = u_out / u_in`` (physics.md 1.1: ``g_t' = e_t g_t``,
+``beta = -e_t``). ``e_t`` is NaN when the slip is not clearly above zero
+(straight drops).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from restitution.flights import fit_flight, fit_gravity, find_impacts
+from restitution.tables import read_tracks
+
+#: Columns fixed by design.md, in order.
+IMPACT_COLUMNS = [
+    "particle", "t_impact_s", "v_in_mps", "v_out_mps", "e_n", "e_n_err",
+    "vt_in_mps", "vt_out_mps",
+]
+#: Further columns this package adds.
+EXTRA_COLUMNS = [
+    "e_t", "e_t_err", "v_in_err_mps", "v_out_err_mps", "source", "bounce",
+    "n_in", "n_out", "t_in_s", "t_out_s",
+]
+
+#: Spin transfer of a solid sphere on a wall: slip changes by (1 + 1/q) dvt.
+_SLIP_PER_DVT = 3.5
+#: Slip lower bound for an impact to count as oblique (m/s).
+OBLIQUE_MIN_SLIP_MPS = 0.02
+#: A segment whose height varies less than this (m, plus that many noise sigmas) is a
+#: ball at rest, not a flight.
+REST_RANGE_M = 1e-4
+REST_RANGE_SIGMAS = 20.0
+#: Impacts spread further than this along the plate (m) also give its slope.
+SLOPE_MIN_SPREAD_M = 0.002
+
+
+@dataclass
+class _Track:
+    source: str
+    particle: int
+    frame: np.ndarray
+    t: np.ndarray
+    p: np.ndarray  # (N, 2) metres, x right, y up
+
+
+# --------------------------------------------------------------------------- input
+
+
+def _sources(tracks):
+    """Normalise ``tracks`` to a list of (label, DataFrame)."""
+    if isinstance(tracks, (pd.DataFrame, str, Path)):
+        tracks = [tracks]
+    out = []
+    for i, item in enumerate(tracks):
+        if isinstance(item, pd.DataFrame):
+            out.append((f"tracks[{i}]" if len(tracks) > 1 else "tracks", item))
+        elif isinstance(item, (str, Path)):
+            out.append((str(item), read_tracks(item)))
+        else:
+            raise ValueError(
+                f"tracks[{i}] is a {type(item).__name__}: must be a DataFrame or a path to a tracks file"
+            )
+    if not out:
+        raise ValueError("tracks: empty; give at least one tracks table or file")
+    return out
+
+
+def _split_tracks(label, df, fps, px_per_m):
+    cols = set(df.columns)
+    for c in ("frame", "particle"):
+        if c not in cols:
+            raise ValueError(f"{label}: column {c!r} missing; a tracks table needs frame, particle, x_px, y_px")
+    if {"x_px", "y_px"} <= cols:
+        x = df["x_px"].to_numpy(float) / px_per_m
+        y = -df["y_px"].to_numpy(float) / px_per_m  # y up; the offset (H - 1) / S drops out
+    elif {"x_m", "y_m"} <= cols:
+        x = df["x_m"].to_numpy(float)
+        y = df["y_m"].to_numpy(float)
+    else:
+        raise ValueError(f"{label}: columns x_px, y_px (or x_m, y_m) missing")
+    frame = df["frame"].to_numpy()
+    if not np.all(np.isfinite(frame)) or np.any(frame != np.round(frame)):
+        raise ValueError(f"{label}: column 'frame' must hold integer frame numbers")
+    frame = frame.astype(np.int64)
+    t = frame / fps
+    if "t_s" in cols:
+        ts = df["t_s"].to_numpy(float)
+        bad = np.abs(ts - t) > 0.01 / fps
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            implied = frame[k] / ts[k] if ts[k] > 0 else float("nan")
+            raise ValueError(
+                f"--fps {fps:g} contradicts {label}: frame {frame[k]} has t_s = {ts[k]:.6g} s "
+                f"(frame / t_s = {implied:.6g} fps); give the frame rate the tracks were made with"
+            )
+    good = np.isfinite(x) & np.isfinite(y)
+    part = df["particle"].to_numpy()
+    out = []
+    for pid in pd.unique(part[good]):
+        m = good & (part == pid)
+        order = np.argsort(frame[m], kind="stable")
+        f = frame[m][order]
+        if np.any(np.diff(f) == 0):
+            dup = int(f[np.argmax(np.diff(f) == 0)])
+            raise ValueError(f"{label}: particle {pid} has two rows for frame {dup}; one detection per frame allowed")
+        out.append(_Track(label, int(pid), f, t[m][order], np.column_stack([x[m][order], y[m][order]])))
+    return out
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _propagate(fun, x, cov):
+    """Value and 1-sigma error of scalar ``fun(x)`` by central differences."""
+    x = np.asarray(x, dtype=float)
+    f0 = fun(x)
+    sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    grad = np.zeros(x.size)
+    for i in range(x.size):
+        h = sd[i] * 1e-3 if sd[i] > 0 else 0.0
+        if h == 0.0:
+            continue
+        xp = x.copy()
+        xm = x.copy()
+        xp[i] += h
+        xm[i] -= h
+        grad[i] = (fun(xp) - fun(xm)) / (2 * h)
+    return f0, float(np.sqrt(max(grad @ cov @ grad, 0.0)))
+
+
+def _block(*blocks):
+    n = sum(b.shape[0] for b in blocks)
+    out = np.zeros((n, n))
+    i = 0
+    for b in blocks:
+        k = b.shape[0]
+        out[i : i + k, i : i + k] = b
+        i += k
+    return out
+
+
+def _meeting_point(f1, f2):
+    """Time (s), height z (m) and along-plate position s (m) where two flights with the same g meet."""
+    g = f1.g
+    # velocity difference, the same at every time: -(v_in + v_out) < 0 at a bounce
+    c1 = (f1.b + g * f1.tm) - (f2.b + g * f2.tm)
+    if c1 >= 0:
+        return float("nan"), float("nan"), float("nan")
+    c0 = (f1.a - f1.b * f1.tm - 0.5 * g * f1.tm**2) - (f2.a - f2.b * f2.tm - 0.5 * g * f2.tm**2)
+    t_star = -c0 / c1
+    s_star = 0.5 * (f1.c + f1.d * (t_star - f1.tm) + f2.c + f2.d * (t_star - f2.tm))
+    return float(t_star), float(f1.z(t_star)), float(s_star)
+
+
+def _segments(t, impact_times, guard):
+    """Masks of the flights between impacts, frames within ``guard`` of an impact left out."""
+    bounds = np.concatenate([[-np.inf], np.sort(impact_times), [np.inf]])
+    near = np.zeros(t.size, dtype=bool)
+    for ti in impact_times:
+        near |= np.abs(t - ti) < guard
+    return [(t > bounds[j]) & (t < bounds[j + 1]) & ~near for j in range(bounds.size - 1)]
+
+
+@dataclass(frozen=True)
+class ContactLine:
+    """Where the ball centre touches the plate: ``z = z0 + k (s - s_ref)`` (m).
+
+    ``k`` is the plate's slope in the gravity frame (a plate not quite level,
+    or the remaining error of the fitted camera roll); it is fitted only when
+    the impacts are spread along the plate, otherwise 0. ``cov`` is the 2x2
+    covariance of (z0, k).
+    """
+
+    z0: float
+    k: float
+    s_ref: float
+    cov: np.ndarray
+
+
+def _with(f, a, b, c, d):
+    return replace(f, a=float(a), b=float(b), c=float(c), d=float(d))
+
+
+def _normal_speed(a, b, c, d, z0, k, s_ref, g, rising):
+    """Speed (m/s) normal to the contact line where flight (a, b, c, d) crosses it.
+
+    The height above the line, ``h(tau) = (a - z0 - k (c - s_ref)) + (b - k d) tau
+    - g tau^2 / 2``, is again a parabola; its rate at the crossing is
+    ``-+ sqrt((b - k d)^2 + 2 g h0)``, and the speed normal to the line divides
+    that by ``sqrt(1 + k^2)``. Returns (speed, tau) or (NaN, NaN).
+    """
+    h0 = a - z0 - k * (c - s_ref)
+    b1 = b - k * d
+    disc = b1 * b1 + 2.0 * g * h0
+    if not disc > 0:
+        return float("nan"), float("nan")
+    root = math.sqrt(disc)
+    tau = (b1 - root) / g if rising else (b1 + root) / g
+    return root / math.sqrt(1.0 + k * k), tau
+
+
+# --------------------------------------------------------------------------- one track
+
+
+class _Analysis:
+    """Settings shared by every track of a call."""
+
+    def __init__(self, fps, g, guard, min_points):
+        self.fps = fps
+        self.dt = 1.0 / fps
+        self.g = g
+        self.guard = guard
+        self.min_points = min_points
+
+    def fit_flights(self, t, z, s, impact_times, sigma_det, guard=None):
+        masks = _segments(t, impact_times, self.guard if guard is None else guard)
+        fits = []
+        for m in masks:
+            f = None
+            if m.sum() >= self.min_points:
+                f = fit_flight(t[m], z[m], s[m], self.g)
+                if f is not None and f.n < self.min_points:
+                    f = None
+            fits.append(f)
+        # a "flight" that is not one (the ball resting on the plate, two
+        # bounces taken as one) fits far worse than the others: drop it
+        sig = [f.sigma_z for f in fits if f is not None]
+        if sig:
+            ref = max(float(np.median(sig)), sigma_det, 1e-7)
+            fits = [f if f is not None and f.sigma_z <= 4.0 * ref else None for f in fits]
+        return fits
+
+    def contact_line(self, fits):
+        """Fit the contact line to the points where consecutive flights meet; ContactLine or None."""
+        zs, ss, vs = [], [], []
+        for f1, f2 in zip(fits[:-1], fits[1:]):
+            if f1 is None or f2 is None:
+                continue
+            x = np.array([f1.a, f1.b, f2.a, f2.b])
+            cov = _block(f1.cov_ab, f2.cov_ab)
+
+            def height(v, f1=f1, f2=f2):
+                return _meeting_point(_with(f1, v[0], v[1], f1.c, f1.d), _with(f2, v[2], v[3], f2.c, f2.d))[1]
+
+            z, err = _propagate(height, x, cov)
+            if np.isfinite(z) and np.isfinite(err):
+                zs.append(z)
+                ss.append(_meeting_point(f1, f2)[2])
+                vs.append(max(err, 1e-9) ** 2)
+        if not zs:
+            return None
+        zs, ss, vs = np.array(zs), np.array(ss), np.array(vs)
+        keep = np.ones(zs.size, dtype=bool)
+        sloped = zs.size >= 3 and np.ptp(ss) > SLOPE_MIN_SPREAD_M
+        for _ in range(3):
+            w = 1.0 / vs[keep]
+            s_ref = float(np.sum(w * ss[keep]) / np.sum(w))
+            if sloped and keep.sum() >= 3:
+                A = np.column_stack([np.ones(keep.sum()), ss[keep] - s_ref])
+            else:
+                A = np.ones((keep.sum(), 1))
+            Aw = A * np.sqrt(w)[:, None]
+            coef, *_ = np.linalg.lstsq(Aw, zs[keep] * np.sqrt(w), rcond=None)
+            cov = np.linalg.inv(Aw.T @ Aw)
+            pred = coef[0] + (coef[1] * (ss - s_ref) if coef.size > 1 else 0.0)
+            r = (zs - pred) / np.sqrt(vs)
+            dof = keep.sum() - coef.size
+            if dof > 0:
+                cov *= max(1.0, float(np.sum(r[keep] ** 2)) / dof)
+            new_keep = np.abs(r) <= 5.0 * max(1.0, 1.4826 * float(np.median(np.abs(r))))
+            if np.array_equal(new_keep, keep) or new_keep.sum() < 1:
+                break
+            keep = new_keep
+        full = np.zeros((2, 2))
+        full[: coef.size, : coef.size] = cov
+        return ContactLine(float(coef[0]), float(coef[1]) if coef.size > 1 else 0.0, s_ref, full)
+
+    def crossings(self, fits, line):
+        """Per impact between flights k and k+1: (t_in, t_out) where they cross the line, or None."""
+        out = []
+        g = self.g
+        for f1, f2 in zip(fits[:-1], fits[1:]):
+            if f1 is None or f2 is None:
+                out.append(None)
+                continue
+            v1, tau1 = _normal_speed(f1.a, f1.b, f1.c, f1.d, line.z0, line.k, line.s_ref, g, False)
+            v2, tau2 = _normal_speed(f2.a, f2.b, f2.c, f2.d, line.z0, line.k, line.s_ref, g, True)
+            if not (np.isfinite(v1) and np.isfinite(v2)):
+                out.append(None)
+                continue
+            t_in, t_out = f1.tm + tau1, f2.tm + tau2
+            tol = 0.5 * self.dt
+            ok = (t_in >= f1.t_last - tol) and (t_out <= f2.t_first + tol) and abs(t_in - t_out) <= self.dt
+            out.append((t_in, t_out) if ok else None)
+        return out
+
+
+def analyse_track(track, up, analysis):
+    """Impacts of one track in the plate frame given by ``up``; (list of row dicts, diagnostics)."""
+    along = np.array([up[1], -up[0]])
+    t, p = track.t, track.p
+    z = p @ up
+    s = p @ along
+    g = analysis.g
+    idx, sigma_det = find_impacts(t, z, analysis.fps, g)
+    sigma_det = sigma_det if np.isfinite(sigma_det) else 0.0
+    info = {"impacts_detected": int(idx.size), "sigma_z_m": sigma_det}
+    if idx.size == 0:
+        return [], info
+    times = t[idx].astype(float)
+    # first pass: a detection is good to about a sample, so guard one more
+    fits = analysis.fit_flights(t, z, s, times, sigma_det, guard=analysis.guard + analysis.dt)
+    line = None
+    for _ in range(3):
+        line = analysis.contact_line(fits)
+        if line is None:
+            break
+        for k, c in enumerate(analysis.crossings(fits, line)):
+            if c is not None:
+                times[k] = 0.5 * (c[0] + c[1])
+        fits = analysis.fit_flights(t, z, s, times, sigma_det)
+    if line is None:
+        return [], info
+    line = analysis.contact_line(fits) or line
+    info.update({"contact_z_m": line.z0, "contact_z_err_m": math.sqrt(line.cov[0, 0]),
+                 "contact_slope": line.k})
+    cross = analysis.crossings(fits, line)
+    first = next((f for f in fits if f is not None), None)
+    rows = []
+    for k, c in enumerate(cross):
+        if c is None:
+            continue
+        f1, f2 = fits[k], fits[k + 1]
+        x = np.array([f1.a, f1.b, f1.c, f1.d, f2.a, f2.b, f2.c, f2.d, line.z0, line.k])
+        cov = _block(f1.cov_ab, f1.cov_cd, f2.cov_ab, f2.cov_cd, line.cov)
+
+        def v_in(v):
+            return _normal_speed(v[0], v[1], v[2], v[3], v[8], v[9], line.s_ref, g, False)[0]
+
+        def v_out(v):
+            return _normal_speed(v[4], v[5], v[6], v[7], v[8], v[9], line.s_ref, g, True)[0]
+
+        vi, vi_err = _propagate(v_in, x, cov)
+        vo, vo_err = _propagate(v_out, x, cov)
+        e_n, e_n_err = _propagate(lambda v: v_out(v) / v_in(v), x, cov)
+        e_t, e_t_err = _tangential(first, f1, f2)
+        rows.append({
+            "particle": track.particle, "t_impact_s": 0.5 * (c[0] + c[1]),
+            "v_in_mps": vi, "v_out_mps": vo, "e_n": e_n, "e_n_err": e_n_err,
+            "vt_in_mps": f1.d, "vt_out_mps": f2.d, "e_t": e_t, "e_t_err": e_t_err,
+            "v_in_err_mps": vi_err, "v_out_err_mps": vo_err, "source": track.source,
+            "bounce": k, "n_in": f1.n, "n_out": f2.n, "t_in_s": c[0], "t_out_s": c[1],
+        })
+    return rows, info
+
+
+def _tangential(first, f1, f2):
+    """e_t and its error under the no-spin-in-the-first-flight assumption."""
+    if first is f1:
+        x = np.array([f1.d, f2.d])
+        cov = _block(f1.cov_cd[1:, 1:], f2.cov_cd[1:, 1:])
+
+        def slips(v):
+            return v[0], _SLIP_PER_DVT * v[1] - (_SLIP_PER_DVT - 1) * v[0]
+    else:
+        x = np.array([first.d, f1.d, f2.d])
+        cov = _block(first.cov_cd[1:, 1:], f1.cov_cd[1:, 1:], f2.cov_cd[1:, 1:])
+
+        def slips(v):
+            u_in = _SLIP_PER_DVT * v[1] - (_SLIP_PER_DVT - 1) * v[0]
+            u_out = _SLIP_PER_DVT * v[2] - (_SLIP_PER_DVT - 1) * v[0]
+            return u_in, u_out
+
+    u_in, u_in_err = _propagate(lambda v: slips(v)[0], x, cov)
+    if not abs(u_in) > max(10.0 * u_in_err, OBLIQUE_MIN_SLIP_MPS):
+        return float("nan"), float("nan")
+    return _propagate(lambda v: slips(v)[1] / slips(v)[0], x, cov)
+
+
+# --------------------------------------------------------------------------- public
+
+
+def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolerance=0.03,
+                fit_direction=True, guard_intervals=1.0, exposure_s=None, min_points=5,
+                progress=None):
+    """One row per impact from tracked drop tests.
+
+    Parameters
+    ----------
+    tracks : DataFrame, path, or list of them
+        Tracks tables (design.md: ``frame``, ``particle``, ``x_px``, ``y_px`` or
+        ``x_m``, ``y_m``; ``t_s`` checked against ``frame / fps``). Each item is
+        one camera and plate; a folder path is not accepted here (see
+        :func:`restitution.tables.expand_track_paths`).
+    fps : float
+        Frame rate, Hz.
+    px_per_m : float
+        Image scale, px/m (ignored for tracks given only in metres).
+    g_mps2 : float
+        Gravity, m/s^2.
+    gravity : {"fixed", "fitted"}
+        Fit flights with ``g_mps2`` (default; about 4x smaller errors) or with
+        the magnitude fitted to the source's flights. The direction is fitted
+        either way (unless ``fit_direction`` is false).
+    g_tolerance : float
+        Largest allowed relative difference between fitted and given gravity;
+        more means fps or px/m is wrong and raises ``ValueError``.
+    fit_direction : bool
+        Fit the direction of gravity in the image (a rolled camera). False:
+        "up" is the image's -y axis.
+    guard_intervals : float
+        Frames closer than this many frame intervals to an impact are not used.
+    exposure_s : float, optional
+        Exposure time (s); frames whose exposure straddles an impact are not
+        used (this matters only if it exceeds ``2 * guard_intervals / fps``).
+    min_points : int
+        Fewest frames a flight needs to be fitted (>= 3).
+    progress : bool, optional
+        Show a progress bar over sources (default: only on a terminal).
+
+    Returns
+    -------
+    DataFrame
+        Columns :data:`IMPACT_COLUMNS` then :data:`EXTRA_COLUMNS`, SI units.
+        ``attrs["sources"]`` holds per-source diagnostics (fitted gravity,
+        roll, contact line, noise).
+
+    Raises
+    ------
+    ValueError
+        Bad options, missing columns, a source with no impact or only flights
+        too short to fit, or gravity contradicting ``fps``/``px_per_m``.
+    """
+    fps = _positive("fps", fps, "Hz")
+    px_per_m = _positive("px_per_m", px_per_m, "px/m")
+    g_mps2 = _positive("g_mps2", g_mps2, "m/s^2")
+    if gravity not in ("fixed", "fitted"):
+        raise ValueError(f"gravity = {gravity!r}: must be 'fixed' or 'fitted'")
+    if int(min_points) < 3:
+        raise ValueError(f"min_points = {min_points!r}: must be >= 3")
+    if not guard_intervals >= 0:
+        raise ValueError(f"guard_intervals = {guard_intervals!r}: must be >= 0")
+    guard = max(guard_intervals / fps, 0.5 * exposure_s if exposure_s else 0.0)
+    sources = _sources(tracks)
+    from tqdm import tqdm
+    import sys
+
+    show = sys.stderr.isatty() if progress is None else bool(progress)
+    rows, diags = [], []
+    for label, df in tqdm(sources, desc="restitution", unit="source", disable=not show, file=sys.stderr):
+        src_rows, diag = _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance,
+                                         fit_direction, guard, int(min_points))
+        rows.extend(src_rows)
+        diags.append(diag)
+    out = pd.DataFrame(rows, columns=IMPACT_COLUMNS + EXTRA_COLUMNS)
+    out = out.sort_values(["source", "particle", "t_impact_s"], kind="stable").reset_index(drop=True)
+    out.attrs["sources"] = diags
+    return out
+
+
+def _trim_rest(track, band):
+    """Drop a resting tail (the ball lying on the plate) and a hold before release.
+
+    A run of at least 5 samples at the end (start) whose height stays within
+    ``band`` (m) of the last (first) height is no flight.
+    """
+    y = track.p[:, 1]
+    n = y.size
+    end = n
+    while end > 0 and abs(y[end - 1] - y[-1]) < band:
+        end -= 1
+    end = end if n - end >= 5 else n
+    start = 0
+    while start < end and abs(y[start] - y[0]) < band:
+        start += 1
+    start = max(start - 1, 0) if start >= 5 else 0
+    if start == 0 and end == n:
+        return track
+    sl = slice(start, end)
+    return _Track(track.source, track.particle, track.frame[sl], track.t[sl], track.p[sl])
+
+
+def _positive(name, value, unit):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a number > 0 ({unit})") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{name} = {value!r}: must be a number > 0 ({unit})")
+    return v
+
+
+def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_direction, guard,
+                    min_points):
+    tracks = _split_tracks(label, df, fps, px_per_m)
+    if not tracks:
+        raise ValueError(f"{label}: no detections with finite positions")
+    # 1) flights along the image's up axis, for the common acceleration
+    up0 = np.array([0.0, 1.0])
+    flights, n_detected, longest = [], 0, 0
+    noise = []
+    for i, tr in enumerate(tracks):
+        _, sig = find_impacts(tr.t, tr.p @ up0, fps, g_mps2)
+        sig = sig if np.isfinite(sig) else 0.0
+        tr = tracks[i] = _trim_rest(tr, REST_RANGE_SIGMAS * sig + REST_RANGE_M)
+        idx, sig = find_impacts(tr.t, tr.p @ up0, fps, g_mps2)
+        n_detected += idx.size
+        if idx.size == 0:
+            continue
+        noise.append(sig if np.isfinite(sig) else 0.0)
+        for m in _segments(tr.t, tr.t[idx], guard + 1.0 / fps):
+            longest = max(longest, int(m.sum()))
+            if m.sum() >= max(min_points, 4):
+                flights.append((tr.t[m], tr.p[m]))
+    if n_detected == 0:
+        span = max(float(np.ptp(tr.p[:, 1])) for tr in tracks)
+        raise ValueError(
+            f"{label}: no impact found (the tracks span {span * 1000:.3g} mm vertically "
+            f"with --px-per-m {px_per_m:g}); a drop test needs at least one bounce on the plate"
+        )
+    if not flights:
+        raise ValueError(
+            f"{label}: every flight between impacts has fewer than {min_points} usable frames "
+            f"(longest: {longest}) at --fps {fps:g}; film at a higher frame rate or drop from higher"
+        )
+    gf = fit_gravity(flights)
+    sigma = max(float(np.median(noise)), 1e-6)
+    if float(np.min(gf.flight_rms)) > 10.0 * sigma:
+        raise ValueError(
+            f"{label}: the track between the impacts found is not a free flight (RMS residual "
+            f"{1e6 * float(np.min(gf.flight_rms)):.3g} um for a position noise of {1e6 * sigma:.3g} um): "
+            f"at --fps {fps:g} the bounces are too few frames apart to be told apart; film faster"
+        )
+    diag = {"source": label, "g_fit_mps2": gf.g, "g_fit_err_mps2": gf.g_err,
+            "roll_deg": math.degrees(gf.roll_rad), "n_flights": gf.n_flights}
+    rel = gf.g / g_mps2 - 1.0
+    if abs(rel) > g_tolerance and gf.g_err < 0.5 * g_tolerance * g_mps2:
+        raise ValueError(
+            f"{label}: the flights fall with {gf.g:.4g} m/s^2, {100 * rel:+.1f} % from g = {g_mps2:g} "
+            f"(allowed {100 * g_tolerance:g} %): --fps {fps:g} or --px-per-m {px_per_m:g} is wrong "
+            f"(consistent would be --fps {fps * math.sqrt(g_mps2 / gf.g):.5g} "
+            f"or --px-per-m {px_per_m * gf.g / g_mps2:.5g})"
+        )
+    up = gf.up if fit_direction else up0
+    g_use = gf.g if gravity == "fitted" else g_mps2
+    analysis = _Analysis(fps, g_use, guard, min_points)
+    rows, infos = [], []
+    for tr in tracks:
+        r, info = analyse_track(tr, up, analysis)
+        info["particle"] = tr.particle
+        rows.extend(r)
+        infos.append(info)
+    diag["tracks"] = infos
+    if not rows:
+        raise ValueError(
+            f"{label}: {n_detected} impact(s) detected but none could be measured: the flights on both "
+            f"sides need {min_points} frames each farther than {guard * fps:g} frame interval(s) "
+            "from the impact, and must meet at a common contact line"
+        )
+    return rows, diag
+

@@ -1,0 +1,73 @@
+"""Reading tracks tables and writing result tables (atomically).
+
+Tracks files (design.md): CSV or Parquet with ``frame``, ``t_s``,
+``particle``, ``x_px``, ``y_px``, ``r_px`` and optionally ``x_m``, ``y_m``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import pandas as pd
+
+TRACK_COLUMNS = ("frame", "particle")
+TRACK_SUFFIXES = (".csv", ".parquet", ".pq")
+
+
+def read_tracks(path):
+    """Read one tracks file (``.csv`` or ``.parquet``) into a DataFrame.
+
+    Raises
+    ------
+    FileNotFoundError
+        If ``path`` does not exist.
+    ValueError
+        If the suffix is not one of ``.csv``, ``.parquet``, ``.pq``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"tracks file {str(path)!r}: not found")
+    suffix = path.suffix.lower()
+    if suffix == ".csv":
+        return pd.read_csv(path)
+    if suffix in (".parquet", ".pq"):
+        return pd.read_parquet(path)
+    raise ValueError(f"tracks file {str(path)!r}: suffix {suffix!r} not allowed; use .csv or .parquet")
+
+
+def expand_track_paths(paths):
+    """Files and folders -> sorted list of tracks files (a folder gives its ``*.csv``/``*.parquet``)."""
+    out = []
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            found = sorted(q for q in p.rglob("*") if q.suffix.lower() in TRACK_SUFFIXES
+                           and "track" in q.name.lower())
+            if not found:
+                raise FileNotFoundError(
+                    f"TRACKS folder {str(p)!r}: holds no tracks files (*track*.csv or *track*.parquet)"
+                )
+            out.extend(found)
+        else:
+            out.append(p)
+    return out
+
+
+def write_csv_atomic(df, path):
+    """Write ``df`` to ``path`` as CSV through a temporary file renamed at the end."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise FileNotFoundError(f"output {path!r}: folder {folder!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".csv", dir=folder)
+    os.close(fd)
+    try:
+        df.to_csv(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path

@@ -95,6 +95,36 @@ def register(subparsers) -> None:
                    "column (px)")
     d.set_defaults(func=_drop_handler)
 
+    c = sub.add_parser("chamber", help="the mill seen through its transparent end wall",
+                       description="Render the view along the drum axis through the transparent "
+                                   "end wall: shaded balls from a table of positions (sim frame: "
+                                   "axis x, gravity -z), the hub and rotating blades, the drum "
+                                   "rim; blades and nearer balls occlude, and truth_tracks.csv "
+                                   "records each ball's visible fraction.")
+    src = c.add_mutually_exclusive_group(required=True)
+    src.add_argument("--tracks", help="table of ball positions (.csv or .parquet) with columns "
+                     "frame, t_s, particle, x_m, y_m, z_m (m, sim frame)")
+    src.add_argument("--synthetic", type=int, metavar="N", help="make plausible tracks of N "
+                     "balls on non-overlapping circular lanes near the drum wall instead")
+    _common_look(c)
+    c.add_argument("--frames", type=int, default=20, help="--synthetic: number of frames "
+                   "(default 20)")
+    c.add_argument("--radius-m", type=float, help="ball radius (m, default 0.0025)")
+    c.add_argument("--drum-radius-m", type=float, help="drum inner radius (m, default 0.065)")
+    c.add_argument("--drum-length-m", type=float, help="drum length (m, default 0.15)")
+    c.add_argument("--hub-radius-m", type=float, help="rotor hub radius (m, default 0.015)")
+    c.add_argument("--n-blades", type=int, help="number of blades (default 4)")
+    c.add_argument("--blade-thickness-m", type=float, help="blade thickness (m, default 0.005)")
+    c.add_argument("--tip-radius-m", type=float, help="blade tip radius (m, default 0.05)")
+    c.add_argument("--blade-width-m", type=float, help="blade axial width (m, default 0.025)")
+    c.add_argument("--rpm", type=float, help="rotor speed (1/min, default 1300)")
+    c.add_argument("--initial-angle-deg", type=float, help="angle of blade 0 at t = 0 (deg)")
+    c.add_argument("--distance-m", type=float, help="pinhole camera distance in front of the "
+                   "wall (m; default: orthographic)")
+    c.add_argument("--depth-dimming-per-m", type=float, help="ball darkening per metre behind "
+                   "the wall (1/m)")
+    c.set_defaults(func=_chamber_handler)
+
 
 # options whose CLI name maps 1:1 onto a keyword of render_drop
 _DROP_KEYS = ("px_per_m", "fps", "width_px", "height_px", "supersample", "noise_sigma",
@@ -131,5 +161,32 @@ def _drop_handler(args) -> int:
     if "e_t" in kw and kw["e_t"] is None:
         del kw["e_t"]
     res = render_drop(args.out, force=args.force, progress=False if args.quiet else None, **kw)
+    _report(res)
+    return 0
+
+
+_CHAMBER_KEYS = ("px_per_m", "fps", "width_px", "height_px", "supersample", "noise_sigma",
+                 "shot_noise_e", "vignette", "bit_depth", "video_format", "seed", "radius_m",
+                 "drum_radius_m", "drum_length_m", "hub_radius_m", "n_blades",
+                 "blade_thickness_m", "tip_radius_m", "blade_width_m", "rpm",
+                 "initial_angle_deg", "distance_m", "depth_dimming_per_m")
+
+
+def _chamber_handler(args) -> int:
+    from .render import render_chamber
+
+    kw = _kwargs(args, _CHAMBER_KEYS)
+    if args.synthetic is not None:
+        from .synthetic import chamber_tracks
+
+        geo = {k: kw[k] for k in ("radius_m", "drum_radius_m", "drum_length_m", "tip_radius_m")
+               if k in kw}
+        tracks = chamber_tracks(args.synthetic, args.frames, kw.get("fps", 5000.0),
+                                seed=kw.get("seed", 0), **geo)
+        kw.setdefault("fps", 5000.0)
+    else:
+        tracks = args.tracks
+    res = render_chamber(args.out, tracks, force=args.force,
+                         progress=False if args.quiet else None, **kw)
     _report(res)
     return 0

@@ -24,54 +24,19 @@ metres, ``(sin roll, cos roll)`` in pixels (y down).
 from __future__ import annotations
 
 import math
-import sys
-from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
 from . import checks
 from .drop_physics import drop_path
 from .laws import make_law
-from .looks import BALL_TRANSMISSION, FRONT_LIGHT, add_noise, drop_background
-from .output import (VIDEO_FORMATS, FrameSink, check_out_dir, commit_dir, quantize,
-                     temp_dir_for, write_json)
+from .looks import BALL_TRANSMISSION, FRONT_LIGHT, add_noise, drop_background, vignette_gain
+from .result import RenderResult, progress_bar
+from .output import (FrameSink, check_out_dir, check_video_options, quantize, staged_dir,
+                     write_truth)
 
 LOOKS = ("backlit", "frontlit")
 TRUTH_SCHEMA = "ballmill.truth/1"
-
-
-@dataclass(frozen=True)
-class RenderResult:
-    """Where a render went.
-
-    Attributes
-    ----------
-    out_dir : Path
-        The render folder.
-    video_path : Path
-        Video file, or the folder of numbered frames.
-    truth_path : Path
-        ``truth.json``.
-    truth_tracks_path : Path
-        ``truth_tracks.csv``.
-    truth : dict
-        Content of ``truth.json``.
-    """
-
-    out_dir: Path
-    video_path: Path
-    truth_path: Path
-    truth_tracks_path: Path
-    truth: dict
-
-
-def _progress(total: int, progress, desc: str):
-    from tqdm import tqdm
-
-    enabled = sys.stderr.isatty() if progress is None else bool(progress)
-    return tqdm(total=total, desc=desc, unit="frame", file=sys.stderr, disable=not enabled,
-                leave=False)
 
 
 def _rot(roll_rad: float) -> np.ndarray:
@@ -203,12 +168,7 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     vig = checks.number("vignette", vignette, lo=0.0, hi=0.9)
     unev = checks.number("unevenness", unevenness, lo=0.0, hi=0.5)
     roll = checks.number("roll_deg", roll_deg, lo=-45.0, hi=45.0, unit="deg")
-    checks.choice("video_format", video_format, VIDEO_FORMATS)
-    bit_depth = checks.integer("bit_depth", bit_depth, lo=8, hi=12)
-    checks.choice("bit_depth", bit_depth, (8, 12))
-    if bit_depth == 12 and video_format in ("mp4", "avi"):
-        raise ValueError(f"bit_depth = 12 with video_format = {video_format!r}: 12-bit data "
-                         f"need png, tiff or mkv")
+    bit_depth = check_video_options(video_format, bit_depth)
     seed = checks.integer("seed", seed, lo=0)
     law_obj = make_law(law, e_n)
     r_px = R * S
@@ -251,7 +211,6 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     rng = np.random.default_rng(seed)
     bg, _, plate = drop_background(look, W, H, origin_px, dir_px, unevenness=unev,
                                    vignette=vig, rng=rng)
-    from .looks import vignette_gain
     gain = vignette_gain(W, H, vig)
     nrm = np.array([-dir_px[1], dir_px[0]])  # plate normal in px, pointing into the plate
     mirror_a = np.eye(2) - 2.0 * np.outer(nrm, nrm)
@@ -261,12 +220,11 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     from .raster import blur_weights, sphere_window
 
     # ---- render into a temporary folder beside the target
-    tmp = temp_dir_for(out)
     rows = {k: [] for k in ("frame", "t_s", "particle", "x_px", "y_px", "r_px", "x_m", "y_m",
                             "visible_fraction")}
-    try:
+    with staged_dir(out) as tmp:
         sink = FrameSink(tmp, video_format, fps, (W, H), bit_depth)
-        bar = _progress(n_frames, progress, "render drop")
+        bar = progress_bar(n_frames, progress, "render drop")
         for k in range(n_frames):
             t = k / fps
             # sub-steps across the exposure, fine enough that the streak is continuous
@@ -346,15 +304,7 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
         }
         import pandas as pd
 
-        pd.DataFrame(rows).to_csv(tmp / "truth_tracks.csv", index=False)
-        write_json(tmp / "truth.json", truth)
-        write_json(tmp / "video.json", sink.sidecar(fps, (W, H)))
-        commit_dir(tmp, out)
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        write_truth(tmp, truth, pd.DataFrame(rows), sink, fps, (W, H))
     return RenderResult(out, out / sink.path.name, out / "truth.json",
                         out / "truth_tracks.csv", truth)
 

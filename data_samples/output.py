@@ -30,6 +30,7 @@ import json
 import math
 import os
 import shutil
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +76,39 @@ def commit_dir(tmp: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
     else:
         tmp.rename(out)
+
+
+def check_video_options(video_format: str, bit_depth) -> int:
+    """Validate ``video_format`` and ``bit_depth`` together; return the bit depth as int."""
+    from .checks import choice, integer
+
+    choice("video_format", video_format, VIDEO_FORMATS)
+    bit_depth = integer("bit_depth", bit_depth, lo=8, hi=12)
+    choice("bit_depth", bit_depth, (8, 12))
+    if bit_depth == 12 and video_format in ("mp4", "avi"):
+        raise ValueError(f"bit_depth = 12 with video_format = {video_format!r}: 12-bit data "
+                         f"need png, tiff or mkv")
+    return bit_depth
+
+
+@contextmanager
+def staged_dir(out: Path):
+    """Yield a temporary folder beside ``out``; on success it replaces ``out``, on any error
+    it is removed, so nothing half-written is left behind."""
+    tmp = temp_dir_for(out)
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    commit_dir(tmp, out)
+
+
+def write_truth(folder: Path, truth: dict, tracks, sink: "FrameSink", fps: float, size) -> None:
+    """Write ``truth.json``, ``truth_tracks.csv`` (a DataFrame) and the ``video.json`` sidecar."""
+    tracks.to_csv(folder / "truth_tracks.csv", index=False)
+    write_json(folder / "truth.json", truth)
+    write_json(folder / "video.json", sink.sidecar(fps, size))
 
 
 def quantize(frame: np.ndarray, bit_depth: int) -> np.ndarray:

@@ -3,6 +3,8 @@
 >>> from data_samples.render import render_drop, render_chamber, RenderResult
 """
 
-from .drop import RenderResult, render_drop
+from .chamber import render_chamber
+from .drop import render_drop
+from .result import RenderResult
 
-__all__ = ["RenderResult", "render_drop"]
+__all__ = ["RenderResult", "render_chamber", "render_drop"]

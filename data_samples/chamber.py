@@ -1,0 +1,299 @@
+"""Chamber clips: the mill seen along its axis through the transparent end wall.
+
+Geometry defaults are physics.md section 6 (and the simulator's reference rotor): drum radius
+0.065 m, length 0.15 m, hub radius 0.015 m, 4 blades 5 mm thick, tip radius 0.05 m, axial width
+25 mm, blade centres staggered along the shaft at a pitch of 1.5 widths around x = 0, blade ``k``
+at angle ``initial_angle + k * 360 / n_blades + Omega t`` (``s_hat = (cos, sin)`` in the y-z plane).
+
+Camera: see :mod:`data_samples.chamber_raster`. The drum axis appears at the image centre
+``((W - 1) / 2, (H - 1) / 2)``; orthographic by default (``px_per_m`` everywhere), or a pinhole on
+the axis ``distance_m`` in front of the wall (scale ``S(x) = px_per_m * D / (L/2 + D - x)``).
+A ball's truth position is its projected centre ``x_px = cu + S(x) y``, ``y_px = cv - S(x) z`` with
+``r_px = radius * S(x)`` (under perspective the silhouette of a sphere is very slightly larger
+and not centred exactly there; the exact silhouette is what is drawn).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import checks
+from .looks import FRONT_LIGHT, add_noise, vignette_gain
+from .output import (FrameSink, check_out_dir, check_video_options, quantize, staged_dir,
+                     write_truth)
+from .result import RenderResult, progress_bar
+
+TRACK_COLUMNS = ("frame", "t_s", "particle", "x_m", "y_m", "z_m")
+TILE_PX = 16
+
+
+def load_tracks(tracks):
+    """Return ``tracks`` (DataFrame, or a .csv / .parquet path) as a validated DataFrame."""
+    import pandas as pd
+
+    if isinstance(tracks, (str, Path)):
+        path = Path(tracks)
+        if not path.is_file():
+            raise FileNotFoundError(f"--tracks {path}: file not found")
+        if path.suffix.lower() == ".parquet":
+            df = pd.read_parquet(path)
+        elif path.suffix.lower() == ".csv":
+            df = pd.read_csv(path)
+        else:
+            raise ValueError(f"--tracks {path}: allowed are .csv and .parquet tables")
+    elif isinstance(tracks, pd.DataFrame):
+        df = tracks
+    else:
+        raise ValueError(f"tracks = {type(tracks).__name__}: give a DataFrame or a .csv/.parquet path")
+    missing = [c for c in TRACK_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"tracks: missing column(s) {', '.join(missing)}; needed are "
+                         f"{', '.join(TRACK_COLUMNS)}")
+    if len(df) == 0:
+        raise ValueError("tracks: the table has no rows")
+    cols = list(TRACK_COLUMNS) + (["radius_m"] if "radius_m" in df.columns else [])
+    df = df[cols].copy()
+    for c in cols:
+        v = pd.to_numeric(df[c], errors="coerce").to_numpy(dtype=float)
+        if not np.all(np.isfinite(v)):
+            bad = int(np.flatnonzero(~np.isfinite(v))[0])
+            raise ValueError(f"tracks: column {c} row {bad} = {df[c].iloc[bad]!r}: must be a finite number")
+        df[c] = v
+    for c in ("frame", "particle"):
+        v = df[c].to_numpy()
+        if np.any(v != np.round(v)) or np.any(v < 0):
+            raise ValueError(f"tracks: column {c} must hold integers >= 0")
+        df[c] = v.astype(np.int64)
+    if df.duplicated(["frame", "particle"]).any():
+        raise ValueError("tracks: a (frame, particle) pair appears more than once")
+    return df.sort_values(["frame", "particle"], kind="stable").reset_index(drop=True)
+
+
+def rotor_blades(n_blades, thickness_m, tip_radius_m, width_m, hub_radius_m, centers_m=None):
+    """Blade table at angle 0: rows (theta0, half thickness, root s, tip radius, x_lo, x_hi)."""
+    if centers_m is None:
+        centers = (np.arange(n_blades) - 0.5 * (n_blades - 1)) * 1.5 * width_m
+    else:
+        centers = np.asarray(centers_m, dtype=float)
+    hb = 0.5 * thickness_m
+    s_root = math.sqrt(max(hub_radius_m**2 - hb**2, 0.0))
+    rows = [(2 * math.pi * k / n_blades, hb, s_root, tip_radius_m,
+             centers[k] - 0.5 * width_m, centers[k] + 0.5 * width_m) for k in range(n_blades)]
+    return np.array(rows, dtype=float)
+
+
+def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float | None = None,
+                   fps: float | None = None, width_px: int = 800, height_px: int = 800,
+                   drum_radius_m: float = 0.065, drum_length_m: float = 0.15,
+                   hub_radius_m: float = 0.015, n_blades: int = 4, blade_thickness_m: float = 0.005,
+                   tip_radius_m: float = 0.05, blade_width_m: float = 0.025,
+                   blade_centers_m=None, rpm: float = 1300.0, initial_angle_deg: float = 0.0,
+                   distance_m: float | None = None, supersample: int = 3,
+                   noise_sigma: float = 0.008, shot_noise_e: float | None = None,
+                   vignette: float = 0.1, depth_dimming_per_m: float = 3.0, bit_depth: int = 8,
+                   video_format: str = "png", seed: int = 0, force: bool = False,
+                   progress: bool | None = None) -> RenderResult:
+    """Render the transparent-end-wall view of the mill from a table of ball positions.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output folder; must not exist or be empty unless ``force``.
+    tracks : DataFrame or path
+        Columns ``frame, t_s, particle, x_m, y_m, z_m`` (sim frame, m; optional ``radius_m``).
+        Frames ``0 .. max(frame)`` are rendered; a frame without rows shows no balls.
+    radius_m : float
+        Ball radius (m, > 0) when ``tracks`` has no ``radius_m`` column.
+    px_per_m : float or None
+        Scale at the wall plane (px/m); None: the drum fills 94 % of the smaller image side.
+    fps : float or None
+        Frame rate (Hz); None: ``frame / t_s`` from the table (must agree across rows).
+    width_px, height_px : int
+        Frame size (px).
+    drum_radius_m, drum_length_m, hub_radius_m : float
+        Drum inner radius and length, rotor hub radius (m).
+    n_blades : int
+        Number of blades (0..64).
+    blade_thickness_m, tip_radius_m, blade_width_m : float
+        Blade thickness, tip radius and axial width (m).
+    blade_centers_m : sequence of float or None
+        Axial blade centres (m); None: pitch 1.5 widths around x = 0.
+    rpm : float
+        Rotor speed (1/min, counter-clockwise about +x).
+    initial_angle_deg : float
+        Angle of blade 0 at ``t = 0`` (deg).
+    distance_m : float or None
+        Pinhole distance in front of the wall (m); None: orthographic.
+    supersample : int
+        Sub-samples per pixel along each axis (1..8).
+    noise_sigma, shot_noise_e, vignette :
+        Sensor noise (fraction of full scale; electrons at full scale) and vignetting (0..0.9).
+    depth_dimming_per_m : float
+        Balls get darker by this fraction per metre behind the wall (the light enters there).
+    bit_depth, video_format, seed, force, progress :
+        As in :func:`data_samples.render.render_drop`.
+
+    Returns
+    -------
+    RenderResult
+    """
+    df = load_tracks(tracks)
+    W = checks.integer("width_px", width_px, lo=16, hi=8192)
+    H = checks.integer("height_px", height_px, lo=16, hi=8192)
+    Rd = checks.positive("drum_radius_m", drum_radius_m, "m")
+    L = checks.positive("drum_length_m", drum_length_m, "m")
+    rh = checks.number("hub_radius_m", hub_radius_m, lo=0.0, hi=Rd, hi_open=True, unit="m")
+    nb = checks.integer("n_blades", n_blades, lo=0, hi=64)
+    thick = checks.number("blade_thickness_m", blade_thickness_m, lo=0.0, lo_open=True,
+                          hi=max(2 * rh, 1e-12), hi_open=True, unit="m") if nb else 0.0
+    rt = checks.number("tip_radius_m", tip_radius_m, lo=rh, hi=Rd, lo_open=True,
+                       unit="m") if nb else rh
+    bw = checks.positive("blade_width_m", blade_width_m, "m") if nb else 0.0
+    rpm = checks.number("rpm", rpm, lo=-1e5, hi=1e5, unit="1/min")
+    ang0 = checks.number("initial_angle_deg", initial_angle_deg, unit="deg")
+    if px_per_m is None:
+        px_per_m = 0.47 * min(W, H) / Rd
+    S = checks.positive("px_per_m", px_per_m, "px/m")
+    if distance_m is not None:
+        distance_m = checks.positive("distance_m", distance_m, "m")
+    ss = checks.integer("supersample", supersample, lo=1, hi=8)
+    sigma = checks.number("noise_sigma", noise_sigma, lo=0.0, hi=1.0)
+    if shot_noise_e is not None:
+        shot_noise_e = checks.positive("shot_noise_e", shot_noise_e, "electrons")
+    vig = checks.number("vignette", vignette, lo=0.0, hi=0.9)
+    dim = checks.number("depth_dimming_per_m", depth_dimming_per_m, lo=0.0, hi=1e3, unit="1/m")
+    bit_depth = check_video_options(video_format, bit_depth)
+    seed = checks.integer("seed", seed, lo=0)
+    if "radius_m" in df.columns:
+        rad = df["radius_m"].to_numpy()
+        if np.any(rad <= 0):
+            raise ValueError("tracks: column radius_m must be > 0 m")
+    else:
+        rad = np.full(len(df), checks.positive("radius_m", radius_m, "m"))
+    centers = None
+    if blade_centers_m is not None and nb:
+        centers = [checks.number(f"blade_centers_m[{k}]", c, lo=-L / 2, hi=L / 2, unit="m")
+                   for k, c in enumerate(blade_centers_m)]
+        if len(centers) != nb:
+            raise ValueError(f"blade_centers_m: {len(centers)} values given, n_blades = {nb}")
+    frames = df["frame"].to_numpy()
+    t = df["t_s"].to_numpy()
+    if fps is None:
+        sel = frames > 0
+        if not sel.any():
+            raise ValueError("fps = None: cannot infer the frame rate from a single frame 0; "
+                             "give fps")
+        est = frames[sel] / t[sel]
+        fps = float(np.median(est))
+        if not np.all(np.isfinite(est)) or np.abs(est / fps - 1).max() > 1e-6:
+            raise ValueError("fps = None: t_s is not frame / fps for one fps; give fps")
+    fps = checks.positive("fps", fps, "Hz")
+    n_frames = int(frames.max()) + 1
+    if n_frames > 200000:
+        raise ValueError(f"tracks: frame {n_frames - 1} is too large (at most 199999)")
+    xyz = df[["x_m", "y_m", "z_m"]].to_numpy()
+    rho = np.hypot(xyz[:, 1], xyz[:, 2])
+    bad = np.flatnonzero((rho > Rd + rad) | (np.abs(xyz[:, 0]) > L / 2 + rad))
+    if bad.size:
+        b = int(bad[0])
+        raise ValueError(f"tracks: row {b} (frame {frames[b]}, particle {df.particle[b]}) at "
+                         f"x, y, z = {tuple(np.round(xyz[b], 5))} m lies outside the drum "
+                         f"(radius {Rd:g} m, x within +-{L / 2:g} m)")
+    out = check_out_dir(out_dir, force)
+
+    # ---- camera and scene
+    xw = L / 2
+    cu, cv = (W - 1) / 2.0, (H - 1) / 2.0
+    if distance_m is None:
+        k0, k1 = 1.0, 0.0
+        scale = np.full(len(df), S)
+    else:
+        k0, k1 = (xw + distance_m) / distance_m, -1.0 / distance_m
+        scale = S * distance_m / (xw + distance_m - xyz[:, 0])
+    u = cu + scale * xyz[:, 1]
+    v = cv - scale * xyz[:, 2]
+    r_px = rad * scale
+    blades0 = (rotor_blades(nb, thick, rt, bw, rh, centers) if nb else np.zeros((0, 6)))
+    omega = 2 * math.pi * rpm / 60.0
+    gain = vignette_gain(W, H, vig)
+    rng = np.random.default_rng(seed)
+    ntx, nty = (W + TILE_PX - 1) // TILE_PX, (H + TILE_PX - 1) // TILE_PX
+    bounds = np.searchsorted(frames, np.arange(n_frames + 1))
+    vis_frac = np.zeros(len(df))
+    from .chamber_raster import bin_balls, render_chamber_frame, silhouette_count
+
+    with staged_dir(out) as tmp:
+        sink = FrameSink(tmp, video_format, fps, (W, H), bit_depth)
+        bar = progress_bar(n_frames, progress, "render chamber")
+        img = np.zeros((H, W))
+        for k in range(n_frames):
+            a, b = bounds[k], bounds[k + 1]
+            blades = np.zeros((nb, 8))
+            blades[:, :6] = blades0
+            if nb:
+                blades[:, 0] += math.radians(ang0) + omega * k / fps
+                blades[:, 6] = np.cos(blades[:, 0])
+                blades[:, 7] = np.sin(blades[:, 0])
+            balls = np.column_stack([xyz[a:b], rad[a:b]])
+            # bounding radius: a sphere's silhouette under perspective is a little larger
+            brad = r_px[a:b] * (1.0 + 0.1 * (k1 != 0.0)) + 1.5
+            start, items = bin_balls(u[a:b], v[a:b], brad, TILE_PX, ntx, nty)
+            visible = np.zeros(b - a, np.int64)
+            total = np.zeros(b - a, np.int64)
+            render_chamber_frame(img, visible, total, cu, cv, S, k0, k1, ss, xw, Rd, L, rh,
+                                 blades, balls, u[a:b], v[a:b], brad, start, items, TILE_PX,
+                                 ntx, FRONT_LIGHT, dim)
+            # balls reaching beyond the image: count their whole silhouette
+            edge = np.flatnonzero((u[a:b] - brad < 0) | (v[a:b] - brad < 0)
+                                  | (u[a:b] + brad > W - 1) | (v[a:b] + brad > H - 1))
+            for m in edge:
+                total[m] = silhouette_count(cu, cv, S, k0, k1, ss, balls[m], u[a + m], v[a + m],
+                                            brad[m])
+            vis_frac[a:b] = np.where(total > 0, visible / np.maximum(total, 1), 0.0)
+            frame = add_noise(img * gain, rng, sigma, shot_noise_e)
+            sink.write(quantize(frame, bit_depth))
+            bar.update(1)
+        bar.close()
+        sink.close()
+        import pandas as pd
+
+        rows = pd.DataFrame({"frame": frames, "t_s": t, "particle": df["particle"].to_numpy(),
+                             "x_px": u, "y_px": v, "r_px": r_px, "x_m": xyz[:, 0],
+                             "y_m": xyz[:, 1], "z_m": xyz[:, 2], "visible_fraction": vis_frac})
+        truth = {
+            "schema": "ballmill.truth/1", "kind": "chamber", "seed": seed, "fps": fps,
+            "frame_count": n_frames, "width_px": W, "height_px": H, "px_per_m": S,
+            "radius_m": float(rad[0]) if np.all(rad == rad[0]) else None,
+            "n_balls": int(df["particle"].nunique()),
+            "camera": {
+                "model": "orthographic" if distance_m is None else "perspective",
+                "px_per_m": S, "centre_px": [cu, cv], "wall_x_m": xw, "distance_m": distance_m,
+                "axis_mapping": "camera beyond the transparent wall x = +L/2 looking along -x; "
+                                "image right = +y, image up = +z",
+                "projection": "x_px = cx + S(x) y, y_px = cy - S(x) z; S(x) = px_per_m "
+                              "(orthographic) or px_per_m * D / (wall_x_m + D - x)",
+                "depth": "wall_x_m - x (nearer balls and blades hide farther ones)",
+            },
+            "geometry": {
+                "drum_radius_m": Rd, "drum_length_m": L, "hub_radius_m": rh,
+                "n_blades": nb, "blade_thickness_m": thick, "tip_radius_m": rt,
+                "blade_width_m": bw,
+                "blade_x_lo_m": blades0[:, 4].tolist(), "blade_x_hi_m": blades0[:, 5].tolist(),
+                "blade_angle0_rad": (blades0[:, 0] + math.radians(ang0)).tolist(),
+                "blade_angle": "theta_k(t) = blade_angle0_rad[k] + 2 pi rpm / 60 t, "
+                               "s_hat = (cos, sin) in the y-z plane",
+                "rpm": rpm, "initial_angle_deg": ang0,
+            },
+            "look": "frontlit", "supersample": ss, "noise_sigma": sigma,
+            "shot_noise_e": shot_noise_e, "vignette": vig, "depth_dimming_per_m": dim,
+            "bit_depth": bit_depth, "video": sink.path.name, "video_format": video_format,
+            "visible_fraction": "share of the ball's silhouette (sub-sample count) not hidden "
+                                "by blades, hub or nearer balls",
+            "truth_tracks": "truth_tracks.csv",
+        }
+        write_truth(tmp, truth, rows, sink, fps, (W, H))
+    return RenderResult(out, out / sink.path.name, out / "truth.json", out / "truth_tracks.csv",
+                        truth)

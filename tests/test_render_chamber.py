@@ -1,0 +1,164 @@
+"""Chamber renders: occlusion by blades and nearer balls is exact, projection matches truth."""
+
+import math
+
+import cv2
+import numpy as np
+import pandas as pd
+import pytest
+
+import ballmill
+from data_samples.chamber import rotor_blades
+from data_samples.render import render_chamber
+from data_samples.synthetic import chamber_tracks
+
+R = 0.0025
+SS = 3
+FAST = dict(width_px=300, height_px=300, supersample=SS, noise_sigma=0.0, vignette=0.0,
+            progress=False)
+
+
+def table(rows, fps=1000.0):
+    """Tracks table from (frame, particle, x, y, z) tuples."""
+    df = pd.DataFrame(rows, columns=["frame", "particle", "x_m", "y_m", "z_m"])
+    df.insert(1, "t_s", df.frame / fps)
+    return df
+
+
+def subsample_points(u, v, r_px, ss):
+    """Sub-sample points (px) of the renderer's grid inside a disk: the naive silhouette."""
+    j = np.arange(int(u - r_px) - 2, int(u + r_px) + 3)
+    i = np.arange(int(v - r_px) - 2, int(v + r_px) + 3)
+    off = (np.arange(ss) + 0.5) / ss - 0.5
+    px = (j[:, None] + off[None, :]).ravel()
+    py = (i[:, None] + off[None, :]).ravel()
+    PX, PY = np.meshgrid(px, py)
+    inside = (PX - u) ** 2 + (PY - v) ** 2 <= r_px * r_px
+    return PX[inside], PY[inside]
+
+
+def in_blade(px, py, cu, cv, S, theta, blade):
+    """Whether image points (px) fall on the projection of a blade (orthographic)."""
+    y, z = (px - cu) / S, (cv - py) / S
+    s = y * math.cos(theta) + z * math.sin(theta)
+    w = -y * math.sin(theta) + z * math.cos(theta)
+    return (s >= blade[2]) & (s <= blade[3]) & (np.abs(w) <= blade[1])
+
+
+@pytest.mark.parametrize("angle_deg", [0.0, 17.0])
+def test_ball_half_behind_a_blade_visible_fraction_exact(tmp_path, angle_deg):
+    blades = rotor_blades(4, 0.005, 0.05, 0.025, 0.015)
+    k = 3  # the blade nearest the transparent wall
+    theta = blades[k, 0] + math.radians(angle_deg)
+    s_hat = np.array([math.cos(theta), math.sin(theta)])
+    w_hat = np.array([-math.sin(theta), math.cos(theta)])
+    yz = 0.035 * s_hat + blades[k, 1] * w_hat  # centre on the blade's long edge
+    x_behind = blades[k, 4] - R - 0.001
+    x_front = blades[k, 5] + R + 0.001
+    yz2 = -0.04 * s_hat  # a ball in front of another blade's line: fully visible
+    df = table([(0, 0, x_behind, *yz), (0, 1, x_front, *(yz + 0.012 * s_hat)), (0, 2, 0.07, *yz2)])
+    res = render_chamber(tmp_path / "c", df, rpm=0.0, initial_angle_deg=angle_deg, fps=1000.0,
+                         **FAST)
+    tr = pd.read_csv(res.truth_tracks_path)
+    cam = res.truth["camera"]
+    cu, cv = cam["centre_px"]
+    S = cam["px_per_m"]
+    row = tr[tr.particle == 0].iloc[0]
+    px, py = subsample_points(row.x_px, row.y_px, row.r_px, SS)
+    hidden = in_blade(px, py, cu, cv, S, theta, blades[k])
+    naive = 1 - hidden.mean()
+    assert row.visible_fraction == pytest.approx(naive, abs=1e-12)
+    assert row.visible_fraction == pytest.approx(0.5, abs=0.02)
+    # a ball in front of a blade is not hidden by it
+    assert tr[tr.particle == 1].visible_fraction.iloc[0] == 1.0
+    assert tr[tr.particle == 2].visible_fraction.iloc[0] == 1.0
+
+
+def test_nearer_ball_hides_farther_one(tmp_path):
+    d = 1.2 * R
+    df = table([(0, 0, 0.07, 0.0, -0.058), (0, 1, 0.06, d, -0.058)])
+    res = render_chamber(tmp_path / "c", df, fps=1000.0, rpm=0.0, **FAST)
+    tr = pd.read_csv(res.truth_tracks_path).set_index("particle")
+    assert tr.visible_fraction[0] == 1.0
+    # naive: the back ball's sub-samples inside the front ball's silhouette are hidden
+    px, py = subsample_points(tr.x_px[1], tr.y_px[1], tr.r_px[1], SS)
+    hidden = (px - tr.x_px[0]) ** 2 + (py - tr.y_px[0]) ** 2 <= tr.r_px[0] ** 2
+    assert tr.visible_fraction[1] == pytest.approx(1 - hidden.mean(), abs=1e-12)
+    # analytic lens of two equal circles at distance d
+    lens = 2 * R * R * math.acos(d / (2 * R)) - d / 2 * math.sqrt(4 * R * R - d * d)
+    assert tr.visible_fraction[1] == pytest.approx(1 - lens / (math.pi * R * R), abs=0.02)
+
+
+@pytest.mark.parametrize("distance_m", [None, 0.25])
+def test_projection_matches_truth(tmp_path, distance_m):
+    # frame 1 shows only a ball elsewhere: the difference shows exactly where frame 0's balls are
+    df = table([(0, 0, 0.072, 0.031, 0.047), (0, 1, -0.03, -0.04, -0.045), (1, 9, 0.0, 0.06, 0.0)])
+    res = render_chamber(tmp_path / "p", df, fps=1000.0, rpm=0.0, distance_m=distance_m, **FAST)
+    files = sorted(res.video_path.glob("frame_*.png"))
+    a, b = (cv2.imread(str(f), cv2.IMREAD_UNCHANGED).astype(float) for f in files)
+    tr = pd.read_csv(res.truth_tracks_path)
+    S = res.truth["camera"]["px_per_m"]
+    yy, xx = np.mgrid[0:300, 0:300]
+    for _, row in tr[tr.frame == 0].iterrows():
+        near = np.hypot(xx - row.x_px, yy - row.y_px) < row.r_px + 3
+        diff = (np.abs(a - b) > 0) & near
+        c = xx[diff].mean(), yy[diff].mean()
+        assert math.hypot(c[0] - row.x_px, c[1] - row.y_px) < 0.2
+        r_meas = math.sqrt(diff.sum() / math.pi)
+        assert r_meas == pytest.approx(row.r_px + 0.5, abs=0.5)  # partly covered rim pixels
+        scale = S if distance_m is None else S * distance_m / (0.075 + distance_m - row.x_m)
+        assert row.x_px == pytest.approx(149.5 + scale * row.y_m)
+        assert row.y_px == pytest.approx(149.5 - scale * row.z_m)
+        assert row.r_px == pytest.approx(R * scale)
+
+
+def test_synthetic_tracks_do_not_overlap_and_stay_inside():
+    df = chamber_tracks(150, 4, 5000.0, seed=2)
+    assert list(df.columns) == ["frame", "t_s", "particle", "x_m", "y_m", "z_m"]
+    assert df.particle.nunique() == 150 and df.frame.nunique() == 4
+    for _, g in df.groupby("frame"):
+        p = g[["x_m", "y_m", "z_m"]].to_numpy()
+        d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(-1))  # naive O(N^2)
+        d[np.diag_indices(len(p))] = np.inf
+        assert d.min() >= 2 * R
+        rho = np.hypot(p[:, 1], p[:, 2])
+        assert rho.max() <= 0.065 - R and rho.min() >= 0.05 + R
+        assert np.abs(p[:, 0]).max() <= 0.075 - R
+    again = chamber_tracks(150, 4, 5000.0, seed=2)
+    assert again.equals(df)
+
+
+def test_chamber_clip_deterministic_and_occluded_balls_exist(tmp_path):
+    df = chamber_tracks(120, 3, 5000.0, seed=5)
+    kw = dict(FAST, noise_sigma=0.01, seed=7)
+    a = render_chamber(tmp_path / "a", df, **kw)
+    b = render_chamber(tmp_path / "b", df, **kw)
+    for fa, fb in zip(sorted(a.video_path.iterdir()), sorted(b.video_path.iterdir())):
+        assert fa.read_bytes() == fb.read_bytes()
+    tr = pd.read_csv(a.truth_tracks_path)
+    assert len(tr) == 360
+    assert (tr.visible_fraction < 1).any() and (tr.visible_fraction == 1).any()
+    assert tr.visible_fraction.between(0, 1).all()
+    assert a.truth["fps"] == 5000.0  # inferred from frame / t_s
+
+
+def test_chamber_bad_tracks_and_cli(tmp_path, capsys):
+    bad = table([(0, 0, 0.0, 0.2, 0.0)])
+    with pytest.raises(ValueError, match="outside the drum"):
+        render_chamber(tmp_path / "x", bad, fps=1000.0, **FAST)
+    with pytest.raises(ValueError, match="missing column"):
+        render_chamber(tmp_path / "x", bad.drop(columns="z_m"), fps=1000.0, **FAST)
+    assert list(tmp_path.iterdir()) == []
+    path = tmp_path / "tracks.parquet"
+    chamber_tracks(30, 2, 2000.0).to_parquet(path)
+    rc = ballmill.main(["render", "chamber", "--tracks", str(path), "--out",
+                        str(tmp_path / "cli"), "--quiet", "--width-px", "200", "--height-px",
+                        "200"])
+    assert rc == 0 and (tmp_path / "cli" / "truth.json").is_file()
+    rc = ballmill.main(["render", "chamber", "--synthetic", "20", "--frames", "2", "--out",
+                        str(tmp_path / "cli"), "--quiet", "--width-px", "200"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "--force" in err
+    with pytest.raises(SystemExit) as ex:
+        ballmill.main(["render", "chamber", "--help"])
+    assert ex.value.code == 0 and "--synthetic" in capsys.readouterr().out

@@ -79,20 +79,24 @@ def _cdf_gaps(a: np.ndarray, b: np.ndarray):
     return values, np.cumsum(step, axis=1)
 
 
-def _wasserstein_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    na, nb = a.shape[1], b.shape[1]
-    values, gap = _cdf_gaps(a, b)
+def _w1_from_gaps(values: np.ndarray, gap: np.ndarray, scale: int) -> np.ndarray:
     # W1 = integral |F_a - F_b| dx; between consecutive merged values the CDFs are constant.
-    return np.sum(np.abs(gap[:, :-1]) * np.diff(values, axis=1), axis=1) / (na * nb)
+    return np.sum(np.abs(gap[:, :-1]) * np.diff(values, axis=1), axis=1) / scale
 
 
-def _ks_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    na, nb = a.shape[1], b.shape[1]
-    values, gap = _cdf_gaps(a, b)
+def _ks_from_gaps(values: np.ndarray, gap: np.ndarray, scale: int) -> np.ndarray:
     # Only the end of a run of tied values is a point where both CDFs are evaluated.
     end_of_tie = np.ones(values.shape, dtype=bool)
     end_of_tie[:, :-1] = values[:, 1:] > values[:, :-1]
-    return np.max(np.where(end_of_tie, np.abs(gap), 0), axis=1) / (na * nb)
+    return np.max(np.where(end_of_tie, np.abs(gap), 0), axis=1) / scale
+
+
+def _wasserstein_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return _w1_from_gaps(*_cdf_gaps(a, b), a.shape[1] * b.shape[1])
+
+
+def _ks_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return _ks_from_gaps(*_cdf_gaps(a, b), a.shape[1] * b.shape[1])
 
 
 def _histogram_rows(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -252,13 +256,24 @@ class DistanceResult:
 
 
 def _batched(name: str, a: np.ndarray, b: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    if name == "wasserstein":
-        return _wasserstein_rows(a, b)
-    if name == "ks":
-        return _ks_rows(a, b)
-    p = _histogram_rows(a, edges).astype(float)
-    q = _histogram_rows(b, edges).astype(float)
-    return _js_from_counts(p, q)
+    return _batched_many((name,), a, b, edges)[name]
+
+
+def _batched_many(names, a: np.ndarray, b: np.ndarray, edges: np.ndarray) -> dict:
+    """Several distances of rows of a (B, na) and b (B, nb); W1 and KS share one sort."""
+    out = {}
+    if "wasserstein" in names or "ks" in names:
+        values, gap = _cdf_gaps(a, b)
+        scale = a.shape[1] * b.shape[1]
+        if "wasserstein" in names:
+            out["wasserstein"] = _w1_from_gaps(values, gap, scale)
+        if "ks" in names:
+            out["ks"] = _ks_from_gaps(values, gap, scale)
+    if "js" in names:
+        p = _histogram_rows(a, edges).astype(float)
+        q = _histogram_rows(b, edges).astype(float)
+        out["js"] = _js_from_counts(p, q)
+    return out
 
 
 def bootstrap_distances(
@@ -271,7 +286,7 @@ def bootstrap_distances(
     distances=DISTANCES,
     n_bins: int | None = None,
     edges=None,
-    max_batch_values: int = 4_000_000,
+    max_batch_values: int = 2_000_000,
 ) -> dict[str, DistanceResult]:
     """Distances between two samples with seeded bootstrap intervals and a no-difference level.
 
@@ -310,21 +325,56 @@ def bootstrap_distances(
     g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
     na, nb = a.size, b.size
     pooled = np.concatenate([a, b])
+    # Every resample is a multiset of the pooled values, so it is fully described by how often it
+    # draws each pooled value: sort the pool once and work with counts in that order (no sorting of
+    # resamples; W1 and KS become cumulative sums, JS a product with the bin-membership matrix).
+    order = np.argsort(pooled, kind="stable")
+    values = pooled[order]
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    m = values.size
+    end_of_tie = np.ones(m, dtype=bool)
+    end_of_tie[:-1] = values[1:] > values[:-1]
+    dx = np.diff(values)
+    membership = None  # (m, K) 0/1: integer counts times it are exact, whatever the block size
+    if "js" in names:
+        k_bins = edges.size - 1
+        bin_of = np.searchsorted(edges, values, side="right") - 1
+        bin_of[values == edges[-1]] = k_bins - 1
+        inside = (bin_of >= 0) & (bin_of < k_bins)
+        membership = np.zeros((m, k_bins))
+        membership[np.flatnonzero(inside), bin_of[inside]] = 1.0
+
+    def counts(g, n_draw, ranks_of_source, k):
+        draw = ranks_of_source[g.integers(0, ranks_of_source.size, size=(k, n_draw))]
+        flat = (np.arange(k)[:, None] * m + draw).ravel()
+        return np.bincount(flat, minlength=k * m).reshape(k, m)
+
+    def distances_of(ca, cb):
+        out = {}
+        if "wasserstein" in names or "ks" in names:
+            gap = np.cumsum(nb * ca - na * cb, axis=1)
+            if "wasserstein" in names:
+                out["wasserstein"] = np.sum(np.abs(gap[:, :-1]) * dx, axis=1) / (na * nb)
+            if "ks" in names:
+                out["ks"] = np.max(np.abs(gap[:, end_of_tie]), axis=1) / (na * nb)
+        if membership is not None:
+            out["js"] = _js_from_counts(ca @ membership, cb @ membership)
+        return out
+
     boot = {n: np.empty(int(n_boot)) for n in names}
     null = {n: np.empty(int(n_boot)) for n in names}
     block = max(1, int(max_batch_values) // (na + nb))
+    rank_a, rank_b = rank[:na], rank[na:]
     for start in range(0, int(n_boot), block):
         stop = min(int(n_boot), start + block)
         k = stop - start
-        ra = a[g_a.integers(0, na, size=(k, na))]
-        rb = b[g_b.integers(0, nb, size=(k, nb))]
-        pa = pooled[g_pa.integers(0, na + nb, size=(k, na))]
-        pb = pooled[g_pb.integers(0, na + nb, size=(k, nb))]
-        for n in names:
-            boot[n][start:stop] = _batched(n, ra, rb, edges)
-            null[n][start:stop] = _batched(n, pa, pb, edges)
-    values = {n: float(_batched(n, a[None, :], b[None, :], edges)[0]) for n in names}
-    return {n: _summarise(n, values[n], boot[n], null[n], level) for n in names}
+        for n, v in distances_of(counts(g_a, na, rank_a, k), counts(g_b, nb, rank_b, k)).items():
+            boot[n][start:stop] = v
+        for n, v in distances_of(counts(g_pa, na, rank, k), counts(g_pb, nb, rank, k)).items():
+            null[n][start:stop] = v
+    value = {n: float(v[0]) for n, v in _batched_many(names, a[None, :], b[None, :], edges).items()}
+    return {n: _summarise(n, value[n], boot[n], null[n], level) for n in names}
 
 
 def _summarise(name: str, value: float, boot: np.ndarray, null: np.ndarray, level: float) -> DistanceResult:

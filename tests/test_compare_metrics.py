@@ -130,6 +130,27 @@ def test_bootstrap_is_seeded_and_detects_a_real_difference(rng):
     assert r1["wasserstein"].to_dict()["significant"] is True
 
 
+def test_bootstrap_counts_path_equals_explicit_resampling(rng):
+    """The count-based bootstrap against resampling the values and sorting every resample."""
+    a = np.round(rng.rayleigh(1.0, 90), 2)  # rounded: ties inside and across the samples
+    b = np.round(rng.rayleigh(1.1, 70), 2)
+    n_boot, seed = 60, 11
+    got = M.bootstrap_distances(a, b, n_boot=n_boot, seed=seed)
+    g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    pooled = np.concatenate([a, b])
+    ra = a[g_a.integers(0, a.size, size=(n_boot, a.size))]
+    rb = b[g_b.integers(0, b.size, size=(n_boot, b.size))]
+    pa = pooled[g_pa.integers(0, pooled.size, size=(n_boot, a.size))]
+    pb = pooled[g_pb.integers(0, pooled.size, size=(n_boot, b.size))]
+    edges = M.common_bins(a, b)
+    for name, r in got.items():
+        boot = [M._batched(name, x[None], y[None], edges)[0] for x, y in zip(ra, rb)]
+        null = [M._batched(name, x[None], y[None], edges)[0] for x, y in zip(pa, pb)]
+        expect = M._summarise(name, r.value, np.array(boot), np.array(null), 0.95)
+        for field in ("ci_low", "ci_high", "null_high", "p_value"):
+            assert getattr(r, field) == pytest.approx(getattr(expect, field), rel=1e-9, abs=1e-12), (name, field)
+
+
 def test_bootstrap_false_alarm_rate_is_near_its_level():
     # Two samples from one population: "significant" must be rare (level 0.95 -> about 2.5 %).
     hits = 0

@@ -5,10 +5,10 @@ Geometry defaults are physics.md section 6 (and the simulator's reference rotor)
 25 mm, blade centres staggered along the shaft at a pitch of 1.5 widths around x = 0, blade ``k``
 at angle ``initial_angle + k * 360 / n_blades + Omega t`` (``s_hat = (cos, sin)`` in the y-z plane).
 
-Camera: see :mod:`data_samples.chamber_raster`. The drum axis appears at the image centre
-``((W - 1) / 2, (H - 1) / 2)``; orthographic by default (``px_per_m`` everywhere), or a pinhole on
+Camera: see :mod:`data_samples.chamber_raster` (optionally rolled by ``roll_deg``). The drum
+axis appears at the image centre ``((W - 1) / 2, (H - 1) / 2)``; orthographic by default (``px_per_m`` everywhere), or a pinhole on
 the axis ``distance_m`` in front of the wall (scale ``S(x) = px_per_m * D / (L/2 + D - x)``).
-A ball's truth position is its projected centre ``x_px = cu + S(x) y``, ``y_px = cv - S(x) z`` with
+A ball's truth position is its projected centre ``x_px = cu + S(x) right``, ``y_px = cv - S(x) up`` with
 ``r_px = radius * S(x)`` (under perspective the silhouette of a sphere is very slightly larger
 and not centred exactly there; the exact silhouette is what is drawn).
 """
@@ -91,7 +91,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                    hub_radius_m: float = 0.015, n_blades: int = 4, blade_thickness_m: float = 0.005,
                    tip_radius_m: float = 0.05, blade_width_m: float = 0.025,
                    blade_centers_m=None, rpm: float = 1300.0, initial_angle_deg: float = 0.0,
-                   distance_m: float | None = None, supersample: int = 3,
+                   distance_m: float | None = None, roll_deg: float = 0.0, supersample: int = 3,
                    noise_sigma: float = 0.008, shot_noise_e: float | None = None,
                    vignette: float = 0.1, depth_dimming_per_m: float = 3.0, bit_depth: int = 8,
                    video_format: str = "png", seed: int = 0, force: bool = False,
@@ -127,6 +127,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
         Angle of blade 0 at ``t = 0`` (deg).
     distance_m : float or None
         Pinhole distance in front of the wall (m); None: orthographic.
+    roll_deg : float
+        Camera roll (deg, |roll| <= 45): the sim +y axis appears turned counter-clockwise from
+        image right.
     supersample : int
         Sub-samples per pixel along each axis (1..8).
     noise_sigma, shot_noise_e, vignette :
@@ -159,6 +162,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     S = checks.positive("px_per_m", px_per_m, "px/m")
     if distance_m is not None:
         distance_m = checks.positive("distance_m", distance_m, "m")
+    roll = checks.number("roll_deg", roll_deg, lo=-45.0, hi=45.0, unit="deg")
     ss = checks.integer("supersample", supersample, lo=1, hi=8)
     sigma = checks.number("noise_sigma", noise_sigma, lo=0.0, hi=1.0)
     if shot_noise_e is not None:
@@ -213,8 +217,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     else:
         k0, k1 = (xw + distance_m) / distance_m, -1.0 / distance_m
         scale = S * distance_m / (xw + distance_m - xyz[:, 0])
-    u = cu + scale * xyz[:, 1]
-    v = cv - scale * xyz[:, 2]
+    cr, sr = math.cos(math.radians(roll)), math.sin(math.radians(roll))
+    u = cu + scale * (xyz[:, 1] * cr - xyz[:, 2] * sr)
+    v = cv - scale * (xyz[:, 1] * sr + xyz[:, 2] * cr)
     r_px = rad * scale
     blades0 = (rotor_blades(nb, thick, rt, bw, rh, centers) if nb else np.zeros((0, 6)))
     omega = 2 * math.pi * rpm / 60.0
@@ -243,14 +248,14 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
             start, items = bin_balls(u[a:b], v[a:b], brad, TILE_PX, ntx, nty)
             visible = np.zeros(b - a, np.int64)
             total = np.zeros(b - a, np.int64)
-            render_chamber_frame(img, visible, total, cu, cv, S, k0, k1, ss, xw, Rd, L, rh,
+            render_chamber_frame(img, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh,
                                  blades, balls, u[a:b], v[a:b], brad, start, items, TILE_PX,
                                  ntx, FRONT_LIGHT, dim)
             # balls reaching beyond the image: count their whole silhouette
             edge = np.flatnonzero((u[a:b] - brad < 0) | (v[a:b] - brad < 0)
                                   | (u[a:b] + brad > W - 1) | (v[a:b] + brad > H - 1))
             for m in edge:
-                total[m] = silhouette_count(cu, cv, S, k0, k1, ss, balls[m], u[a + m], v[a + m],
+                total[m] = silhouette_count(cu, cv, S, cr, sr, k0, k1, ss, balls[m], u[a + m], v[a + m],
                                             brad[m])
             vis_frac[a:b] = np.where(total > 0, visible / np.maximum(total, 1), 0.0)
             frame = add_noise(img * gain, rng, sigma, shot_noise_e)
@@ -271,9 +276,11 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
             "camera": {
                 "model": "orthographic" if distance_m is None else "perspective",
                 "px_per_m": S, "centre_px": [cu, cv], "wall_x_m": xw, "distance_m": distance_m,
+                "roll_rad": math.radians(roll), "roll_deg": roll, "width_px": W, "height_px": H,
                 "axis_mapping": "camera beyond the transparent wall x = +L/2 looking along -x; "
                                 "image right = +y, image up = +z",
-                "projection": "x_px = cx + S(x) y, y_px = cy - S(x) z; S(x) = px_per_m "
+                "projection": "right = y cos(roll) - z sin(roll), up = y sin(roll) + z cos(roll); "
+                              "x_px = cx + S(x) right, y_px = cy - S(x) up; S(x) = px_per_m "
                               "(orthographic) or px_per_m * D / (wall_x_m + D - x)",
                 "depth": "wall_x_m - x (nearer balls and blades hide farther ones)",
             },

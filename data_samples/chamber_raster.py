@@ -1,9 +1,10 @@
 """Ray casting of the mill chamber seen through its transparent end wall (numba kernels).
 
 Camera (sim frame of physics.md: drum axis x, gravity -z): the transparent wall is the plane
-``x = xw = L / 2``; the camera looks along -x; image right is +y, image up is +z. An image point
-``(u, v)`` (px, pixel centres at integers) is the wall-plane point ``y_w = (u - cu) / S``,
-``z_w = (cv - v) / S``. Its ray is the set of points ``(x, k(x) y_w, k(x) z_w)`` with
+``x = xw = L / 2``; the camera looks along -x; image right is +y, image up is +z, turned by the
+roll ``r`` (counter-clockwise in the image, y up): ``right = y cos r - z sin r``,
+``up = y sin r + z cos r``. An image point ``(u, v)`` (px, pixel centres at integers) has
+``right = (u - cu) / S``, ``up = (cv - v) / S`` and is the wall-plane point ``(y_w, z_w)``. Its ray is the set of points ``(x, k(x) y_w, k(x) z_w)`` with
 ``k(x) = k0 + k1 x``: orthographic ``k = 1``; a pinhole on the axis at distance ``D`` in front of the
 wall has ``k = (xw + D - x) / D``. So the depth of a hit is ``xw - x`` and the nearest surface is
 the hit with the largest ``x``.
@@ -79,6 +80,14 @@ def bin_balls(u, v, rad, tile, ntx, nty):
                 items[fill[t]] = i
                 fill[t] += 1
     return count, items
+
+
+@njit(cache=True)
+def _wall_point(u, v, cu, cv, S, cr, sr):
+    """Wall-plane point (y, z) in m seen at image point (u, v) px, for a camera rolled by r."""
+    right = (u - cu) / S
+    up = (cv - v) / S
+    return right * cr + up * sr, -right * sr + up * cr
 
 
 @njit(cache=True)
@@ -194,9 +203,9 @@ def _fixed_margin(yw, zw, drum_r, hub_r, blades):
 
 
 @njit(cache=True)
-def render_chamber_frame(out, visible, total, cu, cv, S, k0, k1, ss, xw, drum_r, drum_len,
-                         hub_r, blades, balls, bu, bv, brad, start, items, tile, ntx, light,
-                         depth_dim):
+def render_chamber_frame(out, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw, drum_r,
+                         drum_len, hub_r, blades, balls, bu, bv, brad, start, items, tile, ntx,
+                         light, depth_dim):
     """Ray cast one frame.
 
     Parameters
@@ -210,6 +219,8 @@ def render_chamber_frame(out, visible, total, cu, cv, S, k0, k1, ss, xw, drum_r,
         Image position of the drum axis (px).
     S : float
         Scale at the wall plane (px/m).
+    cr, sr : float
+        Cosine and sine of the camera roll (see module docstring).
     k0, k1 : float
         Ray model (see module docstring).
     ss : int
@@ -257,17 +268,16 @@ def render_chamber_frame(out, visible, total, cu, cv, S, k0, k1, ss, xw, drum_r,
                     cand[nc] = m
                     nc += 1
             if nc == 0 and k1 == 0.0:
-                yc = (j - cu) / S
-                zc = (cv - i) / S
+                yc, zc = _wall_point(j, i, cu, cv, S, cr, sr)
                 if _fixed_margin(yc, zc, drum_r, hub_r, blades) > half_diag:
                     out[i, j] = _fixed(yc, zc, k0, k1, xw, drum_r, drum_len, hub_r, blades,
                                        reach)[1]
                     continue
             acc = 0.0
             for a in range(ss):
-                zw = (cv - (i + (a + 0.5) / ss - 0.5)) / S
                 for bb in range(ss):
-                    yw = (j + (bb + 0.5) / ss - 0.5 - cu) / S
+                    yw, zw = _wall_point(j + (bb + 0.5) / ss - 0.5, i + (a + 0.5) / ss - 0.5,
+                                         cu, cv, S, cr, sr)
                     best_x, lum = _fixed(yw, zw, k0, k1, xw, drum_r, drum_len, hub_r, blades,
                                          reach)
                     if best_x == np.inf:  # outside the drum: no ball is seen there
@@ -292,7 +302,7 @@ def render_chamber_frame(out, visible, total, cu, cv, S, k0, k1, ss, xw, drum_r,
 
 
 @njit(cache=True)
-def silhouette_count(cu, cv, S, k0, k1, ss, ball, u, v, brad):
+def silhouette_count(cu, cv, S, cr, sr, k0, k1, ss, ball, u, v, brad):
     """Number of sub-samples inside one ball's silhouette, over its whole (unclipped) window."""
     n = 0
     i0 = int(math.floor(v - brad))
@@ -301,10 +311,10 @@ def silhouette_count(cu, cv, S, k0, k1, ss, ball, u, v, brad):
     j1 = int(math.ceil(u + brad))
     for i in range(i0, i1 + 1):
         for a in range(ss):
-            zw = (cv - (i + (a + 0.5) / ss - 0.5)) / S
             for j in range(j0, j1 + 1):
                 for bb in range(ss):
-                    yw = (j + (bb + 0.5) / ss - 0.5 - cu) / S
+                    yw, zw = _wall_point(j + (bb + 0.5) / ss - 0.5, i + (a + 0.5) / ss - 0.5,
+                                         cu, cv, S, cr, sr)
                     xb, nx, ny, nz = _ball_hit(yw, zw, k0, k1, ball[0], ball[1], ball[2], ball[3])
                     if xb != -np.inf:
                         n += 1

@@ -89,11 +89,12 @@ def test_nearer_ball_hides_farther_one(tmp_path):
     assert tr.visible_fraction[1] == pytest.approx(1 - lens / (math.pi * R * R), abs=0.02)
 
 
-@pytest.mark.parametrize("distance_m", [None, 0.25])
-def test_projection_matches_truth(tmp_path, distance_m):
+@pytest.mark.parametrize("distance_m, roll_deg", [(None, 0.0), (0.25, 0.0), (None, 3.0)])
+def test_projection_matches_truth(tmp_path, distance_m, roll_deg):
     # frame 1 shows only a ball elsewhere: the difference shows exactly where frame 0's balls are
     df = table([(0, 0, 0.072, 0.031, 0.047), (0, 1, -0.03, -0.04, -0.045), (1, 9, 0.0, 0.06, 0.0)])
-    res = render_chamber(tmp_path / "p", df, fps=1000.0, rpm=0.0, distance_m=distance_m, **FAST)
+    res = render_chamber(tmp_path / "p", df, fps=1000.0, rpm=0.0, distance_m=distance_m,
+                         roll_deg=roll_deg, **FAST)
     files = sorted(res.video_path.glob("frame_*.png"))
     a, b = (cv2.imread(str(f), cv2.IMREAD_UNCHANGED).astype(float) for f in files)
     tr = pd.read_csv(res.truth_tracks_path)
@@ -107,8 +108,9 @@ def test_projection_matches_truth(tmp_path, distance_m):
         r_meas = math.sqrt(diff.sum() / math.pi)
         assert r_meas == pytest.approx(row.r_px + 0.5, abs=0.5)  # partly covered rim pixels
         scale = S if distance_m is None else S * distance_m / (0.075 + distance_m - row.x_m)
-        assert row.x_px == pytest.approx(149.5 + scale * row.y_m)
-        assert row.y_px == pytest.approx(149.5 - scale * row.z_m)
+        c, s = math.cos(math.radians(roll_deg)), math.sin(math.radians(roll_deg))
+        assert row.x_px == pytest.approx(149.5 + scale * (row.y_m * c - row.z_m * s))
+        assert row.y_px == pytest.approx(149.5 - scale * (row.y_m * s + row.z_m * c))
         assert row.r_px == pytest.approx(R * scale)
 
 

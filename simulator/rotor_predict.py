@@ -316,7 +316,70 @@ def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_
     sdot = vy * c + vz * sn + omega * w
     wdot = -vy * sn + vz * c - omega * s
     hdot = nx * vx + ns * sdot + nw * wdot
-    return d - radius, hdot, d, feat, nx, ns, nw, c, sn, px, py, pz
+    return d - radius, hdot, d, feat, nx, ns, nw, c, sn, px, py, pz, s, w
+
+
+@njit(cache=True)
+def _v1_bound(vv, vp, rho, g, aw, win):
+    """Bound on the ball's speed relative to the blade frame over a window (m/s)."""
+    return vv + g * win + aw * (rho + vp * win + 0.5 * g * win * win)
+
+
+@njit(cache=True)
+def _safe_step(h, hd, a2):
+    """Longest step over which |h''| <= a2 proves no approaching contact (may be inf).
+
+    With h > 0: the positive root of h + hd t - a2 t^2 / 2 (the gap stays positive before it).
+    With h <= 0 and hd >= 0 (touching, receding): hd / a2 (the gap keeps growing before it).
+    """
+    if h > 0.0:
+        if a2 <= 0.0:
+            return np.inf if hd >= 0.0 else h / (-hd)
+        disc = math.sqrt(hd * hd + 2.0 * a2 * h)
+        if hd > 0.0:
+            return (hd + disc) / a2
+        return 2.0 * h / (disc - hd)
+    if a2 <= 0.0:
+        return np.inf
+    return hd / a2
+
+
+@njit(cache=True)
+def _face_step(h, hd, feat, xb, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel, half_thickness, s_lo,
+               tip_radius, x_lo, x_hi):
+    """Safe step from the tighter bound that holds while the closest feature stays one face.
+
+    In a face region the gap is that blade coordinate itself, so only its own acceleration counts:
+    zero along x, and for s and w the gravity part follows the blade angle while the centrifugal
+    part of w scales with |w|, not with the radius. This holds while the other two coordinates
+    cannot reach the ends of their ranges, which sets the window. Returns 0 elsewhere.
+    """
+    ix = feat // 9 - 1
+    i_s = (feat // 3) % 3 - 1
+    iw = feat % 3 - 1
+    if (ix != 0) + (i_s != 0) + (iw != 0) != 1:
+        return 0.0
+    if ix != 0:
+        margin = min(sb - s_lo, tip_radius - sb, wb + half_thickness, half_thickness - wb)
+    elif i_s != 0:
+        margin = min(xb - x_lo, x_hi - xb, wb + half_thickness, half_thickness - wb)
+    else:
+        margin = min(xb - x_lo, x_hi - xb, sb - s_lo, tip_radius - sb)
+    if not margin > 0.0:
+        return 0.0
+    wf = min(rem, margin / vrel)
+    v1f = _v1_bound(vv, vp, rho, g, aw, wf)
+    if v1f * wf > margin:
+        wf *= margin / (v1f * wf)
+    vp_max = vp + g * wf
+    if ix != 0:
+        a2 = 0.0  # axial motion is free flight: x'' = 0
+    elif i_s != 0:
+        a2 = g * min(1.0, abs(sn) + aw * wf) + 2.0 * aw * vp_max + aw * aw * (
+            rho + vp * wf + 0.5 * g * wf * wf)
+    else:
+        a2 = g * min(1.0, abs(c) + aw * wf) + 2.0 * aw * vp_max + aw * aw * (abs(wb) + v1f * wf)
+    return min(_safe_step(h, hd, a2), wf)
 
 
 @njit(cache=True)
@@ -360,7 +423,7 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     h_tol = H_TOL_REL * radius
     step_prev = 0.0
     for it in range(MAX_ITER):
-        h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz = _blade_gap(
+        h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz, sb, wb = _blade_gap(
             r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi)
         if h < -0.5 * radius:
             out[OUT_T] = t0 + tau
@@ -383,41 +446,26 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
         if rem <= 0.0:
             out[OUT_ITER] += it + 1
             return STATUS_NONE
-        # local kinematics and bounds over the window [tau, tau + win]
+        # Bounds over the window [tau, tau + win]. The distance to a convex box is a convex
+        # function of the blade-frame position q, so h(tau + t) >= h + h' t - a2 t^2 / 2 with a2 any
+        # bound on |q''| (the curvature of the distance only helps); |q''| <= g + 2 Omega |v_p| +
+        # Omega^2 rho in the turning frame. Also |h'| <= v1 (the distance is 1-Lipschitz).
         vz = v0[2] - g * tau
         vp = math.hypot(v0[1], vz)
         vv = math.hypot(v0[0], vp)
         rho = math.hypot(py, pz)
         vrel = vv + aw * rho
         win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
-        vp_max = vp + g * win
-        v_max = vv + g * win
-        rho_max = rho + vp * win + 0.5 * g * win * win
-        v1 = v_max + aw * rho_max
-        if h > h_tol:
-            d_min = max(radius, d - v1 * win)
-        else:
-            d_min = min(radius, d)
-        a2 = g + 2.0 * aw * vp_max + aw * aw * rho_max + v1 * v1 / d_min
-        if h > h_tol:
-            # no root before the positive root of h + hd t - a2 t^2 / 2, nor before h / v1
-            disc = math.sqrt(hd * hd + 2.0 * a2 * h)
-            if hd > 0.0:
-                step = (hd + disc) / a2
-            else:
-                step = 2.0 * h / (disc - hd)
-            step = max(step, h / v1)
-        elif h >= 0.0:
-            # touching and not approaching: wait while the gap provably stays positive
-            step = (hd + math.sqrt(hd * hd + 2.0 * a2 * h)) / a2
-        else:
-            # slightly inside and receding: no event while h' stays >= 0
-            step = hd / a2
+        v1 = _v1_bound(vv, vp, rho, g, aw, win)
+        a2 = g + 2.0 * aw * (vp + g * win) + aw * aw * (rho + vp * win + 0.5 * g * win * win)
+        step = min(_safe_step(h, hd, a2), win)
+        if h > 0.0:
+            step = max(step, min(h / v1, win))
+        step = max(step, _face_step(h, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
+                                    half_thickness, s_lo, tip_radius, x_lo, x_hi))
         floor = FLOOR_REL * radius / v1
         if step < floor:
             step = floor
-        if step > win:
-            step = win
         tau += step
         step_prev = step
         if tau >= tau_end:

@@ -1,0 +1,143 @@
+"""Cell lists: a regular grid of cells at least one ball diameter wide.
+
+Contract: ball ``i`` is listed in cell ``cell[i]`` (doubly linked list:
+``head[c]``, ``nxt[i]``, ``prv[i]``, -1 = none). Two balls can only touch if
+their cells are neighbours (27-cell stencil), so a prediction looks at those
+cells only. Along a periodic axis the grid has at least 3 cells and a ball in
+a wrapped neighbour cell is seen through its periodic image (shift of one box
+length). Along a non-periodic axis the outermost cells are open to infinity,
+so a ball that leaves the grid's span never crosses into nothing.
+
+The grid itself is plain data (``lo``, ``width``, ``n``, ``periodic``,
+``length``), set up by :func:`make_grid`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+
+class Grid(NamedTuple):
+    """Cell grid and the lists of balls per cell."""
+
+    lo: np.ndarray  #: (3,) lower corner of the grid, m
+    width: np.ndarray  #: (3,) cell width per axis, m (>= ball diameter)
+    n: np.ndarray  #: (3,) int64 cells per axis
+    periodic: np.ndarray  #: (3,) int64, 1 = periodic axis
+    length: np.ndarray  #: (3,) span n * width, m (the period along periodic axes)
+    head: np.ndarray  #: (n0 n1 n2,) int64 first ball per cell
+    nxt: np.ndarray  #: (N,) int64 next ball in the same cell
+    prv: np.ndarray  #: (N,) int64 previous ball in the same cell
+    cell: np.ndarray  #: (N,) int64 cell of each ball
+
+
+def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000):
+    """Grid over the box ``[lo, hi]`` with cells >= ``diameter``.
+
+    Parameters
+    ----------
+    lo, hi : array_like, shape (3,)
+        Span of the grid, m. Along periodic axes this is the periodic box.
+    diameter : float
+        Ball diameter, m.
+    periodic : array_like, shape (3,), bool
+        Periodic axes.
+    n_balls : int
+        Number of balls.
+    max_cells : int
+        Upper bound on the number of cells (memory); cells grow to respect it.
+
+    Returns
+    -------
+    Grid
+    """
+    lo = np.asarray(lo, dtype=np.float64)
+    hi = np.asarray(hi, dtype=np.float64)
+    span = hi - lo
+    per = np.asarray(periodic, dtype=np.int64)
+    n = np.maximum(np.floor(span / diameter).astype(np.int64), 1)
+    while np.prod(n) > max_cells:
+        n = np.maximum(n * 4 // 5, 1)
+    for ax in range(3):
+        if per[ax] and n[ax] < 3:
+            raise ValueError(
+                f"periodic box edge {span[ax]:g} m along axis {'xyz'[ax]}: must be at least "
+                f"3 ball diameters ({3 * diameter:g} m)"
+            )
+    width = span / n
+    return Grid(
+        lo=lo,
+        width=width,
+        n=n,
+        periodic=per,
+        length=width * n,
+        head=np.full(int(np.prod(n)), -1, dtype=np.int64),
+        nxt=np.full(n_balls, -1, dtype=np.int64),
+        prv=np.full(n_balls, -1, dtype=np.int64),
+        cell=np.full(n_balls, -1, dtype=np.int64),
+    )
+
+
+@njit(cache=True)
+def coord_of(lo, width, n, x, ax):
+    """Cell coordinate along ``ax`` of position ``x`` (m), clamped to the grid."""
+    c = int(np.floor((x - lo[ax]) / width[ax]))
+    if c < 0:
+        c = 0
+    elif c >= n[ax]:
+        c = n[ax] - 1
+    return c
+
+
+@njit(cache=True)
+def index_of(n, cx, cy, cz):
+    """Linear cell index of cell coordinates."""
+    return (cx * n[1] + cy) * n[2] + cz
+
+
+@njit(cache=True)
+def coords(n, c):
+    """Cell coordinates of linear index ``c``."""
+    cz = c % n[2]
+    r = c // n[2]
+    return r // n[1], r % n[1], cz
+
+
+@njit(cache=True)
+def insert(head, nxt, prv, cell, i, c):
+    """Put ball ``i`` at the front of cell ``c``."""
+    h = head[c]
+    nxt[i] = h
+    prv[i] = -1
+    if h >= 0:
+        prv[h] = i
+    head[c] = i
+    cell[i] = c
+
+
+@njit(cache=True)
+def remove(head, nxt, prv, cell, i):
+    """Take ball ``i`` out of its cell."""
+    c = cell[i]
+    p = prv[i]
+    q = nxt[i]
+    if p >= 0:
+        nxt[p] = q
+    else:
+        head[c] = q
+    if q >= 0:
+        prv[q] = p
+    cell[i] = -1
+
+
+@njit(cache=True)
+def fill(lo, width, n, head, nxt, prv, cell, pos):
+    """List every ball of ``pos`` (N, 3) in its cell (lists must be empty)."""
+    for i in range(pos.shape[0]):
+        cx = coord_of(lo, width, n, pos[i, 0], 0)
+        cy = coord_of(lo, width, n, pos[i, 1], 1)
+        cz = coord_of(lo, width, n, pos[i, 2], 2)
+        insert(head, nxt, prv, cell, i, index_of(n, cx, cy, cz))

@@ -1,0 +1,774 @@
+"""The event loop: pop the earliest event, apply it, re-predict the balls involved.
+
+Contract
+--------
+State is a struct of arrays (:class:`Balls`) updated lazily: ball ``i`` is
+exact at its own local time ``t[i]``; between events it flies on a parabola
+(gravity ``-g`` along z) and spins at constant rate. Every ball has exactly one
+scheduled event (:class:`Sched`): the earlier of its best collision candidate
+and its next cell crossing, kept in a tournament tree. A candidate is stale
+when the partner's collision counter has moved on since the prediction; stale
+events are skipped and the ball re-predicted (Lubachevsky 1991).
+
+:func:`run_until` processes events up to ``t_stop`` (or a budget of events)
+and returns a status bit set (``kinds.S_*``): kernels do not raise, the driver
+does. Everything a run books (collisions by contact type, dissipated energy,
+work of moving walls, rest losses, the collision virial, the deepest overlap)
+goes into the float ledger ``led`` and the counters ``cnt`` (indices in
+:mod:`simulator.kinds`).
+
+Collapse and rest (physics.md 4)
+--------------------------------
+* TC model for ball-ball contacts (Luding & McNamara 1998): a collision is
+  elastic if either ball collided less than ``tc`` ago (``prm[P_TC]``; about
+  the Hertz contact time). It stops inelastic collapse; counted as ``N_TC``.
+* Rest under gravity: after an impact on a *support* (a static wall or a
+  resting ball whose normal has ``n_z >= cos_support``) whose normal rebound
+  speed is below ``v_rest``, the ball is put to rest: velocity and spin set to
+  zero, the kinetic energy removed is booked as ``L_REST``. A resting ball does
+  not feel gravity and acts as a fixed sphere. It is woken (and every resting
+  ball touching it from above, recursively) when hit with a normal speed of at
+  least ``v_wake``; softer hits bounce off it as off a fixed sphere. This ends
+  Zeno bouncing in a bounded number of events.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from restitution.curves import curve_value
+from restitution.models import ModelId
+from simulator import cells as _cells
+from simulator import queue as _queue
+from simulator.kinds import (
+    C_BALL_BALL,
+    F_HAS_SPIN,
+    F_HIST,
+    F_LOG,
+    F_PARTIAL,
+    K_BALL,
+    K_CELL,
+    K_NONE,
+    K_WALL,
+    L_MAX_OVERLAP,
+    L_NEG_D,
+    L_REST,
+    L_VIRIAL,
+    L_WALL_WORK,
+    N_CROSS,
+    N_EVENTS,
+    N_LOGGED,
+    N_NEG_D,
+    N_RESTS,
+    N_STALE,
+    N_TC,
+    N_WAKES,
+    P_COS_SUPPORT,
+    P_G,
+    P_HIST_DLOG,
+    P_HIST_LOG_LO,
+    P_MASS,
+    P_Q,
+    P_RADIUS,
+    P_TC,
+    P_V_REST,
+    P_V_WAKE,
+    S_LOG_FULL,
+    S_MAX_EVENTS,
+    S_NAN,
+    S_OK,
+    S_PAST,
+    T_SMOOTH,
+    WALL_DRUM,
+    WALL_PLANE,
+)
+from simulator.predict import (
+    boundary_time,
+    drum_time,
+    pair_time,
+    quadratic_gap_time,
+    sphere_static_time,
+)
+from simulator.response import ball_ball, ball_wall
+
+INF = np.inf
+_M_CONSTANT = int(ModelId.CONSTANT)
+
+
+class Balls(NamedTuple):
+    """Ball state (struct of arrays); row i is exact at local time ``t[i]``."""
+
+    pos: np.ndarray  #: (N, 3) centre, m
+    vel: np.ndarray  #: (N, 3) velocity, m/s
+    spin: np.ndarray  #: (N, 3) angular velocity, rad/s; (0, 3) when no spin is kept
+    t: np.ndarray  #: (N,) local time, s
+    count: np.ndarray  #: (N,) int64 collision counter
+    resting: np.ndarray  #: (N,) int64 1 = at rest (fixed sphere, no gravity)
+    last_t: np.ndarray  #: (N,) time of the last collision, s (TC model)
+
+
+class Sched(NamedTuple):
+    """Per-ball next event and the tournament tree over them."""
+
+    cand_t: np.ndarray  #: (N,) best collision candidate, absolute s
+    cand_kind: np.ndarray  #: (N,) int64 K_BALL / K_WALL / K_NONE
+    cand_p: np.ndarray  #: (N,) int64 partner ball or wall index
+    cand_pc: np.ndarray  #: (N,) int64 partner's counter at prediction
+    cross_t: np.ndarray  #: (N,) next cell crossing, absolute s
+    cross_ax: np.ndarray  #: (N,) int64 axis of that crossing
+    cross_dir: np.ndarray  #: (N,) int64 +1 / -1
+    ev_kind: np.ndarray  #: (N,) int64 kind of the scheduled event
+    tree: np.ndarray  #: (2P,) int64
+    tree_t: np.ndarray  #: (2P,) float64
+    stack: np.ndarray  #: (N,) int64 scratch (wake cascades)
+    st_cell: np.ndarray  #: (27,) int64 scratch: cells of a stencil
+    st_shift: np.ndarray  #: (27, 3) scratch: periodic image shift of each stencil cell, m
+
+
+class Walls(NamedTuple):
+    """Walls; a rotor will be one more kind."""
+
+    kind: np.ndarray  #: (W,) int64 ``kinds.WallKind``
+    contact: np.ndarray  #: (W,) int64 ``kinds.Contact`` for laws and ledger
+    par: np.ndarray  #: (W, 4) geometry (see ``kinds.WallKind``)
+
+
+class Laws(NamedTuple):
+    """Restitution per contact type (rows indexed by ``kinds.Contact``)."""
+
+    en_model: np.ndarray  #: (NC,) int64 ``restitution.models.ModelId``
+    en_prm: np.ndarray  #: (NC, K) kernel parameters of ``restitution.curves.curve_value``
+    en_tv: np.ndarray  #: (NC, M) table speeds, m/s
+    en_tval: np.ndarray  #: (NC, M) table values
+    en_tn: np.ndarray  #: (NC,) int64 table length
+    tmode: np.ndarray  #: (NC,) int64 ``kinds.Tangential``
+    tprm: np.ndarray  #: (NC, 3) tangential parameters
+
+
+class Record(NamedTuple):
+    """Parameters, ledger, counters and the optional observers filled in the loop."""
+
+    prm: np.ndarray  #: (N_PRM,) float parameters (``kinds.P_*``)
+    flg: np.ndarray  #: (N_FLG,) int64 flags (``kinds.F_*``)
+    led: np.ndarray  #: (N_LED,) float ledger (``kinds.L_*``)
+    cnt: np.ndarray  #: (N_CNT,) int64 counters (``kinds.N_*``)
+    hist: np.ndarray  #: (NC, NB) impact-speed histogram counts
+    log_t: np.ndarray  #: (cap,) event time, s
+    log_c: np.ndarray  #: (cap,) int64 contact type
+    log_i: np.ndarray  #: (cap,) int64 ball
+    log_j: np.ndarray  #: (cap,) int64 partner ball or wall
+    log_v: np.ndarray  #: (cap, 4) |g_n| (m/s), e_n used, |g_t| (m/s), D (J)
+
+
+# --------------------------------------------------------------------- helpers
+
+
+@njit(cache=True)
+def state_at(b, g, j, t):
+    """Position and velocity of ball ``j`` at time ``t`` (s), from its last update."""
+    if b.resting[j]:
+        return b.pos[j, 0], b.pos[j, 1], b.pos[j, 2], 0.0, 0.0, 0.0
+    dt = t - b.t[j]
+    return (
+        b.pos[j, 0] + b.vel[j, 0] * dt,
+        b.pos[j, 1] + b.vel[j, 1] * dt,
+        b.pos[j, 2] + (b.vel[j, 2] - 0.5 * g * dt) * dt,
+        b.vel[j, 0],
+        b.vel[j, 1],
+        b.vel[j, 2] - g * dt,
+    )
+
+
+@njit(cache=True)
+def advance(b, g, i, t):
+    """Bring ball ``i`` to time ``t`` (s) in place."""
+    if b.resting[i]:
+        b.t[i] = t
+        return
+    dt = t - b.t[i]
+    if dt != 0.0:
+        b.pos[i, 0] += b.vel[i, 0] * dt
+        b.pos[i, 1] += b.vel[i, 1] * dt
+        b.pos[i, 2] += (b.vel[i, 2] - 0.5 * g * dt) * dt
+        b.vel[i, 2] -= g * dt
+    b.t[i] = t
+
+
+@njit(cache=True)
+def restitution(laws, c, v):
+    """Normal restitution of contact type ``c`` at normal impact speed ``v`` (m/s)."""
+    mid = laws.en_model[c]
+    if mid == _M_CONSTANT:
+        return laws.en_prm[c, 3]
+    n = laws.en_tn[c]
+    return curve_value(mid, laws.en_prm[c], laws.en_tv[c, :n], laws.en_tval[c, :n], v)
+
+
+@njit(cache=True)
+def wall_normal(walls, w, x, y, z):
+    """Unit normal of wall ``w`` at the contact of a ball centred at (x, y, z), towards the ball."""
+    k = walls.kind[w]
+    if k == WALL_PLANE:
+        return walls.par[w, 0], walls.par[w, 1], walls.par[w, 2], x * walls.par[w, 0] + y * walls.par[
+            w, 1
+        ] + z * walls.par[w, 2] - walls.par[w, 3]
+    # drum: inward radial direction; "gap" returned as radial distance from the axis
+    rho = np.sqrt(y * y + z * z)
+    if rho == 0.0:
+        return 0.0, 0.0, 1.0, 0.0
+    return 0.0, -y / rho, -z / rho, rho
+
+
+@njit(cache=True)
+def wall_time(walls, w, g, radius, x, y, z, vx, vy, vz, t_hi):
+    """Time from now to the contact of a ball with wall ``w`` (dispatch on the kind)."""
+    k = walls.kind[w]
+    if k == WALL_PLANE:
+        nx = walls.par[w, 0]
+        ny = walls.par[w, 1]
+        nz = walls.par[w, 2]
+        h0 = nx * x + ny * y + nz * z - walls.par[w, 3] - radius
+        h1 = nx * vx + ny * vy + nz * vz
+        return quadratic_gap_time(h0, h1, -g * nz)
+    if k == WALL_DRUM:
+        return drum_time(y, z, vy, vz, g, walls.par[w, 0] - radius, t_hi)
+    return INF
+
+
+# --------------------------------------------------------------------- prediction
+
+
+@njit(cache=True)
+def schedule(s, i):
+    """Pick the earlier of candidate and crossing as ball ``i``'s event."""
+    if s.cross_t[i] < s.cand_t[i]:
+        s.ev_kind[i] = K_CELL
+        _queue.update(s.tree, s.tree_t, i, s.cross_t[i])
+    else:
+        s.ev_kind[i] = s.cand_kind[i]
+        _queue.update(s.tree, s.tree_t, i, s.cand_t[i])
+
+
+@njit(cache=True)
+def stencil(gr, s, c, pax, pdir):
+    """List the neighbour cells of cell ``c`` into ``s.st_cell`` / ``s.st_shift``.
+
+    A ball in a listed cell is seen at its position plus the shift (periodic
+    image). With ``pax >= 0`` only the layer ``offset[pax] == pdir`` is listed:
+    the cells that came into reach by a crossing along ``pax``.
+
+    Returns
+    -------
+    int
+        Number of cells listed.
+    """
+    cx, cy, cz = _cells.coords(gr.n, c)
+    k = 0
+    for ox in range(-1, 2):
+        if pax == 0 and ox != pdir:
+            continue
+        ncx = cx + ox
+        shx = 0.0
+        if ncx < 0 or ncx >= gr.n[0]:
+            if not gr.periodic[0]:
+                continue
+            shx = -gr.length[0] if ncx < 0 else gr.length[0]
+            ncx = ncx % gr.n[0]
+        for oy in range(-1, 2):
+            if pax == 1 and oy != pdir:
+                continue
+            ncy = cy + oy
+            shy = 0.0
+            if ncy < 0 or ncy >= gr.n[1]:
+                if not gr.periodic[1]:
+                    continue
+                shy = -gr.length[1] if ncy < 0 else gr.length[1]
+                ncy = ncy % gr.n[1]
+            for oz in range(-1, 2):
+                if pax == 2 and oz != pdir:
+                    continue
+                ncz = cz + oz
+                shz = 0.0
+                if ncz < 0 or ncz >= gr.n[2]:
+                    if not gr.periodic[2]:
+                        continue
+                    shz = -gr.length[2] if ncz < 0 else gr.length[2]
+                    ncz = ncz % gr.n[2]
+                s.st_cell[k] = _cells.index_of(gr.n, ncx, ncy, ncz)
+                s.st_shift[k, 0] = shx
+                s.st_shift[k, 1] = shy
+                s.st_shift[k, 2] = shz
+                k += 1
+    return k
+
+
+@njit(cache=True)
+def predict_resting(b, gr, s, rec, i, t):
+    """Candidate of a resting ball: the first moving neighbour that will hit it.
+
+    Each moving neighbour j is searched only up to its own next event, after
+    which j re-predicts itself (and sees this fixed sphere).
+    """
+    g = rec.prm[P_G]
+    sigma = 2.0 * rec.prm[P_RADIUS]
+    sig2 = sigma * sigma
+    p = s.tree.size // 2
+    best = INF
+    kind = K_NONE
+    part = -1
+    xi = b.pos[i, 0]
+    yi = b.pos[i, 1]
+    zi = b.pos[i, 2]
+    ncell = stencil(gr, s, gr.cell[i], -1, 0)
+    for kc in range(ncell):
+        shx = s.st_shift[kc, 0]
+        shy = s.st_shift[kc, 1]
+        shz = s.st_shift[kc, 2]
+        j = gr.head[s.st_cell[kc]]
+        while j >= 0:
+            if j != i and not b.resting[j]:
+                xj, yj, zj, vxj, vyj, vzj = state_at(b, g, j, t)
+                hor = min(s.tree_t[p + j], t + best) - t
+                if hor > 0.0:
+                    tt = sphere_static_time(xj + shx - xi, yj + shy - yi, zj + shz - zi, vxj, vyj, vzj, g, sig2, hor)
+                    if tt < best:
+                        best = tt
+                        kind = K_BALL
+                        part = j
+            j = gr.nxt[j]
+    s.cand_t[i] = t + best
+    s.cand_kind[i] = kind
+    s.cand_p[i] = part
+    s.cand_pc[i] = b.count[part] if part >= 0 else 0
+    s.cross_t[i] = INF
+    schedule(s, i)
+
+
+@njit(cache=True)
+def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
+    """Re-predict ball ``i`` at time ``t`` (s): candidate, crossing, schedule.
+
+    Parameters
+    ----------
+    partial : bool
+        After a cell crossing without gravity: keep a still valid ball
+        candidate and search only the cells that just came into the stencil
+        (``pax`` axis, ``pdir`` direction), plus every wall.
+    """
+    if b.resting[i]:
+        predict_resting(b, gr, s, rec, i, t)
+        return
+    g = rec.prm[P_G]
+    radius = rec.prm[P_RADIUS]
+    sigma = 2.0 * radius
+    sig2 = sigma * sigma
+    xi, yi, zi, vxi, vyi, vzi = state_at(b, g, i, t)
+    cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
+    # next cell crossing
+    best_cross = INF
+    cax = -1
+    cdir = 0
+    for ax in range(3):
+        if ax == 0:
+            c = cx
+            x0 = xi
+            v0 = vxi
+        elif ax == 1:
+            c = cy
+            x0 = yi
+            v0 = vyi
+        else:
+            c = cz
+            x0 = zi
+            v0 = vzi
+        lo = gr.lo[ax] + c * gr.width[ax]
+        hi = lo + gr.width[ax]
+        if not gr.periodic[ax]:
+            if c == 0:
+                lo = -INF
+            if c == gr.n[ax] - 1:
+                hi = INF
+        acc = -g if ax == 2 else 0.0
+        tt, d = boundary_time(x0, v0, acc, lo, hi)
+        if tt < best_cross:
+            best_cross = tt
+            cax = ax
+            cdir = d
+    s.cross_t[i] = t + best_cross
+    s.cross_ax[i] = cax
+    s.cross_dir[i] = cdir
+    # collision candidates
+    best = INF
+    kind = K_NONE
+    part = -1
+    if partial:
+        # the old candidate stays the earliest collision with the old neighbours only
+        # if it is still valid; a stale one forgets who else was near, so search all
+        kind = s.cand_kind[i]
+        if kind == K_BALL and b.count[s.cand_p[i]] != s.cand_pc[i]:
+            partial = False
+            kind = K_NONE
+        elif kind != K_NONE:
+            best = s.cand_t[i] - t
+            part = s.cand_p[i]
+    if partial:
+        ncell = stencil(gr, s, gr.cell[i], pax, pdir)
+    else:
+        ncell = stencil(gr, s, gr.cell[i], -1, 0)
+    for kc in range(ncell):
+        shx = s.st_shift[kc, 0]
+        shy = s.st_shift[kc, 1]
+        shz = s.st_shift[kc, 2]
+        j = gr.head[s.st_cell[kc]]
+        while j >= 0:
+            if j != i:
+                if b.resting[j]:
+                    hor = min(best, best_cross)
+                    if hor == INF:
+                        hor = 1e30
+                    tt = sphere_static_time(
+                        xi - b.pos[j, 0] - shx,
+                        yi - b.pos[j, 1] - shy,
+                        zi - b.pos[j, 2] - shz,
+                        vxi,
+                        vyi,
+                        vzi,
+                        g,
+                        sig2,
+                        hor,
+                    )
+                else:
+                    dtj = t - b.t[j]
+                    vzj = b.vel[j, 2] - g * dtj
+                    tt = pair_time(
+                        xi - (b.pos[j, 0] + b.vel[j, 0] * dtj + shx),
+                        yi - (b.pos[j, 1] + b.vel[j, 1] * dtj + shy),
+                        zi - (b.pos[j, 2] + (b.vel[j, 2] - 0.5 * g * dtj) * dtj + shz),
+                        vxi - b.vel[j, 0],
+                        vyi - b.vel[j, 1],
+                        vzi - vzj,
+                        sig2,
+                    )
+                if tt < best:
+                    best = tt
+                    kind = K_BALL
+                    part = j
+            j = gr.nxt[j]
+    for w in range(walls.kind.size):
+        tt = wall_time(walls, w, g, radius, xi, yi, zi, vxi, vyi, vzi, min(best, best_cross))
+        if tt < best:
+            best = tt
+            kind = K_WALL
+            part = w
+    s.cand_t[i] = t + best
+    s.cand_kind[i] = kind
+    s.cand_p[i] = part
+    s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
+    schedule(s, i)
+
+
+# --------------------------------------------------------------------- event actions
+
+
+@njit(cache=True)
+def book(rec, c, t, i, j, gn, e, gt, d):
+    """Count a collision of contact type ``c``; histogram and log when asked."""
+    rec.cnt[c] += 1
+    rec.led[c] += d
+    if d < 0.0:
+        rec.cnt[N_NEG_D] += 1
+        rec.led[L_NEG_D] -= d
+    if rec.flg[F_HIST]:
+        nb = rec.hist.shape[1]
+        if gn > 0.0:
+            k = int(np.floor((np.log10(gn) - rec.prm[P_HIST_LOG_LO]) / rec.prm[P_HIST_DLOG]))
+            k = min(max(k, 0), nb - 1)
+        else:
+            k = 0
+        rec.hist[c, k] += 1.0
+    if rec.flg[F_LOG]:
+        k = rec.cnt[N_LOGGED]
+        rec.log_t[k] = t
+        rec.log_c[k] = c
+        rec.log_i[k] = i
+        rec.log_j[k] = j
+        rec.log_v[k, 0] = gn
+        rec.log_v[k, 1] = e
+        rec.log_v[k, 2] = gt
+        rec.log_v[k, 3] = d
+        rec.cnt[N_LOGGED] = k + 1
+
+
+@njit(cache=True)
+def put_to_rest(b, rec, i):
+    """Freeze ball ``i``: its kinetic energy goes to the rest entry of the ledger."""
+    m = rec.prm[P_MASS]
+    e = 0.5 * m * (b.vel[i, 0] ** 2 + b.vel[i, 1] ** 2 + b.vel[i, 2] ** 2)
+    b.vel[i, 0] = 0.0
+    b.vel[i, 1] = 0.0
+    b.vel[i, 2] = 0.0
+    if b.spin.shape[0] > 0:
+        r = rec.prm[P_RADIUS]
+        e += 0.5 * rec.prm[P_Q] * m * r * r * (b.spin[i, 0] ** 2 + b.spin[i, 1] ** 2 + b.spin[i, 2] ** 2)
+        b.spin[i, 0] = 0.0
+        b.spin[i, 1] = 0.0
+        b.spin[i, 2] = 0.0
+    rec.led[L_REST] += e
+    b.resting[i] = 1
+    b.count[i] += 1
+    rec.cnt[N_RESTS] += 1
+
+
+@njit(cache=True)
+def maybe_rest(b, rec, i, nx, ny, nz):
+    """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
+    g = rec.prm[P_G]
+    if g <= 0.0 or nz < rec.prm[P_COS_SUPPORT]:
+        return
+    vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
+    if vn < rec.prm[P_V_REST]:
+        put_to_rest(b, rec, i)
+
+
+@njit(cache=True)
+def wake(b, gr, s, rec, j, t):
+    """Wake resting ball ``j`` and, recursively, resting balls touching it from above.
+
+    Returns the number of woken balls, listed in ``s.stack[:n]``.
+    """
+    sigma = 2.0 * rec.prm[P_RADIUS]
+    touch2 = (sigma * (1.0 + 1e-6)) ** 2
+    n = 0
+    top = 0
+    b.resting[j] = 0
+    b.t[j] = t
+    b.count[j] += 1
+    rec.cnt[N_WAKES] += 1
+    s.stack[n] = j
+    n += 1
+    while top < n:
+        k = s.stack[top]
+        top += 1
+        ncell = stencil(gr, s, gr.cell[k], -1, 0)
+        for kc in range(ncell):
+            shx = s.st_shift[kc, 0]
+            shy = s.st_shift[kc, 1]
+            m = gr.head[s.st_cell[kc]]
+            while m >= 0:
+                if b.resting[m] and b.pos[m, 2] > b.pos[k, 2]:
+                    dx = b.pos[m, 0] + shx - b.pos[k, 0]
+                    dy = b.pos[m, 1] + shy - b.pos[k, 1]
+                    dz = b.pos[m, 2] - b.pos[k, 2]
+                    if dx * dx + dy * dy + dz * dz < touch2:
+                        b.resting[m] = 0
+                        b.t[m] = t
+                        b.count[m] += 1
+                        rec.cnt[N_WAKES] += 1
+                        s.stack[n] = m
+                        n += 1
+                m = gr.nxt[m]
+    return n
+
+
+@njit(cache=True)
+def min_image(gr, ax, d):
+    """Nearest periodic image of a separation component ``d`` (m) along ``ax``."""
+    if gr.periodic[ax]:
+        ln = gr.length[ax]
+        d -= ln * np.floor(d / ln + 0.5)
+    return d
+
+
+@njit(cache=True)
+def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
+    """Moving ball ``i`` bounces off resting ball ``j`` as off a fixed sphere."""
+    empty = laws.tprm[C_BALL_BALL]
+    tmode = laws.tmode[C_BALL_BALL] if rec.flg[F_HAS_SPIN] else T_SMOOTH
+    gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
+    e = restitution(laws, C_BALL_BALL, gn_in)
+    gn, gt, d, w = ball_wall(
+        b.vel, b.spin, i, nx, ny, nz, 0.0, 0.0, 0.0, e, tmode, empty,
+        rec.prm[P_MASS], rec.prm[P_RADIUS], rec.prm[P_Q],
+    )
+    book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
+    b.count[i] += 1
+    b.last_t[i] = t
+    maybe_rest(b, rec, i, nx, ny, nz)
+    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+    predict_resting(b, gr, s, rec, j, t)
+
+
+@njit(cache=True)
+def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
+    """Process the collision of balls ``i`` and ``j`` at time ``t`` (s)."""
+    g = rec.prm[P_G]
+    radius = rec.prm[P_RADIUS]
+    sigma = 2.0 * radius
+    if b.resting[i]:
+        i, j = j, i  # the moving one first
+    advance(b, g, i, t)
+    advance(b, g, j, t)
+    dx = min_image(gr, 0, b.pos[i, 0] - b.pos[j, 0])
+    dy = min_image(gr, 1, b.pos[i, 1] - b.pos[j, 1])
+    dz = min_image(gr, 2, b.pos[i, 2] - b.pos[j, 2])
+    dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+    ov = sigma - dist
+    if ov > rec.led[L_MAX_OVERLAP]:
+        rec.led[L_MAX_OVERLAP] = ov
+    nx = dx / dist
+    ny = dy / dist
+    nz = dz / dist
+    nwoken = 0
+    if b.resting[j]:
+        gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
+        if gn_in < rec.prm[P_V_WAKE]:
+            collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
+            return
+        nwoken = wake(b, gr, s, rec, j, t)
+    gx = b.vel[i, 0] - b.vel[j, 0]
+    gy = b.vel[i, 1] - b.vel[j, 1]
+    gz = b.vel[i, 2] - b.vel[j, 2]
+    gn_in = -(gx * nx + gy * ny + gz * nz)
+    tc = rec.prm[P_TC]
+    if tc > 0.0 and (t - b.last_t[i] < tc or t - b.last_t[j] < tc):
+        e = 1.0
+        rec.cnt[N_TC] += 1
+    else:
+        e = restitution(laws, C_BALL_BALL, gn_in)
+    tmode = laws.tmode[C_BALL_BALL] if rec.flg[F_HAS_SPIN] else T_SMOOTH
+    gn, gt, d, jn = ball_ball(
+        b.vel, b.spin, i, j, nx, ny, nz, e, tmode, laws.tprm[C_BALL_BALL],
+        rec.prm[P_MASS], radius, rec.prm[P_Q],
+    )
+    rec.led[L_VIRIAL] += jn * dist
+    book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
+    b.count[i] += 1
+    b.count[j] += 1
+    b.last_t[i] = t
+    b.last_t[j] = t
+    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+    predict(b, gr, s, walls, rec, j, t, False, 0, 0)
+    for k in range(1, nwoken):
+        predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
+
+
+@njit(cache=True)
+def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
+    """Process the collision of ball ``i`` with wall ``w`` at time ``t`` (s)."""
+    g = rec.prm[P_G]
+    radius = rec.prm[P_RADIUS]
+    advance(b, g, i, t)
+    nx, ny, nz, gap = wall_normal(walls, w, b.pos[i, 0], b.pos[i, 1], b.pos[i, 2])
+    if walls.kind[w] == WALL_DRUM:
+        ov = gap - (walls.par[w, 0] - radius)
+    else:
+        ov = radius - gap
+    if ov > rec.led[L_MAX_OVERLAP]:
+        rec.led[L_MAX_OVERLAP] = ov
+    c = walls.contact[w]
+    gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
+    e = restitution(laws, c, gn_in)
+    tmode = laws.tmode[c] if rec.flg[F_HAS_SPIN] else T_SMOOTH
+    # static walls: surface velocity zero (a rotor supplies its own u_w here)
+    gn, gt, d, work = ball_wall(
+        b.vel, b.spin, i, nx, ny, nz, 0.0, 0.0, 0.0, e, tmode, laws.tprm[c],
+        rec.prm[P_MASS], radius, rec.prm[P_Q],
+    )
+    rec.led[L_WALL_WORK] += work
+    book(rec, c, t, i, w, gn, e, gt, d)
+    b.count[i] += 1
+    b.last_t[i] = t
+    maybe_rest(b, rec, i, nx, ny, nz)
+    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+
+
+@njit(cache=True)
+def cross_cell(b, gr, s, walls, rec, i, t):
+    """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s)."""
+    advance(b, rec.prm[P_G], i, t)
+    ax = s.cross_ax[i]
+    d = s.cross_dir[i]
+    cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
+    if ax == 0:
+        c = cx + d
+    elif ax == 1:
+        c = cy + d
+    else:
+        c = cz + d
+    if c < 0:
+        c += gr.n[ax]
+        b.pos[i, ax] += gr.length[ax]
+    elif c >= gr.n[ax]:
+        c -= gr.n[ax]
+        b.pos[i, ax] -= gr.length[ax]
+    if ax == 0:
+        cx = c
+    elif ax == 1:
+        cy = c
+    else:
+        cz = c
+    _cells.remove(gr.head, gr.nxt, gr.prv, gr.cell, i)
+    _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.n, cx, cy, cz))
+    rec.cnt[N_CROSS] += 1
+    predict(b, gr, s, walls, rec, i, t, rec.flg[F_PARTIAL] != 0, ax, d)
+
+
+# --------------------------------------------------------------------- the loop
+
+
+@njit(cache=True)
+def predict_all(b, gr, s, walls, rec, t):
+    """Predict every ball at time ``t`` (s): moving balls first, then resting ones."""
+    for i in range(b.pos.shape[0]):
+        if not b.resting[i]:
+            predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+    for i in range(b.pos.shape[0]):
+        if b.resting[i]:
+            predict_resting(b, gr, s, rec, i, t)
+
+
+@njit(cache=True)
+def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
+    """Process events with times <= ``t_stop`` (s), at most ``max_events`` of them.
+
+    Returns
+    -------
+    int
+        Status bits ``kinds.S_*``; ``S_OK`` when ``t_stop`` was reached.
+    """
+    log_cap = rec.log_t.size
+    t_last = -INF
+    done = 0
+    while True:
+        i = s.tree[1]
+        t = s.tree_t[1]
+        if t != t:
+            return S_NAN
+        if t > t_stop:
+            return S_OK
+        if done >= max_events:
+            return S_MAX_EVENTS
+        if rec.flg[F_LOG] and rec.cnt[N_LOGGED] >= log_cap:
+            return S_LOG_FULL
+        if t < t_last:
+            return S_PAST
+        t_last = t
+        done += 1
+        rec.cnt[N_EVENTS] += 1
+        kind = s.ev_kind[i]
+        if kind == K_CELL:
+            cross_cell(b, gr, s, walls, rec, i, t)
+        elif kind == K_BALL:
+            j = s.cand_p[i]
+            if b.count[j] != s.cand_pc[i]:
+                rec.cnt[N_STALE] += 1
+                predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+            else:
+                collide_balls(b, gr, s, walls, laws, rec, i, j, t)
+        elif kind == K_WALL:
+            collide_wall(b, gr, s, walls, laws, rec, i, s.cand_p[i], t)
+        else:
+            _queue.update(s.tree, s.tree_t, i, INF)

@@ -1,0 +1,333 @@
+"""A simulated system: the engine's arrays plus the few Python methods that drive them.
+
+Contract: :class:`System` owns every array the kernels touch (balls, cells,
+schedule, walls, laws, ledger) and offers three things: run to a time
+(:meth:`System.run_to`), look at the state at any time without changing it
+(:meth:`System.snapshot`, analytic from each ball's last update), and the
+energy terms of the ledger (:meth:`System.energies`). It knows nothing of
+scene files or output folders (``simulator.scene``, ``simulator.driver``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from simulator import cells as _cells
+from simulator import queue as _queue
+from simulator.engine import Balls, Laws, Record, Sched, Walls, predict_all, run_until
+from simulator.kinds import (
+    F_HAS_SPIN,
+    F_HIST,
+    F_LOG,
+    F_PARTIAL,
+    N_CNT,
+    N_CONTACT,
+    N_FLG,
+    N_LED,
+    N_LOGGED,
+    N_PRM,
+    P_COS_SUPPORT,
+    P_G,
+    P_HIST_DLOG,
+    P_HIST_LOG_LO,
+    P_MASS,
+    P_Q,
+    P_RADIUS,
+    P_TC,
+    P_V_REST,
+    P_V_WAKE,
+    S_LOG_FULL,
+    S_MAX_EVENTS,
+    S_NAN,
+    S_PAST,
+    T_SMOOTH,
+    Tangential,
+)
+
+
+@dataclass
+class ContactLaw:
+    """Restitution of one contact type, flattened for the kernels.
+
+    Attributes
+    ----------
+    en_model : int
+        ``restitution.models.ModelId``.
+    en_params : ndarray
+        Kernel parameter vector of ``restitution.curves.curve_value``.
+    table_v, table_value : ndarray
+        Table of a tabulated curve (m/s, e_n); empty otherwise.
+    tangential : Tangential
+        Tangential law.
+    tparams : tuple of float
+        CONSTANT: (beta,); FRICTION: (mu, beta0); PAPER: (e_t,).
+    """
+
+    en_model: int = 0
+    en_params: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, np.inf, 1.0]))
+    table_v: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    table_value: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tangential: Tangential = Tangential.SMOOTH
+    tparams: tuple = ()
+
+    @classmethod
+    def constant(cls, e_n, tangential=Tangential.SMOOTH, tparams=()):
+        """A constant ``e_n`` (clamp extrapolation, unbounded range)."""
+        return cls(0, np.array([0.0, 0.0, np.inf, float(e_n)]), tangential=tangential, tparams=tuple(tparams))
+
+
+def _pack_laws(laws):
+    """Flatten a list of :class:`ContactLaw` (one per contact type) into :class:`Laws`."""
+    k = max(lw.en_params.size for lw in laws)
+    m = max(max(lw.table_v.size for lw in laws), 1)
+    nc = len(laws)
+    en_prm = np.zeros((nc, k))
+    en_tv = np.zeros((nc, m))
+    en_tval = np.zeros((nc, m))
+    tprm = np.zeros((nc, 3))
+    for c, lw in enumerate(laws):
+        en_prm[c, : lw.en_params.size] = lw.en_params
+        en_tv[c, : lw.table_v.size] = lw.table_v
+        en_tval[c, : lw.table_value.size] = lw.table_value
+        tprm[c, : len(lw.tparams)] = lw.tparams
+    return Laws(
+        en_model=np.array([lw.en_model for lw in laws], dtype=np.int64),
+        en_prm=en_prm,
+        en_tv=en_tv,
+        en_tval=en_tval,
+        en_tn=np.array([lw.table_v.size for lw in laws], dtype=np.int64),
+        tmode=np.array([int(lw.tangential) for lw in laws], dtype=np.int64),
+        tprm=tprm,
+    )
+
+
+@njit(cache=True)
+def _snapshot(b, g, t, pos, vel):
+    for j in range(b.pos.shape[0]):
+        if b.resting[j]:
+            for a in range(3):
+                pos[j, a] = b.pos[j, a]
+                vel[j, a] = 0.0
+            continue
+        dt = t - b.t[j]
+        pos[j, 0] = b.pos[j, 0] + b.vel[j, 0] * dt
+        pos[j, 1] = b.pos[j, 1] + b.vel[j, 1] * dt
+        pos[j, 2] = b.pos[j, 2] + (b.vel[j, 2] - 0.5 * g * dt) * dt
+        vel[j, 0] = b.vel[j, 0]
+        vel[j, 1] = b.vel[j, 1]
+        vel[j, 2] = b.vel[j, 2] - g * dt
+
+
+class System:
+    """Balls, walls and laws ready to run.
+
+    Parameters
+    ----------
+    pos, vel : ndarray, shape (N, 3)
+        Initial centres (m) and velocities (m/s) at t = 0.
+    radius, mass : float
+        Ball radius (m) and mass (kg).
+    grid_lo, grid_hi : array_like, shape (3,)
+        Span of the cell grid, m; along periodic axes this is the periodic box.
+    periodic : array_like, shape (3,), bool
+        Periodic axes.
+    walls : list of (WallKind, Contact, tuple)
+        Walls with their geometry parameters.
+    laws : list of ContactLaw
+        One per ``kinds.Contact`` value.
+    g : float
+        Gravity along -z, m/s^2.
+    spin : ndarray, shape (N, 3), optional
+        Initial angular velocities (rad/s); kept only if some law is not smooth.
+    q : float
+        Moment of inertia factor (2/5 for solid spheres).
+    tc_s, v_rest_mps, v_wake_mps, cos_support : float
+        Collapse and rest parameters (see ``simulator.engine``).
+    hist_edges_log10 : (float, float, int), optional
+        ``(lo, hi, bins)`` of the impact-speed histogram in log10(m/s); None = off.
+    log_capacity : int
+        Event-log buffer size (0 = no log).
+    """
+
+    def __init__(self, pos, vel, radius, mass, grid_lo, grid_hi, periodic, walls, laws, g=0.0,
+                 spin=None, q=0.4, tc_s=0.0, v_rest_mps=0.0, v_wake_mps=0.0, cos_support=0.5,
+                 hist_edges_log10=None, log_capacity=0):
+        pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
+        vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
+        n = pos.shape[0]
+        self.n = n
+        self.radius = float(radius)
+        self.mass = float(mass)
+        self.q = float(q)
+        self.g = float(g)
+        has_spin = any(lw.tangential != Tangential.SMOOTH for lw in laws)
+        if has_spin:
+            sp = np.zeros((n, 3)) if spin is None else np.ascontiguousarray(spin, dtype=np.float64).copy()
+        else:
+            sp = np.zeros((0, 3))
+        self.has_spin = has_spin
+        self.balls = Balls(
+            pos=pos,
+            vel=vel,
+            spin=sp,
+            t=np.zeros(n),
+            count=np.zeros(n, dtype=np.int64),
+            resting=np.zeros(n, dtype=np.int64),
+            last_t=np.full(n, -np.inf),
+        )
+        self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n)
+        gr = self.grid
+        _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
+        tree, tree_t = _queue.new_tree(n)
+        self.sched = Sched(
+            cand_t=np.full(n, np.inf),
+            cand_kind=np.zeros(n, dtype=np.int64),
+            cand_p=np.full(n, -1, dtype=np.int64),
+            cand_pc=np.zeros(n, dtype=np.int64),
+            cross_t=np.full(n, np.inf),
+            cross_ax=np.zeros(n, dtype=np.int64),
+            cross_dir=np.zeros(n, dtype=np.int64),
+            ev_kind=np.zeros(n, dtype=np.int64),
+            tree=tree,
+            tree_t=tree_t,
+            stack=np.zeros(n, dtype=np.int64),
+            st_cell=np.zeros(27, dtype=np.int64),
+            st_shift=np.zeros((27, 3)),
+        )
+        self.walls = Walls(
+            kind=np.array([int(w[0]) for w in walls], dtype=np.int64),
+            contact=np.array([int(w[1]) for w in walls], dtype=np.int64),
+            par=np.array([list(w[2]) + [0.0] * (4 - len(w[2])) for w in walls], dtype=np.float64).reshape(-1, 4),
+        )
+        assert len(laws) == N_CONTACT
+        self.laws = _pack_laws(laws)
+        if not has_spin:
+            self.laws.tmode[:] = T_SMOOTH
+        prm = np.zeros(N_PRM)
+        prm[P_G] = g
+        prm[P_RADIUS] = radius
+        prm[P_MASS] = mass
+        prm[P_Q] = q
+        prm[P_TC] = tc_s
+        prm[P_V_REST] = v_rest_mps
+        prm[P_V_WAKE] = v_wake_mps
+        prm[P_COS_SUPPORT] = cos_support
+        flg = np.zeros(N_FLG, dtype=np.int64)
+        flg[F_HAS_SPIN] = int(has_spin)
+        flg[F_PARTIAL] = int(g == 0.0)
+        if hist_edges_log10 is not None:
+            lo, hi, nb = hist_edges_log10
+            prm[P_HIST_LOG_LO] = lo
+            prm[P_HIST_DLOG] = (hi - lo) / nb
+            flg[F_HIST] = 1
+            hist = np.zeros((N_CONTACT, int(nb)))
+        else:
+            hist = np.zeros((N_CONTACT, 1))
+        cap = int(log_capacity)
+        flg[F_LOG] = int(cap > 0)
+        self.rec = Record(
+            prm=prm,
+            flg=flg,
+            led=np.zeros(N_LED),
+            cnt=np.zeros(N_CNT, dtype=np.int64),
+            hist=hist,
+            log_t=np.zeros(cap),
+            log_c=np.zeros(cap, dtype=np.int64),
+            log_i=np.zeros(cap, dtype=np.int64),
+            log_j=np.zeros(cap, dtype=np.int64),
+            log_v=np.zeros((cap, 4)),
+        )
+        self.time = 0.0
+        self._log_chunks = []
+        predict_all(self.balls, self.grid, self.sched, self.walls, self.rec, 0.0)
+
+    # ---- running
+    def run_to(self, t_stop, max_events=2**62):
+        """Process every event up to ``t_stop`` (s); flush the event log as it fills.
+
+        Returns
+        -------
+        int
+            Events processed by this call.
+
+        Raises
+        ------
+        RuntimeError
+            If the kernel reports NaN times, an event in the past, or the event budget
+            ran out (a stall).
+        """
+        from simulator.kinds import N_EVENTS
+
+        start = int(self.rec.cnt[N_EVENTS])
+        while True:
+            left = max_events - (int(self.rec.cnt[N_EVENTS]) - start)
+            status = run_until(self.balls, self.grid, self.sched, self.walls, self.laws, self.rec,
+                               float(t_stop), left)
+            if status & S_LOG_FULL:
+                self._flush_log()
+                continue
+            if status & S_NAN:
+                raise RuntimeError(f"event time is NaN near t = {self.time:g} s (a bad prediction)")
+            if status & S_PAST:
+                raise RuntimeError(f"an event in the past was scheduled near t = {self.time:g} s")
+            if status & S_MAX_EVENTS:
+                raise RuntimeError(
+                    f"event budget of {max_events} events used up before t = {t_stop:g} s "
+                    f"(simulation stalled at t = {self.sched.tree_t[1]:.9g} s)"
+                )
+            break
+        self.time = float(t_stop)
+        return int(self.rec.cnt[N_EVENTS]) - start
+
+    def _flush_log(self):
+        k = int(self.rec.cnt[N_LOGGED])
+        if k:
+            r = self.rec
+            self._log_chunks.append(
+                (r.log_t[:k].copy(), r.log_c[:k].copy(), r.log_i[:k].copy(), r.log_j[:k].copy(), r.log_v[:k].copy())
+            )
+        self.rec.cnt[N_LOGGED] = 0
+
+    def event_log(self):
+        """All logged collisions so far as a dict of arrays (see ``engine.Record``)."""
+        self._flush_log()
+        if not self._log_chunks:
+            z = np.zeros(0)
+            zi = np.zeros(0, dtype=np.int64)
+            return {"t_s": z, "contact": zi, "i": zi, "j": zi, "gn_mps": z, "e_n": z, "gt_mps": z, "dissipated_J": z}
+        cols = [np.concatenate(c) for c in zip(*self._log_chunks)]
+        self._log_chunks = [tuple(cols)]
+        return {"t_s": cols[0], "contact": cols[1], "i": cols[2], "j": cols[3], "gn_mps": cols[4][:, 0],
+                "e_n": cols[4][:, 1], "gt_mps": cols[4][:, 2], "dissipated_J": cols[4][:, 3]}
+
+    # ---- looking
+    def snapshot(self, t=None, wrap=True):
+        """Positions (m) and velocities (m/s) of every ball at time ``t`` (s), state untouched.
+
+        ``t`` must not be earlier than the last processed event (default: the
+        current time). Along periodic axes positions are wrapped into the box.
+        """
+        t = self.time if t is None else float(t)
+        pos = np.empty((self.n, 3))
+        vel = np.empty((self.n, 3))
+        _snapshot(self.balls, self.g, t, pos, vel)
+        if wrap:
+            gr = self.grid
+            for ax in range(3):
+                if gr.periodic[ax]:
+                    pos[:, ax] = gr.lo[ax] + np.mod(pos[:, ax] - gr.lo[ax], gr.length[ax])
+        return pos, vel
+
+    def energies(self, t=None):
+        """(kinetic, rotational, potential) energy in J at time ``t`` (s); potential m g z."""
+        pos, vel = self.snapshot(t, wrap=False)
+        kin = 0.5 * self.mass * float(np.sum(vel * vel))
+        rot = 0.0
+        if self.has_spin:
+            w = self.balls.spin
+            rot = 0.5 * self.q * self.mass * self.radius**2 * float(np.sum(w * w))
+        pot = self.mass * self.g * float(np.sum(pos[:, 2]))
+        return kin, rot, pot

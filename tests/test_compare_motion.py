@@ -1,0 +1,74 @@
+"""compare_motion: simulated against tracked balls in the camera's view."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from compare.camera import ChamberCamera
+from compare.motion import compare_motion, to_drum_plane
+
+CAM = ChamberCamera(px_per_m=3000.0, cx_px=260.0, cy_px=240.0, wall_x_m=0.075)
+FPS = 500.0
+
+
+def circling_balls(seed, n_balls=60, n_frames=80, speed_scale=1.0, drum_r=0.065):
+    """Balls on circles about the axis at random radii and angular speeds, seen by CAM (pixels)."""
+    g = np.random.default_rng(seed)
+    r = g.uniform(0.02, drum_r - 0.004, n_balls)
+    omega = speed_scale * g.uniform(20.0, 60.0, n_balls) * np.sign(g.uniform(-1, 1, n_balls))  # rad/s
+    phase = g.uniform(0, 2 * np.pi, n_balls)
+    f = np.arange(n_frames)
+    t = f / FPS
+    ang = phase[None, :] + omega[None, :] * t[:, None]
+    y, z = r * np.cos(ang), r * np.sin(ang)
+    px = CAM.project(np.stack([np.full(y.shape, CAM.wall_x_m), y, z], -1))
+    df = pd.DataFrame({
+        "frame": np.repeat(f, n_balls), "t_s": np.repeat(t, n_balls), "particle": np.tile(np.arange(n_balls), n_frames),
+        "x_px": px[..., 0].ravel(), "y_px": px[..., 1].ravel(), "r_px": 7.5,
+    })
+    return df, r, omega
+
+
+def test_drum_plane_and_speeds_are_exact_for_circular_motion():
+    df, r, omega = circling_balls(1, n_balls=5, n_frames=10)
+    plane = to_drum_plane(df, CAM, 0.0)
+    assert np.allclose(np.hypot(plane.y_m, plane.z_m), np.tile(r, 10))
+    res = compare_motion(df, df, CAM, 0.065, n_boot=50)
+    # central difference over 2 frames of uniform circular motion: chord / (2 dt)
+    dt = 1 / FPS
+    chord_speed = r * np.abs(np.sin(omega * dt)) / dt
+    assert res["speed"]["median_simulated_mps"] == pytest.approx(np.median(chord_speed))
+
+
+def test_a_run_compared_with_itself_has_zero_distances():
+    df, *_ = circling_balls(2)
+    res = compare_motion(df, df.copy(), CAM, 0.065, n_boot=100)
+    for name in ("wasserstein", "ks", "js"):
+        assert res["speed"][name]["value"] == 0.0
+        assert not res["speed"][name]["significant"]
+    assert res["occupancy"]["js"] == 0.0 and res["occupancy"]["tv"] == 0.0
+    assert res["median_speed"]["simulated"] == res["median_speed"]["tracked"]
+    json.dumps(res)  # JSON-ready as promised
+
+
+def test_faster_simulation_is_beyond_the_bootstrap_null_and_a_second_draw_is_not():
+    sim, *_ = circling_balls(3, speed_scale=1.3)  # 30 % faster balls: a real difference
+    trk, *_ = circling_balls(4)
+    twin, *_ = circling_balls(5)  # same law, other balls
+    far = compare_motion(sim, trk, CAM, 0.065, n_boot=200, frame_stride=10)
+    near = compare_motion(twin, trk, CAM, 0.065, n_boot=200, frame_stride=10)
+    for name in ("wasserstein", "ks"):
+        assert far["speed"][name]["significant"], far["speed"][name]
+        assert far["speed"][name]["value"] > near["speed"][name]["value"]
+    assert far["speed"]["median_simulated_mps"] > 1.2 * far["speed"]["median_tracked_mps"]
+    assert not near["speed"]["wasserstein"]["significant"]
+
+
+def test_too_short_tracks_are_refused():
+    df, *_ = circling_balls(6, n_frames=2)
+    with pytest.raises(ValueError, match="3 consecutive frames"):
+        compare_motion(df, df, CAM, 0.065)
+    with pytest.raises(ValueError, match="frame_stride"):
+        compare_motion(df, df, CAM, 0.065, frame_stride=0)

@@ -312,3 +312,30 @@ def test_fit_on_a_rendered_clip_maps_truth_within_half_a_pixel(distance_m, video
     assert fit.rotor_offset_px < 0.5
     # the renderer's own camera maps the truth positions the same way (same convention)
     assert np.allclose(cam_truth.project(truth[["x_m", "y_m", "z_m"]].to_numpy()), truth[["x_px", "y_px"]], atol=1e-6)
+
+
+@pytest.mark.parametrize("distance_m", [None, 0.4])
+def test_visible_balls_agrees_with_the_renderers_visible_fraction(distance_m, tmp_path, rng):
+    """Two independent occlusion models: the renderer counts visible sub-samples of each silhouette,
+    visible_balls tests the centre's line of sight. A fully visible silhouette must have a visible
+    centre, and a fully hidden one a hidden centre."""
+    render = pytest.importorskip("data_samples.render")
+    if not hasattr(render, "render_chamber"):
+        pytest.skip("data_samples.render.render_chamber is not available")
+    n = 400
+    phi, rad = rng.uniform(0, 2 * np.pi, n), rng.uniform(0.018, 0.062, n)
+    df = pd.DataFrame({"frame": 0, "t_s": 0.0, "particle": np.arange(n), "x_m": rng.uniform(-0.0725, 0.0725, n),
+                       "y_m": rad * np.cos(phi), "z_m": rad * np.sin(phi)})
+    res = render.render_chamber(tmp_path / "clip", df, fps=1000.0, width_px=300, height_px=300,
+                                distance_m=distance_m, initial_angle_deg=20.0, progress=False)
+    g = res.truth["geometry"]
+    geom = MillGeometry(g["drum_radius_m"], g["drum_length_m"], g["hub_radius_m"], g["tip_radius_m"],
+                        g["blade_thickness_m"] / 2, g["blade_angle0_rad"], g["blade_x_lo_m"], g["blade_x_hi_m"],
+                        2 * np.pi * g["rpm"] / 60)
+    cam = ChamberCamera.from_dict(res.truth["camera"], 300, 300)
+    truth = pd.read_csv(res.truth_tracks_path).sort_values("particle")
+    vis = visible_balls(truth[["x_m", "y_m", "z_m"]].to_numpy(), 0.0025, cam, geom, 0.0, depth_m=1.0)
+    frac = truth["visible_fraction"].to_numpy()
+    assert not np.any((frac == 1) & ~vis)
+    assert not np.any((frac == 0) & vis)
+    assert 0.2 < vis.mean() < 0.9 and np.mean((frac > 0.5) == vis) > 0.85

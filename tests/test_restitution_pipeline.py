@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from restitution import restitution_from_tracks as restitution
+from restitution import restitution
 from restitution.flights import fit_flight, find_impacts
 
 G = 9.81

@@ -46,7 +46,7 @@ ROTORS = {
     "still": {**REFERENCE_ROTOR, "rpm": 0.0},
 }
 
-NRES = 9
+NRES = 10
 KIND_RANDOM = 0  # anywhere in the drum annulus
 KIND_NEAR_TIP = 1  # start close to the tip circle
 KIND_GRAZE = 2  # pass a blade feature tangentially at a tiny gap or penetration
@@ -145,7 +145,8 @@ def check_flights(r0s, v0s, t0s, this, g, radius, omega, hub_r, th0, hb, rr, rt,
     ``t_shift`` is added to every predicted time before judging (0 for real checks; used to prove
     that late and early answers are caught). ``res`` (n, NRES) receives: status, predicted time, part,
     gap of the part at the predicted time / R, deepest gap on [t0, t_p] / R, finite-difference gap
-    rate (m/s), 1 - n_pred . n_geom, the part of the deepest gap, and the smallest gap at t0 / R.
+    rate (m/s), 1 - n_pred . n_geom, the part of the deepest gap, the smallest gap at t0 / R, and
+    the round-off level of the finite-difference rate (m/s).
     """
     out = np.zeros(OUT_SIZE)
     for i in range(r0s.shape[0]):
@@ -173,6 +174,9 @@ def check_flights(r0s, v0s, t0s, this, g, radius, omega, hub_r, th0, hb, rr, rt,
             ha = part_gap(part, r0, v0, t0, tp - eps, g, radius, omega, hub_r, th0, hb, rr, rt, xlo, xhi)
             hb2 = part_gap(part, r0, v0, t0, tp + eps, g, radius, omega, hub_r, th0, hb, rr, rt, xlo, xhi)
             res[i, 5] = (hb2 - ha) / (2.0 * eps)
+            # round-off of a gap evaluated at time tp (the blade angle omega t carries |t| ulps)
+            noise = 1e-15 * (abs(tp) * (abs(omega) * 0.1 + vv) + 0.1)
+            res[i, 9] = 1e-6 + 2.0 * noise / eps
             # geometric normal at tp
             tau = tp - t0
             px = r0[0] + v0[0] * tau
@@ -211,7 +215,7 @@ def failures(res, t0s, this):
         "in the past or beyond t_hi": np.flatnonzero(hit & ((res[:, 1] < t0s) | (res[:, 1] > this))),
         "gap at contact not ~0": np.flatnonzero(
             hit & ((res[:, 3] > H_TOL_REL + TOL_REL) | (res[:, 3] < start_overlap - TOL_REL))),
-        "not approaching": np.flatnonzero(hit & (res[:, 5] > 1e-6)),
+        "not approaching": np.flatnonzero(hit & (res[:, 5] > res[:, 9])),
         "wrong normal or contact point": np.flatnonzero(hit & (res[:, 6] > 1e-9)),
         "missed or late (penetration before)": np.flatnonzero(res[:, 4] < start_overlap - TOL_REL),
         "overlap status": np.flatnonzero(st > STATUS_RECHECK),

@@ -88,9 +88,9 @@ def find_candidates(frame: np.ndarray, *, bit_depth: int = 8, r_min_px: float = 
         renders whose noise estimate is 0).
     mask : ndarray of uint8, shape (H, W), optional
         Only pixels with ``mask != 0`` are searched.
-    bg : ndarray, optional
-        Background at the reduced size (from a previous call, see
-        :func:`background`); computed if not given.
+    bg : ndarray or float, optional
+        Background at the reduced size (see :func:`background`) or one level
+        for the whole (small) frame, in uint8 units; estimated if not given.
     split : bool
         Split blobs larger than one ball into several (touching balls).
     r_hint_px : float, optional
@@ -110,6 +110,8 @@ def find_candidates(frame: np.ndarray, *, bit_depth: int = 8, r_min_px: float = 
     small = cv2.resize(img8, (w // f, h // f), interpolation=cv2.INTER_AREA) if f > 1 else img8
     if bg is None:
         bg = background(small)
+    elif np.isscalar(bg):
+        bg = np.full_like(small, int(np.clip(round(float(bg)), 0, 255)))
     diff = cv2.absdiff(small, bg)
     if mask is not None:
         msmall = cv2.resize(mask, (small.shape[1], small.shape[0]), interpolation=cv2.INTER_NEAREST) \

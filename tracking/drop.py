@@ -67,13 +67,17 @@ class DropTracker:
         fallback search.
     plate_line : (y0_px, slope) or None or "auto"
         The plate's top edge; "auto" finds it in the first frame.
-    inner_frac : float
-        Inner edge of the fitted band (fraction of r), see :func:`fit_disks`.
+    inner_frac : float or None
+        Inner edge of the fitted band (fraction of r), see :func:`fit_disks`;
+        None: 0.5 for silhouettes, 0.6 for shaded balls.
+    model : {"auto", "flat", "shaded"}
+        Brightness model of the fit; "auto" picks per track, from its first
+        detection, the shaded model when it explains the ball clearly better.
     """
 
     def __init__(self, *, bit_depth=8, accel=None, r_min_px=3.0, r_max_px=80.0, max_balls=4,
                  rescan_every=50, max_gap=8, downscale=2, refine=True, window_scale=2.5,
-                 plate_line="auto", inner_frac=0.5):
+                 plate_line="auto", inner_frac=None, model="auto"):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self._fixed_accel = accel
@@ -88,6 +92,7 @@ class DropTracker:
         self.window_scale = window_scale
         self.plate = plate_line
         self.inner_frac = inner_frac
+        self.model = model
         self.active: list[Track] = []
         self.finished: list[Track] = []
         self._next = 0
@@ -96,13 +101,28 @@ class DropTracker:
         self.n_fallbacks = 0
 
     # -- helpers -------------------------------------------------------------
-    def _fit(self, frame, cands, max_shift):
+    def _fit(self, frame, cands, max_shift, model="flat"):
         if not self.refine:
             out = np.zeros((len(cands), 10))
             out[:, :3] = cands[:, :3]
             return out
+        inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
         return fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
-                         inner_frac=self.inner_frac, max_shift_px=max_shift)
+                         inner_frac=inner, max_shift_px=max_shift, model=model)
+
+    def _fit_new(self, frame, cands, max_shift):
+        """Fit new balls with both models (if "auto"); return rows and the model of each."""
+        if self.model != "auto" or not self.refine:
+            m = "flat" if self.model == "auto" else self.model
+            return self._fit(frame, cands, max_shift, m), [m] * len(cands)
+        flat = self._fit(frame, cands, max_shift, "flat")
+        shaded = self._fit(frame, cands, max_shift, "shaded")
+        rows, models = [], []
+        for a, b in zip(flat, shaded):
+            use_b = b[9] == OK and (a[9] != OK or b[6] < 0.8 * a[6])
+            rows.append(b if use_b else a)
+            models.append("shaded" if use_b else "flat")
+        return np.array(rows), models
 
     def _below_plate(self, x, y, r):
         return self.plate is not None and y > _plate_y(self.plate, x) - 0.5 * r
@@ -127,15 +147,17 @@ class DropTracker:
         keep = np.array(keep)[: max(0, self.max_balls - len(self.active))]
         if len(keep) == 0:
             return
-        out = self._fit(frame, np.column_stack([keep[:, :3], np.full(len(keep), 0.7)]),
-                        max_shift=float(keep[:, 2].max()))
-        for row in out:
+        out, models = self._fit_new(frame, np.column_stack([keep[:, :3], np.full(len(keep), 0.7)]),
+                                    max_shift=float(keep[:, 2].max()))
+        for row, m in zip(out, models):
             if row[9] != OK or self._below_plate(row[0], row[1], row[2]):
                 continue
             t = Track(self._next)
             self._next += 1
             t.add(i, row[0], row[1], row[2])
             t.s = row[3] if self.refine else 0.7
+            t.bg = float(row[4]) if self.refine else None
+            t.model = m
             self.active.append(t)
 
     def _search_window(self, frame, t, px, py, i):
@@ -152,7 +174,15 @@ class DropTracker:
         if x1 - x0 < 8 or y1 - y0 < 8:
             return None
         crop = frame[y0:y1, x0:x1]
-        c = find_candidates(crop, bit_depth=self.bits, r_min_px=0.6 * r, r_max_px=1.6 * r, downscale=1)
+        mask = None
+        if self.plate is not None:
+            yy, xx = np.mgrid[y0:y1, x0:x1]
+            mask = (yy <= _plate_y(self.plate, xx) - 0.5).astype(np.uint8)
+        # the ball's own background level (from its last fit) is a better
+        # background than a median over a window that may hold the plate edge
+        bg = t.bg * 255.0 if t.bg is not None else None
+        c = find_candidates(crop, bit_depth=self.bits, r_min_px=0.6 * r, r_max_px=1.6 * r, downscale=1,
+                            mask=mask, bg=bg)
         if len(c) == 0:
             return None
         c[:, 0] += x0
@@ -161,7 +191,7 @@ class DropTracker:
         if len(c) == 0:
             return None
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
-        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r)
+        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model)
         if out[0, 9] != OK:
             return None
         return out[0]
@@ -177,25 +207,38 @@ class DropTracker:
                 self.accel = a
         if self.active:
             preds = []
+            bounced = []
             for t in self.active:
                 px, py = t.predict(i, self.accel)
-                py = _bounce(self.plate, px, py, t.radius)
-                preds.append((px, py, t.radius, t.s))
+                pyb = _bounce(self.plate, px, py, t.radius)
+                bounced.append(pyb != py)
+                preds.append((px, pyb, t.radius, t.s))
             preds = np.array(preds)
             if self.refine:
-                out = self._fit(frame, preds, max_shift=float(0.5 * preds[:, 2].max() + 1.0))
+                out = np.zeros((len(preds), 10))
+                for m in ("flat", "shaded"):
+                    sel = np.array([t.model == m for t in self.active])
+                    if sel.any():
+                        out[sel] = self._fit(frame, preds[sel],
+                                             max_shift=float(0.5 * preds[sel, 2].max() + 1.0), model=m)
             else:
                 out = np.full((len(preds), 10), np.nan)
                 out[:, 9] = -1
-            for t, p, row in zip(self.active, preds, out):
+            for t, p, row, b in zip(self.active, preds, out, bounced):
                 good = (row[9] == OK and abs(row[2] - p[2]) < 0.25 * p[2] + 1.0
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
-                if not good:
-                    row = self._search_window(frame, t, p[0], p[1], i)
+                if b:
+                    t.uncertain = 2  # this frame and the next: the velocity changed
+                if not good or t.uncertain > 0:
+                    alt = self._search_window(frame, t, p[0], p[1], i)
+                    if not good or (alt is not None and alt[6] < row[6]):
+                        row = alt  # the fit that explains the pixels better
+                t.uncertain = max(0, t.uncertain - 1)
                 if row is not None:
                     t.add(i, row[0], row[1], row[2])
                     if self.refine:
                         t.s = float(row[3])
+                        t.bg = float(row[4])
             still = []
             for t in self.active:
                 if t.frames[-1] != i:

@@ -32,6 +32,9 @@ class Track:
     r: list = field(default_factory=list)
     s: float = 0.7
     misses: int = 0
+    model: str = "flat"
+    bg: float | None = None
+    uncertain: int = 0
 
     def add(self, frame: int, x: float, y: float, r: float) -> None:
         self.frames.append(frame)

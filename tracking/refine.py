@@ -2,22 +2,28 @@
 
 The model of the image near one ball is
 
-    I(x, y) = bg + gx (x - x0) + gy (y - y0)
-              + E((r - d) / s) * (amp + q sqrt(1 - d^2 / r^2) + lx (x - cx) / r + ly (y - cy) / r),
+    I(x, y) = bg + gx (x - x0) + gy (y - y0) + E((r - d) / s) * L(x, y),
     d = sqrt((x - cx)^2 + (y - cy)^2),  E(u) = 1 / (1 + exp(-1.702 u)),
 
 a disk of radius ``r`` centred at ``(cx, cy)`` whose edge is blurred by
 about a Gaussian of width ``s`` (the logistic E is within 1 % of the normal
-distribution function) (optics, pixel integration, slight defocus) on a
-background with a linear gradient (uneven light).  ``amp`` is the ball's
-contrast at its rim, negative for a dark ball on a bright background (backlit)
-and positive for a bright one.  ``q, lx, ly`` shade the ball like a matte
-sphere, whose brightness is the dot product of the light direction with the
-surface normal ``(dx/r, dy/r, sqrt(1 - d^2/r^2))``: a front-lit ball is
-brighter towards the light and dark at the rim on the far side, where its
-edge may be darker than the background on one side and brighter on the
-other.  (Clamping of the shadow side is not modelled; the robust weights take
-care of it and of the specular highlight.)
+distribution function: optics, pixel integration, slight defocus) on a
+background with a linear gradient (uneven light).  The ball's own brightness
+``L`` (relative to the background) is one of two models:
+
+* ``flat``: ``L = a``, a silhouette (a backlit ball: ``a < 0``);
+* ``shaded``: a sphere lit from one side, ambient plus clamped diffuse light,
+  darkened towards the limb::
+
+      L = (a + softplus(lx u + ly v + q w)) * (1 - k + k sqrt(w)),
+      u = (x - cx) / r,  v = (y - cy) / r,  w = sqrt(1 - u^2 - v^2),
+
+  ``(u, v, w)`` is the surface normal, ``softplus`` a smooth ``max(0, .)``
+  (the side turned away from the light gets ambient light only) and ``k`` the
+  strength of the limb darkening of a shiny ball (grazing normals reflect the
+  dark surroundings).  On such a ball the rim is brighter than the
+  background on the lit side and darker on the other; a model without the
+  clamp or the limb is pulled a few tenths of a pixel towards the light.
 
 Only pixels in a band around the edge enter the fit (``inner_frac * r`` to
 ``r + outer``): the centre is set by the edge, so a specular highlight or
@@ -55,10 +61,13 @@ MOVED_TOO_FAR = 3
 BAD_SHAPE = 4
 
 _K_LOGISTIC = 1.702  # logistic(1.702 u) ~ standard normal CDF of u
-_NP = 11  # parameters: cx, cy, r, s, bg, amp, gx, gy, q, lx, ly
+_NP = 12  # parameters: cx, cy, r, s, bg, gx, gy, a, lx, ly, q, k (the last four: shaded only)
+_BETA = 10.0  # sharpness of the softplus clamp of the diffuse term
+_K0 = 0.3  # starting limb darkening
 _S_MIN = 0.2
 _SQ_MIN = 0.01  # sqrt(1 - rho) is clamped at 0.1 so its slope stays finite at the rim
-_S_MAX_FRAC = 0.5  # edge width at most half the radius
+_S_MAX_FRAC = 0.2  # edge width at most a fifth of the radius (or _S_MAX_PX)
+_S_MAX_PX = 2.5
 
 
 @njit(cache=True)
@@ -112,87 +121,103 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
 
 
 @njit(cache=True)
-def _model_terms(p, x, y, x0, y0, jac):
-    """Model value at (x, y) and its gradient with respect to p (written into jac)."""
+def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
+    """Model value at (x, y); with ``want_jac`` its gradient goes into row ``t`` of ``jm``."""
     dx = x - p[0]
     dy = y - p[1]
     d = math.sqrt(dx * dx + dy * dy)
     if d < 1e-9:
         d = 1e-9
-    s = p[3]
-    r = p[2]
-    u = (r - d) / s
-    # logistic edge: within 1 % of the Gaussian-blurred step, one exp instead of erf + exp
-    e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
-    g = _K_LOGISTIC * e * (1.0 - e)
-    rho = d * d / (r * r)
-    sq = math.sqrt(max(1.0 - rho, _SQ_MIN))
-    level = p[5] + p[8] * sq + (p[9] * dx + p[10] * dy) / r
-    a_g_s = level * g / s
-    # d(sq)/d(cx) = dx / (sq r^2); d(sq)/dr = rho / (sq r)  (zero where clamped)
-    eq = e * p[8] / (sq * r * r) if rho < 1.0 - _SQ_MIN else 0.0
-    jac[0] = a_g_s * dx / d + eq * dx - e * p[9] / r
-    jac[1] = a_g_s * dy / d + eq * dy - e * p[10] / r
-    jac[2] = a_g_s + eq * rho * r - e * (p[9] * dx + p[10] * dy) / (r * r)
-    jac[3] = -a_g_s * u
-    jac[4] = 1.0
-    jac[5] = e
-    jac[6] = x - x0
-    jac[7] = y - y0
-    jac[8] = e * sq
-    jac[9] = e * dx / r
-    jac[10] = e * dy / r
-    return p[4] + p[6] * (x - x0) + p[7] * (y - y0) + level * e
-
-
-@njit(cache=True)
-def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, a, b, jm, rw):
-    """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
-
-    ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through
-    BLAS.  The model is written out here (not called) because this loop is
-    where the time goes; :func:`_model_terms` is the same model.
-    """
-    ss = 0.0
-    cx = p[0]
-    cy = p[1]
     r = p[2]
     s = p[3]
     inv_r = 1.0 / r
-    inv_r2 = inv_r * inv_r
+    u = (r - d) / s
+    e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
+    g = _K_LOGISTIC * e * (1.0 - e)  # dE/du
+    back = p[4] + p[5] * (x - x0) + p[6] * (y - y0)
+    if not shaded:
+        level = p[7]
+        if want_jac:
+            lg = level * g / s
+            jm[t, 0] = lg * dx / d
+            jm[t, 1] = lg * dy / d
+            jm[t, 2] = lg
+            jm[t, 3] = -lg * u
+            jm[t, 4] = 1.0
+            jm[t, 5] = x - x0
+            jm[t, 6] = y - y0
+            jm[t, 7] = e
+            for i in range(8, _NP):
+                jm[t, i] = 0.0
+        return back + e * level
+    rho = d * d * inv_r * inv_r
+    inside = rho < 1.0 - _SQ_MIN
+    w = math.sqrt(1.0 - rho) if inside else math.sqrt(_SQ_MIN)
+    sw = math.sqrt(w)
+    lx = p[8]
+    ly = p[9]
+    q = p[10]
+    k = p[11]
+    z = (lx * dx + ly * dy) * inv_r + q * w
+    bz = _BETA * z
+    if bz > 30.0:
+        sp = z
+        sg = 1.0
+    else:
+        ebz = math.exp(bz)
+        sp = math.log1p(ebz) / _BETA
+        sg = ebz / (1.0 + ebz)
+    amb = p[7] + sp
+    lim = 1.0 - k + k * sw
+    level = amb * lim
+    if want_jac:
+        # derivatives of w, sqrt(w) through rho (zero where w is clamped)
+        if inside:
+            dw_cx = dx * inv_r * inv_r / w  # dw/dcx = -(1/2w) drho/dcx, drho/dcx = -2 dx / r^2
+            dw_cy = dy * inv_r * inv_r / w
+            dw_r = rho * inv_r / w
+        else:
+            dw_cx = 0.0
+            dw_cy = 0.0
+            dw_r = 0.0
+        dsw = 0.5 / sw  # d sqrt(w) / dw
+        dz_cx = -lx * inv_r + q * dw_cx
+        dz_cy = -ly * inv_r + q * dw_cy
+        dz_r = -(lx * dx + ly * dy) * inv_r * inv_r + q * dw_r
+        dl_cx = sg * dz_cx * lim + amb * k * dsw * dw_cx
+        dl_cy = sg * dz_cy * lim + amb * k * dsw * dw_cy
+        dl_r = sg * dz_r * lim + amb * k * dsw * dw_r
+        lg = level * g / s
+        jm[t, 0] = lg * dx / d + e * dl_cx
+        jm[t, 1] = lg * dy / d + e * dl_cy
+        jm[t, 2] = lg + e * dl_r
+        jm[t, 3] = -lg * u
+        jm[t, 4] = 1.0
+        jm[t, 5] = x - x0
+        jm[t, 6] = y - y0
+        el = e * lim
+        jm[t, 7] = el
+        jm[t, 8] = el * sg * dx * inv_r
+        jm[t, 9] = el * sg * dy * inv_r
+        jm[t, 10] = el * sg * w
+        jm[t, 11] = e * amb * (sw - 1.0)
+    return back + e * level
+
+
+@njit(cache=True)
+def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, a, b, jm, rw):
+    """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
+
+    ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through BLAS.
+    """
+    ss = 0.0
     for t in range(n):
-        x = xs[t]
-        y = ys[t]
-        dx = x - cx
-        dy = y - cy
-        d = math.sqrt(dx * dx + dy * dy)
-        if d < 1e-9:
-            d = 1e-9
-        u = (r - d) / s
-        e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
-        g = _K_LOGISTIC * e * (1.0 - e)
-        rho = d * d * inv_r2
-        tilt = (p[9] * dx + p[10] * dy) * inv_r
-        sq = math.sqrt(max(1.0 - rho, _SQ_MIN))
-        level = p[5] + p[8] * sq + tilt
-        a_g_s = level * g / s
-        eq = e * p[8] * inv_r2 / sq if rho < 1.0 - _SQ_MIN else 0.0
-        m = p[4] + p[6] * (x - x0) + p[7] * (y - y0) + level * e
         sw = math.sqrt(wts[t])
-        res = sw * (vs[t] - m)
+        res = sw * (vs[t] - _eval(p, xs[t], ys[t], x0, y0, shaded, jm, t, True))
         rw[t] = res
         ss += res * res
-        jm[t, 0] = sw * (a_g_s * dx / d + eq * dx - e * p[9] * inv_r)
-        jm[t, 1] = sw * (a_g_s * dy / d + eq * dy - e * p[10] * inv_r)
-        jm[t, 2] = sw * (a_g_s + eq * rho * r - e * tilt * inv_r)
-        jm[t, 3] = -sw * a_g_s * u
-        jm[t, 4] = sw
-        jm[t, 5] = sw * e
-        jm[t, 6] = sw * (x - x0)
-        jm[t, 7] = sw * (y - y0)
-        jm[t, 8] = sw * e * sq
-        jm[t, 9] = sw * e * dx * inv_r
-        jm[t, 10] = sw * e * dy * inv_r
+        for i in range(_NP):
+            jm[t, i] *= sw
     jn = jm[:n]
     a[:, :] = np.dot(jn.T, jn)
     b[:] = np.dot(jn.T, rw[:n])
@@ -241,12 +266,13 @@ def _clamp(p, r_lo, r_hi):
         p[2] = r_lo
     if p[2] > r_hi:
         p[2] = r_hi
-    if p[3] > _S_MAX_FRAC * p[2] + _S_MIN:
-        p[3] = _S_MAX_FRAC * p[2] + _S_MIN
+    s_max = max(_S_MAX_PX, _S_MAX_FRAC * p[2])
+    if p[3] > s_max:
+        p[3] = s_max
 
 
 @njit(cache=True)
-def _lm(p, xs, ys, vs, wts, n, x0, y0, max_iter, r_lo, r_hi, tol, jm, rw):
+def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, max_iter, r_lo, r_hi, tol, jm, rw):
     """Levenberg-Marquardt on p in place; return the number of passes over the pixels.
 
     Each pass evaluates the normal equations at a trial point; a trial that
@@ -260,7 +286,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, max_iter, r_lo, r_hi, tol, jm, rw):
     trial = np.empty(_NP)
     lam = 1e-3
     it = 1
-    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, a, b, jm, rw)
+    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, a, b, jm, rw)
     while it < max_iter:
         if not _solve(a, b, lam, step):
             lam *= 10.0
@@ -271,7 +297,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, max_iter, r_lo, r_hi, tol, jm, rw):
             trial[i] = p[i] + step[i]
         _clamp(trial, r_lo, r_hi)
         it += 1
-        ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, a_t, b_t, jm, rw)
+        ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, shaded, a_t, b_t, jm, rw)
         if ss_new <= ss:
             for i in range(_NP):
                 p[i] = trial[i]
@@ -290,7 +316,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, max_iter, r_lo, r_hi, tol, jm, rw):
 
 
 @njit(cache=True)
-def _start_levels(p, xs, ys, vs, n):
+def _start_levels(p, xs, ys, vs, n, shaded):
     """Initial background (outside the disk) and amplitude (inside minus outside)."""
     so = 0.0
     no = 0
@@ -309,18 +335,24 @@ def _start_levels(p, xs, ys, vs, n):
     if no == 0 or ni == 0:
         return False
     p[4] = so / no
-    p[5] = si / ni - p[4]
+    p[5] = 0.0
     p[6] = 0.0
-    p[7] = 0.0
+    contrast = si / ni - p[4]
+    p[7] = contrast
     p[8] = 0.0
     p[9] = 0.0
     p[10] = 0.0
+    p[11] = 0.0
+    if shaded:
+        # softplus(0) = log(2) / beta is part of the ambient term at the start
+        p[11] = _K0
+        p[7] = contrast / (1.0 - _K0 + _K0 * 0.8) - math.log(2.0) / _BETA
     return True
 
 
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
-             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, xs, ys, vs, wts, jm, rw, out):
+             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, xs, ys, vs, wts, jm, rw, out):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -347,23 +379,22 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
             status = TOO_FEW_PIXELS
             break
         if rnd == 0:
-            if not _start_levels(p, xs, ys, vs, n):
+            if not _start_levels(p, xs, ys, vs, n, shaded):
                 status = TOO_FEW_PIXELS
                 break
         for t in range(n):
             wts[t] = 1.0
         if robust and rnd == rounds - 1:
             # Tukey biweight on residuals scaled by their median absolute deviation
-            jac = np.empty(_NP)
             res = np.empty(n)
             for t in range(n):
-                res[t] = abs(vs[t] - _model_terms(p, xs[t], ys[t], cx0, cy0, jac))
+                res[t] = abs(vs[t] - _eval(p, xs[t], ys[t], cx0, cy0, shaded, jm, 0, False))
             mad = np.median(res) * 1.4826
             c = 4.685 * max(mad, 1e-6)
             for t in range(n):
                 q = res[t] / c
                 wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
-        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, max_iter, r_lo, r_hi, 2e-3, jm, rw)
+        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, max_iter, r_lo, r_hi, 2e-3, jm, rw)
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
             break
@@ -373,9 +404,8 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     ss = 0.0
     sw = 0.0
     if n > 0:
-        jac = np.empty(_NP)
         for t in range(n):
-            res = vs[t] - _model_terms(p, xs[t], ys[t], cx0, cy0, jac)
+            res = vs[t] - _eval(p, xs[t], ys[t], cx0, cy0, shaded, jm, 0, False)
             ss += wts[t] * res * res
             sw += wts[t]
     out[0] = p[0]
@@ -383,7 +413,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     out[2] = p[2]
     out[3] = p[3]
     out[4] = p[4]
-    out[5] = p[5]
+    out[5] = p[7]
     out[6] = math.sqrt(ss / sw) if sw > 0 else np.nan
     out[7] = n
     out[8] = total_it
@@ -392,7 +422,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
 
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, out):
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, out):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -412,7 +442,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
     n_ok = 0
     for i in range(cands.shape[0]):
         _fit_one(img, scale, mask, use_mask, cands, i, use_excl, plate, inner_frac, outer,
-                 max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, xs, ys, vs, wts, jm, rw, out[i])
+                 max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, xs, ys, vs, wts, jm, rw, out[i])
         if out[i, 9] == OK:
             n_ok += 1
     return n_ok
@@ -437,6 +467,7 @@ def fit_disks(
     max_shift_px: float | None = None,
     r_max_px: float | None = None,
     r_range: tuple[float, float] = (0.7, 1.4),
+    model: str = "flat",
 ) -> np.ndarray:
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -472,13 +503,19 @@ def fit_disks(
     r_range : (lo, hi)
         The fitted radius stays within these factors of its start; a fit that
         ends on a bound fails (status ``BAD_SHAPE``).
+    model : {"flat", "shaded"}
+        The ball's brightness model (see the module notes): a silhouette, or a
+        sphere lit from one side.
 
     Returns
     -------
     ndarray, shape (n, 10), float64
         Columns :data:`FIT_COLUMNS`: ``x_px, y_px, r_px, s_px, bg, amp, rms, n_pix,
-        n_iter, status``; ``bg``, ``amp``, ``rms`` in scaled sample units.
+        n_iter, status``; ``bg``, ``amp`` (the ball's level ``a``), ``rms`` in
+        scaled sample units; ``n_iter`` counts passes over the pixels.
     """
+    if model not in ("flat", "shaded"):
+        raise ValueError(f"model {model!r}: must be 'flat' or 'shaded'")
     cands = np.asarray(candidates, dtype=np.float64)
     if cands.ndim != 2 or cands.shape[1] not in (3, 4):
         raise ValueError(f"candidates of shape {cands.shape}: need (n, 3) or (n, 4)")
@@ -499,7 +536,7 @@ def fit_disks(
         r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
     fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
-                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), out)
+                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), model == "shaded", out)
     return out
 
 

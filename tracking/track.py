@@ -93,7 +93,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
         Reduction factor of full-frame detection.
     inner_frac : float, optional
         Inner edge of the fitted edge band as a fraction of the radius
-        (default 0.5 in drop mode, 0.6 in chamber mode).
+        (default 0.5 for silhouettes, 0.6 for shaded balls).
     plate_line : "auto", None or (y0_px, slope)
         Drop mode: the plate's top edge ``y = y0 + slope * x``; "auto" finds it.
     drum : "auto", None or (x_px, y_px, r_px)
@@ -146,7 +146,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                 tr = DropTracker(bit_depth=info.bit_depth, accel=accel, r_min_px=r_min_px,
                                  r_max_px=r_max_px, max_balls=max_balls or 4, refine=refine,
                                  downscale=downscale, plate_line=plate_line,
-                                 inner_frac=0.5 if inner_frac is None else inner_frac)
+                                 inner_frac=inner_frac)
                 with _progress(total, progress, "track drop") as bar:
                     for i, frame in rd:
                         if max_frames is not None and i >= max_frames:

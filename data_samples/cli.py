@@ -64,8 +64,11 @@ def register(subparsers) -> None:
                    "above the plate at release (m, default 0.1)")
     d.add_argument("--vx-mps", type=float, help="launch speed along the plate (m/s)")
     d.add_argument("--omega0-radps", type=float, help="initial spin (rad/s, counter-clockwise)")
-    d.add_argument("--law", help="normal restitution law: 'constant' (uses --e-n), or a curve "
-                   "file *.json (schema ballmill.curve/1: constant, viscoelastic, power, table)")
+    d.add_argument("--law", help="normal restitution law: 'constant' (uses --e-n), a curve "
+                   "file *.json (schema ballmill.curve/1), or inline JSON such as "
+                   "'{\"model\": \"power\", \"v_c_mps\": 0.5, \"p\": 0.25}' (models: constant, "
+                   "viscoelastic beta_v, power v_c_mps p, thornton v_y_mps e_el, exponential "
+                   "e0 e_inf v_star_mps, table v_mps value; speeds in m/s)")
     d.add_argument("--beta-v", type=float, help="viscoelastic law e_n(v) of physics.md 2.2 with "
                    "this beta_v ((s/m)^0.2); overrides --law")
     d.add_argument("--e-n", type=float, help="constant normal restitution, 0..1 (default 0.9)")

@@ -9,6 +9,8 @@ are written here (physics.md section 2) rather than imported from
 * ``constant``: ``e_n`` for every impact;
 * ``viscoelastic``: the rational form of physics.md 2.2 with ``x = sqrt(beta_v) v**0.1``;
 * ``power``: ``e_n = min(1, (v / v_c_mps) ** -p)`` (physics.md 2.4 d);
+* ``thornton``: elastic-perfectly plastic, yield speed ``v_y_mps``, times ``e_el`` (physics.md 2.3);
+* ``exponential``: ``e_inf + (e0 - e_inf) exp(-v / v_star_mps)`` (physics.md 2.4 e);
 * ``table``: linear interpolation in a table of ``v_mps`` -> ``value``, held
   constant outside the table's range.
 
@@ -24,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-MODELS = ("constant", "viscoelastic", "power", "table")
+MODELS = ("constant", "viscoelastic", "power", "thornton", "exponential", "table")
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,14 @@ class Law:
             e = num / (num + 1.15345 * x**2 + 0.577977 * x**3 + 0.532178 * x**4)
         elif self.model == "power":
             e = 1.0 if v <= 0.0 else min(1.0, (v / p["v_c_mps"]) ** (-p["p"]))
+        elif self.model == "thornton":
+            e = p["e_el"]
+            if v > p["v_y_mps"]:
+                r = p["v_y_mps"] / v
+                e *= (math.sqrt(6.0 * math.sqrt(3.0) / 5.0) * math.sqrt(1.0 - r * r / 6.0)
+                      * (r / (r + 2.0 * math.sqrt(6.0 / 5.0 - r * r / 5.0))) ** 0.25)
+        elif self.model == "exponential":
+            e = p["e_inf"] + (p["e0"] - p["e_inf"]) * math.exp(-v / p["v_star_mps"])
         else:  # table
             e = float(np.interp(v, p["v_mps"], p["value"]))
         return min(1.0, max(0.0, float(e)))
@@ -82,15 +92,14 @@ def _number(name: str, value, lo: float, hi: float, lo_open: bool = False) -> fl
     return x
 
 
-def _from_mapping(spec: dict, e_n: float, where: str, source: str | None = None) -> Law:
+def _from_mapping(spec: dict, e_n: float, where: str, source: str | None = None,
+                  inline: bool = True) -> Law:
     model = spec.get("model")
     if model not in MODELS:
         raise ValueError(f"{where} model = {model!r}: allowed are {', '.join(MODELS)}")
-    params = dict(spec.get("params", {}))
-    # a dict given inline may carry its parameters at the top level
-    params.update({k: v for k, v in spec.items() if k not in ("model", "params", "schema",
-                                                              "quantity", "pair", "v_range_mps",
-                                                              "table", "source")})
+    params = dict(spec.get("params") or {})
+    if inline:  # a dict given inline may carry its parameters at the top level
+        params.update({k: v for k, v in spec.items() if k not in ("model", "params", "table")})
     if model == "constant":
         e = params.get("e_n", params.get("value", e_n))
         return Law("constant", {"e_n": _number(f"{where} e_n", e, 0.0, 1.0)}, source)
@@ -106,7 +115,23 @@ def _from_mapping(spec: dict, e_n: float, where: str, source: str | None = None)
         vc = _number(f"{where} v_c_mps", params["v_c_mps"], 0.0, 1e6, lo_open=True)
         pp = _number(f"{where} p", params["p"], 0.0, 10.0)
         return Law("power", {"v_c_mps": vc, "p": pp}, source)
-    table = spec.get("table", params)
+    if model == "thornton":
+        if "v_y_mps" not in params:
+            raise ValueError(f"{where} thornton law needs v_y_mps (m/s, > 0) and optionally e_el")
+        vy = _number(f"{where} v_y_mps", params["v_y_mps"], 0.0, 1e6, lo_open=True)
+        eel = _number(f"{where} e_el", params.get("e_el", 1.0), 0.0, 1.0)
+        return Law("thornton", {"v_y_mps": vy, "e_el": eel}, source)
+    if model == "exponential":
+        for key in ("e0", "e_inf", "v_star_mps"):
+            if key not in params:
+                raise ValueError(f"{where} exponential law needs e0, e_inf (0..1) and "
+                                 f"v_star_mps (m/s, > 0)")
+        return Law("exponential", {
+            "e0": _number(f"{where} e0", params["e0"], 0.0, 1.0),
+            "e_inf": _number(f"{where} e_inf", params["e_inf"], 0.0, 1.0),
+            "v_star_mps": _number(f"{where} v_star_mps", params["v_star_mps"], 0.0, 1e6,
+                                  lo_open=True)}, source)
+    table = spec.get("table") or params
     try:
         v = np.asarray(table["v_mps"], dtype=float)
         val = np.asarray(table["value"], dtype=float)
@@ -144,6 +169,14 @@ def make_law(law, e_n: float = 0.9) -> Law:
         return _from_mapping(law, e_n, "law")
     if isinstance(law, (str, Path)):
         s = str(law)
+        if s.lstrip().startswith("{"):
+            try:
+                spec = json.loads(s)
+            except json.JSONDecodeError as exc:
+                raise ValueError(f"law = {s!r}: not valid JSON ({exc.msg})") from None
+            if not isinstance(spec, dict):
+                raise ValueError(f"law = {s!r}: give a JSON object with 'model'")
+            return _from_mapping(spec, e_n, "law")
         if s == "constant":
             return Law("constant", {"e_n": e_n})
         if s in MODELS:
@@ -163,5 +196,5 @@ def make_law(law, e_n: float = 0.9) -> Law:
             raise ValueError(f"law = {s!r}: a curve file holds a JSON object")
         if spec.get("quantity", "e_n") != "e_n":
             raise ValueError(f"law = {s!r}: quantity = {spec.get('quantity')!r}, must be 'e_n'")
-        return _from_mapping(spec, e_n, f"law file {path.name}:", source=str(path))
+        return _from_mapping(spec, e_n, f"law file {path.name}:", source=str(path), inline=False)
     raise ValueError(f"law = {law!r}: allowed are 'constant', a dict with 'model', or a curve file")

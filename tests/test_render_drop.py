@@ -287,3 +287,50 @@ def test_12bit_tiff_and_deterministic_noise(tmp_path):
         assert fa_.read_bytes() == fb_.read_bytes()
     vid = json.loads((a.out_dir / "video.json").read_text())
     assert vid["fps"] == 1000.0 and vid["frame_count"] == len(fa) == 11
+
+
+def test_ball_comes_to_rest_as_defined(tmp_path):
+    fps, e, h0 = 500.0, 0.5, 0.02
+    res = render_drop(tmp_path / "rest", radius_m=0.002, px_per_m=2000.0, fps=fps, width_px=64,
+                      height_px=120, drop_height_m=h0, e_n=e, **CLEAN)
+    truth = res.truth
+    imps = truth["impacts"]
+    v_rest = G / (2 * fps)  # a flight shorter than one frame interval
+    assert truth["rest_speed_mps"] == pytest.approx(v_rest)
+    # every rebound but the last is at least v_rest; the last would have been below it
+    assert all(i["v_out_mps"] >= v_rest for i in imps[:-1])
+    assert imps[-1]["v_out_mps"] == 0.0 and e * imps[-1]["v_in_mps"] < v_rest
+    assert truth["rest_time_s"] == imps[-1]["t_impact_s"]
+    # before the Zeno limit t_Z = t1 + (2 v1 / g) e / (1 - e)
+    v1 = math.sqrt(2 * G * h0)
+    assert truth["rest_time_s"] < math.sqrt(2 * h0 / G) + 2 * v1 / G * e / (1 - e)
+    # default duration: until rest plus 0.05 s; the ball then sits on the plate
+    assert truth["duration_s"] == pytest.approx(math.floor((truth["rest_time_s"] + 0.05) * fps)
+                                                / fps)
+    tr = pd.read_csv(res.truth_tracks_path)
+    after = tr[tr.t_s > truth["rest_time_s"]]
+    contact_y = truth["plate"]["point_m"][1] + truth["radius_m"]
+    assert len(after) > 10 and np.allclose(after.y_m, contact_y, atol=1e-12)
+
+
+def test_visible_fraction_at_the_image_border(tmp_path):
+    # a fast horizontal launch carries the ball out through the right edge
+    res = render_drop(tmp_path / "edge", radius_m=0.002, px_per_m=4000.0, fps=1000.0,
+                      width_px=100, height_px=200, drop_height_m=0.01, vx_mps=1.0,
+                      duration_s=0.07, blur=False, **CLEAN)
+    tr = pd.read_csv(res.truth_tracks_path)
+    r = res.truth["radius_px"]
+    edge = 99.5  # right border of the last pixel column
+    seen = 0
+    for _, row in tr.iterrows():
+        d = edge - row.x_px  # signed distance of the centre from the border
+        if d >= r:
+            ref = 1.0
+        elif d <= -r:
+            ref = 0.0
+        else:  # minus the circular segment beyond the border, at distance d from the centre
+            seg = r * r * math.acos(d / r) - d * math.sqrt(r * r - d * d)
+            ref = 1 - seg / (math.pi * r * r)
+            seen += 1
+        assert row.visible_fraction == pytest.approx(ref, abs=0.01)
+    assert seen >= 2 and tr.visible_fraction.iloc[-1] == 0.0

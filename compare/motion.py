@@ -89,8 +89,8 @@ def compare_motion(
     Returns
     -------
     dict
-        JSON-ready: ``speed`` (``n_simulated``, ``n_tracked``, medians in m/s and one entry per
-        distance), ``occupancy`` (``js``, ``tv``, ``bins``, ``edges_m`` and both maps as nested
+        JSON-ready: ``speed`` (``n_simulated``, ``n_tracked``, medians in m/s, percentiles 0..100
+        of both as ``quantiles``, and one entry per distance), ``occupancy`` (``js``, ``tv``, ``bins``, ``edges_m`` and both maps as nested
         lists indexed [y][z]), ``median_speed`` per source (``t_s``, ``median_speed_mps`` lists,
         ``steady_time_s`` or None with ``steady_reason``).
     """
@@ -116,6 +116,11 @@ def compare_motion(
         "n_tracked": int(b.size),
         "median_simulated_mps": float(np.median(a)),
         "median_tracked_mps": float(np.median(b)),
+        "quantiles": {
+            "p": np.linspace(0, 1, 101).tolist(),
+            "simulated_mps": np.quantile(a, np.linspace(0, 1, 101)).tolist(),
+            "tracked_mps": np.quantile(b, np.linspace(0, 1, 101)).tolist(),
+        },
         **{k: r.to_dict() for k, r in dist.items()},
     }
 

@@ -72,3 +72,35 @@ def test_too_short_tracks_are_refused():
         compare_motion(df, df, CAM, 0.065)
     with pytest.raises(ValueError, match="frame_stride"):
         compare_motion(df, df, CAM, 0.065, frame_stride=0)
+
+
+# ---------------------------------------------------------------- report
+
+
+def test_report_states_the_verdicts_and_writes_readable_plots(tmp_path):
+    import cv2
+
+    from compare.replay import replay_drop
+    from compare.report import write_report
+
+    sim, *_ = circling_balls(3, speed_scale=1.3)
+    trk, *_ = circling_balls(4)
+    res = compare_motion(sim, trk, CAM, 0.065, n_boot=100, frame_stride=10)
+    t = np.arange(400) / 2000.0
+    drop = pd.DataFrame({"t_s": t, "y_m": np.maximum(0.05 - 0.5 * 9.81 * t**2, 0.0025)})
+    rep = replay_drop(drop.iloc[:150], 0.8, 0.0025)
+    path = write_report(res, tmp_path / "report", replay=rep, title="test")
+    text = path.read_text()
+    assert text.startswith("# test")
+    for key, label in (("wasserstein", "Wasserstein"), ("ks", "Kolmogorov"), ("js", "Jensen")):
+        row = next(line for line in text.splitlines() if line.startswith(f"| {label}"))
+        assert ("**different**" in row) == res["speed"][key]["significant"]
+    for png in ("speed_cdf.png", "occupancy.png", "median_speed.png", "drop_replay.png"):
+        assert f"({png})" in text
+        img = cv2.imread(str(path.parent / png))
+        assert img is not None and img.shape[0] > 100
+    with pytest.raises(FileExistsError):
+        write_report(res, tmp_path / "report")
+    with pytest.raises(ValueError, match="compare_motion"):
+        write_report({"speed": {}}, tmp_path / "bad")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]

@@ -93,6 +93,42 @@ class MillGeometry:
         t = np.asarray(t_s, dtype=np.float64)
         return self.blade_angle0_rad + self.omega_rad_s * t[..., None]
 
+    def to_dict(self) -> dict:
+        """JSON-ready description (the keys of the renderer's ``truth.json`` geometry)."""
+        return {
+            "drum_radius_m": float(self.drum_radius_m),
+            "drum_length_m": float(self.drum_length_m),
+            "hub_radius_m": float(self.hub_radius_m),
+            "n_blades": self.n_blades,
+            "tip_radius_m": self.tip_radius_m.tolist(),
+            "blade_thickness_m": (2 * self.blade_half_thickness_m).tolist(),
+            "blade_angle0_rad": self.blade_angle0_rad.tolist(),
+            "blade_x_lo_m": self.blade_x_lo_m.tolist(),
+            "blade_x_hi_m": self.blade_x_hi_m.tolist(),
+            "rpm": float(self.omega_rad_s * 60.0 / (2 * np.pi)),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "MillGeometry":
+        """From :meth:`to_dict` output or a chamber renderer ``truth.json`` ``geometry`` object."""
+        try:
+            k = len(d.get("blade_angle0_rad", []))
+            thick = np.asarray(d.get("blade_thickness_m", 0.0), dtype=np.float64)
+            return cls(
+                drum_radius_m=float(d["drum_radius_m"]),
+                drum_length_m=float(d["drum_length_m"]),
+                hub_radius_m=float(d.get("hub_radius_m", 0.0)),
+                tip_radius_m=np.asarray(d.get("tip_radius_m", 0.0), dtype=np.float64) if k else 0.0,
+                blade_half_thickness_m=0.5 * thick if k else 0.0,
+                blade_angle0_rad=d.get("blade_angle0_rad", []),
+                blade_x_lo_m=d.get("blade_x_lo_m", []),
+                blade_x_hi_m=d.get("blade_x_hi_m", []),
+                omega_rad_s=2 * np.pi * float(d.get("rpm", 0.0)) / 60.0,
+            )
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"geometry: need drum_radius_m and drum_length_m (and the blade lists); "
+                             f"missing or bad {exc}") from None
+
     @classmethod
     def from_rotor(cls, rotor, drum_radius_m: float, drum_length_m: float) -> "MillGeometry":
         """From the simulator's rotor description (any object with its ``Rotor`` attributes:
@@ -119,15 +155,16 @@ class MillGeometry:
         blade_thickness_m: float = 0.005,
         blade_width_m: float = 0.025,
         n_blades: int = 4,
-        rpm: float = 1000.0,
+        rpm: float = 1300.0,
     ) -> "MillGeometry":
-        """Blades evenly spaced along the shaft, each turned 360/n degrees from the previous one.
+        """Blades along the shaft at a pitch of 1.5 blade widths around x = 0, each turned 360/n
+        degrees from the previous one (the layout the chamber renderer draws by default).
 
         Defaults are physics.md section 6's assumed chamber (0.13 m x 0.15 m, four 5 mm x 25 mm
         paddles staggered 90 degrees along the shaft).
         """
         k = np.arange(n_blades)
-        centres = -0.5 * drum_length_m + (k + 0.5) * drum_length_m / n_blades
+        centres = (k - 0.5 * (n_blades - 1)) * 1.5 * blade_width_m
         return cls(
             drum_radius_m=drum_radius_m,
             drum_length_m=drum_length_m,

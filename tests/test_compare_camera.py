@@ -329,9 +329,9 @@ def test_visible_balls_agrees_with_the_renderers_visible_fraction(distance_m, tm
     res = render.render_chamber(tmp_path / "clip", df, fps=1000.0, width_px=300, height_px=300,
                                 distance_m=distance_m, initial_angle_deg=20.0, progress=False)
     g = res.truth["geometry"]
-    geom = MillGeometry(g["drum_radius_m"], g["drum_length_m"], g["hub_radius_m"], g["tip_radius_m"],
-                        g["blade_thickness_m"] / 2, g["blade_angle0_rad"], g["blade_x_lo_m"], g["blade_x_hi_m"],
-                        2 * np.pi * g["rpm"] / 60)
+    geom = MillGeometry.from_dict(g)
+    assert np.allclose(geom.blade_x_lo_m, MillGeometry.simple_rotor().blade_x_lo_m)  # same default layout
+    assert MillGeometry.from_dict(geom.to_dict()).to_dict() == geom.to_dict()
     cam = ChamberCamera.from_dict(res.truth["camera"], 300, 300)
     truth = pd.read_csv(res.truth_tracks_path).sort_values("particle")
     vis = visible_balls(truth[["x_m", "y_m", "z_m"]].to_numpy(), 0.0025, cam, geom, 0.0, depth_m=1.0)

@@ -60,6 +60,8 @@ OBLIQUE_MIN_SLIP_MPS = 0.02
 #: ball at rest, not a flight.
 REST_RANGE_M = 1e-4
 REST_RANGE_SIGMAS = 20.0
+#: Largest gap (frames) between two tracks that are joined into one.
+STITCH_MAX_GAP_FRAMES = 30
 #: Impacts spread further than this along the plate (m) also give its slope.
 SLOPE_MIN_SPREAD_M = 0.002
 
@@ -71,6 +73,7 @@ class _Track:
     frame: np.ndarray
     t: np.ndarray
     p: np.ndarray  # (N, 2) metres, x right, y up
+    radius: float = float("nan")  # m, median over the track
 
 
 # --------------------------------------------------------------------------- input
@@ -125,6 +128,7 @@ def _split_tracks(label, df, fps, px_per_m):
             )
     good = np.isfinite(x) & np.isfinite(y)
     part = df["particle"].to_numpy()
+    r = df["r_px"].to_numpy(float) / px_per_m if "r_px" in cols else None
     out = []
     for pid in pd.unique(part[good]):
         m = good & (part == pid)
@@ -133,7 +137,8 @@ def _split_tracks(label, df, fps, px_per_m):
         if np.any(np.diff(f) == 0):
             dup = int(f[np.argmax(np.diff(f) == 0)])
             raise ValueError(f"{label}: particle {pid} has two rows for frame {dup}; one detection per frame allowed")
-        out.append(_Track(label, int(pid), f, t[m][order], np.column_stack([x[m][order], y[m][order]])))
+        rad = float(np.nanmedian(r[m])) if r is not None and np.any(np.isfinite(r[m])) else float("nan")
+        out.append(_Track(label, int(pid), f, t[m][order], np.column_stack([x[m][order], y[m][order]]), rad))
     return out
 
 
@@ -272,6 +277,10 @@ class _Analysis:
             def height(v, f1=f1, f2=f2):
                 return _meeting_point(_with(f1, v[0], v[1], f1.c, f1.d), _with(f2, v[2], v[3], f2.c, f2.d))[1]
 
+            t_star = _meeting_point(f1, f2)[0]
+            # flights of one bounce meet between their last and first frames
+            if not (f1.t_last - self.dt <= t_star <= f2.t_first + self.dt):
+                continue
             z, err = _propagate(height, x, cov)
             if np.isfinite(z) and np.isfinite(err):
                 zs.append(z)
@@ -412,7 +421,7 @@ def _tangential(first, f1, f2):
 
 def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolerance=0.03,
                 fit_direction=True, guard_intervals=1.0, exposure_s=None, min_points=5,
-                progress=None):
+                stitch=True, progress=None):
     """One row per impact from tracked drop tests.
 
     Parameters
@@ -445,6 +454,10 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         used (this matters only if it exceeds ``2 * guard_intervals / fps``).
     min_points : int
         Fewest frames a flight needs to be fitted (>= 3).
+    stitch : bool
+        Join tracks that a tracker broke (one ends, another starts within
+        :data:`STITCH_MAX_GAP_FRAMES` frames nearby): a drop test has one ball,
+        and a break at an impact would lose it.
     progress : bool, optional
         Show a progress bar over sources (default: only on a terminal).
 
@@ -479,13 +492,43 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
     rows, diags = [], []
     for label, df in tqdm(sources, desc="restitution", unit="source", disable=not show, file=sys.stderr):
         src_rows, diag = _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance,
-                                         fit_direction, guard, int(min_points))
+                                         fit_direction, guard, int(min_points), bool(stitch))
         rows.extend(src_rows)
         diags.append(diag)
     out = pd.DataFrame(rows, columns=IMPACT_COLUMNS + EXTRA_COLUMNS)
     out = out.sort_values(["source", "particle", "t_impact_s"], kind="stable").reset_index(drop=True)
     out.attrs["sources"] = diags
     return out
+
+
+def _stitch(tracks, fps, max_gap_frames=STITCH_MAX_GAP_FRAMES):
+    """Join tracks of one ball that a tracker broke (often at an impact).
+
+    Track B continues track A if it starts after A ends, within
+    ``max_gap_frames`` frames, and its first centre lies within the distance
+    a ball moving at 5 m/s covers in the gap (at least one radius, 2 mm if
+    radii are unknown) of A's last centre. Returns the joined tracks and the
+    number of joins.
+    """
+    tracks = sorted(tracks, key=lambda tr: tr.frame[0])
+    out, joins = [], 0
+    for tr in tracks:
+        best = None
+        for i, a in enumerate(out):
+            gap = tr.frame[0] - a.frame[-1]
+            if not 0 < gap <= max_gap_frames:
+                continue
+            reach = max(a.radius if np.isfinite(a.radius) else 0.002, 5.0 * gap / fps)
+            if np.hypot(*(tr.p[0] - a.p[-1])) <= reach and (best is None or gap < best[1]):
+                best = (i, gap)
+        if best is None:
+            out.append(tr)
+            continue
+        a = out[best[0]]
+        out[best[0]] = _Track(a.source, a.particle, np.concatenate([a.frame, tr.frame]),
+                              np.concatenate([a.t, tr.t]), np.vstack([a.p, tr.p]), a.radius)
+        joins += 1
+    return out, joins
 
 
 def _trim_rest(track, band):
@@ -507,7 +550,7 @@ def _trim_rest(track, band):
     if start == 0 and end == n:
         return track
     sl = slice(start, end)
-    return _Track(track.source, track.particle, track.frame[sl], track.t[sl], track.p[sl])
+    return _Track(track.source, track.particle, track.frame[sl], track.t[sl], track.p[sl], track.radius)
 
 
 def _positive(name, value, unit):
@@ -521,10 +564,13 @@ def _positive(name, value, unit):
 
 
 def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_direction, guard,
-                    min_points):
+                    min_points, stitch):
     tracks = _split_tracks(label, df, fps, px_per_m)
     if not tracks:
         raise ValueError(f"{label}: no detections with finite positions")
+    joins = 0
+    if stitch:
+        tracks, joins = _stitch(tracks, fps)
     # 1) flights along the image's up axis, for the common acceleration
     up0 = np.array([0.0, 1.0])
     flights, n_detected, longest = [], 0, 0
@@ -562,7 +608,7 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
             f"at --fps {fps:g} the bounces are too few frames apart to be told apart; film faster"
         )
     diag = {"source": label, "g_fit_mps2": gf.g, "g_fit_err_mps2": gf.g_err,
-            "roll_deg": math.degrees(gf.roll_rad), "n_flights": gf.n_flights}
+            "roll_deg": math.degrees(gf.roll_rad), "n_flights": gf.n_flights, "tracks_joined": joins}
     rel = gf.g / g_mps2 - 1.0
     if abs(rel) > g_tolerance and gf.g_err < 0.5 * g_tolerance * g_mps2:
         raise ValueError(

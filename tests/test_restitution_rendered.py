@@ -1,0 +1,85 @@
+"""Acceptance on rendered drop-test videos tracked by the project's own tracker.
+
+render (exact truth) -> tracking.track -> restitution -> compare with truth.json.
+The default tests use small frames to stay fast; the slow matrix covers more
+looks, laws, frame rates and many impacts for the error-bar coverage.
+"""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+render_drop = pytest.importorskip("data_samples.render").render_drop
+track_video = pytest.importorskip("tracking.track").track
+
+from restitution import fit_curve, restitution  # noqa: E402
+
+
+def rendered(tmp_path_factory, name, **kw):
+    out = tmp_path_factory.mktemp("restitution") / name
+    kw.setdefault("supersample", 2)
+    kw.setdefault("duration_s", 0.6)
+    kw.setdefault("drop_height_m", 0.08)
+    r = render_drop(out, progress=False, **kw)
+    tracks = track_video(r.video_path, fps=kw["fps"], px_per_m=kw.get("px_per_m", 5000.0),
+                         mode="drop", progress=False)
+    imp = restitution(tracks, kw["fps"], kw.get("px_per_m", 5000.0))
+    return imp, pd.DataFrame(r.truth["impacts"]), r.truth
+
+
+def matched(imp, truth, fps):
+    """Truth impact of each measured one; no two measured share one, each within a frame."""
+    t = truth.t_impact_s.to_numpy()
+    j = np.array([int(np.argmin(np.abs(t - x))) for x in imp.t_impact_s])
+    assert len(set(j)) == len(j), "one true impact reported twice"
+    m = truth.iloc[j].reset_index(drop=True)
+    assert np.all(np.abs(imp.t_impact_s.to_numpy() - m.t_impact_s.to_numpy()) < 1.0 / fps), "invented impact"
+    return m
+
+
+def measurable(truth, t_end, fps, v_min=0.2):
+    """True impacts above v_min whose rebound flight is inside the clip."""
+    nxt = np.r_[truth.t_impact_s.to_numpy()[1:], np.inf]
+    ok = (truth.v_in_mps > v_min) & (truth.v_out_mps > 0) & (nxt < t_end - 5.0 / fps)
+    return truth[ok]
+
+
+def check(imp, truth, info, *, mean_de, max_de, vrel=0.005):
+    fps = info["fps"]
+    m = matched(imp, truth, fps)
+    need = measurable(truth, info["duration_s"], fps)
+    found = np.isin(need.t_impact_s.to_numpy(), m.t_impact_s.to_numpy())
+    assert found.all(), f"missed impacts at {need.t_impact_s[~found].tolist()}"
+    fast = (m.v_in_mps > 0.2).to_numpy()
+    de = np.abs(imp.e_n.to_numpy() - m.e_n.to_numpy())[fast]
+    assert de.mean() <= mean_de and de.max() <= max_de, (de.mean(), de.max())
+    rel = np.abs(imp.v_in_mps.to_numpy() / m.v_in_mps.to_numpy() - 1)[fast]
+    assert rel.max() <= vrel, rel.max()
+    return m
+
+
+def test_backlit_straight_1500fps(tmp_path_factory):
+    imp, truth, info = rendered(tmp_path_factory, "b1500", fps=1500.0, width_px=96, height_px=560,
+                                law={"model": "viscoelastic", "beta_v": 0.3})
+    check(imp, truth, info, mean_de=0.005, max_de=0.02)
+    cf = fit_curve(imp)
+    assert cf.chosen == "viscoelastic"
+    assert cf.curve.params["beta_v"] == pytest.approx(0.3, rel=0.02)
+
+
+def test_backlit_500fps_constant(tmp_path_factory):
+    imp, truth, info = rendered(tmp_path_factory, "b500", fps=500.0, width_px=96, height_px=560,
+                                law="constant", e_n=0.8, duration_s=0.8)
+    check(imp, truth, info, mean_de=0.01, max_de=0.02)
+
+
+def test_oblique_rolled_12bit_e_t(tmp_path_factory):
+    imp, truth, info = rendered(tmp_path_factory, "obl", fps=2000.0, px_per_m=2000.0, width_px=320,
+                                height_px=240, vx_mps=0.15, e_t=0.4, roll_deg=3.0, bit_depth=12,
+                                video_format="tiff", law={"model": "power", "v_c_mps": 0.3, "p": 0.15})
+    m = check(imp, truth, info, mean_de=0.005, max_de=0.02)
+    assert imp.attrs["sources"][0]["roll_deg"] == pytest.approx(3.0, abs=0.1)
+    np.testing.assert_allclose(imp.vt_in_mps, m.vt_in_mps, atol=0.005)
+    has = imp.e_t.notna().to_numpy()
+    assert has.sum() >= 2
+    assert np.all(np.abs(imp.e_t[has] - 0.4) <= 0.02)

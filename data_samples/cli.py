@@ -78,7 +78,7 @@ def register(subparsers) -> None:
     d.add_argument("--duration-s", type=float, help="clip length (s; default: until rest + "
                    "0.05 s, at most --max-duration-s)")
     d.add_argument("--max-duration-s", type=float, help="cap of the automatic clip length (s, "
-                   "default 1.0)")
+                   "default 0.5)")
     d.add_argument("--rest-speed-mps", type=float, help="rebound speed below which the ball "
                    "is at rest (m/s; at least g / (2 fps))")
     d.add_argument("--look", choices=("backlit", "frontlit"),

@@ -66,7 +66,7 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
 def track(video, *, fps: float | None = None, px_per_m: float | None = None, mode: str = "drop",
           r_min_px: float = 3.0, r_max_px: float = 80.0, max_balls: int | None = None,
           refine: bool = True, downscale: int = 2, inner_frac: float | None = None,
-          plate_line="auto", drum=None, min_length: int = 5, max_frames: int | None = None,
+          plate_line="auto", drum="auto", min_length: int = 5, max_frames: int | None = None,
           preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
     """Track balls in a video and return the tracks table.
 

@@ -1,0 +1,202 @@
+"""Chamber mode: many balls behind the transparent end wall, blades passing in front.
+
+Per frame:
+
+1. candidates: circles found by the gradient Hough transform (robust to
+   touching balls, which merge in any threshold map), restricted to the drum
+   interior, plus the predicted positions of tracks that no circle explains
+   (a ball half hidden by a blade still gets a chance);
+2. every candidate is refined by the disk fit (shaded model by default) with
+   pixels outside the drum masked and pixels that belong to a neighbouring
+   candidate's disk excluded; fits that fail, change radius a lot, or explain
+   the pixels poorly are dropped;
+3. duplicates (two candidates that converged onto one ball) are merged and
+   the rest linked by :class:`tracking.link.Linker` (optimal assignment with
+   gating, gaps bridged for a few frames).
+
+The drum interior is found in the first frame (the largest bright region, its
+outline fitted by a circle) unless given as ``(x_px, y_px, r_px)``; the
+ball radius is estimated from the first frame's circles unless given.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .detect import to_uint8
+from .link import Linker
+from .refine import OK, fit_disks
+
+
+def find_drum(frame8: np.ndarray):
+    """The drum's interior circle ``(x_px, y_px, r_px)`` in a uint8 frame, or None.
+
+    The interior is the largest region brighter than Otsu's threshold (holes
+    from the hub, blades and balls filled); its outline is fitted with a
+    least-squares circle.
+    """
+    import cv2
+
+    _, binary = cv2.threshold(frame8, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(binary, connectivity=8)
+    if n < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    region = (labels == k).astype(np.uint8)
+    contours, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    pts = max(contours, key=len).reshape(-1, 2).astype(float)
+    if len(pts) < 20:
+        return None
+    # Kasa fit: x^2 + y^2 + D x + E y + F = 0
+    A = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
+    b = -(pts[:, 0] ** 2 + pts[:, 1] ** 2)
+    (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
+    cx, cy = -D / 2, -E / 2
+    r = math.sqrt(max(cx * cx + cy * cy - F, 0.0))
+    # keep the fit only if the outline is really round (balls at the rim dent it a little)
+    res = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
+    if np.median(res) > 0.02 * r or r < 0.1 * min(frame8.shape):
+        return None
+    return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
+
+
+def drum_mask(shape, drum) -> np.ndarray:
+    """uint8 mask, 1 inside the drum circle."""
+    h, w = shape
+    yy, xx = np.ogrid[0:h, 0:w]
+    return (((xx - drum[0]) ** 2 + (yy - drum[1]) ** 2) <= drum[2] ** 2).astype(np.uint8)
+
+
+def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
+    """Circle candidates ``(n, 3)``: x_px, y_px, r_px from OpenCV's gradient Hough transform."""
+    import cv2
+
+    c = cv2.HoughCircles(frame8, cv2.HOUGH_GRADIENT, dp=1, minDist=min_dist, param1=param1,
+                         param2=param2, minRadius=int(math.floor(r_lo)), maxRadius=int(math.ceil(r_hi)))
+    if c is None:
+        return np.zeros((0, 3))
+    return c[0].astype(np.float64)
+
+
+class ChamberTracker:
+    """Detect, refine and link many balls per frame; see the module notes.
+
+    Parameters
+    ----------
+    bit_depth : int
+    r_min_px, r_max_px : float
+        Radius range for the first frame's search [px].
+    r_px : float, optional
+        Ball radius [px]; estimated from the first frame if None.
+    refine : bool
+        Fit the disk model (else the Hough centres are used).
+    downscale : int
+        Unused by the Hough stage (kept for a uniform interface).
+    drum : "auto", None or (x_px, y_px, r_px)
+        Interior of the drum; None: no mask.
+    inner_frac : float, optional
+        Inner edge of the fitted band (default 0.6).
+    model : {"shaded", "flat"}
+        Brightness model of the fit.
+    max_gap : int
+        Frames a track may be lost (occlusion) and keep its id.
+    """
+
+    def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
+                 downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6):
+        self.bits = bit_depth
+        self.scale = 1.0 / (2**bit_depth - 1)
+        self.r_min = r_min_px
+        self.r_max = r_max_px
+        self.r = r_px
+        self.refine = refine
+        self.drum = drum
+        self.mask = None
+        self.inner_frac = 0.6 if inner_frac is None else inner_frac
+        self.model = model
+        self.max_gap = max_gap
+        self.linker = None
+
+    def _setup(self, frame8):
+        if isinstance(self.drum, str):
+            self.drum = find_drum(frame8)
+        if self.drum is not None:
+            self.mask = drum_mask(frame8.shape, self.drum)
+        if self.r is None:
+            c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(2.0, 1.5 * self.r_min))
+            if self.drum is not None and len(c):
+                inside = np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - c[:, 2]
+                c = c[inside]
+            if len(c) == 0:
+                raise ValueError("chamber mode: no balls found in the first frame; "
+                                 "check --r-min-px/--r-max-px")
+            self.r = float(np.median(c[:, 2]))
+        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=1.5, max_gap=self.max_gap)
+
+    def detect(self, frame: np.ndarray, frame8: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+        """Refined detections ``(n, 10)`` (rows as :data:`tracking.refine.FIT_COLUMNS`)."""
+        r = self.r
+        c = hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r)
+        if self.drum is not None and len(c):
+            keep = np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r
+            c = c[keep]
+        c = c[:, :2]
+        if extra is not None and len(extra):
+            if len(c):
+                d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1]).min(axis=1)
+                extra = extra[d > 0.6 * r]
+            c = np.vstack([c, extra[:, :2]]) if len(c) else extra[:, :2]
+        if len(c) == 0:
+            return np.zeros((0, 10))
+        cands = np.column_stack([c, np.full(len(c), r), np.full(len(c), 0.7)])
+        if not self.refine:
+            out = np.zeros((len(cands), 10))
+            out[:, :3] = cands[:, :3]
+            return out
+        out = fit_disks(frame, cands, scale=self.scale, mask=self.mask, exclude_neighbours=True,
+                        inner_frac=self.inner_frac, max_shift_px=0.6 * r, model=self.model,
+                        r_range=(0.75, 1.3))
+        good = (out[:, 9] == OK) & (np.abs(out[:, 2] - r) < 0.2 * r)
+        # a fit that explains the pixels poorly is not a ball (blade corner, hub edge)
+        if good.sum() > 5:
+            rms_lim = 3.0 * np.median(out[good, 6])
+            good &= out[:, 6] < rms_lim
+        out = out[good]
+        return _merge_duplicates(out, 0.5 * r)
+
+    def step(self, frame: np.ndarray, i: int) -> None:
+        """Process frame ``i``."""
+        frame8 = to_uint8(frame, self.bits)
+        if self.linker is None:
+            self._setup(frame8)
+        lk = self.linker
+        extra = None
+        if lk.active:
+            extra = np.array([t.predict(i, lk.accel) for t in lk.active])
+        det = self.detect(frame, frame8, extra)
+        lk.step(i, det[:, :3] if len(det) else np.zeros((0, 3)))
+
+    def tracks(self, min_length: int = 5):
+        """Linked tracks with at least ``min_length`` detections."""
+        if self.linker is None:
+            return []
+        return [t for t in self.linker.tracks() if len(t.frames) >= min_length]
+
+
+def _merge_duplicates(out: np.ndarray, tol: float) -> np.ndarray:
+    """Keep one fit per ball: of fits closer than ``tol`` the one with the lowest rms."""
+    if len(out) < 2:
+        return out
+    order = np.argsort(out[:, 6])
+    kept = []
+    for j in order:
+        if all(math.hypot(out[j, 0] - out[k, 0], out[j, 1] - out[k, 1]) >= tol for k in kept):
+            kept.append(j)
+    return out[sorted(kept)]
+
+
+__all__ = ["ChamberTracker", "find_drum", "drum_mask", "hough_candidates"]

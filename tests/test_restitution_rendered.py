@@ -58,13 +58,46 @@ def check(imp, truth, info, *, mean_de, max_de, vrel=0.005):
     return m
 
 
-def test_backlit_straight_1500fps(tmp_path_factory):
-    imp, truth, info = rendered(tmp_path_factory, "b1500", fps=1500.0, width_px=96, height_px=560,
-                                law={"model": "viscoelastic", "beta_v": 0.3})
+@pytest.fixture(scope="module")
+def b1500(tmp_path_factory):
+    return rendered(tmp_path_factory, "b1500", fps=1500.0, width_px=96, height_px=560,
+                    law={"model": "viscoelastic", "beta_v": 0.3})
+
+
+def test_backlit_straight_1500fps(b1500):
+    imp, truth, info = b1500
     check(imp, truth, info, mean_de=0.005, max_de=0.02)
     cf = fit_curve(imp)
     assert cf.chosen == "viscoelastic"
     assert cf.curve.params["beta_v"] == pytest.approx(0.3, rel=0.02)
+
+
+def test_round_trip_through_the_simulator(b1500, tmp_path):
+    """render -> track -> fit -> simulate the same drop with the curve -> same bounces."""
+    simulate = pytest.importorskip("simulator.driver").simulate
+    from restitution import save_curve
+
+    imp, truth, info = b1500
+    save_curve(tmp_path / "e_n.json", fit_curve(imp).curve)
+    scene = {
+        "scene": {"type": "drop", "duration_s": info["duration_s"], "seed": 1},
+        "balls": {"count": 1, "radius_m": info["radius_m"], "density_kg_m3": 7800.0},
+        "drop": {"height_m": info["release"]["drop_height_m"]}, "plate": {"z_m": 0.0},
+        "gravity": {"g_mps2": info["g_mps2"]},
+        "contact": {"ball_plate": {"e_n": {"curve": str(tmp_path / "e_n.json")}, "e_t": 1.0}},
+        "output": {"events": True},
+    }
+    run = simulate(scene, tmp_path / "run", progress=False)
+    ev = pd.read_parquet(run.paths["events"])
+    ev = ev[ev.type == "ball_plate"].reset_index(drop=True)
+    want = truth[truth.t_impact_s < info["duration_s"]].reset_index(drop=True)
+    n = min(len(ev), len(want))
+    assert n >= 4 and abs(len(ev) - len(want)) <= 1
+    fps = info["fps"]
+    np.testing.assert_array_less(np.abs(ev.t_s[:n] - want.t_impact_s[:n]), 1.0 / fps)
+    v_in = np.abs(ev.gn_mps[:n].to_numpy())
+    np.testing.assert_allclose(v_in, want.v_in_mps[:n], rtol=0.01)
+    np.testing.assert_allclose(ev.e_n[:n] * v_in, want.v_out_mps[:n], rtol=0.01)
 
 
 def test_backlit_500fps_constant(tmp_path_factory):

@@ -35,7 +35,7 @@ from test_rotor_oracle import (  # noqa: E402
     G, RADIUS, ROTORS, failures, make_flights, rotor_arrays, run_check, N_KINDS)
 
 
-@njit(cache=True)
+@njit  # not cached: numba's cache would not notice changes in the predictor it calls
 def _predict_all(r0s, v0s, t0s, this, radius, g, omega, hub_r, th0, hb, rr, rt, xlo, xhi, stats):
     out = np.zeros(OUT_SIZE)
     for i in range(r0s.shape[0]):

@@ -458,10 +458,13 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
         win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
         v1 = _v1_bound(vv, vp, rho, g, aw, win)
         a2 = g + 2.0 * aw * (vp + g * win) + aw * aw * (rho + vp * win + 0.5 * g * win * win)
-        step = min(_safe_step(h, hd, a2), win)
+        # Touching within round-off and not approaching: allow the gap to fall by half the contact
+        # tolerance below min(h, 0) before looking again (a tangential touch otherwise stalls).
+        h_eff = h if h > h_tol else max(h, 0.0) + 0.5 * h_tol
+        step = min(_safe_step(h_eff, hd, a2), win)
         if h > 0.0:
             step = max(step, min(h / v1, win))
-        step = max(step, _face_step(h, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
+        step = max(step, _face_step(h_eff, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
                                     half_thickness, s_lo, tip_radius, x_lo, x_hi))
         floor = FLOOR_REL * radius / v1
         if step < floor:

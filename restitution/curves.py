@@ -55,7 +55,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import NamedTuple
@@ -621,18 +620,13 @@ def save_curve(path, curve):
     """
     if not isinstance(curve, Curve):
         curve = curve_from_dict(_plain(curve))
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise FileNotFoundError(f"curve output {path!r}: folder {folder!r} does not exist")
-    text = json.dumps(_plain(curve.to_dict()), indent=2)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    from restitution.tables import atomic_write
+
+    text = json.dumps(_plain(curve.to_dict()), indent=2) + "\n"
+
+    def write(tmp):
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(text)
+
+    atomic_write(path, write, ".json")
     return curve

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 
@@ -71,19 +70,9 @@ def plot_fit(impacts, curve_fit, path, quantity="e_n", title=None):
     axr.set_ylabel(f"residual ({curve_fit.chosen})")
     axr.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        plt.close(fig)
-        raise FileNotFoundError(f"--plot {path}: folder {folder!r} does not exist")
-    ext = os.path.splitext(path)[1] or ".png"
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=ext, dir=folder)
-    os.close(fd)
+    from restitution.tables import atomic_write
+
     try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120), os.path.splitext(os.fspath(path))[1] or ".png")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return path

@@ -55,19 +55,26 @@ def expand_track_paths(paths):
     return out
 
 
-def write_csv_atomic(df, path):
-    """Write ``df`` to ``path`` as CSV through a temporary file renamed at the end."""
+def atomic_write(path, write, suffix=""):
+    """Call ``write(tmp_path)`` on a temporary file beside ``path``, then rename it to ``path``.
+
+    An error (or an interrupt) leaves no partial file and an existing ``path`` untouched.
+    """
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
         raise FileNotFoundError(f"output {path!r}: folder {folder!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".csv", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix or os.path.splitext(path)[1], dir=folder)
     os.close(fd)
     try:
-        df.to_csv(tmp, index=False)
+        write(tmp)
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
     return path
+
+
+def write_csv_atomic(df, path):
+    """Write ``df`` to ``path`` as CSV, atomically (:func:`atomic_write`)."""
+    return atomic_write(path, lambda tmp: df.to_csv(tmp, index=False), ".csv")

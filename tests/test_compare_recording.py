@@ -189,3 +189,17 @@ def test_failed_write_leaves_no_file_and_existing_file_is_kept(tmp_path, rng):
     assert path.stat().st_size == size
     with pytest.raises(ValueError, match=".rrd"):
         write_recording(tmp_path / "r.mp4", tracks=tracks)
+
+
+def test_rerun_itself_verifies_the_file(recording):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path, _ = recording
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(exe).exists():
+        pytest.skip("the rerun executable is not installed next to this Python")
+    run = subprocess.run([exe, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr

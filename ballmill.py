@@ -1,6 +1,7 @@
 """The ``ballmill`` command line: one subcommand per capability.
 
-Each package that offers a subcommand has a light ``<package>/cli.py`` with a
+Each package that offers a subcommand has a light ``<package>/cli.py`` (listed in
+``CLI_MODULES``) with a
 ``register(subparsers)`` function that adds its parser and sets
 ``func=handler`` (``handler(args) -> int``). Handlers are thin: they call the
 package's public Python function, which a notebook user can call directly.
@@ -22,18 +23,24 @@ import sys
 
 __version__ = "0.1.0"
 
-#: Packages whose ``cli`` module contributes subcommands, in help order.
-CLI_PACKAGES = ("data_samples", "tracking", "restitution", "simulator", "compare")
+#: Modules that contribute subcommands, in help order.
+CLI_MODULES = (
+    "data_samples.cli",
+    "tracking.cli",
+    "restitution.cli",
+    "simulator.cli",
+    "simulator.sweep_cli",
+    "compare.cli",
+)
 
 
 def _load_cli_modules():
     modules = []
-    for pkg in CLI_PACKAGES:
-        name = f"{pkg}.cli"
+    for name in CLI_MODULES:
         try:
             modules.append(importlib.import_module(name))
         except ModuleNotFoundError as exc:  # a package without subcommands yet
-            if exc.name in (name, pkg):
+            if exc.name in (name, name.rsplit(".", 1)[0]):
                 continue
             raise
     return modules

@@ -33,6 +33,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     p.add_argument("--frame-stride", type=int, default=1, metavar="K",
                    help="use speeds of every K-th frame in the distances, to thin correlated samples (default 1)")
+    p.add_argument("--bootstrap-by", choices=("track", "speed"), default="track",
+                   help="resample whole tracks (default; speeds along a track are correlated) or single speeds")
     p.add_argument("--no-recording", action="store_true", help="do not write recording.rrd")
     p.add_argument("--max-recording-frames", type=int, default=2000, metavar="N",
                    help="log at most N evenly spaced frames into the recording (default 2000)")
@@ -47,7 +49,7 @@ def _handler(args) -> int:
     out = compare(
         args.run, args.tracks, args.out, video=args.video, camera=args.camera, geometry=args.geometry,
         fit_frame=args.fit_frame, ball_radius_m=args.ball_radius_m, depth_m=args.depth_m, n_boot=args.n_boot,
-        seed=args.seed, frame_stride=args.frame_stride, recording=not args.no_recording,
+        seed=args.seed, frame_stride=args.frame_stride, bootstrap_by=args.bootstrap_by, recording=not args.no_recording,
         max_recording_frames=args.max_recording_frames, force=args.force,
         progress=False if args.no_progress else None,
     )

@@ -287,6 +287,8 @@ def bootstrap_distances(
     n_bins: int | None = None,
     edges=None,
     max_batch_values: int = 2_000_000,
+    groups_a=None,
+    groups_b=None,
 ) -> dict[str, DistanceResult]:
     """Distances between two samples with seeded bootstrap intervals and a no-difference level.
 
@@ -306,6 +308,11 @@ def bootstrap_distances(
         Bins of the Jensen-Shannon distance (default :func:`common_bins` of both samples).
     max_batch_values : int
         Resamples are processed in blocks of about this many values, to bound memory.
+    groups_a, groups_b : array_like, shape (na,), (nb,), optional
+        Group label of every value (e.g. the track id of every speed). When given, whole groups
+        are resampled (a cluster bootstrap), so values that are correlated within a group (one
+        ball's speeds in consecutive frames) do not make the intervals too narrow. The null then
+        draws as many groups from the pooled groups as each sample has.
 
     Returns
     -------
@@ -345,19 +352,36 @@ def bootstrap_distances(
         membership = np.zeros((m, k_bins))
         membership[np.flatnonzero(inside), bin_of[inside]] = 1.0
 
-    def counts(g, n_draw, ranks_of_source, k):
-        draw = ranks_of_source[g.integers(0, ranks_of_source.size, size=(k, n_draw))]
-        flat = (np.arange(k)[:, None] * m + draw).ravel()
-        return np.bincount(flat, minlength=k * m).reshape(k, m)
+    # Resampling units ("clusters"): single values, or whole groups (e.g. every speed of one track).
+    code_a = _cluster_codes(groups_a, na, "groups_a")
+    code_b = _cluster_codes(groups_b, nb, "groups_b")
+    k_a, k_b = int(code_a.max()) + 1, int(code_b.max()) + 1
+    at_rank_a = np.full(m, -1)
+    at_rank_a[rank[:na]] = code_a
+    at_rank_b = np.full(m, -1)
+    at_rank_b[rank[na:]] = code_b
+    at_rank_pool = np.where(at_rank_a >= 0, at_rank_a, at_rank_b + k_a)
+
+    def counts(g, n_draw, at_rank, n_clusters, k):
+        """(k, m) draw counts of every pooled value: n_draw clusters drawn from n_clusters."""
+        draw = g.integers(0, n_clusters, size=(k, n_draw))
+        mult = np.bincount((np.arange(k)[:, None] * n_clusters + draw).ravel(), minlength=k * n_clusters)
+        mult = mult.reshape(k, n_clusters)
+        out = np.zeros((k, m), dtype=np.int64)
+        sel = at_rank >= 0
+        out[:, sel] = mult[:, at_rank[sel]]
+        return out
 
     def distances_of(ca, cb):
         out = {}
         if "wasserstein" in names or "ks" in names:
-            gap = np.cumsum(nb * ca - na * cb, axis=1)
+            sa, sb = ca.sum(axis=1, keepdims=True), cb.sum(axis=1, keepdims=True)  # sizes vary with clusters
+            gap = np.cumsum(sb * ca - sa * cb, axis=1)
+            scale = (sa * sb)[:, 0]
             if "wasserstein" in names:
-                out["wasserstein"] = np.sum(np.abs(gap[:, :-1]) * dx, axis=1) / (na * nb)
+                out["wasserstein"] = np.sum(np.abs(gap[:, :-1]) * dx, axis=1) / scale
             if "ks" in names:
-                out["ks"] = np.max(np.abs(gap[:, end_of_tie]), axis=1) / (na * nb)
+                out["ks"] = np.max(np.abs(gap[:, end_of_tie]), axis=1) / scale
         if membership is not None:
             out["js"] = _js_from_counts(ca @ membership, cb @ membership)
         return out
@@ -365,16 +389,27 @@ def bootstrap_distances(
     boot = {n: np.empty(int(n_boot)) for n in names}
     null = {n: np.empty(int(n_boot)) for n in names}
     block = max(1, int(max_batch_values) // (na + nb))
-    rank_a, rank_b = rank[:na], rank[na:]
     for start in range(0, int(n_boot), block):
         stop = min(int(n_boot), start + block)
         k = stop - start
-        for n, v in distances_of(counts(g_a, na, rank_a, k), counts(g_b, nb, rank_b, k)).items():
+        ca, cb = counts(g_a, k_a, at_rank_a, k_a, k), counts(g_b, k_b, at_rank_b, k_b, k)
+        for n, v in distances_of(ca, cb).items():
             boot[n][start:stop] = v
-        for n, v in distances_of(counts(g_pa, na, rank, k), counts(g_pb, nb, rank, k)).items():
+        ca, cb = counts(g_pa, k_a, at_rank_pool, k_a + k_b, k), counts(g_pb, k_b, at_rank_pool, k_a + k_b, k)
+        for n, v in distances_of(ca, cb).items():
             null[n][start:stop] = v
     value = {n: float(v[0]) for n, v in _batched_many(names, a[None, :], b[None, :], edges).items()}
     return {n: _summarise(n, value[n], boot[n], null[n], level) for n in names}
+
+
+def _cluster_codes(groups, n: int, name: str) -> np.ndarray:
+    """0..K-1 code of every value's group; every value its own group when ``groups`` is None."""
+    if groups is None:
+        return np.arange(n)
+    g = np.asarray(groups).ravel()
+    if g.size != n:
+        raise ValueError(f"{name}: {g.size} labels for {n} values; give one group label per value")
+    return np.unique(g, return_inverse=True)[1].ravel()
 
 
 def _summarise(name: str, value: float, boot: np.ndarray, null: np.ndarray, level: float) -> DistanceResult:

@@ -12,9 +12,10 @@ speeds are central differences along tracks in that plane (what a camera can mea
 
 Notes
 -----
-Speeds of one ball in consecutive frames are correlated; the bootstrap treats every speed as
-independent, which makes intervals too narrow. ``frame_stride`` keeps every k-th frame's speeds
-to thin that correlation out (choose k around the number of frames between collisions).
+Speeds of one ball in consecutive frames are correlated (a ball keeps its speed between
+collisions). Treating every speed as independent makes bootstrap intervals far too narrow and
+calls noise a difference; by default whole tracks are resampled instead (``bootstrap_by="track"``,
+a cluster bootstrap). ``frame_stride`` additionally keeps only every k-th frame's speeds.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ def compare_motion(
     occupancy_bins: int = 24,
     frame_stride: int = 1,
     steady_window_s: float = 1.0,
+    bootstrap_by: str = "track",
 ) -> dict:
     """Compare simulated and tracked balls as the camera sees them.
 
@@ -85,6 +87,8 @@ def compare_motion(
         Keep speeds of every ``frame_stride``-th frame only (see Notes of the module).
     steady_window_s : float
         Window of the steady-state test, s.
+    bootstrap_by : {"track", "speed"}
+        Resample whole tracks (default; see Notes of the module) or single speeds.
 
     Returns
     -------
@@ -94,6 +98,8 @@ def compare_motion(
         lists indexed [y][z]), ``median_speed`` per source (``t_s``, ``median_speed_mps`` lists,
         ``steady_time_s`` or None with ``steady_reason``).
     """
+    if bootstrap_by not in ("track", "speed"):
+        raise ValueError(f"bootstrap_by = {bootstrap_by!r}: allowed 'track' or 'speed'")
     if int(frame_stride) != frame_stride or frame_stride < 1:
         raise ValueError(f"frame_stride = {frame_stride!r}: must be a positive integer")
     sim = to_drum_plane(simulated, camera, depth_m)
@@ -109,9 +115,14 @@ def compare_motion(
             f"too few speeds to compare ({a.size} simulated, {b.size} tracked): tracks need runs of at "
             f"least 3 consecutive frames"
         )
-    dist = bootstrap_distances(a, b, n_boot=n_boot, seed=seed, level=level)
+    groups = {}
+    if bootstrap_by == "track":
+        groups = {"groups_a": thinned["simulated"]["particle"].to_numpy(),
+                  "groups_b": thinned["tracked"]["particle"].to_numpy()}
+    dist = bootstrap_distances(a, b, n_boot=n_boot, seed=seed, level=level, **groups)
     out["speed"] = {
         "quantity": "in-plane speed (y-z), m/s",
+        "bootstrap_by": bootstrap_by,
         "n_simulated": int(a.size),
         "n_tracked": int(b.size),
         "median_simulated_mps": float(np.median(a)),

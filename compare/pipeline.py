@@ -106,6 +106,7 @@ def compare(
     n_boot: int = 500,
     seed: int = 0,
     frame_stride: int = 1,
+    bootstrap_by: str = "track",
     recording: bool = True,
     max_recording_frames: int = 2000,
     force: bool = False,
@@ -131,7 +132,7 @@ def compare(
         Ball radius, m; default a ``radius_m`` column of the trajectories, else 0.0025.
     depth_m : float
         Simulated balls count as seen when their centre is at most this far behind the wall, m.
-    n_boot, seed, frame_stride :
+    n_boot, seed, frame_stride, bootstrap_by :
         As in :func:`compare.motion.compare_motion`.
     recording : bool
         Write ``recording.rrd``.
@@ -199,7 +200,7 @@ def compare(
     if len(sim2d) == 0:
         raise ValueError(f"--depth-m {depth_m}: no simulated ball is seen within {depth_m} m of the wall")
     result = compare_motion(sim2d, trk, cam, geom.drum_radius_m, depth_m=ball_radius_m, n_boot=n_boot,
-                            seed=seed, frame_stride=frame_stride)
+                            seed=seed, frame_stride=frame_stride, bootstrap_by=bootstrap_by)
     summary_path = run_dir / "summary.json"
     result["inputs"] = {
         "run_dir": str(run_dir), "tracks": str(tracks) if not isinstance(tracks, pd.DataFrame) else "<DataFrame>",

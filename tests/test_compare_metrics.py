@@ -151,6 +151,55 @@ def test_bootstrap_counts_path_equals_explicit_resampling(rng):
             assert getattr(r, field) == pytest.approx(getattr(expect, field), rel=1e-9, abs=1e-12), (name, field)
 
 
+def test_cluster_bootstrap_equals_explicit_group_resampling(rng):
+    a = np.round(rng.rayleigh(1.0, 60), 2)
+    b = np.round(rng.rayleigh(1.2, 45), 2)
+    ga = np.repeat(np.arange(12), 5)  # 12 tracks of 5 speeds
+    gb = rng.integers(0, 9, 45) * 7 + 100  # 9 tracks of uneven length, arbitrary labels
+    n_boot, seed = 40, 5
+    got = M.bootstrap_distances(a, b, n_boot=n_boot, seed=seed, groups_a=ga, groups_b=gb)
+    g_a, g_b, g_pa, g_pb = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(4))
+    clusters_a = [a[ga == u] for u in np.unique(ga)]
+    clusters_b = [b[gb == u] for u in np.unique(gb)]
+    pool = clusters_a + clusters_b
+    ka, kb = len(clusters_a), len(clusters_b)
+
+    def pick(clusters, idx):
+        return np.concatenate([clusters[i] for i in idx])
+
+    boot = [(pick(clusters_a, ia), pick(clusters_b, ib))
+            for ia, ib in zip(g_a.integers(0, ka, (n_boot, ka)), g_b.integers(0, kb, (n_boot, kb)))]
+    null = [(pick(pool, ia), pick(pool, ib))
+            for ia, ib in zip(g_pa.integers(0, ka + kb, (n_boot, ka)), g_pb.integers(0, ka + kb, (n_boot, kb)))]
+    edges = M.common_bins(a, b)
+    for name, r in got.items():
+        bd = np.array([M._batched(name, x[None], y[None], edges)[0] for x, y in boot])
+        nd = np.array([M._batched(name, x[None], y[None], edges)[0] for x, y in null])
+        expect = M._summarise(name, r.value, bd, nd, 0.95)
+        for field in ("ci_low", "ci_high", "null_high", "p_value"):
+            assert getattr(r, field) == pytest.approx(getattr(expect, field), rel=1e-9, abs=1e-12), (name, field)
+    with pytest.raises(ValueError, match="groups_a"):
+        M.bootstrap_distances(a, b, groups_a=ga[:-1])
+
+
+def test_cluster_bootstrap_keeps_false_alarms_rare_on_correlated_tracks():
+    # Each track keeps nearly one speed (a ball between collisions): values within a track are
+    # strongly correlated. Both samples come from one population of tracks.
+    alarms_iid = alarms_cluster = 0
+    for seed in range(25):
+        g = np.random.default_rng(500 + seed)
+        a_track, b_track = g.rayleigh(1.0, 25), g.rayleigh(1.0, 25)
+        a = np.repeat(a_track, 12) + g.normal(0, 0.01, 300)
+        b = np.repeat(b_track, 12) + g.normal(0, 0.01, 300)
+        groups = np.repeat(np.arange(25), 12)
+        iid = M.bootstrap_distances(a, b, n_boot=150, seed=seed, distances=["ks"])
+        clu = M.bootstrap_distances(a, b, n_boot=150, seed=seed, distances=["ks"], groups_a=groups, groups_b=groups)
+        alarms_iid += iid["ks"].significant
+        alarms_cluster += clu["ks"].significant
+    assert alarms_cluster <= 3
+    assert alarms_iid >= 3 * max(alarms_cluster, 1)
+
+
 def test_bootstrap_false_alarm_rate_is_near_its_level():
     # Two samples from one population: "significant" must be rare (level 0.95 -> about 2.5 %).
     hits = 0

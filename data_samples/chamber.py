@@ -17,17 +17,103 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from . import checks
 from .looks import FRONT_LIGHT, add_noise, vignette_gain
+from .raster import blur_weights
 from .output import (FrameSink, check_out_dir, check_video_options, quantize, staged_dir,
                      write_truth)
 from .result import RenderResult, progress_bar
 
 TRACK_COLUMNS = ("frame", "t_s", "particle", "x_m", "y_m", "z_m")
 TILE_PX = 16
+
+
+class _Scene(NamedTuple):
+    """Camera and rotor of a chamber render (see render_chamber for the meaning)."""
+
+    W: int
+    H: int
+    cu: float
+    cv: float
+    S: float
+    cr: float
+    sr: float
+    k0: float
+    k1: float
+    ss: int
+    xw: float
+    Rd: float
+    L: float
+    rh: float
+    blades0: np.ndarray
+    omega: float
+    dim: float
+
+
+def _project(sc: _Scene, xyz: np.ndarray, rad: np.ndarray):
+    """Projected centres (px) and radii (px) of balls at ``xyz`` (n, 3) m."""
+    scale = sc.S if sc.k1 == 0.0 else sc.S / (sc.k0 + sc.k1 * xyz[:, 0])
+    u = sc.cu + scale * (xyz[:, 1] * sc.cr - xyz[:, 2] * sc.sr)
+    v = sc.cv - scale * (xyz[:, 1] * sc.sr + xyz[:, 2] * sc.cr)
+    return u, v, rad * scale
+
+
+def _render_instant(sc: _Scene, t: float, xyz: np.ndarray, rad: np.ndarray, img: np.ndarray):
+    """Ray cast the scene at time ``t`` (s) into ``img``; return per-ball visible and total
+    sub-sample counts."""
+    from .chamber_raster import bin_balls, render_chamber_frame, silhouette_count
+
+    nb = sc.blades0.shape[0]
+    blades = np.zeros((nb, 8))
+    blades[:, :6] = sc.blades0
+    blades[:, 0] += sc.omega * t
+    blades[:, 6] = np.cos(blades[:, 0])
+    blades[:, 7] = np.sin(blades[:, 0])
+    balls = np.column_stack([xyz, rad])
+    u, v, r_px = _project(sc, xyz, rad)
+    # bounding radius: a sphere's silhouette under perspective is a little larger
+    brad = r_px * (1.0 + 0.1 * (sc.k1 != 0.0)) + 1.5
+    ntx, nty = (sc.W + TILE_PX - 1) // TILE_PX, (sc.H + TILE_PX - 1) // TILE_PX
+    start, items = bin_balls(u, v, brad, TILE_PX, ntx, nty)
+    visible = np.zeros(len(u), np.int64)
+    total = np.zeros(len(u), np.int64)
+    render_chamber_frame(img, visible, total, sc.cu, sc.cv, sc.S, sc.cr, sc.sr, sc.k0, sc.k1,
+                         sc.ss, sc.xw, sc.Rd, sc.L, sc.rh, blades, balls, u, v, brad, start,
+                         items, TILE_PX, ntx, FRONT_LIGHT, sc.dim)
+    # balls reaching beyond the image: count their whole silhouette
+    edge = np.flatnonzero((u - brad < 0) | (v - brad < 0) | (u + brad > sc.W - 1)
+                          | (v + brad > sc.H - 1))
+    for m in edge:
+        total[m] = silhouette_count(sc.cu, sc.cv, sc.S, sc.cr, sc.sr, sc.k0, sc.k1, sc.ss,
+                                    balls[m], u[m], v[m], brad[m])
+    return visible, total
+
+
+def _motion(df, xyz: np.ndarray):
+    """Per row: first and second differences of its particle's position per frame interval.
+
+    The quadratic through the previous, own and next positions gives, at ``f`` frame
+    intervals from the row's frame, ``xyz + f * d1 + f**2 * d2``; with one neighbour it is
+    linear, with none constant.
+    """
+    n = len(xyz)
+    prv, nxt = np.zeros_like(xyz), np.zeros_like(xyz)
+    has_p, has_n = np.zeros(n, bool), np.zeros(n, bool)
+    order = np.lexsort((df["frame"].to_numpy(), df["particle"].to_numpy()))
+    f, p = df["frame"].to_numpy()[order], df["particle"].to_numpy()[order]
+    linked = (p[1:] == p[:-1]) & (f[1:] == f[:-1] + 1)
+    early, late = order[:-1][linked], order[1:][linked]
+    nxt[early], has_n[early] = xyz[late], True
+    prv[late], has_p[late] = xyz[early], True
+    both = (has_p & has_n)[:, None]
+    d1 = np.where(both, 0.5 * (nxt - prv),
+                  np.where(has_n[:, None], nxt - xyz, np.where(has_p[:, None], xyz - prv, 0.0)))
+    d2 = np.where(both, 0.5 * (nxt - 2.0 * xyz + prv), 0.0)
+    return d1, d2
 
 
 def load_tracks(tracks):
@@ -91,7 +177,8 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                    hub_radius_m: float = 0.015, n_blades: int = 4, blade_thickness_m: float = 0.005,
                    tip_radius_m: float = 0.05, blade_width_m: float = 0.025,
                    blade_centers_m=None, rpm: float = 1300.0, initial_angle_deg: float = 0.0,
-                   distance_m: float | None = None, roll_deg: float = 0.0, supersample: int = 3,
+                   distance_m: float | None = None, roll_deg: float = 0.0,
+                   exposure_s: float = 0.0, supersample: int = 3,
                    noise_sigma: float = 0.008, shot_noise_e: float | None = None,
                    vignette: float = 0.1, depth_dimming_per_m: float = 3.0, bit_depth: int = 8,
                    video_format: str = "png", seed: int = 0, force: bool = False,
@@ -130,6 +217,10 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     roll_deg : float
         Camera roll (deg, |roll| <= 45): the sim +y axis appears turned counter-clockwise from
         image right.
+    exposure_s : float
+        Exposure time (s, 0 .. 1 / fps); > 0 integrates over the exposure (motion blur): balls
+        follow the quadratic through their previous, own and next positions, blades turn
+        exactly. Visible fractions are those at mid-exposure, the time of the truth positions.
     supersample : int
         Sub-samples per pixel along each axis (1..8).
     noise_sigma, shot_noise_e, vignette :
@@ -195,6 +286,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
         if not np.all(np.isfinite(est)) or np.abs(est / fps - 1).max() > 1e-6:
             raise ValueError("fps = None: t_s is not frame / fps for one fps; give fps")
     fps = checks.positive("fps", fps, "Hz")
+    tau = checks.number("exposure_s", exposure_s, lo=0.0, hi=(1 + 1e-9) / fps, unit="s")
     n_frames = int(frames.max()) + 1
     if n_frames > 200000:
         raise ValueError(f"tracks: frame {n_frames - 1} is too large (at most 199999)")
@@ -213,52 +305,43 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     cu, cv = (W - 1) / 2.0, (H - 1) / 2.0
     if distance_m is None:
         k0, k1 = 1.0, 0.0
-        scale = np.full(len(df), S)
     else:
         k0, k1 = (xw + distance_m) / distance_m, -1.0 / distance_m
-        scale = S * distance_m / (xw + distance_m - xyz[:, 0])
     cr, sr = math.cos(math.radians(roll)), math.sin(math.radians(roll))
-    u = cu + scale * (xyz[:, 1] * cr - xyz[:, 2] * sr)
-    v = cv - scale * (xyz[:, 1] * sr + xyz[:, 2] * cr)
-    r_px = rad * scale
     blades0 = (rotor_blades(nb, thick, rt, bw, rh, centers) if nb else np.zeros((0, 6)))
+    blades0[:, 0] += math.radians(ang0)
     omega = 2 * math.pi * rpm / 60.0
+    scene = _Scene(W, H, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh, blades0, omega, dim)
+    u, v, r_px = _project(scene, xyz, rad)
     gain = vignette_gain(W, H, vig)
     rng = np.random.default_rng(seed)
-    ntx, nty = (W + TILE_PX - 1) // TILE_PX, (H + TILE_PX - 1) // TILE_PX
     bounds = np.searchsorted(frames, np.arange(n_frames + 1))
+    d1, d2 = _motion(df, xyz)
     vis_frac = np.zeros(len(df))
-    from .chamber_raster import bin_balls, render_chamber_frame, silhouette_count
-
+    img = np.zeros((H, W))
     with staged_dir(out) as tmp:
         sink = FrameSink(tmp, video_format, fps, (W, H), bit_depth)
         bar = progress_bar(n_frames, progress, "render chamber")
-        img = np.zeros((H, W))
         for k in range(n_frames):
             a, b = bounds[k], bounds[k + 1]
-            blades = np.zeros((nb, 8))
-            blades[:, :6] = blades0
-            if nb:
-                blades[:, 0] += math.radians(ang0) + omega * k / fps
-                blades[:, 6] = np.cos(blades[:, 0])
-                blades[:, 7] = np.sin(blades[:, 0])
-            balls = np.column_stack([xyz[a:b], rad[a:b]])
-            # bounding radius: a sphere's silhouette under perspective is a little larger
-            brad = r_px[a:b] * (1.0 + 0.1 * (k1 != 0.0)) + 1.5
-            start, items = bin_balls(u[a:b], v[a:b], brad, TILE_PX, ntx, nty)
-            visible = np.zeros(b - a, np.int64)
-            total = np.zeros(b - a, np.int64)
-            render_chamber_frame(img, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh,
-                                 blades, balls, u[a:b], v[a:b], brad, start, items, TILE_PX,
-                                 ntx, FRONT_LIGHT, dim)
-            # balls reaching beyond the image: count their whole silhouette
-            edge = np.flatnonzero((u[a:b] - brad < 0) | (v[a:b] - brad < 0)
-                                  | (u[a:b] + brad > W - 1) | (v[a:b] + brad > H - 1))
-            for m in edge:
-                total[m] = silhouette_count(cu, cv, S, cr, sr, k0, k1, ss, balls[m], u[a + m], v[a + m],
-                                            brad[m])
-            vis_frac[a:b] = np.where(total > 0, visible / np.maximum(total, 1), 0.0)
-            frame = add_noise(img * gain, rng, sigma, shot_noise_e)
+            if tau == 0.0:
+                offsets, weights = np.zeros(1), np.ones(1)
+            else:
+                # sub-steps no more than half a pixel apart for the fastest ball or blade tip
+                step = np.abs(d1[a:b]).max(initial=0.0) * S * tau * fps
+                step = max(step, abs(omega) * rt * S * tau)
+                n_sub = 2 * max(1, int(math.ceil(step))) + 1  # odd: one sub-step at mid-exposure
+                offsets = tau * (np.linspace(0.0, 1.0, n_sub) - 0.5)
+                weights = blur_weights(n_sub)
+            acc = np.zeros((H, W))
+            for off, wgt in zip(offsets, weights):
+                f = off * fps
+                pos = xyz[a:b] + f * d1[a:b] + f * f * d2[a:b] if f else xyz[a:b]
+                visible, total = _render_instant(scene, k / fps + off, pos, rad[a:b], img)
+                acc += wgt * img
+                if off == 0.0:  # the truth is the middle of the exposure
+                    vis_frac[a:b] = np.where(total > 0, visible / np.maximum(total, 1), 0.0)
+            frame = add_noise(acc * gain, rng, sigma, shot_noise_e)
             sink.write(quantize(frame, bit_depth))
             bar.update(1)
         bar.close()
@@ -289,12 +372,12 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                 "n_blades": nb, "blade_thickness_m": thick, "tip_radius_m": rt,
                 "blade_width_m": bw,
                 "blade_x_lo_m": blades0[:, 4].tolist(), "blade_x_hi_m": blades0[:, 5].tolist(),
-                "blade_angle0_rad": (blades0[:, 0] + math.radians(ang0)).tolist(),
+                "blade_angle0_rad": blades0[:, 0].tolist(),
                 "blade_angle": "theta_k(t) = blade_angle0_rad[k] + 2 pi rpm / 60 t, "
                                "s_hat = (cos, sin) in the y-z plane",
                 "rpm": rpm, "initial_angle_deg": ang0,
             },
-            "look": "frontlit", "supersample": ss, "noise_sigma": sigma,
+            "look": "frontlit", "exposure_s": tau, "supersample": ss, "noise_sigma": sigma,
             "shot_noise_e": shot_noise_e, "vignette": vig, "depth_dimming_per_m": dim,
             "bit_depth": bit_depth, "video": sink.path.name, "video_format": video_format,
             "visible_fraction": "share of the ball's silhouette (sub-sample count) not hidden "

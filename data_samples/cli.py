@@ -124,6 +124,8 @@ def register(subparsers) -> None:
     c.add_argument("--initial-angle-deg", type=float, help="angle of blade 0 at t = 0 (deg)")
     c.add_argument("--distance-m", type=float, help="pinhole camera distance in front of the "
                    "wall (m; default: orthographic)")
+    c.add_argument("--exposure-s", type=float, help="exposure time for motion blur (s, 0 .. "
+                   "1/fps; default 0 = sharp)")
     c.add_argument("--roll-deg", type=float, help="camera roll (deg): sim +y appears turned "
                    "counter-clockwise from image right")
     c.add_argument("--depth-dimming-per-m", type=float, help="ball darkening per metre behind "
@@ -174,7 +176,8 @@ _CHAMBER_KEYS = ("px_per_m", "fps", "width_px", "height_px", "supersample", "noi
                  "shot_noise_e", "vignette", "bit_depth", "video_format", "seed", "radius_m",
                  "drum_radius_m", "drum_length_m", "hub_radius_m", "n_blades",
                  "blade_thickness_m", "tip_radius_m", "blade_width_m", "rpm",
-                 "initial_angle_deg", "distance_m", "roll_deg", "depth_dimming_per_m")
+                 "initial_angle_deg", "distance_m", "roll_deg", "exposure_s",
+                 "depth_dimming_per_m")
 
 
 def _chamber_handler(args) -> int:

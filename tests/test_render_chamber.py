@@ -164,3 +164,34 @@ def test_chamber_bad_tracks_and_cli(tmp_path, capsys):
     with pytest.raises(SystemExit) as ex:
         ballmill.main(["render", "chamber", "--help"])
     assert ex.value.code == 0 and "--synthetic" in capsys.readouterr().out
+
+
+def test_motion_blur_streak_follows_the_track(tmp_path):
+    fps, v = 1000.0, 5.0  # m/s along +y: 5 mm per frame
+    rows = [(f, 0, 0.07, -0.01 + v * f / fps, -0.058) for f in range(3)]
+    rows.append((3, 1, 0.07, 0.0, 0.058))  # frame 3: the ball is gone (another one elsewhere)
+    df = table(rows, fps)
+    # a dim ball on the bright far wall: the difference image has a large (negative) mass
+    kw = dict(FAST, fps=fps, rpm=0.0, bit_depth=12, video_format="tiff", depth_dimming_per_m=150.0)
+    sharp = render_chamber(tmp_path / "sharp", df, **kw)
+    blur = render_chamber(tmp_path / "blur", df, exposure_s=0.5 / fps, **kw)
+    S = sharp.truth["camera"]["px_per_m"]
+
+    def moments(res):
+        f = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED).astype(float)
+             for p in sorted(res.video_path.glob("frame_*.tiff"))]
+        d = (f[1] - f[3])[150:]  # the ball minus the empty chamber behind it (lower half)
+        x = np.arange(d.shape[1])[None, :]
+        m = d.sum()
+        mean = (d * x).sum() / m
+        return mean, (d * (x - mean) ** 2).sum() / m
+
+    # blurring is a convolution with a box of length L along the motion: the mean stays, the
+    # variance grows by L^2 / 12 (moments of a convolution add, for any weights)
+    (m0, v0), (m1, v1) = moments(sharp), moments(blur)
+    assert m1 == pytest.approx(m0, abs=0.05)
+    assert math.sqrt(12 * (v1 - v0)) == pytest.approx(v * 0.5 / fps * S, rel=0.02)
+    a = pd.read_csv(sharp.truth_tracks_path)
+    b = pd.read_csv(blur.truth_tracks_path)
+    pd.testing.assert_frame_equal(a, b)  # truth is the middle of the exposure
+    assert blur.truth["exposure_s"] == 0.5 / fps

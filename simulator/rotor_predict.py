@@ -31,14 +31,22 @@ roots are bracketed), and the first piece with a sign change is refined by bisec
 
 Blades: cheap rejection first (the axial window where the ball is within reach of the blade's x range
 is exact, because axial motion is linear; then the first time the ball comes within the radius of the
-blade's tip corners plus R, again a quartic). Inside that window, conservative advancement: at each
-point the gap ``h`` and its exact rate ``h'`` are known, and over a window of length ``D`` the second
-derivative is bounded by ``A2 = g + 2 Omega |v_p|max + Omega**2 rho_max + (|v|max + Omega rho_max)**2 / d_min``
-(the distance to a convex box is 1-Lipschitz with Hessian at most 1/d), so no contact happens before
-the positive root of ``h + h' t - A2 t**2 / 2``, nor before ``h / V1``. The steps never pass a root, so
-the first stop with ``h <= 1e-10 R`` and ``h' < 0`` is the earliest contact (physics.md 3.5 steps 1-3, 5;
-step 4 is not needed because no step jumps over a root). Near a grazing touch with ``h' >= 0`` steps
-shrink; a floor step moves the blade relative to the ball by at most ``1e-10 R``.
+blade's tip corners plus R, again a quartic). Inside that window, conservative advancement (physics.md
+3.5 steps 1-3, 5): at each point the gap ``h`` and its exact rate ``h'`` are known. The distance to a
+convex box is a convex function of the ball's blade-frame position ``q``, so along the flight
+``h(t + d) >= h + h' d - A2 d**2 / 2`` with ``A2`` any bound on ``|q''|`` over the window,
+``A2 = g + 2 |Omega| |v_p|max + Omega**2 rho_max`` (gravity, Coriolis, centrifugal); the edge and corner
+curvature only helps and needs no term of its own. The distance is also 1-Lipschitz, so
+``|h'| <= V1 = |v|max + |Omega| rho_max``. No contact happens before the positive root of that parabola,
+nor before ``h / V1``; while the closest feature stays one face, the face coordinate's own acceleration
+gives a tighter bound (zero for the axial end faces). The steps never pass a root, so the first stop
+with ``h <= H_TOL_REL * R`` and ``h' < 0`` is the earliest contact (step 4 of 3.5, a search before an
+overshooting root, is not needed). A touch within round-off that is not approaching may sink by
+``H_TOL_REL * R / 2`` before the next look, and a floor step moves the blade relative to the ball by at
+most ``FLOOR_REL * R``; after ``MAX_ITER`` steps the search returns ``RECHECK``.
+
+Numba's on-disk cache does not notice changes in functions called from another module: after
+editing this file, callers compiled with ``cache=True`` elsewhere must have their cache cleared.
 """
 
 from __future__ import annotations

@@ -243,7 +243,9 @@ def headline(run_dir: str | os.PathLike) -> dict:
         ``sim_time_s``, ``wall_time_s``, ``events_processed``, collisions per
         second of simulated time by type (``rate_<type>_per_s``), the
         steady-state median speed and its time when the run reached one
-        (``median_speed_steady_mps``, ``steady_time_s``), dissipated energy and
+        (``median_speed_steady_mps``: mean of the filtered median after
+        ``steady_time_s``; NaN without a steady state) and the filtered median at
+        the end (``median_speed_end_mps``), dissipated energy and
         mean dissipated power (``dissipated_J``, ``power_dissipated_W``), wall
         work and mean input power (``wall_work_J``, ``power_in_W``), and
         impact-velocity quantiles per collision type (``v_impact_<type>_q50_mps``
@@ -269,10 +271,16 @@ def headline(run_dir: str | os.PathLike) -> dict:
             out["power_dissipated_W"] = energy["dissipated_J"] / t
         if "wall_work_J" in energy:
             out["power_in_W"] = energy["wall_work_J"] / t
-    steady = s.get("steady_state") or {}
-    for src, dst in (("median_speed_mps", "median_speed_steady_mps"), ("time_s", "steady_time_s")):
-        if src in steady:
-            out[dst] = steady[src]
+    ts_path = run_dir / "timeseries.csv"
+    steady_t = s.get("steady_state_time_s")
+    out["steady_time_s"] = steady_t
+    if ts_path.is_file():
+        ts = pd.read_csv(ts_path)
+        col = "median_speed_filtered_mps" if "median_speed_filtered_mps" in ts else "median_speed_mps"
+        if col in ts and len(ts):
+            after = ts[ts["t_s"] >= steady_t] if steady_t is not None else ts.iloc[0:0]
+            out["median_speed_steady_mps"] = float(after[col].mean()) if len(after) else np.nan
+            out["median_speed_end_mps"] = float(ts[col].iloc[-1])
     hist_path = run_dir / "histograms.parquet"
     if hist_path.is_file():
         out.update(_impact_quantiles(pd.read_parquet(hist_path)))
@@ -280,27 +288,28 @@ def headline(run_dir: str | os.PathLike) -> dict:
 
 
 def _impact_quantiles(h: pd.DataFrame) -> dict:
-    """Quantiles of the impact-velocity histograms summed over all intervals."""
-    need = {"histogram", "bin_lo", "bin_hi", "count"}
+    """Quantiles of the impact-velocity histograms, summed over all intervals, per contact type.
+
+    The histograms hold the normal relative speed ``|g_n|`` of every collision
+    (``quantity == "impact_gn"``); a quantile is read at the geometric middle of
+    the bin where the cumulative count crosses it.
+    """
+    need = {"quantity", "contact", "bin_lo", "bin_hi", "count"}
     if not need <= set(h.columns):
         return {}
     out = {}
-    imp = h[h["histogram"].astype(str).str.startswith("impact_")]
-    for name, g in imp.groupby("histogram"):
+    imp = h[h["quantity"] == "impact_gn"]
+    for kind, g in imp.groupby("contact"):
         tot = g.groupby(["bin_lo", "bin_hi"], as_index=False)["count"].sum().sort_values("bin_lo")
         c = tot["count"].to_numpy(float)
         if c.sum() <= 0:
             continue
         cdf = np.cumsum(c) / c.sum()
-        kind = str(name)[len("impact_"):]
+        lo, hi = tot["bin_lo"].to_numpy(float), tot["bin_hi"].to_numpy(float)
         for q in (0.5, 0.9):
-            i = int(np.searchsorted(cdf, q))
-            i = min(i, len(c) - 1)
-            out[f"v_impact_{kind}_q{int(q * 100)}_mps"] = float(
-                np.sqrt(tot["bin_lo"].iloc[i] * tot["bin_hi"].iloc[i])
-                if tot["bin_lo"].iloc[i] > 0
-                else tot["bin_hi"].iloc[i]
-            )
+            i = min(int(np.searchsorted(cdf, q)), len(c) - 1)
+            mid = np.sqrt(lo[i] * hi[i]) if lo[i] > 0 else hi[i]
+            out[f"v_impact_{kind}_q{int(q * 100)}_mps"] = float(mid)
     return out
 
 

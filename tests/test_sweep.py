@@ -71,6 +71,10 @@ def test_design_sweep_on_two_workers_equals_serial_runs_and_resumes(tmp_path):
         (0.8, 1), (0.8, 2), (0.9, 1), (0.9, 2)
     ]
     assert pd.read_parquet(out / "results.parquet").shape[0] == 4
+    # headline quantities: inelastic runs dissipate, impact quantiles are ordered
+    assert (table["power_dissipated_W"] > 0).all()
+    assert (table["v_impact_ball_ball_q50_mps"] <= table["v_impact_ball_ball_q90_mps"]).all()
+    assert (table["rate_ball_ball_per_s"] > 0).all()
 
     # the same runs one by one, without Dask, give identical results
     for row in table.itertuples():

@@ -334,3 +334,24 @@ def test_visible_fraction_at_the_image_border(tmp_path):
             seen += 1
         assert row.visible_fraction == pytest.approx(ref, abs=0.01)
     assert seen >= 2 and tr.visible_fraction.iloc[-1] == 0.0
+
+
+def test_frontlit_silhouette_is_centred_on_truth(tmp_path):
+    res = render_drop(tmp_path / "f", radius_m=0.002, px_per_m=4000.0, fps=1000.0, width_px=120,
+                      height_px=300, drop_height_m=0.05, look="frontlit", duration_s=0.09,
+                      blur=False, bit_depth=12, video_format="tiff", **CLEAN)
+    frames = read_frames(res).astype(float)
+    tr = pd.read_csv(res.truth_tracks_path)
+    r = res.truth["radius_px"]
+    yy, xx = np.mgrid[0:300, 0:120]
+    for k, ref in ((10, 80), (60, 10), (85, 20)):  # the ball is far away in frame `ref`
+        assert abs(tr.y_px[k] - tr.y_px[ref]) > 2 * r + 4
+        diff = frames[k] != frames[ref]
+        diff &= np.hypot(xx - tr.x_px[k], yy - tr.y_px[k]) < r + 3
+        c = xx[diff].mean(), yy[diff].mean()
+        assert math.hypot(c[0] - tr.x_px[k], c[1] - tr.y_px[k]) < 0.2
+        assert diff.sum() == pytest.approx(math.pi * (r + 0.5) ** 2, rel=0.1)
+        # the highlight is up and to the left of the centre (light from the upper left front)
+        win = np.where(np.hypot(xx - tr.x_px[k], yy - tr.y_px[k]) < r, frames[k], -1)
+        hy, hx = np.unravel_index(np.argmax(win), win.shape)
+        assert hx < tr.x_px[k] and hy < tr.y_px[k]

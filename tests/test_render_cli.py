@@ -5,6 +5,8 @@ import json
 import cv2
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import ballmill
 from data_samples import output
@@ -108,3 +110,35 @@ def test_video_containers_hold_every_frame_and_true_fps(tmp_path, fmt, depth):
         assert f.dtype == np.uint16 and f.max() <= 4095 and f.max() > 255
     else:
         assert f.dtype == np.uint8
+
+
+# every option with a range: a value outside it is refused before anything is written
+_BAD = {
+    "radius_m": st.one_of(st.floats(max_value=0.0), st.just(float("nan"))),
+    "e_n": st.one_of(st.floats(min_value=1.0, exclude_min=True, allow_infinity=False),
+                     st.floats(max_value=0.0, exclude_max=True, allow_infinity=False)),
+    "e_t": st.floats(min_value=1.0, exclude_min=True, allow_infinity=False),
+    "fps": st.floats(max_value=0.0),
+    "supersample": st.integers(min_value=17, max_value=10**6) | st.integers(max_value=0),
+    "noise_sigma": st.floats(max_value=0.0, exclude_max=True, allow_infinity=False),
+    "px_per_m": st.floats(max_value=0.0),
+    "roll_deg": st.floats(min_value=45.0, exclude_min=True, allow_infinity=False),
+    "width_px": st.integers(max_value=15),
+}
+
+
+@settings(max_examples=60, deadline=None)
+@given(data=st.data())
+def test_any_out_of_range_option_is_refused_and_writes_nothing(data):
+    import tempfile
+    from pathlib import Path
+
+    name = data.draw(st.sampled_from(sorted(_BAD)))
+    value = data.draw(_BAD[name])
+    with tempfile.TemporaryDirectory() as d:
+        root = Path(d)
+        with pytest.raises(ValueError) as ex:
+            render_drop(root / "out", **dict(SMALL, **{name: value}))
+        msg = str(ex.value)
+        assert msg.startswith(f"{name} = ") and "\n" not in msg
+        assert listing(root) == []

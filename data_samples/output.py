@@ -22,6 +22,11 @@ file reads back at another rate and drops frames), so an AVI is written with
 the header rate ``fps / k`` (``k`` the smallest integer bringing it to 1000 or
 below); the true rate is always in ``video.json`` (next to the video or frame
 folder) and in ``truth.json``.
+
+Renders are deterministic: the same options and seed give byte-identical frame folders, mp4 and
+avi files and truth files. An mkv file holds random Matroska UIDs (segment and track) that
+OpenCV's writer does not let us fix, so its bytes differ between runs while every decoded
+frame is identical.
 """
 
 from __future__ import annotations

@@ -218,7 +218,8 @@ def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16
     good = steps > min_step_sigma * sig / 3.0  # median of 3-row smoothed strip: noise shrinks
     if good.sum() < max(4, n_strips // 2):
         return None
-    keep = good.copy()
+    # start from the strips near the median row (a ball in a strip makes an outlier)
+    keep = good & (np.abs(ys - np.median(ys[good])) < 3.0 + 0.05 * w)
     for _ in range(3):
         a, b = np.polyfit(xs[keep], ys[keep], 1)
         res = np.abs(ys - (a * xs + b))

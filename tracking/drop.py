@@ -27,6 +27,12 @@ from .link import Track, estimate_accel
 from .refine import OK, fit_disks
 
 
+#: Starting radii (factors of the detector's) tried for a new ball.
+_START_R_FACTORS = (0.85, 1.0, 1.15, 1.3)
+#: A followed ball keeps its size: fits may move the radius by this factor only.
+_TRACKED_R_RANGE = (0.85, 1.15)
+
+
 def _plate_y(plate, x):
     return plate[0] + plate[1] * x
 
@@ -101,22 +107,42 @@ class DropTracker:
         self.n_fallbacks = 0
 
     # -- helpers -------------------------------------------------------------
-    def _fit(self, frame, cands, max_shift, model="flat"):
+    def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False):
         if not self.refine:
             out = np.zeros((len(cands), 10))
             out[:, :3] = cands[:, :3]
             return out
         inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
         return fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
-                         inner_frac=inner, max_shift_px=max_shift, model=model)
+                         inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
+                         fix_radius=fix_radius)
+
+    def _best_of_starts(self, frame, cands, max_shift, model):
+        """Fit from several starting radii and keep, per candidate, the fit with the lowest rms.
+
+        The detector's radius can be well off for a shaded ball (a dark rim on a
+        dark ground), and a shaded fit started too small can settle on a smaller
+        disk inside the ball.
+        """
+        best = None
+        for f in _START_R_FACTORS:
+            c = cands.copy()
+            c[:, 2] *= f
+            out = self._fit(frame, c, max_shift, model)
+            if best is None:
+                best = out
+                continue
+            better = (out[:, 9] == OK) & ((best[:, 9] != OK) | (out[:, 6] < best[:, 6]))
+            best[better] = out[better]
+        return best
 
     def _fit_new(self, frame, cands, max_shift):
         """Fit new balls with both models (if "auto"); return rows and the model of each."""
         if self.model != "auto" or not self.refine:
             m = "flat" if self.model == "auto" else self.model
             return self._fit(frame, cands, max_shift, m), [m] * len(cands)
-        flat = self._fit(frame, cands, max_shift, "flat")
-        shaded = self._fit(frame, cands, max_shift, "shaded")
+        flat = self._best_of_starts(frame, cands, max_shift, "flat")
+        shaded = self._best_of_starts(frame, cands, max_shift, "shaded")
         rows, models = [], []
         for a, b in zip(flat, shaded):
             use_b = b[9] == OK and (a[9] != OK or b[6] < 0.8 * a[6])
@@ -150,6 +176,12 @@ class DropTracker:
         out, models = self._fit_new(frame, np.column_stack([keep[:, :3], np.full(len(keep), 0.7)]),
                                     max_shift=float(keep[:, 2].max()))
         for row, m in zip(out, models):
+            if row[9] == OK and self.refine:
+                # a second fit from the first one's result: the detector's start can be
+                # a few pixels off, outside the first fit's reliable reach
+                again = self._fit(frame, np.array([row[:4]]), max_shift=0.5 * row[2], model=m)[0]
+                if again[9] == OK:
+                    row = again
             if row[9] != OK or self._below_plate(row[0], row[1], row[2]):
                 continue
             t = Track(self._next)
@@ -158,6 +190,7 @@ class DropTracker:
             t.s = row[3] if self.refine else 0.7
             t.bg = float(row[4]) if self.refine else None
             t.model = m
+            t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
 
     def _search_window(self, frame, t, px, py, i):
@@ -191,7 +224,8 @@ class DropTracker:
         if len(c) == 0:
             return None
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
-        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model)
+        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
+                        r_range=_TRACKED_R_RANGE, fix_radius=len(t.r) >= 5)
         if out[0, 9] != OK:
             return None
         return out[0]
@@ -217,15 +251,18 @@ class DropTracker:
             if self.refine:
                 out = np.zeros((len(preds), 10))
                 for m in ("flat", "shaded"):
-                    sel = np.array([t.model == m for t in self.active])
-                    if sel.any():
-                        out[sel] = self._fit(frame, preds[sel],
-                                             max_shift=float(0.5 * preds[sel, 2].max() + 1.0), model=m)
+                    for fixed in (False, True):
+                        # a ball seen in 5 frames has a known radius, which is then held
+                        sel = np.array([t.model == m and (len(t.r) >= 5) == fixed for t in self.active])
+                        if sel.any():
+                            out[sel] = self._fit(frame, preds[sel],
+                                                 max_shift=float(0.5 * preds[sel, 2].max() + 1.0), model=m,
+                                                 r_range=_TRACKED_R_RANGE, fix_radius=fixed)
             else:
                 out = np.full((len(preds), 10), np.nan)
                 out[:, 9] = -1
             for t, p, row, b in zip(self.active, preds, out, bounced):
-                good = (row[9] == OK and abs(row[2] - p[2]) < 0.25 * p[2] + 1.0
+                good = (row[9] == OK and abs(row[2] - p[2]) < 0.15 * p[2] + 0.5
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
                     t.uncertain = 2  # this frame and the next: the velocity changed

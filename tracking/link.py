@@ -45,8 +45,13 @@ class Track:
 
     @property
     def radius(self) -> float:
-        """Median of the recent radii [px]."""
-        return float(np.median(self.r[-9:]))
+        """The ball's radius [px]: median of the first 15 detections once there are 5.
+
+        Anchored early so that a run of poor fits cannot walk it away.
+        """
+        if len(self.r) >= 5:
+            return float(np.median(self.r[:15]))
+        return float(np.median(self.r))
 
     def velocity(self, accel=(0.0, 0.0)) -> tuple[float, float]:
         """Velocity at the last detection [px/frame] from the last two detections."""

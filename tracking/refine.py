@@ -205,7 +205,7 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
 
 
 @njit(cache=True)
-def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, a, b, jm, rw):
+def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw):
     """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
 
     ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through BLAS.
@@ -218,6 +218,8 @@ def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, a, b, jm, rw):
         ss += res * res
         for i in range(_NP):
             jm[t, i] *= sw
+        if fix_r:
+            jm[t, 2] = 0.0  # radius held: its column drops out, its step is zero
     jn = jm[:n]
     a[:, :] = np.dot(jn.T, jn)
     b[:] = np.dot(jn.T, rw[:n])
@@ -272,7 +274,7 @@ def _clamp(p, r_lo, r_hi):
 
 
 @njit(cache=True)
-def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, max_iter, r_lo, r_hi, tol, jm, rw):
+def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, tol, jm, rw):
     """Levenberg-Marquardt on p in place; return the number of passes over the pixels.
 
     Each pass evaluates the normal equations at a trial point; a trial that
@@ -286,7 +288,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, max_iter, r_lo, r_hi, tol, jm, rw
     trial = np.empty(_NP)
     lam = 1e-3
     it = 1
-    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, a, b, jm, rw)
+    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw)
     while it < max_iter:
         if not _solve(a, b, lam, step):
             lam *= 10.0
@@ -297,7 +299,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, max_iter, r_lo, r_hi, tol, jm, rw
             trial[i] = p[i] + step[i]
         _clamp(trial, r_lo, r_hi)
         it += 1
-        ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, shaded, a_t, b_t, jm, rw)
+        ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a_t, b_t, jm, rw)
         if ss_new <= ss:
             for i in range(_NP):
                 p[i] = trial[i]
@@ -352,7 +354,8 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
-             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, xs, ys, vs, wts, jm, rw, out):
+             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, xs, ys, vs, wts, jm, rw,
+             out):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -394,11 +397,11 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
             for t in range(n):
                 q = res[t] / c
                 wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
-        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, max_iter, r_lo, r_hi, 2e-3, jm, rw)
+        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, 2e-3, jm, rw)
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
             break
-    if status == OK and (p[2] <= r_lo * 1.0001 or p[2] >= r_hi * 0.9999
+    if status == OK and ((not fix_r and (p[2] <= r_lo * 1.0001 or p[2] >= r_hi * 0.9999))
                          or not math.isfinite(p[0] + p[1] + p[2])):
         status = BAD_SHAPE
     ss = 0.0
@@ -422,7 +425,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
 
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, out):
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, out):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -440,11 +443,27 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
     jm = np.empty((cap, _NP))
     rw = np.empty(cap)
     n_ok = 0
-    for i in range(cands.shape[0]):
-        _fit_one(img, scale, mask, use_mask, cands, i, use_excl, plate, inner_frac, outer,
-                 max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, xs, ys, vs, wts, jm, rw, out[i])
-        if out[i, 9] == OK:
-            n_ok += 1
+    # neighbours are excluded by their latest estimate: a refined position
+    # replaces the start as soon as it is known, and with exclusion the whole
+    # set is fitted a second time from the first results
+    work = cands.copy()
+    sweeps = 2 if use_excl else 1
+    for sweep in range(sweeps):
+        n_ok = 0
+        for i in range(cands.shape[0]):
+            if sweep == 1:
+                work[i, 0] = cands[i, 0]
+                work[i, 1] = cands[i, 1]
+                work[i, 2] = cands[i, 2]
+            _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, inner_frac, outer,
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, xs, ys, vs,
+                     wts, jm, rw, out[i])
+            if out[i, 9] == OK:
+                n_ok += 1
+                if use_excl:
+                    work[i, 0] = out[i, 0]
+                    work[i, 1] = out[i, 1]
+                    work[i, 2] = out[i, 2]
     return n_ok
 
 
@@ -468,6 +487,7 @@ def fit_disks(
     r_max_px: float | None = None,
     r_range: tuple[float, float] = (0.7, 1.4),
     model: str = "flat",
+    fix_radius: bool = False,
 ) -> np.ndarray:
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -506,6 +526,9 @@ def fit_disks(
     model : {"flat", "shaded"}
         The ball's brightness model (see the module notes): a silhouette, or a
         sphere lit from one side.
+    fix_radius : bool
+        Hold the radius at its start (a ball of known size): fewer unknowns,
+        and no smaller disk inside a shaded ball to settle on.
 
     Returns
     -------
@@ -536,7 +559,7 @@ def fit_disks(
         r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
     fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
-                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), model == "shaded", out)
+                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), model == "shaded", bool(fix_radius), out)
     return out
 
 

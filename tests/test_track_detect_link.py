@@ -1,0 +1,111 @@
+"""Candidate detection, plate line, drum rim, and linking against naive references."""
+
+import itertools
+
+import numpy as np
+
+from tracking.chamber import drum_mask, find_drum
+from tracking.detect import find_candidates, find_plate_line, split_blob
+from tracking.link import Linker, assign
+from tracking.synth import ball_image
+
+
+def _match(found, truth, tol):
+    d = np.hypot(found[:, None, 0] - truth[None, :, 0], found[:, None, 1] - truth[None, :, 1])
+    return (d.min(axis=0) < tol).all() and len(found) == len(truth)
+
+
+def test_dark_and_bright_balls_on_uneven_light(rng):
+    balls = np.array([(40.3, 50.2, 8.0), (120.7, 60.1, 12.0), (200.2, 150.6, 6.0), (90.5, 160.4, 15.0)])
+    dark = ball_image((220, 260), balls, background=0.75, ball_level=0.1, gradient=(0.001, 0.0008),
+                      noise_sigma=0.02, rng=rng)
+    c = find_candidates(dark, downscale=2)
+    assert _match(c, balls, 2.0)
+    assert np.all(np.abs(np.sort(c[:, 2]) - np.sort(balls[:, 2])) < 2.5)
+    bright = ball_image((220, 260), balls, background=0.15, ball_level=0.5, highlight=0.5, rim_dark=0.5,
+                        noise_sigma=0.02, rng=rng)
+    assert _match(find_candidates(bright, downscale=1), balls, 2.0)
+
+
+def test_plate_line_with_slope(rng):
+    h, w = 300, 320
+    yy, xx = np.mgrid[0:h, 0:w]
+    y0, slope = 240.3, -0.004
+    d = yy - (y0 + slope * xx)
+    img = np.where(d > 0.5, 0.15, np.where(d < -0.5, 0.8, 0.8 - 0.65 * (d + 0.5)))
+    img = np.clip(np.round((img + rng.normal(0, 0.01, img.shape)) * 255), 0, 255).astype(np.uint8)
+    line = find_plate_line(img)
+    assert line is not None
+    assert abs(line[0] - y0) < 0.1 and abs(line[1] - slope) < 5e-4
+    assert find_plate_line(np.full((200, 200), 90, np.uint8)) is None
+
+
+def test_split_touching_blob():
+    yy, xx = np.mgrid[0:40, 0:70]
+    blob = (np.hypot(xx - 20, yy - 20) < 10) | (np.hypot(xx - 40, yy - 20) < 10)
+    parts = split_blob(blob, 10.0)
+    assert len(parts) == 2
+    xs = sorted(p[0] for p in parts)
+    assert abs(xs[0] - 20) < 2 and abs(xs[1] - 40) < 2
+
+
+def test_drum_rim_found():
+    h = w = 300
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.where(np.hypot(xx - 151.2, yy - 148.7) < 130.0, 140, 10).astype(np.uint8)
+    img[np.hypot(xx - 151.2, yy - 148.7) < 25] = 20  # hub
+    drum = find_drum(img)
+    assert drum is not None
+    assert abs(drum[0] - 151.2) < 0.5 and abs(drum[1] - 148.7) < 0.5 and abs(drum[2] - 130.0) < 1.0
+    assert drum_mask((h, w), drum)[150, 150] == 1 and drum_mask((h, w), drum)[5, 5] == 0
+
+
+def _naive_assign(pred, det, gate):
+    """Best matching by brute force: most pairs first, then least total squared distance."""
+    m, n = len(pred), len(det)
+    best = (0, 0.0, [])
+    for k in range(min(m, n), 0, -1):
+        for rows in itertools.combinations(range(m), k):
+            for cols in itertools.permutations(range(n), k):
+                d2 = [((pred[i] - det[j]) ** 2).sum() for i, j in zip(rows, cols)]
+                if any(d > gate[i] ** 2 for d, i in zip(d2, rows)):
+                    continue
+                cand = (k, -sum(d2), list(zip(rows, cols)))
+                if cand[:2] > best[:2]:
+                    best = cand
+        if best[0] == k:
+            break
+    return best
+
+
+def test_assignment_matches_brute_force(rng):
+    for _ in range(30):
+        m, n = rng.integers(1, 5), rng.integers(1, 5)
+        pred = rng.uniform(0, 10, (m, 2))
+        det = rng.uniform(0, 10, (n, 2))
+        gate = rng.uniform(2, 6, m)
+        got = assign(pred, det, gate)
+        k, neg_cost, _ = _naive_assign(pred, det, gate)
+        assert len(got) == k
+        if k:
+            cost = sum(((pred[i] - det[j]) ** 2).sum() for i, j in got)
+            assert cost <= -neg_cost + 1e-9
+
+
+def test_linker_keeps_ids_through_crossing_flights_and_gaps():
+    # two balls on parabolas (gravity 0.05 px/frame^2) passing close; one hidden 3 frames
+    frames = np.arange(60)
+    a = np.column_stack([10 + 2.0 * frames, 50 - 1.5 * frames + 0.025 * frames**2])
+    b = np.column_stack([130 - 2.0 * frames, 48 - 1.5 * frames + 0.025 * frames**2])
+    lk = Linker(gate_px=4.0, gate_speed=1.0, max_gap=4, accel=(0.0, 0.05))
+    for f in frames:
+        det = [np.r_[a[f], 5.0]]
+        if not 20 <= f < 23:
+            det.append(np.r_[b[f], 5.0])
+        lk.step(int(f), np.array(det))
+    tracks = [t for t in lk.tracks() if len(t.frames) > 3]
+    assert len(tracks) == 2
+    for t in tracks:
+        xy = np.column_stack([t.x, t.y])
+        truth = a if abs(xy[0, 0] - a[0, 0]) < 1 else b
+        assert np.allclose(xy, truth[t.frames])

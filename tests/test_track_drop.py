@@ -1,0 +1,88 @@
+"""Drop mode end to end on rendered clips (rendered on the fly, small) and on the command line."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import ballmill
+from tracking.track import COLUMNS, track
+
+render = pytest.importorskip("data_samples.render")
+
+SMALL = dict(radius_m=0.002, px_per_m=4000.0, fps=1500.0, width_px=200, height_px=300,
+             drop_height_m=0.03, vx_mps=0.1, e_n=0.8, roll_deg=0.4, duration_s=0.16, seed=3)
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    out = {}
+    base = tmp_path_factory.mktemp("drop")
+    for look in ("backlit", "frontlit"):
+        res = render.render_drop(base / look, look=look, progress=False, **SMALL)
+        out[look] = res
+    return out
+
+
+def _errors(df, res):
+    truth = pd.read_csv(res.truth_tracks_path)
+    m = df.merge(truth, on="frame", suffixes=("", "_t"))
+    return truth, np.hypot(m.x_px - m.x_px_t, m.y_px - m.y_px_t)
+
+
+@pytest.mark.parametrize("look", ["backlit", "frontlit"])
+def test_drop_tracks_every_frame_once_to_sub_tenth_pixel(clips, look):
+    res = clips[look]
+    df = track(res.video_path, px_per_m=SMALL["px_per_m"], progress=False)
+    assert list(df.columns) == COLUMNS + ["x_m", "y_m"]
+    truth, err = _errors(df, res)
+    assert df["particle"].nunique() == 1  # no spurious track, the reflection included
+    assert set(df["frame"]) == set(truth["frame"])  # release to rest
+    assert np.sqrt(np.mean(err**2)) < 0.05
+    assert np.allclose(df["t_s"], df["frame"] / SMALL["fps"])
+    assert np.allclose(df["y_m"], (SMALL["height_px"] - 1 - df["y_px"]) / SMALL["px_per_m"])
+    tj = json.loads(open(res.truth_path).read())
+    plate = df.attrs["plate_line_px"]
+    assert plate is not None and abs(plate[0] - tj["plate"]["y_px_at_x0"]) < 0.3
+    roll = df.attrs["roll"]
+    assert roll is not None and abs(roll["roll_deg"] - SMALL["roll_deg"]) < 0.1
+
+
+def test_drop_without_calibration_estimates_gravity(clips):
+    df = track(clips["backlit"].video_path, progress=False)
+    assert "x_m" not in df.columns and df["particle"].nunique() == 1
+    g = df.attrs["roll"]["g_px_s2"]
+    assert abs(g / SMALL["px_per_m"] - 9.81) < 0.1
+
+
+def test_cli_writes_csv_and_parquet_and_refuses_to_overwrite(clips, tmp_path, capsys):
+    video = str(clips["backlit"].video_path)
+    out = tmp_path / "t.csv"
+    assert ballmill.main(["track", video, "--out", str(out), "--no-progress",
+                          "--preview", str(tmp_path / "p.mp4")]) == 0
+    df = pd.read_csv(out)
+    assert list(df.columns) == COLUMNS and df["frame"].dtype.kind == "i"
+    assert (tmp_path / "p.mp4").stat().st_size > 0
+    assert ballmill.main(["track", video, "--out", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+    pq = tmp_path / "t.parquet"
+    assert ballmill.main(["track", video, "--out", str(pq), "--no-progress", "--px-per-m", "4000"]) == 0
+    assert list(pd.read_parquet(pq).columns) == COLUMNS + ["x_m", "y_m"]
+
+
+def test_cli_bad_input_leaves_nothing(tmp_path, capsys):
+    out = tmp_path / "t.csv"
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    import cv2
+
+    cv2.imwrite(str(folder / "f_000.png"), np.zeros((20, 20), np.uint8))
+    cv2.imwrite(str(folder / "f_001.png"), np.zeros((21, 20), np.uint8))
+    assert ballmill.main(["track", str(folder), "--out", str(out)]) == 2
+    assert "--fps" in capsys.readouterr().err
+    assert ballmill.main(["track", str(folder), "--out", str(out), "--fps", "100"]) == 2
+    assert "same size" in capsys.readouterr().err
+    assert ballmill.main(["track", str(tmp_path / "missing.mp4"), "--out", str(out)]) == 2
+    assert ballmill.main(["track", str(folder), "--out", str(tmp_path / "t.txt"), "--fps", "1"]) == 2
+    assert list(tmp_path.iterdir()) == [folder]

@@ -1,0 +1,101 @@
+"""Video readers: formats, bit depths, frame rate sources, and errors that say what to do."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from tracking.video import open_video, read_frames
+
+
+def _write_folder(folder, frames, ext="png"):
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, f in enumerate(frames):
+        cv2.imwrite(str(folder / f"frame_{i:05d}.{ext}"), f)
+    return folder
+
+
+def _frames(n=4, h=24, w=32, dtype=np.uint8, top=200, rng=None):
+    rng = rng or np.random.default_rng(0)
+    return [rng.integers(0, top, (h, w)).astype(dtype) for _ in range(n)]
+
+
+def test_png_folder_roundtrip_and_numeric_order(tmp_path):
+    frames = _frames(12)
+    folder = _write_folder(tmp_path / "f", frames)
+    info, arr = read_frames(folder, fps=500.0)
+    assert info.fps == 500.0 and info.fps_source == "argument"
+    assert info.bit_depth == 8 and arr.dtype == np.uint8
+    assert np.array_equal(arr, np.stack(frames))  # frame_00010 after frame_00009
+
+
+def test_sidecar_gives_fps_for_folder(tmp_path):
+    folder = _write_folder(tmp_path / "clip" / "frames", _frames(3))
+    (tmp_path / "clip" / "video.json").write_text(json.dumps({"fps": 4000.0}))
+    with open_video(folder) as rd:
+        assert rd.info.fps == 4000.0 and rd.info.fps_source == "sidecar"
+
+
+def test_folder_without_fps_says_what_to_do(tmp_path):
+    folder = _write_folder(tmp_path / "f", _frames(2))
+    with pytest.raises(ValueError, match="--fps"):
+        open_video(folder)
+
+
+def test_sixteen_bit_tiff_with_twelve_bit_data(tmp_path):
+    frames = _frames(3, dtype=np.uint16, top=4096)
+    frames[0][0, 0] = 4095
+    folder = _write_folder(tmp_path / "t", frames, ext="tif")
+    info, arr = read_frames(folder, fps=1000.0)
+    assert arr.dtype == np.uint16 and info.bit_depth == 12
+    assert np.array_equal(arr, np.stack(frames))
+
+
+def test_mixed_sizes_raise(tmp_path):
+    frames = _frames(2) + _frames(1, h=30)
+    folder = _write_folder(tmp_path / "m", frames)
+    with pytest.raises(ValueError, match="same size"):
+        read_frames(folder, fps=100.0)
+
+
+def test_missing_empty_and_damaged_inputs(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        open_video(tmp_path / "nope.mp4")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no .png"):
+        open_video(tmp_path / "empty", fps=10.0)
+    bad = tmp_path / "bad.mp4"
+    bad.write_bytes(b"not a video at all")
+    with pytest.raises(ValueError, match="cannot be opened|no frames"):
+        open_video(bad)
+    with pytest.raises(ValueError, match="suffix"):
+        (tmp_path / "x.gif").write_bytes(b"x")
+        open_video(tmp_path / "x.gif")
+
+
+def test_ffv1_sixteen_bit_mkv(tmp_path):
+    path = tmp_path / "v.mkv"
+    w = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*"FFV1"), 3000.0, (32, 24),
+                        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0])
+    frames = _frames(5, dtype=np.uint16, top=1024)
+    for f in frames:
+        w.write(f)
+    w.release()
+    info, arr = read_frames(path)
+    assert info.fps == pytest.approx(3000.0) and info.fps_source == "container"
+    assert info.bit_depth == 10
+    assert np.array_equal(arr, np.stack(frames))
+
+
+def test_avi_rate_above_1000_is_not_trusted(tmp_path):
+    path = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 100.0, (32, 24), False)
+    for f in _frames(3):
+        w.write(f)
+    w.release()
+    with open_video(path) as rd:  # a rate the header can hold is used
+        assert rd.info.fps == pytest.approx(100.0)
+    (tmp_path / "v.json").write_text(json.dumps({"fps": 5000.0}))
+    with open_video(path) as rd:
+        assert rd.info.fps == 5000.0 and rd.info.fps_source == "sidecar"

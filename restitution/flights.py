@@ -135,7 +135,8 @@ def find_impacts(t, z, fps, g, v_min_mps=0.02):
     With noise sigma_z the jump has noise ``sqrt(6) sigma_z / (L dt)``; a sample
     is a candidate if its excess over free fall exceeds six of those, ``v_min``,
     and twice what a ball resting on the plate shows (``g * span``). Each run
-    of samples above the threshold gives one candidate, its maximum.
+    of samples above the threshold gives one candidate, its maximum; candidates
+    closer than ``2 L`` samples are one impact.
     """
     lag = max(2, int(round(DETECTION_LAG_S * fps)))
     jump, span = velocity_jump(t, z, lag)
@@ -161,7 +162,16 @@ def find_impacts(t, z, fps, g, v_min_mps=0.02):
             k = j + 1
         else:
             k += 1
-    return np.asarray(idx, dtype=int), float(sigma_z)
+    # one impact shows as a triangle 2 L samples wide; noise can cut it into
+    # several runs: keep the highest candidate within each such window
+    kept = []
+    for i in idx:
+        if kept and i - kept[-1] <= 2 * lag:
+            if excess[i] > excess[kept[-1]]:
+                kept[-1] = i
+            continue
+        kept.append(i)
+    return np.asarray(kept, dtype=int), float(sigma_z)
 
 
 def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):

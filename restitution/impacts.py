@@ -265,6 +265,24 @@ class _Analysis:
             fits = [f if f is not None and f.sigma_z <= 4.0 * ref else None for f in fits]
         return fits
 
+    def real_jumps(self, fits, times):
+        """Mask of candidate impacts whose flights on both sides show an upward velocity jump.
+
+        The jump is the outgoing minus the incoming normal velocity at the
+        candidate time; it must exceed five times its error and ``2 g`` times a
+        frame interval. Candidates next to a missing flight are kept.
+        """
+        keep = np.ones(times.size, dtype=bool)
+        for k, ti in enumerate(times):
+            f1, f2 = fits[k], fits[k + 1]
+            if f1 is None or f2 is None:
+                continue
+            # velocity at ti is b - g (ti - tm); only b is uncertain there
+            var = float(f1.cov_ab[1, 1] + f2.cov_ab[1, 1])
+            jump = (f2.b - f2.g * (ti - f2.tm)) - (f1.b - f1.g * (ti - f1.tm))
+            keep[k] = jump > max(5.0 * math.sqrt(max(var, 0.0)), 2.0 * self.g * self.dt)
+        return keep
+
     def contact_line(self, fits):
         """Fit the contact line to the points where consecutive flights meet; ContactLine or None."""
         zs, ss, vs = [], [], []
@@ -349,6 +367,15 @@ def analyse_track(track, up, analysis):
     times = t[idx].astype(float)
     # first pass: a detection is good to about a sample, so guard one more
     fits = analysis.fit_flights(t, z, s, times, sigma_det, guard=analysis.guard + analysis.dt)
+    # a candidate where the velocity does not jump (noise in a flight) splits one
+    # flight in two: drop it and fit the flight whole
+    keep = analysis.real_jumps(fits, times)
+    if not keep.all():
+        times = times[keep]
+        info["impacts_detected"] = int(keep.sum())
+        if times.size == 0:
+            return [], info
+        fits = analysis.fit_flights(t, z, s, times, sigma_det, guard=analysis.guard + analysis.dt)
     line = None
     for _ in range(3):
         line = analysis.contact_line(fits)

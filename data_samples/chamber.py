@@ -75,8 +75,16 @@ def _render_instant(sc: _Scene, t: float, xyz: np.ndarray, rad: np.ndarray, img:
     blades[:, 7] = np.sin(blades[:, 0])
     balls = np.column_stack([xyz, rad])
     u, v, r_px = _project(sc, xyz, rad)
-    # bounding radius: a sphere's silhouette under perspective is a little larger
-    brad = r_px * (1.0 + 0.1 * (sc.k1 != 0.0)) + 1.5
+    # bounding radius: under perspective a sphere's silhouette is an ellipse, longer by up to
+    # 1 / cos(angle off the axis), and a near sphere subtends a little more than R / distance
+    if sc.k1 == 0.0:
+        brad = r_px + 1.5
+    else:
+        dist_axial = -1.0 / sc.k1 * (sc.k0 + sc.k1 * xyz[:, 0])  # camera to centre along x
+        rho = np.hypot(xyz[:, 1], xyz[:, 2])
+        dist = np.hypot(dist_axial, rho)
+        stretch = dist / dist_axial / np.sqrt(np.clip(1.0 - (rad / dist) ** 2, 1e-6, None))
+        brad = r_px * stretch * 1.05 + 1.5
     ntx, nty = (sc.W + TILE_PX - 1) // TILE_PX, (sc.H + TILE_PX - 1) // TILE_PX
     start, items = bin_balls(u, v, brad, TILE_PX, ntx, nty)
     visible = np.zeros(len(u), np.int64)

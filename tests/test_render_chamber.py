@@ -195,3 +195,41 @@ def test_motion_blur_streak_follows_the_track(tmp_path):
     b = pd.read_csv(blur.truth_tracks_path)
     pd.testing.assert_frame_equal(a, b)  # truth is the middle of the exposure
     assert blur.truth["exposure_s"] == 0.5 / fps
+
+
+def test_perspective_occlusion_matches_ray_marching(tmp_path):
+    D, xw = 0.2, 0.075
+    blades = rotor_blades(4, 0.005, 0.05, 0.025, 0.015)
+    k = 3
+    theta = blades[k, 0]
+    s_hat = np.array([math.cos(theta), math.sin(theta)])
+    w_hat = np.array([-math.sin(theta), math.cos(theta)])
+    c = np.array([blades[k, 4] - R - 0.001, *(0.04 * s_hat + 0.002 * w_hat)])
+    res = render_chamber(tmp_path / "p", table([(0, 0, *c)]), fps=1000.0, rpm=0.0,
+                         distance_m=D, **FAST)
+    row = pd.read_csv(res.truth_tracks_path).iloc[0]
+    S = res.truth["camera"]["px_per_m"]
+    # naive: march every sub-sample ray from the wall inwards in small steps; the first
+    # surface met (ball or blade box) is what the pixel shows
+    off = (np.arange(SS) + 0.5) / SS - 0.5
+    js = np.arange(int(row.x_px) - 25, int(row.x_px) + 26)
+    iz = np.arange(int(row.y_px) - 25, int(row.y_px) + 26)
+    U = (js[:, None] + off).ravel()
+    V = (iz[:, None] + off).ravel()
+    U, V = np.meshgrid(U, V)
+    yw, zw = (U.ravel() - 149.5) / S, (149.5 - V.ravel()) / S
+    xs = np.linspace(blades[k, 5] + 1e-6, c[0] - R - 1e-6, 1500)[:, None]  # nearest first
+    kk = (xw + D - xs) / D
+    y, z = kk * yw, kk * zw
+    in_ball = (xs - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 <= R * R
+    s = y * s_hat[0] + z * s_hat[1]
+    w = y * w_hat[0] + z * w_hat[1]
+    in_blade = ((xs >= blades[k, 4]) & (xs <= blades[k, 5]) & (s >= blades[k, 2])
+                & (s <= blades[k, 3]) & (np.abs(w) <= blades[k, 1]))
+    hit_ball = in_ball.any(axis=0)
+    first_ball = np.where(hit_ball, in_ball.argmax(axis=0), 10**9)
+    first_blade = np.where(in_blade.any(axis=0), in_blade.argmax(axis=0), 10**9)
+    visible = hit_ball & (first_ball < first_blade)
+    naive = visible.sum() / hit_ball.sum()
+    assert 0.05 < naive < 0.95  # really partly hidden
+    assert row.visible_fraction == pytest.approx(naive, abs=0.01)

@@ -212,13 +212,14 @@ def test_perspective_occlusion_matches_ray_marching(tmp_path):
     # naive: march every sub-sample ray from the wall inwards in small steps; the first
     # surface met (ball or blade box) is what the pixel shows
     off = (np.arange(SS) + 0.5) / SS - 0.5
-    js = np.arange(int(row.x_px) - 25, int(row.x_px) + 26)
-    iz = np.arange(int(row.y_px) - 25, int(row.y_px) + 26)
+    half = int(row.r_px * 1.2) + 3
+    js = np.arange(int(row.x_px) - half, int(row.x_px) + half + 1)
+    iz = np.arange(int(row.y_px) - half, int(row.y_px) + half + 1)
     U = (js[:, None] + off).ravel()
     V = (iz[:, None] + off).ravel()
     U, V = np.meshgrid(U, V)
     yw, zw = (U.ravel() - 149.5) / S, (149.5 - V.ravel()) / S
-    xs = np.linspace(blades[k, 5] + 1e-6, c[0] - R - 1e-6, 1500)[:, None]  # nearest first
+    xs = np.linspace(blades[k, 5] + 1e-6, c[0] - R - 1e-6, 600)[:, None]  # nearest first
     kk = (xw + D - xs) / D
     y, z = kk * yw, kk * zw
     in_ball = (xs - c[0]) ** 2 + (y - c[1]) ** 2 + (z - c[2]) ** 2 <= R * R

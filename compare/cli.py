@@ -24,7 +24,8 @@ def register(subparsers) -> None:
                         "default: fitted on the drum rim in --video")
     p.add_argument("--geometry", metavar="JSON",
                    help="mill geometry JSON (drum, hub, blades, rpm; a render's truth.json works); "
-                        "default: the assumed 0.13 m x 0.15 m chamber with 4 blades at 1300 rpm")
+                        "default: the drum of RUN/scene.json, else the assumed 0.13 m x 0.15 m chamber "
+                        "with 4 blades at 1300 rpm")
     p.add_argument("--fit-frame", type=int, default=0, metavar="N", help="frame of --video to fit the camera on (default 0)")
     p.add_argument("--ball-radius-m", type=float, metavar="M", help="ball radius in m (default from the run, else 0.0025)")
     p.add_argument("--depth-m", type=float, default=0.01, metavar="M",

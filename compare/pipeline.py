@@ -9,7 +9,8 @@
 * the camera: a JSON file (:meth:`ChamberCamera.to_dict`, or a renderer ``truth.json`` with a
   ``camera`` object), or fitted from a frame of ``--video``;
 * the mill geometry: a JSON file (:meth:`MillGeometry.to_dict`, or ``truth.json`` with a
-  ``geometry`` object); default the assumed chamber of physics.md section 6.
+  ``geometry`` object); else the drum of ``RUN/scene.json`` (a run without a rotor); else the
+  assumed chamber of physics.md section 6.
 
 Output folder (written under a temporary name, renamed when complete)::
 
@@ -79,6 +80,18 @@ def _read_json_object(value, what: str, key: str) -> dict:
     return d
 
 
+def _run_scene(run_dir: Path):
+    """The validated scene the simulator stored in RUN/scene.json, or None."""
+    path = run_dir / "scene.json"
+    if not path.is_file():
+        return None
+    try:
+        d = json.loads(path.read_text())
+    except json.JSONDecodeError:
+        return None
+    return d if isinstance(d, dict) else None
+
+
 def _power_series(run_dir: Path):
     """(t_s, power_W, column) from RUN/timeseries.csv, if a power column exists."""
     path = run_dir / "timeseries.csv"
@@ -127,9 +140,10 @@ def compare(
     camera : dict, str or Path, optional
         Camera model (JSON); if not given it is fitted on frame ``fit_frame`` of ``video``.
     geometry : dict, str or Path, optional
-        Mill geometry (JSON); default :meth:`MillGeometry.simple_rotor`.
+        Mill geometry (JSON); default the drum of ``RUN/scene.json``, else
+        :meth:`MillGeometry.simple_rotor`.
     ball_radius_m : float, optional
-        Ball radius, m; default a ``radius_m`` column of the trajectories, else 0.0025.
+        Ball radius, m; default a ``radius_m`` column of the trajectories, else the scene's, else 0.0025.
     depth_m : float
         Simulated balls count as seen when their centre is at most this far behind the wall, m.
     n_boot, seed, frame_stride, bootstrap_by :
@@ -171,14 +185,27 @@ def compare(
 
     traj = _read_table(run_dir / "trajectories.parquet", "RUN/trajectories.parquet", TRAJ_COLUMNS)
     trk = _read_table(tracks, "TRACKS", TRACK_COLUMNS)
+    scene = _run_scene(run_dir)
     geom_note = "given"
-    if geometry is None:
+    if geometry is not None:
+        geom = MillGeometry.from_dict(_read_json_object(geometry, "--geometry", "geometry"))
+    elif scene is not None and isinstance(scene.get("drum"), dict):
+        if scene.get("rotor"):
+            raise ValueError("--geometry: RUN/scene.json has a rotor, which this version cannot read yet; "
+                             "pass the mill geometry as JSON (a render's truth.json works)")
+        drum = scene["drum"]
+        geom = MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
+        geom_note = "from RUN/scene.json (drum, no rotor)"
+    else:
         geom = MillGeometry.simple_rotor()
         geom_note = "assumed: physics.md section 6 chamber (pass --geometry to set it)"
-    else:
-        geom = MillGeometry.from_dict(_read_json_object(geometry, "--geometry", "geometry"))
     if ball_radius_m is None:
-        ball_radius_m = float(np.median(traj["radius_m"])) if "radius_m" in traj.columns else 0.0025
+        if "radius_m" in traj.columns:
+            ball_radius_m = float(np.median(traj["radius_m"]))
+        elif scene is not None and "radius_m" in (scene.get("balls") or {}):
+            ball_radius_m = float(scene["balls"]["radius_m"])
+        else:
+            ball_radius_m = 0.0025
     steps.update()
 
     fit_info = None

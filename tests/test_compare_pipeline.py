@@ -102,3 +102,25 @@ def test_compare_with_a_rendered_video_fits_the_camera_and_logs_frames(tmp_path)
     assert np.allclose(out["result"]["camera"]["centre_px"], cam_truth["centre_px"], atol=0.3)
     chunks = [ch for ch in RrdReader(out["recording"]).stream().to_chunks() if ch.entity_path == "/camera/video"]
     assert sum(ch.num_rows for ch in chunks) == 12
+
+
+def test_geometry_and_ball_radius_come_from_the_runs_scene(tmp_path):
+    from compare.pipeline import compare
+
+    traj = write_run(tmp_path / "run")
+    scene = {"scene": {"type": "mill"}, "drum": {"radius_m": 0.07, "length_m": 0.12}, "balls": {"radius_m": 0.002}}
+    (tmp_path / "run" / "scene.json").write_text(json.dumps(scene))
+    cam = ChamberCamera(px_per_m=3000.0, cx_px=250.0, cy_px=240.0, wall_x_m=0.06, width_px=500, height_px=480)
+    geom = MillGeometry(drum_radius_m=0.07, drum_length_m=0.12)
+    traj = traj.assign(x_m=traj.x_m - 0.015)  # keep the balls inside the shorter drum
+    traj.to_parquet(tmp_path / "run" / "trajectories.parquet")
+    seen = observe_trajectories(traj, cam, geom, 0.002, depth_m=0.01)
+    out = compare(tmp_path / "run", seen, tmp_path / "out", camera=cam.to_dict(), n_boot=20, recording=False,
+                  progress=False)
+    res = out["result"]
+    assert res["geometry"]["drum_radius_m"] == 0.07 and res["inputs"]["ball_radius_m"] == 0.002
+    assert "scene.json" in res["inputs"]["geometry"] and res["speed"]["wasserstein"]["value"] == 0.0
+    scene["rotor"] = {"rpm": 100}
+    (tmp_path / "run" / "scene.json").write_text(json.dumps(scene))
+    with pytest.raises(ValueError, match="--geometry"):
+        compare(tmp_path / "run", seen, tmp_path / "out2", camera=cam.to_dict(), progress=False)

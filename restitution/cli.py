@@ -41,6 +41,9 @@ def register(subparsers) -> None:
     p.add_argument("--exposure-s", type=float, default=None,
                    help="exposure time, s: frames whose exposure straddles an impact are not used")
     p.add_argument("--min-points", type=int, default=5, help="fewest frames a flight needs (default 5)")
+    p.add_argument("--centre-sys-px", type=float, default=0.0,
+                   help="systematic centre error of the tracker that does not average out, px "
+                        "(added to e_n_err; default 0)")
     p.add_argument("--force", action="store_true", help="replace outputs that exist")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_handler)
@@ -57,7 +60,8 @@ def _handler(args) -> int:
         table=args.table, models=models, criterion=args.criterion, force=args.force,
         g_mps2=args.g_mps2, gravity=args.gravity, g_tolerance=args.g_tolerance,
         guard_intervals=args.guard_intervals, exposure_s=args.exposure_s,
-        min_points=args.min_points, progress=False if args.no_progress else None,
+        min_points=args.min_points, centre_sys_px=args.centre_sys_px,
+        progress=False if args.no_progress else None,
     )
     imp = res["impacts"]
     print(f"ballmill restitution: {len(imp)} impacts from {imp['source'].nunique()} tracks file(s) -> {res['out']}")

@@ -240,7 +240,8 @@ def _normal_speed(a, b, c, d, z0, k, s_ref, g, rising):
 class _Analysis:
     """Settings shared by every track of a call."""
 
-    def __init__(self, fps, g, guard, min_points):
+    def __init__(self, fps, g, guard, min_points, centre_sys_m=0.0):
+        self.centre_sys_m = centre_sys_m
         self.fps = fps
         self.dt = 1.0 / fps
         self.g = g
@@ -391,6 +392,8 @@ def analyse_track(track, up, analysis):
     info.update({"contact_z_m": line.z0, "contact_z_err_m": math.sqrt(line.cov[0, 0]),
                  "contact_slope": line.k})
     cross = analysis.crossings(fits, line)
+    if analysis.centre_sys_m > 0:
+        fits = [None if f is None else _with_systematic(f, analysis.centre_sys_m) for f in fits]
     first = next((f for f in fits if f is not None), None)
     rows = []
     for k, c in enumerate(cross):
@@ -418,6 +421,18 @@ def analyse_track(track, up, analysis):
             "bounce": k, "n_in": f1.n, "n_out": f2.n, "t_in_s": c[0], "t_out_s": c[1],
         })
     return rows, info
+
+
+def _with_systematic(f, delta):
+    """Add a centre systematic ``delta`` (m) to a flight's covariances.
+
+    A bias that does not average out over the flight (sub-pixel locking, a
+    speed-dependent centroid shift) moves the fitted height by about ``delta``
+    and the velocity by up to ``sqrt(12) delta / T`` (T = the flight's span).
+    """
+    span = max(f.t_last - f.t_first, 1e-12)
+    extra = np.diag([delta**2, 12.0 * delta**2 / span**2])
+    return replace(f, cov_ab=f.cov_ab + extra, cov_cd=f.cov_cd + extra)
 
 
 def _tangential(first, f1, f2):
@@ -448,7 +463,7 @@ def _tangential(first, f1, f2):
 
 def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolerance=0.03,
                 fit_direction=True, guard_intervals=1.0, exposure_s=None, min_points=5,
-                stitch=True, progress=None):
+                stitch=True, centre_sys_px=0.0, progress=None):
     """One row per impact from tracked drop tests.
 
     Parameters
@@ -481,6 +496,11 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         used (this matters only if it exceeds ``2 * guard_intervals / fps``).
     min_points : int
         Fewest frames a flight needs to be fitted (>= 3).
+    centre_sys_px : float
+        Systematic error of the tracked centres that does not average out
+        over a flight (px, e.g. 0.005 for sub-pixel locking of a very clean
+        video); added to every flight's covariance, so ``e_n_err`` includes
+        it. Default 0: errors from the scatter about the parabolas only.
     stitch : bool
         Join tracks that a tracker broke (one ends, another starts within
         :data:`STITCH_MAX_GAP_FRAMES` frames nearby): a drop test has one ball,
@@ -508,6 +528,8 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         raise ValueError(f"gravity = {gravity!r}: must be 'fixed' or 'fitted'")
     if int(min_points) < 3:
         raise ValueError(f"min_points = {min_points!r}: must be >= 3")
+    if not centre_sys_px >= 0:
+        raise ValueError(f"centre_sys_px = {centre_sys_px!r}: must be >= 0 (px)")
     if not guard_intervals >= 0:
         raise ValueError(f"guard_intervals = {guard_intervals!r}: must be >= 0")
     guard = max(guard_intervals / fps, 0.5 * exposure_s if exposure_s else 0.0)
@@ -519,7 +541,8 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
     rows, diags = [], []
     for label, df in tqdm(sources, desc="restitution", unit="source", disable=not show, file=sys.stderr):
         src_rows, diag = _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance,
-                                         fit_direction, guard, int(min_points), bool(stitch))
+                                         fit_direction, guard, int(min_points), bool(stitch),
+                                         float(centre_sys_px))
         rows.extend(src_rows)
         diags.append(diag)
     out = pd.DataFrame(rows, columns=IMPACT_COLUMNS + EXTRA_COLUMNS)
@@ -591,7 +614,7 @@ def _positive(name, value, unit):
 
 
 def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_direction, guard,
-                    min_points, stitch):
+                    min_points, stitch, centre_sys_px):
     tracks = _split_tracks(label, df, fps, px_per_m)
     if not tracks:
         raise ValueError(f"{label}: no detections with finite positions")
@@ -646,7 +669,7 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
         )
     up = gf.up if fit_direction else up0
     g_use = gf.g if gravity == "fitted" else g_mps2
-    analysis = _Analysis(fps, g_use, guard, min_points)
+    analysis = _Analysis(fps, g_use, guard, min_points, centre_sys_px / px_per_m)
     rows, infos = [], []
     for tr in tracks:
         r, info = analyse_track(tr, up, analysis)

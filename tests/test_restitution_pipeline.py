@@ -149,6 +149,17 @@ def test_noisy_tracks_accuracy_and_error_coverage(fps, noise):
     assert 0.55 < coverage < 0.8, coverage
 
 
+def test_centre_systematic_widens_errors_only():
+    segs, _ = bounces(visco(0.3))
+    df = track_table(segs, 1000.0, noise_px=0.05, seed=4)
+    a = restitution(df, 1000.0, S)
+    b = restitution(df, 1000.0, S, centre_sys_px=0.02)
+    np.testing.assert_allclose(a.e_n, b.e_n, rtol=1e-12)
+    assert np.all(b.e_n_err > a.e_n_err)
+    with pytest.raises(ValueError, match="centre_sys_px = -1"):
+        restitution(df, 1000.0, S, centre_sys_px=-1)
+
+
 def test_csv_files_and_several_sources(tmp_path):
     fps = 1000.0
     paths = []

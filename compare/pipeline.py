@@ -245,7 +245,7 @@ def compare(
         write_report(result, tmp / "report", title=f"ballmill compare: {run_dir.name} vs tracked video")
         steps.update()
         if recording:
-            _write_recording(tmp / "recording.rrd", result, trk, sim2d, traj, geom, ball_radius_m, run_dir,
+            _write_recording(tmp / "recording.rrd", result, trk, sim2d, traj, geom, cam, ball_radius_m, run_dir,
                              video, max_recording_frames)
         steps.update()
         if out_dir.exists():
@@ -265,7 +265,7 @@ def compare(
     }
 
 
-def _write_recording(path, result, trk, sim2d, traj, geom, ball_radius_m, run_dir, video, max_frames):
+def _write_recording(path, result, trk, sim2d, traj, geom, cam, ball_radius_m, run_dir, video, max_frames):
     from compare.recording import write_recording
 
     frames = np.unique(trk["frame"].to_numpy())
@@ -296,4 +296,4 @@ def _write_recording(path, result, trk, sim2d, traj, geom, ball_radius_m, run_di
 
         frames_iter = ((float(t_of[i]), img) for i, img in iter_frames(video, frames) if i in t_of.index)
     write_recording(path, video=frames_iter, tracks=trk_k, simulated_2d=sim_k, trajectories=traj_k,
-                    geometry=geom, ball_radius_m=ball_radius_m, series=series)
+                    geometry=geom, camera=cam, ball_radius_m=ball_radius_m, series=series)

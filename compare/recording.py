@@ -6,6 +6,8 @@ Entity layout (one timeline, ``time``, in seconds; static data has no time)::
     camera/tracked             Points2D       tracked balls (x_px, y_px, r_px)
     camera/tracked/trails      LineStrips2D   the last ``trail_frames`` positions of every track
     camera/simulated           Points2D       simulated balls projected by the camera model
+    camera/model/rim, /hub     LineStrips2D   static: drum rim and hub as the camera model maps them
+    camera/model/blades        LineStrips2D   blade outlines (near face) at the rotor angle over time
     mill/drum                  LineStrips3D   static: rims and axial lines of the drum
     mill/rotor                 Transform3D    rotation about +x at the rotor angle
     mill/rotor/hub, /blades    LineStrips3D, Boxes3D   static, in the rotor frame
@@ -37,6 +39,7 @@ __all__ = [
     "TIMELINE",
     "default_blueprint",
     "log_balls_3d",
+    "log_camera_overlay",
     "log_mill",
     "log_points_2d",
     "log_series",
@@ -244,6 +247,41 @@ def log_mill(rec: rr.RecordingStream, geometry: MillGeometry, times_s, *, entity
         rec.send_columns(f"{entity}/rotor", indexes=[_time(t)], columns=rr.Transform3D.columns(quaternion=q))
 
 
+def log_camera_overlay(rec: rr.RecordingStream, camera, geometry: MillGeometry, times_s, *,
+                       entity: str = "camera/model", block_frames: int = 100) -> None:
+    """Drum rim, hub and blade outlines drawn with the camera model over the video.
+
+    Where the overlay sits on the recorded rim shows at a glance whether the camera fit is right.
+    Blades are drawn at the axial position of their face nearest the camera.
+    """
+    g = geometry
+    a = np.linspace(0, 2 * np.pi, 181)
+    ring = lambda r: camera.project(np.column_stack([np.full(a.size, g.wall_x_m), r * np.cos(a), r * np.sin(a)]))
+    color = [(255, 255, 0)]
+    rec.log(f"{entity}/rim", rr.LineStrips2D([ring(g.drum_radius_m)], colors=color, radii=[0.5]), static=True)
+    if g.hub_radius_m > 0:
+        rec.log(f"{entity}/hub", rr.LineStrips2D([ring(g.hub_radius_m)], colors=color, radii=[0.5]), static=True)
+    t = np.unique(np.asarray(times_s, dtype=np.float64))
+    if not g.n_blades or not t.size:
+        return
+    theta = g.blade_angles(t)  # (T, K)
+    s_lo, s_hi = g.hub_radius_m, g.tip_radius_m[None, :]
+    h = g.blade_half_thickness_m[None, :]
+    c, sn = np.cos(theta), np.sin(theta)
+    corners = []
+    for s_, w_ in ((s_lo, -h), (s_hi, -h), (s_hi, h), (s_lo, h), (s_lo, -h)):
+        y = s_ * c - w_ * sn
+        z = s_ * sn + w_ * c
+        x = np.broadcast_to(np.minimum(g.blade_x_hi_m, g.wall_x_m)[None, :], y.shape)
+        corners.append(camera.project(np.stack([x, y, z], axis=-1)))
+    outline = np.stack(corners, axis=2).astype(np.float32)  # (T, K, 5, 2)
+    for a0, b0 in _blocks(t.size, block_frames):
+        strips = [outline[i, k] for i in range(a0, b0) for k in range(g.n_blades)]
+        cols = rr.LineStrips2D.columns(strips=strips).partition([g.n_blades] * (b0 - a0))
+        rec.send_columns(f"{entity}/blades", indexes=[_time(t[a0:b0])], columns=cols)
+    rec.log(f"{entity}/blades", rr.LineStrips2D.from_fields(colors=color, radii=[0.5]), static=True)
+
+
 def speed_colors(speed_mps: np.ndarray, vmax_mps: float) -> np.ndarray:
     """RGB uint8 (N, 3) from a viridis-like ramp, 0 m/s dark blue to ``vmax_mps`` yellow."""
     from matplotlib import colormaps
@@ -324,6 +362,7 @@ def write_recording(
     simulated_2d: pd.DataFrame | None = None,
     trajectories: pd.DataFrame | None = None,
     geometry: MillGeometry | None = None,
+    camera=None,
     ball_radius_m: float = 0.0025,
     series: dict | None = None,
     trail_frames: int = 10,
@@ -349,6 +388,8 @@ def write_recording(
         Simulator ``trajectories.parquet`` table for the 3-D view.
     geometry : MillGeometry, optional
         Drum and rotor for the 3-D view.
+    camera : ChamberCamera, optional
+        With ``geometry``: draw rim, hub and blades over the 2-D view (:func:`log_camera_overlay`).
     ball_radius_m : float
         Ball radius for the 3-D view, m.
     series : dict, optional
@@ -393,6 +434,10 @@ def write_recording(
         if geometry is not None:
             times = trajectories["t_s"].to_numpy() if trajectories is not None else []
             log_mill(rec, geometry, times)
+            if camera is not None:
+                cam_times = [df["t_s"].to_numpy() for df in (tracks, simulated_2d) if df is not None and len(df)]
+                log_camera_overlay(rec, camera, geometry, np.concatenate(cam_times) if cam_times else times,
+                                   block_frames=block_frames)
         colors = {"experiment": EXPERIMENT_RGB, "simulation": SIMULATION_RGB}
         for group, sources in series.items():
             for source, (t, v) in sources.items():

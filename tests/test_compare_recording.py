@@ -8,12 +8,14 @@ import pandas as pd
 import pytest
 from rerun.chunk import RrdReader
 
+from compare.camera import ChamberCamera
 from compare.geometry import MillGeometry
 from compare.recording import TIMELINE, write_recording
 
 N_FRAMES = 12
 FPS = 400.0
 GEOM = MillGeometry.simple_rotor(rpm=600.0)
+CAM = ChamberCamera(px_per_m=400.0, cx_px=32.0, cy_px=24.0, wall_x_m=GEOM.wall_x_m)
 
 
 def make_inputs(rng):
@@ -73,7 +75,7 @@ def recording(tmp_path_factory):
     t, tracks, traj, sim2d, video, series = inputs
     path = tmp_path_factory.mktemp("rec") / "compare.rrd"
     write_recording(
-        path, video=iter(video), tracks=tracks, simulated_2d=sim2d, trajectories=traj, geometry=GEOM,
+        path, video=iter(video), tracks=tracks, simulated_2d=sim2d, trajectories=traj, geometry=GEOM, camera=CAM,
         series=series, trail_frames=3, block_frames=5,  # several blocks per entity
     )
     return path, inputs
@@ -86,6 +88,7 @@ def test_entities_and_one_timeline(recording):
         "/camera/video", "/camera/tracked", "/camera/tracked/trails", "/camera/simulated",
         "/mill/drum", "/mill/rotor", "/mill/rotor/hub", "/mill/rotor/blades", "/mill/balls",
         "/series/median_speed/experiment", "/series/median_speed/simulation", "/series/motor_power/simulation",
+        "/camera/model/rim", "/camera/model/hub", "/camera/model/blades",
     }
     assert expected <= set(chunks)
     for entity, items in chunks.items():
@@ -139,6 +142,21 @@ def test_rotor_angle_follows_omega_t(recording):
     ang = 2 * np.arctan2(q[:, 0], q[:, 3])
     assert np.allclose(np.unwrap(ang), GEOM.omega_rad_s * times, atol=1e-6)
     assert np.allclose(q[:, 1:3], 0)
+
+
+def test_camera_overlay_draws_rim_and_turning_blades(recording):
+    path, (t, *_rest) = recording
+    chunks = read_chunks(path)
+    (rim,) = [rb for rb, static, _ in chunks["/camera/model/rim"] if "LineStrips2D:strips" in rb.schema.names]
+    ring = np.array(rim.column("LineStrips2D:strips").to_pylist()[0][0])
+    assert np.allclose(np.hypot(ring[:, 0] - CAM.cx_px, ring[:, 1] - CAM.cy_px), GEOM.drum_radius_m * CAM.px_per_m, atol=1e-3)
+    times, strips = column(chunks, "/camera/model/blades", "LineStrips2D:strips")
+    assert np.allclose(times, t) and all(len(s) == GEOM.n_blades for s in strips)
+    f, k = 7, 2  # the tip corner (s = tip, w = -h) of blade 2 at frame 7, projected by hand
+    th = GEOM.blade_angle0_rad[k] + GEOM.omega_rad_s * t[f]
+    s_, w_ = GEOM.tip_radius_m[k], -GEOM.blade_half_thickness_m[k]
+    corner = CAM.project([GEOM.blade_x_hi_m[k], s_ * np.cos(th) - w_ * np.sin(th), s_ * np.sin(th) + w_ * np.cos(th)])
+    assert np.allclose(np.array(strips[f][k])[1], corner, atol=1e-3)
 
 
 def blueprint_records(path):

@@ -181,23 +181,35 @@ def _fixed(yw, zw, k0, k1, xw, drum_r, drum_len, hub_r, blades, reach):
 
 
 @njit(cache=True)
-def _fixed_margin(yw, zw, drum_r, hub_r, blades):
-    """Orthographic only: a lower bound of the distance (m) from the wall-plane point to any edge
-    of the fixed surfaces (rim, hub, blade outlines)."""
+def _fixed_margin(yw, zw, k0, k1, drum_r, drum_len, xw, hub_r, blades):
+    """A lower bound of the distance (m, in the wall plane) from a point to any edge of the fixed
+    surfaces as the camera sees them: rim, hub, far-wall/cylinder boundary, blade outlines.
+
+    Under perspective a blade covers the union of its outline scaled by ``1 / k(x)`` over its
+    axial extent: points well inside the largest (nearest) outline are surely covered, points
+    well outside the bounding box of the union surely not; in between the margin is 0.
+    """
     rho = math.sqrt(yw * yw + zw * zw)
     m = min(abs(rho - drum_r), abs(rho - hub_r))
+    m = min(m, abs(rho - drum_r / (k0 + k1 * (xw - drum_len))))
     for b in range(blades.shape[0]):
         c = blades[b, 6]
         s = blades[b, 7]
         sw = yw * c + zw * s
         ww = abs(-yw * s + zw * c)
-        g1 = sw - blades[b, 2]
-        g2 = blades[b, 3] - sw
-        g3 = blades[b, 1] - ww
+        ka = k0 + k1 * blades[b, 5]  # nearest face: the largest outline
+        kb = k0 + k1 * blades[b, 4]
+        g1 = sw - blades[b, 2] / ka
+        g2 = blades[b, 3] / ka - sw
+        g3 = blades[b, 1] / ka - ww
         if g1 >= 0.0 and g2 >= 0.0 and g3 >= 0.0:
-            d = min(g1, min(g2, g3))  # inside: exact distance to the outline
+            d = min(g1, min(g2, g3))  # inside the largest outline: distance to its edge
         else:
-            d = max(-g1, max(-g2, -g3))  # outside: the largest axis gap is a lower bound
+            # outside the union's bounding box: the largest axis gap is a lower bound
+            o1 = blades[b, 2] / kb - sw
+            o2 = sw - blades[b, 3] / ka
+            o3 = ww - blades[b, 1] / ka
+            d = max(0.0, max(o1, max(o2, o3)))
         m = min(m, d)
     return m
 
@@ -245,7 +257,7 @@ def render_chamber_frame(out, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw,
     Notes
     -----
     A pixel that no ball touches and that lies farther than half a pixel diagonal from every
-    edge of the fixed surfaces (orthographic camera) is uniform: it is evaluated once.
+    edge of the fixed surfaces is uniform: it is evaluated once.
     """
     H, W = out.shape
     inv = 1.0 / (ss * ss)
@@ -267,9 +279,9 @@ def render_chamber_frame(out, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw,
                 if du * du + dv * dv <= lim * lim:
                     cand[nc] = m
                     nc += 1
-            if nc == 0 and k1 == 0.0:
+            if nc == 0:
                 yc, zc = _wall_point(j, i, cu, cv, S, cr, sr)
-                if _fixed_margin(yc, zc, drum_r, hub_r, blades) > half_diag:
+                if _fixed_margin(yc, zc, k0, k1, drum_r, drum_len, xw, hub_r, blades) > half_diag:
                     out[i, j] = _fixed(yc, zc, k0, k1, xw, drum_r, drum_len, hub_r, blades,
                                        reach)[1]
                     continue

@@ -234,3 +234,41 @@ def test_perspective_occlusion_matches_ray_marching(tmp_path):
     naive = visible.sum() / hit_ball.sum()
     assert 0.05 < naive < 0.95  # really partly hidden
     assert row.visible_fraction == pytest.approx(naive, abs=0.01)
+
+
+@pytest.mark.parametrize("distance_m", [None, 0.2])
+def test_uniform_pixel_shortcut_equals_full_supersampling(tmp_path, distance_m):
+    from data_samples.chamber_raster import _fixed
+
+    res = render_chamber(tmp_path / "u", table([(0, 0, 0.07, 0.0, 0.058)]), fps=1000.0,
+                         rpm=0.0, initial_angle_deg=10.0, distance_m=distance_m, width_px=120,
+                         height_px=120, supersample=SS, noise_sigma=0.0, vignette=0.0,
+                         bit_depth=12, video_format="tiff", progress=False)
+    img = cv2.imread(str(next(res.video_path.iterdir())), cv2.IMREAD_UNCHANGED).astype(float)
+    cam, geo = res.truth["camera"], res.truth["geometry"]
+    S, (cu, cv) = cam["px_per_m"], cam["centre_px"]
+    D = distance_m
+    k0, k1 = (1.0, 0.0) if D is None else ((0.075 + D) / D, -1.0 / D)
+    b0 = rotor_blades(4, 0.005, 0.05, 0.025, 0.015)
+    blades = np.zeros((4, 8))
+    blades[:, :6] = b0
+    blades[:, 0] = geo["blade_angle0_rad"]
+    blades[:, 6], blades[:, 7] = np.cos(blades[:, 0]), np.sin(blades[:, 0])
+    off = (np.arange(SS) + 0.5) / SS - 0.5
+    row = pd.read_csv(res.truth_tracks_path).iloc[0]
+    yy, xx = np.mgrid[0:120, 0:120]
+    ball = np.hypot(xx - row.x_px, yy - row.y_px)
+    ref = np.zeros((120, 120))
+    for i in range(120):
+        for j in range(120):
+            acc = 0.0
+            for a in off:
+                for b in off:
+                    yw, zw = (j + b - cu) / S, (cv - (i + a)) / S
+                    acc += _fixed(yw, zw, k0, k1, 0.075, 0.065, 0.15, 0.015, blades, 0.05)[1]
+            ref[i, j] = acc * (1.0 / (SS * SS))  # as the kernel does: no rounding ties
+    ref_q = np.rint(ref * 4095)
+    away = ball > res.truth["radius_m"] * S * 1.2 + 2  # the ball's pixels are not compared
+    bad = np.argwhere(away & (img != ref_q))
+    assert len(bad) == 0, (bad[:5], img[tuple(bad[0])], ref_q[tuple(bad[0])])
+    assert len(np.unique(ref_q[away])) > 5  # rim, hub, blades, walls are all in view

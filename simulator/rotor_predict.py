@@ -335,7 +335,7 @@ def _v1_bound(vv, vp, rho, g, aw, win):
 
 @njit(cache=True)
 def _safe_step(h, hd, a2):
-    """Longest step over which |h''| <= a2 proves no approaching contact (may be inf).
+    """Longest step over which h'' >= -a2 proves there is no approaching contact (may be inf).
 
     With h > 0: the positive root of h + hd t - a2 t^2 / 2 (the gap stays positive before it).
     With h <= 0 and hd >= 0 (touching, receding): hd / a2 (the gap keeps growing before it).

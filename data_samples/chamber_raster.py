@@ -266,10 +266,27 @@ def render_chamber_frame(out, visible, total, cu, cv, S, cr, sr, k0, k1, ss, xw,
         reach = max(reach, blades[b, 3])
     half_diag = 0.7072 / S
     cand = np.empty(balls.shape[0], np.int64)
+    # whole tiles without balls, farther than half their diagonal from every edge, are uniform
+    nty = (H + tile - 1) // tile
+    tile_half_diag = 0.7072 * tile / S
+    uniform_tile = np.zeros(ntx * nty, np.bool_)
+    tile_lum = np.zeros(ntx * nty)
+    for t in range(ntx * nty):
+        if start[t + 1] > start[t]:
+            continue
+        tu = (t % ntx) * tile + 0.5 * (tile - 1)
+        tv = (t // ntx) * tile + 0.5 * (tile - 1)
+        yc, zc = _wall_point(tu, tv, cu, cv, S, cr, sr)
+        if _fixed_margin(yc, zc, k0, k1, drum_r, drum_len, xw, hub_r, blades) > tile_half_diag:
+            uniform_tile[t] = True
+            tile_lum[t] = _fixed(yc, zc, k0, k1, xw, drum_r, drum_len, hub_r, blades, reach)[1]
     for i in range(H):
         ty = i // tile
         for j in range(W):
             t = ty * ntx + j // tile
+            if uniform_tile[t]:
+                out[i, j] = tile_lum[t]
+                continue
             nc = 0
             for q in range(start[t], start[t + 1]):
                 m = items[q]

@@ -125,11 +125,14 @@ def _motion(df, xyz: np.ndarray):
 
 
 def load_tracks(tracks):
-    """Return ``tracks`` (DataFrame, or a .csv / .parquet path) as a validated DataFrame."""
+    """Return ``tracks`` (DataFrame, a .csv / .parquet path, or a simulator run folder holding
+    ``trajectories.parquet``) as a validated DataFrame."""
     import pandas as pd
 
     if isinstance(tracks, (str, Path)):
         path = Path(tracks)
+        if path.is_dir():  # a simulator run folder
+            path = path / "trajectories.parquet"
         if not path.is_file():
             raise FileNotFoundError(f"--tracks {path}: file not found")
         if path.suffix.lower() == ".parquet":
@@ -198,7 +201,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     out_dir : str or Path
         Output folder; must not exist or be empty unless ``force``.
     tracks : DataFrame or path
-        Columns ``frame, t_s, particle, x_m, y_m, z_m`` (sim frame, m; optional ``radius_m``).
+        Columns ``frame, t_s, particle, x_m, y_m, z_m`` (sim frame, m; optional ``radius_m``):
+        a DataFrame, a .csv or .parquet file, or a simulator run folder (its
+        ``trajectories.parquet``).
         Frames ``0 .. max(frame)`` are rendered; a frame without rows shows no balls.
     radius_m : float
         Ball radius (m, > 0) when ``tracks`` has no ``radius_m`` column.

@@ -105,8 +105,9 @@ def register(subparsers) -> None:
                                    "rim; blades and nearer balls occlude, and truth_tracks.csv "
                                    "records each ball's visible fraction.")
     src = c.add_mutually_exclusive_group(required=True)
-    src.add_argument("--tracks", help="table of ball positions (.csv or .parquet) with columns "
-                     "frame, t_s, particle, x_m, y_m, z_m (m, sim frame)")
+    src.add_argument("--tracks", help="table of ball positions (.csv or .parquet, or a simulator "
+                     "run folder with trajectories.parquet) with columns frame, t_s, particle, "
+                     "x_m, y_m, z_m (m, sim frame)")
     src.add_argument("--synthetic", type=int, metavar="N", help="make plausible tracks of N "
                      "balls on non-overlapping circular lanes near the drum wall instead")
     _common_look(c)

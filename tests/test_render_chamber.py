@@ -151,9 +151,12 @@ def test_chamber_bad_tracks_and_cli(tmp_path, capsys):
     with pytest.raises(ValueError, match="missing column"):
         render_chamber(tmp_path / "x", bad.drop(columns="z_m"), fps=1000.0, **FAST)
     assert list(tmp_path.iterdir()) == []
-    path = tmp_path / "tracks.parquet"
-    chamber_tracks(30, 2, 2000.0).to_parquet(path)
-    rc = ballmill.main(["render", "chamber", "--tracks", str(path), "--out",
+    with pytest.raises(FileNotFoundError, match="trajectories.parquet"):
+        render_chamber(tmp_path / "x", tmp_path, fps=1000.0, **FAST)
+    run = tmp_path / "run"  # a simulator run folder
+    run.mkdir()
+    chamber_tracks(30, 2, 2000.0).to_parquet(run / "trajectories.parquet")
+    rc = ballmill.main(["render", "chamber", "--tracks", str(run), "--out",
                         str(tmp_path / "cli"), "--quiet", "--width-px", "200", "--height-px",
                         "200"])
     assert rc == 0 and (tmp_path / "cli" / "truth.json").is_file()

@@ -247,8 +247,16 @@ def predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out):
     int
         ``STATUS_HIT`` or ``STATUS_NONE``.
     """
-    c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, hub_radius + radius)
-    tau = quartic_first_root(c4, c3, c2, c1, c0, 0.0, t_hi - t0, True)
+    tau_hi = t_hi - t0
+    if tau_hi < 0.0:
+        return STATUS_NONE
+    # cheap rejection: the ball cannot come that close to the axis within the horizon
+    rc = hub_radius + radius
+    if (math.hypot(r0[1], r0[2]) - math.hypot(v0[1], v0[2]) * tau_hi - 0.5 * g * tau_hi * tau_hi
+            > rc * (1.0 + _MARGIN_REL)):
+        return STATUS_NONE
+    c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, rc)
+    tau = quartic_first_root(c4, c3, c2, c1, c0, 0.0, tau_hi, True)
     if tau < 0.0:
         return STATUS_NONE
     px = r0[0] + v0[0] * tau

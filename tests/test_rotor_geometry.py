@@ -164,3 +164,27 @@ def test_explicit_angles_and_positions():
     np.testing.assert_allclose(rot.theta0_rad, [0.0, math.pi / 4])
     np.testing.assert_allclose(0.5 * (rot.x_lo_m + rot.x_hi_m), [-0.02, 0.03])
     assert rot.omega_radps < 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 8), st.floats(0.005, 0.03), st.floats(0.05, 1.9), st.floats(1.2, 5.0),
+       st.floats(0.005, 0.05), st.floats(-5000, 5000))
+def test_any_valid_table_builds_a_consistent_rotor(n, hub, thick_rel, tip_rel, width, rpm):
+    rot = rotor_from_dict({"hub_radius_m": hub, "blades": n, "thickness_m": thick_rel * hub,
+                           "tip_radius_m": tip_rel * hub, "axial_width_m": width, "rpm": rpm})
+    assert rot.n_blades == n
+    for a in (rot.theta0_rad, rot.half_thickness_m, rot.root_radius_m, rot.tip_radius_m, rot.x_lo_m,
+              rot.x_hi_m):
+        assert a.shape == (n,) and a.dtype == np.float64 and a.flags.c_contiguous
+    assert np.all(rot.half_thickness_m < rot.root_radius_m)  # root end inside the hub
+    assert np.all(rot.tip_radius_m > rot.root_radius_m) and np.all(rot.x_hi_m > rot.x_lo_m)
+    assert rot.omega_radps == pytest.approx(rpm * math.pi / 30)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.sampled_from(["hub_radius_m", "thickness_m", "tip_radius_m", "axial_width_m"]),
+       st.one_of(st.floats(max_value=0.0), st.just(float("inf")), st.text(max_size=3), st.none()))
+def test_bad_values_are_refused_by_name(key, value):
+    with pytest.raises(ValueError) as e:
+        rotor_from_dict({**REFERENCE_ROTOR, key: value})
+    assert str(e.value).startswith(f"{key} = ")

@@ -124,6 +124,37 @@ def _motion(df, xyz: np.ndarray):
     return d1, d2
 
 
+def _frame_clock(frames: np.ndarray, t: np.ndarray, fps):
+    """Frame rate and time of frame 0 from the table: ``t_s = t0 + frame / fps`` for every row.
+
+    Returns
+    -------
+    fps : float
+        Given, or fitted from the table (at least two distinct frames needed).
+    t0 : float
+        Time of frame 0 (s); the rotor turns with this clock, as in the simulation.
+    """
+    fu, idx = np.unique(frames, return_index=True)
+    tu = t[idx]
+    if fps is None:
+        if len(fu) < 2:
+            raise ValueError("fps = None: cannot infer the frame rate from a single frame; "
+                             "give fps")
+        dt, _ = np.polyfit(fu.astype(float), tu, 1)
+        if not dt > 0:
+            raise ValueError("fps = None: t_s does not increase with frame; give fps")
+        fps = 1.0 / dt
+        if abs(fps - round(fps, 3)) < 1e-9 * fps:  # a fit's round-off of a rate given in mHz
+            fps = round(fps, 3)
+    fps = checks.positive("fps", fps, "Hz")
+    t0 = float(np.median(t - frames / fps))
+    resid = np.abs(t - frames / fps - t0).max()
+    if resid > 1e-6 / fps:
+        raise ValueError(f"tracks: t_s is not t0 + frame / fps for fps = {fps:g} (off by up to "
+                         f"{resid:.3g} s); give the right fps or fix t_s")
+    return fps, t0
+
+
 def load_tracks(tracks):
     """Return ``tracks`` (DataFrame, a .csv / .parquet path, or a simulator run folder holding
     ``trajectories.parquet``) as a validated DataFrame."""
@@ -210,7 +241,8 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     px_per_m : float or None
         Scale at the wall plane (px/m); None: the drum fills 94 % of the smaller image side.
     fps : float or None
-        Frame rate (Hz); None: ``frame / t_s`` from the table (must agree across rows).
+        Frame rate (Hz); None: fitted to ``t_s = t0 + frame / fps`` over the table. Every row
+        must follow that clock; the rotor turns with it (blade angles at ``t0 + frame / fps``).
     width_px, height_px : int
         Frame size (px).
     drum_radius_m, drum_length_m, hub_radius_m : float
@@ -289,16 +321,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
             raise ValueError(f"blade_centers_m: {len(centers)} values given, n_blades = {nb}")
     frames = df["frame"].to_numpy()
     t = df["t_s"].to_numpy()
-    if fps is None:
-        sel = frames > 0
-        if not sel.any():
-            raise ValueError("fps = None: cannot infer the frame rate from a single frame 0; "
-                             "give fps")
-        est = frames[sel] / t[sel]
-        fps = float(np.median(est))
-        if not np.all(np.isfinite(est)) or np.abs(est / fps - 1).max() > 1e-6:
-            raise ValueError("fps = None: t_s is not frame / fps for one fps; give fps")
-    fps = checks.positive("fps", fps, "Hz")
+    fps, t0 = _frame_clock(frames, t, fps)
     tau = checks.number("exposure_s", exposure_s, lo=0.0, hi=(1 + 1e-9) / fps, unit="s")
     n_frames = int(frames.max()) + 1
     if n_frames > 200000:
@@ -350,7 +373,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
             for off, wgt in zip(offsets, weights):
                 f = off * fps
                 pos = xyz[a:b] + f * d1[a:b] + f * f * d2[a:b] if f else xyz[a:b]
-                visible, total = _render_instant(scene, k / fps + off, pos, rad[a:b], img)
+                visible, total = _render_instant(scene, t0 + k / fps + off, pos, rad[a:b], img)
                 acc += wgt * img
                 if off == 0.0:  # the truth is the middle of the exposure
                     vis_frac[a:b] = np.where(total > 0, visible / np.maximum(total, 1), 0.0)
@@ -366,6 +389,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                              "y_m": xyz[:, 1], "z_m": xyz[:, 2], "visible_fraction": vis_frac})
         truth = {
             "schema": "ballmill.truth/1", "kind": "chamber", "seed": seed, "fps": fps,
+            "t0_s": t0,
             "frame_count": n_frames, "width_px": W, "height_px": H, "px_per_m": S,
             "radius_m": float(rad[0]) if np.all(rad == rad[0]) else None,
             "n_balls": int(df["particle"].nunique()),
@@ -386,8 +410,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                 "blade_width_m": bw,
                 "blade_x_lo_m": blades0[:, 4].tolist(), "blade_x_hi_m": blades0[:, 5].tolist(),
                 "blade_angle0_rad": blades0[:, 0].tolist(),
-                "blade_angle": "theta_k(t) = blade_angle0_rad[k] + 2 pi rpm / 60 t, "
-                               "s_hat = (cos, sin) in the y-z plane",
+                "blade_angle": "theta_k(t) = blade_angle0_rad[k] + 2 pi rpm / 60 t with "
+                               "t = t0_s + frame / fps (the tracks' clock), s_hat = (cos, sin) "
+                               "in the y-z plane",
                 "rpm": rpm, "initial_angle_deg": ang0,
             },
             "look": "frontlit", "exposure_s": tau, "supersample": ss, "noise_sigma": sigma,

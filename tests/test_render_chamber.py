@@ -275,3 +275,20 @@ def test_uniform_pixel_shortcut_equals_full_supersampling(tmp_path, distance_m):
     bad = np.argwhere(away & (img != ref_q))
     assert len(bad) == 0, (bad[:5], img[tuple(bad[0])], ref_q[tuple(bad[0])])
     assert len(np.unique(ref_q[away])) > 5  # rim, hub, blades, walls are all in view
+
+
+def test_rotor_turns_with_the_tracks_clock(tmp_path):
+    # the same scene sampled from t0 = 0.01 s: the blades must sit where they are at t0
+    fps, rpm, t0 = 1000.0, 600.0, 0.01
+    df = table([(0, 0, 0.07, 0.0, 0.058), (1, 0, 0.07, 0.0, 0.058)], fps)
+    late = df.assign(t_s=df.t_s + t0)
+    a = render_chamber(tmp_path / "a", late, rpm=rpm, **FAST)
+    ang = 360.0 * rpm / 60.0 * t0  # where blade 0 is at t0
+    b = render_chamber(tmp_path / "b", df, rpm=rpm, initial_angle_deg=ang, fps=fps, **FAST)
+    assert a.truth["fps"] == pytest.approx(fps) and a.truth["t0_s"] == pytest.approx(t0)
+    for fa, fb in zip(sorted(a.video_path.iterdir()), sorted(b.video_path.iterdir())):
+        ia, ib = (cv2.imread(str(f), cv2.IMREAD_UNCHANGED).astype(int) for f in (fa, fb))
+        assert np.abs(ia - ib).max() <= 1  # the same picture (up to float rounding)
+    bad = df.assign(t_s=[0.0, 0.0015])
+    with pytest.raises(ValueError, match="t_s is not t0 \\+ frame / fps"):
+        render_chamber(tmp_path / "c", bad, fps=fps, **FAST)

@@ -99,6 +99,7 @@ class DropTracker:
         self.plate = plate_line
         self.inner_frac = inner_frac
         self.model = model
+        self.model_fix_r = True
         self.active: list[Track] = []
         self.finished: list[Track] = []
         self._next = 0
@@ -107,15 +108,17 @@ class DropTracker:
         self.n_fallbacks = 0
 
     # -- helpers -------------------------------------------------------------
-    def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False):
+    def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
+             init=None, with_params=False):
         if not self.refine:
             out = np.zeros((len(cands), 10))
             out[:, :3] = cands[:, :3]
-            return out
+            return (out, None) if with_params else out
         inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
-        return fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
-                         inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
-                         fix_radius=fix_radius)
+        out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
+                             inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
+                             fix_radius=fix_radius, init=init, return_params=True)
+        return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
         """Fit from several starting radii and keep, per candidate, the fit with the lowest rms.
@@ -248,20 +251,22 @@ class DropTracker:
                 bounced.append(pyb != py)
                 preds.append((px, pyb, t.radius, t.s))
             preds = np.array(preds)
+            out = np.full((len(preds), 10), np.nan)
+            out[:, 9] = -1
+            params = [None] * len(preds)
             if self.refine:
-                out = np.zeros((len(preds), 10))
-                for m in ("flat", "shaded"):
-                    for fixed in (False, True):
-                        # a ball seen in 5 frames has a known radius, which is then held
-                        sel = np.array([t.model == m and (len(t.r) >= 5) == fixed for t in self.active])
-                        if sel.any():
-                            out[sel] = self._fit(frame, preds[sel],
-                                                 max_shift=float(0.5 * preds[sel, 2].max() + 1.0), model=m,
-                                                 r_range=_TRACKED_R_RANGE, fix_radius=fixed)
-            else:
-                out = np.full((len(preds), 10), np.nan)
-                out[:, 9] = -1
-            for t, p, row, b in zip(self.active, preds, out, bounced):
+                for k, (t, p) in enumerate(zip(self.active, preds)):
+                    fixed = self.model_fix_r and len(t.r) >= 5  # a ball seen in 5 frames has a known radius
+                    init = None if t.params is None else t.params[None, :]
+                    o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
+                                       r_range=_TRACKED_R_RANGE, fix_radius=fixed, init=init,
+                                       with_params=True)
+                    if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
+                        o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
+                                           r_range=_TRACKED_R_RANGE, fix_radius=fixed, with_params=True)
+                    out[k] = o[0]
+                    params[k] = par[0]
+            for t, p, row, b, par in zip(self.active, preds, out, bounced, params):
                 good = (row[9] == OK and abs(row[2] - p[2]) < 0.15 * p[2] + 0.5
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
@@ -270,12 +275,16 @@ class DropTracker:
                     alt = self._search_window(frame, t, p[0], p[1], i)
                     if not good or (alt is not None and alt[6] < row[6]):
                         row = alt  # the fit that explains the pixels better
+                        par = None
                 t.uncertain = max(0, t.uncertain - 1)
                 if row is not None:
                     t.add(i, row[0], row[1], row[2])
                     if self.refine:
                         t.s = float(row[3])
                         t.bg = float(row[4])
+                    t.params = par
+                else:
+                    t.params = None
             still = []
             for t in self.active:
                 if t.frames[-1] != i:

@@ -35,6 +35,8 @@ class Track:
     model: str = "flat"
     bg: float | None = None
     uncertain: int = 0
+    params: np.ndarray | None = None
+    _r_anchor: float | None = None
 
     def add(self, frame: int, x: float, y: float, r: float) -> None:
         self.frames.append(frame)
@@ -49,6 +51,11 @@ class Track:
 
         Anchored early so that a run of poor fits cannot walk it away.
         """
+        if self._r_anchor is not None:
+            return self._r_anchor
+        if len(self.r) >= 15:
+            self._r_anchor = float(np.median(self.r[:15]))
+            return self._r_anchor
         if len(self.r) >= 5:
             return float(np.median(self.r[:15]))
         return float(np.median(self.r))

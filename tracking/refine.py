@@ -62,6 +62,7 @@ BAD_SHAPE = 4
 
 _K_LOGISTIC = 1.702  # logistic(1.702 u) ~ standard normal CDF of u
 _NP = 12  # parameters: cx, cy, r, s, bg, gx, gy, a, lx, ly, q, k (the last four: shaded only)
+_RESELECT_PX = 0.2  # a warm-started fit that moved further gets a second round
 _BETA = 10.0  # sharpness of the softplus clamp of the diffuse term
 _K0 = 0.3  # starting limb darkening
 _S_MIN = 0.2
@@ -354,8 +355,8 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
-             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, xs, ys, vs, wts, jm, rw,
-             out):
+             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init, has_init,
+             xs, ys, vs, wts, jm, rw, out, pout):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -365,6 +366,11 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     p[1] = cy0
     p[2] = r0
     p[3] = max(s0, _S_MIN)
+    if has_init:
+        # warm start (the same ball's fit in the previous frame): levels and
+        # shading carry over, only the position comes from the candidate
+        for k in range(3, _NP):
+            p[k] = init[idx, k]
     cap = xs.shape[0]
     # the radius may move by a limited factor: a bright highlight inside a
     # shaded ball is itself disk-like and must not capture the fit
@@ -373,15 +379,21 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     total_it = 0
     status = OK
     n = 0
-    rounds = 2
-    for rnd in range(rounds):
+    # a warm start needs one round unless the ball was found away from where its
+    # pixel band was taken; then the band is taken again around the new estimate
+    rounds = 1 if has_init else 2
+    rnd = -1
+    while rnd + 1 < rounds:
+        rnd += 1
+        bx = p[0]
+        by = p[1]
         # the pixel set follows the current estimate (a motion-blurred ball is longer than r)
         n = _select(img, scale, mask, use_mask, p[0], p[1], p[2], inner_frac, outer + p[3],
                     cands, idx, use_excl, plate, xs, ys, vs, cap)
         if n < 12:
             status = TOO_FEW_PIXELS
             break
-        if rnd == 0:
+        if rnd == 0 and not has_init:
             if not _start_levels(p, xs, ys, vs, n, shaded):
                 status = TOO_FEW_PIXELS
                 break
@@ -401,6 +413,8 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
             break
+        if has_init and rounds == 1 and math.hypot(p[0] - bx, p[1] - by) > _RESELECT_PX:
+            rounds = 2
     if status == OK and ((not fix_r and (p[2] <= r_lo * 1.0001 or p[2] >= r_hi * 0.9999))
                          or not math.isfinite(p[0] + p[1] + p[2])):
         status = BAD_SHAPE
@@ -421,11 +435,14 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     out[7] = n
     out[8] = total_it
     out[9] = status
+    for k in range(_NP):
+        pout[k] = p[k]
 
 
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, out):
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init, has_init,
+                     out, pout):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -456,8 +473,8 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
                 work[i, 1] = cands[i, 1]
                 work[i, 2] = cands[i, 2]
             _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, xs, ys, vs,
-                     wts, jm, rw, out[i])
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init,
+                     has_init, xs, ys, vs, wts, jm, rw, out[i], pout[i])
             if out[i, 9] == OK:
                 n_ok += 1
                 if use_excl:
@@ -488,7 +505,9 @@ def fit_disks(
     r_range: tuple[float, float] = (0.7, 1.4),
     model: str = "flat",
     fix_radius: bool = False,
-) -> np.ndarray:
+    init: np.ndarray | None = None,
+    return_params: bool = False,
+):
     """Refine ball candidates to sub-pixel centres and radii.
 
     Parameters
@@ -529,6 +548,12 @@ def fit_disks(
     fix_radius : bool
         Hold the radius at its start (a ball of known size): fewer unknowns,
         and no smaller disk inside a shaded ball to settle on.
+    init : ndarray, shape (n, 12), optional
+        Full parameter vectors to start from (``params`` of an earlier call,
+        e.g. the same balls in the previous frame); the position and radius
+        still come from ``candidates``.  One round instead of two.
+    return_params : bool
+        Also return the full fitted parameter vectors, shape (n, 12).
 
     Returns
     -------
@@ -546,8 +571,16 @@ def fit_disks(
         cands = np.column_stack([cands, np.full(len(cands), 0.7)])
     cands = np.ascontiguousarray(cands)
     out = np.zeros((len(cands), N_FIT))
+    pout = np.zeros((len(cands), _NP))
     if len(cands) == 0:
-        return out
+        return (out, pout) if return_params else out
+    has_init = init is not None
+    if has_init:
+        init = np.ascontiguousarray(init, dtype=np.float64)
+        if init.shape != (len(cands), _NP):
+            raise ValueError(f"init of shape {init.shape}: need ({len(cands)}, {_NP})")
+    else:
+        init = pout
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
         frame = frame.astype(np.float32)
     use_mask = mask is not None
@@ -559,8 +592,9 @@ def fit_disks(
         r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
     fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
-                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]), model == "shaded", bool(fix_radius), out)
-    return out
+                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
+                     model == "shaded", bool(fix_radius), init, has_init, out, pout)
+    return (out, pout) if return_params else out
 
 
 __all__ = ["fit_disks", "fit_disks_kernel", "FIT_COLUMNS", "OK"]

@@ -155,6 +155,10 @@ class VideoReader:
         import cv2
 
         self._cv2 = cv2
+        try:  # single-channel reads of YUV video print a harmless warning per file
+            cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+        except AttributeError:
+            pass
         p = Path(path)
         if not p.exists():
             raise FileNotFoundError(f"video {p}: no such file or folder")

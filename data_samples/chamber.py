@@ -200,17 +200,66 @@ def load_tracks(tracks):
     return df.sort_values(["frame", "particle"], kind="stable").reset_index(drop=True)
 
 
-def rotor_blades(n_blades, thickness_m, tip_radius_m, width_m, hub_radius_m, centers_m=None):
-    """Blade table at angle 0: rows (theta0, half thickness, root s, tip radius, x_lo, x_hi)."""
+def rotor_blades(n_blades, thickness_m, tip_radius_m, width_m, hub_radius_m, centers_m=None,
+                 angles_rad=None):
+    """Blade table at t = 0: rows (theta0, half thickness, root s, tip radius, x_lo, x_hi).
+
+    Defaults as the simulator's rotor: centres at a pitch of 1.5 widths around x = 0, angles
+    ``k * 2 pi / n_blades``.
+    """
     if centers_m is None:
         centers = (np.arange(n_blades) - 0.5 * (n_blades - 1)) * 1.5 * width_m
     else:
         centers = np.asarray(centers_m, dtype=float)
+    if angles_rad is None:
+        angles = 2 * math.pi * np.arange(n_blades) / max(n_blades, 1)
+    else:
+        angles = np.asarray(angles_rad, dtype=float)
     hb = 0.5 * thickness_m
     s_root = math.sqrt(max(hub_radius_m**2 - hb**2, 0.0))
-    rows = [(2 * math.pi * k / n_blades, hb, s_root, tip_radius_m,
+    rows = [(angles[k], hb, s_root, tip_radius_m,
              centers[k] - 0.5 * width_m, centers[k] + 0.5 * width_m) for k in range(n_blades)]
-    return np.array(rows, dtype=float)
+    return np.array(rows, dtype=float).reshape(n_blades, 6)
+
+
+def options_from_run(run_dir) -> dict:
+    """Chamber render options that match a simulator run: ball radius, drum, rotor.
+
+    Reads ``scene.json`` of the run folder (the simulator's resolved scene) and returns the
+    keyword arguments of :func:`render_chamber` it determines: ``radius_m``, ``drum_radius_m``,
+    ``drum_length_m`` and, with a ``[rotor]`` table, ``hub_radius_m``, ``n_blades``,
+    ``blade_thickness_m``, ``tip_radius_m``, ``blade_width_m``, ``rpm``, ``blade_centers_m``,
+    ``blade_angles_deg``; without one, no hub and no blades.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has no ``scene.json``.
+    ValueError
+        If the scene is not a drum scene.
+    """
+    import json
+
+    path = Path(run_dir) / "scene.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"--tracks {run_dir}: no scene.json in this run folder")
+    cfg = json.loads(path.read_text())
+    if "drum" not in cfg:
+        kind = cfg.get("scene", {}).get("type")
+        raise ValueError(f"--tracks {run_dir}: scene type {kind!r} has no [drum]; a chamber "
+                         f"render needs a mill scene")
+    out = {"radius_m": cfg["balls"]["radius_m"], "drum_radius_m": cfg["drum"]["radius_m"],
+           "drum_length_m": cfg["drum"]["length_m"]}
+    rotor = cfg.get("rotor")
+    if not rotor:
+        out.update(hub_radius_m=0.0, n_blades=0)
+        return out
+    keys = {"hub_radius_m": "hub_radius_m", "blades": "n_blades",
+            "thickness_m": "blade_thickness_m", "tip_radius_m": "tip_radius_m",
+            "axial_width_m": "blade_width_m", "rpm": "rpm", "axial_centers_m": "blade_centers_m",
+            "angles_deg": "blade_angles_deg"}
+    out.update({mine: rotor[theirs] for theirs, mine in keys.items() if theirs in rotor})
+    return out
 
 
 def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float | None = None,
@@ -218,7 +267,8 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                    drum_radius_m: float = 0.065, drum_length_m: float = 0.15,
                    hub_radius_m: float = 0.015, n_blades: int = 4, blade_thickness_m: float = 0.005,
                    tip_radius_m: float = 0.05, blade_width_m: float = 0.025,
-                   blade_centers_m=None, rpm: float = 1300.0, initial_angle_deg: float = 0.0,
+                   blade_centers_m=None, blade_angles_deg=None, rpm: float = 1300.0,
+                   initial_angle_deg: float = 0.0,
                    distance_m: float | None = None, roll_deg: float = 0.0,
                    exposure_s: float = 0.0, supersample: int = 3,
                    noise_sigma: float = 0.008, shot_noise_e: float | None = None,
@@ -253,6 +303,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
         Blade thickness, tip radius and axial width (m).
     blade_centers_m : sequence of float or None
         Axial blade centres (m); None: pitch 1.5 widths around x = 0.
+    blade_angles_deg : sequence of float or None
+        Blade angles at ``t = 0`` before ``initial_angle_deg`` is added (deg); None:
+        ``k * 360 / n_blades``.
     rpm : float
         Rotor speed (1/min, counter-clockwise about +x).
     initial_angle_deg : float
@@ -319,6 +372,12 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                    for k, c in enumerate(blade_centers_m)]
         if len(centers) != nb:
             raise ValueError(f"blade_centers_m: {len(centers)} values given, n_blades = {nb}")
+    angles = None
+    if blade_angles_deg is not None and nb:
+        angles = [math.radians(checks.number(f"blade_angles_deg[{k}]", a, unit="deg"))
+                  for k, a in enumerate(blade_angles_deg)]
+        if len(angles) != nb:
+            raise ValueError(f"blade_angles_deg: {len(angles)} values given, n_blades = {nb}")
     frames = df["frame"].to_numpy()
     t = df["t_s"].to_numpy()
     fps, t0 = _frame_clock(frames, t, fps)
@@ -344,7 +403,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     else:
         k0, k1 = (xw + distance_m) / distance_m, -1.0 / distance_m
     cr, sr = math.cos(math.radians(roll)), math.sin(math.radians(roll))
-    blades0 = (rotor_blades(nb, thick, rt, bw, rh, centers) if nb else np.zeros((0, 6)))
+    blades0 = rotor_blades(nb, thick, rt, bw, rh, centers, angles)
     blades0[:, 0] += math.radians(ang0)
     omega = 2 * math.pi * rpm / 60.0
     scene = _Scene(W, H, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh, blades0, omega, dim)

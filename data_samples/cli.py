@@ -105,9 +105,10 @@ def register(subparsers) -> None:
                                    "rim; blades and nearer balls occlude, and truth_tracks.csv "
                                    "records each ball's visible fraction.")
     src = c.add_mutually_exclusive_group(required=True)
-    src.add_argument("--tracks", help="table of ball positions (.csv or .parquet, or a simulator "
-                     "run folder with trajectories.parquet) with columns frame, t_s, particle, "
-                     "x_m, y_m, z_m (m, sim frame)")
+    src.add_argument("--tracks", help="table of ball positions (.csv or .parquet) with columns "
+                     "frame, t_s, particle, x_m, y_m, z_m (m, sim frame), or a simulator run "
+                     "folder: its trajectories.parquet, and ball radius, drum and rotor from its "
+                     "scene.json unless given here")
     src.add_argument("--synthetic", type=int, metavar="N", help="make plausible tracks of N "
                      "balls on non-overlapping circular lanes near the drum wall instead")
     _common_look(c)
@@ -195,6 +196,13 @@ def _chamber_handler(args) -> int:
         kw.setdefault("fps", 5000.0)
     else:
         tracks = args.tracks
+        from pathlib import Path
+
+        if Path(tracks).is_dir() and (Path(tracks) / "scene.json").is_file():
+            from .chamber import options_from_run
+
+            for key, value in options_from_run(tracks).items():  # options given win
+                kw.setdefault(key, value)
     res = render_chamber(args.out, tracks, force=args.force,
                          progress=False if args.quiet else None, **kw)
     _report(res)

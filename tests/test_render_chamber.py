@@ -1,5 +1,6 @@
 """Chamber renders: occlusion by blades and nearer balls is exact, projection matches truth."""
 
+import json
 import math
 
 import cv2
@@ -292,3 +293,32 @@ def test_rotor_turns_with_the_tracks_clock(tmp_path):
     bad = df.assign(t_s=[0.0, 0.0015])
     with pytest.raises(ValueError, match="t_s is not t0 \\+ frame / fps"):
         render_chamber(tmp_path / "c", bad, fps=fps, **FAST)
+
+
+def test_run_folder_gives_geometry_and_rotor(tmp_path):
+    from data_samples.chamber import options_from_run
+
+    run = tmp_path / "run"
+    run.mkdir()
+    scene = {"scene": {"type": "mill"}, "balls": {"radius_m": 0.002},
+             "drum": {"radius_m": 0.06, "length_m": 0.12},
+             "rotor": {"hub_radius_m": 0.012, "blades": 3, "thickness_m": 0.004,
+                       "tip_radius_m": 0.045, "axial_width_m": 0.02, "rpm": 900.0,
+                       "angles_deg": [0.0, 100.0, 250.0]}}
+    (run / "scene.json").write_text(json.dumps(scene))
+    chamber_tracks(10, 2, 2000.0, radius_m=0.002, drum_radius_m=0.06, drum_length_m=0.12,
+                   tip_radius_m=0.045).to_parquet(run / "trajectories.parquet")
+    opts = options_from_run(run)
+    assert opts["n_blades"] == 3 and opts["blade_angles_deg"] == [0.0, 100.0, 250.0]
+    rc = ballmill.main(["render", "chamber", "--tracks", str(run), "--out", str(tmp_path / "o"),
+                        "--quiet", "--width-px", "160", "--height-px", "160", "--rpm", "450"])
+    assert rc == 0
+    truth = json.loads((tmp_path / "o" / "truth.json").read_text())
+    geo = truth["geometry"]
+    assert geo["drum_radius_m"] == 0.06 and geo["n_blades"] == 3 and geo["hub_radius_m"] == 0.012
+    assert geo["rpm"] == 450.0  # an option given on the command line wins over the scene
+    assert np.allclose(np.degrees(geo["blade_angle0_rad"]), [0.0, 100.0, 250.0])
+    assert truth["radius_m"] == 0.002
+    scene.pop("rotor")
+    (run / "scene.json").write_text(json.dumps(scene))
+    assert options_from_run(run)["n_blades"] == 0

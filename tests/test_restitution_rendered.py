@@ -116,3 +116,54 @@ def test_oblique_rolled_12bit_e_t(tmp_path_factory):
     has = imp.e_t.notna().to_numpy()
     assert has.sum() >= 2
     assert np.all(np.abs(imp.e_t[has] - 0.4) <= 0.02)
+
+
+# --------------------------------------------------------------------------- slow matrix
+
+LAWS = ({"model": "viscoelastic", "beta_v": 0.3}, {"model": "power", "v_c_mps": 0.3, "p": 0.15}, "constant")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("look", ["backlit", "frontlit"])
+@pytest.mark.parametrize("fps", [1500.0, 3000.0])
+@pytest.mark.parametrize("law", [0, 1, 2])
+def test_matrix_looks_laws_frame_rates(tmp_path_factory, look, fps, law):
+    imp, truth, info = rendered(tmp_path_factory, f"{look}{fps:g}_{law}", fps=fps, width_px=96,
+                                height_px=560, look=look, law=LAWS[law], e_n=0.8,
+                                bit_depth=12, video_format="png", seed=law)
+    check(imp, truth, info, mean_de=0.005, max_de=0.02)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("look", ["backlit", "frontlit"])
+def test_matrix_oblique_rolled(tmp_path_factory, look):
+    imp, truth, info = rendered(tmp_path_factory, f"obl_{look}", fps=2000.0, px_per_m=2000.0,
+                                width_px=320, height_px=240, vx_mps=0.15, e_t=0.2, roll_deg=-4.0,
+                                look=look, law={"model": "viscoelastic", "beta_v": 0.2})
+    m = check(imp, truth, info, mean_de=0.005, max_de=0.02)
+    has = imp.e_t.notna().to_numpy()
+    assert has.sum() >= 2
+    assert np.all(np.abs(imp.e_t[has] - 0.2) <= 0.02)
+    np.testing.assert_allclose(imp.vt_out_mps, m.vt_out_mps, atol=0.005)
+
+
+@pytest.mark.slow
+def test_error_bars_cover_the_truth_on_rendered_videos(tmp_path_factory):
+    """Over many impacts, |e_n - truth| < e_n_err for about 68 % of them.
+
+    Measured: 0.55-0.64 (42 impacts) at sensor noise 0.05; the tracker's own
+    sub-pixel bias (~0.001 px) is then a third of the scatter. On cleaner
+    videos it dominates (0.36 at noise 0.008); ``centre_sys_px`` covers that.
+    """
+    z = []
+    for seed in range(9):
+        imp, truth, info = rendered(tmp_path_factory, f"cov{seed}", fps=1500.0, width_px=96,
+                                    height_px=560, law=LAWS[seed % 3], e_n=0.8, noise_sigma=0.05,
+                                    seed=seed, duration_s=0.7)
+        m = matched(imp, truth, info["fps"])
+        fast = (m.v_in_mps > 0.2).to_numpy()
+        z.extend(((imp.e_n - m.e_n.to_numpy()) / imp.e_n_err).to_numpy()[fast])
+    z = np.asarray(z)
+    assert z.size >= 40
+    assert 0.5 <= np.mean(np.abs(z) < 1) <= 0.8
+    assert 0.85 <= np.mean(np.abs(z) < 2)

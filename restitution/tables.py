@@ -38,13 +38,18 @@ def read_tracks(path):
 
 
 def expand_track_paths(paths):
-    """Files and folders -> sorted list of tracks files (a folder gives its ``*.csv``/``*.parquet``)."""
+    """Files and folders -> list of tracks files.
+
+    A folder gives every ``*track*.csv`` / ``*track*.parquet`` below it, sorted,
+    except ``truth*`` files (the exact tracks a renderer writes beside a video).
+    """
     out = []
     for p in paths:
         p = Path(p)
         if p.is_dir():
+            # ground-truth tables written beside rendered samples are not measurements
             found = sorted(q for q in p.rglob("*") if q.suffix.lower() in TRACK_SUFFIXES
-                           and "track" in q.name.lower())
+                           and "track" in q.name.lower() and not q.name.lower().startswith("truth"))
             if not found:
                 raise FileNotFoundError(
                     f"TRACKS folder {str(p)!r}: holds no tracks files (*track*.csv or *track*.parquet)"

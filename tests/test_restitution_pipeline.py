@@ -174,6 +174,27 @@ def test_csv_files_and_several_sources(tmp_path):
         assert np.all(np.abs(out[out.source == str(p)].e_n - e) < 0.01)
 
 
+def test_fitted_gravity_and_fixed_direction_options():
+    segs, truth = bounces(lambda v: 0.8)
+    df = track_table(segs, 1000.0)
+    a = restitution(df, 1000.0, S)
+    b = restitution(df, 1000.0, S, gravity="fitted", fit_direction=False)
+    np.testing.assert_allclose(b.e_n, a.e_n, atol=1e-6)
+    assert b.attrs["sources"][0]["g_fit_mps2"] == pytest.approx(G, rel=1e-6)
+    with pytest.raises(ValueError, match="gravity = 'free'"):
+        restitution(df, 1000.0, S, gravity="free")
+
+
+def test_folder_of_tracks_skips_truth_files(tmp_path):
+    from restitution.tables import expand_track_paths
+
+    for name in ("a_tracks.csv", "truth_tracks.csv", "notes.csv", "b_tracks.parquet"):
+        (tmp_path / name).write_text("x")
+    assert [p.name for p in expand_track_paths([tmp_path])] == ["a_tracks.csv", "b_tracks.parquet"]
+    with pytest.raises(FileNotFoundError, match="holds no tracks files"):
+        expand_track_paths([tmp_path / "empty"] if (tmp_path / "empty").mkdir() is None else [])
+
+
 def test_wrong_fps_is_caught_by_gravity():
     segs, _ = bounces(lambda v: 0.8)
     df = track_table(segs, 1000.0).drop(columns="t_s")

@@ -224,7 +224,12 @@ def _to_float_gray(frame) -> np.ndarray:
 
 
 def _initial_disk(img: np.ndarray):
-    """Rough centre and radius of the bright drum disk: Otsu threshold, largest blob, filled."""
+    """Rough centre, radius and contrast of the bright drum disk.
+
+    Otsu threshold, largest blob; its outline, without the parts that run along the image border
+    (a drum larger than the frame is cut there), gives the circle. Returns (cx, cy, r, contrast),
+    contrast = mean inside the blob - mean outside, in image units.
+    """
     import cv2
 
     lo, hi = float(img.min()), float(img.max())
@@ -237,20 +242,31 @@ def _initial_disk(img: np.ndarray):
     if not contours:
         raise ValueError("gray_frame: no bright region found; the drum interior must be brighter than outside")
     big = max(contours, key=cv2.contourArea)
+    if cv2.contourArea(big) < 50:
+        raise ValueError("gray_frame: the bright region is too small to be the drum")
     filled = np.zeros_like(mask)
     cv2.drawContours(filled, [big], -1, 255, thickness=-1)
-    m = cv2.moments(filled, binaryImage=True)
-    if m["m00"] < 50:
-        raise ValueError("gray_frame: the bright region is too small to be the drum")
-    cx, cy = m["m10"] / m["m00"], m["m01"] / m["m00"]
-    return cx, cy, float(np.sqrt(m["m00"] / np.pi))
+    inside = filled > 0
+    if inside.all():
+        raise ValueError("gray_frame: the bright region fills the frame; the drum rim must be visible")
+    contrast = float(img[inside].mean() - img[~inside].mean())
+    pts = big[:, 0, :].astype(np.float64)
+    h, w = img.shape
+    free = (pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)
+    if free.sum() < 12:
+        raise ValueError("gray_frame: too little of the drum rim lies inside the frame")
+    cx, cy, r = _fit_circle(pts[free, 0], pts[free, 1])
+    return cx, cy, r, contrast
 
 
-def _ray_edges(img, cx, cy, r_lo, r_hi, n_rays, sign, step=0.25, smooth_px=1.0):
+def _ray_edges(img, cx, cy, r_lo, r_hi, n_rays, sign, min_step, step=0.25, smooth_px=1.0):
     """Sub-pixel radius of the strongest edge of the given sign along each of ``n_rays`` rays.
 
     ``sign = -1`` finds bright-to-dark going outward (the rim), ``+1`` dark-to-bright (hub edge).
-    Returns (angles, radii) of the rays whose samples all lie inside the image.
+    A ray counts only if all its samples lie inside the image and the mean of its outer fifth
+    differs from that of its inner fifth by at least ``min_step`` in the expected direction (a
+    ray with no edge in its window, e.g. where the frame cuts the drum, has no such step).
+    Returns (angles, radii, strengths) of the rays that count.
     """
     from scipy.ndimage import gaussian_filter1d, map_coordinates
 
@@ -271,7 +287,9 @@ def _ray_edges(img, cx, cy, r_lo, r_hi, n_rays, sign, step=0.25, smooth_px=1.0):
         off = np.where(den < 0, 0.5 * (g0 - g2) / den, 0.0)
     radius = r[k] + np.clip(off, -1, 1) * step
     strength = g1
-    ok = inside & (strength > 0)
+    fifth = max(1, r.size // 5)
+    stepped = sign * (prof[:, -fifth:].mean(axis=1) - prof[:, :fifth].mean(axis=1)) >= min_step
+    ok = inside & (strength > 0) & stepped
     return ang[ok], radius[ok], strength[ok]
 
 
@@ -289,9 +307,10 @@ def _robust_circle(x, y, cx, cy, r, n_iter=6, min_points=12):
     keep = np.ones(x.size, dtype=bool)
     for _ in range(n_iter):
         res = np.hypot(x - cx, y - cy) - r
-        mad = np.median(np.abs(res[keep] - np.median(res[keep])))
+        mid = np.median(res[keep])  # the current circle may be off by a constant: centre on the bulk
+        mad = np.median(np.abs(res[keep] - mid))
         tol = max(4.0 * 1.4826 * mad, 0.3)
-        new = np.abs(res) < tol
+        new = np.abs(res - mid) < tol
         if new.sum() < min_points:
             break
         keep = new
@@ -340,10 +359,11 @@ def fit_camera_from_image(
         raise ValueError(f"drum_radius_m = {drum_radius_m!r}: must be a positive radius in m")
     img = _to_float_gray(gray_frame)
     h, w = img.shape
-    cx, cy, r = _initial_disk(img)
+    cx, cy, r, contrast = _initial_disk(img)
     rms, n_in = np.nan, 0
     for half_window in (0.15 * r + 4, 6.0):
-        ang, rad, _ = _ray_edges(img, cx, cy, r - half_window, r + half_window, n_rays, sign=-1)
+        ang, rad, _ = _ray_edges(img, cx, cy, r - half_window, r + half_window, n_rays, sign=-1,
+                                 min_step=0.5 * contrast)
         if ang.size < 12:
             raise ValueError(
                 f"gray_frame: found the rim on only {ang.size} of {n_rays} rays; the drum must be mostly inside the image"
@@ -363,7 +383,8 @@ def fit_camera_from_image(
     rotor, hub_r = None, None
     if hub_radius_m is not None:
         hub_guess = hub_radius_m / drum_radius_m * r
-        ang, rad, _ = _ray_edges(img, cx, cy, 0.65 * hub_guess, 1.35 * hub_guess, n_rays, sign=+1)
+        ang, rad, _ = _ray_edges(img, cx, cy, 0.65 * hub_guess, 1.35 * hub_guess, n_rays, sign=+1,
+                                 min_step=0.3 * contrast)
         if ang.size >= 12:
             hx, hy = cx + rad * np.cos(ang), cy + rad * np.sin(ang)
             hcx, hcy, hr, _, n_hub = _robust_circle(hx, hy, cx, cy, float(np.median(rad)))

@@ -141,11 +141,29 @@ def test_fit_survives_balls_on_the_rim_and_rgb_frames(rng):
     assert fit.rotor_centre_px is None  # not asked for
 
 
+@pytest.mark.parametrize("size, cx, cy, scale", [((400, 520), 261.3, 200.7, 3600.0), ((480, 400), 200.2, 240.6, 3300.0)])
+def test_fit_with_the_drum_cut_by_the_frame_and_uneven_light(size, cx, cy, scale, rng):
+    truth = ChamberCamera(px_per_m=scale, cx_px=cx, cy_px=cy, wall_x_m=GEOM.wall_x_m)
+    img = chamber_image(truth, GEOM, balls_yz=random_balls(rng, 60), size=size, ss=2)
+    assert 2 * scale * GEOM.drum_radius_m > min(size)  # the rim leaves the frame
+    h, w = size
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = img * (1 - 0.35 * ((xx - w / 2) ** 2 + (yy - h / 2) ** 2) / ((w / 2) ** 2 + (h / 2) ** 2))  # vignette
+    fit = fit_camera_from_image(img, GEOM.drum_radius_m, wall_x_m=GEOM.wall_x_m, hub_radius_m=GEOM.hub_radius_m)
+    pts = np.c_[np.full(300, GEOM.wall_x_m), random_balls(rng, 300, 0.065)]
+    assert np.abs(fit.camera.project(pts) - truth.project(pts)).max() < 0.1
+    assert fit.rim_inliers < 720  # rays that leave the frame were left out
+
+
 def test_fit_refuses_images_without_a_drum():
     with pytest.raises(ValueError, match="uniform"):
         fit_camera_from_image(np.full((100, 100), 7, np.uint8), 0.065)
     with pytest.raises(ValueError, match="drum_radius_m"):
         fit_camera_from_image(np.zeros((100, 100)), -1.0)
+    frame = np.full((100, 100), 200.0)
+    frame[0, 0] = 0.0  # all bright apart from one pixel: no rim in view
+    with pytest.raises(ValueError, match="rim"):
+        fit_camera_from_image(frame, 0.065)
 
 
 # ---------------------------------------------------------------- observation model

@@ -110,7 +110,8 @@ def test_centroid_matches_truth_at_subpixel_offsets(clean_drop):
     assert len(errs) > 60
     # the sub-pixel phases really vary over the clip
     assert np.ptp(fx) > 0.8 and np.ptp(fy) > 0.8
-    assert max(errs) < 0.05, max(errs)
+    assert max(errs) < 0.05, max(errs)  # the requirement; measured: 0.002 px
+    assert np.sqrt(np.mean(np.square(errs))) < 0.01
 
 
 def test_bounce_sequence_matches_analytic_law(clean_drop):
@@ -146,13 +147,13 @@ def test_bounce_sequence_matches_analytic_law(clean_drop):
         # y + g t^2 / 2 = a + b t (linear least squares)
         b, a = np.polyfit(ts, ys + 0.5 * G * ts**2, 1)
         apex = a + b * b / (2 * G) - y_contact
-        assert apex == pytest.approx(e ** (2 * (k + 1)) * h0, rel=2e-4)
+        assert apex == pytest.approx(e ** (2 * (k + 1)) * h0, rel=1e-4)
         # take-off: where the parabola crosses the contact height (earlier root)
         c = a - y_contact
         t_off = (b - math.sqrt(b * b + 2 * G * c)) / G
-        assert t_off == pytest.approx(t_a, abs=2e-6)
+        assert t_off == pytest.approx(t_a, abs=1e-6)
         v_off = b - G * t_off
-        assert v_off == pytest.approx(imps[k]["v_out_mps"], rel=1e-3)
+        assert v_off == pytest.approx(imps[k]["v_out_mps"], rel=1e-4)
 
 
 def test_velocity_dependent_law_and_oblique_spin(tmp_path):

@@ -66,7 +66,7 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
 def track(video, *, fps: float | None = None, px_per_m: float | None = None, mode: str = "drop",
           r_min_px: float = 3.0, r_max_px: float = 80.0, max_balls: int | None = None,
           refine: bool = True, downscale: int = 2, inner_frac: float | None = None,
-          plate_line="auto", drum="auto", min_length: int = 5, max_frames: int | None = None,
+          plate_line="auto", drum="auto", window_scale: float = 2.5, min_length: int = 5, max_frames: int | None = None,
           preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
     """Track balls in a video and return the tracks table.
 
@@ -96,6 +96,9 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
         (default 0.5 for silhouettes, 0.6 for shaded balls).
     plate_line : "auto", None or (y0_px, slope)
         Drop mode: the plate's top edge ``y = y0 + slope * x``; "auto" finds it.
+    window_scale : float
+        Drop mode: half-size of the search window around a prediction, in
+        ball radii (plus twice the ball's displacement per frame).
     drum : "auto", None or (x_px, y_px, r_px)
         Chamber mode: the drum's interior circle; "auto" (default) finds the rim.
     min_length : int
@@ -145,7 +148,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
 
                 tr = DropTracker(bit_depth=info.bit_depth, accel=accel, r_min_px=r_min_px,
                                  r_max_px=r_max_px, max_balls=max_balls or 4, refine=refine,
-                                 downscale=downscale, plate_line=plate_line,
+                                 downscale=downscale, plate_line=plate_line, window_scale=window_scale,
                                  inner_frac=inner_frac)
                 with _progress(total, progress, "track drop") as bar:
                     for i, frame in rd:

@@ -15,6 +15,7 @@ Each render folder holds the video (or frame folder), ``truth.json``, ``truth_tr
 ``video.json`` (the true frame rate). Modules: ``drop`` and ``drop_physics`` (drop tests),
 ``chamber`` and ``chamber_raster`` (chamber clips), ``raster`` (anti-aliased, motion-blurred
 spheres), ``looks`` (backlight, plate, noise, vignetting), ``laws`` (restitution laws),
-``output`` (frame folders, video files, staged output folders), ``checks`` (option validation),
+``drop_camera`` (physical frame to pixels, plate line, mirror), ``output`` (frame folders,
+video files, staged output folders), ``checks`` (option validation),
 ``cli`` (``ballmill render``).
 """

@@ -6,19 +6,8 @@ Frame ``k`` is exposed over ``[t_k - exposure_s / 2, t_k + exposure_s / 2]``
 with ``t_k = k / fps``; the ball is released at rest (vertically; with
 ``vx_mps`` along the plate) at ``t = 0`` and is stationary before.
 
-Frames of reference
--------------------
-Physical frame: ``X`` along the plate, ``Y`` up, plate surface ``Y = 0``,
-gravity ``-Y`` (see :mod:`data_samples.drop_physics`). Image metric frame
-(ground rules): ``x_m = x_px / S``, ``y_m = (H - 1 - y_px) / S``. The camera is
-rolled: the physical frame appears turned by ``roll_deg`` counter-clockwise in
-the image metric frame (x right, y up), about the physical origin, which sits at
-image pixel ``(origin_px)``::
-
-    (x_m, y_m) = origin_m + Rot(roll) @ (X, Y)
-
-so a ball falling straight down moves along ``(sin roll, -cos roll)`` in
-metres, ``(sin roll, cos roll)`` in pixels (y down).
+Frames of reference: see :mod:`data_samples.drop_camera` (physical frame, image metres,
+pixels, camera roll).
 """
 
 from __future__ import annotations
@@ -28,6 +17,7 @@ import math
 import numpy as np
 
 from . import checks
+from .drop_camera import DropCamera
 from .drop_physics import drop_path
 from .laws import make_law
 from .looks import BALL_TRANSMISSION, FRONT_LIGHT, add_noise, drop_background, vignette_gain
@@ -37,11 +27,6 @@ from .output import (FrameSink, check_out_dir, check_video_options, quantize, st
 
 LOOKS = ("backlit", "frontlit")
 TRUTH_SCHEMA = "ballmill.truth/1"
-
-
-def _rot(roll_rad: float) -> np.ndarray:
-    c, s = math.cos(roll_rad), math.sin(roll_rad)
-    return np.array([[c, -s], [s, c]])
 
 
 def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
@@ -184,22 +169,12 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     out = check_out_dir(out_dir, force)
 
     # ---- geometry: physical frame -> image
-    roll_rad = math.radians(roll)
-    rot = _rot(roll_rad)
-    origin_px = np.array([(W - 1) / 2.0, plate_y_px])
-    origin_m = np.array([origin_px[0] / S, (H - 1 - origin_px[1]) / S])
-
-    def to_px(X, Y):
-        xm = origin_m[0] + rot[0, 0] * X + rot[0, 1] * Y
-        ym = origin_m[1] + rot[1, 0] * X + rot[1, 1] * Y
-        return xm * S, (H - 1) - ym * S, xm, ym
-
-    sx, sy, _, _ = to_px(x0_m, R + h0)
+    cam = DropCamera(S, H, ((W - 1) / 2.0, plate_y_px), roll)
+    sx, sy, _, _ = cam.to_image(x0_m, R + h0)
     if not (r_px <= sx <= W - 1 - r_px and r_px <= sy <= H - 1 - r_px):
         raise ValueError(f"drop_height_m = {h0:g} (x0_m = {x0_m:g}): the ball at release "
                          f"(centre at {sx:.0f}, {sy:.0f} px) is not inside the {W}x{H} px "
                          f"frame; lower the drop or the scale, or enlarge height_px")
-    dir_px = np.array([math.cos(roll_rad), -math.sin(roll_rad)])
 
     t_cap = duration_s if duration_s is not None else max_dur
     path = drop_path(radius_m=R, x0_m=x0_m, drop_height_m=h0, vx_mps=vx, omega0_radps=om0,
@@ -209,12 +184,10 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     n_frames = int(math.floor(duration_s * fps + 1e-9)) + 1
 
     rng = np.random.default_rng(seed)
-    bg, _, plate = drop_background(look, W, H, origin_px, dir_px, unevenness=unev,
-                                   vignette=vig, rng=rng)
+    bg, _, plate = drop_background(look, W, H, cam.origin_px, cam.plate_dir_px,
+                                   unevenness=unev, vignette=vig, rng=rng)
     gain = vignette_gain(W, H, vig)
-    nrm = np.array([-dir_px[1], dir_px[0]])  # plate normal in px, pointing into the plate
-    mirror_a = np.eye(2) - 2.0 * np.outer(nrm, nrm)
-    mirror_b = 2.0 * float(origin_px @ nrm) * nrm
+    mirror_a, mirror_b = cam.mirror()
     ident_a, zero_b = np.eye(2), np.zeros(2)
     front = look == "frontlit"
     from .raster import blur_weights, sphere_window
@@ -234,7 +207,7 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
             ts = t + tau * (np.linspace(0.0, 1.0, n_sub) - 0.5) if n_sub > 1 else np.array([t])
             wts = blur_weights(n_sub)
             X, Y = path.state(ts)
-            cx, cy, _, _ = to_px(X, Y)
+            cx, cy, _, _ = cam.to_image(X, Y)
             frame = bg.copy()
             vis = _draw(frame, cx, cy, wts, r_px, ss, ident_a, zero_b, front, gain, plate,
                         None, sphere_window)
@@ -246,7 +219,7 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
             frame = add_noise(frame, rng, sigma, shot_noise_e)
             sink.write(quantize(frame, bit_depth))
             Xc, Yc = path.state(t)
-            xp, yp, xm, ym = to_px(float(Xc), float(Yc))
+            xp, yp, xm, ym = (float(q) for q in cam.to_image(float(Xc), float(Yc)))
             for key, val in (("frame", k), ("t_s", t), ("particle", 0), ("x_px", xp),
                              ("y_px", yp), ("r_px", r_px), ("x_m", xm), ("y_m", ym),
                              ("visible_fraction", vis)):
@@ -258,9 +231,9 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
         for imp in path.impacts:
             if imp["t_impact_s"] > (n_frames - 1) / fps:
                 break
-            _, _, xm, ym = to_px(imp["X_m"], R)
+            _, _, xm, ym = cam.to_image(imp["X_m"], R)
             d = {k: v for k, v in imp.items() if k != "rest"}
-            d.update(x_m=xm, y_m=ym)
+            d.update(x_m=float(xm), y_m=float(ym))
             impacts.append(d)
         rest_time = path.rest_time_s if (path.rest_time_s is not None
                                          and path.rest_time_s <= (n_frames - 1) / fps) else None
@@ -276,23 +249,7 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
             "vignette": vig, "unevenness": unev,
             "release": {"t_s": 0.0, "X_m": x0_m, "Y_m": R + h0, "drop_height_m": h0,
                         "vx_mps": vx, "omega_radps": om0},
-            "frame_mapping": {
-                "physical_frame": "X along the plate, Y up (against gravity), plate surface Y=0, "
-                                  "ball centre at Y=radius_m in contact",
-                "image_metric_frame": "x_m = x_px / px_per_m, y_m = (height_px - 1 - y_px) / px_per_m",
-                "formula": "(x_m, y_m) = origin_m + Rot(roll_deg) (X, Y), Rot counter-clockwise",
-                "origin_px": origin_px.tolist(), "origin_m": origin_m.tolist(),
-                "roll_deg": roll,
-            },
-            "plate": {
-                "surface": "the ball's lowest point touches this line; the plate lies below it",
-                "point_px": origin_px.tolist(), "direction_px": dir_px.tolist(),
-                "y_px_at_x0": float(origin_px[1] - origin_px[0] * dir_px[1] / dir_px[0]),
-                "slope_px": float(dir_px[1] / dir_px[0]),
-                "point_m": origin_m.tolist(),
-                "direction_m": [math.cos(roll_rad), math.sin(roll_rad)],
-                "normal_m": [-math.sin(roll_rad), math.cos(roll_rad)],
-            },
+            **cam.truth(),
             "law": law_obj.to_json(), "e_t": e_t, "tangential_model": "consistent",
             "rest_definition": ("at rest from the first impact whose rebound speed is below "
                                 f"v_rest = max(rest_speed_mps, g / (2 fps)) = {v_rest:.6g} m/s; "

@@ -75,7 +75,7 @@ def chamber_tracks(n_balls: int, n_frames: int, fps: float, seed: int = 0, *,
     capacity = sum(c for *_, c in lanes)
     if capacity < n_balls:
         raise ValueError(f"n_balls = {n_balls}: at most {capacity} fit on non-overlapping lanes "
-                         f"with fill = {fill:g}")
+                         f"with fill = {fill:g}; raise fill (at most 0.95) or make fewer balls")
     # fill lanes in order, splitting the balls in proportion to capacity in the last lanes used
     counts, left = [], n_balls
     for *_, cap in lanes:

@@ -148,7 +148,7 @@ def build_system(scene):
     return System(
         pos, vel, r, scene.mass_kg, lo, hi, per, walls, contact_laws(scene), g=g,
         tc_s=c["tc_s"], v_rest_mps=c["v_rest_mps"], v_wake_mps=c["v_wake_mps"],
-        cos_support=math.cos(math.radians(c["support_angle_deg"])),
+        cos_support=0.0 if c["support_angle_deg"] == 90.0 else math.cos(math.radians(c["support_angle_deg"])),
         hist_edges_log10=(il[0], il[1], il[2]), log_capacity=100_000 if o["events"] else 0,
     ), n_frames
 

@@ -23,7 +23,8 @@ Collapse and rest (physics.md 4)
   elastic if either ball collided less than ``tc`` ago (``prm[P_TC]``; about
   the Hertz contact time). It stops inelastic collapse; counted as ``N_TC``.
 * Rest under gravity: after an impact on a *support* (a static wall or a
-  resting ball whose normal has ``n_z >= cos_support``) whose normal rebound
+  resting ball whose normal has ``n_z > cos_support``; by default any contact
+  that gravity presses the ball into, ``n_z > 0``) whose normal rebound
   speed is below ``v_rest``, the ball is put to rest: velocity and spin set to
   zero, the kinetic energy removed is booked as ``L_REST``. A resting ball does
   not feel gravity and acts as a fixed sphere. It is woken (and every resting
@@ -526,7 +527,7 @@ def put_to_rest(b, rec, i):
 def maybe_rest(b, rec, i, nx, ny, nz):
     """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
     g = rec.prm[P_G]
-    if g <= 0.0 or nz < rec.prm[P_COS_SUPPORT]:
+    if g <= 0.0 or nz <= rec.prm[P_COS_SUPPORT]:
         return
     vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
     if vn < rec.prm[P_V_REST]:

@@ -31,6 +31,22 @@ from simulator.kinds import T_CONSTANT, T_FRICTION, T_PAPER, T_SMOOTH
 
 
 @njit(cache=True)
+def normal_rebound(gn, e_n, v_scale):
+    """Normal contact velocity after the impact, ``-e_n g_n``, at least a round-off floor.
+
+    An approach speed below the velocity resolution (a pair that touches while
+    hardly moving towards each other) would otherwise leave the velocities
+    unchanged and the same contact would be found again at the same time. The
+    floor ``1e-14 v_scale`` (v_scale = sum of the speeds involved, m/s) makes
+    every contact end receding; the energy it adds is within round-off and is
+    booked in D like any other change.
+    """
+    out = -e_n * gn
+    floor = 1e-14 * v_scale + 1e-300
+    return out if out > floor else floor
+
+
+@njit(cache=True)
 def tangential_beta(tmode, tprm, gn_abs, gt_abs, e_n, q):
     """beta of the consistent laws (CONSTANT, FRICTION) for one contact.
 
@@ -98,8 +114,10 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
     gz = vel[i, 2] - vel[j, 2]
     gn = gx * nx + gy * ny + gz * nz
     m_eff = 0.5 * m
+    vs = abs(vel[i, 0]) + abs(vel[i, 1]) + abs(vel[i, 2]) + abs(vel[j, 0]) + abs(vel[j, 1]) + abs(vel[j, 2])
     if tmode == T_SMOOTH:
-        jn = -m_eff * (1.0 + e_n) * gn
+        gn1 = normal_rebound(gn, e_n, vs)
+        jn = -m_eff * (gn - gn1)
         dv = jn / m
         vel[i, 0] += dv * nx
         vel[i, 1] += dv * ny
@@ -107,7 +125,7 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
         vel[j, 0] -= dv * nx
         vel[j, 1] -= dv * ny
         vel[j, 2] -= dv * nz
-        return -gn, 0.0, 0.5 * m_eff * (1.0 - e_n * e_n) * gn * gn, jn
+        return -gn, 0.0, 0.5 * m_eff * (gn * gn - gn1 * gn1), jn
     # contact velocity with spin: g = v1 - v2 + n x (R w1 + R w2)
     sx = radius * (spin[i, 0] + spin[j, 0])
     sy = radius * (spin[i, 1] + spin[j, 1])
@@ -120,6 +138,7 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
     ty = gy - gn * ny
     tz = gz - gn * nz
     gt = np.sqrt(tx * tx + ty * ty + tz * tz)
+    gn1 = normal_rebound(gn, e_n, vs + gt)
     if tmode == T_PAPER:
         e_t = tprm[0]
         e0 = 0.5 * m * (
@@ -127,9 +146,9 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
         ) + 0.5 * q * m * radius * radius * (
             spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2 + spin[j, 0] ** 2 + spin[j, 1] ** 2 + spin[j, 2] ** 2
         )
-        kx = 0.5 * ((1.0 + e_n) * gn * nx + (1.0 - e_t) * tx)
-        ky = 0.5 * ((1.0 + e_n) * gn * ny + (1.0 - e_t) * ty)
-        kz = 0.5 * ((1.0 + e_n) * gn * nz + (1.0 - e_t) * tz)
+        kx = 0.5 * ((gn - gn1) * nx + (1.0 - e_t) * tx)
+        ky = 0.5 * ((gn - gn1) * ny + (1.0 - e_t) * ty)
+        kz = 0.5 * ((gn - gn1) * nz + (1.0 - e_t) * tz)
         vel[i, 0] -= kx
         vel[i, 1] -= ky
         vel[i, 2] -= kz
@@ -151,10 +170,10 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
         ) + 0.5 * q * m * radius * radius * (
             spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2 + spin[j, 0] ** 2 + spin[j, 1] ** 2 + spin[j, 2] ** 2
         )
-        return -gn, gt, e0 - e1, -m_eff * (1.0 + e_n) * gn
+        return -gn, gt, e0 - e1, -m_eff * (gn - gn1)
     beta = tangential_beta(tmode, tprm, -gn, gt, e_n, q)
     m_t = m_eff * q / (1.0 + q)
-    jn = -m_eff * (1.0 + e_n) * gn
+    jn = -m_eff * (gn - gn1)
     ct = -m_t * (1.0 + beta)
     jx = jn * nx + ct * tx
     jy = jn * ny + ct * ty
@@ -176,7 +195,7 @@ def ball_ball(vel, spin, i, j, nx, ny, nz, e_n, tmode, tprm, m, radius, q):
     spin[j, 0] += wx
     spin[j, 1] += wy
     spin[j, 2] += wz
-    d = 0.5 * m_eff * (1.0 - e_n * e_n) * gn * gn + 0.5 * m_t * (1.0 - beta * beta) * gt * gt
+    d = 0.5 * m_eff * (gn * gn - gn1 * gn1) + 0.5 * m_t * (1.0 - beta * beta) * gt * gt
     return -gn, gt, d, jn
 
 
@@ -206,14 +225,16 @@ def ball_wall(vel, spin, i, nx, ny, nz, ux, uy, uz, e_n, tmode, tprm, m, radius,
     gx = vel[i, 0] - ux
     gy = vel[i, 1] - uy
     gz = vel[i, 2] - uz
+    vs = abs(gx) + abs(gy) + abs(gz)
     if tmode == T_SMOOTH:
         gn = gx * nx + gy * ny + gz * nz
-        jn = -m * (1.0 + e_n) * gn
+        gn1 = normal_rebound(gn, e_n, vs)
+        jn = -m * (gn - gn1)
         vel[i, 0] += jn / m * nx
         vel[i, 1] += jn / m * ny
         vel[i, 2] += jn / m * nz
         w = jn * (nx * ux + ny * uy + nz * uz)
-        return -gn, 0.0, 0.5 * m * (1.0 - e_n * e_n) * gn * gn, w
+        return -gn, 0.0, 0.5 * m * (gn * gn - gn1 * gn1), w
     sx = radius * spin[i, 0]
     sy = radius * spin[i, 1]
     sz = radius * spin[i, 2]
@@ -225,14 +246,15 @@ def ball_wall(vel, spin, i, nx, ny, nz, ux, uy, uz, e_n, tmode, tprm, m, radius,
     ty = gy - gn * ny
     tz = gz - gn * nz
     gt = np.sqrt(tx * tx + ty * ty + tz * tz)
+    gn1 = normal_rebound(gn, e_n, vs + gt)
     if tmode == T_PAPER:
         e_t = tprm[0]
         e0 = 0.5 * m * (vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2) + 0.5 * q * m * radius * radius * (
             spin[i, 0] ** 2 + spin[i, 1] ** 2 + spin[i, 2] ** 2
         )
-        jx = -m * ((1.0 + e_n) * gn * nx + (1.0 - e_t) * tx)
-        jy = -m * ((1.0 + e_n) * gn * ny + (1.0 - e_t) * ty)
-        jz = -m * ((1.0 + e_n) * gn * nz + (1.0 - e_t) * tz)
+        jx = -m * ((gn - gn1) * nx + (1.0 - e_t) * tx)
+        jy = -m * ((gn - gn1) * ny + (1.0 - e_t) * ty)
+        jz = -m * ((gn - gn1) * nz + (1.0 - e_t) * tz)
         vel[i, 0] += jx / m
         vel[i, 1] += jy / m
         vel[i, 2] += jz / m
@@ -247,7 +269,7 @@ def ball_wall(vel, spin, i, nx, ny, nz, ux, uy, uz, e_n, tmode, tprm, m, radius,
         return -gn, gt, e0 - e1 + w, w
     beta = tangential_beta(tmode, tprm, -gn, gt, e_n, q)
     m_t = m * q / (1.0 + q)
-    jn = -m * (1.0 + e_n) * gn
+    jn = -m * (gn - gn1)
     ct = -m_t * (1.0 + beta)
     jx = jn * nx + ct * tx
     jy = jn * ny + ct * ty
@@ -259,6 +281,6 @@ def ball_wall(vel, spin, i, nx, ny, nz, ux, uy, uz, e_n, tmode, tprm, m, radius,
     spin[i, 0] += f * (ny * jz - nz * jy)
     spin[i, 1] += f * (nz * jx - nx * jz)
     spin[i, 2] += f * (nx * jy - ny * jx)
-    d = 0.5 * m * (1.0 - e_n * e_n) * gn * gn + 0.5 * m_t * (1.0 - beta * beta) * gt * gt
+    d = 0.5 * m * (gn * gn - gn1 * gn1) + 0.5 * m_t * (1.0 - beta * beta) * gt * gt
     w = jx * ux + jy * uy + jz * uz
     return -gn, gt, d, w

@@ -348,7 +348,7 @@ def _defaults(t):
         "balls": {"count": 1 if t == "drop" else 2000, "radius_m": 0.0025, "density_kg_m3": 7800.0,
                   "speed_mps": 0.0 if t == "drop" else 1.0},
         "gravity": {"g_mps2": 0.0 if t == "box" else 9.81},
-        "collapse": {"tc_s": 1.5e-5, "v_rest_mps": 5e-3, "v_wake_mps": None, "support_angle_deg": 60.0},
+        "collapse": {"tc_s": 1.5e-5, "v_rest_mps": 5e-3, "v_wake_mps": None, "support_angle_deg": 90.0},
         "output": {"histogram_interval_s": 0.03, "speed_bins": 100, "speed_max_mps": None,
                    "impact_log10_mps": [-4.0, 2.0, 60], "frame_times_s": [], "frame_interval_s": None,
                    "events": False, "steady_window_s": 1.0},
@@ -423,7 +423,7 @@ def load_scene(path_or_dict, overrides=None):
     if c["v_wake_mps"] is None:
         c["v_wake_mps"] = c["v_rest_mps"]
     c["v_wake_mps"] = _number("collapse", "v_wake_mps", c["v_wake_mps"], 0.0, unit="m/s")
-    c["support_angle_deg"] = _number("collapse", "support_angle_deg", c["support_angle_deg"], 0.0, 90.0, unit="deg")
+    c["support_angle_deg"] = _number("collapse", "support_angle_deg", c["support_angle_deg"], 0.0, 90.0, lo_open=True, unit="deg")
     _geometry(cfg, raw, t)
     _output(cfg)
     # contacts: ball_wall inherits ball_ball; plate and drum inherit ball_wall

@@ -60,6 +60,11 @@ OBLIQUE_MIN_SLIP_MPS = 0.02
 #: ball at rest, not a flight.
 REST_RANGE_M = 1e-4
 REST_RANGE_SIGMAS = 20.0
+#: A flight is rejected (not a free flight) when its RMS residual exceeds four
+#: times the typical one and this many pixels.
+FLIGHT_RMS_FLOOR_PX = 0.1
+#: ... and this fraction of its height range.
+NOT_A_FLIGHT_FRACTION = 0.001
 #: Largest gap (frames) between two tracks that are joined into one.
 STITCH_MAX_GAP_FRAMES = 30
 #: Impacts spread further than this along the plate (m) also give its slope.
@@ -240,8 +245,9 @@ def _normal_speed(a, b, c, d, z0, k, s_ref, g, rising):
 class _Analysis:
     """Settings shared by every track of a call."""
 
-    def __init__(self, fps, g, guard, min_points, centre_sys_m=0.0):
+    def __init__(self, fps, g, guard, min_points, centre_sys_m=0.0, rms_floor_m=1e-7):
         self.centre_sys_m = centre_sys_m
+        self.rms_floor_m = rms_floor_m
         self.fps = fps
         self.dt = 1.0 / fps
         self.g = g
@@ -250,7 +256,7 @@ class _Analysis:
 
     def fit_flights(self, t, z, s, impact_times, sigma_det, guard=None):
         masks = _segments(t, impact_times, self.guard if guard is None else guard)
-        fits = []
+        fits, heights = [], []
         for m in masks:
             f = None
             if m.sum() >= self.min_points:
@@ -258,13 +264,48 @@ class _Analysis:
                 if f is not None and f.n < self.min_points:
                     f = None
             fits.append(f)
+            heights.append(float(np.ptp(z[m])) if m.any() else 0.0)
         # a "flight" that is not one (the ball resting on the plate, two
-        # bounces taken as one) fits far worse than the others: drop it
+        # bounces taken as one) fits far worse than the others: drop it. The
+        # bar is relative to the other flights, but never below a tenth of a
+        # pixel nor 0.1 % of the flight's height, so that a tracker's small
+        # speed-dependent bias does not reject a long flight.
         sig = [f.sigma_z for f in fits if f is not None]
         if sig:
-            ref = max(float(np.median(sig)), sigma_det, 1e-7)
-            fits = [f if f is not None and f.sigma_z <= 4.0 * ref else None for f in fits]
+            ref = max(4.0 * max(float(np.median(sig)), sigma_det), self.rms_floor_m)
+            fits = [f if f is not None and f.sigma_z <= max(ref, NOT_A_FLIGHT_FRACTION * h) else None
+                    for f, h in zip(fits, heights)]
         return fits
+
+    def prune(self, t, z, s, times, fits, sigma_det):
+        """Drop candidates next to a flight that failed, when that makes more impacts measurable.
+
+        A burst of bad detections (a tracker locking onto something else for a
+        few frames) gives a spurious candidate and a short "flight" that fits
+        nothing; merged with its neighbour (whose fit rejects the bad frames as
+        outliers) the real impacts on both sides become measurable again.
+        """
+        def score(fl):
+            return sum(1 for a, b in zip(fl[:-1], fl[1:]) if a is not None and b is not None)
+
+        def spread(fl):
+            return sum(f.sigma_z for f in fl if f is not None)
+
+        guard = self.guard + self.dt
+        while times.size > 1:
+            best = None
+            for k in range(times.size):
+                if fits[k] is not None and fits[k + 1] is not None:
+                    continue
+                trial = np.delete(times, k)
+                tf = self.fit_flights(t, z, s, trial, sigma_det, guard=guard)
+                key = (score(tf), -spread(tf))
+                if key[0] > score(fits) and (best is None or key > best[0]):
+                    best = (key, trial, tf)
+            if best is None:
+                break
+            _, times, fits = best
+        return times, fits
 
     def real_jumps(self, fits, times):
         """Mask of candidate impacts whose flights on both sides show an upward velocity jump.
@@ -377,6 +418,8 @@ def analyse_track(track, up, analysis):
         if times.size == 0:
             return [], info
         fits = analysis.fit_flights(t, z, s, times, sigma_det, guard=analysis.guard + analysis.dt)
+    times, fits = analysis.prune(t, z, s, times, fits, sigma_det)
+    info["impacts_detected"] = int(times.size)
     line = None
     for _ in range(3):
         line = analysis.contact_line(fits)
@@ -669,7 +712,8 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
         )
     up = gf.up if fit_direction else up0
     g_use = gf.g if gravity == "fitted" else g_mps2
-    analysis = _Analysis(fps, g_use, guard, min_points, centre_sys_px / px_per_m)
+    analysis = _Analysis(fps, g_use, guard, min_points, centre_sys_px / px_per_m,
+                         rms_floor_m=FLIGHT_RMS_FLOOR_PX / px_per_m)
     rows, infos = [], []
     for tr in tracks:
         r, info = analyse_track(tr, up, analysis)

@@ -49,14 +49,17 @@ def score(imp, truth, fps, t_end):
     """Match measured impacts to truth; return the metrics dict."""
     t = truth.t_impact_s.to_numpy()
     nxt = np.r_[t[1:], np.inf]
-    need = truth[(truth.v_in_mps > V_MIN) & (truth.v_out_mps > 0) & (nxt < t_end - 5.0 / fps)]
+    # scored: impacts above V_MIN whose rebound flight ends inside the clip (a
+    # rebound cut by the end of the recording is measured, with a wide error)
+    complete = ((truth.v_in_mps > V_MIN) & (truth.v_out_mps > 0) & (nxt < t_end - 5.0 / fps)).to_numpy()
+    need = truth[complete]
     j = np.array([int(np.argmin(np.abs(t - x))) for x in imp.t_impact_s], dtype=int)
     dt = np.abs(imp.t_impact_s.to_numpy() - t[j]) if j.size else np.zeros(0)
     real = dt < 1.0 / fps
     invented = int((~real).sum() + (j[real].size - np.unique(j[real]).size))
     found = np.isin(need.index.to_numpy(), truth.index.to_numpy()[j[real]])
     m = truth.iloc[j[real]]
-    sel = (m.v_in_mps > V_MIN).to_numpy()
+    sel = complete[j[real]]
     de = (imp.e_n.to_numpy()[real] - m.e_n.to_numpy())[sel]
     sig = imp.e_n_err.to_numpy()[real][sel]
     vrel = (imp.v_in_mps.to_numpy()[real] / m.v_in_mps.to_numpy() - 1)[sel]

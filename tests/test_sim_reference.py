@@ -143,22 +143,30 @@ def naive_run(pos, vel, radius, box, periodic, e_n, n_coll):
     last = None
     while len(out) < n_coll:
         best = (np.inf, None, None)
-        for i in range(n):
-            for j in range(i + 1, n):
-                for sh in shifts:
-                    d = pos[i] - pos[j] - sh
-                    t = pair_time(*d, *(vel[i] - vel[j]), sigma2)
-                    if t < best[0]:
-                        best = (t, ("b", i, j), sh)
-            if not periodic:
-                for ax in range(3):
-                    for side in (0, 1):
-                        if side == 0:
-                            t = quadratic_gap_time(pos[i, ax] - radius, vel[i, ax], 0.0)
-                        else:
-                            t = quadratic_gap_time(box[ax] - radius - pos[i, ax], -vel[i, ax], 0.0)
-                        if t < best[0]:
-                            best = (t, ("w", i, 2 * ax + side), None)
+        # every pair and every periodic image at once, textbook root (numpy)
+        iu, ju = np.triu_indices(n, 1)
+        for sh in shifts:
+            d = pos[iu] - pos[ju] - sh
+            v = vel[iu] - vel[ju]
+            b = (d * v).sum(1)
+            a = (v * v).sum(1)
+            c = (d * d).sum(1) - sigma2
+            disc = b * b - a * c
+            ok = (b < 0) & (disc >= 0)
+            t = np.full(b.shape, np.inf)
+            t[ok] = np.maximum((-b[ok] - np.sqrt(disc[ok])) / a[ok], 0.0)
+            k = int(np.argmin(t))
+            if t[k] < best[0]:
+                best = (t[k], ("b", int(iu[k]), int(ju[k])), sh)
+        if not periodic:
+            for ax in range(3):
+                for side in (0, 1):
+                    gap = pos[:, ax] - radius if side == 0 else box[ax] - radius - pos[:, ax]
+                    rate = vel[:, ax] if side == 0 else -vel[:, ax]
+                    t = np.where(rate < 0, np.maximum(gap, 0.0) / np.where(rate < 0, -rate, 1.0), np.inf)
+                    k = int(np.argmin(t))
+                    if t[k] < best[0]:
+                        best = (t[k], ("w", k, 2 * ax + side), None)
         dt, what, sh = best
         pos += vel * dt
         t_now += dt

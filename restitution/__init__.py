@@ -14,18 +14,28 @@ restitution_files(tracks, fps, px_per_m, out, curve=..., plot=..., table=...)
     Files in, files out (the ``ballmill restitution`` command).
 
 Numba-callable laws live in :mod:`restitution.models` (``evaluate``) and
-:mod:`restitution.curves` (``curve_value``).
+:mod:`restitution.curves` (``curve_value``). Names are imported on first use,
+so that ``import restitution.cli`` (the command line's help) stays light.
 """
 
-from restitution.binning import bin_impacts
-from restitution.curves import Curve, constant_curve, load_curve, make_curve, save_curve
-from restitution.fitting import CurveFit, fit_curve
-from restitution.impacts import restitution
-from restitution.run import restitution_files
+import importlib
 
-restitution_from_tracks = restitution
+_WHERE = {
+    "bin_impacts": "restitution.binning",
+    "Curve": "restitution.curves",
+    "constant_curve": "restitution.curves",
+    "load_curve": "restitution.curves",
+    "make_curve": "restitution.curves",
+    "save_curve": "restitution.curves",
+    "CurveFit": "restitution.fitting",
+    "fit_curve": "restitution.fitting",
+    "restitution": "restitution.impacts",
+    "restitution_files": "restitution.run",
+}
+__all__ = sorted(_WHERE)
 
-__all__ = [
-    "Curve", "CurveFit", "bin_impacts", "constant_curve", "fit_curve", "load_curve", "make_curve",
-    "restitution", "restitution_files", "save_curve",
-]
+
+def __getattr__(name):
+    if name in _WHERE:
+        return getattr(importlib.import_module(_WHERE[name]), name)
+    raise AttributeError(f"module 'restitution' has no attribute {name!r}")

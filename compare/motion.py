@@ -7,6 +7,8 @@ unprojected by the same camera at the same depth behind the wall to drum coordin
 speeds are central differences along tracks in that plane (what a camera can measure), and then
 
 * ``speed``: W1, KS, JS between the in-plane speed samples, with bootstrap intervals and null levels;
+* ``impacts``: the velocity changes at kinks of the tracks (:func:`compare.impacts.velocity_jumps`),
+  the camera's view of impact velocities, with the same distances;
 * ``occupancy``: the normalised y-z maps of both and their JS and total-variation distances;
 * ``median_speed``: the per-frame median speed of both, and each one's time to steady state.
 
@@ -24,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from compare.camera import ChamberCamera
+from compare.impacts import velocity_jumps
 from compare.metrics import bootstrap_distances
 from compare.occupancy import drum_grid, occupancy_distance, occupancy_map
 from compare.steady import median_speed_series, time_to_steady_state, track_speeds
@@ -66,6 +69,7 @@ def compare_motion(
     frame_stride: int = 1,
     steady_window_s: float = 1.0,
     bootstrap_by: str = "track",
+    min_jump_mps: float = 0.2,
 ) -> dict:
     """Compare simulated and tracked balls as the camera sees them.
 
@@ -89,6 +93,8 @@ def compare_motion(
         Window of the steady-state test, s.
     bootstrap_by : {"track", "speed"}
         Resample whole tracks (default; see Notes of the module) or single speeds.
+    min_jump_mps : float
+        Smallest velocity change counted as an impact, m/s.
 
     Returns
     -------
@@ -134,6 +140,29 @@ def compare_motion(
         },
         **{k: r.to_dict() for k, r in dist.items()},
     }
+
+    jumps = {name: velocity_jumps(df, ("y_m", "z_m"), min_jump_mps=min_jump_mps)
+             for name, df in (("simulated", sim), ("tracked", trk))}
+    ja, jb = jumps["simulated"], jumps["tracked"]
+    out["impacts"] = {
+        "quantity": "velocity change across a kink of a track (y-z), m/s",
+        "min_jump_mps": float(min_jump_mps),
+        "n_simulated": int(len(ja)),
+        "n_tracked": int(len(jb)),
+    }
+    if len(ja) >= 5 and len(jb) >= 5:
+        groups = {}
+        if bootstrap_by == "track":
+            groups = {"groups_a": ja["particle"].to_numpy(), "groups_b": jb["particle"].to_numpy()}
+        dist = bootstrap_distances(ja["dv_mps"].to_numpy(), jb["dv_mps"].to_numpy(), n_boot=n_boot, seed=seed,
+                                   level=level, **groups)
+        out["impacts"].update({
+            "median_simulated_mps": float(ja["dv_mps"].median()),
+            "median_tracked_mps": float(jb["dv_mps"].median()),
+            **{k: r.to_dict() for k, r in dist.items()},
+        })
+    else:
+        out["impacts"]["note"] = "fewer than 5 impacts on a side: no distances"
 
     edges = drum_grid(drum_radius_m, occupancy_bins)
     occ_s = occupancy_map(sim["y_m"], sim["z_m"], edges)

@@ -85,6 +85,19 @@ def _plot_replay(fig, replay):
         ax.grid(alpha=0.3)
 
 
+def _distance_rows(block: dict) -> list:
+    """Markdown table rows, one per distance present in ``block``."""
+    names = {"wasserstein": "Wasserstein W1 (m/s)", "ks": "Kolmogorov-Smirnov", "js": "Jensen-Shannon"}
+    rows = []
+    for key, label in names.items():
+        if key in block:
+            r = block[key]
+            verdict = "**different**" if r["significant"] else "not distinguishable"
+            rows.append(f"| {label} | {_fmt(r['value'])} | {_fmt(r['ci_low'])} - {_fmt(r['ci_high'])} | "
+                        f"{_fmt(r['null_high'])} | {_fmt(r['p_value'])} | {verdict} |")
+    return rows
+
+
 def _markdown(result, replay, title, plots) -> str:
     sp = result["speed"]
     lines = [f"# {title}", ""]
@@ -106,15 +119,22 @@ def _markdown(result, replay, title, plots) -> str:
         "| distance | value | 95 % interval | null level | p | verdict |",
         "|---|---|---|---|---|---|",
     ]
-    names = {"wasserstein": "Wasserstein W1 (m/s)", "ks": "Kolmogorov-Smirnov", "js": "Jensen-Shannon"}
-    for key, label in names.items():
-        if key in sp:
-            r = sp[key]
-            verdict = "**different**" if r["significant"] else "not distinguishable"
-            lines.append(f"| {label} | {_fmt(r['value'])} | {_fmt(r['ci_low'])} - {_fmt(r['ci_high'])} | "
-                         f"{_fmt(r['null_high'])} | {_fmt(r['p_value'])} | {verdict} |")
+    lines += _distance_rows(sp)
+    lines += ["", f"![speed CDFs]({plots['speed']})", ""]
+    imp = result.get("impacts")
+    if imp is not None:
+        lines += ["## Impacts seen in the tracks", "",
+                  f"Velocity changes above {_fmt(imp['min_jump_mps'], 'm/s')} at kinks of the tracks (the camera's view of "
+                  f"impact velocities): {imp['n_simulated']} simulated, {imp['n_tracked']} tracked.", ""]
+        if "wasserstein" in imp:
+            lines += [f"Median {_fmt(imp['median_simulated_mps'], 'm/s')} vs {_fmt(imp['median_tracked_mps'], 'm/s')}.", "",
+                      "| distance | value | 95 % interval | null level | p | verdict |", "|---|---|---|---|---|---|"]
+            lines += _distance_rows(imp)
+        else:
+            lines.append(imp.get("note", ""))
+        lines.append("")
     occ = result["occupancy"]
-    lines += ["", f"![speed CDFs]({plots['speed']})", "", "## Where are the balls?", "",
+    lines += ["## Where are the balls?", "",
               f"Occupancy maps on a {occ['bins']} x {occ['bins']} grid over the drum: Jensen-Shannon distance "
               f"{_fmt(occ['js'])}, total variation {_fmt(occ['tv'])} (the fraction of positions that would have "
               "to move to make the maps equal).", "", f"![occupancy]({plots['occupancy']})", "",

@@ -104,3 +104,30 @@ def test_report_states_the_verdicts_and_writes_readable_plots(tmp_path):
     with pytest.raises(ValueError, match="compare_motion"):
         write_report({"speed": {}}, tmp_path / "bad")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["report"]
+
+
+def bouncing_balls(seed, e, n_balls=40, n_frames=40):
+    """Each ball flies along image x, bounces once off a line with restitution e (pixels)."""
+    g = np.random.default_rng(seed)
+    rows = []
+    for p in range(n_balls):
+        v = g.uniform(1.0, 2.0)  # m/s
+        t_hit = g.uniform(0.01, 0.06)
+        y0 = g.uniform(-0.03, 0.03)
+        t = np.arange(n_frames) / FPS
+        y = np.where(t < t_hit, 0.04 - v * (t_hit - t), 0.04 - e * v * (t - t_hit))
+        px = CAM.project(np.column_stack([np.full(t.size, CAM.wall_x_m), y, np.full(t.size, y0)]))
+        rows.append(pd.DataFrame({"frame": np.arange(n_frames), "t_s": t, "particle": p,
+                                  "x_px": px[:, 0], "y_px": px[:, 1]}))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_impacts_seen_in_tracks_are_compared_like_speeds():
+    a, b = bouncing_balls(1, e=0.9), bouncing_balls(2, e=0.4)
+    same = compare_motion(a, a, CAM, 0.065, n_boot=100)
+    diff = compare_motion(a, b, CAM, 0.065, n_boot=100)
+    assert same["impacts"]["n_simulated"] == 40 and same["impacts"]["wasserstein"]["value"] == 0.0
+    assert diff["impacts"]["ks"]["significant"] and diff["impacts"]["wasserstein"]["significant"]
+    assert diff["impacts"]["median_simulated_mps"] > diff["impacts"]["median_tracked_mps"]
+    before = a[a.t_s < 0.0095]  # straight flights only, before any bounce
+    assert "note" in compare_motion(before, before, CAM, 0.065, n_boot=20)["impacts"]

@@ -57,6 +57,7 @@ def test_run_against_its_own_observed_balls_gives_zero_and_writes_everything(tmp
     for name in ("wasserstein", "ks", "js"):
         assert m["speed"][name]["value"] == 0.0
     assert m["occupancy"]["js"] == 0.0
+    assert all(m["impacts"][k]["value"] == 0.0 for k in ("wasserstein", "ks", "js"))  # the balls' curvature
     assert m["geometry"]["rpm"] == pytest.approx(300.0)
     assert (out / "report" / "report.md").is_file()
     entities = {ch.entity_path for ch in RrdReader(out / "recording.rrd").stream().to_chunks()}

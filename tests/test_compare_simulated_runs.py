@@ -49,6 +49,7 @@ def test_self_other_seed_and_other_e_t(seen):
         assert et["speed"][name]["significant"], et["speed"][name]
         assert et["speed"][name]["value"] > et["speed"][name]["null_high"] > 0
     assert same["occupancy"]["js"] == 0.0
+    assert same["impacts"]["n_simulated"] > 20 and same["impacts"]["wasserstein"]["value"] == 0.0
     # rough balls (e_t = 0) turn translation into spin: slower in the camera's view
     assert et["speed"]["median_tracked_mps"] < 0.8 * et["speed"]["median_simulated_mps"]
     assert np.isfinite(seed["speed"]["wasserstein"]["value"])

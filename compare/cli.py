@@ -28,8 +28,9 @@ def register(subparsers) -> None:
                         "with 4 blades at 1300 rpm")
     p.add_argument("--fit-frame", type=int, default=0, metavar="N", help="frame of --video to fit the camera on (default 0)")
     p.add_argument("--ball-radius-m", type=float, metavar="M", help="ball radius in m (default from the run, else 0.0025)")
-    p.add_argument("--depth-m", type=float, default=0.01, metavar="M",
-                   help="simulated balls within this depth behind the transparent wall count as seen, m (default 0.01)")
+    p.add_argument("--depth-m", type=float, default=None, metavar="M",
+                   help="simulated balls count as seen only within this depth behind the transparent wall, m "
+                        "(default: no limit; blades and nearer balls hide the rest, as in a rendered clip)")
     p.add_argument("--n-boot", type=int, default=500, help="bootstrap resamples per distance (default 500)")
     p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap (default 0)")
     p.add_argument("--frame-stride", type=int, default=1, metavar="K",

@@ -115,7 +115,7 @@ def compare(
     geometry=None,
     fit_frame: int = 0,
     ball_radius_m: float | None = None,
-    depth_m: float = 0.01,
+    depth_m: float | None = None,
     n_boot: int = 500,
     seed: int = 0,
     frame_stride: int = 1,
@@ -144,8 +144,10 @@ def compare(
         :meth:`MillGeometry.simple_rotor`.
     ball_radius_m : float, optional
         Ball radius, m; default a ``radius_m`` column of the trajectories, else the scene's, else 0.0025.
-    depth_m : float
+    depth_m : float, optional
         Simulated balls count as seen when their centre is at most this far behind the wall, m.
+        Default: no depth limit, only occlusion by blades and nearer balls decides (what the
+        chamber renderer draws); set it for a real camera whose light or focus reaches less deep.
     n_boot, seed, frame_stride, bootstrap_by :
         As in :func:`compare.motion.compare_motion`.
     recording : bool
@@ -175,7 +177,7 @@ def compare(
         raise FileNotFoundError(f"RUN {run_dir}: not a folder")
     if out_dir.exists() and not force:
         raise FileExistsError(f"--out {out_dir}: exists; choose a new folder or pass --force")
-    if not depth_m >= 0:
+    if depth_m is not None and not depth_m >= 0:
         raise ValueError(f"--depth-m {depth_m}: must be >= 0 m")
     if int(max_recording_frames) < 1:
         raise ValueError(f"--max-recording-frames {max_recording_frames}: must be >= 1")
@@ -223,6 +225,8 @@ def compare(
         raise ValueError("--camera / --video: give a camera JSON or the video to fit the camera on")
     steps.update()
 
+    if depth_m is None:
+        depth_m = float(geom.drum_length_m)
     sim2d = observe_trajectories(traj, cam, geom, ball_radius_m, depth_m=depth_m)
     if len(sim2d) == 0:
         raise ValueError(f"--depth-m {depth_m}: no simulated ball is seen within {depth_m} m of the wall")

@@ -49,7 +49,7 @@ def test_run_against_its_own_observed_balls_gives_zero_and_writes_everything(tmp
     out = tmp_path / "out"
     code = ballmill.main(["compare", str(tmp_path / "run"), str(tmp_path / "tracks.csv"), "--out", str(out),
                           "--camera", str(tmp_path / "camera.json"), "--geometry", str(tmp_path / "geometry.json"),
-                          "--n-boot", "50", "--no-progress"])
+                          "--depth-m", "0.01", "--n-boot", "50", "--no-progress"])
     assert code == 0
     printed = capsys.readouterr().out
     assert "recording.rrd" in printed and "report.md" in printed
@@ -97,6 +97,7 @@ def test_compare_with_a_rendered_video_fits_the_camera_and_logs_frames(tmp_path)
     tracks = truth[truth.visible_fraction > 0.5][["frame", "t_s", "particle", "x_px", "y_px", "r_px"]]
     out = compare(tmp_path / "run", tracks, tmp_path / "out", video=res.video_path, geometry=res.truth_path,
                   n_boot=50, progress=False)
+    assert out["result"]["inputs"]["visible_depth_m"] == 0.15  # default: the whole drum, as rendered
     fit = out["result"]["inputs"]["camera_fit"]
     cam_truth = res.truth["camera"]
     assert fit["rim_radius_px"] == pytest.approx(cam_truth["px_per_m"] * 0.065, abs=0.3)
@@ -116,8 +117,8 @@ def test_geometry_and_ball_radius_come_from_the_runs_scene(tmp_path):
     traj = traj.assign(x_m=traj.x_m - 0.015)  # keep the balls inside the shorter drum
     traj.to_parquet(tmp_path / "run" / "trajectories.parquet")
     seen = observe_trajectories(traj, cam, geom, 0.002, depth_m=0.01)
-    out = compare(tmp_path / "run", seen, tmp_path / "out", camera=cam.to_dict(), n_boot=20, recording=False,
-                  progress=False)
+    out = compare(tmp_path / "run", seen, tmp_path / "out", camera=cam.to_dict(), depth_m=0.01, n_boot=20,
+                  recording=False, progress=False)
     res = out["result"]
     assert res["geometry"]["drum_radius_m"] == 0.07 and res["inputs"]["ball_radius_m"] == 0.002
     assert "scene.json" in res["inputs"]["geometry"] and res["speed"]["wasserstein"]["value"] == 0.0

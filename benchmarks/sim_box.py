@@ -1,0 +1,108 @@
+"""Benchmark: the elastic periodic box at N = 1e3, 1e4, 1e5 and packing 0.1, 0.3.
+
+Prints a table and writes benchmarks/results/sim_box.json: ball-ball collisions
+per wall second (cell crossings and stale events counted apart), events per
+second, wall seconds per simulated second, and the cost per collision against
+N. Kernels are compiled (or loaded from cache) before any timing. Usage:
+
+    .venv/bin/python benchmarks/sim_box.py [--collisions 2e6] [--sizes 1000 10000 100000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+
+def one(n, phi, n_coll, seed=1):
+    from simulator.driver import build_system, warm_up
+    from simulator.kinds import C_BALL_BALL, N_CROSS, N_EVENTS, N_STALE
+    from simulator.scene import load_scene
+
+    warm_up()
+    sc = load_scene({
+        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
+        "balls": {"count": n, "radius_m": 0.0025, "speed_mps": 1.0},
+        "box": {"packing_fraction": phi, "periodic": True},
+        "collapse": {"tc_s": 0.0},
+    })
+    system, _ = build_system(sc)
+    # equilibrate (5 collisions per ball), untimed
+    t = 0.0
+    while system.rec.cnt[C_BALL_BALL] < 5 * n:
+        t += 0.002
+        system.run_to(t)
+    c0 = int(system.rec.cnt[C_BALL_BALL])
+    e0 = int(system.rec.cnt[N_EVENTS])
+    x0 = int(system.rec.cnt[N_CROSS])
+    s0 = int(system.rec.cnt[N_STALE])
+    t_sim0 = system.time
+    # one chunk sized from the measured rate, so the driver loop costs nothing
+    rate_sim = c0 / t_sim0
+    w0 = time.perf_counter()
+    system.run_to(t_sim0 + n_coll / rate_sim)
+    wall = time.perf_counter() - w0
+    coll = int(system.rec.cnt[C_BALL_BALL]) - c0
+    ev = int(system.rec.cnt[N_EVENTS]) - e0
+    return {
+        "n": n,
+        "phi": phi,
+        "collisions": coll,
+        "events": ev,
+        "cell_crossings": int(system.rec.cnt[N_CROSS]) - x0,
+        "stale": int(system.rec.cnt[N_STALE]) - s0,
+        "wall_s": wall,
+        "sim_s": system.time - t_sim0,
+        "collisions_per_s": coll / wall,
+        "events_per_s": ev / wall,
+        "wall_s_per_sim_s": wall / (system.time - t_sim0),
+        "ns_per_collision": wall / coll * 1e9,
+    }
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--collisions", type=float, default=2e6, help="timed collisions per case")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
+    ap.add_argument("--phis", type=float, nargs="+", default=[0.1, 0.3])
+    args = ap.parse_args(argv)
+    rows = []
+    print(f"{'N':>7} {'phi':>4} {'coll/s':>10} {'events/s':>10} {'cross/coll':>10} {'stale/coll':>10} "
+          f"{'ns/coll':>8} {'wall s/sim s':>12}")
+    for phi in args.phis:
+        for n in args.sizes:
+            r = one(n, phi, int(args.collisions))
+            rows.append(r)
+            print(f"{n:>7} {phi:>4} {r['collisions_per_s']:>10.3g} {r['events_per_s']:>10.3g} "
+                  f"{r['cell_crossings'] / r['collisions']:>10.2f} {r['stale'] / r['collisions']:>10.2f} "
+                  f"{r['ns_per_collision']:>8.0f} {r['wall_s_per_sim_s']:>12.3g}", flush=True)
+    # cost per collision against N: slope of log(ns/coll) vs log N per packing fraction
+    growth = {}
+    for phi in args.phis:
+        sel = [r for r in rows if r["phi"] == phi]
+        if len(sel) >= 2:
+            x = np.log([r["n"] for r in sel])
+            y = np.log([r["ns_per_collision"] for r in sel])
+            growth[str(phi)] = float(np.polyfit(x, y, 1)[0])
+    print("cost per collision ~ N^k, k =", {k: round(v, 3) for k, v in growth.items()})
+    out = {
+        "benchmark": "sim_box",
+        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
+                    "load_avg_at_end": os.getloadavg()},
+        "rows": rows,
+        "cost_exponent_vs_n": growth,
+    }
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "sim_box.json")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as fh:
+        json.dump(out, fh, indent=2)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    main()

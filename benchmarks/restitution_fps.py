@@ -21,6 +21,7 @@ Usage::
     python benchmarks/restitution_fps.py            # both sweeps (a few minutes)
     python benchmarks/restitution_fps.py --quick    # fewer configurations
     python benchmarks/restitution_fps.py --synthetic-only
+    python benchmarks/restitution_fps.py --replot   # redraw the PNG from the JSON
 """
 
 from __future__ import annotations
@@ -200,24 +201,37 @@ def plot(df, path):
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5))
+    noises = sorted(df.noise.unique())
+    cmap = plt.get_cmap("viridis")
+    scales = sorted(df.px_per_m.unique())
     for (sweep, S, noise), g in df.groupby(["sweep", "px_per_m", "noise"]):
         g = g.sort_values("fps")
-        style = dict(marker="o", ls="-") if sweep == "synthetic" else dict(marker="s", ls="--", lw=2)
-        label = f"{sweep}: {S:g} px/m, noise {noise:g}" + (" px" if sweep == "synthetic" else " (sensor)")
+        if sweep == "synthetic":
+            style = dict(marker="o", ms=4, lw=1.2, color=cmap(noises.index(noise) / max(len(noises) - 1, 1)),
+                         ls="-" if S == scales[-1] else ":")
+            label = f"exact tracks + {noise:g} px noise ({1e6 * noise / S:.0f} um), {S:g} px/m"
+        else:
+            style = dict(marker="s", ms=6, lw=2.2, ls="--", color="C3" if S == scales[-1] else "C1",
+                         alpha=1.0 if noise == min(noises) else 0.55)
+            label = f"rendered + tracked, sensor noise {noise:g}, {S:g} px/m"
         a1.plot(g.fps, g.mean_abs_de.clip(lower=1e-8), label=label, **style)
         a2.plot(g.fps, g.max_abs_vrel.clip(lower=1e-9), label=label, **style)
-    for a, ttl, lim in ((a1, "mean |e_n error| (impacts above 0.2 m/s)", (0.005, "0.005 (goal at >= 1500 fps)")),
-                        (a2, "max |v_in error| / v_in", (0.005, "0.5 % (goal)"))):
+    for a, ttl, lim in ((a1, "mean |e_n error|, impacts above 0.2 m/s", (0.005, "0.005: goal at >= 1500 fps")),
+                        (a2, "max |v_in error| / v_in", (0.005, "0.5 %: goal"))):
         a.set_xscale("log")
         a.set_yscale("log")
         a.axhline(lim[0], color="k", lw=0.8, ls=":")
         a.text(260, lim[0] * 1.15, lim[1], fontsize=8)
         a.set_xlabel("frame rate (frames/s)")
+        a.xaxis.set_major_locator(FixedLocator([250, 500, 1000, 2000, 5000]))
+        a.xaxis.set_major_formatter(ScalarFormatter())
+        a.xaxis.set_minor_formatter(NullFormatter())
         a.set_title(ttl, fontsize=10)
         a.grid(True, which="both", alpha=0.3)
-    a1.legend(fontsize=6.5, loc="lower left")
+    a1.legend(fontsize=6.5, loc="upper left", ncol=1)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -228,7 +242,12 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer configurations")
     ap.add_argument("--synthetic-only", action="store_true", help="skip the render + track sweep")
     ap.add_argument("--out", default=str(RESULTS), help="folder for the JSON and PNG")
+    ap.add_argument("--replot", action="store_true", help="redraw the PNG from the JSON only")
     args = ap.parse_args(argv)
+    if args.replot:
+        rows = json.loads((Path(args.out) / "restitution_fps.json").read_text())["rows"]
+        plot(pd.DataFrame(rows), Path(args.out) / "restitution_fps.png")
+        return 0
     fps_all = [250.0, 500.0, 1000.0, 2000.0, 5000.0]
     t0 = time.perf_counter()
     if args.quick:

@@ -31,6 +31,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from compare.divergence import js_from_counts as _js_from_counts
+
 __all__ = [
     "DistanceResult",
     "auto_bin_count",
@@ -108,19 +110,6 @@ def _histogram_rows(x: np.ndarray, edges: np.ndarray) -> np.ndarray:
     rows = np.broadcast_to(np.arange(x.shape[0])[:, None], x.shape)
     flat = rows[inside] * n_bins + idx[inside]
     return np.bincount(flat, minlength=x.shape[0] * n_bins).reshape(x.shape[0], n_bins)
-
-
-def _js_from_counts(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Jensen-Shannon distance (base 2) between rows of two count or weight arrays (B, K)."""
-    p = p / np.sum(p, axis=-1, keepdims=True)
-    q = q / np.sum(q, axis=-1, keepdims=True)
-    m = 0.5 * (p + q)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        kl_p = np.where(p > 0, p * np.log2(p / m), 0.0)
-        kl_q = np.where(q > 0, q * np.log2(q / m), 0.0)
-    div = 0.5 * np.sum(kl_p, axis=-1) + 0.5 * np.sum(kl_q, axis=-1)
-    # Round-off can leave -1e-17 where p == q; the distance is the root of a non-negative number.
-    return np.sqrt(np.maximum(div, 0.0))
 
 
 def auto_bin_count(na: int, nb: int) -> int:

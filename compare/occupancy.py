@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from compare.metrics import _js_from_counts
+from compare.divergence import js_from_counts as _js_from_counts
 
 __all__ = ["drum_grid", "occupancy_distance", "occupancy_map"]
 

@@ -175,7 +175,7 @@ def _legend(cam, speed_range_mps, t_s, frame):
         b = b + 0.001 * depth * cam["forward"]
         out.append("box { %s, %s pigment { rgb %s } finish { LegendFinish } no_shadow }  // legend bar %d"
                    % (_v(a), _v(b), _v(cols[k]), k))
-    th = 0.035 * px  # label height, POV units
+    th = 0.045 * px  # label height, POV units
 
     def label(text, sx, sy):
         org = _screen_point(cam, sx, sy, depth)
@@ -184,7 +184,7 @@ def _legend(cam, speed_range_mps, t_s, frame):
 
     lx = x0 - 0.005
     out.append(label("%.3g m/s" % hi, lx - 0.09 / cam["aspect"], y1 + 0.02))
-    out.append(label("%.3g m/s" % lo, lx - 0.09 / cam["aspect"], y0 - 0.05))
+    out.append(label("%.3g m/s" % lo, lx - 0.09 / cam["aspect"], y0 - 0.06))
     out.append(label("t = %.5f s  (frame %d)" % (t_s, frame), -0.48, 0.44))
     return out
 
@@ -280,11 +280,10 @@ def frame_scene(pos_m, vel_mps, *, t_s, frame, drum_radius_m, drum_length_m, rad
     pp = sim_to_pov(pos_m)
     rb = radius_m * mm
     lines.append("#declare BallFinish = finish { ambient 0.2 diffuse 0.7 specular 0.6 roughness 0.01 }")
-    lines.append("union {  // balls")
-    lines += ["  sphere { <%.5f, %.5f, %.5f>, %.6f pigment { rgb <%.4f, %.4f, %.4f> } }"
+    lines.append("// balls (one sphere each, in particle order)")
+    # no union: POV-Ray warns about a CSG of fewer than two objects
+    lines += ["sphere { <%.5f, %.5f, %.5f>, %.6f pigment { rgb <%.4f, %.4f, %.4f> } finish { BallFinish } }"
               % (p[0], p[1], p[2], rb, q[0], q[1], q[2]) for p, q in zip(pp, cols)]
-    lines.append("  finish { BallFinish }")
-    lines.append("}")
     if legend:
         lines += _legend(cam, speed_range_mps, t_s, frame)
     return "\n".join(lines) + "\n"

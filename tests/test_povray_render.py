@@ -23,7 +23,7 @@ def _render(pov, png, w, h, cwd=None):
     proc = subprocess.run(["povray", f"+I{os.path.basename(pov)}", f"+O{png}", f"+W{w}", f"+H{h}", "-D", "-A"],
                           cwd=cwd or os.path.dirname(pov), capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr[-2000:]
-    assert "Parse Error" not in proc.stderr and "Possible" not in proc.stderr, proc.stderr[-2000:]
+    assert "Error" not in proc.stderr and "Warning:" not in proc.stderr, proc.stderr[-2000:]
     img = cv2.imread(str(png), cv2.IMREAD_COLOR)
     assert img is not None and img.shape == (h, w, 3)
     return img.astype(np.float64)  # BGR
@@ -78,3 +78,10 @@ def test_full_frame_with_rotor_and_legend_renders(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     renders = sorted(f for f in os.listdir(tmp_path / "oblique") if f.startswith("render_"))
     assert len(renders) == 2
+
+
+def test_single_ball_renders_without_warnings(tmp_path):
+    df = _frame([[0.0, 0.0, -0.06]], [[0.0, 0.0, 0.0]])
+    paths = export_povray(df, tmp_path / "p", drum_radius_m=R_DRUM, drum_length_m=L_DRUM, radius_m=0.0025,
+                          camera="oblique", width_px=32, height_px=24)
+    assert _render(paths[0], tmp_path / "one.png", 32, 24).std() > 5

@@ -61,7 +61,7 @@ def _vec(s):
 
 
 def _spheres(text):
-    pat = re.compile(r"sphere \{ <(%s), (%s), (%s)>, (%s) pigment \{ rgb <(%s), (%s), (%s)> \} \}" % ((NUM,) * 7))
+    pat = re.compile(r"sphere \{ <(%s), (%s), (%s)>, (%s) pigment \{ rgb <(%s), (%s), (%s)> \} finish \{ BallFinish \} \}" % ((NUM,) * 7))
     rows = np.array([[float(g) for g in m.groups()] for m in pat.finditer(text)])
     return rows[:, :3], rows[:, 3], rows[:, 4:]
 
@@ -345,3 +345,21 @@ def test_export_run_errors(tmp_path):
     with pytest.raises(ValueError, match="colour"):
         export_run(tmp_path / "badrotor", tmp_path / "pov", colour="red")
     assert not (tmp_path / "pov").exists()
+
+
+@pytest.mark.slow
+def test_export_of_a_real_simulator_run(tmp_path):
+    from simulator.driver import simulate
+
+    scene = {"scene": {"type": "mill", "duration_s": 0.1, "seed": 2},
+             "balls": {"count": 60, "radius_m": R_BALL, "density_kg_m3": 7800.0, "speed_mps": 1.0},
+             "drum": {"radius_m": R_DRUM, "length_m": L_DRUM}, "contact": {"ball_ball": {"e_n": 0.8}},
+             "output": {"histogram_interval_s": 0.05, "frame_times_s": [0.0, 0.05, 0.1]}}
+    simulate(scene, tmp_path / "run", progress=False)
+    traj = pd.read_parquet(tmp_path / "run" / "trajectories.parquet")
+    paths = export_run(tmp_path / "run", tmp_path / "pov")
+    assert [os.path.basename(p) for p in paths[:3]] == ["frame_00000.pov", "frame_00001.pov", "frame_00002.pov"]
+    for f, p in enumerate(paths[:3]):
+        g = traj[traj.frame == f].sort_values("particle")
+        centres, _, _ = _spheres(open(p).read())
+        np.testing.assert_allclose(_pov_to_sim(centres), g[["x_m", "y_m", "z_m"]].to_numpy(), atol=1e-8)

@@ -259,7 +259,7 @@ def frame_scene(pos_m, vel_mps, *, t_s, frame, drum_radius_m, drum_length_m, rad
     if rotor is not None:
         from simulator.rotor_geometry import blade_root_s
 
-        steel = "pigment { rgb <0.62, 0.63, 0.66> } finish { ambient 0.15 diffuse 0.6 specular 0.5 roughness 0.02 metallic }"
+        steel = "pigment { rgb <0.33, 0.35, 0.4> } finish { ambient 0.15 diffuse 0.6 specular 0.5 roughness 0.02 metallic }"
         hub = rotor.hub_radius_m * mm
         lines.append("cylinder { <%.6f, 0, 0>, <%.6f, 0, 0>, %.6f %s }  // hub" % (-half_l, half_l, hub, steel))
         for k in range(rotor.n_blades):

@@ -85,3 +85,21 @@ def test_single_ball_renders_without_warnings(tmp_path):
     paths = export_povray(df, tmp_path / "p", drum_radius_m=R_DRUM, drum_length_m=L_DRUM, radius_m=0.0025,
                           camera="oblique", width_px=32, height_px=24)
     assert _render(paths[0], tmp_path / "one.png", 32, 24).std() > 5
+
+
+def test_blade_drawn_at_its_angle_at_the_frame_time(tmp_path):
+    # one blade at 90 deg (+z) at t = 0 turning at 60 rpm: at t = 0.25 s it points along -y, which the
+    # end camera shows left of the hub (image right = +y); compare with the same frame without rotor
+    df = _frame([[0.0, 0.0, -0.06]], [[0.0, 0.0, 0.0]], t=0.25)
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, blades=1, angles_deg=[90.0], rpm=60.0))
+    imgs = []
+    for name, rot in (("none", None), ("blade", rotor)):
+        paths = export_povray(df, tmp_path / name, drum_radius_m=R_DRUM, drum_length_m=L_DRUM, radius_m=0.0025,
+                              rotor=rot, legend=False, width_px=120, height_px=90)
+        imgs.append(_render(paths[0], tmp_path / f"{name}.png", 120, 90))
+    changed = np.abs(imgs[1] - imgs[0]).sum(axis=2) > 60
+    # the drum axis is at pixel (59.5, 44.5); the hub covers about 10 px around it
+    left = changed[42:48, 35:48].mean()
+    right = changed[42:48, 72:85].mean()
+    up = changed[20:33, 56:64].mean()
+    assert left > 0.2 and right < 0.05 and up < 0.05, (left, right, up)

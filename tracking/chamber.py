@@ -27,7 +27,7 @@ import numpy as np
 
 from .detect import to_uint8
 from .link import Linker
-from .refine import OK, fit_disks
+from .refine import N_FIT, OK, fit_disks
 
 
 def find_drum(frame8: np.ndarray):
@@ -82,6 +82,10 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
     return c[0].astype(np.float64)
 
 
+#: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
+_MAX_RMS_SPREAD = 0.35
+
+
 class ChamberTracker:
     """Detect, refine and link many balls per frame; see the module notes.
 
@@ -91,7 +95,8 @@ class ChamberTracker:
     r_min_px, r_max_px : float
         Radius range for the first frame's search [px].
     r_px : float, optional
-        Ball radius [px]; estimated from the first frame if None.
+        Ball radius [px]; estimated from the first frame if None.  All balls
+        are taken to have this radius in the image (orthographic view).
     refine : bool
         Fit the disk model (else the Hough centres are used).
     downscale : int
@@ -120,63 +125,92 @@ class ChamberTracker:
         self.model = model
         self.max_gap = max_gap
         self.linker = None
+        self.typical = None  # parameter vector of a typical ball (cold starts)
+        self.rms_lim = None
 
-    def _setup(self, frame8):
+    # -- fitting --------------------------------------------------------------
+    def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
+        cands = np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), self.r), np.full(len(xy), 0.7)])
+        if not self.refine:
+            out = np.zeros((len(xy), N_FIT))
+            out[:, :3] = cands[:, :3]
+            return out, None
+        if init is None and self.typical is not None:
+            init = np.repeat(self.typical[None, :], len(xy), axis=0)
+        return fit_disks(frame, cands, scale=self.scale, mask=self.mask, exclude_neighbours=True,
+                         inner_frac=self.inner_frac, max_shift_px=0.6 * self.r, model=self.model,
+                         r_range=r_range, fix_radius=fix, init=init, return_params=True)
+
+    def _good(self, out):
+        """Fits that found a ball: converged, and explaining most of the pixels' spread."""
+        good = out[:, 9] == OK
+        if self.refine:
+            good &= out[:, 6] < _MAX_RMS_SPREAD * out[:, 10]
+        if self.rms_lim is not None:
+            good &= out[:, 6] < self.rms_lim
+        return good
+
+    def _setup(self, frame, frame8):
         if isinstance(self.drum, str):
             self.drum = find_drum(frame8)
         if self.drum is not None:
             self.mask = drum_mask(frame8.shape, self.drum)
+        # a strict circle search over the whole radius range finds the clearest balls
+        c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(6.0, 2.0 * self.r_min), param2=30)
+        c = self._inside(c, c[:, 2] if len(c) else 0.0)
+        if len(c) == 0:
+            raise ValueError("chamber mode: no balls found in the first frame; check --r-min-px/--r-max-px")
+        r0 = float(np.median(c[:, 2])) if self.r is None else float(self.r)
+        c = c[np.abs(c[:, 2] - r0) < 0.2 * r0]
         if self.r is None:
-            c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(2.0, 1.5 * self.r_min))
-            if self.drum is not None and len(c):
-                inside = np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - c[:, 2]
-                c = c[inside]
-            if len(c) == 0:
-                raise ValueError("chamber mode: no balls found in the first frame; "
-                                 "check --r-min-px/--r-max-px")
-            self.r = float(np.median(c[:, 2]))
-        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=1.5, max_gap=self.max_gap)
+            self.r = r0
+        if self.refine and len(c):
+            # the circle transform's radii are coarse: fit the balls with a free radius
+            # (edge width held to that of a sharp ball, so it cannot stand in for the
+            # radius) and take the median; their parameters are the typical ball's
+            cand = np.column_stack([c[:, :2], np.full(len(c), r0), np.full(len(c), 0.7)])
+            out, par = fit_disks(frame, cand, scale=self.scale, mask=self.mask, inner_frac=self.inner_frac,
+                                 max_shift_px=0.6 * r0, model=self.model, r_range=(0.75, 1.2),
+                                 return_params=True, s_max_px=1.2)
+            ok = out[:, 9] == OK
+            if ok.sum() >= 1:
+                if self.r == r0:
+                    self.r = float(np.median(out[ok, 2]))
+                self.typical = np.median(par[ok], axis=0)
+                self.typical[2] = self.r
+                self.rms_lim = 3.0 * float(np.median(out[ok, 6]))
+        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=1.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r)
 
+    def _inside(self, c, r):
+        if self.drum is None or len(c) == 0:
+            return c
+        keep = np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r
+        return c[keep]
+
+    # -- per frame ------------------------------------------------------------
     def detect(self, frame: np.ndarray, frame8: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
-        """Refined detections ``(n, 10)`` (rows as :data:`tracking.refine.FIT_COLUMNS`)."""
+        """Refined detections ``(n, 11)`` (rows as :data:`tracking.refine.FIT_COLUMNS`)."""
         r = self.r
-        c = hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r)
-        if self.drum is not None and len(c):
-            keep = np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r
-            c = c[keep]
-        c = c[:, :2]
+        c = self._inside(hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r), r)[:, :2]
         if extra is not None and len(extra):
-            if len(c):
+            extra = self._inside(extra, r)
+            if len(c) and len(extra):
                 d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1]).min(axis=1)
                 extra = extra[d > 0.6 * r]
             c = np.vstack([c, extra[:, :2]]) if len(c) else extra[:, :2]
         if len(c) == 0:
-            return np.zeros((0, 10))
-        cands = np.column_stack([c, np.full(len(c), r), np.full(len(c), 0.7)])
-        if not self.refine:
-            out = np.zeros((len(cands), 10))
-            out[:, :3] = cands[:, :3]
-            return out
-        out = fit_disks(frame, cands, scale=self.scale, mask=self.mask, exclude_neighbours=True,
-                        inner_frac=self.inner_frac, max_shift_px=0.6 * r, model=self.model,
-                        r_range=(0.75, 1.3))
-        good = (out[:, 9] == OK) & (np.abs(out[:, 2] - r) < 0.2 * r)
-        # a fit that explains the pixels poorly is not a ball (blade corner, hub edge)
-        if good.sum() > 5:
-            rms_lim = 3.0 * np.median(out[good, 6])
-            good &= out[:, 6] < rms_lim
-        out = out[good]
+            return np.zeros((0, N_FIT))
+        out, _ = self._fit(frame, c)
+        out = out[self._good(out)]
         return _merge_duplicates(out, 0.5 * r)
 
     def step(self, frame: np.ndarray, i: int) -> None:
-        """Process frame ``i``."""
+        """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
         frame8 = to_uint8(frame, self.bits)
         if self.linker is None:
-            self._setup(frame8)
+            self._setup(frame, frame8)
         lk = self.linker
-        extra = None
-        if lk.active:
-            extra = np.array([t.predict(i, lk.accel) for t in lk.active])
+        extra = np.array([t.predict(i, lk.accel) for t in lk.active]) if lk.active else None
         det = self.detect(frame, frame8, extra)
         lk.step(i, det[:, :3] if len(det) else np.zeros((0, 3)))
 

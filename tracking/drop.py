@@ -24,7 +24,7 @@ import numpy as np
 
 from .detect import find_candidates, find_plate_line
 from .link import Track, estimate_accel
-from .refine import OK, fit_disks
+from .refine import N_FIT, OK, fit_disks
 
 
 #: Starting radii (factors of the detector's) tried for a new ball.
@@ -111,7 +111,7 @@ class DropTracker:
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
              init=None, with_params=False):
         if not self.refine:
-            out = np.zeros((len(cands), 10))
+            out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
             return (out, None) if with_params else out
         inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
@@ -251,7 +251,7 @@ class DropTracker:
                 bounced.append(pyb != py)
                 preds.append((px, pyb, t.radius, t.s))
             preds = np.array(preds)
-            out = np.full((len(preds), 10), np.nan)
+            out = np.full((len(preds), N_FIT), np.nan)
             out[:, 9] = -1
             params = [None] * len(preds)
             if self.refine:

@@ -148,10 +148,15 @@ class Linker:
         Frames a track may go undetected and still continue.
     accel : (ax, ay) or None
         Acceleration [px/frame^2]; None: estimated from the tracks as they grow.
+    gate_new_px : float, optional
+        Gate [px per frame of gap] of a track seen only once (its speed is
+        unknown); default ``gate_px``.
     """
 
-    def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None):
+    def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None,
+                 gate_new_px: float | None = None):
         self.gate_px = float(gate_px)
+        self.gate_new_px = float(gate_new_px) if gate_new_px is not None else float(gate_px)
         self.gate_speed = float(gate_speed)
         self.max_gap = int(max_gap)
         self._fixed_accel = accel
@@ -181,6 +186,9 @@ class Linker:
             speed = np.array([np.hypot(*t.velocity(self.accel)) for t in self.active])
             gaps = np.array([frame - t.frames[-1] for t in self.active])
             gate = self.gate_px + self.gate_speed * speed * gaps
+            # a track seen once has no velocity yet: allow the largest plausible step
+            young = np.array([len(t.frames) < 2 for t in self.active])
+            gate[young] = np.maximum(gate[young], self.gate_new_px * gaps[young])
             for i, j in assign(pred, det[:, :2], gate):
                 self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])
                 taken[j] = True

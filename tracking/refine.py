@@ -50,7 +50,7 @@ import numpy as np
 from numba import njit
 
 #: Columns of the array returned by :func:`fit_disks`.
-FIT_COLUMNS = ("x_px", "y_px", "r_px", "s_px", "bg", "amp", "rms", "n_pix", "n_iter", "status")
+FIT_COLUMNS = ("x_px", "y_px", "r_px", "s_px", "bg", "amp", "rms", "n_pix", "n_iter", "status", "spread")
 N_FIT = len(FIT_COLUMNS)
 
 #: Status codes of a fit (column ``status``).
@@ -83,7 +83,17 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
     y_lo = max(0, int(math.floor(cy - ro)))
     y_hi = min(h - 1, int(math.ceil(cy + ro)))
     n = 0
+    # neighbours that can claim pixels of this band (one pass over the candidates)
     ncand = cands.shape[0]
+    nbs = np.empty(ncand if use_excl else 0, np.int64)
+    nn = 0
+    if use_excl:
+        for j in range(ncand):
+            if j == self_idx:
+                continue
+            if abs(cands[j, 0] - cx) < ro + cands[j, 2] + 2.0 and abs(cands[j, 1] - cy) < ro + cands[j, 2] + 2.0:
+                nbs[nn] = j
+                nn += 1
     for y in range(y_lo, y_hi + 1):
         dy = y - cy
         for x in range(x_lo, x_hi + 1):
@@ -98,9 +108,8 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
             if use_excl:
                 own = d - r
                 taken = False
-                for j in range(ncand):
-                    if j == self_idx:
-                        continue
+                for q in range(nn):
+                    j = nbs[q]
                     ex = x - cands[j, 0]
                     ey = y - cands[j, 1]
                     rj = cands[j, 2]
@@ -262,20 +271,20 @@ def _solve(a, b, lam, out):
 
 
 @njit(cache=True)
-def _clamp(p, r_lo, r_hi):
+def _clamp(p, r_lo, r_hi, s_cap):
     if p[3] < _S_MIN:
         p[3] = _S_MIN
     if p[2] < r_lo:
         p[2] = r_lo
     if p[2] > r_hi:
         p[2] = r_hi
-    s_max = max(_S_MAX_PX, _S_MAX_FRAC * p[2])
+    s_max = s_cap if s_cap > 0.0 else max(_S_MAX_PX, _S_MAX_FRAC * p[2])
     if p[3] > s_max:
         p[3] = s_max
 
 
 @njit(cache=True)
-def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, tol, jm, rw):
+def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, tol, jm, rw):
     """Levenberg-Marquardt on p in place; return the number of passes over the pixels.
 
     Each pass evaluates the normal equations at a trial point; a trial that
@@ -298,7 +307,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, tol,
             continue
         for i in range(_NP):
             trial[i] = p[i] + step[i]
-        _clamp(trial, r_lo, r_hi)
+        _clamp(trial, r_lo, r_hi, s_cap)
         it += 1
         ss_new = _normal_eq(trial, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a_t, b_t, jm, rw)
         if ss_new <= ss:
@@ -355,8 +364,8 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
-             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init, has_init,
-             xs, ys, vs, wts, jm, rw, out, pout):
+             max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
+             has_init, xs, ys, vs, wts, jm, rw, out, pout):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -409,7 +418,8 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
             for t in range(n):
                 q = res[t] / c
                 wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
-        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, 2e-3, jm, rw)
+        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, 2e-3, jm,
+                        rw)
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
             break
@@ -435,14 +445,27 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     out[7] = n
     out[8] = total_it
     out[9] = status
+    # spread of the fitted pixels about their weighted mean: what a ball-free
+    # patch would leave as residual; rms / spread near 1 means "nothing there"
+    if sw > 0:
+        m1 = 0.0
+        for t in range(n):
+            m1 += wts[t] * vs[t]
+        m1 /= sw
+        m2 = 0.0
+        for t in range(n):
+            m2 += wts[t] * (vs[t] - m1) ** 2
+        out[10] = math.sqrt(m2 / sw)
+    else:
+        out[10] = np.nan
     for k in range(_NP):
         pout[k] = p[k]
 
 
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init, has_init,
-                     out, pout):
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
+                     has_init, out, pout):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -473,7 +496,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
                 work[i, 1] = cands[i, 1]
                 work[i, 2] = cands[i, 2]
             _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, inner_frac, outer,
-                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, shaded, fix_r, init,
+                     max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
                      has_init, xs, ys, vs, wts, jm, rw, out[i], pout[i])
             if out[i, 9] == OK:
                 n_ok += 1
@@ -507,6 +530,7 @@ def fit_disks(
     fix_radius: bool = False,
     init: np.ndarray | None = None,
     return_params: bool = False,
+    s_max_px: float | None = None,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -554,13 +578,19 @@ def fit_disks(
         still come from ``candidates``.  One round instead of two.
     return_params : bool
         Also return the full fitted parameter vectors, shape (n, 12).
+    s_max_px : float, optional
+        Largest edge width [px]; default ``max(2.5, 0.2 r)`` (motion blur).
+        A sharp, still ball is better held to about 1 px, so the edge width
+        cannot trade against the radius.
 
     Returns
     -------
-    ndarray, shape (n, 10), float64
+    ndarray, shape (n, 11), float64
         Columns :data:`FIT_COLUMNS`: ``x_px, y_px, r_px, s_px, bg, amp, rms, n_pix,
-        n_iter, status``; ``bg``, ``amp`` (the ball's level ``a``), ``rms`` in
-        scaled sample units; ``n_iter`` counts passes over the pixels.
+        n_iter, status, spread``; ``bg``, ``amp`` (the ball's level ``a``), ``rms``
+        and ``spread`` (standard deviation of the fitted pixels: the rms a fit
+        with no ball would leave) in scaled sample units; ``n_iter`` counts
+        passes over the pixels.
     """
     if model not in ("flat", "shaded"):
         raise ValueError(f"model {model!r}: must be 'flat' or 'shaded'")
@@ -593,7 +623,8 @@ def fit_disks(
     fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
-                     model == "shaded", bool(fix_radius), init, has_init, out, pout)
+                     0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
+                     has_init, out, pout)
     return (out, pout) if return_params else out
 
 

@@ -261,7 +261,9 @@ def frame_scene(pos_m, vel_mps, *, t_s, frame, drum_radius_m, drum_length_m, rad
 
         steel = "pigment { rgb <0.33, 0.35, 0.4> } finish { ambient 0.15 diffuse 0.6 specular 0.5 roughness 0.02 metallic }"
         hub = rotor.hub_radius_m * mm
-        lines.append("cylinder { <%.6f, 0, 0>, <%.6f, 0, 0>, %.6f %s }  // hub" % (-half_l, half_l, hub, steel))
+        # the hub stops 0.01 mm short of the end walls: coincident faces render as speckle
+        lines.append("cylinder { <%.6f, 0, 0>, <%.6f, 0, 0>, %.6f %s }  // hub"
+                     % (-half_l + 0.01, half_l - 0.01, hub, steel))
         for k in range(rotor.n_blades):
             theta = float(rotor.theta0_rad[k] + rotor.omega_radps * (t_s - t0_rotor_s))
             c, s = math.cos(theta), math.sin(theta)

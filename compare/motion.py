@@ -9,7 +9,8 @@ speeds are central differences along tracks in that plane (what a camera can mea
 * ``speed``: W1, KS, JS between the in-plane speed samples, with bootstrap intervals and null levels;
 * ``impacts``: the velocity changes at kinks of the tracks (:func:`compare.impacts.velocity_jumps`),
   the camera's view of impact velocities, with the same distances;
-* ``occupancy``: the normalised y-z maps of both and their JS and total-variation distances;
+* ``occupancy``: the normalised y-z maps of both, their JS and total-variation distances, and
+  the null level of each from a pooled bootstrap over tracks;
 * ``median_speed``: the per-frame median speed of both, and each one's time to steady state.
 
 Notes
@@ -28,7 +29,7 @@ import pandas as pd
 from compare.camera import ChamberCamera
 from compare.impacts import velocity_jumps
 from compare.metrics import bootstrap_distances
-from compare.occupancy import drum_grid, occupancy_distance, occupancy_map
+from compare.occupancy import drum_grid, occupancy_distance, occupancy_map, occupancy_null
 from compare.steady import median_speed_series, time_to_steady_state, track_speeds
 
 __all__ = ["compare_motion", "to_drum_plane"]
@@ -173,6 +174,12 @@ def compare_motion(
         "js": occupancy_distance(occ_s, occ_t, "js"),
         "tv": occupancy_distance(occ_s, occ_t, "tv"),
     }
+    # the null level over whole tracks (or single positions with bootstrap_by="speed")
+    g_s = sim["particle"].to_numpy() if bootstrap_by == "track" else np.arange(len(sim))
+    g_t = trk["particle"].to_numpy() if bootstrap_by == "track" else np.arange(len(trk))
+    null = occupancy_null(sim["y_m"], sim["z_m"], g_s, trk["y_m"], trk["z_m"], g_t, edges,
+                          n_boot=n_boot, seed=seed, level=level)
+    out["occupancy"]["null"] = {k: {kk: vv for kk, vv in v.items() if kk != "value"} for k, v in null.items()}
 
     med = {}
     for name, v in speeds.items():

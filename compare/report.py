@@ -98,6 +98,16 @@ def _distance_rows(block: dict) -> list:
     return rows
 
 
+def _occupancy_verdict(occ: dict) -> str:
+    null = occ.get("null")
+    if not null:
+        return ""
+    js, tv = null["js"], null["tv"]
+    verdict = "**different**" if js["significant"] or tv["significant"] else "not distinguishable from chance"
+    return (f" Null levels (pooled tracks): {_fmt(js['null_high'])} and {_fmt(tv['null_high'])}; "
+            f"the maps are {verdict}.")
+
+
 def _markdown(result, replay, title, plots) -> str:
     sp = result["speed"]
     lines = [f"# {title}", ""]
@@ -137,7 +147,8 @@ def _markdown(result, replay, title, plots) -> str:
     lines += ["## Where are the balls?", "",
               f"Occupancy maps on a {occ['bins']} x {occ['bins']} grid over the drum: Jensen-Shannon distance "
               f"{_fmt(occ['js'])}, total variation {_fmt(occ['tv'])} (the fraction of positions that would have "
-              "to move to make the maps equal).", "", f"![occupancy]({plots['occupancy']})", "",
+              "to move to make the maps equal)." + _occupancy_verdict(occ), "",
+              f"![occupancy]({plots['occupancy']})", "",
               "## Median speed over time", ""]
     for name in ("simulated", "tracked"):
         m = result["median_speed"][name]

@@ -412,3 +412,41 @@ def test_binned_distances_refuse_bad_counts():
         M.binned_distances(e, [1, 2.5, 3], [1, 2, 3])
     with pytest.raises(ValueError, match="positive total"):
         M.binned_distances(e, [0, 0, 0], [1, 2, 3])
+
+
+def test_occupancy_null_matches_explicit_track_resampling_and_detects_a_shift(rng):
+    edges = M.drum_grid(0.05, 6)
+    from compare.occupancy import occupancy_null
+
+    def tracks(g, n_tracks, z_shift):
+        y = np.repeat(g.uniform(-0.04, 0.04, n_tracks), 5) + g.normal(0, 0.003, 5 * n_tracks)
+        z = np.repeat(g.uniform(-0.04, 0.04, n_tracks) * 0.7 + z_shift, 5) + g.normal(0, 0.003, 5 * n_tracks)
+        return y, z, np.repeat(np.arange(n_tracks), 5)
+
+    ya, za, ga = tracks(np.random.default_rng(1), 30, 0.0)
+    yb, zb, gb = tracks(np.random.default_rng(2), 25, 0.0)
+    n_boot, seed = 40, 3
+    res = occupancy_null(ya, za, ga, yb, zb, gb, edges, n_boot=n_boot, seed=seed)
+    pa, pb = M.occupancy_map(ya, za, edges), M.occupancy_map(yb, zb, edges)
+    assert res["js"]["value"] == pytest.approx(M.occupancy_distance(pa, pb))
+    assert res["tv"]["value"] == pytest.approx(M.occupancy_distance(pa, pb, "tv"))
+    # naive null: concatenate the drawn tracks' points and histogram them
+    pool_y = [ya[ga == k] for k in range(30)] + [yb[gb == k] for k in range(25)]
+    pool_z = [za[ga == k] for k in range(30)] + [zb[gb == k] for k in range(25)]
+    g_a, g_b = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    ia, ib = g_a.integers(0, 55, (n_boot, 30)), g_b.integers(0, 55, (n_boot, 25))
+    null = []
+    for ra, rb in zip(ia, ib):
+        ma = M.occupancy_map(np.concatenate([pool_y[i] for i in ra]), np.concatenate([pool_z[i] for i in ra]), edges)
+        mb = M.occupancy_map(np.concatenate([pool_y[i] for i in rb]), np.concatenate([pool_z[i] for i in rb]), edges)
+        null.append(M.occupancy_distance(ma, mb))
+    assert res["js"]["null_high"] == pytest.approx(np.quantile(null, 0.975))
+    assert not res["js"]["significant"]
+    same = occupancy_null(ya, za, ga, ya, za, ga, edges, n_boot=50)
+    assert same["js"]["value"] == 0.0 and not same["tv"]["significant"]
+    yd, zd, gd = tracks(np.random.default_rng(5), 120, 0.0)
+    yc, zc, gc = tracks(np.random.default_rng(4), 120, -0.015)  # the charge sits 15 mm lower
+    shifted = occupancy_null(yd, zd, gd, yc, zc, gc, edges, n_boot=100)
+    assert shifted["js"]["significant"] and shifted["tv"]["significant"]
+    ye, ze, ge = tracks(np.random.default_rng(6), 120, 0.0)  # same law, other tracks
+    assert not occupancy_null(yd, zd, gd, ye, ze, ge, edges, n_boot=100)["js"]["significant"]

@@ -131,3 +131,13 @@ def test_impacts_seen_in_tracks_are_compared_like_speeds():
     assert diff["impacts"]["median_simulated_mps"] > diff["impacts"]["median_tracked_mps"]
     before = a[a.t_s < 0.0095]  # straight flights only, before any bounce
     assert "note" in compare_motion(before, before, CAM, 0.065, n_boot=20)["impacts"]
+
+
+def test_occupancy_has_a_null_level():
+    a, *_ = circling_balls(8)
+    b, *_ = circling_balls(9)
+    far = a.assign(y_px=a.y_px + 60.0)  # the whole charge 20 mm lower in the image
+    near = compare_motion(a, b, CAM, 0.065, n_boot=100)["occupancy"]
+    off = compare_motion(a, far, CAM, 0.065, n_boot=100)["occupancy"]
+    assert not near["null"]["js"]["significant"]
+    assert off["null"]["js"]["significant"] and off["js"] > off["null"]["js"]["null_high"]

@@ -45,7 +45,6 @@ import math
 import os
 import shutil
 import tempfile
-from typing import Iterable, Sequence
 
 import numpy as np
 

@@ -351,9 +351,18 @@ def bootstrap_distances(
     at_rank_b[rank[na:]] = code_b
     at_rank_pool = np.where(at_rank_a >= 0, at_rank_a, at_rank_b + k_a)
 
-    def counts(g, n_draw, at_rank, n_clusters, k):
+    # Where a cluster is a single value, its pooled position: draws then count straight into (k, m).
+    singles = groups_a is None and groups_b is None
+    if singles:
+        pos_a, pos_b = rank[:na], rank[na:]
+        pos_pool = np.concatenate([pos_a, pos_b])
+
+    def counts(g, n_draw, at_rank, n_clusters, k, single_pos=None):
         """(k, m) draw counts of every pooled value: n_draw clusters drawn from n_clusters."""
         draw = g.integers(0, n_clusters, size=(k, n_draw))
+        if single_pos is not None:
+            flat = (np.arange(k)[:, None] * m + single_pos[draw]).ravel()
+            return np.bincount(flat, minlength=k * m).reshape(k, m)
         mult = np.bincount((np.arange(k)[:, None] * n_clusters + draw).ravel(), minlength=k * n_clusters)
         mult = mult.reshape(k, n_clusters)
         out = np.zeros((k, m), dtype=np.int64)
@@ -381,10 +390,12 @@ def bootstrap_distances(
     for start in range(0, int(n_boot), block):
         stop = min(int(n_boot), start + block)
         k = stop - start
-        ca, cb = counts(g_a, k_a, at_rank_a, k_a, k), counts(g_b, k_b, at_rank_b, k_b, k)
+        ca = counts(g_a, k_a, at_rank_a, k_a, k, pos_a if singles else None)
+        cb = counts(g_b, k_b, at_rank_b, k_b, k, pos_b if singles else None)
         for n, v in distances_of(ca, cb).items():
             boot[n][start:stop] = v
-        ca, cb = counts(g_pa, k_a, at_rank_pool, k_a + k_b, k), counts(g_pb, k_b, at_rank_pool, k_a + k_b, k)
+        ca = counts(g_pa, k_a, at_rank_pool, k_a + k_b, k, pos_pool if singles else None)
+        cb = counts(g_pb, k_b, at_rank_pool, k_a + k_b, k, pos_pool if singles else None)
         for n, v in distances_of(ca, cb).items():
             null[n][start:stop] = v
     value = {n: float(v[0]) for n, v in _batched_many(names, a[None, :], b[None, :], edges).items()}

@@ -82,6 +82,8 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
     return c[0].astype(np.float64)
 
 
+#: A ball is smaller than this fraction of the drum radius (the hub is not a ball).
+_MAX_BALL_TO_DRUM = 0.15
 #: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
 _MAX_RMS_SPREAD = 0.35
 
@@ -155,12 +157,24 @@ class ChamberTracker:
             self.drum = find_drum(frame8)
         if self.drum is not None:
             self.mask = drum_mask(frame8.shape, self.drum)
-        # a strict circle search over the whole radius range finds the clearest balls
-        c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(6.0, 2.0 * self.r_min), param2=30)
-        c = self._inside(c, c[:, 2] if len(c) else 0.0)
+        # a strict circle search over the whole radius range finds the clearest balls;
+        # small balls collect fewer votes, so the threshold is lowered until enough are found
+        for strictness in (30, 22, 16, 12):
+            c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(6.0, 2.0 * self.r_min),
+                                 param2=strictness)
+            c = self._inside(c, c[:, 2] if len(c) else 0.0)
+            if self.drum is not None and len(c):
+                c = c[c[:, 2] < _MAX_BALL_TO_DRUM * self.drum[2]]  # not the hub or the drum itself
+            if len(c) >= 5:
+                break
         if len(c) == 0:
             raise ValueError("chamber mode: no balls found in the first frame; check --r-min-px/--r-max-px")
-        r0 = float(np.median(c[:, 2])) if self.r is None else float(self.r)
+        # the balls are many circles of one size; other circles (hub, drum, junk) scatter:
+        # take the radius with the most circles within 10 % of it
+        rad = c[:, 2]
+        votes = (np.abs(rad[:, None] - rad[None, :]) < 0.1 * rad[:, None]).sum(axis=1)
+        r_mode = float(np.median(rad[np.abs(rad - rad[np.argmax(votes)]) < 0.1 * rad[np.argmax(votes)]]))
+        r0 = r_mode if self.r is None else float(self.r)
         c = c[np.abs(c[:, 2] - r0) < 0.2 * r0]
         if self.r is None:
             self.r = r0

@@ -231,7 +231,7 @@ def plot(df, path):
         a.xaxis.set_minor_formatter(NullFormatter())
         a.set_title(ttl, fontsize=10)
         a.grid(True, which="both", alpha=0.3)
-    a1.legend(fontsize=6.5, loc="upper left", ncol=1)
+    a1.legend(fontsize=6.5, loc="upper right", ncol=1)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -129,6 +129,7 @@ class ChamberTracker:
         self.linker = None
         self.typical = None  # parameter vector of a typical ball (cold starts)
         self.rms_lim = None
+        self._last_par = None
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -141,7 +142,7 @@ class ChamberTracker:
             init = np.repeat(self.typical[None, :], len(xy), axis=0)
         return fit_disks(frame, cands, scale=self.scale, mask=self.mask, exclude_neighbours=True,
                          inner_frac=self.inner_frac, max_shift_px=0.6 * self.r, model=self.model,
-                         r_range=r_range, fix_radius=fix, init=init, return_params=True)
+                         r_range=r_range, fix_radius=fix, init=init, return_params=True, sweeps=1)
 
     def _good(self, out):
         """Fits that found a ball: converged, and explaining most of the pixels' spread."""
@@ -202,21 +203,37 @@ class ChamberTracker:
         return c[keep]
 
     # -- per frame ------------------------------------------------------------
-    def detect(self, frame: np.ndarray, frame8: np.ndarray, extra: np.ndarray | None = None) -> np.ndarray:
+    def detect(self, frame: np.ndarray, frame8: np.ndarray, extra: np.ndarray | None = None,
+               extra_params=None) -> np.ndarray:
         """Refined detections ``(n, 11)`` (rows as :data:`tracking.refine.FIT_COLUMNS`)."""
         r = self.r
         c = self._inside(hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r), r)[:, :2]
+        init = None
         if extra is not None and len(extra):
-            extra = self._inside(extra, r)
+            keep = np.hypot(extra[:, 0] - self.drum[0], extra[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r \
+                if self.drum is not None else np.ones(len(extra), bool)
+            extra, extra_par = extra[keep], [p for p, k in zip(extra_params, keep) if k]
             if len(c) and len(extra):
-                d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1]).min(axis=1)
-                extra = extra[d > 0.6 * r]
-            c = np.vstack([c, extra[:, :2]]) if len(c) else extra[:, :2]
+                # a circle where a track is expected: start from the prediction, which is
+                # closer than the circle's centre, with that ball's own last fit
+                d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1])
+                near = d.min(axis=0) < 0.6 * r
+                c = c[~near]
+            c = np.vstack([extra[:, :2], c]) if len(c) else extra[:, :2]
+            if self.refine and self.typical is not None:
+                init = np.array([p if p is not None else self.typical for p in extra_par]
+                                + [self.typical] * (len(c) - len(extra)))
         if len(c) == 0:
             return np.zeros((0, N_FIT))
-        out, _ = self._fit(frame, c)
-        out = out[self._good(out)]
-        return _merge_duplicates(out, 0.5 * r)
+        out, par = self._fit(frame, c, init=init)
+        self._last_par = par
+        good = self._good(out)
+        out = out[good]
+        self._last_par = None if par is None else par[good]
+        keep = _merge_duplicates_idx(out, 0.5 * r)
+        if self._last_par is not None:
+            self._last_par = self._last_par[keep]
+        return out[keep]
 
     def step(self, frame: np.ndarray, i: int) -> None:
         """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
@@ -225,8 +242,16 @@ class ChamberTracker:
             self._setup(frame, frame8)
         lk = self.linker
         extra = np.array([t.predict(i, lk.accel) for t in lk.active]) if lk.active else None
-        det = self.detect(frame, frame8, extra)
+        extra_params = [t.params if t.misses == 0 else None for t in lk.active]
+        det = self.detect(frame, frame8, extra, extra_params)
+        before = {id(t): len(t.frames) for t in lk.active}
         lk.step(i, det[:, :3] if len(det) else np.zeros((0, 3)))
+        # each track keeps the full parameters of the fit it took (warm start next frame)
+        if self._last_par is not None and len(det):
+            for t in lk.active:
+                if t.frames[-1] == i and len(t.frames) > before.get(id(t), 0):
+                    j = int(np.argmin(np.abs(det[:, 0] - t.x[-1]) + np.abs(det[:, 1] - t.y[-1])))
+                    t.params = self._last_par[j]
 
     def tracks(self, min_length: int = 5):
         """Linked tracks with at least ``min_length`` detections."""
@@ -235,16 +260,16 @@ class ChamberTracker:
         return [t for t in self.linker.tracks() if len(t.frames) >= min_length]
 
 
-def _merge_duplicates(out: np.ndarray, tol: float) -> np.ndarray:
-    """Keep one fit per ball: of fits closer than ``tol`` the one with the lowest rms."""
+def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:
+    """Indices keeping one fit per ball: of fits closer than ``tol`` the one with the lowest rms."""
     if len(out) < 2:
-        return out
+        return np.arange(len(out))
     order = np.argsort(out[:, 6])
     kept = []
     for j in order:
         if all(math.hypot(out[j, 0] - out[k, 0], out[j, 1] - out[k, 1]) >= tol for k in kept):
             kept.append(j)
-    return out[sorted(kept)]
+    return np.array(sorted(kept), dtype=np.int64)
 
 
 __all__ = ["ChamberTracker", "find_drum", "drum_mask", "hough_candidates"]

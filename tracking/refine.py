@@ -465,7 +465,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, out, pout):
+                     has_init, n_sweeps, out, pout):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -487,7 +487,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
     # replaces the start as soon as it is known, and with exclusion the whole
     # set is fitted a second time from the first results
     work = cands.copy()
-    sweeps = 2 if use_excl else 1
+    sweeps = n_sweeps if use_excl else 1
     for sweep in range(sweeps):
         n_ok = 0
         for i in range(cands.shape[0]):
@@ -531,6 +531,7 @@ def fit_disks(
     init: np.ndarray | None = None,
     return_params: bool = False,
     s_max_px: float | None = None,
+    sweeps: int = 2,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -582,6 +583,9 @@ def fit_disks(
         Largest edge width [px]; default ``max(2.5, 0.2 r)`` (motion blur).
         A sharp, still ball is better held to about 1 px, so the edge width
         cannot trade against the radius.
+    sweeps : int
+        With ``exclude_neighbours``: passes over all candidates (the second
+        uses the neighbours' refined positions; 1 when the starts are good).
 
     Returns
     -------
@@ -624,7 +628,7 @@ def fit_disks(
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
                      0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
-                     has_init, out, pout)
+                     has_init, int(sweeps), out, pout)
     return (out, pout) if return_params else out
 
 

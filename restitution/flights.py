@@ -197,7 +197,7 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):
     FlightFit or None
         None if fewer than 3 points survive.
     """
-    keep = np.ones(t.size, dtype=bool)
+    keep = _robust_start(t, z, g, reject, sigma_floor)
     for _ in range(max_iter):
         if keep.sum() < 3:
             return None
@@ -230,6 +230,32 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):
         sigma_z=sig_z, sigma_s=sig_s, n=int(tt.size), t_first=float(tt[0]),
         t_last=float(tt[-1]), rms=float(np.sqrt(np.mean(rz * rz))),
     )
+
+
+def _robust_start(t, z, g, reject, sigma_floor):
+    """Points to start the outlier rejection from.
+
+    A plain least-squares start is pulled by a long burst of bad detections
+    (a tracker that locked onto something else after an impact); so the
+    parabola is also fitted to each half of the flight, and the candidate with
+    the smallest median absolute residual over all points (robust to nearly
+    half of them being bad) decides which points look good.
+    """
+    n = t.size
+    if n < 8:
+        return np.ones(n, dtype=bool)
+    tau = t - t.mean()
+    A = np.column_stack([np.ones(n), tau])
+    y = z + 0.5 * g * tau * tau
+    best = None
+    for sl in (slice(0, n), slice(0, n // 2), slice(n // 2, n)):
+        coef, *_ = np.linalg.lstsq(A[sl], y[sl], rcond=None)
+        res = np.abs(y - A @ coef)
+        med = float(np.median(res))
+        if best is None or med < best[0]:
+            best = (med, res)
+    med, res = best
+    return res <= reject * max(1.4826 * med, sigma_floor, 1e-12)
 
 
 @dataclass(frozen=True)

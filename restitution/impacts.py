@@ -294,10 +294,14 @@ class _Analysis:
         guard = self.guard + self.dt
         while times.size > 1:
             best = None
-            for k in range(times.size):
-                if fits[k] is not None and fits[k + 1] is not None:
+            # one spurious candidate, or two in a row (a burst seen twice)
+            drops = [[k] for k in range(times.size)]
+            if times.size > 2:
+                drops += [[k, k + 1] for k in range(times.size - 1)]
+            for drop in drops:
+                if all(fits[k] is not None and fits[k + 1] is not None for k in drop):
                     continue
-                trial = np.delete(times, k)
+                trial = np.delete(times, drop)
                 tf = self.fit_flights(t, z, s, trial, sigma_det, guard=guard)
                 key = (score(tf), -spread(tf))
                 if key[0] > score(fits) and (best is None or key > best[0]):

@@ -39,6 +39,18 @@ def _progress(total, enabled, desc):
                 mininterval=0.5)
 
 
+def _stream(reader, tracker, active, writer, total, progress, desc, max_frames):
+    """Feed every frame to ``tracker.step`` (and the preview), with a progress bar."""
+    with _progress(total, progress, desc) as bar:
+        for i, frame in reader:
+            if max_frames is not None and i >= max_frames:
+                break
+            tracker.step(frame, i)
+            if writer is not None:
+                writer.write(frame, i, active())
+            bar.update(1)
+
+
 def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = None) -> pd.DataFrame:
     """Build the tracks table from linked tracks (renumbered 0.. in order of first appearance)."""
     rows_f, rows_p, rows_x, rows_y, rows_r = [], [], [], [], []
@@ -150,14 +162,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                                  r_max_px=r_max_px, max_balls=max_balls or 4, refine=refine,
                                  downscale=downscale, plate_line=plate_line, window_scale=window_scale,
                                  inner_frac=inner_frac)
-                with _progress(total, progress, "track drop") as bar:
-                    for i, frame in rd:
-                        if max_frames is not None and i >= max_frames:
-                            break
-                        tr.step(frame, i)
-                        if writer is not None:
-                            writer.write(frame, i, tr.active)
-                        bar.update(1)
+                _stream(rd, tr, lambda: tr.active, writer, total, progress, "track drop", max_frames)
                 tracks = tr.tracks(min_length=min_length)
                 attrs["plate_line_px"] = None if tr.plate is None else list(tr.plate)
                 attrs["roll"] = estimate_roll(tracks, info.fps)
@@ -167,14 +172,8 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                 tr = ChamberTracker(bit_depth=info.bit_depth, r_min_px=r_min_px, r_max_px=r_max_px,
                                     refine=refine, downscale=downscale, drum=drum,
                                     inner_frac=0.6 if inner_frac is None else inner_frac)
-                with _progress(total, progress, "track chamber") as bar:
-                    for i, frame in rd:
-                        if max_frames is not None and i >= max_frames:
-                            break
-                        tr.step(frame, i)
-                        if writer is not None:
-                            writer.write(frame, i, tr.linker.active)
-                        bar.update(1)
+                _stream(rd, tr, lambda: tr.linker.active, writer, total, progress, "track chamber",
+                        max_frames)
                 tracks = tr.tracks(min_length=min_length)
                 attrs["drum_px"] = None if tr.drum is None else list(tr.drum)
         except BaseException:

@@ -160,14 +160,13 @@ def test_centre_systematic_widens_errors_only():
         restitution(df, 1000.0, S, centre_sys_px=-1)
 
 
-@pytest.mark.parametrize("offset_px", [5.0, -3.0])
-def test_burst_of_bad_detections_after_an_impact(offset_px):
-    """A tracker that locks onto something else for 30 frames loses no impact."""
+@pytest.mark.parametrize("fps, frames, offset_px", [(1500.0, 30, 5.0), (1500.0, 30, -3.0), (500.0, 17, -7.0)])
+def test_burst_of_bad_detections_after_an_impact(fps, frames, offset_px):
+    """A tracker that locks onto something else for many frames loses no impact."""
     segs, truth = bounces(lambda v: 0.8)
-    fps = 1500.0
     df = track_table(segs, fps, noise_px=0.02, seed=2)
-    k = int(np.ceil(truth.t[1] * fps)) + 1
-    df.loc[k : k + 30, "y_px"] += offset_px * np.sin(np.linspace(0, np.pi, 31))
+    k = int(np.ceil(truth.t[2] * fps)) + 1
+    df.loc[k : k + frames, "y_px"] += offset_px * np.sin(np.linspace(0, np.pi, frames + 1))
     out = restitution(df, fps, S)
     m = match(out, truth, fps)
     assert np.isin(measurable(truth, fps).t.round(9), m.t.round(9)).all()

@@ -26,6 +26,11 @@ def register(subparsers) -> None:
                    help="drop: a few balls followed in windows (default); chamber: many balls per frame")
     p.add_argument("--r-min-px", type=float, default=3.0, help="smallest ball radius to look for, px (default 3)")
     p.add_argument("--r-max-px", type=float, default=80.0, help="largest ball radius to look for, px (default 80)")
+    p.add_argument("--drum", default="auto",
+                   help="chamber mode: drum interior circle as X,Y,R in px, 'auto' (default: found "
+                        "from the rim) or 'none' (no mask)")
+    p.add_argument("--ball-radius-px", type=float, default=None,
+                   help="chamber mode: ball radius in px if known (default: estimated from the first frame)")
     p.add_argument("--no-refine", action="store_true",
                    help="skip the sub-pixel disk fit (faster, centres good to about half a pixel)")
     p.add_argument("--downscale", type=int, default=2,
@@ -50,7 +55,16 @@ def _handler(args) -> int:
         raise FileExistsError(f"--out {out}: exists; pass --force to replace it")
     if args.preview and os.path.exists(args.preview) and not args.force:
         raise FileExistsError(f"--preview {args.preview}: exists; pass --force to replace it")
-    df = track(args.video, fps=args.fps, px_per_m=args.px_per_m, mode=args.mode,
+    drum = args.drum
+    if drum.lower() == "none":
+        drum = None
+    elif drum.lower() != "auto":
+        try:
+            drum = tuple(float(v) for v in drum.split(","))
+        except ValueError:
+            raise ValueError(f"--drum {args.drum}: give X,Y,R in px, 'auto' or 'none'") from None
+    df = track(args.video, fps=args.fps, px_per_m=args.px_per_m, mode=args.mode, drum=drum,
+               ball_radius_px=args.ball_radius_px,
                r_min_px=args.r_min_px, r_max_px=args.r_max_px, refine=not args.no_refine,
                downscale=args.downscale, preview=args.preview, max_frames=args.max_frames,
                progress=False if args.no_progress else None)

@@ -78,7 +78,8 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
 def track(video, *, fps: float | None = None, px_per_m: float | None = None, mode: str = "drop",
           r_min_px: float = 3.0, r_max_px: float = 80.0, max_balls: int | None = None,
           refine: bool = True, downscale: int = 2, inner_frac: float | None = None,
-          plate_line="auto", drum="auto", window_scale: float = 2.5, min_length: int = 5, max_frames: int | None = None,
+          plate_line="auto", drum="auto", ball_radius_px: float | None = None,
+          window_scale: float = 2.5, min_length: int = 5, max_frames: int | None = None,
           preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
     """Track balls in a video and return the tracks table.
 
@@ -108,6 +109,9 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
         (default 0.5 for silhouettes, 0.6 for shaded balls).
     plate_line : "auto", None or (y0_px, slope)
         Drop mode: the plate's top edge ``y = y0 + slope * x``; "auto" finds it.
+    ball_radius_px : float, optional
+        Chamber mode: the balls' radius in the image [px] if known (else
+        estimated from the first frame).
     window_scale : float
         Drop mode: half-size of the search window around a prediction, in
         ball radii (plus twice the ball's displacement per frame).
@@ -138,6 +142,12 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
         raise ValueError(f"--px-per-m {px_per_m}: must be a positive scale in px/m")
     if not (0 < r_min_px < r_max_px):
         raise ValueError(f"radius range {r_min_px}..{r_max_px} px: need 0 < r_min_px < r_max_px")
+    if drum not in ("auto", None):
+        drum = tuple(float(v) for v in drum)
+        if len(drum) != 3 or drum[2] <= 0:
+            raise ValueError(f"--drum {drum}: give the interior circle as X,Y,R in px (R > 0)")
+    if ball_radius_px is not None and not ball_radius_px > 0:
+        raise ValueError(f"--ball-radius-px {ball_radius_px}: must be a positive radius in px")
     if downscale < 1:
         raise ValueError(f"downscale {downscale}: must be an integer >= 1")
     with open_video(video, fps=fps) as rd:
@@ -170,7 +180,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                 from .chamber import ChamberTracker
 
                 tr = ChamberTracker(bit_depth=info.bit_depth, r_min_px=r_min_px, r_max_px=r_max_px,
-                                    refine=refine, downscale=downscale, drum=drum,
+                                    refine=refine, downscale=downscale, drum=drum, r_px=ball_radius_px,
                                     inner_frac=0.6 if inner_frac is None else inner_frac)
                 _stream(rd, tr, lambda: tr.linker.active, writer, total, progress, "track chamber",
                         max_frames)

@@ -262,14 +262,20 @@ class ChamberTracker:
 
 def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:
     """Indices keeping one fit per ball: of fits closer than ``tol`` the one with the lowest rms."""
-    if len(out) < 2:
-        return np.arange(len(out))
-    order = np.argsort(out[:, 6])
-    kept = []
-    for j in order:
-        if all(math.hypot(out[j, 0] - out[k, 0], out[j, 1] - out[k, 1]) >= tol for k in kept):
-            kept.append(j)
-    return np.array(sorted(kept), dtype=np.int64)
+    n = len(out)
+    if n < 2:
+        return np.arange(n)
+    d = np.hypot(out[:, None, 0] - out[None, :, 0], out[:, None, 1] - out[None, :, 1])
+    close = d < tol
+    np.fill_diagonal(close, False)
+    if not close.any():
+        return np.arange(n)
+    dropped = np.zeros(n, bool)
+    for j in np.argsort(out[:, 6]):
+        if not dropped[j]:
+            dropped |= close[j]  # a better fit claims its ball; the others near it go
+            dropped[j] = False
+    return np.nonzero(~dropped)[0]
 
 
 __all__ = ["ChamberTracker", "find_drum", "drum_mask", "hough_candidates"]

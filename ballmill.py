@@ -66,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the whole chain on the toolkit's own samples and say where the results went",
         description=(
             "Run the toolkit end to end on samples it makes itself and print where every "
-            "output went. Today: render a drop-test video with exact ground truth."
+            "output went: drop-test videos -> tracks -> restitution curve -> drum simulations "
+            "with that curve -> one run rendered as a chamber video and tracked as the "
+            "'experiment' -> comparison report and rerun recording."
         ),
     )
     demo_p.add_argument(
@@ -75,37 +77,36 @@ def build_parser() -> argparse.ArgumentParser:
     demo_p.add_argument(
         "--force", action="store_true", help="replace the output folder if it exists"
     )
+    demo_p.add_argument(
+        "--balls", type=int, default=300, help="balls in the simulated drum (default 300)"
+    )
+    demo_p.add_argument(
+        "--duration-s", type=float, default=0.4, help="simulated time of each drum run, s (default 0.4)"
+    )
+    demo_p.add_argument("--quiet", action="store_true", help="no progress bars")
     demo_p.set_defaults(func=_demo_cli)
     return parser
 
 
-def demo(out_dir: str = "demo_output", force: bool = False) -> dict:
-    """Run the demonstration chain and return the paths it wrote.
+def demo(out_dir: str = "demo_output", force: bool = False, **options) -> dict:
+    """Run the whole chain on the toolkit's own samples; see :func:`compare.demo.demo`."""
+    from compare.demo import demo as _demo
 
-    Parameters
-    ----------
-    out_dir : str
-        Folder for every output of the demo.
-    force : bool
-        Replace ``out_dir`` if it exists and is not empty.
-
-    Returns
-    -------
-    dict
-        Name of each product -> its path.
-    """
-    from data_samples.render import render_drop
-
-    os.makedirs(out_dir, exist_ok=True)
-    drop = render_drop(os.path.join(out_dir, "drop_backlit"), look="backlit", force=force)
-    return {"drop_video": str(drop.video_path), "drop_truth": str(drop.truth_path)}
+    return _demo(out_dir, force=force, **options)
 
 
 def _demo_cli(args) -> int:
-    products = demo(args.out, force=args.force)
+    if args.balls < 1:
+        raise ValueError(f"--balls = {args.balls}: must be >= 1")
+    if not args.duration_s > 0:
+        raise ValueError(f"--duration-s = {args.duration_s}: must be > 0 s")
+    products = demo(args.out, force=args.force, n_balls=args.balls, duration_s=args.duration_s,
+                    progress=False if args.quiet else None)
     print("ballmill demo wrote:")
     for name, path in products.items():
-        print(f"  {name:<14s} {path}")
+        print(f"  {name:<17s} {path}")
+    print("Open the report in a Markdown viewer and the recording with: rerun "
+          f"{products['recording']}")
     return 0
 
 

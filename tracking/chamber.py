@@ -204,7 +204,7 @@ class ChamberTracker:
 
     # -- per frame ------------------------------------------------------------
     def detect(self, frame: np.ndarray, frame8: np.ndarray, extra: np.ndarray | None = None,
-               extra_params=None) -> np.ndarray:
+               extra_params=None, young=None) -> np.ndarray:
         """Refined detections ``(n, 11)`` (rows as :data:`tracking.refine.FIT_COLUMNS`)."""
         r = self.r
         c = self._inside(hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r), r)[:, :2]
@@ -213,10 +213,21 @@ class ChamberTracker:
             keep = np.hypot(extra[:, 0] - self.drum[0], extra[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r \
                 if self.drum is not None else np.ones(len(extra), bool)
             extra, extra_par = extra[keep], [p for p, k in zip(extra_params, keep) if k]
+            if young is not None:
+                young = young[keep]
             if len(c) and len(extra):
+                d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1])
+                if young is not None and young.any():
+                    # a track seen once has no velocity: its "prediction" is where the ball
+                    # was, up to a radius behind; the nearest circle is a better start
+                    extra = extra.copy()
+                    for k in np.nonzero(young)[0]:
+                        j = int(np.argmin(d[k]))
+                        if d[k, j] < 1.2 * r:
+                            extra[k, :2] = c[j, :2]
+                    d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1])
                 # a circle where a track is expected: start from the prediction, which is
                 # closer than the circle's centre, with that ball's own last fit
-                d = np.hypot(extra[:, None, 0] - c[None, :, 0], extra[:, None, 1] - c[None, :, 1])
                 near = d.min(axis=0) < 0.6 * r
                 c = c[~near]
             c = np.vstack([extra[:, :2], c]) if len(c) else extra[:, :2]
@@ -243,7 +254,8 @@ class ChamberTracker:
         lk = self.linker
         extra = np.array([t.predict(i, lk.accel) for t in lk.active]) if lk.active else None
         extra_params = [t.params if t.misses == 0 else None for t in lk.active]
-        det = self.detect(frame, frame8, extra, extra_params)
+        young = np.array([len(t.frames) < 2 for t in lk.active], bool) if lk.active else None
+        det = self.detect(frame, frame8, extra, extra_params, young)
         before = {id(t): len(t.frames) for t in lk.active}
         lk.step(i, det[:, :3] if len(det) else np.zeros((0, 3)))
         # each track keeps the full parameters of the fit it took (warm start next frame)

@@ -194,7 +194,7 @@ class ChamberTracker:
                 self.typical = np.median(par[ok], axis=0)
                 self.typical[2] = self.r
                 self.rms_lim = 3.0 * float(np.median(out[ok, 6]))
-        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=1.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r)
+        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=0.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r)
 
     def _inside(self, c, r):
         if self.drum is None or len(c) == 0:

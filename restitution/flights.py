@@ -51,6 +51,9 @@ class FlightFit:
         Time span of the points used (s).
     rms : float
         RMS residual of the normal fit (m).
+    inflation_z, inflation_s : float
+        Factors (>= 1) by which correlated residuals widened the covariances
+        (:func:`correlation_inflation`); 1 for independent errors.
     """
 
     a: float
@@ -67,6 +70,8 @@ class FlightFit:
     t_first: float
     t_last: float
     rms: float
+    inflation_z: float = 1.0
+    inflation_s: float = 1.0
 
     def z(self, t):
         """Normal height (m) at times ``t`` (s)."""
@@ -174,7 +179,38 @@ def find_impacts(t, z, fps, g, v_min_mps=0.02):
     return np.asarray(kept, dtype=int), float(sigma_z)
 
 
-def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):
+def correlation_inflation(r):
+    """Variance factor of a least-squares fit whose errors are correlated in time.
+
+    A tracker's centre error is not white: its sub-pixel bias changes slowly
+    with the ball's position, so consecutive residuals are alike. For errors
+    that follow a first-order autoregression with lag-1 correlation ``rho``
+    the variances of a mean and of a trend are ``(1 + rho) / (1 - rho)``
+    times those computed as if the errors were independent (the effective
+    number of points is ``n (1 - rho) / (1 + rho)``). ``rho`` is estimated
+    from the residuals, negative values count as 0, and the factor is capped
+    at ``n / 2`` (never fewer than two effective points).
+
+    Parameters
+    ----------
+    r : ndarray, shape (N,)
+        Residuals of one fit in time order.
+
+    Returns
+    -------
+    float
+        The variance factor, >= 1.
+    """
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    ss = float(r @ r)
+    if n < 4 or not ss > 0:
+        return 1.0
+    rho = min(max(float(r[:-1] @ r[1:]) / ss, 0.0), 0.999)
+    return float(min((1.0 + rho) / (1.0 - rho), max(n / 2.0, 1.0)))
+
+
+def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4, correlated=True):
     """Fit one free flight with known gravity; reject outliers.
 
     Parameters
@@ -191,6 +227,9 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):
         Points with a residual above ``reject`` sigma are dropped and the fit repeated.
     max_iter : int
         Rounds of rejection.
+    correlated : bool
+        Widen the covariances by :func:`correlation_inflation` of the
+        residuals (the default; False treats the errors as independent).
 
     Returns
     -------
@@ -224,11 +263,14 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4):
     if keep.sum() < 3:
         return None
     inv = np.linalg.inv(A.T @ A)
+    fz = correlation_inflation(rz) if correlated else 1.0
+    fs = correlation_inflation(rs) if correlated else 1.0
     return FlightFit(
         a=float(coef_z[0]), b=float(coef_z[1]), c=float(coef_s[0]), d=float(coef_s[1]),
-        tm=tm, g=float(g), cov_ab=inv * sig_z**2, cov_cd=inv * sig_s**2,
+        tm=tm, g=float(g), cov_ab=inv * sig_z**2 * fz, cov_cd=inv * sig_s**2 * fs,
         sigma_z=sig_z, sigma_s=sig_s, n=int(tt.size), t_first=float(tt[0]),
         t_last=float(tt[-1]), rms=float(np.sqrt(np.mean(rz * rz))),
+        inflation_z=fz, inflation_s=fs,
     )
 
 

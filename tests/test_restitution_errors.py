@@ -1,0 +1,60 @@
+"""Error model of the flight fits: correlated centre errors give honest velocity errors.
+
+Naive reference: the spread of the fitted velocity over many independent
+realisations of the same flight, against the 1-sigma error each fit reports.
+"""
+
+import numpy as np
+import pytest
+
+from restitution.flights import correlation_inflation, fit_flight
+
+G = 9.81
+
+
+def ar1(rng, n, rho, sigma, size):
+    """``size`` AR(1) series of length n with lag-1 correlation rho and marginal sd sigma (naive loop)."""
+    e = np.empty((size, n))
+    e[:, 0] = rng.normal(0, sigma, size)
+    for k in range(1, n):
+        e[:, k] = rho * e[:, k - 1] + rng.normal(0, sigma * np.sqrt(1 - rho * rho), size)
+    return e
+
+
+def spread_and_reported(rho, correlated, n=120, reps=400, seed=3):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / 2000.0
+    truth_b = 0.8 - G * t.mean()
+    err = ar1(rng, n, rho, 2e-6, reps)
+    got, rep = [], []
+    for k in range(reps):
+        z = 0.01 + 0.8 * t - 0.5 * G * t**2 + err[k]
+        f = fit_flight(t, z, np.zeros(n), G, reject=50.0, correlated=correlated)
+        got.append(f.b - truth_b)
+        rep.append(np.sqrt(f.cov_ab[1, 1]))
+    return float(np.std(got)), float(np.sqrt(np.mean(np.square(rep))))
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.8])
+def test_reported_velocity_error_matches_the_spread(rho):
+    spread, reported = spread_and_reported(rho, correlated=True)
+    # 400 realisations: the spread is known to ~4 %; the AR(1) estimate from one
+    # flight's residuals is biased a little low at high rho (short flights)
+    assert reported == pytest.approx(spread, rel=0.2)
+
+
+def test_independent_error_model_fails_on_correlated_errors():
+    """The check above would catch a model that ignores the correlation."""
+    spread, reported = spread_and_reported(0.8, correlated=False)
+    assert reported < 0.5 * spread
+
+
+def test_correlation_inflation_limits():
+    rng = np.random.default_rng(0)
+    white = [correlation_inflation(rng.normal(size=200)) for _ in range(200)]
+    assert np.mean(white) == pytest.approx(1.0, abs=0.1)
+    # a residual of one sign throughout: capped at n / 2 (two effective points)
+    assert correlation_inflation(np.ones(40) + 1e-3 * rng.normal(size=40)) == pytest.approx(20.0)
+    # alternating residuals (negative correlation) never shrink the error
+    assert correlation_inflation(np.tile([1.0, -1.0], 20)) == 1.0
+    assert correlation_inflation(np.zeros(10)) == 1.0

@@ -26,6 +26,10 @@ import numpy as np
 #: so that an impact between two frames still shows most of its jump).
 DETECTION_LAG_S = 0.004
 
+#: Bandwidth of the autocorrelation-consistent flight covariance, as a
+#: fraction of the flight's points (:func:`correlation_inflation`).
+HAC_LAG_FRACTION = 0.25
+
 
 @dataclass(frozen=True)
 class FlightFit:
@@ -179,22 +183,34 @@ def find_impacts(t, z, fps, g, v_min_mps=0.02):
     return np.asarray(kept, dtype=int), float(sigma_z)
 
 
-def correlation_inflation(r):
+def correlation_inflation(r, A=None, max_lag=None):
     """Variance factor of a least-squares fit whose errors are correlated in time.
 
     A tracker's centre error is not white: its sub-pixel bias changes slowly
-    with the ball's position, so consecutive residuals are alike. For errors
-    that follow a first-order autoregression with lag-1 correlation ``rho``
-    the variances of a mean and of a trend are ``(1 + rho) / (1 - rho)``
-    times those computed as if the errors were independent (the effective
-    number of points is ``n (1 - rho) / (1 + rho)``). ``rho`` is estimated
-    from the residuals, negative values count as 0, and the factor is capped
-    at ``n / 2`` (never fewer than two effective points).
+    with the ball's position and brightness, so residuals are alike over many
+    frames. Two estimates, the larger wins:
+
+    * first-order autoregression: with lag-1 correlation ``rho`` the
+      variances of a mean and of a trend are ``(1 + rho) / (1 - rho)`` times
+      those of independent errors;
+    * heteroscedasticity-and-autocorrelation-consistent (Newey-West) sandwich
+      of the fit with regressors ``A`` and Bartlett weights up to ``max_lag``
+      frames, which also sees weak correlation that persists over many lags;
+      the factor is the ratio of its variances to the independent-error ones
+      (the larger of the two parameters).
+
+    Negative correlation counts as none (factor >= 1), and the factor is
+    capped at ``n / 2`` (never fewer than two effective points).
 
     Parameters
     ----------
     r : ndarray, shape (N,)
         Residuals of one fit in time order.
+    A : ndarray, shape (N, P), optional
+        Design matrix of the fit (for the sandwich; without it only the
+        autoregressive estimate is used).
+    max_lag : int, optional
+        Bandwidth of the sandwich, frames; default ``HAC_LAG_FRACTION * N``.
 
     Returns
     -------
@@ -207,7 +223,20 @@ def correlation_inflation(r):
     if n < 4 or not ss > 0:
         return 1.0
     rho = min(max(float(r[:-1] @ r[1:]) / ss, 0.0), 0.999)
-    return float(min((1.0 + rho) / (1.0 - rho), max(n / 2.0, 1.0)))
+    f = (1.0 + rho) / (1.0 - rho)
+    if A is not None:
+        L = int(max_lag) if max_lag is not None else int(HAC_LAG_FRACTION * n)
+        L = min(max(L, 1), n - 1)
+        u = A * r[:, None]
+        omega = u.T @ u
+        for lag in range(1, L + 1):
+            g = u[lag:].T @ u[:-lag]
+            omega += (1.0 - lag / (L + 1.0)) * (g + g.T)
+        inv = np.linalg.inv(A.T @ A)
+        hac = inv @ omega @ inv
+        white = inv * (ss / max(n - A.shape[1], 1))
+        f = max(f, float(np.max(np.diag(hac) / np.diag(white))))
+    return float(min(max(f, 1.0), max(n / 2.0, 1.0)))
 
 
 def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4, correlated=True):
@@ -263,8 +292,8 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4, correlated=T
     if keep.sum() < 3:
         return None
     inv = np.linalg.inv(A.T @ A)
-    fz = correlation_inflation(rz) if correlated else 1.0
-    fs = correlation_inflation(rs) if correlated else 1.0
+    fz = correlation_inflation(rz, A) if correlated else 1.0
+    fs = correlation_inflation(rs, A) if correlated else 1.0
     return FlightFit(
         a=float(coef_z[0]), b=float(coef_z[1]), c=float(coef_s[0]), d=float(coef_s[1]),
         tm=tm, g=float(g), cov_ab=inv * sig_z**2 * fz, cov_cd=inv * sig_s**2 * fs,

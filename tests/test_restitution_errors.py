@@ -58,3 +58,27 @@ def test_correlation_inflation_limits():
     # alternating residuals (negative correlation) never shrink the error
     assert correlation_inflation(np.tile([1.0, -1.0], 20)) == 1.0
     assert correlation_inflation(np.zeros(10)) == 1.0
+
+
+def test_weak_long_range_correlation_is_seen_by_the_sandwich():
+    """White noise plus a weak slow drift: the sandwich sees more of it than lag 1 alone.
+
+    Naive reference: the variance of the fitted trend over many realisations.
+    Residual-based estimates stay somewhat low for persistent errors (the fit
+    absorbs part of the drift), so the bar is two thirds of the truth.
+    """
+    rng = np.random.default_rng(5)
+    n, reps = 400, 300
+    t = np.arange(n) / 1000.0
+    A = np.column_stack([np.ones(n), t - t.mean()])
+    err = rng.normal(0, 1.0, (reps, n)) + ar1(rng, n, 0.8, 0.5, reps)
+    coef = np.linalg.lstsq(A, err.T, rcond=None)[0]          # (2, reps)
+    resid = err - (A @ coef).T
+    inv = np.linalg.inv(A.T @ A)
+    white = np.mean([inv[1, 1] * (r @ r) / (n - 2) for r in resid])
+    truth = np.var(coef[1])
+    full = np.mean([correlation_inflation(r, A) for r in resid]) * white
+    lag1 = np.mean([correlation_inflation(r) for r in resid]) * white
+    assert truth / white > 2.0                               # the case needs a wide error
+    assert 0.67 * truth < full < 1.2 * truth
+    assert lag1 < 0.6 * truth

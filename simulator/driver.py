@@ -132,6 +132,11 @@ def build_system(scene):
         per = [False, False, False]
         lo = np.array([-half, -rd, -rd])
         hi = np.array([half, rd, rd])
+    if t != "drop" and "positions_m" not in b:
+        # label generated balls in cell order: neighbours get nearby indices, so the
+        # arrays a prediction reads stay in cache (ids of generated balls are arbitrary)
+        cell = np.floor((pos - lo) / (2.0 * r)).astype(np.int64)
+        pos = pos[np.lexsort((cell[:, 2], cell[:, 1], cell[:, 0]))]
     if "velocities_mps" in b:
         vel = np.array(b["velocities_mps"], dtype=np.float64)
     else:

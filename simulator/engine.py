@@ -25,12 +25,19 @@ Collapse and rest (physics.md 4)
 * Rest under gravity: after an impact on a *support* (a static wall or a
   resting ball whose normal has ``n_z > cos_support``; by default any contact
   that gravity presses the ball into, ``n_z > 0``) whose normal rebound
-  speed is below ``v_rest``, the ball is put to rest: velocity and spin set to
+  speed is below ``v_rest`` (or after any impact on a fixed surface that leaves
+  the ball slower than ``v_rest`` in total: a ball jammed in a corner), the ball
+  is put to rest: velocity and spin set to
   zero, the kinetic energy removed is booked as ``L_REST``. A resting ball does
   not feel gravity and acts as a fixed sphere. It is woken (and every resting
   ball touching it from above, recursively) when hit with a normal speed of at
   least ``v_wake``; softer hits bounce off it as off a fixed sphere. This ends
   Zeno bouncing in a bounded number of events.
+* Hops: a ball that is not put to rest but rebounds from a curved fixed surface
+  (drum, resting ball) slower than ``v_rest`` has its velocity turned towards
+  the normal until the rebound is ``v_rest``, at unchanged speed (no energy
+  change). A ball pressed onto the drum by its own motion then hops along it
+  in finite steps instead of ever shorter ones (whispering-gallery collapse).
 """
 
 from __future__ import annotations
@@ -479,7 +486,9 @@ def book(rec, c, t, i, j, gn, e, gt, d):
     """Count a collision of contact type ``c``; histogram and log when asked."""
     rec.cnt[c] += 1
     rec.led[c] += d
-    if d < 0.0:
+    # audit energy created (paper mode); the round-off floor of a contact that barely
+    # touches creates ~1e-30 J and is not counted
+    if d < -1e-9 * 0.5 * rec.prm[P_MASS] * (gn * gn + gt * gt) - 1e-24:
         rec.cnt[N_NEG_D] += 1
         rec.led[L_NEG_D] -= d
     if rec.flg[F_HIST]:
@@ -527,11 +536,45 @@ def put_to_rest(b, rec, i):
 def maybe_rest(b, rec, i, nx, ny, nz):
     """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
     g = rec.prm[P_G]
-    if g <= 0.0 or nz <= rec.prm[P_COS_SUPPORT]:
+    if g <= 0.0:
+        return
+    v_rest = rec.prm[P_V_REST]
+    v2 = b.vel[i, 0] ** 2 + b.vel[i, 1] ** 2 + b.vel[i, 2] ** 2
+    if v2 < v_rest * v_rest:
+        put_to_rest(b, rec, i)  # hardly moving against a fixed surface: held there (jams, corners)
+        return
+    if nz <= rec.prm[P_COS_SUPPORT]:
         return
     vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
-    if vn < rec.prm[P_V_REST]:
+    if vn < v_rest:
         put_to_rest(b, rec, i)
+
+
+@njit(cache=True)
+def hop(b, rec, i, nx, ny, nz):
+    """Keep a ball that stays moving off a fixed surface from sliding along it in ever shorter hops.
+
+    If its normal rebound is below ``v_rest`` (a ball pressed onto a curved wall
+    by its own motion, physics.md 4, "whispering gallery"), the velocity is turned
+    towards the normal until the rebound is ``v_rest``, at unchanged speed: no
+    energy changes, and the hops along the wall keep a finite length.
+    """
+    if b.resting[i]:
+        return
+    v_min = rec.prm[P_V_REST]
+    vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
+    if vn >= v_min or v_min <= 0.0:
+        return
+    tx = b.vel[i, 0] - vn * nx
+    ty = b.vel[i, 1] - vn * ny
+    tz = b.vel[i, 2] - vn * nz
+    vt2 = tx * tx + ty * ty + tz * tz
+    v2 = vn * vn + vt2
+    vn_new = min(v_min, np.sqrt(v2))
+    f = np.sqrt(max(v2 - vn_new * vn_new, 0.0) / vt2) if vt2 > 0.0 else 0.0
+    b.vel[i, 0] = f * tx + vn_new * nx
+    b.vel[i, 1] = f * ty + vn_new * ny
+    b.vel[i, 2] = f * tz + vn_new * nz
 
 
 @njit(cache=True)
@@ -598,6 +641,7 @@ def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
     b.count[i] += 1
     b.last_t[i] = t
     maybe_rest(b, rec, i, nx, ny, nz)
+    hop(b, rec, i, nx, ny, nz)
     predict(b, gr, s, walls, rec, i, t, False, 0, 0)
     predict_resting(b, gr, s, rec, j, t)
 
@@ -683,6 +727,8 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     b.count[i] += 1
     b.last_t[i] = t
     maybe_rest(b, rec, i, nx, ny, nz)
+    if walls.kind[w] != WALL_PLANE:
+        hop(b, rec, i, nx, ny, nz)
     predict(b, gr, s, walls, rec, i, t, False, 0, 0)
 
 

@@ -17,7 +17,7 @@ Usage::
 
     python benchmarks/restitution_coverage.py              # all conditions, 4 drops each
     python benchmarks/restitution_coverage.py --drops 2    # fewer impacts
-    python benchmarks/restitution_coverage.py --centre-sys-px 0   # score another setting
+    python benchmarks/restitution_coverage.py --centre-bias-gradient 0   # score another setting
 """
 
 from __future__ import annotations
@@ -97,12 +97,16 @@ def main(argv=None):
                     help="folder for the cached tracks")
     ap.add_argument("--centre-sys-px", type=float, default=None,
                     help="override restitution's centre systematic (px); default: its default")
+    ap.add_argument("--centre-bias-gradient", type=float, default=None,
+                    help="override restitution's centre bias gradient (px per px); default: its default")
     ap.add_argument("--no-write", action="store_true", help="print only, do not write the JSON")
     args = ap.parse_args(argv)
     from restitution import restitution
 
     args.cache.mkdir(parents=True, exist_ok=True)
     kw = {} if args.centre_sys_px is None else {"centre_sys_px": args.centre_sys_px}
+    if args.centre_bias_gradient is not None:
+        kw["centre_bias_gradient"] = args.centre_bias_gradient
     rows, allz, t0 = [], [], time.perf_counter()
     for look in LOOKS:
         for noise in NOISES:

@@ -67,6 +67,12 @@ FLIGHT_RMS_FLOOR_PX = 0.1
 NOT_A_FLIGHT_FRACTION = 0.001
 #: Largest gap (frames) between two tracks that are joined into one.
 STITCH_MAX_GAP_FRAMES = 30
+#: Default gradient of the tracker's centre bias along the image (px per px).
+#: Measured against exact truth on rendered drops (5000 px/m, 2.5 mm ball):
+#: the release flight's fitted velocity was off by 50-66 um/s frontlit (bias
+#: 0.02 px near the plate, 0.04 px 80 mm above it: ~1e-4 per unit of travel)
+#: and by ~5 um/s backlit (~1e-5); the larger is the default.
+CENTRE_BIAS_GRADIENT = 1e-4
 #: Impacts spread further than this along the plate (m) also give its slope.
 SLOPE_MIN_SPREAD_M = 0.002
 
@@ -245,8 +251,10 @@ def _normal_speed(a, b, c, d, z0, k, s_ref, g, rising):
 class _Analysis:
     """Settings shared by every track of a call."""
 
-    def __init__(self, fps, g, guard, min_points, centre_sys_m=0.0, rms_floor_m=1e-7):
+    def __init__(self, fps, g, guard, min_points, centre_sys_m=0.0, rms_floor_m=1e-7,
+                 bias_gradient=0.0):
         self.centre_sys_m = centre_sys_m
+        self.bias_gradient = bias_gradient
         self.rms_floor_m = rms_floor_m
         self.fps = fps
         self.dt = 1.0 / fps
@@ -441,6 +449,8 @@ def analyse_track(track, up, analysis):
     cross = analysis.crossings(fits, line)
     if analysis.centre_sys_m > 0:
         fits = [None if f is None else _with_systematic(f, analysis.centre_sys_m) for f in fits]
+    if analysis.bias_gradient > 0:
+        fits = [None if f is None else _with_bias_gradient(f, analysis.bias_gradient) for f in fits]
     first = next((f for f in fits if f is not None), None)
     rows = []
     for k, c in enumerate(cross):
@@ -482,6 +492,24 @@ def _with_systematic(f, delta):
     return replace(f, cov_ab=f.cov_ab + extra, cov_cd=f.cov_cd + extra)
 
 
+def _with_bias_gradient(f, kappa):
+    """Add the error of a centre bias that changes along the image (gradient ``kappa``, m per m).
+
+    A tracker's bias depends on where the ball is (lighting, vignetting, the
+    plate's reflection coming closer): over a flight that moves the ball by
+    ``dz`` it changes by about ``kappa * dz``, which tilts the fitted line by
+    ``kappa`` times the flight's mean velocity. A symmetric flight (up and
+    down again) hardly feels it; the release flight, which only falls, does.
+    Added per flight as independent (the gradient's sign and size vary along
+    the image).
+    """
+    span = max(f.t_last - f.t_first, 1e-12)
+    vz = (f.z(f.t_last) - f.z(f.t_first)) / span
+    extra_ab = np.diag([0.0, (kappa * vz) ** 2])
+    extra_cd = np.diag([0.0, (kappa * f.d) ** 2])
+    return replace(f, cov_ab=f.cov_ab + extra_ab, cov_cd=f.cov_cd + extra_cd)
+
+
 def _tangential(first, f1, f2):
     """e_t and its error under the no-spin-in-the-first-flight assumption."""
     if first is f1:
@@ -510,7 +538,8 @@ def _tangential(first, f1, f2):
 
 def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolerance=0.03,
                 fit_direction=True, guard_intervals=1.0, exposure_s=None, min_points=5,
-                stitch=True, centre_sys_px=0.0, progress=None):
+                stitch=True, centre_sys_px=0.0, centre_bias_gradient=CENTRE_BIAS_GRADIENT,
+                progress=None):
     """One row per impact from tracked drop tests.
 
     Parameters
@@ -548,6 +577,12 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         over a flight (px, e.g. 0.005 for sub-pixel locking of a very clean
         video); added to every flight's covariance, so ``e_n_err`` includes
         it. Default 0: errors from the scatter about the parabolas only.
+    centre_bias_gradient : float
+        How much the tracker's centre bias changes per unit of travel in the
+        image (px per px, dimensionless): it tilts each flight's fitted line
+        by this fraction of the flight's mean velocity, which the residuals
+        cannot show. Default :data:`CENTRE_BIAS_GRADIENT`, measured on the
+        project's tracker; 0 leaves it out.
     stitch : bool
         Join tracks that a tracker broke (one ends, another starts within
         :data:`STITCH_MAX_GAP_FRAMES` frames nearby): a drop test has one ball,
@@ -577,6 +612,8 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         raise ValueError(f"min_points = {min_points!r}: must be >= 3")
     if not centre_sys_px >= 0:
         raise ValueError(f"centre_sys_px = {centre_sys_px!r}: must be >= 0 (px)")
+    if not centre_bias_gradient >= 0:
+        raise ValueError(f"centre_bias_gradient = {centre_bias_gradient!r}: must be >= 0 (px per px)")
     if not guard_intervals >= 0:
         raise ValueError(f"guard_intervals = {guard_intervals!r}: must be >= 0")
     guard = max(guard_intervals / fps, 0.5 * exposure_s if exposure_s else 0.0)
@@ -589,7 +626,7 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
     for label, df in tqdm(sources, desc="restitution", unit="source", disable=not show, file=sys.stderr):
         src_rows, diag = _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance,
                                          fit_direction, guard, int(min_points), bool(stitch),
-                                         float(centre_sys_px))
+                                         float(centre_sys_px), float(centre_bias_gradient))
         rows.extend(src_rows)
         diags.append(diag)
     out = pd.DataFrame(rows, columns=IMPACT_COLUMNS + EXTRA_COLUMNS)
@@ -661,7 +698,7 @@ def _positive(name, value, unit):
 
 
 def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_direction, guard,
-                    min_points, stitch, centre_sys_px):
+                    min_points, stitch, centre_sys_px, centre_bias_gradient=0.0):
     tracks = _split_tracks(label, df, fps, px_per_m)
     if not tracks:
         raise ValueError(f"{label}: no detections with finite positions")
@@ -717,7 +754,7 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
     up = gf.up if fit_direction else up0
     g_use = gf.g if gravity == "fitted" else g_mps2
     analysis = _Analysis(fps, g_use, guard, min_points, centre_sys_px / px_per_m,
-                         rms_floor_m=FLIGHT_RMS_FLOOR_PX / px_per_m)
+                         rms_floor_m=FLIGHT_RMS_FLOOR_PX / px_per_m, bias_gradient=centre_bias_gradient)
     rows, infos = [], []
     for tr in tracks:
         r, info = analyse_track(tr, up, analysis)

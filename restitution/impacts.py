@@ -68,11 +68,12 @@ NOT_A_FLIGHT_FRACTION = 0.001
 #: Largest gap (frames) between two tracks that are joined into one.
 STITCH_MAX_GAP_FRAMES = 30
 #: Default gradient of the tracker's centre bias along the image (px per px).
-#: Measured against exact truth on rendered drops (5000 px/m, 2.5 mm ball):
-#: the release flight's fitted velocity was off by 50-66 um/s frontlit (bias
-#: 0.02 px near the plate, 0.04 px 80 mm above it: ~1e-4 per unit of travel)
-#: and by ~5 um/s backlit (~1e-5); the larger is the default.
-CENTRE_BIAS_GRADIENT = 1e-4
+#: Measured against exact truth on 60 rendered and tracked drops (5000 px/m,
+#: 2.5 mm ball, backlit and frontlit, sensor noise 0.008 and 0.05, 500-3000
+#: fps): the slope of the centre error against height over the release
+#: flight was 1e-5 to 3e-3, larger at low frame rates and frontlit (1e-4 to
+#: 2.7e-4 frontlit at 1500-3000 fps); the default is its rms over all drops.
+CENTRE_BIAS_GRADIENT = 7e-4
 #: Impacts spread further than this along the plate (m) also give its slope.
 SLOPE_MIN_SPREAD_M = 0.002
 
@@ -635,6 +636,35 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
     return out
 
 
+def _drop_shadows(tracks, overlap=0.8):
+    """Leave out tracks that follow a longer track's ball (the same ball seen twice).
+
+    A tracker can follow a highlight or a piece of the ball beside the ball
+    itself; its impacts would be reported twice. A track is dropped if at
+    least ``overlap`` of its frames are frames of a longer track and its
+    median distance to that track's centre there is below the longer
+    track's radius (2.5 mm if unknown). Returns the kept tracks and the
+    number dropped.
+    """
+    order = sorted(range(len(tracks)), key=lambda i: -tracks[i].frame.size)
+    kept = []
+    for i in order:
+        tr = tracks[i]
+        dup = False
+        for k in kept:
+            common, ia, ib = np.intersect1d(tr.frame, k.frame, assume_unique=True, return_indices=True)
+            if common.size < overlap * tr.frame.size or common.size == 0:
+                continue
+            reach = k.radius if np.isfinite(k.radius) else 0.0025
+            if float(np.median(np.hypot(*(tr.p[ia] - k.p[ib]).T))) < reach:
+                dup = True
+                break
+        if not dup:
+            kept.append(tr)
+    kept.sort(key=lambda tr: tr.frame[0])
+    return kept, len(tracks) - len(kept)
+
+
 def _stitch(tracks, fps, max_gap_frames=STITCH_MAX_GAP_FRAMES):
     """Join tracks of one ball that a tracker broke (often at an impact).
 
@@ -705,6 +735,7 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
     joins = 0
     if stitch:
         tracks, joins = _stitch(tracks, fps)
+    tracks, shadows = _drop_shadows(tracks)
     # 1) flights along the image's up axis, for the common acceleration
     up0 = np.array([0.0, 1.0])
     flights, n_detected, longest = [], 0, 0
@@ -742,7 +773,8 @@ def _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance, fit_
             f"at --fps {fps:g} the bounces are too few frames apart to be told apart; film faster"
         )
     diag = {"source": label, "g_fit_mps2": gf.g, "g_fit_err_mps2": gf.g_err,
-            "roll_deg": math.degrees(gf.roll_rad), "n_flights": gf.n_flights, "tracks_joined": joins}
+            "roll_deg": math.degrees(gf.roll_rad), "n_flights": gf.n_flights, "tracks_joined": joins,
+            "tracks_dropped_as_duplicates": shadows}
     rel = gf.g / g_mps2 - 1.0
     if abs(rel) > g_tolerance and gf.g_err < 0.5 * g_tolerance * g_mps2:
         raise ValueError(

@@ -82,3 +82,41 @@ def test_weak_long_range_correlation_is_seen_by_the_sandwich():
     assert truth / white > 2.0                               # the case needs a wide error
     assert 0.67 * truth < full < 1.2 * truth
     assert lag1 < 0.6 * truth
+
+
+def test_a_height_dependent_centre_bias_is_covered_by_the_default_gradient():
+    """A bias growing with height (as measured on frontlit renders) tilts the release flight.
+
+    Naive reference: the exact trajectory; the bias is 7e-4 px per px of height
+    plus white noise. With the default gradient term the first impact's e_n is
+    within 2 sigma of the truth; without it the error is far outside its bar.
+    """
+    from data_samples.drop_physics import drop_path
+    from data_samples.laws import make_law
+
+    from restitution import restitution
+
+    fps, S, t_end = 2000.0, 5000.0, 0.35
+    path = drop_path(radius_m=0.0025, x0_m=0.0, drop_height_m=0.08, vx_mps=0.0, omega0_radps=0.0,
+                     g_mps2=G, law=make_law("constant", e_n=0.8), e_t=None, t_end_s=t_end,
+                     v_rest_mps=G / (2 * fps))
+    frames = np.arange(int(t_end * fps) + 1)
+    t = frames / fps
+    X, Y = path.state(t)
+    rng = np.random.default_rng(2)
+    y_px = 700.0 - Y * S
+    y_px = y_px - 7e-4 * (700.0 - y_px) + rng.normal(0, 0.005, t.size)
+    df = {"frame": frames, "t_s": t, "particle": 0, "x_px": 300.0 + X * S + rng.normal(0, 0.005, t.size),
+          "y_px": y_px, "r_px": 0.0025 * S}
+    import pandas as pd
+
+    truth = pd.DataFrame(path.impacts)
+    pulls = {}
+    for grad in (None, 0.0):
+        kw = {} if grad is None else {"centre_bias_gradient": grad}
+        imp = restitution(pd.DataFrame(df), fps, S, progress=False, **kw)
+        first = imp.iloc[0]
+        assert abs(first.t_impact_s - truth.t_impact_s[0]) < 1 / fps
+        pulls[grad] = (first.e_n - truth.e_n[0]) / first.e_n_err
+    assert abs(pulls[None]) < 2.0
+    assert abs(pulls[0.0]) > 3.0

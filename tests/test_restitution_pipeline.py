@@ -133,7 +133,9 @@ def test_noisy_tracks_accuracy_and_error_coverage(fps, noise):
     dev, sig, vrel = [], [], []
     for seed, law in enumerate([visco(0.3), lambda v: 0.85, visco(0.1), lambda v: 0.75] * 3):
         segs, truth = bounces(law)
-        out = restitution(track_table(segs, fps, noise_px=noise, seed=seed, roll_deg=seed - 3), fps, S)
+        # white centre noise only: no tracker bias, so the bias-gradient term is left out
+        out = restitution(track_table(segs, fps, noise_px=noise, seed=seed, roll_deg=seed - 3), fps, S,
+                          centre_bias_gradient=0.0)
         m = match(out, truth, fps)
         need = measurable(truth, fps)
         assert np.all(np.isin(need.t.round(9), m.t.round(9))), "an impact above 0.2 m/s was missed"

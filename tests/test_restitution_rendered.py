@@ -149,21 +149,26 @@ def test_matrix_oblique_rolled(tmp_path_factory, look):
 
 @pytest.mark.slow
 def test_error_bars_cover_the_truth_on_rendered_videos(tmp_path_factory):
-    """Over many impacts, |e_n - truth| < e_n_err for about 68 % of them.
+    """Over many impacts, |e_n - truth| < e_n_err for about 68 %, < 2 e_n_err for about 95 %.
 
-    Measured: 0.55-0.64 (42 impacts) at sensor noise 0.05; the tracker's own
-    sub-pixel bias (~0.001 px) is then a third of the scatter. On cleaner
-    videos it dominates (0.36 at noise 0.008); ``centre_sys_px`` covers that.
+    Both looks, clean and noisy sensors, 1500 fps. The full table (more frame
+    rates, 216 impacts) is benchmarks/restitution_coverage.py; with the
+    default error model it gives 0.76 within 1 sigma and 0.96 within 2 sigma.
+    Errors that ignored the tracker's correlated bias gave 0.41 and 0.62.
     """
-    z = []
-    for seed in range(9):
-        imp, truth, info = rendered(tmp_path_factory, f"cov{seed}", fps=1500.0, width_px=96,
-                                    height_px=560, law=LAWS[seed % 3], e_n=0.8, noise_sigma=0.05,
-                                    seed=seed, duration_s=0.7)
-        m = matched(imp, truth, info["fps"])
-        fast = (m.v_in_mps > 0.2).to_numpy()
-        z.extend(((imp.e_n - m.e_n.to_numpy()) / imp.e_n_err).to_numpy()[fast])
-    z = np.asarray(z)
-    assert z.size >= 40
-    assert 0.5 <= np.mean(np.abs(z) < 1) <= 0.8
-    assert 0.85 <= np.mean(np.abs(z) < 2)
+    z = {}
+    for look in ("backlit", "frontlit"):
+        for noise in (0.008, 0.05):
+            for seed in range(3):
+                imp, truth, info = rendered(tmp_path_factory, f"cov_{look}{noise:g}_{seed}", fps=1500.0,
+                                            width_px=96, height_px=560, law=LAWS[seed % 3], e_n=0.8,
+                                            look=look, noise_sigma=noise, seed=seed, duration_s=0.7)
+                m = matched(imp, truth, info["fps"])
+                fast = (m.v_in_mps > 0.2).to_numpy()
+                z.setdefault(look, []).extend(((imp.e_n - m.e_n.to_numpy()) / imp.e_n_err).to_numpy()[fast])
+    allz = np.abs(np.concatenate([np.asarray(v) for v in z.values()]))
+    assert allz.size >= 40
+    assert 0.6 <= np.mean(allz < 1) <= 0.85, np.mean(allz < 1)
+    assert 0.9 <= np.mean(allz < 2) <= 0.995, np.mean(allz < 2)
+    for look, v in z.items():
+        assert 0.5 <= np.mean(np.abs(v) < 1) <= 0.9, (look, np.mean(np.abs(v) < 1))

@@ -120,3 +120,31 @@ def test_a_height_dependent_centre_bias_is_covered_by_the_default_gradient():
         pulls[grad] = (first.e_n - truth.e_n[0]) / first.e_n_err
     assert abs(pulls[None]) < 2.0
     assert abs(pulls[0.0]) > 3.0
+
+
+def test_one_ball_tracked_twice_is_reported_once():
+    """A second track riding on the ball (a highlight) adds no impacts; a second ball does."""
+    import pandas as pd
+
+    from restitution import restitution
+    from restitution.impacts import _Track, _drop_shadows
+
+    fps, S = 1000.0, 5000.0
+    t = np.arange(400) / fps
+    h = 0.05 - 0.5 * G * (t % 0.2 - 0.1) ** 2 + 0.5 * G * 0.01  # bounces every 0.2 s
+    ball = pd.DataFrame({"frame": np.arange(400), "particle": 0, "x_px": 100.0, "y_px": 700 - h * S})
+    spot = ball.iloc[150:].assign(particle=1, x_px=103.0, y_px=lambda d: d.y_px - 3.0)
+    other = ball.assign(particle=2, x_px=400.0)
+    one = restitution(ball, fps, S, progress=False, centre_bias_gradient=0.0)
+    twice = restitution(pd.concat([ball, spot]), fps, S, progress=False, centre_bias_gradient=0.0)
+    assert len(one) >= 1 and len(twice) == len(one)
+    assert twice.attrs["sources"][0]["tracks_dropped_as_duplicates"] == 1
+    two = restitution(pd.concat([ball, other]), fps, S, progress=False, centre_bias_gradient=0.0)
+    assert len(two) == 2 * len(one)
+    # naive reference of the rule: overlap fraction and median distance
+    a = _Track("s", 0, np.arange(10), np.arange(10) / fps, np.zeros((10, 2)), 0.001)
+    near = _Track("s", 1, np.arange(2, 10), np.arange(2, 10) / fps, np.full((8, 2), 0.0005), np.nan)
+    far = _Track("s", 2, np.arange(2, 10), np.arange(2, 10) / fps, np.full((8, 2), 0.002), np.nan)
+    late = _Track("s", 3, np.arange(5, 15), np.arange(5, 15) / fps, np.zeros((10, 2)), np.nan)
+    kept, n = _drop_shadows([a, near, far, late])
+    assert n == 1 and [k.particle for k in kept] == [0, 2, 3]

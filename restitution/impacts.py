@@ -17,7 +17,16 @@ For each tracks source (a file or a DataFrame; one camera, one plate):
    cross ``z_c``; approach and rebound speeds are the fitted normal speeds
    there; steps 3-4 are repeated with the refined impact times;
 5. ``e_n = v_out / v_in`` with a 1-sigma error propagated from the flight
-   covariances and the error of ``z_c``.
+   covariances and the error of ``z_c``. The flight covariances come from the
+   scatter about the parabola, widened for time-correlated tracker errors
+   (:func:`flights.correlation_inflation`), plus a term for a centre bias
+   that changes along the image (``centre_bias_gradient``) and an optional
+   fixed centre systematic (``centre_sys_px``). Checked over 211 rendered and
+   tracked impacts (benchmarks/restitution_coverage.py): 0.77 within 1 sigma,
+   0.96 within 2 sigma.
+
+A track that follows a longer track's ball over most of its frames (a
+highlight tracked beside the ball) is left out, so no impact is reported twice.
 
 Tangential restitution (oblique impacts) assumes that **the ball does not
 spin during the first measured flight of its track** (a ball released without

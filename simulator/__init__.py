@@ -11,7 +11,10 @@ Public API
 
 Modules: ``kinds`` (enums), ``predict`` (collision times), ``response`` (impulses),
 ``cells``, ``queue``, ``engine`` (the loop), ``system``, ``scene``, ``initial``,
-``observers``, ``driver``, ``cli``.
+``observers``, ``driver``, ``cli``; ``rotor_geometry``, ``rotor_predict`` and
+``rotor_response`` (ball-rotor primitives, proven against a brute-force oracle, not yet
+wired into the engine); ``povray`` (POV-Ray scene files of chosen frames); ``sweep`` and
+``sweep_cli`` (parameter studies on Dask).
 """
 
 

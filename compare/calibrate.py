@@ -1,0 +1,527 @@
+"""``ballmill calibrate``: scene parameters whose runs look most like a tracked chamber video.
+
+The distance of a parameter point is the 1-Wasserstein distance (m/s) between the in-plane
+speeds of the simulated balls the camera would see (:func:`compare.observe.observe_trajectories`,
+through the same camera model as the video) and the speeds of the tracked balls; it is the mean
+over ``replicates`` runs with different seeds, to average out the chaos of a granular charge.
+
+Search (scipy.optimize):
+
+* one parameter: a coarse grid of ``n_grid`` points over [LO, HI] (all runs at once on Dask),
+  then a bounded scalar search (``minimize_scalar(method="bounded")``) in the two grid cells
+  around the best grid point;
+* several parameters: bounded Nelder-Mead from the centre of the box.
+
+Every evaluation is a set of simulator runs sent to Dask as :func:`simulator.sweep.execute_run`
+jobs (a local cluster by default, or a running scheduler), cached under the hash of
+(scene, seed, code) like a sweep, so a repeated calibration reuses its runs.
+
+Uncertainty: the interval of a parameter is the range of evaluated points whose mean distance
+is within the replicate noise of the minimum (``2 * sqrt(se_i**2 + se_best**2)``, se the
+standard error of the mean over replicates), widened to the next evaluated point on each side,
+because the true boundary lies between. For one parameter a quadratic fitted to the points near
+the minimum also gives the curvature estimate ``sigma_quadratic`` (where the quadratic rises by
+the replicate noise of the best point).
+
+Output folder (written under a temporary name, renamed when complete)::
+
+    OUT/calibration.json   best values, intervals, every evaluation (per seed)
+    OUT/distance.png       distance curve (one panel per parameter)
+    OUT/runs/<key>/        the simulator runs
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import sys
+import tomllib
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Param", "parse_param", "check_params", "search", "noise_interval", "quadratic_sigma",
+           "calibrate", "run_distance"]
+
+_KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+$")
+
+
+@dataclass(frozen=True)
+class Param:
+    """One calibrated parameter: the scene keys it sets (all to the same value) and its bounds."""
+
+    keys: tuple[str, ...]
+    lo: float
+    hi: float
+
+    @property
+    def name(self) -> str:
+        return ",".join(self.keys)
+
+
+def parse_param(spec: str) -> Param:
+    """Parse ``KEY=LO:HI`` (``KEY`` may be several dotted keys joined by commas, set together).
+
+    Raises
+    ------
+    ValueError
+        A malformed key, a bound that is not a number, or ``LO >= HI`` (the option is named).
+    """
+    if not isinstance(spec, str) or spec.count("=") != 1:
+        raise ValueError(f"--param {spec!r}: expected KEY=LO:HI, e.g. contact.ball_ball.e_t=0.3:1.0")
+    key, rng = spec.split("=")
+    keys = tuple(k.strip() for k in key.split(","))
+    for k in keys:
+        if not _KEY_RE.match(k):
+            raise ValueError(f"--param {spec!r}: key {k!r} is not a dotted scene key like contact.ball_ball.e_t")
+    parts = rng.split(":")
+    if len(parts) != 2:
+        raise ValueError(f"--param {spec!r}: the range must be LO:HI, two numbers")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ValueError(f"--param {spec!r}: LO and HI must be numbers, got {parts[0]!r} and {parts[1]!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+        raise ValueError(f"--param {spec!r}: need finite LO < HI, got LO = {lo} and HI = {hi}")
+    return Param(keys=keys, lo=lo, hi=hi)
+
+
+def _overrides(params, x) -> dict:
+    return {k: float(v) for p, v in zip(params, x) for k in p.keys}
+
+
+def check_params(scene, params) -> None:
+    """Refuse parameters the scene does not know or whose bounds it refuses, before any run.
+
+    Both bounds of every parameter are validated by :func:`simulator.scene.load_scene`.
+    """
+    from simulator.scene import load_scene
+
+    if not params:
+        raise ValueError("--param: give at least one KEY=LO:HI")
+    names = [k for p in params for k in p.keys]
+    if len(set(names)) != len(names):
+        raise ValueError(f"--param: a key is given twice ({', '.join(names)})")
+    for p in params:
+        for bound in (p.lo, p.hi):
+            ov = _overrides(params, [p.lo + 0.5 * (q.hi - q.lo) if q is not p else bound for q in params])
+            try:
+                load_scene(scene, overrides=ov)
+            except ValueError as exc:
+                raise ValueError(f"--param {p.name}={p.lo}:{p.hi}: the scene refuses {bound}: {exc}") from None
+
+
+# ---------------------------------------------------------------- the optimiser (no simulation)
+
+def search(evaluate, params, *, n_grid: int = 7, maxiter: int = 8, xatol: float | None = None) -> list[dict]:
+    """Minimise a (noisy) distance over the box of ``params``; return every evaluation.
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(points) -> list of (mean, se)`` for a list of points (each a sequence of one
+        value per parameter); it gets a whole batch at once so the batch can run in parallel.
+    params : list of Param
+    n_grid : int
+        Coarse grid points (one parameter only), >= 3.
+    maxiter : int
+        Iterations of the refinement (bounded scalar search) or of Nelder-Mead.
+    xatol : float, optional
+        Absolute tolerance of the refinement; default 1 % of the first range.
+
+    Returns
+    -------
+    list of dict
+        ``x`` (list), ``mean``, ``se``, ``stage`` ("grid", "refine" or "nelder-mead"), in
+        evaluation order; points are never evaluated twice.
+    """
+    from scipy.optimize import minimize, minimize_scalar
+
+    if n_grid < 3:
+        raise ValueError(f"n_grid = {n_grid}: need at least 3 grid points")
+    lo = np.array([p.lo for p in params], float)
+    hi = np.array([p.hi for p in params], float)
+    if xatol is None:
+        xatol = 0.01 * float(hi[0] - lo[0])
+    seen: dict[tuple, dict] = {}
+    history: list[dict] = []
+
+    def run_batch(points, stage):
+        todo = [tuple(float(v) for v in pt) for pt in points]
+        new = [pt for pt in dict.fromkeys(todo) if pt not in seen]
+        if new:
+            for pt, (mean, se) in zip(new, evaluate([list(pt) for pt in new])):
+                rec = {"x": list(pt), "mean": float(mean), "se": float(se), "stage": stage}
+                seen[pt] = rec
+                history.append(rec)
+        return [seen[pt]["mean"] for pt in todo]
+
+    def scalar(v, stage):
+        pt = np.clip(np.atleast_1d(np.asarray(v, float)), lo, hi)
+        m = run_batch([pt], stage)[0]
+        return m if np.isfinite(m) else 1e300
+
+    if len(params) == 1:
+        grid = np.linspace(lo[0], hi[0], int(n_grid))
+        means = np.array(run_batch([[g] for g in grid], "grid"))
+        means = np.where(np.isfinite(means), means, np.inf)
+        i = int(np.argmin(means))
+        a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
+        minimize_scalar(lambda v: scalar(v, "refine"), bounds=(a, b), method="bounded",
+                        options={"maxiter": int(maxiter), "xatol": float(xatol)})
+    else:
+        x0 = 0.5 * (lo + hi)
+        simplex = [x0] + [x0 + 0.25 * (hi - lo) * np.eye(len(params))[j] for j in range(len(params))]
+        run_batch(simplex, "nelder-mead")  # the initial simplex in one parallel batch
+        minimize(lambda v: scalar(v, "nelder-mead"), x0, method="Nelder-Mead", bounds=list(zip(lo, hi)),
+                 options={"maxfev": int(maxiter) * (len(params) + 1), "initial_simplex": np.array(simplex),
+                          "xatol": float(xatol), "fatol": 0.0})
+    return history
+
+
+def noise_interval(history: list[dict], j: int = 0) -> tuple[float, float, float]:
+    """Best value of parameter ``j`` and the range where the distance is within noise of the minimum.
+
+    Returns
+    -------
+    (best, lo, hi) : floats
+        ``best`` is the evaluated point of least mean distance; ``[lo, hi]`` spans the points
+        whose mean is within ``2 * sqrt(se_i**2 + se_best**2)`` of it, widened to the next
+        evaluated value of parameter ``j`` on each side (if any).
+    """
+    ok = [h for h in history if np.isfinite(h["mean"])]
+    if not ok:
+        raise ValueError("no evaluation gave a finite distance")
+    best = min(ok, key=lambda h: h["mean"])
+    near = [h["x"][j] for h in ok
+            if h["mean"] - best["mean"] <= 2.0 * math.hypot(h["se"], best["se"])]
+    a, b = min(near), max(near)
+    xs = np.unique([h["x"][j] for h in ok])
+    below, above = xs[xs < a], xs[xs > b]
+    lo = float(below.max()) if below.size else float(a)
+    hi = float(above.min()) if above.size else float(b)
+    return float(best["x"][j]), lo, hi
+
+
+def quadratic_sigma(history: list[dict], n_points: int = 5) -> dict | None:
+    """Quadratic fit to the ``n_points`` evaluations nearest the best one (one parameter).
+
+    Returns
+    -------
+    dict or None
+        ``x_min`` (vertex), ``curvature`` (second derivative of the distance), ``sigma``
+        (half-width where the quadratic rises by the se of the best point); None when the fit
+        is not convex or there are fewer than 3 points.
+    """
+    ok = [h for h in history if np.isfinite(h["mean"])]
+    if len(ok) < 3:
+        return None
+    best = min(ok, key=lambda h: h["mean"])
+    ok.sort(key=lambda h: abs(h["x"][0] - best["x"][0]))
+    pts = ok[:max(3, n_points)]
+    x = np.array([h["x"][0] for h in pts])
+    y = np.array([h["mean"] for h in pts])
+    if np.unique(x).size < 3:
+        return None
+    c2, c1, _ = np.polyfit(x, y, 2)
+    if not c2 > 0:
+        return None
+    noise = max(best["se"], 1e-300)
+    return {"x_min": float(-c1 / (2 * c2)), "curvature": float(2 * c2), "sigma": float(math.sqrt(noise / c2))}
+
+
+# ---------------------------------------------------------------- one run's distance (on a worker)
+
+def _speeds(tracks, camera, depth_m: float, t_min_s: float) -> np.ndarray:
+    from compare.motion import to_drum_plane
+    from compare.steady import track_speeds
+
+    plane = to_drum_plane(tracks, camera, depth_m)
+    v = track_speeds(plane, pos_cols=("y_m", "z_m"))
+    v = v[v["t_s"] >= t_min_s]
+    return v["speed_mps"].to_numpy(float)
+
+
+def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
+                 camera: dict, t_min_s: float) -> dict:
+    """Run (or reuse) one simulation and return its speed distance to the tracked video.
+
+    Executed on a Dask worker. Never raises: a failed run comes back with ``status`` "failed"
+    and a NaN distance.
+    """
+    import pandas as pd
+
+    from compare.camera import ChamberCamera
+    from compare.geometry import MillGeometry
+    from compare.metrics import wasserstein_1d
+    from compare.observe import observe_trajectories
+    from simulator.sweep import execute_run
+
+    rec = execute_run(base, overrides, runs_dir, key)
+    if rec["status"] == "failed":
+        return {"key": key, "status": "failed", "error": rec.get("error"), "distance": math.nan}
+    run = Path(runs_dir) / key
+    try:
+        scene = json.loads((run / "scene.json").read_text())
+        drum = scene["drum"]
+        geom = MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
+        radius = float(scene["balls"]["radius_m"])
+        cam = ChamberCamera.from_dict(camera)
+        traj = pd.read_parquet(run / "trajectories.parquet")
+        seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
+        sim = _speeds(seen, cam, radius, t_min_s)
+        if sim.size < 2:
+            raise ValueError(f"only {sim.size} simulated speeds seen after t = {t_min_s} s")
+        return {"key": key, "status": rec["status"], "distance": wasserstein_1d(sim, tracked_speeds),
+                "n_simulated": int(sim.size)}
+    except Exception as exc:  # recorded, the search goes on
+        return {"key": key, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "distance": math.nan}
+
+
+# ---------------------------------------------------------------- the driver
+
+def _set_dotted(tree: dict, dotted: str, value) -> None:
+    node = tree
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = value
+
+
+def _camera_dict(camera, video, scene_doc: dict) -> dict:
+    from compare.camera import ChamberCamera, fit_camera_from_image
+
+    if camera is not None:
+        d = camera
+        if not isinstance(camera, dict):
+            path = Path(camera)
+            if not path.is_file():
+                raise FileNotFoundError(f"--camera {path}: file not found")
+            d = json.loads(path.read_text())
+        if isinstance(d.get("camera"), dict):
+            d = d["camera"]
+        return ChamberCamera.from_dict(d).to_dict()
+    if video is None:
+        raise ValueError("--video: give the tracked video (to fit the camera on) or a camera JSON")
+    from compare.frames import read_frame
+
+    drum = scene_doc.get("drum") or {}
+    if "radius_m" not in drum:
+        raise ValueError("SCENE: has no [drum] radius_m; the camera fit needs the drum radius")
+    wall_x = 0.5 * float(drum.get("length_m", 0.0))
+    fit = fit_camera_from_image(read_frame(video, 0), float(drum["radius_m"]), wall_x_m=wall_x)
+    return fit.camera.to_dict()
+
+
+def calibrate(
+    scene,
+    tracks,
+    out_dir,
+    *,
+    params,
+    video=None,
+    camera=None,
+    replicates: int = 3,
+    first_seed: int = 1,
+    t_min_s: float = 0.0,
+    n_grid: int = 7,
+    maxiter: int = 8,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    force: bool = False,
+    progress: bool | None = None,
+    plot: bool = True,
+) -> dict:
+    """Find the parameter values whose runs are closest to a tracked chamber video.
+
+    Parameters
+    ----------
+    scene : str or Path
+        Base scene TOML (a mill drum; no rotor in this version).
+    tracks : str, Path or DataFrame
+        Tracks of the video (``frame, t_s, particle, x_px, y_px``), pixels.
+    out_dir : str or Path
+        Output folder; must not exist unless ``force``.
+    params : list of Param or str
+        Parameters and bounds (``"contact.ball_ball.e_t=0.3:1.0"``).
+    video, camera :
+        The camera model: a JSON (dict/path, a renderer ``truth.json`` works) or fitted from
+        frame 0 of ``video``.
+    replicates : int
+        Seeds per parameter point (``first_seed ...``); the distance is their mean.
+    t_min_s : float
+        Ignore speeds before this time, s (both sides), e.g. the initial fall.
+    n_grid, maxiter :
+        As in :func:`search`.
+    scheduler : str, optional
+        Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
+    force : bool
+        Replace an existing ``out_dir``.
+    progress : bool, optional
+        Progress bar over runs on stderr (default: when stderr is a terminal).
+    plot : bool
+        Write ``distance.png``.
+
+    Returns
+    -------
+    dict
+        The content of ``calibration.json`` plus ``out_dir``.
+    """
+    import pandas as pd
+    from tqdm import tqdm
+
+    from compare.camera import ChamberCamera
+    from compare.pipeline import TRACK_COLUMNS, _read_table
+    from simulator.sweep import code_version, run_key
+
+    scene = Path(scene)
+    out_dir = Path(out_dir)
+    if not scene.is_file():
+        raise FileNotFoundError(f"SCENE {scene}: file not found")
+    params = [parse_param(p) if isinstance(p, str) else p for p in params]
+    if int(replicates) != replicates or replicates < 1:
+        raise ValueError(f"--replicates {replicates}: must be an integer >= 1")
+    if out_dir.exists() and not force:
+        raise FileExistsError(f"--out {out_dir}: exists; choose a new folder or pass --force")
+    check_params(scene, params)
+    trk = _read_table(tracks, "TRACKS", TRACK_COLUMNS)
+    scene_doc = tomllib.loads(scene.read_text())
+    if scene_doc.get("rotor"):
+        raise ValueError(f"SCENE {scene}: has a rotor, which calibrate cannot observe yet (drum scenes only)")
+    cam_d = _camera_dict(camera, video, scene_doc)
+    radius = float((scene_doc.get("balls") or {}).get("radius_m", 0.0025))
+    tracked = _speeds(trk, ChamberCamera.from_dict(cam_d), radius, t_min_s)
+    if tracked.size < 2:
+        raise ValueError(f"TRACKS: only {tracked.size} speeds after t = {t_min_s} s; tracks need runs of 3 frames")
+    if progress is None:
+        progress = sys.stderr.isatty()
+
+    seeds = [int(first_seed) + i for i in range(int(replicates))]
+    version = code_version()
+    tmp = out_dir.with_name(f".{out_dir.name}.{uuid.uuid4().hex[:8]}.partial")
+    runs_dir = tmp / "runs"
+    runs_dir.mkdir(parents=True)
+    old_runs = out_dir / "runs"
+    if force and old_runs.is_dir():  # reuse the runs of an earlier calibration
+        for d in old_runs.iterdir():
+            if (d / "summary.json").is_file():
+                shutil.copytree(d, runs_dir / d.name)
+
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    bar = tqdm(desc="calibrate runs", unit="run", disable=not progress, file=sys.stderr)
+    per_seed: dict[tuple, list] = {}
+    try:
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            client = Client(cluster)
+        tracked_f = client.scatter(tracked, broadcast=True)
+
+        def evaluate(points):
+            futs = []
+            for pt in points:
+                for s in seeds:
+                    ov = _overrides(params, pt)
+                    ov["scene.seed"] = s
+                    doc = json.loads(json.dumps(scene_doc))
+                    for k, v in ov.items():
+                        _set_dotted(doc, k, v)
+                    key = run_key(doc, s, scene.parent, version)
+                    futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
+                                              cam_d, float(t_min_s), key=f"ballmill-calib-{key}", pure=False))
+            recs = []
+            for f in futs:
+                recs.append(f.result())
+                bar.update(1)
+            out = []
+            for i, pt in enumerate(points):
+                r = recs[i * len(seeds):(i + 1) * len(seeds)]
+                per_seed[tuple(float(v) for v in pt)] = r
+                d = np.array([x["distance"] for x in r], float)
+                if np.all(np.isfinite(d)):
+                    se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
+                    out.append((float(d.mean()), se))
+                else:
+                    out.append((math.nan, math.nan))
+            return out
+
+        history = search(evaluate, params, n_grid=n_grid, maxiter=maxiter)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        bar.close()
+        try:
+            client.close()
+        except NameError:
+            pass
+        if cluster is not None:
+            cluster.close()
+
+    try:
+        if not any(np.isfinite(h["mean"]) for h in history):
+            errs = {r.get("error") for rs in per_seed.values() for r in rs if r.get("error")}
+            raise ValueError(f"every run failed; first error: {sorted(errs)[0] if errs else 'unknown'}")
+        for h in history:
+            h["seeds"] = [{"seed": s, **r} for s, r in zip(seeds, per_seed[tuple(h["x"])])]
+        results = {}
+        for j, p in enumerate(params):
+            best, lo, hi = noise_interval(history, j)
+            results[p.name] = {"best": best, "interval": [lo, hi], "bounds": [p.lo, p.hi]}
+        if len(params) == 1:
+            results[params[0].name]["quadratic"] = quadratic_sigma(history)
+        doc = {
+            "scene": str(scene), "tracks": str(tracks) if not isinstance(tracks, pd.DataFrame) else "<DataFrame>",
+            "metric": "W1 of in-plane speeds (m/s), observed simulated balls vs tracked balls, mean over seeds",
+            "optimiser": "grid + scipy minimize_scalar (bounded)" if len(params) == 1
+            else "scipy minimize (Nelder-Mead, bounded)",
+            "interval_rule": "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the "
+                             "next evaluated point on each side",
+            "seeds": seeds, "t_min_s": float(t_min_s), "camera": cam_d, "n_tracked_speeds": int(tracked.size),
+            "parameters": results, "evaluations": history,
+        }
+        (tmp / "calibration.json").write_text(json.dumps(doc, indent=1, allow_nan=True))
+        if plot:
+            plot_distance(history, params, results, tmp / "distance.png")
+        if out_dir.exists():
+            shutil.rmtree(out_dir)
+        tmp.rename(out_dir)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    doc["out_dir"] = str(out_dir)
+    return doc
+
+
+def plot_distance(history, params, results, path) -> None:
+    """Mean distance (with its se) against each parameter; best value and interval marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(params), 1, figsize=(6, 3.2 * len(params)), squeeze=False)
+    for j, (ax, p) in enumerate(zip(axes[:, 0], params)):
+        ok = sorted((h for h in history if np.isfinite(h["mean"])), key=lambda h: h["x"][j])
+        x = [h["x"][j] for h in ok]
+        ax.errorbar(x, [h["mean"] for h in ok], yerr=[h["se"] for h in ok], fmt="o-" if len(params) == 1 else "o",
+                    ms=4, capsize=2, label="mean over seeds +- se")
+        r = results[p.name]
+        ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
+        ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3g}")
+        ax.set_xlabel(p.name)
+        ax.set_ylabel("W1 of speeds, m/s")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,184 @@
+"""Calibration: the optimiser on cheap synthetic distances, the interval rules, argument checks.
+
+The end-to-end run on a tiny drum (a run with known e_t as the experiment) is marked slow.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+import pytest
+
+from compare.calibrate import Param, check_params, noise_interval, parse_param, quadratic_sigma, search
+
+DRUM = """
+[scene]
+type = "mill"
+duration_s = 0.4
+seed = 1
+[balls]
+count = 80
+radius_m = 0.0025
+density_kg_m3 = 7800.0
+speed_mps = 1.0
+[drum]
+radius_m = 0.03
+length_m = 0.02
+[gravity]
+g_mps2 = 9.81
+[contact.ball_ball]
+e_n = 0.8
+e_t = 0.6
+[contact.ball_wall]
+e_n = 0.8
+e_t = 0.6
+[output]
+frame_interval_s = 0.004
+"""
+
+
+def _synthetic(f, noise=0.0, seed=0, calls=None):
+    """evaluate(points) for a distance f(x) plus Gaussian noise of the given se."""
+    rng = np.random.default_rng(seed)
+
+    def evaluate(points):
+        if calls is not None:
+            calls.append([list(p) for p in points])
+        return [(f(np.asarray(p, float)) + noise * rng.standard_normal(), noise) for p in points]
+
+    return evaluate
+
+
+def test_search_1d_finds_minimum_between_grid_points():
+    # 0.37 is not a grid point of linspace(0, 1, 7): the nearest one is 0.0367 away,
+    # so a search that stops at the grid fails the 0.005 tolerance
+    calls = []
+    hist = search(_synthetic(lambda x: (x[0] - 0.37) ** 2 + 1.0, calls=calls), [Param(("a.b",), 0.0, 1.0)],
+                  n_grid=7, maxiter=20, xatol=1e-4)
+    best = min(hist, key=lambda h: h["mean"])
+    assert abs(best["x"][0] - 0.37) < 0.005
+    # the grid goes out as one batch (parallel on Dask), points are never evaluated twice
+    assert calls[0] == [[g] for g in np.linspace(0, 1, 7)]
+    xs = [tuple(h["x"]) for h in hist]
+    assert len(xs) == len(set(xs))
+    assert all(0.0 <= h["x"][0] <= 1.0 for h in hist)
+
+
+def test_search_1d_agrees_with_brute_force_on_asymmetric_function():
+    # naive reference: the argmin over a dense grid
+    f = lambda x: abs(x[0] - 2.3) ** 1.5 + 0.2 * (x[0] - 2.3)  # noqa: E731 (asymmetric, non-quadratic)
+    dense = np.linspace(1.0, 4.0, 30001)
+    ref = dense[np.argmin([f(np.array([v])) for v in dense])]
+    hist = search(_synthetic(f), [Param(("a.b",), 1.0, 4.0)], n_grid=9, maxiter=25, xatol=1e-4)
+    best = min(hist, key=lambda h: h["mean"])
+    assert abs(best["x"][0] - ref) < 2e-3
+
+
+def test_search_1d_minimum_at_a_bound():
+    hist = search(_synthetic(lambda x: x[0]), [Param(("a.b",), 0.2, 0.9)], n_grid=5, maxiter=20, xatol=1e-4)
+    best = min(hist, key=lambda h: h["mean"])
+    assert best["x"][0] == pytest.approx(0.2, abs=1e-3)
+
+
+def test_search_nelder_mead_two_parameters_within_bounds():
+    f = lambda x: (x[0] - 0.3) ** 2 + 3 * (x[1] - 0.7) ** 2  # noqa: E731
+    params = [Param(("a.b",), 0.0, 1.0), Param(("c.d",), 0.0, 1.0)]
+    hist = search(_synthetic(f), params, maxiter=60, xatol=1e-4)
+    best = min(hist, key=lambda h: h["mean"])
+    assert best["x"] == pytest.approx([0.3, 0.7], abs=0.01)
+    assert all(0 <= h["x"][0] <= 1 and 0 <= h["x"][1] <= 1 for h in hist)
+    assert {h["stage"] for h in hist} == {"nelder-mead"}
+
+
+def test_noisy_search_interval_contains_truth():
+    hits = 0
+    for seed in range(10):
+        hist = search(_synthetic(lambda x: 0.5 * (x[0] - 0.62) ** 2, noise=0.002, seed=seed),
+                      [Param(("a.b",), 0.0, 1.0)], n_grid=7, maxiter=10)
+        best, lo, hi = noise_interval(hist)
+        assert lo <= best <= hi
+        hits += lo <= 0.62 <= hi
+    assert hits >= 9
+
+
+def test_noise_interval_naive_rule():
+    hist = [{"x": [x], "mean": m, "se": 0.1} for x, m in zip([0.0, 0.25, 0.5, 0.75, 1.0], [5, 2, 0.9, 1.05, 4])]
+    # within 2*hypot(0.1, 0.1) = 0.283 of 0.9: x = 0.5 and 0.75 -> widened to the neighbours 0.25 and 1.0
+    assert noise_interval(hist) == (0.5, 0.25, 1.0)
+    hist[3]["mean"] = 1.3
+    assert noise_interval(hist) == (0.5, 0.25, 0.75)
+    hist[2]["mean"] = float("nan")  # failed evaluations are ignored
+    assert noise_interval(hist)[0] == 0.75  # 1.3 is now the least mean
+
+
+def test_quadratic_sigma_exact_parabola():
+    hist = [{"x": [x], "mean": 2 * (x - 0.4) ** 2 + 1, "se": 0.02} for x in np.linspace(0, 1, 9)]
+    q = quadratic_sigma(hist)
+    assert q["x_min"] == pytest.approx(0.4)
+    assert q["curvature"] == pytest.approx(4.0)
+    assert q["sigma"] == pytest.approx(math.sqrt(0.02 / 2))
+    flat = [{"x": [x], "mean": -x * x, "se": 0.1} for x in (0.0, 0.5, 1.0)]
+    assert quadratic_sigma(flat) is None
+
+
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("contact.ball_ball.e_t", "KEY=LO:HI"),
+        ("e_t=0.1:0.9", "'e_t'"),
+        ("contact.ball_ball.e_t=0.9:0.1", "LO < HI"),
+        ("contact.ball_ball.e_t=0.5:0.5", "LO < HI"),
+        ("contact.ball_ball.e_t=a:0.5", "numbers"),
+        ("contact.ball_ball.e_t=0.1:0.5:0.9", "LO:HI"),
+    ],
+)
+def test_parse_param_errors(spec, words):
+    with pytest.raises(ValueError, match="--param") as exc:
+        parse_param(spec)
+    assert words in str(exc.value)
+
+
+def test_parse_param_several_keys():
+    p = parse_param("contact.ball_ball.e_t,contact.ball_wall.e_t=0.2:1")
+    assert p.keys == ("contact.ball_ball.e_t", "contact.ball_wall.e_t") and (p.lo, p.hi) == (0.2, 1.0)
+
+
+def test_check_params_names_unknown_key_and_bad_bound(tmp_path):
+    scene = tmp_path / "drum.toml"
+    scene.write_text(DRUM)
+    check_params(scene, [parse_param("contact.ball_ball.e_t=0.2:1.0")])
+    with pytest.raises(ValueError, match="contact.ball_ball.e_x.*e_x"):
+        check_params(scene, [parse_param("contact.ball_ball.e_x=0.2:1.0")])
+    with pytest.raises(ValueError, match="refuses 1.5.*e_t"):
+        check_params(scene, [parse_param("contact.ball_ball.e_t=0.2:1.5")])
+    with pytest.raises(ValueError, match="twice"):
+        check_params(scene, [parse_param("contact.ball_ball.e_t=0.2:1"), parse_param("contact.ball_ball.e_t=0:1")])
+
+
+def test_calibrate_refuses_before_any_run(tmp_path):
+    from compare.calibrate import calibrate
+
+    scene = tmp_path / "drum.toml"
+    scene.write_text(DRUM)
+    tracks = tmp_path / "tracks.csv"
+    tracks.write_text("frame,t_s,particle,x_px,y_px\n0,0,0,1,1\n")
+    (tmp_path / "out").mkdir()
+    with pytest.raises(FileExistsError, match="--out"):
+        calibrate(scene, tracks, tmp_path / "out", params=["contact.ball_ball.e_t=0:1"], camera={})
+    with pytest.raises(ValueError, match="--replicates"):
+        calibrate(scene, tracks, tmp_path / "o2", params=["contact.ball_ball.e_t=0:1"], replicates=0)
+    with pytest.raises(FileNotFoundError, match="SCENE"):
+        calibrate(tmp_path / "none.toml", tracks, tmp_path / "o2", params=["contact.ball_ball.e_t=0:1"])
+    assert not (tmp_path / "o2").exists()
+
+
+def test_cli_registers_calibrate():
+    from compare.calibrate_cli import register
+
+    parser = argparse.ArgumentParser()
+    register(parser.add_subparsers())
+    args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--video", "v", "--param", "a.b=0:1",
+                              "--param", "c.d=1:2", "--out", "o", "--replicates", "4"])
+    assert args.param == ["a.b=0:1", "c.d=1:2"] and args.replicates == 4 and callable(args.func)

@@ -182,3 +182,43 @@ def test_cli_registers_calibrate():
     args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--video", "v", "--param", "a.b=0:1",
                               "--param", "c.d=1:2", "--out", "o", "--replicates", "4"])
     assert args.param == ["a.b=0:1", "c.d=1:2"] and args.replicates == 4 and callable(args.func)
+
+
+@pytest.mark.slow
+def test_calibrate_recovers_known_e_t_on_tiny_drum(tmp_path):
+    """80 balls fall into a 3 cm drum for 0.4 s; the "experiment" is seed 100 with e_t = 0.6 on both
+    contact types, observed through the camera model (not rendered). 4 replicate seeds per point,
+    6-point grid then bounded refinement (12 points, 48 runs), 2 local workers: recovered
+    e_t = 0.553, interval [0.2, 0.8] (quadratic vertex 0.569, sigma 0.029), about 10 s."""
+    import json
+
+    import pandas as pd
+
+    from compare.calibrate import calibrate
+    from compare.camera import ChamberCamera
+    from compare.geometry import MillGeometry
+    from compare.observe import observe_trajectories
+    from simulator import simulate
+
+    scene = tmp_path / "drum.toml"
+    scene.write_text(DRUM)
+    truth = 0.6
+    simulate(scene, tmp_path / "exp", overrides={"contact.ball_ball.e_t": truth, "contact.ball_wall.e_t": truth,
+                                                 "scene.seed": 100}, progress=False)
+    cam = ChamberCamera(px_per_m=5000.0, cx_px=200.0, cy_px=200.0, wall_x_m=0.01, width_px=400, height_px=400)
+    traj = pd.read_parquet(tmp_path / "exp" / "trajectories.parquet")
+    seen = observe_trajectories(traj, cam, MillGeometry(drum_radius_m=0.03, drum_length_m=0.02), 0.0025,
+                                depth_m=0.02)
+    seen[["frame", "t_s", "particle", "x_px", "y_px", "r_px"]].to_csv(tmp_path / "tracks.csv", index=False)
+
+    doc = calibrate(scene, tmp_path / "tracks.csv", tmp_path / "out",
+                    params=["contact.ball_ball.e_t,contact.ball_wall.e_t=0.0:1.0"], camera=cam.to_dict(),
+                    replicates=4, n_grid=6, maxiter=6, n_workers=2, progress=False)
+    r = doc["parameters"]["contact.ball_ball.e_t,contact.ball_wall.e_t"]
+    lo, hi = r["interval"]
+    assert abs(r["best"] - truth) < 0.05
+    assert lo <= truth <= hi
+    on_disk = json.loads((tmp_path / "out" / "calibration.json").read_text())
+    assert on_disk["parameters"] == json.loads(json.dumps(doc["parameters"]))
+    assert (tmp_path / "out" / "distance.png").stat().st_size > 0
+    assert len(list((tmp_path / "out" / "runs").iterdir())) == 4 * len(doc["evaluations"])

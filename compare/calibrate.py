@@ -109,7 +109,7 @@ def check_params(scene, params) -> None:
         raise ValueError(f"--param: a key is given twice ({', '.join(names)})")
     for p in params:
         for bound in (p.lo, p.hi):
-            ov = _overrides(params, [p.lo + 0.5 * (q.hi - q.lo) if q is not p else bound for q in params])
+            ov = _overrides([p], [bound])  # one parameter at a time, so the message names the right one
             try:
                 load_scene(scene, overrides=ov)
             except ValueError as exc:

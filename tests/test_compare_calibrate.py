@@ -149,6 +149,10 @@ def test_check_params_names_unknown_key_and_bad_bound(tmp_path):
     scene = tmp_path / "drum.toml"
     scene.write_text(DRUM)
     check_params(scene, [parse_param("contact.ball_ball.e_t=0.2:1.0")])
+    # each parameter is checked on its own, so the refused one is named
+    check_params(scene, [parse_param("contact.ball_ball.e_t=0:1"), parse_param("contact.ball_ball.e_n=0.6:0.95")])
+    with pytest.raises(ValueError, match="contact.ball_ball.e_n=0.6:1.5"):
+        check_params(scene, [parse_param("contact.ball_ball.e_t=0:1"), parse_param("contact.ball_ball.e_n=0.6:1.5")])
     with pytest.raises(ValueError, match="contact.ball_ball.e_x.*e_x"):
         check_params(scene, [parse_param("contact.ball_ball.e_x=0.2:1.0")])
     with pytest.raises(ValueError, match="refuses 1.5.*e_t"):

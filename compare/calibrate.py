@@ -414,7 +414,7 @@ def calibrate(
 
     from distributed import Client, LocalCluster
 
-    cluster = None
+    cluster = client = None
     bar = tqdm(desc="calibrate runs", unit="run", disable=not progress, file=sys.stderr)
     per_seed: dict[tuple, list] = {}
     try:
@@ -460,10 +460,8 @@ def calibrate(
         raise
     finally:
         bar.close()
-        try:
+        if client is not None:
             client.close()
-        except NameError:
-            pass
         if cluster is not None:
             cluster.close()
 

@@ -31,6 +31,7 @@ CLI_MODULES = (
     "simulator.cli",
     "simulator.sweep_cli",
     "compare.cli",
+    "compare.calibrate_cli",
 )
 
 

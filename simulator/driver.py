@@ -102,6 +102,7 @@ def build_system(scene):
     t = scene.type
     g = scene.g_mps2
     walls = []
+    rotor = None
     if t == "box":
         size = np.array(cfg["box"]["size_m"])
         per = cfg["box"]["periodic"]
@@ -125,7 +126,14 @@ def build_system(scene):
     else:
         rd = cfg["drum"]["radius_m"]
         half = 0.5 * cfg["drum"]["length_m"]
-        pos = initial.drum_positions(rd, 2 * half, n, r, rng)
+        rotor = None
+        if "rotor" in cfg:
+            from simulator.rotor_geometry import rotor_from_dict
+
+            rotor = rotor_from_dict(cfg["rotor"])
+            pos = _clear_of_rotor(initial, rotor, rd, 2 * half, n, r, rng)
+        else:
+            pos = initial.drum_positions(rd, 2 * half, n, r, rng)
         walls.append((WallKind.DRUM, Contact.BALL_DRUM, (rd,)))
         walls.append((WallKind.PLANE, Contact.BALL_WALL, (1.0, 0.0, 0.0, -half)))
         walls.append((WallKind.PLANE, Contact.BALL_WALL, (-1.0, 0.0, 0.0, -half)))
@@ -155,7 +163,38 @@ def build_system(scene):
         tc_s=c["tc_s"], v_rest_mps=c["v_rest_mps"], v_wake_mps=c["v_wake_mps"],
         cos_support=0.0 if c["support_angle_deg"] == 90.0 else math.cos(math.radians(c["support_angle_deg"])),
         hist_edges_log10=(il[0], il[1], il[2]), log_capacity=100_000 if o["events"] else 0,
+        rotor=rotor if t == "mill" else None,
     ), n_frames
+
+
+def _rotor_clearance(rotor, pos):
+    """Smallest signed distance (m) of each point of ``pos`` (M, 3) from the rotor at t = 0."""
+    from simulator.rotor_geometry import blade_signed_distance
+
+    d = np.hypot(pos[:, 1], pos[:, 2]) - rotor.hub_radius_m
+    for k in range(rotor.n_blades):
+        dk = np.array([blade_signed_distance(p[0], p[1], p[2], rotor.theta0_rad[k], rotor.half_thickness_m[k],
+                                             rotor.root_radius_m[k], rotor.tip_radius_m[k], rotor.x_lo_m[k],
+                                             rotor.x_hi_m[k])[0] for p in pos])
+        d = np.minimum(d, dk)
+    return d
+
+
+def _clear_of_rotor(initial, rotor, drum_radius, length, n, r, rng):
+    """``n`` drum positions that keep a gap from the rotor at t = 0 (draws more sites, drops the blocked)."""
+    want = n
+    for _ in range(6):
+        try:
+            pos = initial.drum_positions(drum_radius, length, want, r, rng)
+        except ValueError:
+            break
+        ok = _rotor_clearance(rotor, pos) > r * (1.0 + 1e-6)
+        if ok.sum() >= n:
+            keep = rng.choice(np.flatnonzero(ok), size=n, replace=False)
+            return pos[np.sort(keep)]
+        want = int(want * 1.25 * n / max(ok.sum(), 1)) + 1
+    raise ValueError(f"[balls] count = {n}: that many balls do not fit around the rotor without overlap "
+                     "(use fewer balls, a bigger drum or a smaller rotor)")
 
 
 def _stops(duration, interval, frames):

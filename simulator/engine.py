@@ -60,6 +60,7 @@ from simulator.kinds import (
     K_BALL,
     K_CELL,
     K_NONE,
+    K_RECHECK,
     K_WALL,
     L_MAX_OVERLAP,
     L_NEG_D,
@@ -92,7 +93,10 @@ from simulator.kinds import (
     T_SMOOTH,
     WALL_DRUM,
     WALL_PLANE,
+    WALL_ROTOR,
 )
+from simulator.rotor_geometry import FEATURE_HUB, blade_signed_distance, hub_signed_distance
+from simulator.rotor_predict import OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERLAP, predict_rotor
 from simulator.predict import (
     boundary_time,
     drum_time,
@@ -137,11 +141,19 @@ class Sched(NamedTuple):
 
 
 class Walls(NamedTuple):
-    """Walls; a rotor will be one more kind."""
+    """Walls; the rotor is one more kind (``WALL_ROTOR``) whose geometry lives in ``rot_*``.
+
+    Without a rotor ``rot_bl`` has zero columns and no rotor prediction is made.
+    """
 
     kind: np.ndarray  #: (W,) int64 ``kinds.WallKind``
     contact: np.ndarray  #: (W,) int64 ``kinds.Contact`` for laws and ledger
     par: np.ndarray  #: (W, 4) geometry (see ``kinds.WallKind``)
+    rot_prm: np.ndarray  #: (3,) rotor speed about +x (rad/s), hub radius (m), index of the rotor wall
+    rot_bl: np.ndarray  #: (6, NB) per blade: theta0 (rad), half thickness, root, tip radius, x_lo, x_hi (m)
+    rot_out: np.ndarray  #: (OUT_SIZE,) scratch of the rotor prediction
+    rot_r: np.ndarray  #: (3,) scratch: ball centre, m
+    rot_v: np.ndarray  #: (3,) scratch: ball velocity, m/s
 
 
 class Laws(NamedTuple):
@@ -246,6 +258,74 @@ def wall_time(walls, w, g, radius, x, y, z, vx, vy, vz, t_hi):
     return INF
 
 
+@njit(cache=True)
+def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
+    """Earliest approaching rotor contact of a ball within ``hor`` (s) from ``t`` (s).
+
+    Returns
+    -------
+    dt : float
+        Time from ``t`` to the contact or to the re-check (INF: none within ``hor``).
+    kind : int
+        ``K_WALL`` (contact), ``K_RECHECK`` (search must resume at ``t + dt``) or ``K_NONE``.
+    """
+    r = walls.rot_r
+    v = walls.rot_v
+    r[0] = x
+    r[1] = y
+    r[2] = z
+    v[0] = vx
+    v[1] = vy
+    v[2] = vz
+    bl = walls.rot_bl
+    out = walls.rot_out
+    st = predict_rotor(r, v, t, t + hor, radius, g, walls.rot_prm[0], walls.rot_prm[1], bl[0], bl[1],
+                       bl[2], bl[3], bl[4], bl[5], out)
+    if st == STATUS_NONE:
+        return INF, K_NONE
+    if st == STATUS_HIT:
+        return max(out[OUT_T] - t, 0.0), K_WALL
+    if st == STATUS_OVERLAP:
+        return 0.0, K_WALL  # deep inside a blade: pushed out now (booked as overlap)
+    return max(out[OUT_T] - t, 0.0), K_RECHECK
+
+
+@njit(cache=True)
+def rotor_contact(walls, x, y, z, t):
+    """Closest rotor feature of a ball centred at (x, y, z) at time ``t`` (s).
+
+    Returns
+    -------
+    d : float
+        Signed distance of the centre from the rotor surface (m); contact at ``d = radius``.
+    nx, ny, nz : float
+        Unit normal from the rotor towards the ball centre.
+    feature : int
+        ``FEATURE_HUB`` or the blade feature code.
+    """
+    d = hub_signed_distance(y, z, walls.rot_prm[1])
+    rho = np.sqrt(y * y + z * z)
+    nx = 0.0
+    ny = 0.0
+    nz = 1.0
+    if rho > 0.0:
+        ny = y / rho
+        nz = z / rho
+    feat = FEATURE_HUB
+    bl = walls.rot_bl
+    om = walls.rot_prm[0]
+    for k in range(bl.shape[1]):
+        dk, kx, ky, kz, fk = blade_signed_distance(x, y, z, bl[0, k] + om * t, bl[1, k], bl[2, k], bl[3, k],
+                                                    bl[4, k], bl[5, k])
+        if dk < d:
+            d = dk
+            nx = kx
+            ny = ky
+            nz = kz
+            feat = fk
+    return d, nx, ny, nz, feat
+
+
 # --------------------------------------------------------------------- prediction
 
 
@@ -314,7 +394,7 @@ def stencil(gr, s, c, pax, pdir):
 
 
 @njit(cache=True)
-def predict_resting(b, gr, s, rec, i, t):
+def predict_resting(b, gr, s, walls, rec, i, t):
     """Candidate of a resting ball: the first moving neighbour that will hit it.
 
     Each moving neighbour j is searched only up to its own next event, after
@@ -347,10 +427,22 @@ def predict_resting(b, gr, s, rec, i, t):
                         kind = K_BALL
                         part = j
             j = gr.nxt[j]
+    if walls.rot_bl.shape[1] > 0:
+        # a resting ball is a fixed sphere: a blade reaches it within one turn or never
+        om = abs(walls.rot_prm[0])
+        hor = best
+        if hor == INF:
+            hor = 2.0 * np.pi / om * 1.0001 if om > 0.0 else 0.0
+        if hor > 0.0:
+            tt, kk = rotor_time(walls, rec.prm[P_RADIUS], 0.0, xi, yi, zi, 0.0, 0.0, 0.0, t, hor)
+            if tt < best:
+                best = tt
+                kind = kk
+                part = int(walls.rot_prm[2])
     s.cand_t[i] = t + best
     s.cand_kind[i] = kind
     s.cand_p[i] = part
-    s.cand_pc[i] = b.count[part] if part >= 0 else 0
+    s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
     s.cross_t[i] = INF
     schedule(s, i)
 
@@ -367,7 +459,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         (``pax`` axis, ``pdir`` direction), plus every wall.
     """
     if b.resting[i]:
-        predict_resting(b, gr, s, rec, i, t)
+        predict_resting(b, gr, s, walls, rec, i, t)
         return
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]
@@ -471,6 +563,20 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             best = tt
             kind = K_WALL
             part = w
+    if walls.rot_bl.shape[1] > 0:
+        # searched only up to the ball's earliest other event; an open horizon is cut and re-checked
+        hor = min(best, best_cross)
+        cut = hor == INF
+        if cut:
+            hor = 1.0
+        tt, kk = rotor_time(walls, radius, g, xi, yi, zi, vxi, vyi, vzi, t, hor)
+        if kk == K_NONE and cut:
+            tt = hor
+            kk = K_RECHECK
+        if kk != K_NONE and tt <= best:
+            best = tt
+            kind = kk
+            part = int(walls.rot_prm[2])
     s.cand_t[i] = t + best
     s.cand_kind[i] = kind
     s.cand_p[i] = part
@@ -643,7 +749,7 @@ def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
     maybe_rest(b, rec, i, nx, ny, nz)
     hop(b, rec, i, nx, ny, nz)
     predict(b, gr, s, walls, rec, i, t, False, 0, 0)
-    predict_resting(b, gr, s, rec, j, t)
+    predict_resting(b, gr, s, walls, rec, j, t)
 
 
 @njit(cache=True)
@@ -701,8 +807,77 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
 
 
 @njit(cache=True)
+def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
+    """Ball ``i`` hits the turning rotor (wall ``w``) at time ``t`` (s).
+
+    The response is the moving-wall one of :func:`simulator.response.ball_wall` with the surface
+    velocity ``Omega x_hat x r_c`` at the contact point; its work ``W`` goes to ``L_WALL_WORK``.
+    A resting ball is woken first (with the resting balls on top of it). After a blade hit the
+    ball leaves the blade at least at ``v_rest`` relative to the surface; the kinetic energy this
+    adds is booked as rotor work, so the ledger stays closed. A hub hit rests and hops like a
+    drum hit (the hub surface moves only tangentially).
+    """
+    g = rec.prm[P_G]
+    radius = rec.prm[P_RADIUS]
+    m = rec.prm[P_MASS]
+    nwoken = 0
+    if b.resting[i]:
+        nwoken = wake(b, gr, s, rec, i, t)
+    advance(b, g, i, t)
+    x = b.pos[i, 0]
+    y = b.pos[i, 1]
+    z = b.pos[i, 2]
+    d, nx, ny, nz, feat = rotor_contact(walls, x, y, z, t)
+    ov = radius - d
+    if ov > rec.led[L_MAX_OVERLAP]:
+        rec.led[L_MAX_OVERLAP] = ov
+    om = walls.rot_prm[0]
+    cy = y - d * ny
+    cz = z - d * nz
+    uy = -om * cz
+    uz = om * cy
+    c = walls.contact[w]
+    gn_in = -((b.vel[i, 0]) * nx + (b.vel[i, 1] - uy) * ny + (b.vel[i, 2] - uz) * nz)
+    if gn_in <= 0.0 and ov < 0.5 * radius:
+        # receding within round-off (the prediction's tolerance): nothing to do, look again
+        predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+        for k in range(1, nwoken):
+            predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
+        return
+    e = restitution(laws, c, gn_in)
+    tmode = laws.tmode[c] if rec.flg[F_HAS_SPIN] else T_SMOOTH
+    gn, gt, dd, work = ball_wall(
+        b.vel, b.spin, i, nx, ny, nz, 0.0, uy, uz, e, tmode, laws.tprm[c], m, radius, rec.prm[P_Q],
+    )
+    rec.led[L_WALL_WORK] += work
+    book(rec, c, t, i, w, gn, e, gt, dd)
+    b.count[i] += 1
+    b.last_t[i] = t
+    if feat == FEATURE_HUB:
+        maybe_rest(b, rec, i, nx, ny, nz)
+        hop(b, rec, i, nx, ny, nz)
+    else:
+        v_min = rec.prm[P_V_REST]
+        gn_out = b.vel[i, 0] * nx + (b.vel[i, 1] - uy) * ny + (b.vel[i, 2] - uz) * nz
+        if gn_out < v_min:
+            e0 = b.vel[i, 0] ** 2 + b.vel[i, 1] ** 2 + b.vel[i, 2] ** 2
+            dv = v_min - gn_out
+            b.vel[i, 0] += dv * nx
+            b.vel[i, 1] += dv * ny
+            b.vel[i, 2] += dv * nz
+            e1 = b.vel[i, 0] ** 2 + b.vel[i, 1] ** 2 + b.vel[i, 2] ** 2
+            rec.led[L_WALL_WORK] += 0.5 * m * (e1 - e0)
+    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+    for k in range(1, nwoken):
+        predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
+
+
+@njit(cache=True)
 def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     """Process the collision of ball ``i`` with wall ``w`` at time ``t`` (s)."""
+    if walls.kind[w] == WALL_ROTOR:
+        collide_rotor(b, gr, s, walls, laws, rec, i, w, t)
+        return
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]
     advance(b, g, i, t)
@@ -774,7 +949,7 @@ def predict_all(b, gr, s, walls, rec, t):
             predict(b, gr, s, walls, rec, i, t, False, 0, 0)
     for i in range(b.pos.shape[0]):
         if b.resting[i]:
-            predict_resting(b, gr, s, rec, i, t)
+            predict_resting(b, gr, s, walls, rec, i, t)
 
 
 @njit(cache=True)
@@ -817,5 +992,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
                 collide_balls(b, gr, s, walls, laws, rec, i, j, t)
         elif kind == K_WALL:
             collide_wall(b, gr, s, walls, laws, rec, i, s.cand_p[i], t)
+        elif kind == K_RECHECK:
+            advance(b, rec.prm[P_G], i, t)
+            predict(b, gr, s, walls, rec, i, t, False, 0, 0)
         else:
             _queue.update(s.tree, s.tree_t, i, INF)

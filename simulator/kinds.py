@@ -19,6 +19,7 @@ class EventKind(IntEnum):
     BALL = 1  #: collision with another ball
     WALL = 2  #: collision with a wall (plane, drum, ...)
     CELL = 3  #: crossing into a neighbouring cell
+    RECHECK = 4  #: rotor search gave up before the horizon: predict again then
 
 
 class WallKind(IntEnum):
@@ -26,6 +27,7 @@ class WallKind(IntEnum):
 
     PLANE = 0  #: half space n.r >= d; par = [nx, ny, nz, d]
     DRUM = 1  #: inside of a cylinder on the x axis; par = [radius]
+    ROTOR = 2  #: the turning hub and blades (``Walls.rot_*``); at most one per system
 
 
 class Contact(IntEnum):
@@ -45,9 +47,11 @@ K_NONE = int(EventKind.NONE)
 K_BALL = int(EventKind.BALL)
 K_WALL = int(EventKind.WALL)
 K_CELL = int(EventKind.CELL)
+K_RECHECK = int(EventKind.RECHECK)
 
 WALL_PLANE = int(WallKind.PLANE)
 WALL_DRUM = int(WallKind.DRUM)
+WALL_ROTOR = int(WallKind.ROTOR)
 
 C_BALL_BALL = int(Contact.BALL_BALL)
 

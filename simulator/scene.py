@@ -16,6 +16,8 @@ Keys (tables and their keys; units are in the names)::
     [drop]     height_m (gap below the ball), vx_mps, spacing_m (between balls, along y)
     [plate]    z_m (height of the plate surface)
     [drum]     radius_m, length_m (axis = x, end walls at x = -+ length/2)
+    [rotor]    mill only: hub_radius_m, blades, thickness_m, tip_radius_m, axial_width_m, rpm,
+               optional axial_centers_m, angles_deg (see simulator.rotor_geometry.rotor_from_dict)
     [gravity]  g_mps2 (along -z)
     [contact.PAIR] for PAIR in ball_ball, ball_wall, ball_plate, ball_drum, ball_rotor:
                e_n = number | {curve = "file.json", extrapolation = ...} | {model = NAME, ...params}
@@ -386,8 +388,8 @@ def load_scene(path_or_dict, overrides=None):
     t = sc.get("type")
     if t not in SCENE_TYPES:
         raise _err("scene", "type", t, f"must be one of {', '.join(map(json.dumps, SCENE_TYPES))}")
-    if "rotor" in raw:
-        raise ValueError("[rotor]: rotors are not supported by this version of the simulator yet (issue 4)")
+    if "rotor" in raw and t != "mill":
+        raise ValueError(f"[rotor] does not belong in a {t!r} scene (only mill scenes have a rotor)")
     cfg = _defaults(t)
     for table in ("scene", "balls", "gravity", "collapse", "output"):
         d = raw.get(table, {})
@@ -425,6 +427,8 @@ def load_scene(path_or_dict, overrides=None):
     c["v_wake_mps"] = _number("collapse", "v_wake_mps", c["v_wake_mps"], 0.0, unit="m/s")
     c["support_angle_deg"] = _number("collapse", "support_angle_deg", c["support_angle_deg"], 0.0, 90.0, lo_open=True, unit="deg")
     _geometry(cfg, raw, t)
+    if "rotor" in raw:
+        cfg["rotor"] = _rotor(raw["rotor"], cfg)
     _output(cfg)
     # contacts: ball_wall inherits ball_ball; plate and drum inherit ball_wall
     craw = raw.get("contact", {})
@@ -440,6 +444,23 @@ def load_scene(path_or_dict, overrides=None):
         cfg["contact"][pair] = entry
         curves.update(cv)
     return Scene(config=cfg, base_dir=base_dir, curves=curves)
+
+
+def _rotor(table, cfg):
+    """Validate ``[rotor]`` (keys as :func:`simulator.rotor_geometry.rotor_from_dict` takes them) against the drum."""
+    from simulator.rotor_geometry import rotor_from_dict
+
+    rot = rotor_from_dict(table)
+    r = cfg["balls"]["radius_m"]
+    rd = cfg["drum"]["radius_m"]
+    half = 0.5 * cfg["drum"]["length_m"]
+    if rot.reach_radius_m > rd - 2.0 * r:
+        raise ValueError(f"[rotor] tip_radius_m = {float(rot.tip_radius_m[0])!r}: the blade corners reach "
+                         f"{rot.reach_radius_m:.6g} m, must stay below drum radius - 2 ball radii ({rd - 2 * r:.6g} m)")
+    if rot.x_lo_m.min() < -half or rot.x_hi_m.max() > half:
+        raise ValueError(f"[rotor] axial_centers_m / axial_width_m: blades span x = {rot.x_lo_m.min():.6g} .. "
+                         f"{rot.x_hi_m.max():.6g} m, must stay inside the drum (-{half:.6g} .. {half:.6g} m)")
+    return dict(table)
 
 
 #: Where a contact pair takes its values from when the scene does not give them.

@@ -18,7 +18,10 @@ from numba import njit
 from simulator import cells as _cells
 from simulator import queue as _queue
 from simulator.engine import Balls, Laws, Record, Sched, Walls, predict_all, run_until
+from simulator.rotor_predict import OUT_SIZE
 from simulator.kinds import (
+    Contact,
+    WallKind,
     F_HAS_SPIN,
     F_HIST,
     F_LOG,
@@ -154,7 +157,7 @@ class System:
 
     def __init__(self, pos, vel, radius, mass, grid_lo, grid_hi, periodic, walls, laws, g=0.0,
                  spin=None, q=0.4, tc_s=0.0, v_rest_mps=0.0, v_wake_mps=0.0, cos_support=0.5,
-                 hist_edges_log10=None, log_capacity=0):
+                 hist_edges_log10=None, log_capacity=0, rotor=None):
         pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
         vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
         n = pos.shape[0]
@@ -197,10 +200,24 @@ class System:
             st_cell=np.zeros(27, dtype=np.int64),
             st_shift=np.zeros((27, 3)),
         )
+        walls = list(walls)
+        rot_prm = np.zeros(3)
+        rot_bl = np.zeros((6, 0))
+        self.rotor = rotor
+        if rotor is not None:
+            rot_prm[:] = (rotor.omega_radps, rotor.hub_radius_m, len(walls))
+            rot_bl = np.ascontiguousarray(np.vstack([rotor.theta0_rad, rotor.half_thickness_m, rotor.root_radius_m,
+                                                     rotor.tip_radius_m, rotor.x_lo_m, rotor.x_hi_m]), dtype=np.float64)
+            walls.append((WallKind.ROTOR, Contact.BALL_ROTOR, ()))
         self.walls = Walls(
             kind=np.array([int(w[0]) for w in walls], dtype=np.int64),
             contact=np.array([int(w[1]) for w in walls], dtype=np.int64),
             par=np.array([list(w[2]) + [0.0] * (4 - len(w[2])) for w in walls], dtype=np.float64).reshape(-1, 4),
+            rot_prm=rot_prm,
+            rot_bl=rot_bl,
+            rot_out=np.zeros(OUT_SIZE),
+            rot_r=np.zeros(3),
+            rot_v=np.zeros(3),
         )
         assert len(laws) == N_CONTACT
         self.laws = _pack_laws(laws)

@@ -1,0 +1,137 @@
+"""The rotor inside the engine: ledger, overlap against the exact rotor distances, blade-face kick, scenes."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+from scipy.spatial import cKDTree
+
+from simulator.driver import build_system, simulate
+from simulator.kinds import N_CONTACT, Contact, WallKind
+from simulator.rotor_geometry import REFERENCE_ROTOR, blade_distance, hub_distance, rotor_from_dict
+from simulator.scene import load_scene
+from simulator.system import ContactLaw, System
+
+R = 0.0025
+RD = 0.065
+HALF = 0.075
+
+
+def mill_scene(count=250, duration=0.06, e_n=0.8, rpm=1300.0, **contact):
+    return {
+        "scene": {"type": "mill", "duration_s": duration, "seed": 3},
+        "balls": {"count": count, "radius_m": R, "density_kg_m3": 7800.0, "speed_mps": 1.0},
+        "drum": {"radius_m": RD, "length_m": 2 * HALF},
+        "rotor": dict(REFERENCE_ROTOR, rpm=rpm),
+        "contact": {"ball_ball": {"e_n": e_n, **contact}, "ball_rotor": {"e_n": 0.7}},
+        "collapse": {"tc_s": 1.5e-5, "v_rest_mps": 0.005},
+    }
+
+
+def rotor_gap(rotor, pos, t):
+    """Naive exact clearance (m) of each ball centre from the rotor surface at time t: min over hub and blades."""
+    d = np.array([hub_distance(rotor, p) for p in pos])
+    for k in range(rotor.n_blades):
+        d = np.minimum(d, [blade_distance(rotor, k, p, t).distance_m for p in pos])
+    return d
+
+
+def test_mill_with_rotor_closes_its_ledger_and_never_overlaps():
+    scene = load_scene(mill_scene())
+    system, _ = build_system(scene)
+    rotor = rotor_from_dict(scene.config["rotor"])
+    e0 = sum(system.energies())
+    tol = 1e-9 * R
+    for t in np.linspace(0.006, 0.06, 10):
+        system.run_to(t)
+        pos, _ = system.snapshot(t, wrap=False)
+        assert rotor_gap(rotor, pos, t).min() > R - tol
+        assert np.hypot(pos[:, 1], pos[:, 2]).max() < RD - R + tol
+        assert np.abs(pos[:, 0]).max() < HALF - R + tol
+        d, _ = cKDTree(pos).query(pos, k=2)
+        assert d[:, 1].min() > 2 * R - tol
+    led = system.rec.led
+    cnt = system.rec.cnt
+    assert cnt[int(Contact.BALL_ROTOR)] > 50  # the blades really hit balls
+    assert led[int(Contact.BALL_ROTOR)] > 0.0  # and that dissipates
+    e1 = sum(system.energies())
+    from simulator.kinds import L_REST, L_WALL_WORK
+
+    work = led[L_WALL_WORK]
+    assert work > 0.0
+    residual = work - (e1 - e0) - led[:N_CONTACT].sum() - led[L_REST]
+    assert abs(residual) < 1e-9 * max(work, abs(e0))
+
+
+def test_mill_run_through_simulate_reports_a_closed_ledger(tmp_path):
+    res = simulate(mill_scene(count=150, duration=0.04, e_t=0.5), tmp_path / "run", progress=False)
+    e = res.summary["energy"]
+    assert res.summary["collisions"]["ball_rotor"] > 0
+    assert e["wall_work_J"] > 0.0
+    assert abs(e["balance_residual_J"]) < 1e-9 * e["wall_work_J"]
+    assert res.summary["max_overlap_m"] < 1e-9 * R
+
+
+def _single_ball_system(pos, g, rotor, e_n):
+    laws = [ContactLaw.constant(1.0) for _ in range(N_CONTACT)]
+    laws[int(Contact.BALL_ROTOR)] = ContactLaw.constant(e_n)
+    walls = [(WallKind.DRUM, Contact.BALL_DRUM, (RD,)),
+             (WallKind.PLANE, Contact.BALL_WALL, (1.0, 0.0, 0.0, -HALF)),
+             (WallKind.PLANE, Contact.BALL_WALL, (-1.0, 0.0, 0.0, -HALF))]
+    m = 7800.0 * 4.0 / 3.0 * math.pi * R**3
+    return System(np.array([pos]), np.zeros((1, 3)), R, m, [-HALF, -RD, -RD], [HALF, RD, RD], [False] * 3,
+                  walls, laws, g=g, rotor=rotor, log_capacity=100)
+
+
+@pytest.mark.parametrize("resting", [False, True], ids=["free-no-gravity", "resting-under-gravity"])
+def test_ball_at_rest_hit_by_a_blade_face_leaves_at_one_plus_e_times_the_face_speed(resting):
+    from simulator.engine import predict_all
+
+    e_n = 0.6
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, blades=1, angles_deg=[0.0], axial_centers_m=[0.0]))
+    hb = rotor.half_thickness_m[0]
+    om = rotor.omega_radps
+    y0, z0 = 0.030, 0.012  # ahead of the +w face of the blade lying along +y at t = 0
+    system = _single_ball_system([0.0, y0, z0], 9.81 if resting else 0.0, rotor, e_n)
+    if resting:
+        system.balls.resting[0] = 1
+        predict_all(system.balls, system.grid, system.sched, system.walls, system.rec, 0.0)
+    # independent contact: the face w = hb + R reaches the ball centre at angle theta
+    theta = brentq(lambda a: -y0 * math.sin(a) + z0 * math.cos(a) - (hb + R), 0.0, 1.0)
+    t_hit = theta / om
+    s = y0 * math.cos(theta) + z0 * math.sin(theta)
+    n = np.array([0.0, -math.sin(theta), math.cos(theta)])
+    t_end = t_hit + 1e-4
+    system.run_to(t_end)
+    log = system.event_log()
+    assert log["contact"].tolist() == [int(Contact.BALL_ROTOR)]  # exactly one contact: the blade kick
+    assert log["t_s"][0] == pytest.approx(t_hit, rel=1e-9, abs=1e-12)
+    assert log["gn_mps"][0] == pytest.approx(om * s, rel=1e-9)
+    _, vel = system.snapshot(t_end, wrap=False)
+    v = vel[0] + np.array([0.0, 0.0, system.g * (t_end - t_hit)])
+    np.testing.assert_allclose(v, (1.0 + e_n) * om * s * n, rtol=1e-9, atol=1e-12)
+    assert system.balls.resting[0] == 0
+
+
+def test_scene_without_rotor_predicts_no_rotor_events(tmp_path):
+    sc = mill_scene(count=100, duration=0.05)
+    del sc["rotor"]
+    system, _ = build_system(load_scene(sc))
+    assert system.walls.rot_bl.shape[1] == 0
+    assert int(WallKind.ROTOR) not in system.walls.kind
+    system.run_to(0.05)
+    assert system.rec.cnt[int(Contact.BALL_ROTOR)] == 0
+
+
+def test_rotor_table_is_validated():
+    box = {"scene": {"type": "box"}, "balls": {"count": 10, "radius_m": R}, "box": {"size_m": [0.1, 0.1, 0.1]},
+           "rotor": dict(REFERENCE_ROTOR)}
+    with pytest.raises(ValueError, match="rotor"):
+        load_scene(box)
+    with pytest.raises(ValueError, match="tip_radius_m"):
+        load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, tip_radius_m=0.062)})
+    with pytest.raises(ValueError, match="axial"):
+        load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, axial_centers_m=[0.0, 0.0, 0.0, 0.07])})
+    with pytest.raises(ValueError, match="unknown key"):
+        load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, speed=3)})

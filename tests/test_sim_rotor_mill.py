@@ -37,13 +37,14 @@ def rotor_gap(rotor, pos, t):
     return d
 
 
-def test_mill_with_rotor_closes_its_ledger_and_never_overlaps():
-    scene = load_scene(mill_scene())
+def check_mill(sc, t_end):
+    """Run ``sc`` to ``t_end`` (s) in 10 slices; check overlap (naive, exact distances) and the ledger."""
+    scene = load_scene(sc)
     system, _ = build_system(scene)
     rotor = rotor_from_dict(scene.config["rotor"])
     e0 = sum(system.energies())
     tol = 1e-9 * R
-    for t in np.linspace(0.006, 0.06, 10):
+    for t in np.linspace(t_end / 10, t_end, 10):
         system.run_to(t)
         pos, _ = system.snapshot(t, wrap=False)
         assert rotor_gap(rotor, pos, t).min() > R - tol
@@ -56,12 +57,26 @@ def test_mill_with_rotor_closes_its_ledger_and_never_overlaps():
     assert cnt[int(Contact.BALL_ROTOR)] > 50  # the blades really hit balls
     assert led[int(Contact.BALL_ROTOR)] > 0.0  # and that dissipates
     e1 = sum(system.energies())
-    from simulator.kinds import L_REST, L_WALL_WORK
+    from simulator.kinds import L_MAX_OVERLAP, L_REST, L_WALL_WORK
 
     work = led[L_WALL_WORK]
     assert work > 0.0
     residual = work - (e1 - e0) - led[:N_CONTACT].sum() - led[L_REST]
     assert abs(residual) < 1e-9 * max(work, abs(e0))
+    assert system.rec.led[L_MAX_OVERLAP] < tol
+
+
+def test_mill_with_rotor_closes_its_ledger_and_never_overlaps():
+    check_mill(mill_scene(), 0.06)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rpm, thickness", [(3000.0, 0.005), (1300.0, 0.002), (3000.0, 0.002)],
+                         ids=["3000rpm", "thin-blades", "3000rpm-thin"])
+def test_fast_or_thin_rotor_keeps_ledger_and_no_overlap(rpm, thickness):
+    sc = mill_scene(count=1500, rpm=rpm)
+    sc["rotor"]["thickness_m"] = thickness
+    check_mill(sc, 0.1)
 
 
 def test_mill_run_through_simulate_reports_a_closed_ledger(tmp_path):
@@ -135,3 +150,19 @@ def test_rotor_table_is_validated():
         load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, axial_centers_m=[0.0, 0.0, 0.0, 0.07])})
     with pytest.raises(ValueError, match="unknown key"):
         load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, speed=3)})
+
+
+def test_shipped_reference_mill_places_5000_balls_clear_of_the_rotor():
+    import pathlib
+
+    path = pathlib.Path(__file__).resolve().parents[1] / "scenes" / "reference_mill.toml"
+    scene = load_scene(path)
+    rotor = rotor_from_dict(scene.config["rotor"])
+    assert scene.config["balls"]["count"] == 5000
+    assert rotor.omega_radps == pytest.approx(1300.0 * 2 * math.pi / 60.0)
+    system, _ = build_system(scene)
+    pos, _ = system.snapshot(0.0, wrap=False)
+    assert pos.shape == (5000, 3)
+    assert rotor_gap(rotor, pos, 0.0).min() > R
+    d, _ = cKDTree(pos).query(pos, k=2)
+    assert d[:, 1].min() > 2 * R

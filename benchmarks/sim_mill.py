@@ -1,0 +1,85 @@
+"""Benchmark: the reference mill with its rotor (scenes/reference_mill.toml), 5000 balls.
+
+For each rotor speed the run starts from the shipped scene (balls at 1 m/s in random
+directions, rotor turning from t = 0) and is timed in ten equal slices of the simulated
+duration: collisions per wall second, events per wall second, wall seconds per simulated
+second and the share of ball-rotor collisions. Writes benchmarks/results/sim_mill.json.
+
+    .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def run_one(rpm, balls, duration):
+    from simulator.driver import build_system
+    from simulator.kinds import CONTACT_NAMES, N_CONTACT, N_CROSS, N_EVENTS, N_RESTS, N_STALE, N_WAKES, Contact
+    from simulator.scene import load_scene
+
+    sc = load_scene(os.path.join(HERE, "..", "scenes", "reference_mill.toml"),
+                    {"rotor.rpm": rpm, "balls.count": balls, "scene.duration_s": duration})
+    system, _ = build_system(sc)
+    cnt = system.rec.cnt
+    rows = []
+    step = duration / 10
+    print(f"rpm {rpm:g}, {balls} balls")
+    print(f"{'t_s':>6} {'coll/s':>10} {'events/s':>10} {'wall s/sim s':>12} {'rotor %':>8}")
+    for k in range(1, 11):
+        c0 = int(cnt[:N_CONTACT].sum())
+        r0 = int(cnt[int(Contact.BALL_ROTOR)])
+        e0 = int(cnt[N_EVENTS])
+        w0 = time.perf_counter()
+        system.run_to(k * step)
+        wall = time.perf_counter() - w0
+        c = int(cnt[:N_CONTACT].sum()) - c0
+        e = int(cnt[N_EVENTS]) - e0
+        rot = int(cnt[int(Contact.BALL_ROTOR)]) - r0
+        r = {"t_s": k * step, "collisions": c, "events": e, "rotor_collisions": rot, "wall_s": wall,
+             "collisions_per_s": c / wall if wall else None, "events_per_s": e / wall if wall else None,
+             "wall_s_per_sim_s": wall / step}
+        rows.append(r)
+        print(f"{r['t_s']:>6.3f} {c / max(wall, 1e-9):>10.3g} {e / max(wall, 1e-9):>10.3g} {wall / step:>12.3g} "
+              f"{100.0 * rot / max(c, 1):>8.1f}", flush=True)
+    total_wall = sum(r["wall_s"] for r in rows)
+    total = {
+        "collisions_by_type": {CONTACT_NAMES[c]: int(cnt[c]) for c in range(N_CONTACT)},
+        "events": int(cnt[N_EVENTS]), "cell_crossings": int(cnt[N_CROSS]), "stale": int(cnt[N_STALE]),
+        "rests": int(cnt[N_RESTS]), "wakes": int(cnt[N_WAKES]), "wall_s": total_wall,
+        "collisions_per_s": int(cnt[:N_CONTACT].sum()) / total_wall, "events_per_s": int(cnt[N_EVENTS]) / total_wall,
+        "wall_s_per_sim_s": total_wall / duration,
+        "max_overlap_m": float(system.rec.led[N_CONTACT + 3]),
+    }
+    print("total:", json.dumps(total), flush=True)
+    return {"rpm": rpm, "rows": rows, "total": total}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rpm", type=float, nargs="+", default=[1300.0], help="rotor speeds, rpm")
+    ap.add_argument("--balls", type=int, default=5000)
+    ap.add_argument("--duration", type=float, default=0.2, help="simulated seconds per speed")
+    args = ap.parse_args(argv)
+    from simulator.driver import warm_up
+
+    warm_up()
+    runs = [run_one(rpm, args.balls, args.duration) for rpm in args.rpm]
+    out = {"benchmark": "sim_mill", "balls": args.balls, "duration_s": args.duration,
+           "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "load_avg_at_end": os.getloadavg()},
+           "runs": runs}
+    path = os.path.join(HERE, "results", "sim_mill.json")
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as fh:
+        json.dump(out, fh, indent=2)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    main()

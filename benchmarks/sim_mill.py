@@ -3,7 +3,8 @@
 For each rotor speed the run starts from the shipped scene (balls at 1 m/s in random
 directions, rotor turning from t = 0) and is timed in ten equal slices of the simulated
 duration: collisions per wall second, events per wall second, wall seconds per simulated
-second and the share of ball-rotor collisions. Writes benchmarks/results/sim_mill.json.
+second and the share of ball-rotor collisions; at the end, the share of a full
+re-prediction's time spent searching the rotor. Writes benchmarks/results/sim_mill.json.
 
     .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000]
 """
@@ -57,8 +58,33 @@ def run_one(rpm, balls, duration):
         "wall_s_per_sim_s": total_wall / duration,
         "max_overlap_m": float(system.rec.led[N_CONTACT + 3]),
     }
+    total["rotor_prediction_share"] = rotor_share(system)
     print("total:", json.dumps(total), flush=True)
     return {"rpm": rpm, "rows": rows, "total": total}
+
+
+def rotor_share(system, repeats=5):
+    """Share of a full re-prediction's time (at the final state) spent on the rotor search.
+
+    Times ``predict_all`` on the state as it is and on a copy of the walls without blades
+    or hub (same numba types, no recompilation); the schedule is rebuilt with the rotor last.
+    """
+    import numpy as np
+
+    from simulator.engine import predict_all
+
+    def best(walls):
+        ts = []
+        for _ in range(repeats):
+            w0 = time.perf_counter()
+            predict_all(system.balls, system.grid, system.sched, walls, system.rec, system.time)
+            ts.append(time.perf_counter() - w0)
+        return min(ts)
+
+    bare = system.walls._replace(rot_bl=np.zeros((6, 0)))
+    t_bare = best(bare)
+    t_rot = best(system.walls)
+    return 1.0 - t_bare / t_rot if t_rot > 0 else None
 
 
 def main(argv=None):

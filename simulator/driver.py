@@ -299,6 +299,7 @@ def _run(sc, system, progress):
     rec = system.rec
     bar = _progress(dur, progress)
     ke_sum = 0.0
+    prev_tick = (0.0, 0.0)  # (t_s, rotor work J) at the previous tick: motor power over each interval
     ke_n = 0
     if 0.0 in frame_set:
         traj.append((0.0,) + system.snapshot(0.0))
@@ -330,7 +331,17 @@ def _run(sc, system, progress):
                     "collisions": int(rec.cnt[:N_CONTACT].sum()),
                     "events": int(rec.cnt[N_EVENTS]),
                     "resting": int(system.balls.resting.sum()),
+                    "wall_work_J": float(rec.led[L_WALL_WORK]),
                 })
+                if system.rotor is not None:
+                    # driven rotor: the work it did over the interval gives mean motor power and torque
+                    w_now = float(rec.led[L_WALL_WORK])
+                    dt = stop - prev_tick[0]
+                    p_w = (w_now - prev_tick[1]) / dt if dt > 0 else 0.0
+                    om = system.rotor.omega_radps
+                    rows[-1]["motor_power_W"] = p_w
+                    rows[-1]["motor_torque_Nm"] = p_w / om if om != 0.0 else 0.0
+                    prev_tick = (stop, w_now)
                 from simulator.observers import speed_histogram
 
                 counts = speed_histogram(vel, edges)

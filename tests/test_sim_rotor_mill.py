@@ -166,3 +166,18 @@ def test_shipped_reference_mill_places_5000_balls_clear_of_the_rotor():
     assert rotor_gap(rotor, pos, 0.0).min() > R
     d, _ = cKDTree(pos).query(pos, k=2)
     assert d[:, 1].min() > 2 * R
+
+
+def test_timeseries_reports_motor_power_from_the_rotor_work(tmp_path):
+    import pandas as pd
+
+    sc = mill_scene(count=150, duration=0.04)
+    sc["output"] = {"histogram_interval_s": 0.01}
+    res = simulate(sc, tmp_path / "run", progress=False)
+    ts = pd.read_csv(tmp_path / "run" / "timeseries.csv")
+    t = np.concatenate([[0.0], ts["t_s"].to_numpy()])
+    w = np.concatenate([[0.0], ts["wall_work_J"].to_numpy()])
+    np.testing.assert_allclose(ts["motor_power_W"], np.diff(w) / np.diff(t), rtol=1e-12)
+    om = 1300.0 * 2 * math.pi / 60.0
+    np.testing.assert_allclose(ts["motor_torque_Nm"], ts["motor_power_W"] / om, rtol=1e-12)
+    assert ts["wall_work_J"].iloc[-1] == pytest.approx(res.summary["energy"]["wall_work_J"], rel=1e-12)

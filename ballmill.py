@@ -67,7 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the whole chain on the toolkit's own samples and say where the results went",
         description=(
             "Run the toolkit end to end on samples it makes itself and print where every "
-            "output went: drop-test videos -> tracks -> restitution curve -> drum simulations "
+            "output went: drop-test videos -> tracks -> restitution curve -> rotor-mill simulations "
             "with that curve -> one run rendered as a chamber video and tracked as the "
             "'experiment' -> comparison report and rerun recording."
         ),
@@ -79,10 +79,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="replace the output folder if it exists"
     )
     demo_p.add_argument(
-        "--balls", type=int, default=300, help="balls in the simulated drum (default 300)"
+        "--balls", type=int, default=300, help="balls in the simulated mill (default 300)"
     )
     demo_p.add_argument(
-        "--duration-s", type=float, default=0.4, help="simulated time of each drum run, s (default 0.4)"
+        "--duration-s", type=float, default=0.25, help="simulated time of each mill run, s (default 0.25)"
     )
     demo_p.add_argument("--quiet", action="store_true", help="no progress bars")
     demo_p.set_defaults(func=_demo_cli)

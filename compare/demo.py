@@ -5,8 +5,9 @@ Steps (each a public function of its package, called as a notebook user would):
 1. render two drop tests with a known viscoelastic restitution law (``data_samples``);
 2. track them (``tracking``, drop mode);
 3. measure the impacts and fit an e_n(v) curve (``restitution``);
-4. simulate a drum charge whose contacts use that curve (``simulator``), smooth balls;
-5. simulate the same drum with rough balls (e_t = 0.6) as a stand-in for the experiment,
+4. simulate a rotor mill (drum, 4 blades at 300 rpm) whose contacts use that curve
+   (``simulator``), smooth balls;
+5. simulate the same mill with rough balls (e_t = 0.6) as a stand-in for the experiment,
    render that run as a chamber video and track it (chamber mode);
 6. compare the simulation with the tracked "experiment": metrics, report and rerun recording.
 
@@ -28,7 +29,10 @@ DROP_LAW = {"model": "viscoelastic", "beta_v": 0.08}
 DROP_HEIGHTS_M = (0.03, 0.12)
 DROP_FPS = 1500.0
 DROP_PX_PER_M = 4000.0
-MILL_FPS = 250.0
+MILL_FPS = 1000.0
+#: The rotor of the demo mill (physics.md section 6 geometry), slow enough to track at MILL_FPS.
+ROTOR = {"hub_radius_m": 0.015, "blades": 4, "thickness_m": 0.005, "tip_radius_m": 0.050,
+         "axial_width_m": 0.025, "rpm": 300.0}
 BALL_RADIUS_M = 0.0025
 
 
@@ -38,17 +42,19 @@ def _mill_scene(curve_path: Path, e_t: float, seed: int, n_balls: int, duration_
         "scene": {"type": "mill", "duration_s": duration_s, "seed": seed},
         "balls": {"count": n_balls, "radius_m": BALL_RADIUS_M, "density_kg_m3": 7800.0, "speed_mps": 1.0},
         "drum": {"radius_m": 0.065, "length_m": 0.15},
+        "rotor": dict(ROTOR),
         "gravity": {"g_mps2": 9.81},
         "contact": {
             "ball_ball": {"e_n": curve, "e_t": e_t},
             "ball_wall": {"e_n": curve, "e_t": e_t},
+            "ball_rotor": {"e_n": curve, "e_t": e_t},
         },
         "output": {"frame_interval_s": 1.0 / MILL_FPS},
     }
 
 
 def demo(out_dir: str = "demo_output", *, force: bool = False, n_balls: int = 300,
-         duration_s: float = 0.4, progress: bool | None = None) -> dict:
+         duration_s: float = 0.25, progress: bool | None = None) -> dict:
     """Run the demonstration chain and return the paths it wrote.
 
     Parameters
@@ -115,7 +121,7 @@ def demo(out_dir: str = "demo_output", *, force: bool = False, n_balls: int = 30
             curve=curve_path, plot=rest_dir / "restitution.png", table=rest_dir / "table.csv",
         )
 
-        step(f"simulate the drum with the fitted curve ({n_balls} balls, {duration_s} s, smooth balls)")
+        step(f"simulate the rotor mill with the fitted curve ({n_balls} balls, {duration_s} s, smooth balls)")
         run_sim = stage / "run_simulation"
         simulate(_mill_scene(curve_path.resolve(), 1.0, 1, n_balls, duration_s), run_sim, progress=progress)
         step("simulate the stand-in experiment (rough balls, e_t = 0.6)")

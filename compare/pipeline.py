@@ -9,7 +9,7 @@
 * the camera: a JSON file (:meth:`ChamberCamera.to_dict`, or a renderer ``truth.json`` with a
   ``camera`` object), or fitted from a frame of ``--video``;
 * the mill geometry: a JSON file (:meth:`MillGeometry.to_dict`, or ``truth.json`` with a
-  ``geometry`` object); else the drum of ``RUN/scene.json`` (a run without a rotor); else the
+  ``geometry`` object); else the drum and rotor of ``RUN/scene.json``; else the
   assumed chamber of physics.md section 6.
 
 Output folder (written under a temporary name, renamed when complete)::
@@ -192,12 +192,19 @@ def compare(
     if geometry is not None:
         geom = MillGeometry.from_dict(_read_json_object(geometry, "--geometry", "geometry"))
     elif scene is not None and isinstance(scene.get("drum"), dict):
-        if scene.get("rotor"):
-            raise ValueError("--geometry: RUN/scene.json has a rotor, which this version cannot read yet; "
-                             "pass the mill geometry as JSON (a render's truth.json works)")
         drum = scene["drum"]
-        geom = MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
-        geom_note = "from RUN/scene.json (drum, no rotor)"
+        if scene.get("rotor"):
+            from simulator.rotor_geometry import rotor_from_dict
+
+            try:
+                rotor = rotor_from_dict(scene["rotor"])
+            except ValueError as exc:
+                raise ValueError(f"RUN/scene.json: {exc} (or pass the mill geometry as --geometry JSON)") from None
+            geom = MillGeometry.from_rotor(rotor, float(drum["radius_m"]), float(drum["length_m"]))
+            geom_note = "from RUN/scene.json (drum and rotor)"
+        else:
+            geom = MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
+            geom_note = "from RUN/scene.json (drum, no rotor)"
     else:
         geom = MillGeometry.simple_rotor()
         geom_note = "assumed: physics.md section 6 chamber (pass --geometry to set it)"

@@ -122,7 +122,17 @@ def test_geometry_and_ball_radius_come_from_the_runs_scene(tmp_path):
     res = out["result"]
     assert res["geometry"]["drum_radius_m"] == 0.07 and res["inputs"]["ball_radius_m"] == 0.002
     assert "scene.json" in res["inputs"]["geometry"] and res["speed"]["wasserstein"]["value"] == 0.0
+    # a run with a rotor: its blades come from the scene too
+    scene["rotor"] = {"hub_radius_m": 0.012, "blades": 3, "thickness_m": 0.004, "tip_radius_m": 0.05,
+                      "axial_width_m": 0.02, "rpm": 100.0}
+    (tmp_path / "run" / "scene.json").write_text(json.dumps(scene))
+    out = compare(tmp_path / "run", seen, tmp_path / "out2", camera=cam.to_dict(), depth_m=0.01, n_boot=20,
+                  recording=False, progress=False)
+    g = out["result"]["geometry"]
+    assert g["hub_radius_m"] == 0.012 and len(g["tip_radius_m"]) == 3
+    assert "rotor" in out["result"]["inputs"]["geometry"]
+    # an incomplete rotor table is named, with the way out
     scene["rotor"] = {"rpm": 100}
     (tmp_path / "run" / "scene.json").write_text(json.dumps(scene))
-    with pytest.raises(ValueError, match="--geometry"):
-        compare(tmp_path / "run", seen, tmp_path / "out2", camera=cam.to_dict(), progress=False)
+    with pytest.raises(ValueError, match="hub_radius_m.*--geometry"):
+        compare(tmp_path / "run", seen, tmp_path / "out3", camera=cam.to_dict(), progress=False)

@@ -12,7 +12,7 @@ def test_demo_runs_the_chain_and_prints_where_everything_went(tmp_path):
     out = tmp_path / "demo"
     proc = subprocess.run(
         [sys.executable, "-m", "ballmill", "demo", "--out", str(out), "--balls", "40",
-         "--duration-s", "0.1", "--quiet"],
+         "--duration-s", "0.05", "--quiet"],
         capture_output=True, text=True, timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]

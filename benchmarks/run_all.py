@@ -15,7 +15,7 @@ from pathlib import Path
 
 def main(names):
     here = Path(__file__).resolve().parent
-    scripts = sorted(p for p in here.glob("*.py") if p.name != Path(__file__).name)
+    scripts = sorted(p for p in here.glob("*.py") if p.name != Path(__file__).name and not p.name.startswith("_"))
     if names:
         known = {p.stem: p for p in scripts}
         unknown = [n for n in names if n not in known]

@@ -11,12 +11,10 @@ N. Kernels are compiled (or loaded from cache) before any timing. Usage:
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import time
 
 import numpy as np
+from _results import write_result
 
 
 def one(n, phi, n_coll, seed=1):
@@ -90,18 +88,7 @@ def main(argv=None):
             y = np.log([r["ns_per_collision"] for r in sel])
             growth[str(phi)] = float(np.polyfit(x, y, 1)[0])
     print("cost per collision ~ N^k, k =", {k: round(v, 3) for k, v in growth.items()})
-    out = {
-        "benchmark": "sim_box",
-        "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(),
-                    "load_avg_at_end": os.getloadavg()},
-        "rows": rows,
-        "cost_exponent_vs_n": growth,
-    }
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "sim_box.json")
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w") as fh:
-        json.dump(out, fh, indent=2)
-    print("wrote", path)
+    write_result("sim_box", {"rows": rows, "cost_exponent_vs_n": growth})
 
 
 if __name__ == "__main__":

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import time
+from _results import write_result
 
 
 def main(argv=None):
@@ -62,14 +61,7 @@ def main(argv=None):
         "collisions_per_s": int(cnt[:N_CONTACT].sum()) / total_wall, "events_per_s": int(cnt[N_EVENTS]) / total_wall,
     }
     print("total:", json.dumps(total))
-    out = {"benchmark": "sim_drum", "balls": args.balls, "duration_s": args.duration,
-           "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "load_avg_at_end": os.getloadavg()},
-           "rows": rows, "total": total}
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "sim_drum.json")
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w") as fh:
-        json.dump(out, fh, indent=2)
-    print("wrote", path)
+    write_result("sim_drum", {"balls": args.balls, "duration_s": args.duration, "rows": rows, "total": total})
 
 
 if __name__ == "__main__":

@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
+from _results import write_result
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -97,14 +97,7 @@ def main(argv=None):
 
     warm_up()
     runs = [run_one(rpm, args.balls, args.duration) for rpm in args.rpm]
-    out = {"benchmark": "sim_mill", "balls": args.balls, "duration_s": args.duration,
-           "machine": {"cpu_count": os.cpu_count(), "platform": platform.platform(), "load_avg_at_end": os.getloadavg()},
-           "runs": runs}
-    path = os.path.join(HERE, "results", "sim_mill.json")
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w") as fh:
-        json.dump(out, fh, indent=2)
-    print("wrote", path)
+    write_result("sim_mill", {"balls": args.balls, "duration_s": args.duration, "runs": runs})
 
 
 if __name__ == "__main__":

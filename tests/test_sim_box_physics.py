@@ -113,14 +113,33 @@ def test_elastic_box_against_kinetic_theory(phi):
                         stats.maxwell(scale=scale).cdf).pvalue < 1e-3
 
 
-def test_haff_cooling_e09():
-    phi = 0.1
-    e_n = 0.9
-    sc = box_scene(phi, e_n=1.0, seed=5)
+@pytest.mark.parametrize("seed", [5, 7])
+def test_haff_cooling_e09(seed):
+    """Homogeneous cooling at e_n = 0.9: T(t) = T0 / (1 + t / t0)^2, t0 = 6 / ((1 - e^2) nu_E).
+
+    Dilute (packing 0.05, 4000 balls: box edge about 13 mean free paths) so the
+    cooling state stays homogeneous while T falls to 6 % (3 t0, about 44
+    collisions per ball). At packing 0.1 the measured temperature runs 2-4 %
+    above Haff from about t0 on; the collision frequency and the mean loss per
+    collision both come out about 1 % below their Maxwellian, uncorrelated
+    values (pre-collision velocity correlations of the inelastic gas, which
+    Haff's law leaves out), and shear modes start to grow in a 2000-ball box.
+    """
+    n, phi, e_n = 4000, 0.05, 0.9
+    sc = load_scene({
+        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
+        "balls": {"count": n, "radius_m": R, "density_kg_m3": 7800.0, "speed_mps": 1.0},
+        "box": {"packing_fraction": phi, "periodic": True},
+        "contact": {"ball_ball": {"e_n": 1.0}},
+        "collapse": {"tc_s": 0.0},
+    })
     system, _ = build_system(sc)
     m = system.mass
-    n_density = N / float(np.prod(system.grid.length))
-    run_collisions(system, 20 * N, 0.01)
+    n_density = n / float(np.prod(system.grid.length))
+    t = system.time
+    while system.rec.cnt[C_BALL_BALL] < 20 * n:  # equilibrate: Maxwellian start
+        t += 0.01
+        system.run_to(t)
     # switch to e_n = 0.9 from the equilibrated elastic state (constant law: parameter 3)
     system.laws.en_prm[C_BALL_BALL, 3] = e_n
     system.rec.prm[P_TC] = 0.0
@@ -129,14 +148,13 @@ def test_haff_cooling_e09():
     nu0 = 4 * n_density * SIGMA**2 * g_cs(phi) * math.sqrt(math.pi * kt0 / m)
     t_haff = 6 / ((1 - e_n**2) * nu0)
     t_start = system.time
-    worst = 0.0
-    # the homogeneous phase: up to 0.5 t0 (T falls to 44 %). Later the measured
-    # temperature runs 3-5 % above Haff (slower loss per collision than Maxwellian
-    # pairs would give: velocity correlations and long-wave shear modes build up).
-    for k in range(1, 11):
-        t = t_start + k * 0.05 * t_haff
+    ratios = []
+    for k in range(1, 31):
+        t = t_start + k * 0.1 * t_haff
         system.run_to(t)
         _, vel = system.snapshot()
-        ratio = peculiar_kt(vel, m) / (kt0 / (1 + (t - t_start) / t_haff) ** 2)
-        worst = max(worst, abs(ratio - 1))
-    assert worst < 0.03, worst
+        ratios.append(peculiar_kt(vel, m) / (kt0 / (1 + (t - t_start) / t_haff) ** 2))
+    ratios = np.array(ratios)
+    assert np.abs(ratios - 1).max() < 0.03, ratios
+    # the temperature really fell: a run that lost too little (or nothing) fails above
+    assert peculiar_kt(vel, m) < 0.1 * kt0

@@ -86,6 +86,10 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
 _MAX_BALL_TO_DRUM = 0.15
 #: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
 _MAX_RMS_SPREAD = 0.35
+#: Gains (relative to the typical ball) a fast fit of a ball may end with.
+_GAIN_RANGE = (0.4, 2.5)
+#: A fast fit needs at least this fraction of a free ball's band pixels (after exclusions and weights).
+_MIN_PIX_FRAC = 0.2
 
 
 class ChamberTracker:
@@ -111,10 +115,16 @@ class ChamberTracker:
         Brightness model of the fit.
     max_gap : int
         Frames a track may be lost (occlusion) and keep its id.
+    fast : bool
+        After the first frame, fit the tabulated typical ball
+        (:mod:`tracking.chamber_fit`) started at each track's prediction and
+        search only the unclaimed pixels for new balls
+        (:mod:`tracking.chamber_search`); else every frame gets the circle
+        search and the full disk fit.  Needs ``refine``.
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
-                 downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6):
+                 downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -130,6 +140,15 @@ class ChamberTracker:
         self.typical = None  # parameter vector of a typical ball (cold starts)
         self.rms_lim = None
         self._last_par = None
+        self.fast = bool(fast) and bool(refine)
+        self.template = None
+        self.fast_rms_lim = None
+        self._cold = None  # linear parameters (bg, gain, bx, by) a new ball's fit starts from
+        self._scratch = None
+        self.noise = 0.0
+        self._outer = 2.5
+        self._search_offset = np.zeros(2)
+        self._band_pix = 0.0
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -195,6 +214,15 @@ class ChamberTracker:
                 self.typical[2] = self.r
                 self.rms_lim = 3.0 * float(np.median(out[ok, 6]))
         self.linker = Linker(gate_px=0.6 * self.r, gate_speed=0.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r)
+        if self.fast and self.typical is not None:
+            from .chamber_fit import build_template
+
+            self.template = build_template(self.typical, shaded=self.model == "shaded")
+            self._cold = np.array([self.typical[4], 1.0, 0.0, 0.0])
+            self._outer = 1.5 + 2.0 * float(self.typical[3])  # beyond the blurred edge
+            self._band_pix = math.pi * ((self.r + self._outer) ** 2 - (self.inner_frac * self.r) ** 2)
+        else:
+            self.fast = False
 
     def _inside(self, c, r):
         if self.drum is None or len(c) == 0:
@@ -252,6 +280,9 @@ class ChamberTracker:
         if self.linker is None:
             self._setup(frame, frame8)
         lk = self.linker
+        if self.fast:
+            self._step_fast(frame, frame8, i)
+            return
         extra = np.array([t.predict(i, lk.accel) for t in lk.active]) if lk.active else None
         extra_params = [t.params if t.misses == 0 else None for t in lk.active]
         young = np.array([len(t.frames) < 2 for t in lk.active], bool) if lk.active else None
@@ -264,6 +295,103 @@ class ChamberTracker:
                 if t.frames[-1] == i and len(t.frames) > before.get(id(t), 0):
                     j = int(np.argmin(np.abs(det[:, 0] - t.x[-1]) + np.abs(det[:, 1] - t.y[-1])))
                     t.params = self._last_par[j]
+
+    # -- fast path ------------------------------------------------------------
+    def _fit_fast(self, frame, starts, others=None):
+        from .chamber_fit import fit_balls
+
+        if self._scratch is None or self._scratch.shape != frame.shape:
+            self._scratch = np.empty(frame.shape, np.uint8)
+        return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
+                         inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others,
+                         scratch=self._scratch)
+
+    def _good_fast(self, out):
+        """Fits that found a ball: converged, a plausible gain, most of the pixels' spread explained."""
+        from .chamber_fit import COL, OK as FAST_OK
+
+        good = (out[:, COL["status"]] == FAST_OK) & (out[:, COL["gain"]] > _GAIN_RANGE[0]) \
+            & (out[:, COL["gain"]] < _GAIN_RANGE[1]) \
+            & (out[:, COL["rms"]] < _MAX_RMS_SPREAD * out[:, COL["spread"]]) \
+            & (out[:, COL["n_pix"]] > _MIN_PIX_FRAC * self._band_pix)
+        if self.fast_rms_lim is not None:
+            good &= out[:, COL["rms"]] < self.fast_rms_lim
+        return good
+
+    def _step_fast(self, frame, frame8, i):
+        """One frame of the fast path: fits from the predictions, a search of the rest, linking."""
+        from .chamber_fit import COL
+        from .chamber_search import search_unclaimed
+
+        lk = self.linker
+        r = self.r
+        act = lk.active
+        cols = [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]
+        found = np.zeros((0, len(cols)))
+        rms = np.zeros(0)
+        if act:
+            starts = np.empty((len(act), 6))
+            for k, t in enumerate(act):
+                starts[k, :2] = t.predict(i, lk.accel)
+                starts[k, 2:] = t.params if (t.params is not None and len(t.params) == 4) else self._cold
+            starts = starts[self._inside_idx(starts, r)]
+            out = self._fit_fast(frame, starts)
+            good = self._good_fast(out)
+            found = out[good][:, cols]
+            rms = out[good, COL["rms"]]
+        if self.fast_rms_lim is None:
+            # the first frame: every circle is a candidate
+            cand = hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r)
+        else:
+            cand = search_unclaimed(frame8, r, found[:, :2], mask=self.mask)
+            cand[:, :2] += self._search_offset
+        if len(cand):
+            cand = cand[self._inside_idx(cand, r)]
+        if len(cand):
+            starts = np.column_stack([cand[:, :2], np.repeat(self._cold[None, :], len(cand), axis=0)])
+            out = self._fit_fast(frame, starts, others=found[:, :2])
+            good = self._good_fast(out)
+            found = np.vstack([found, out[good][:, cols]])
+            rms = np.concatenate([rms, out[good, COL["rms"]]])
+        if self.fast_rms_lim is None and len(rms):
+            # the typical residual of the first frame's balls is the noise (the model fits);
+            # with it known, the robust weights of the first frame are set again
+            self.noise = float(np.median(rms))
+            self.fast_rms_lim = 3.0 * self.noise
+            out = self._fit_fast(frame, starts)
+            good = self._good_fast(out)
+            found = out[good][:, cols]
+            rms = out[good, COL["rms"]]
+            self._search_offset = self._calibrate_search(frame8, found[:, :2])
+        # two fits that ended on one ball: the better one keeps it
+        keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
+        found = found[keep]
+        det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
+        for t, j in lk.step(i, det):
+            t.params = found[j, 2:].copy()
+
+    def _calibrate_search(self, frame8, centres):
+        """Median offset [px] from the vote peaks to the fitted centres of the same balls.
+
+        Shading inside a ball (a lit half, a highlight) also votes, which
+        shifts the peaks of one look by about the same vector for every ball.
+        """
+        from .chamber_search import search_unclaimed
+
+        peaks = search_unclaimed(frame8, self.r, np.zeros((0, 2)), mask=self.mask, max_found=4 * len(centres) + 16)
+        if len(peaks) == 0 or len(centres) == 0:
+            return np.zeros(2)
+        d = np.hypot(peaks[:, None, 0] - centres[None, :, 0], peaks[:, None, 1] - centres[None, :, 1])
+        j = np.argmin(d, axis=1)
+        near = d[np.arange(len(peaks)), j] < 0.8 * self.r
+        if near.sum() < 3:
+            return np.zeros(2)
+        return np.median(centres[j[near]] - peaks[near, :2], axis=0)
+
+    def _inside_idx(self, c, r):
+        if self.drum is None or len(c) == 0:
+            return np.arange(len(c))
+        return np.nonzero(np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r)[0]
 
     def tracks(self, min_length: int = 5):
         """Linked tracks with at least ``min_length`` detections."""

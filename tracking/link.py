@@ -171,8 +171,12 @@ class Linker:
         self._next_id += 1
         return t
 
-    def step(self, frame: int, det: np.ndarray) -> None:
-        """Link the detections ``det`` (rows ``x_px, y_px, r_px, ...``) of ``frame``."""
+    def step(self, frame: int, det: np.ndarray) -> list:
+        """Link the detections ``det`` (rows ``x_px, y_px, r_px, ...``) of ``frame``.
+
+        Returns the ``(track, j)`` pairs of this frame: each track that took
+        detection ``j``, continued or new.
+        """
         self._frames_seen += 1
         if self._fixed_accel is None and self._frames_seen % 25 == 0:
             a = estimate_accel(self.active)
@@ -181,6 +185,7 @@ class Linker:
         det = np.asarray(det, dtype=float).reshape(-1, det.shape[1] if np.ndim(det) == 2 else 3)
         m = len(self.active)
         taken = np.zeros(len(det), bool)
+        pairs = []
         if m and len(det):
             pred = np.array([t.predict(frame, self.accel) for t in self.active])
             speed = np.array([np.hypot(*t.velocity(self.accel)) for t in self.active])
@@ -192,6 +197,7 @@ class Linker:
             for i, j in assign(pred, det[:, :2], gate):
                 self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])
                 taken[j] = True
+                pairs.append((self.active[i], int(j)))
         still = []
         for t in self.active:
             if t.frames[-1] != frame:
@@ -205,6 +211,8 @@ class Linker:
             t = self.new_track()
             t.add(frame, det[j, 0], det[j, 1], det[j, 2])
             self.active.append(t)
+            pairs.append((t, int(j)))
+        return pairs
 
     def tracks(self) -> list[Track]:
         """All tracks, finished and active."""

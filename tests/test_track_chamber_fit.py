@@ -1,0 +1,132 @@
+"""Chamber mode's fast per-ball fit and unclaimed-pixel search, against naive references."""
+
+import numpy as np
+import pytest
+
+from tracking.chamber_fit import (COL, OK, _solve6, build_template, claim_map, fit_balls)
+from tracking.chamber_search import search_unclaimed
+from tracking.refine import _NP, _eval
+from tracking.synth import ball_image
+
+R = 12.0
+# a shaded ball as the full fit describes it: cx, cy, r, s, bg, gx, gy, a, lx, ly, q, k
+PARAMS = np.array([0.0, 0.0, R, 0.5, 0.0, 0.0, 0.0, -0.35, -0.2, -0.25, 0.5, 0.5])
+
+
+def _render_model(shape, centres, gains, bg, rng, noise):
+    """Naive: the disk model evaluated pixel by pixel (later balls in front)."""
+    h, w = shape
+    img = np.full(shape, bg)
+    jm = np.zeros((1, _NP))
+    for (cx, cy), g in zip(centres, gains):
+        p = PARAMS.copy()
+        p[0], p[1] = cx, cy
+        for y in range(max(0, int(cy - R - 4)), min(h, int(cy + R + 5))):
+            for x in range(max(0, int(cx - R - 4)), min(w, int(cx + R + 5))):
+                if np.hypot(x - cx, y - cy) < R + 3:
+                    img[y, x] = bg + g * _eval(p, float(x), float(y), 0.0, 0.0, True, jm, 0, False)
+    return np.clip(img + rng.normal(0, noise, shape), 0, 1).astype(np.float32)
+
+
+def test_template_matches_the_model_between_grid_points(rng):
+    tab, half, step = build_template(PARAMS, step_px=0.125)
+    jm = np.zeros((1, _NP))
+    for dx, dy in rng.uniform(-R - 2, R + 2, (200, 2)):
+        fx, fy = (dx + half) / step, (dy + half) / step
+        ix, iy = int(fx), int(fy)
+        ax, ay = fx - ix, fy - iy
+        val = ((1 - ax) * (1 - ay) * tab[iy, ix, 0] + ax * (1 - ay) * tab[iy, ix + 1, 0]
+               + (1 - ax) * ay * tab[iy + 1, ix, 0] + ax * ay * tab[iy + 1, ix + 1, 0])
+        exact = _eval(PARAMS, dx, dy, 0.0, 0.0, True, jm, 0, True)
+        assert abs(val - exact) < 0.01 * abs(PARAMS[7]) + 2e-3
+    assert tab.dtype == np.float32 and tab.shape[2] == 3
+    # at grid points the gradient is the model's central difference (away from the edge's
+    # steepest part, where the difference itself is inexact)
+    h = 1e-4
+    for iy, ix in rng.integers(0, tab.shape[0], (200, 2)):
+        x, y = -half + ix * step, -half + iy * step
+        d = (_eval(PARAMS, x + h, y, 0.0, 0.0, True, jm, 0, False)
+             - _eval(PARAMS, x - h, y, 0.0, 0.0, True, jm, 0, False)) / (2 * h)
+        e = (_eval(PARAMS, x, y + h, 0.0, 0.0, True, jm, 0, False)
+             - _eval(PARAMS, x, y - h, 0.0, 0.0, True, jm, 0, False)) / (2 * h)
+        assert abs(tab[iy, ix, 1] - d) < 1e-3 * (1 + abs(d))
+        assert abs(tab[iy, ix, 2] - e) < 1e-3 * (1 + abs(e))
+
+
+def test_solve_matches_numpy(rng):
+    for _ in range(20):
+        m = rng.normal(size=(10, 6))
+        a = m.T @ m
+        b = rng.normal(size=6)
+        out = np.zeros(6)
+        assert _solve6(a, b, 0.0, out)
+        assert np.allclose(out, np.linalg.solve(a, b), rtol=1e-8, atol=1e-10)
+    assert not _solve6(np.zeros((6, 6)), np.ones(6), 0.0, np.zeros(6))
+
+
+def test_claim_map_counts_like_numpy(rng):
+    h, w = 60, 80
+    cur = rng.uniform([0, 0], [w, h], (12, 2))
+    mask = (rng.uniform(size=(h, w)) > 0.1).astype(np.uint8)
+    cnt = np.empty((h, w), np.uint8)
+    claim_map(h, w, cur, 7.5, mask, True, cnt)
+    yy, xx = np.mgrid[0:h, 0:w]
+    naive = sum(((xx - x) ** 2 + (yy - y) ** 2 < 7.5**2).astype(int) for x, y in cur)
+    naive = np.where(mask == 0, 255, naive)
+    assert np.array_equal(cnt, naive)
+
+
+def test_free_balls_from_offset_starts(rng):
+    truth = np.array([(40.3, 42.7), (100.6, 45.2), (70.1, 100.4), (130.8, 110.9)])
+    gains = [1.0, 0.8, 1.2, 0.9]
+    img = _render_model((150, 170), truth, gains, 0.45, rng, 0.01)
+    tpl = build_template(PARAMS)
+    starts = truth + rng.uniform(-2.5, 2.5, truth.shape)
+    out = fit_balls(img, starts, tpl, r_px=R, noise=0.01)
+    assert np.all(out[:, COL["status"]] == OK)
+    assert np.max(np.hypot(*(out[:, :2] - truth).T)) < 0.03
+    assert np.allclose(out[:, COL["gain"]], gains, atol=0.03)
+    assert np.allclose(out[:, COL["bg"]], 0.45, atol=0.01)
+
+
+def test_partly_hidden_ball_fitted_on_its_crescent(rng):
+    # ball 1 in front of ball 0, their centres 0.8 r apart: without the exclusion the
+    # hidden ball's fit is dragged into the front ball
+    truth = np.array([(60.0, 60.0), (69.6, 60.0)])
+    img = _render_model((120, 130), truth, [1.0, 1.0], 0.45, rng, 0.005)
+    tpl = build_template(PARAMS)
+    out = fit_balls(img, truth + 0.7, tpl, r_px=R, noise=0.005)
+    err = np.hypot(*(out[:, :2] - truth).T)
+    assert out[1, COL["status"]] == OK and err[1] < 0.05  # the front ball
+    assert out[0, COL["status"]] == OK and err[0] < 0.3  # its crescent alone
+    blind = fit_balls(img, truth + 0.7, tpl, r_px=R, noise=0.005, excl_margin_px=-R, robust=False)
+    assert np.hypot(*(blind[:, :2] - truth).T).max() > 3 * err.max()
+
+
+def test_neighbour_claims_its_pixels(rng):
+    # two touching flat balls: each fit must keep out of the other's disc
+    balls = np.array([(50.2, 50.0, 12.0), (74.6, 50.3, 12.0)])
+    img = ball_image((100, 130), balls, background=0.8, ball_level=0.2, blur_px=0.5, noise_sigma=0.005,
+                     rng=rng).astype(np.float32)
+    flat = np.array([0, 0, 12.0, 0.6, 0, 0, 0, -0.6, 0, 0, 0, 0])
+    tpl = build_template(flat, shaded=False)
+    out = fit_balls(img, balls[:, :2] + 1.0, tpl, r_px=12.0, excl_margin_px=1.0)
+    assert np.all(out[:, COL["status"]] == OK)
+    assert np.max(np.hypot(*(out[:, :2] - balls[:, :2]).T)) < 0.1
+
+
+def test_search_finds_only_the_unclaimed_ball(rng):
+    balls = np.array([(40.0, 40.0, 10.0), (100.0, 45.0, 10.0), (60.0, 110.0, 10.0), (130.0, 120.0, 10.0)])
+    img = ball_image((160, 170), balls, background=0.7, ball_level=0.2, blur_px=0.5, noise_sigma=0.01, rng=rng)
+    img8 = np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    found = search_unclaimed(img8, 10.0, balls[[0, 1, 3], :2])
+    assert len(found) >= 1
+    assert np.hypot(*(found[0, :2] - balls[2, :2])) < 1.5
+    # nothing left once all are claimed
+    rest = search_unclaimed(img8, 10.0, balls[:, :2])
+    assert len(rest) == 0
+
+
+def test_bad_starts_shape():
+    with pytest.raises(ValueError, match="starts of shape"):
+        fit_balls(np.zeros((10, 10), np.float32), np.zeros((3, 4)), build_template(PARAMS), r_px=R)

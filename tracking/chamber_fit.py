@@ -1,0 +1,611 @@
+"""Fast per-ball fits for chamber mode: one tabulated ball image, a few Gauss-Newton steps.
+
+In a chamber clip every ball has the same radius and is lit by the same light,
+so the disk model of :mod:`tracking.refine` fitted once to a typical ball
+(edge width, shading, limb darkening) describes them all up to a gain and an
+offset.  That model is tabulated once on a fine grid, with its analytic
+gradient, and each ball of each frame is then fitted as
+
+    I(x, y) = b + bx (x - x0) + by (y - y0) + g T(x - cx, y - cy),
+
+six parameters (``cx, cy`` non-linear, the rest linear) over the pixels of the
+edge band ``inner_frac * r <= d <= r + outer`` (the specular highlight inside
+is left out, as in the full fit).  A table look-up (bilinear, of the value and
+both derivatives) replaces a dozen transcendental functions per pixel, and a
+start at the track's prediction needs two to four steps.
+
+Overlapping and touching balls: a pixel within ``r + excl_margin`` of a
+neighbour's centre (its latest estimate: fitted if already done in this
+frame, else its start) is left out of the fit.  Whichever of the two is in
+front, the pixels left are then those of one ball or of the background, so a
+partly hidden ball is fitted on its visible crescent alone.
+
+Layers: :func:`build_template` (the table), :func:`fit_balls_kernel` (all
+balls of one frame, ``@njit``, writes rows of ``out``) and :func:`fit_balls`
+(validates, allocates, returns the array).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .refine import _eval as _disk_model
+
+#: Columns of the array returned by :func:`fit_balls`.
+FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status")
+N_FAST = len(FAST_COLUMNS)
+#: Index of each column.
+COL = {name: k for k, name in enumerate(FAST_COLUMNS)}
+
+#: Status codes (column ``status``).
+OK = 0
+TOO_FEW_PIXELS = 1
+SINGULAR = 2
+MOVED_TOO_FAR = 3
+
+_NPAR = 6  # cx, cy, b, g, bx, by
+_MIN_PIX = 30
+
+
+@njit(cache=True)
+def _template_kernel(p, shaded, half, step, tab):
+    """Tabulate the model ``p`` (centre at 0, no background) and its gradient."""
+    n = tab.shape[0]
+    jm = np.empty((1, p.shape[0]))
+    for iy in range(n):
+        y = -half + iy * step
+        for ix in range(n):
+            x = -half + ix * step
+            v = _disk_model(p, x, y, 0.0, 0.0, shaded, jm, 0, True)
+            tab[iy, ix, 0] = v
+            # the model's derivative by the centre is minus the derivative by the offset
+            tab[iy, ix, 1] = -jm[0, 0]
+            tab[iy, ix, 2] = -jm[0, 1]
+
+
+def build_template(params: np.ndarray, *, shaded: bool = True, margin_px: float = 4.0,
+                   step_px: float = 0.125):
+    """Tabulate a ball's image and its gradient on a fine grid.
+
+    Parameters
+    ----------
+    params : ndarray, shape (12,)
+        Full disk-model parameters (``return_params`` of
+        :func:`tracking.refine.fit_disks`); centre, background and its gradient
+        are ignored (the table is centred at 0 on a zero background).
+    shaded : bool
+        Shaded-sphere model (else a flat disk).
+    margin_px : float
+        The table reaches ``r + margin_px`` from the centre [px].
+    step_px : float
+        Grid spacing [px].
+
+    Returns
+    -------
+    (table, half_px, step_px)
+        ``table`` of shape (n, n, 3), float32: the ball's image above the
+        background in scaled sample units and its derivatives by x and y
+        [1/px] (interleaved, so one look-up touches few cache lines), sampled
+        at ``-half_px + k * step_px`` along each axis (first index = y).
+    """
+    p = np.array(params, dtype=np.float64).copy()
+    p[0] = p[1] = 0.0
+    p[4] = p[5] = p[6] = 0.0
+    half = float(math.ceil((p[2] + margin_px) / step_px) * step_px)
+    n = int(round(2 * half / step_px)) + 1
+    tab = np.empty((n, n, 3), np.float32)
+    _template_kernel(p, bool(shaded), half, float(step_px), tab)
+    return tab, half, float(step_px)
+
+
+@njit(cache=True)
+def _lookup(tab, half, inv_step, dx, dy, res):
+    """Bilinear value and gradient of the table at offset (dx, dy); zero outside."""
+    fx = (dx + half) * inv_step
+    fy = (dy + half) * inv_step
+    n = tab.shape[0]
+    if fx < 0.0 or fy < 0.0 or fx >= n - 1 or fy >= n - 1:
+        res[0] = 0.0
+        res[1] = 0.0
+        res[2] = 0.0
+        return
+    ix = int(fx)
+    iy = int(fy)
+    ax = fx - ix
+    ay = fy - iy
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    res[0] = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
+    res[1] = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
+    res[2] = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
+
+
+@njit(cache=True)
+def claim_map(shape_h, shape_w, cur, excl_r, mask, use_mask, cnt):
+    """Count, per pixel, the balls within ``excl_r`` of it (255 outside the mask).
+
+    ``cnt`` (H, W) uint8 is filled in place; a ball's own disc is taken off
+    again when its pixels are gathered.
+    """
+    if use_mask:
+        for y in range(shape_h):
+            for x in range(shape_w):
+                cnt[y, x] = 0 if mask[y, x] != 0 else 255
+    else:
+        cnt[:, :] = 0
+    for i in range(cur.shape[0]):
+        _paint(cnt, cur[i, 0], cur[i, 1], excl_r, 1)
+
+
+@njit(cache=True)
+def _paint(cnt, cx, cy, rad, delta):
+    """Add ``delta`` to the count of every pixel within ``rad`` of (cx, cy) (255 stays)."""
+    h, w = cnt.shape
+    r2 = rad * rad
+    y_lo = max(0, int(math.ceil(cy - rad)))
+    y_hi = min(h - 1, int(math.floor(cy + rad)))
+    for y in range(y_lo, y_hi + 1):
+        dy = y - cy
+        half = math.sqrt(max(r2 - dy * dy, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half)))
+        x_hi = min(w - 1, int(math.floor(cx + half)))
+        for x in range(x_lo, x_hi + 1):
+            dx = x - cx
+            if dx * dx + dy * dy < r2:
+                c = cnt[y, x]
+                if c != 255:
+                    cnt[y, x] = c + delta
+
+
+@njit(cache=True)
+def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, xs, ys, vs):
+    """Pixels of the band ``r_in..r_out`` around (cx, cy) that no other ball claims.
+
+    ``cnt`` counts the claims (see :func:`claim_map`); the ball's own claim, a
+    disc of ``excl_r`` around (own_x, own_y), is discounted.  Returns how many.
+    """
+    h, w = img.shape
+    ri2 = r_in * r_in
+    ro2 = r_out * r_out
+    e2 = excl_r * excl_r
+    cap = xs.shape[0]
+    n = 0
+    y_lo = max(0, int(math.ceil(cy - r_out)))
+    y_hi = min(h - 1, int(math.floor(cy + r_out)))
+    for y in range(y_lo, y_hi + 1):
+        dy = y - cy
+        half = math.sqrt(max(ro2 - dy * dy, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half)))
+        x_hi = min(w - 1, int(math.floor(cx + half)))
+        oy = y - own_y
+        for x in range(x_lo, x_hi + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 > ro2 or d2 < ri2:
+                continue
+            c = cnt[y, x]
+            if c == 255:
+                continue
+            ox = x - own_x
+            if ox * ox + oy * oy < e2:
+                c -= 1
+            if c > 0:
+                continue
+            if n < cap:
+                xs[n] = x
+                ys[n] = y
+                vs[n] = img[y, x] * scale
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk):
+    """Normal equations (a = J^T W J, b = J^T W res) at p; return the weighted sum of squares.
+
+    The Jacobian row is ``(-g Tx, -g Ty, 1, T, x - x0, y - y0)``; its 21
+    distinct products are summed in scalars (a loop over a 6 x 6 triangle
+    costs several times more per pixel).  Every ``stride``-th pixel only.
+    """
+    g = p[3]
+    ss = 0.0
+    s00 = s01 = s02 = s03 = s04 = s05 = 0.0
+    s11 = s12 = s13 = s14 = s15 = 0.0
+    s22 = s23 = s24 = s25 = 0.0
+    s33 = s34 = s35 = 0.0
+    s44 = s45 = 0.0
+    s55 = 0.0
+    r0 = r1 = r2 = r3 = r4 = r5 = 0.0
+    for t in range(0, n, stride):
+        _lookup(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], lk)
+        ux = xs[t] - x0
+        uy = ys[t] - y0
+        tv = lk[0]
+        res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + g * tv)
+        wq = wt[t]
+        ss += wq * res * res
+        j0 = -g * lk[1]
+        j1 = -g * lk[2]
+        w0 = wq * j0
+        w1 = wq * j1
+        w3 = wq * tv
+        w4 = wq * ux
+        w5 = wq * uy
+        s00 += w0 * j0
+        s01 += w0 * j1
+        s02 += w0
+        s03 += w0 * tv
+        s04 += w0 * ux
+        s05 += w0 * uy
+        s11 += w1 * j1
+        s12 += w1
+        s13 += w1 * tv
+        s14 += w1 * ux
+        s15 += w1 * uy
+        s22 += wq
+        s23 += w3
+        s24 += w4
+        s25 += w5
+        s33 += w3 * tv
+        s34 += w3 * ux
+        s35 += w3 * uy
+        s44 += w4 * ux
+        s45 += w4 * uy
+        s55 += w5 * uy
+        r0 += w0 * res
+        r1 += w1 * res
+        r2 += wq * res
+        r3 += w3 * res
+        r4 += w4 * res
+        r5 += w5 * res
+    a[0, 0] = s00
+    a[0, 1] = a[1, 0] = s01
+    a[0, 2] = a[2, 0] = s02
+    a[0, 3] = a[3, 0] = s03
+    a[0, 4] = a[4, 0] = s04
+    a[0, 5] = a[5, 0] = s05
+    a[1, 1] = s11
+    a[1, 2] = a[2, 1] = s12
+    a[1, 3] = a[3, 1] = s13
+    a[1, 4] = a[4, 1] = s14
+    a[1, 5] = a[5, 1] = s15
+    a[2, 2] = s22
+    a[2, 3] = a[3, 2] = s23
+    a[2, 4] = a[4, 2] = s24
+    a[2, 5] = a[5, 2] = s25
+    a[3, 3] = s33
+    a[3, 4] = a[4, 3] = s34
+    a[3, 5] = a[5, 3] = s35
+    a[4, 4] = s44
+    a[4, 5] = a[5, 4] = s45
+    a[5, 5] = s55
+    b[0] = r0
+    b[1] = r1
+    b[2] = r2
+    b[3] = r3
+    b[4] = r4
+    b[5] = r5
+    return ss
+
+
+@njit(cache=True)
+def _solve6(a, b, lam, out):
+    """Solve (A + lam diag A) x = b by Gaussian elimination with row pivoting.
+
+    ``a`` is symmetric positive semi-definite; returns False when a pivot
+    vanishes (a parameter the pixels do not determine).
+    """
+    m = np.empty((_NPAR, _NPAR + 1))
+    big = 0.0
+    for i in range(_NPAR):
+        for k in range(_NPAR):
+            m[i, k] = a[i, k]
+        m[i, i] += lam * a[i, i]
+        m[i, _NPAR] = b[i]
+        big = max(big, abs(a[i, i]))
+    tiny = 1e-13 * big + 1e-300
+    for col in range(_NPAR):
+        piv = col
+        for row in range(col + 1, _NPAR):
+            if abs(m[row, col]) > abs(m[piv, col]):
+                piv = row
+        if abs(m[piv, col]) <= tiny:
+            return False
+        if piv != col:
+            for k in range(_NPAR + 1):
+                tmp = m[col, k]
+                m[col, k] = m[piv, k]
+                m[piv, k] = tmp
+        inv = 1.0 / m[col, col]
+        for row in range(col + 1, _NPAR):
+            f = m[row, col] * inv
+            if f != 0.0:
+                for k in range(col, _NPAR + 1):
+                    m[row, k] -= f * m[col, k]
+    for row in range(_NPAR - 1, -1, -1):
+        acc = m[row, _NPAR]
+        for k in range(row + 1, _NPAR):
+            acc -= m[row, k] * out[k]
+        out[row] = acc / m[row, row]
+    return True
+
+
+@njit(cache=True)
+def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol):
+    """Damped Gauss-Newton on p in place; return (passes over the pixels, ok)."""
+    a = np.empty((_NPAR, _NPAR))
+    b = np.empty(_NPAR)
+    at = np.empty((_NPAR, _NPAR))
+    bt = np.empty(_NPAR)
+    step = np.empty(_NPAR)
+    trial = np.empty(_NPAR)
+    lk = np.empty(3)
+    lam = 1e-4
+    ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk)
+    it = 1
+    ok = True
+    while it < max_iter:
+        if not _solve6(a, b, lam, step):
+            lam *= 10.0
+            if lam > 1e6:
+                ok = False
+                break
+            continue
+        sh = max(abs(step[0]), abs(step[1]))
+        f = max_step / sh if sh > max_step else 1.0
+        for i in range(_NPAR):
+            trial[i] = p[i] + f * step[i]
+        ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk)
+        it += 1
+        if ss_t <= ss:
+            for i in range(_NPAR):
+                p[i] = trial[i]
+                b[i] = bt[i]
+                for k in range(_NPAR):
+                    a[i, k] = at[i, k]
+            ss = ss_t
+            lam = max(lam * 0.3, 1e-7)
+            if f * sh < tol:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return it, ok
+
+
+@njit(cache=True)
+def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
+    """Residuals of the model p at the gathered pixels (into ``res``); return their rms."""
+    ss = 0.0
+    for t in range(n):
+        _lookup(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], lk)
+        e = vs[t] - (p[2] + p[4] * (xs[t] - x0) + p[5] * (ys[t] - y0) + p[3] * lk[0])
+        res[t] = e
+        ss += e * e
+    return math.sqrt(ss / max(n, 1))
+
+
+@njit(cache=True)
+def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
+                     excl_margin, starts, others, max_iter, max_shift, tol, robust, noise, reselect, cnt, out):
+    """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
+
+    ``others`` (m, 2): centres of balls that are not fitted but claim their
+    pixels all the same.  ``noise``: the image noise (scaled units) that sets
+    the robust weights (0: each fit's own rms).  ``reselect`` [px]: a coarse
+    fit that moved further than this from its start takes its band again.  ``cnt`` (H, W) uint8 is scratch for the claim map.  Neighbours are excluded
+    by their latest estimate: a ball whose fit moved updates its claim before
+    the next ball is fitted.  Returns the number of fits with status OK.
+    """
+    nb = starts.shape[0]
+    inv_step = 1.0 / step
+    r_in = inner_frac * r
+    r_out = r + outer
+    excl_r = r + excl_margin
+    cap = int(4.0 * (r_out + 2.0) * (r_out + 2.0)) + 16
+    xs = np.empty(cap)
+    ys = np.empty(cap)
+    vs = np.empty(cap)
+    wt = np.empty(cap)
+    res = np.empty(cap)
+    cur = starts[:, :2].copy()
+    claim_map(img.shape[0], img.shape[1], cur, excl_r, mask, use_mask, cnt)
+    for j in range(others.shape[0]):
+        _paint(cnt, others[j, 0], others[j, 1], excl_r, 1)
+    p = np.empty(_NPAR)
+    lk = np.empty(3)
+    n_ok = 0
+    for i in range(nb):
+        xi = starts[i, 0]
+        yi = starts[i, 1]
+        for k in range(_NPAR):
+            p[k] = starts[i, k]
+        status = OK
+        total = 0
+        # coarse: every other pixel of the band around the start, until the centre settles
+        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
+        if n < _MIN_PIX:
+            status = TOO_FEW_PIXELS
+        else:
+            for t in range(n):
+                wt[t] = 1.0
+            it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05)
+            total += it
+            if not ok:
+                status = SINGULAR
+            elif abs(p[0] - xi) > max_shift or abs(p[1] - yi) > max_shift:
+                status = MOVED_TOO_FAR
+        if status == OK and math.hypot(p[0] - xi, p[1] - yi) > reselect:
+            # the band was taken around a start that was off: take it again around the estimate
+            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
+            if n < _MIN_PIX:
+                status = TOO_FEW_PIXELS
+            for t in range(n):
+                wt[t] = 1.0
+        if status == OK:
+            # fine: all pixels
+            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3, 0.3 * r, tol)
+            total += it
+            if not ok:
+                status = SINGULAR
+            elif abs(p[0] - xi) > max_shift or abs(p[1] - yi) > max_shift:
+                status = MOVED_TOO_FAR
+        weighted = False
+        if status == OK and robust:
+            # Tukey weights against what the model cannot explain (a hidden ball's crescent
+            # behind, a blade edge, a highlight); only where some residuals stand out of the
+            # noise.  The first unweighted fit may have been pulled towards the intruder, so
+            # the cut starts wide and narrows (graduated: 4, 2, 1 times 4.7 sigma).
+            rms = _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
+            sig = noise if noise > 0.0 else rms
+            n_out = 0
+            c1 = 4.685 * sig + 1e-9
+            for t in range(n):
+                if abs(res[t]) > c1:
+                    n_out += 1
+            if n_out > 0.02 * n:
+                weighted = True
+                for stage in range(3):
+                    c = c1 * (4.0, 2.0, 1.0)[stage]
+                    if stage > 0:
+                        _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
+                    for t in range(n):
+                        q = res[t] / c
+                        wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
+                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2 if stage < 2 else 3,
+                                 0.3 * r, tol)
+                    total += it
+                    if not ok:
+                        status = SINGULAR
+                        break
+                    if abs(p[0] - xi) > max_shift or abs(p[1] - yi) > max_shift:
+                        status = MOVED_TOO_FAR
+                        break
+        # residual and spread of the pixels (what a fit with no ball would leave)
+        _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
+        ss = 0.0
+        sw = 0.0
+        m1 = 0.0
+        for t in range(n):
+            wq = wt[t] if weighted else 1.0
+            ss += wq * res[t] * res[t]
+            sw += wq
+            m1 += wq * vs[t]
+        m2 = 0.0
+        if sw > 0.0:
+            m1 /= sw
+            for t in range(n):
+                wq = wt[t] if weighted else 1.0
+                m2 += wq * (vs[t] - m1) ** 2
+        out[i, 0] = p[0]
+        out[i, 1] = p[1]
+        out[i, 2] = p[3]
+        out[i, 3] = p[2]
+        out[i, 4] = p[4]
+        out[i, 5] = p[5]
+        out[i, 6] = math.sqrt(ss / sw) if sw > 0.0 else np.nan
+        out[i, 7] = math.sqrt(m2 / sw) if sw > 0.0 else np.nan
+        out[i, 8] = sw
+        out[i, 9] = total
+        out[i, 10] = status
+        if status == OK:
+            n_ok += 1
+            if math.hypot(p[0] - cur[i, 0], p[1] - cur[i, 1]) > 0.25:
+                _paint(cnt, cur[i, 0], cur[i, 1], excl_r, -1)
+                _paint(cnt, p[0], p[1], excl_r, 1)
+                cur[i, 0] = p[0]
+                cur[i, 1] = p[1]
+    return n_ok
+
+
+_NO_MASK = np.ones((1, 1), np.uint8)
+
+
+def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, scale: float = 1.0,
+              mask: np.ndarray | None = None, inner_frac: float = 0.6, outer_px: float = 2.5,
+              excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
+              tol_px: float = 0.01, robust: bool = True, noise: float = 0.0,
+              reselect_px: float = 1.5, others: np.ndarray | None = None,
+              scratch: np.ndarray | None = None) -> np.ndarray:
+    """Fit the tabulated ball to every start in one frame.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), uint8, uint16 or float32
+    starts : ndarray, shape (n, 2) or (n, 6)
+        ``x_px, y_px`` of each ball's start (its prediction) and optionally the
+        linear parameters ``bg, gain, bx, by`` to start from (else ``bg`` 0,
+        gain 1, no gradient).
+    template : tuple
+        What :func:`build_template` returned.
+    r_px : float
+        Ball radius [px] (the table's).
+    scale : float
+        Multiplies sample values (``1 / (2**bits - 1)``: the table's units).
+    mask : ndarray of uint8, shape (H, W), optional
+        Pixels where ``mask == 0`` are ignored (outside the drum).
+    inner_frac, outer_px : float
+        The fitted band: ``inner_frac * r`` to ``r + outer_px`` from the centre.
+    excl_margin_px : float
+        Pixels closer than ``r + excl_margin_px`` to another ball's centre are
+        left out [px].
+    max_iter : int
+        Gauss-Newton passes of the coarse stage (the fine stage takes at most 3).
+    max_shift_px : float, optional
+        A fit ending further than this from its start fails (default ``0.6 r``).
+    tol_px : float
+        Converged when a step moves the centre less than this [px].
+    robust : bool
+        A last round with Tukey weights on the residuals (only where more than
+        2 % of them lie beyond 4.7 ``noise``).
+    noise : float
+        Noise of the samples (scaled units); 0: each fit's own rms.
+    reselect_px : float
+        A fit whose coarse stage (every other pixel) moved further than this
+        from its start takes its band again around the new estimate [px].
+    others : ndarray, shape (m, 2), optional
+        Centres [px] of balls found otherwise: not fitted, but their pixels
+        are left out like a neighbour's.
+    scratch : ndarray of uint8, shape (H, W), optional
+        Reused for the claim map (saves an allocation per frame).
+
+    Returns
+    -------
+    ndarray, shape (n, 11)
+        Columns :data:`FAST_COLUMNS`; ``gain`` multiplies the table, ``bg`` is the
+        background level at the start (scaled units), ``bx, by`` its gradient
+        [per px], ``rms`` and ``spread`` in scaled units (weighted like the
+        fit), ``n_pix`` the pixels' summed weights, ``status`` as the module's
+        codes.
+    """
+    st = np.asarray(starts, dtype=np.float64)
+    if st.ndim != 2 or st.shape[1] not in (2, 6):
+        raise ValueError(f"starts of shape {st.shape}: need (n, 2) or (n, 6)")
+    if st.shape[1] == 2:
+        st = np.column_stack([st, np.zeros(len(st)), np.ones(len(st)), np.zeros((len(st), 2))])
+    st = np.ascontiguousarray(st)
+    out = np.zeros((len(st), N_FAST))
+    if len(st) == 0:
+        return out
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    tab, half, step = template
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
+    if scratch is None or scratch.shape != frame.shape:
+        scratch = np.empty(frame.shape, np.uint8)
+    shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
+    oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
+    fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
+                     float(inner_frac), float(outer_px), float(excl_margin_px), st, oth, int(max_iter), shift,
+                     float(tol_px), bool(robust), float(noise), float(reselect_px), scratch, out)
+    return out
+
+
+__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "FAST_COLUMNS", "COL", "OK"]

@@ -219,6 +219,12 @@ class DropTracker:
         bg = t.bg * 255.0 if t.bg is not None else None
         c = find_candidates(crop, bit_depth=self.bits, r_min_px=0.6 * r, r_max_px=1.6 * r, downscale=1,
                             mask=mask, bg=bg)
+        if len(c) == 0 and bg is not None:
+            # the ball moved in front of something brighter or darker than where its level
+            # was learnt (a plate's top face seen from a camera looking down, a shadow):
+            # judge it against the window's own background instead
+            c = find_candidates(crop, bit_depth=self.bits, r_min_px=0.6 * r, r_max_px=1.6 * r,
+                                downscale=1, mask=mask)
         if len(c) == 0:
             return None
         c[:, 0] += x0

@@ -131,6 +131,10 @@ def build_system(scene):
             from simulator.rotor_geometry import rotor_from_dict
 
             rotor = rotor_from_dict(cfg["rotor"])
+        if "positions_m" in b:
+            pos = np.array(b["positions_m"], dtype=np.float64)
+            _check_mill_positions(pos, r, rd, half, rotor)
+        elif rotor is not None:
             pos = _clear_of_rotor(initial, rotor, rd, 2 * half, n, r, rng)
         else:
             pos = initial.drum_positions(rd, 2 * half, n, r, rng)
@@ -178,6 +182,33 @@ def _rotor_clearance(rotor, pos):
                                              rotor.x_hi_m[k])[0] for p in pos])
         d = np.minimum(d, dk)
     return d
+
+
+def _check_mill_positions(pos, r, drum_radius, half_length, rotor):
+    """Refuse given mill positions (m) that overlap the drum, an end wall, the rotor at t = 0 or each other.
+
+    Touching (a gap of zero within 1e-9 of a radius) is allowed: a ball may start in contact.
+    """
+    from scipy.spatial import cKDTree
+
+    tol = 1e-9 * r
+    bad = np.flatnonzero((np.hypot(pos[:, 1], pos[:, 2]) > drum_radius - r + tol) | (np.abs(pos[:, 0]) > half_length - r + tol))
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(f"positions_m[{k}] = {pos[k].tolist()} in [balls]: the ball must lie inside the drum "
+                         f"(radius {drum_radius:g} m, length {2 * half_length:g} m) by at least its radius {r:g} m")
+    if rotor is not None and len(pos):
+        gap = _rotor_clearance(rotor, pos)
+        k = int(np.argmin(gap))
+        if gap[k] < r - tol:
+            raise ValueError(f"positions_m[{k}] = {pos[k].tolist()} in [balls]: the ball overlaps the rotor at t = 0 "
+                             f"(centre {gap[k]:.6g} m from its surface, needs at least the radius {r:g} m)")
+    if len(pos) > 1:
+        d, j = cKDTree(pos).query(pos, k=2)
+        k = int(np.argmin(d[:, 1]))
+        if d[k, 1] < 2 * r - tol:
+            raise ValueError(f"positions_m[{k}] and positions_m[{int(j[k, 1])}] in [balls]: the balls overlap "
+                             f"(centres {d[k, 1]:.6g} m apart, need at least {2 * r:g} m)")
 
 
 def _clear_of_rotor(initial, rotor, drum_radius, length, n, r, rng):

@@ -109,3 +109,20 @@ def test_linker_keeps_ids_through_crossing_flights_and_gaps():
         xy = np.column_stack([t.x, t.y])
         truth = a if abs(xy[0, 0] - a[0, 0]) < 1 else b
         assert np.allclose(xy, truth[t.frames])
+
+
+def test_plate_line_on_a_narrow_noisy_frame():
+    """A 96 px wide frame (6 columns a strip) with noise 13 DN and a 50 DN plate step.
+
+    Naive reference: the line the frame was drawn with.
+    """
+    rng = np.random.default_rng(7)
+    h, w = 560, 96
+    yy = np.mgrid[0:h, 0:w][0].astype(float)
+    img = np.where(yy >= 503.0, 102.0, 50.0) + rng.normal(0, 12.75, (h, w))
+    line = find_plate_line(np.clip(img, 0, 255).astype(np.uint8))
+    assert line is not None
+    assert abs(line[0] - 502.5) < 0.5 and abs(line[1]) < 0.01
+    # pure noise of the same strength: no plate
+    noise = np.clip(70 + rng.normal(0, 12.75, (h, w)), 0, 255).astype(np.uint8)
+    assert find_plate_line(noise) is None

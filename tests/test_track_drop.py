@@ -86,3 +86,45 @@ def test_cli_bad_input_leaves_nothing(tmp_path, capsys):
     assert ballmill.main(["track", str(tmp_path / "missing.mp4"), "--out", str(out)]) == 2
     assert ballmill.main(["track", str(folder), "--out", str(tmp_path / "t.txt"), "--fps", "1"]) == 2
     assert list(tmp_path.iterdir()) == [folder]
+
+
+def test_a_smeared_silhouette_is_tracked_on_the_streak_centre(tmp_path):
+    """250 fps, exposure half a frame: the falling ball smears over up to half its radius.
+
+    Naive reference: the renderer's exact centres. A disk of the known radius
+    fitted to the streak settles at one of its ends (errors up to 1.5 px
+    before); the fit free to grow stays on the centre.
+    """
+    res = render.render_drop(tmp_path / "fast", fps=250.0, px_per_m=2500.0, width_px=96, height_px=240,
+                             radius_m=0.0025, drop_height_m=0.06, duration_s=0.11, look="backlit",
+                             supersample=2, seed=0, progress=False)
+    df = track(res.video_path, px_per_m=2500.0, progress=False)
+    truth, err = _errors(df, res)
+    speed = np.hypot(*np.gradient(truth[["x_px", "y_px"]].to_numpy(), axis=0).T)
+    assert df["particle"].nunique() == 1
+    fast = speed[df["frame"].to_numpy()] > 2.0  # px per frame, smear > 1 px
+    assert fast.sum() >= 5
+    assert np.max(err.to_numpy()[fast]) < 0.25
+
+
+def test_frontlit_ball_in_strong_noise_on_a_narrow_frame(tmp_path):
+    """Sensor noise 5 % of full scale, a 96 px wide frame: the plate is found, the ball kept.
+
+    Before: the plate step was judged against noise a 6-column strip cannot
+    average away (no plate: tracks in the plate's noise), and the flat model
+    was chosen for the shaded ball (a disk 3-4 px off on its lit part, a dozen
+    tracks). Naive reference: the renderer's exact centres and plate line.
+    """
+    res = render.render_drop(tmp_path / "noisy", fps=500.0, px_per_m=5000.0, width_px=96, height_px=400,
+                             radius_m=0.0025, drop_height_m=0.05, duration_s=0.12, look="frontlit",
+                             noise_sigma=0.05, supersample=2, seed=4, progress=False)
+    df = track(res.video_path, px_per_m=5000.0, progress=False)
+    truth, err = _errors(df, res)
+    tj = json.loads(open(res.truth_path).read())
+    plate = df.attrs["plate_line_px"]
+    assert plate is not None and abs(plate[0] - tj["plate"]["y_px_at_x0"]) < 0.5
+    assert df["particle"].nunique() == 1
+    assert len(df) == len(truth)
+    # what this condition gives now: the radius comes out ~10 % small and the
+    # centre ~0.5 px off (away from the light); before, the ball was lost
+    assert np.median(err) < 0.8 and np.max(err) < 1.5

@@ -175,7 +175,8 @@ def split_blob(blob: np.ndarray, r_px: float) -> list[tuple[float, float, float]
 
 
 def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16,
-                    lower_frac: float = 0.3, min_step_sigma: float = 8.0):
+                    lower_frac: float = 0.3, min_step_sigma: float = 8.0,
+                    min_step_noise: float = 5.0):
     """Find the plate's top edge as a straight line ``y = y0 + slope * x``.
 
     Each of ``n_strips`` vertical strips gives the row of its strongest
@@ -184,6 +185,11 @@ def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16
     line is fitted through the strips that agree.  Only the lower part of the
     frame (below ``lower_frac`` of the height) is searched: the plate is below
     the ball.
+
+    A strip's step counts if it exceeds ``min_step_sigma`` times the pixel
+    noise over 3, or ``min_step_noise`` times the noise of the strip's own
+    smoothed gradient profile (the fairer bar for narrow strips); at least half
+    the strips must then agree on one straight line within 1.5 px.
 
     Returns
     -------
@@ -198,11 +204,13 @@ def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16
         return None
     xs, ys, steps = [], [], []
     noise = []
+    grad_noise = []
     for k in range(n_strips):
         strip = img[y_lo:, k * sw:(k + 1) * sw]
         prof = np.median(strip, axis=1)
         prof = np.convolve(prof, np.ones(3) / 3.0, mode="same")
-        grad = np.abs(prof[2:] - prof[:-2]) / 2.0
+        signed = (prof[2:] - prof[:-2]) / 2.0
+        grad = np.abs(signed)
         grad[:2] = 0
         grad[-2:] = 0
         i = int(np.argmax(grad))
@@ -213,9 +221,18 @@ def find_plate_line(frame: np.ndarray, *, bit_depth: int = 8, n_strips: int = 16
         ys.append(y_lo + i + 1 + off)
         steps.append(g1)
         noise.append(np.median(np.abs(np.diff(strip[:, :4], axis=0))))
+        # the noise of this very gradient profile (robust: the step is one outlier)
+        core = signed[2:-2]
+        grad_noise.append(1.4826 * float(np.median(np.abs(core - np.median(core)))))
     xs, ys, steps = np.array(xs), np.array(ys), np.array(steps)
-    sig = max(float(np.median(noise)) * 1.4826, 0.5 * (2 ** (bit_depth - 8) if bit_depth > 8 else 1))
-    good = steps > min_step_sigma * sig / 3.0  # median of 3-row smoothed strip: noise shrinks
+    quant = 0.5 * (2 ** (bit_depth - 8) if bit_depth > 8 else 1)
+    sig = max(float(np.median(noise)) * 1.4826, quant)
+    # A step counts when it stands out of the strip's own gradient noise. The
+    # older bar (pixel noise / 3) assumed wide strips; for a narrow frame (a
+    # 96 px wide drop test: 6 columns a strip) it asked for a step the median of
+    # 6 noisy columns cannot show, and no plate was found at higher noise.
+    g_sig = max(float(np.median(grad_noise)), quant / 3.0)
+    good = (steps > min_step_sigma * sig / 3.0) | (steps > min_step_noise * g_sig)
     if good.sum() < max(4, n_strips // 2):
         return None
     # start from the strips near the median row (a ball in a strip makes an outlier)

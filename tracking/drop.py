@@ -31,6 +31,50 @@ from .refine import N_FIT, OK, fit_disks
 _START_R_FACTORS = (0.85, 1.0, 1.15, 1.3)
 #: A followed ball keeps its size: fits may move the radius by this factor only.
 _TRACKED_R_RANGE = (0.85, 1.15)
+#: "auto" takes the shaded model when its rms is below this fraction of the flat
+#: model's. Four more parameters on pure noise lower the rms by well under 1 %;
+#: a front-lit ball in strong sensor noise (sigma 5 % of full scale) shows
+#: 0.82, and a flat fit there settles on the lit part of the ball.
+_SHADED_GAIN = 0.9
+#: A new track needs a fit whose rms is below this fraction of the spread of its
+#: pixels (the rms a fit with no ball would leave): a patch of noise on the
+#: plate fits a small disk with an rms of 0.95-0.97 of its spread, a ball 0.5 or less.
+_MIN_STRUCTURE = 0.8
+#: In a new track's first frames the window search's fit replaces the predicted
+#: one only if its rms is lower by this factor: the two fit different pixel sets
+#: with different robust weights, and in strong noise an rms 1 % lower can
+#: belong to a disk 4 px off on a shaded ball.
+_ALT_GAIN = 0.95
+#: A fit further than this fraction of the radius (plus 1 px) from the prediction
+#: along the plate is another object: a bounce changes the motion normal to the
+#: plate, and along it only by the friction impulse, a small part of a frame's path.
+_ALONG_FRAC = 0.25
+
+
+#: A ball moving faster than this fraction of its radius per frame is smeared
+#: along its path (motion blur over the exposure): a disk of the known radius
+#: fitted to the streak settles at one end of it, up to ~1.5 px off at 250 fps,
+#: while a disk free to grow stays on the streak's centre by symmetry.
+_BLUR_SPEED_FRAC = 0.08
+#: ... and the fitted radius may then grow by this fraction of the path per frame.
+_BLUR_R_GROWTH = 0.6
+#: ... but not shrink below this fraction of the known radius.
+_BLUR_R_MIN = 0.95
+#: ... and its fit starts with an edge width of this fraction of the path per frame.
+_BLUR_S_FRAC = 0.15
+
+
+def _fit_shape(t, model_fix_r, speed):
+    """(fix_radius, r_range, blurred) for a fit of track ``t`` moving ``speed`` px/frame."""
+    known = model_fix_r and len(t.r) >= 5  # a ball seen in 5 frames has a known radius
+    r = t.radius
+    # silhouettes only: a shaded ball's disk free to grow and move settles on
+    # its lit part in strong noise, a worse error than the smear's
+    if speed > _BLUR_SPEED_FRAC * r and getattr(t, "model", "flat") == "flat":
+        # smear only ever makes the ball look larger; a lower bound below 1 lets a
+        # shaded fit shrink onto the lit part of the ball
+        return False, (_BLUR_R_MIN, _TRACKED_R_RANGE[1] + _BLUR_R_GROWTH * speed / r), True
+    return known, _TRACKED_R_RANGE, False
 
 
 def _plate_y(plate, x):
@@ -148,10 +192,17 @@ class DropTracker:
         shaded = self._best_of_starts(frame, cands, max_shift, "shaded")
         rows, models = [], []
         for a, b in zip(flat, shaded):
-            use_b = b[9] == OK and (a[9] != OK or b[6] < 0.8 * a[6])
+            use_b = b[9] == OK and (a[9] != OK or b[6] < _SHADED_GAIN * a[6])
             rows.append(b if use_b else a)
             models.append("shaded" if use_b else "flat")
         return np.array(rows), models
+
+    def _along_ok(self, row, pred):
+        """Is a fit within reach of the prediction along the plate (``_ALONG_FRAC`` r + 1 px)?"""
+        slope = self.plate[1] if self.plate is not None else 0.0
+        n = math.hypot(1.0, slope)
+        along = ((row[0] - pred[0]) + slope * (row[1] - pred[1])) / n
+        return abs(along) <= _ALONG_FRAC * pred[2] + 1.0
 
     def _below_plate(self, x, y, r):
         return self.plate is not None and y > _plate_y(self.plate, x) - 0.5 * r
@@ -187,6 +238,8 @@ class DropTracker:
                     row = again
             if row[9] != OK or self._below_plate(row[0], row[1], row[2]):
                 continue
+            if self.refine and not row[6] < _MIN_STRUCTURE * row[10]:
+                continue  # the fit explains no more than noise: nothing there
             t = Track(self._next)
             self._next += 1
             t.add(i, row[0], row[1], row[2])
@@ -233,8 +286,9 @@ class DropTracker:
         if len(c) == 0:
             return None
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
+        fixed, r_range, _ = _fit_shape(t, True, math.hypot(vx, vy))
         out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
-                        r_range=_TRACKED_R_RANGE, fix_radius=len(t.r) >= 5)
+                        r_range=r_range, fix_radius=fixed)
         if out[0, 9] != OK:
             return None
         return out[0]
@@ -251,40 +305,60 @@ class DropTracker:
         if self.active:
             preds = []
             bounced = []
+            shapes = []
+            speeds = []
             for t in self.active:
                 px, py = t.predict(i, self.accel)
                 pyb = _bounce(self.plate, px, py, t.radius)
                 bounced.append(pyb != py)
                 preds.append((px, pyb, t.radius, t.s))
+                vx, vy = t.velocity(self.accel)
+                k = i - t.frames[-1]
+                speeds.append(math.hypot(vx + self.accel[0] * k, vy + self.accel[1] * k))
+                shapes.append(_fit_shape(t, self.model_fix_r, speeds[-1]))
             preds = np.array(preds)
             out = np.full((len(preds), N_FIT), np.nan)
             out[:, 9] = -1
             params = [None] * len(preds)
             if self.refine:
                 for k, (t, p) in enumerate(zip(self.active, preds)):
-                    fixed = self.model_fix_r and len(t.r) >= 5  # a ball seen in 5 frames has a known radius
-                    init = None if t.params is None else t.params[None, :]
+                    fixed, r_range, blurred = shapes[k]
+                    init = None if t.params is None else t.params[None, :].copy()
+                    if blurred:
+                        # a streak has a second, sharper fit at either end: start a
+                        # blurred ball with an edge as wide as the smear
+                        p = p.copy()
+                        p[3] = max(p[3], _BLUR_S_FRAC * speeds[k])
+                        if init is not None:
+                            init[0, 3] = max(init[0, 3], p[3])
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
-                                       r_range=_TRACKED_R_RANGE, fix_radius=fixed, init=init,
+                                       r_range=r_range, fix_radius=fixed, init=init,
                                        with_params=True)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
-                                           r_range=_TRACKED_R_RANGE, fix_radius=fixed, with_params=True)
+                                           r_range=r_range, fix_radius=fixed, with_params=True)
                     out[k] = o[0]
                     params[k] = par[0]
-            for t, p, row, b, par in zip(self.active, preds, out, bounced, params):
-                good = (row[9] == OK and abs(row[2] - p[2]) < 0.15 * p[2] + 0.5
+            for t, p, row, b, par, shape in zip(self.active, preds, out, bounced, params, shapes):
+                r_hi = shape[1][1] - 1.0
+                good = (row[9] == OK and -0.15 * p[2] - 0.5 < row[2] - p[2] < r_hi * p[2] + 0.5
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
                     t.uncertain = 2  # this frame and the next: the velocity changed
                 if not good or t.uncertain > 0:
                     alt = self._search_window(frame, t, p[0], p[1], i)
-                    if not good or (alt is not None and alt[6] < row[6]):
-                        row = alt  # the fit that explains the pixels better
+                    # a new track's own fit is trusted unless clearly worse; after a
+                    # bounce the prediction is not, and the better fit wins
+                    gain = _ALT_GAIN if len(t.frames) < 5 else 1.0
+                    if alt is not None and len(t.frames) >= 2 and not self._along_ok(alt, p):
+                        alt = None  # a bounce turns the motion normal to the plate, not along it
+                    if not good or (alt is not None and alt[6] < gain * row[6]):
+                        row = alt  # the fit that explains the pixels clearly better
                         par = None
                 t.uncertain = max(0, t.uncertain - 1)
                 if row is not None:
-                    t.add(i, row[0], row[1], row[2])
+                    # a streak's fitted radius is not the ball's: keep the known one
+                    t.add(i, row[0], row[1], t.radius if shape[2] and len(t.r) >= 5 else row[2])
                     if self.refine:
                         t.s = float(row[3])
                         t.bg = float(row[4])

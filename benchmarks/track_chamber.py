@@ -60,13 +60,23 @@ def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> di
         fn += int((vis >= min_visible).sum() - seen.sum())
         fp += len(dg) - len(ci)  # detections of no ball at all (partly hidden balls are not false)
         errs.extend(d[ri, ci][seen])
-        pairs.extend(zip([f] * len(ri), tg["particle"].to_numpy()[ri], dg["particle"].to_numpy()[ci]))
-    p = pd.DataFrame(pairs, columns=["frame", "true", "found"]).sort_values(["true", "frame"])
-    switches = int(p.groupby("true")["found"].apply(lambda s: int((s.to_numpy()[1:] != s.to_numpy()[:-1]).sum())).sum())
+        pairs.extend(zip([f] * len(ri), tg["particle"].to_numpy()[ri], dg["particle"].to_numpy()[ci], seen))
+    p = pd.DataFrame(pairs, columns=["frame", "true", "found", "seen"]).sort_values(["true", "frame"])
+
+    def switches(q):
+        return int(q.groupby("true")["found"].apply(lambda s: int((s.to_numpy()[1:] != s.to_numpy()[:-1]).sum())).sum())
+
+    # the figure counts balls at least 60 % visible: a change of track id between two
+    # frames in which the ball is that visible (a ball hidden behind another in between may
+    # come back under a new id: that counts); "all" also counts the frames where a mostly
+    # hidden ball happens to be matched to the detection of the ball in front of it
+    vis = p[p["seen"]]
     e = np.asarray(errs)
     return {"recall": tp / max(tp + fn, 1), "precision": tp / max(tp + fp, 1),
             "rms_px": float(np.sqrt(np.mean(e**2))) if len(e) else None,
-            "id_switches_per_100": 100.0 * switches / max(len(p), 1),
+            "median_px": float(np.median(e)) if len(e) else None,
+            "id_switches_per_100": 100.0 * switches(vis) / max(len(vis), 1),
+            "id_switches_all_per_100": 100.0 * switches(p) / max(len(p), 1),
             "tracks": int(df["particle"].nunique()) if len(df) else 0}
 
 

@@ -86,10 +86,14 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
 _MAX_BALL_TO_DRUM = 0.15
 #: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
 _MAX_RMS_SPREAD = 0.35
+#: Balls fitted in full (free radius, all shading parameters) to find the typical ball.
+_N_TYPICAL = 32
 #: Gains (relative to the typical ball) a fast fit of a ball may end with.
 _GAIN_RANGE = (0.4, 2.5)
-#: A fast fit needs at least this fraction of a free ball's band pixels (after exclusions and weights).
-_MIN_PIX_FRAC = 0.2
+#: A fast fit needs at least this fraction of a free ball's band pixels (after exclusions and
+#: weights): a ball mostly hidden behind others is not reported (its few pixels give a poor
+#: centre, and its detection is easily taken for the ball in front)
+_MIN_PIX_FRAC = 0.4
 
 
 class ChamberTracker:
@@ -201,7 +205,12 @@ class ChamberTracker:
         if self.refine and len(c):
             # the circle transform's radii are coarse: fit the balls with a free radius
             # (edge width held to that of a sharp ball, so it cannot stand in for the
-            # radius) and take the median; their parameters are the typical ball's
+            # radius) and take the median; their parameters are the typical ball's.  The
+            # median needs a few dozen balls, the most isolated ones (no neighbour in the band)
+            if len(c) > _N_TYPICAL:
+                d = np.hypot(c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1])
+                np.fill_diagonal(d, np.inf)
+                c = c[np.argsort(-d.min(axis=1))[:_N_TYPICAL]]
             cand = np.column_stack([c[:, :2], np.full(len(c), r0), np.full(len(c), 0.7)])
             out, par = fit_disks(frame, cand, scale=self.scale, mask=self.mask, inner_frac=self.inner_frac,
                                  max_shift_px=0.6 * r0, model=self.model, r_range=(0.75, 1.2),
@@ -297,13 +306,13 @@ class ChamberTracker:
                     t.params = self._last_par[j]
 
     # -- fast path ------------------------------------------------------------
-    def _fit_fast(self, frame, starts, others=None):
+    def _fit_fast(self, frame, starts, others=None, cold=True):
         from .chamber_fit import fit_balls
 
         if self._scratch is None or self._scratch.shape != frame.shape:
             self._scratch = np.empty(frame.shape, np.uint8)
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
-                         inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others,
+                         inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
                          scratch=self._scratch)
 
     def _good_fast(self, out):
@@ -321,6 +330,7 @@ class ChamberTracker:
     def _step_fast(self, frame, frame8, i):
         """One frame of the fast path: fits from the predictions, a search of the rest, linking."""
         from .chamber_fit import COL
+        from .chamber_fit import OK as FAST_OK
         from .chamber_search import search_unclaimed
 
         lk = self.linker
@@ -331,11 +341,16 @@ class ChamberTracker:
         rms = np.zeros(0)
         if act:
             starts = np.empty((len(act), 6))
+            cold = np.zeros(len(act), bool)
             for k, t in enumerate(act):
                 starts[k, :2] = t.predict(i, lk.accel)
-                starts[k, 2:] = t.params if (t.params is not None and len(t.params) == 4) else self._cold
-            starts = starts[self._inside_idx(starts, r)]
-            out = self._fit_fast(frame, starts)
+                warm = t.params is not None and len(t.params) == 4
+                starts[k, 2:] = t.params if warm else self._cold
+                # without a velocity (seen once) or after a gap the prediction is rough
+                cold[k] = not warm or len(t.frames) < 2 or t.misses > 0
+            inside = self._inside_idx(starts, r)
+            starts, cold = starts[inside], cold[inside]
+            out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]

@@ -101,7 +101,7 @@ def build_template(params: np.ndarray, *, shaded: bool = True, margin_px: float 
     return tab, half, float(step_px)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lookup(tab, half, inv_step, dx, dy, res):
     """Bilinear value and gradient of the table at offset (dx, dy); zero outside."""
     fx = (dx + half) * inv_step
@@ -223,14 +223,16 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk)
     r0 = r1 = r2 = r3 = r4 = r5 = 0.0
     for t in range(0, n, stride):
         _lookup(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], lk)
+        tv = lk[0]
+        tx = lk[1]
+        ty = lk[2]
         ux = xs[t] - x0
         uy = ys[t] - y0
-        tv = lk[0]
         res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + g * tv)
         wq = wt[t]
         ss += wq * res * res
-        j0 = -g * lk[1]
-        j1 = -g * lk[2]
+        j0 = -g * tx
+        j1 = -g * ty
         w0 = wq * j0
         w1 = wq * j1
         w3 = wq * tv
@@ -393,9 +395,12 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
-                     excl_margin, starts, others, max_iter, max_shift, tol, robust, noise, reselect, cnt, out):
+                     excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, cnt,
+                     out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
+    ``cold[i]``: the start is rough (a new ball, a track without velocity) and
+    gets a coarse stage first.
     ``others`` (m, 2): centres of balls that are not fitted but claim their
     pixels all the same.  ``noise``: the image noise (scaled units) that sets
     the robust weights (0: each fit's own rms).  ``reselect`` [px]: a coarse
@@ -428,11 +433,11 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             p[k] = starts[i, k]
         status = OK
         total = 0
-        # coarse: every other pixel of the band around the start, until the centre settles
+        # coarse (cold starts only): every other pixel of the band, until the centre settles
         n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
         if n < _MIN_PIX:
             status = TOO_FEW_PIXELS
-        else:
+        elif cold[i]:
             for t in range(n):
                 wt[t] = 1.0
             it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05)
@@ -450,7 +455,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                 wt[t] = 1.0
         if status == OK:
             # fine: all pixels
-            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3, 0.3 * r, tol)
+            for t in range(n):
+                wt[t] = 1.0
+            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
+                         0.3 * r, tol)
             total += it
             if not ok:
                 status = SINGULAR
@@ -461,7 +469,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             # Tukey weights against what the model cannot explain (a hidden ball's crescent
             # behind, a blade edge, a highlight); only where some residuals stand out of the
             # noise.  The first unweighted fit may have been pulled towards the intruder, so
-            # the cut starts wide and narrows (graduated: 4, 2, 1 times 4.7 sigma).
+            # the cut starts wide and narrows (graduated: 3, then 1 times 4.7 sigma).
             rms = _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
             sig = noise if noise > 0.0 else rms
             n_out = 0
@@ -471,15 +479,14 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                     n_out += 1
             if n_out > 0.02 * n:
                 weighted = True
-                for stage in range(3):
-                    c = c1 * (4.0, 2.0, 1.0)[stage]
+                for stage in range(2):
+                    c = c1 * (3.0, 1.0)[stage]
                     if stage > 0:
                         _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
                     for t in range(n):
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
-                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2 if stage < 2 else 3,
-                                 0.3 * r, tol)
+                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
                     total += it
                     if not ok:
                         status = SINGULAR
@@ -531,7 +538,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               mask: np.ndarray | None = None, inner_frac: float = 0.6, outer_px: float = 2.5,
               excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
               tol_px: float = 0.01, robust: bool = True, noise: float = 0.0,
-              reselect_px: float = 1.5, others: np.ndarray | None = None,
+              reselect_px: float = 1.5, cold: np.ndarray | bool = True, others: np.ndarray | None = None,
               scratch: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
@@ -569,6 +576,10 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     reselect_px : float
         A fit whose coarse stage (every other pixel) moved further than this
         from its start takes its band again around the new estimate [px].
+    cold : bool or ndarray of bool, shape (n,)
+        Rough starts (more than a few tenths of a pixel off): these get a
+        coarse stage on every other pixel first; the others go straight to
+        the fit on all pixels.
     others : ndarray, shape (m, 2), optional
         Centres [px] of balls found otherwise: not fitted, but their pixels
         are left out like a neighbour's.
@@ -602,8 +613,10 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         scratch = np.empty(frame.shape, np.uint8)
     shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
+    cold_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(cold, dtype=np.bool_), (len(st),)))
     fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
-                     float(inner_frac), float(outer_px), float(excl_margin_px), st, oth, int(max_iter), shift,
+                     float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
+                     shift,
                      float(tol_px), bool(robust), float(noise), float(reselect_px), scratch, out)
     return out
 

@@ -1,0 +1,85 @@
+"""Drop tracking on footage unlike the project's renderer: a camera looking down onto the plate.
+
+With the camera tilted down, the plate's top face shows as a band that reaches
+above the contact line, brighter than the wall behind the ball; the contact
+line itself has no edge, and the strongest step (the plate's front edge) lies
+below it. Near the bounce the ball is seen in front of that band. The slow
+test runs the tracker and the restitution analysis on ray-traced clips
+(``data_samples.povray_drop``); the default test builds the same layout from
+``tracking.synth`` in a second.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from tracking.drop import DropTracker
+from tracking.synth import ball_layer
+
+
+def _tilted_plate_clip(n=70, r=10.0, fps=500.0, s=4000.0, e=0.8, seed=4):
+    """Frames (uint8) and truth centres of a shiny ball bouncing in front of a plate band."""
+    h, w = 360, 160
+    y_contact = 300.0  # row of the contact line; centre at contact: y_contact - r
+    band_top, front_edge = y_contact - 12.0, y_contact + 10.0
+    g = 9.81 * s / fps**2  # px per frame^2
+    y0, v = 150.0, 0.0
+    ys, y = [], y0
+    for _ in range(n):
+        ys.append(y)
+        v += g
+        y += v - 0.5 * g
+        if y > y_contact - r:  # reflect the overshoot, as a bounce with restitution e
+            over = y - (y_contact - r)
+            y = y_contact - r - e * over
+            v = -e * abs(v)
+    rng = np.random.default_rng(seed)
+    yy = np.mgrid[0:h, 0:w][0].astype(float)
+    bg = np.where(yy < band_top, 0.04, np.where(yy < front_edge, 0.14, 0.27))
+    frames = []
+    for yc in ys:
+        cover, shade = ball_layer((h, w), [[80.3, yc, r]], highlight=0.6, rim_dark=0.6,
+                                  highlight_offset=(-0.3, -0.35))
+        img = bg * (1 - cover) + 0.22 * shade + rng.normal(0, 0.006, (h, w))
+        frames.append(np.clip(np.rint(img * 255), 0, 255).astype(np.uint8))
+    return frames, np.array(ys), (front_edge, 0.0), g
+
+
+def test_ball_followed_through_a_bounce_in_front_of_the_plate_face():
+    frames, ys, plate, g = _tilted_plate_clip()
+    # the plate line a detector finds here is the front edge, 10 px below the contact line
+    tr = DropTracker(accel=(0.0, g), plate_line=plate)
+    for i, f in enumerate(frames):
+        tr.step(f, i)
+    tracks = tr.tracks()
+    assert len(tracks) == 1, [(t.frames[0], t.frames[-1]) for t in tracks]
+    t = tracks[0]
+    fr = np.asarray(t.frames)
+    err = np.hypot(np.asarray(t.x) - 80.3, np.asarray(t.y) - ys[fr])
+    assert len(fr) >= len(frames) - 1, "frames lost"
+    assert err.max() < 1.0, (fr[np.argmax(err)], err.max())
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("povray") is None, reason="povray is not on PATH")
+@pytest.mark.parametrize("clip", ["frontlit-level", "frontlit-tilted", "backlit-level"])
+def test_ray_traced_drop_is_tracked_and_analysed(tmp_path, clip):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import track_unseen
+
+    folder, truth = track_unseen.render(tmp_path, clip, 0.3)
+    row = track_unseen.evaluate(folder, truth)
+    assert row["tracks"] == 1, row
+    assert row["frames_tracked"] == 1.0, row
+    assert row["rows_off_ball"] == 0, row
+    assert row["rms_px"] < 0.2, row
+    assert row["impacts_matched"] == row["impacts_true"] >= 2, row
+    assert row["e_n_max_abs_err"] < 0.02, row
+    assert math.isfinite(row["v_in_max_rel_err"]) and row["v_in_max_rel_err"] < 0.005, row

@@ -1,27 +1,30 @@
 """``ballmill calibrate``: scene parameters whose runs look most like a tracked chamber video.
 
-The distance of a parameter point is the 1-Wasserstein distance (m/s) between the in-plane
-speeds of the simulated balls the camera would see (:func:`compare.observe.observe_trajectories`,
-through the same camera model as the video) and the speeds of the tracked balls; it is the mean
-over ``replicates`` runs with different seeds, to average out the chaos of a granular charge.
+Every run is observed like the video: the simulated balls the camera would see
+(:func:`compare.observe.observe_trajectories`, through the same camera model, rotor blades
+included) give in-plane speeds by central differences along their tracks, in the same time
+window as the tracked ones (``t_min_s`` skips the start-up transient of a rotor mill).
 
-Search (scipy.optimize):
+Two methods:
 
-* one parameter: a coarse grid of ``n_grid`` points over [LO, HI] (all runs at once on Dask),
-  then a bounded scalar search (``minimize_scalar(method="bounded")``) in the two grid cells
-  around the best grid point;
-* several parameters: bounded Nelder-Mead from the centre of the box.
+* ``surface`` (one parameter, the default then; :mod:`compare.calibrate_surface`): a grid of
+  ``n_grid`` values times ``replicates`` seeds, all at once on Dask; each run reduced to the
+  quantiles of its speeds over p = 0.02 .. 0.5 (the slow half, which a tracker sees almost
+  completely; it loses fast balls); a polynomial response surface of those quantiles against
+  the parameter; the estimate minimises the trimmed quantile distance of the surface to the
+  tracked quantiles (scipy ``minimize_scalar``, bounded). The interval is ``best +- 2 sigma``,
+  sigma the RMS error of leave-one-out estimates in which each run near the estimate plays the
+  experiment, so it includes the chaos of one experiment, not only of the mean.
+* ``search`` (several parameters): the distance of a point is the mean over seeds of the
+  1-Wasserstein distance (m/s) of the speeds; a coarse grid then a bounded scalar search (one
+  parameter) or bounded Nelder-Mead (several). The interval of a parameter is the range of
+  evaluated points whose mean distance is within the replicate noise of the minimum
+  (``2 * sqrt(se_i**2 + se_best**2)``), widened to the next evaluated point on each side; for
+  one parameter a quadratic near the minimum also gives ``sigma_quadratic``.
 
 Every evaluation is a set of simulator runs sent to Dask as :func:`simulator.sweep.execute_run`
 jobs (a local cluster by default, or a running scheduler), cached under the hash of
 (scene, seed, code) like a sweep, so a repeated calibration reuses its runs.
-
-Uncertainty: the interval of a parameter is the range of evaluated points whose mean distance
-is within the replicate noise of the minimum (``2 * sqrt(se_i**2 + se_best**2)``, se the
-standard error of the mean over replicates), widened to the next evaluated point on each side,
-because the true boundary lies between. For one parameter a quadratic fitted to the points near
-the minimum also gives the curvature estimate ``sigma_quadratic`` (where the quadratic rises by
-the replicate noise of the best point).
 
 Output folder (written under a temporary name, renamed when complete)::
 
@@ -237,27 +240,48 @@ def quadratic_sigma(history: list[dict], n_points: int = 5) -> dict | None:
 
 # ---------------------------------------------------------------- one run's distance (on a worker)
 
-def _speeds(tracks, camera, depth_m: float, t_min_s: float) -> np.ndarray:
+def _speeds(tracks, camera, depth_m: float, t_min_s: float, t_max_s: float = math.inf) -> np.ndarray:
     from compare.motion import to_drum_plane
     from compare.steady import track_speeds
 
     plane = to_drum_plane(tracks, camera, depth_m)
     v = track_speeds(plane, pos_cols=("y_m", "z_m"))
-    v = v[v["t_s"] >= t_min_s]
+    v = v[(v["t_s"] >= t_min_s) & (v["t_s"] <= t_max_s)]
     return v["speed_mps"].to_numpy(float)
 
 
-def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
-                 camera: dict, t_min_s: float) -> dict:
-    """Run (or reuse) one simulation and return its speed distance to the tracked video.
+def _mill_geometry(scene: dict):
+    """The drum and (if the scene has one) the rotor of a resolved scene (RUN/scene.json)."""
+    from compare.geometry import MillGeometry
 
-    Executed on a Dask worker. Never raises: a failed run comes back with ``status`` "failed"
-    and a NaN distance.
+    drum = scene["drum"]
+    if scene.get("rotor"):
+        from simulator.rotor_geometry import rotor_from_dict
+
+        return MillGeometry.from_rotor(rotor_from_dict(scene["rotor"]), float(drum["radius_m"]),
+                                       float(drum["length_m"]))
+    return MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
+
+
+def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
+                 camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None) -> dict:
+    """Run (or reuse) one simulation and return what the camera sees of it, against the video.
+
+    Executed on a Dask worker. The simulated balls are observed through the camera model
+    (:func:`compare.observe.observe_trajectories`, rotor blades included), their in-plane speeds
+    taken like the tracked ones, in the same time window ``[t_min_s, t_max_s]``.
+
+    Returns
+    -------
+    dict
+        ``distance`` (W1 of the speeds to ``tracked_speeds``, m/s), ``n_simulated`` and, when
+        probabilities ``p`` are given, ``quantiles`` (list, m/s, see
+        :mod:`compare.calibrate_surface`). Never raises: a failed run comes back with ``status``
+        "failed" and a NaN distance.
     """
     import pandas as pd
 
     from compare.camera import ChamberCamera
-    from compare.geometry import MillGeometry
     from compare.metrics import wasserstein_1d
     from compare.observe import observe_trajectories
     from simulator.sweep import execute_run
@@ -268,17 +292,21 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
     run = Path(runs_dir) / key
     try:
         scene = json.loads((run / "scene.json").read_text())
-        drum = scene["drum"]
-        geom = MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
+        geom = _mill_geometry(scene)
         radius = float(scene["balls"]["radius_m"])
         cam = ChamberCamera.from_dict(camera)
         traj = pd.read_parquet(run / "trajectories.parquet")
         seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
-        sim = _speeds(seen, cam, radius, t_min_s)
+        sim = _speeds(seen, cam, radius, t_min_s, t_max_s)
         if sim.size < 2:
-            raise ValueError(f"only {sim.size} simulated speeds seen after t = {t_min_s} s")
-        return {"key": key, "status": rec["status"], "distance": wasserstein_1d(sim, tracked_speeds),
-                "n_simulated": int(sim.size)}
+            raise ValueError(f"only {sim.size} simulated speeds seen between t = {t_min_s} and {t_max_s} s")
+        out = {"key": key, "status": rec["status"], "distance": wasserstein_1d(sim, tracked_speeds),
+               "n_simulated": int(sim.size)}
+        if p is not None:
+            from compare.calibrate_surface import speed_quantiles
+
+            out["quantiles"] = speed_quantiles(sim, p).tolist()
+        return out
     except Exception as exc:  # recorded, the search goes on
         return {"key": key, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "distance": math.nan}
 
@@ -318,6 +346,26 @@ def _camera_dict(camera, video, scene_doc: dict) -> dict:
     return fit.camera.to_dict()
 
 
+def _frame_interval_check(scene_doc: dict, trk) -> float:
+    """The tracks' frame interval, s, after checking the scene records frames at that interval."""
+    f = trk["frame"].to_numpy(float)
+    t = trk["t_s"].to_numpy(float)
+    sel = f > 0
+    if not sel.any():
+        raise ValueError("TRACKS: need detections after frame 0 to know the frame interval")
+    dt = float(np.median(t[sel] / f[sel]))
+    out = scene_doc.get("output") or {}
+    if "frame_interval_s" in out:
+        fi = float(out["frame_interval_s"])
+        if not abs(fi - dt) <= 0.01 * dt:
+            raise ValueError(f"SCENE [output] frame_interval_s = {fi:g} s, but TRACKS were taken every {dt:g} s: "
+                             f"set frame_interval_s = {dt:g} so simulated speeds are differenced like tracked ones")
+    elif "frame_times_s" not in out:
+        raise ValueError(f"SCENE has no [output] frame_interval_s: add frame_interval_s = {dt:g} (the tracks' "
+                         f"frame interval) so runs record the balls the camera would see")
+    return dt
+
+
 def calibrate(
     scene,
     tracks,
@@ -326,11 +374,15 @@ def calibrate(
     params,
     video=None,
     camera=None,
-    replicates: int = 3,
+    replicates: int = 4,
     first_seed: int = 1,
     t_min_s: float = 0.0,
-    n_grid: int = 7,
+    t_max_s: float | None = None,
+    method: str = "auto",
+    n_grid: int = 9,
     maxiter: int = 8,
+    degree: int = 3,
+    p_range: tuple[float, float] = (0.02, 0.5),
     scheduler: str | None = None,
     n_workers: int | None = None,
     force: bool = False,
@@ -342,7 +394,8 @@ def calibrate(
     Parameters
     ----------
     scene : str or Path
-        Base scene TOML (a mill drum; no rotor in this version).
+        Base scene TOML (a mill: drum, optionally a rotor); its ``[output] frame_interval_s``
+        must equal the video's frame interval.
     tracks : str, Path or DataFrame
         Tracks of the video (``frame, t_s, particle, x_px, y_px``), pixels.
     out_dir : str or Path
@@ -353,11 +406,22 @@ def calibrate(
         The camera model: a JSON (dict/path, a renderer ``truth.json`` works) or fitted from
         frame 0 of ``video``.
     replicates : int
-        Seeds per parameter point (``first_seed ...``); the distance is their mean.
-    t_min_s : float
-        Ignore speeds before this time, s (both sides), e.g. the initial fall.
+        Seeds per parameter point (``first_seed ...``).
+    t_min_s, t_max_s : float
+        Time window of the compared speeds, s (both sides): skip the start-up transient with
+        ``t_min_s``; ``t_max_s`` defaults to the last tracked time, so that runs longer than the
+        video are cut to the same window.
+    method : {"auto", "surface", "search"}
+        "surface" (one parameter; "auto" picks it then): runs on a grid of ``n_grid`` values,
+        a polynomial response surface of the trimmed speed quantiles, leave-one-out interval
+        (:mod:`compare.calibrate_surface`). "search" ("auto" with several parameters): the
+        mean W1 over seeds minimised by :func:`search`, interval by :func:`noise_interval`.
     n_grid, maxiter :
-        As in :func:`search`.
+        As in :func:`search` (``n_grid`` is also the surface's grid).
+    degree : int
+        Polynomial degree of the surface.
+    p_range : (float, float)
+        Probabilities between which the surface compares quantiles (25 values).
     scheduler : str, optional
         Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
     force : bool
@@ -375,6 +439,7 @@ def calibrate(
     import pandas as pd
     from tqdm import tqdm
 
+    from compare import calibrate_surface as cs
     from compare.camera import ChamberCamera
     from compare.pipeline import TRACK_COLUMNS, _read_table
     from simulator.sweep import code_version, run_key
@@ -386,18 +451,34 @@ def calibrate(
     params = [parse_param(p) if isinstance(p, str) else p for p in params]
     if int(replicates) != replicates or replicates < 1:
         raise ValueError(f"--replicates {replicates}: must be an integer >= 1")
+    if method not in ("auto", "surface", "search"):
+        raise ValueError(f"--method {method!r}: allowed 'auto', 'surface' or 'search'")
+    if method == "auto":
+        method = "surface" if len(params) == 1 else "search"
+    if method == "surface":
+        if len(params) != 1:
+            raise ValueError(f"--method surface: calibrates one --param, got {len(params)}; use --method search")
+        if int(n_grid) <= int(degree):
+            raise ValueError(f"--grid {n_grid}: the degree-{degree} surface needs more than {degree} grid points")
+    lo_p, hi_p = (float(v) for v in p_range)
+    if not 0.0 <= lo_p < hi_p <= 1.0:
+        raise ValueError(f"p_range = {tuple(p_range)}: need 0 <= lo < hi <= 1")
     if out_dir.exists() and not force:
         raise FileExistsError(f"--out {out_dir}: exists; choose a new folder or pass --force")
     check_params(scene, params)
     trk = _read_table(tracks, "TRACKS", TRACK_COLUMNS)
     scene_doc = tomllib.loads(scene.read_text())
-    if scene_doc.get("rotor"):
-        raise ValueError(f"SCENE {scene}: has a rotor, which calibrate cannot observe yet (drum scenes only)")
+    _frame_interval_check(scene_doc, trk)
     cam_d = _camera_dict(camera, video, scene_doc)
     radius = float((scene_doc.get("balls") or {}).get("radius_m", 0.0025))
-    tracked = _speeds(trk, ChamberCamera.from_dict(cam_d), radius, t_min_s)
+    if t_max_s is None:
+        t_max_s = float(trk["t_s"].max())
+    tracked = _speeds(trk, ChamberCamera.from_dict(cam_d), radius, t_min_s, t_max_s)
     if tracked.size < 2:
-        raise ValueError(f"TRACKS: only {tracked.size} speeds after t = {t_min_s} s; tracks need runs of 3 frames")
+        raise ValueError(f"TRACKS: only {tracked.size} speeds between t = {t_min_s} and {t_max_s} s; "
+                         f"tracks need runs of 3 frames")
+    p_grid = np.linspace(lo_p, hi_p, 25)
+    q_obs = cs.speed_quantiles(tracked, p_grid)
     if progress is None:
         progress = sys.stderr.isatty()
 
@@ -417,6 +498,12 @@ def calibrate(
     cluster = client = None
     bar = tqdm(desc="calibrate runs", unit="run", disable=not progress, file=sys.stderr)
     per_seed: dict[tuple, list] = {}
+
+    def seed_distance(r):
+        if method == "surface":
+            return float(cs.quantile_distance(r["quantiles"], q_obs)) if "quantiles" in r else math.nan
+        return r["distance"]
+
     try:
         if scheduler:
             client = Client(scheduler)
@@ -437,7 +524,8 @@ def calibrate(
                         _set_dotted(doc, k, v)
                     key = run_key(doc, s, scene.parent, version)
                     futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
-                                              cam_d, float(t_min_s), key=f"ballmill-calib-{key}", pure=False))
+                                              cam_d, float(t_min_s), float(t_max_s), p_grid,
+                                              key=f"ballmill-calib-{key}", pure=False))
             recs = []
             for f in futs:
                 recs.append(f.result())
@@ -446,7 +534,7 @@ def calibrate(
             for i, pt in enumerate(points):
                 r = recs[i * len(seeds):(i + 1) * len(seeds)]
                 per_seed[tuple(float(v) for v in pt)] = r
-                d = np.array([x["distance"] for x in r], float)
+                d = np.array([seed_distance(x) for x in r], float)
                 if np.all(np.isfinite(d)):
                     se = float(d.std(ddof=1) / math.sqrt(d.size)) if d.size > 1 else 0.0
                     out.append((float(d.mean()), se))
@@ -454,7 +542,12 @@ def calibrate(
                     out.append((math.nan, math.nan))
             return out
 
-        history = search(evaluate, params, n_grid=n_grid, maxiter=maxiter)
+        if method == "surface":
+            grid = np.linspace(params[0].lo, params[0].hi, int(n_grid))
+            history = [{"x": [float(g)], "mean": m, "se": se, "stage": "grid"}
+                       for g, (m, se) in zip(grid, evaluate([[float(g)] for g in grid]))]
+        else:
+            history = search(evaluate, params, n_grid=n_grid, maxiter=maxiter)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
@@ -470,21 +563,34 @@ def calibrate(
             errs = {r.get("error") for rs in per_seed.values() for r in rs if r.get("error")}
             raise ValueError(f"every run failed; first error: {sorted(errs)[0] if errs else 'unknown'}")
         for h in history:
-            h["seeds"] = [{"seed": s, **r} for s, r in zip(seeds, per_seed[tuple(h["x"])])]
+            h["seeds"] = [{"seed": s, **r, "distance_used": seed_distance(r)}
+                          for s, r in zip(seeds, per_seed[tuple(h["x"])])]
         results = {}
-        for j, p in enumerate(params):
-            best, lo, hi = noise_interval(history, j)
-            results[p.name] = {"best": best, "interval": [lo, hi], "bounds": [p.lo, p.hi]}
-        if len(params) == 1:
-            results[params[0].name]["quadratic"] = quadratic_sigma(history)
+        if method == "surface":
+            results[params[0].name] = _surface_result(history, params[0], q_obs, int(degree))
+        else:
+            for j, p in enumerate(params):
+                best, lo, hi = noise_interval(history, j)
+                results[p.name] = {"best": best, "interval": [lo, hi], "bounds": [p.lo, p.hi]}
+            if len(params) == 1:
+                results[params[0].name]["quadratic"] = quadratic_sigma(history)
+        surface = method == "surface"
         doc = {
             "scene": str(scene), "tracks": str(tracks) if not isinstance(tracks, pd.DataFrame) else "<DataFrame>",
-            "metric": "W1 of in-plane speeds (m/s), observed simulated balls vs tracked balls, mean over seeds",
-            "optimiser": "grid + scipy minimize_scalar (bounded)" if len(params) == 1
+            "method": method,
+            "metric": (f"trimmed quantile distance (m/s): mean |q_tracked(p) - q_sim(p)| over p = {lo_p:g} .. "
+                       f"{hi_p:g} of in-plane speeds, observed simulated balls vs tracked balls") if surface
+            else "W1 of in-plane speeds (m/s), observed simulated balls vs tracked balls, mean over seeds",
+            "optimiser": (f"degree-{int(degree)} response surface of the quantiles over a {int(n_grid)}-point grid, "
+                          f"minimised by scipy minimize_scalar (bounded)") if surface
+            else "grid + scipy minimize_scalar (bounded)" if len(params) == 1
             else "scipy minimize (Nelder-Mead, bounded)",
-            "interval_rule": "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the "
-                             "next evaluated point on each side",
-            "seeds": seeds, "t_min_s": float(t_min_s), "camera": cam_d, "n_tracked_speeds": int(tracked.size),
+            "interval_rule": ("best +- 2 sigma, sigma = RMS leave-one-out error of the runs at the two grid values "
+                              "on each side of the estimate (each run playing the experiment)") if surface
+            else "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the next "
+                 "evaluated point on each side",
+            "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
+            "n_tracked_speeds": int(tracked.size), "p": p_grid.tolist(), "tracked_quantiles_mps": q_obs.tolist(),
             "parameters": results, "evaluations": history,
         }
         (tmp / "calibration.json").write_text(json.dumps(doc, indent=1, allow_nan=True))
@@ -500,8 +606,40 @@ def calibrate(
     return doc
 
 
+def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree: int) -> dict:
+    """Fit the response surface to every finished run, estimate, and the leave-one-out interval."""
+    from compare import calibrate_surface as cs
+
+    xs, qs = [], []
+    for h in history:
+        for r in h["seeds"]:
+            if r.get("status") != "failed" and "quantiles" in r:
+                xs.append(h["x"][0])
+                qs.append(r["quantiles"])
+    x, q = np.array(xs, float), np.array(qs, float)
+    if np.unique(x).size <= degree:
+        raise ValueError(f"only {np.unique(x).size} grid values have runs that finished; the degree-{degree} "
+                         f"surface needs more than {degree}")
+    resp = cs.fit_response(x, q, param.lo, param.hi, degree)
+    best, dist = cs.estimate(resp, q_obs)
+    x_cv = cs.cross_validate(x, q, param.lo, param.hi, degree)
+    iv = cs.cv_interval(best, x, x_cv, param.lo, param.hi)
+    curve_x = np.linspace(param.lo, param.hi, 161)
+    grid_best, _, _ = noise_interval(history, 0)
+    span = param.hi - param.lo
+    return {"best": best, "interval": iv["interval"], "bounds": [param.lo, param.hi],
+            "sigma": iv["sigma"], "bias": iv["bias"], "n_runs_interval": iv["n_runs"], "x_used": iv["x_used"],
+            "distance_at_best_mps": dist, "grid_best": grid_best,
+            "at_bound": bool(min(best - param.lo, param.hi - best) < 1e-3 * span),
+            "degree": degree, "n_runs": int(x.size),
+            "leave_one_out": {"x": x.tolist(), "estimate": x_cv.tolist()},
+            "curve": {"x": curve_x.tolist(),
+                      "distance_mps": cs.quantile_distance(resp.predict(curve_x), q_obs).tolist()}}
+
+
 def plot_distance(history, params, results, path) -> None:
-    """Mean distance (with its se) against each parameter; best value and interval marked."""
+    """Mean distance (with its se) against each parameter; best value and interval marked
+    (and, for the response surface, its distance curve)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -511,13 +649,17 @@ def plot_distance(history, params, results, path) -> None:
     for j, (ax, p) in enumerate(zip(axes[:, 0], params)):
         ok = sorted((h for h in history if np.isfinite(h["mean"])), key=lambda h: h["x"][j])
         x = [h["x"][j] for h in ok]
-        ax.errorbar(x, [h["mean"] for h in ok], yerr=[h["se"] for h in ok], fmt="o-" if len(params) == 1 else "o",
-                    ms=4, capsize=2, label="mean over seeds +- se")
         r = results[p.name]
+        curve = r.get("curve")
+        ax.errorbar(x, [h["mean"] for h in ok], yerr=[h["se"] for h in ok],
+                    fmt="o" if curve or len(params) > 1 else "o-",
+                    ms=4, capsize=2, label="runs: mean over seeds +- se")
+        if curve:
+            ax.plot(curve["x"], curve["distance_mps"], "-", color="C2", label="response surface")
         ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
         ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3g}")
         ax.set_xlabel(p.name)
-        ax.set_ylabel("W1 of speeds, m/s")
+        ax.set_ylabel("trimmed quantile distance, m/s" if curve else "W1 of speeds, m/s")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

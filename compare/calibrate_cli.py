@@ -8,11 +8,14 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "calibrate",
         help="find scene parameters whose runs best match a tracked chamber video",
-        description="Search scene parameters (e.g. contact.ball_ball.e_t) so that the in-plane speeds of the "
-                    "simulated balls the camera would see match the tracked balls (W1, m/s), with replicate "
-                    "seeds averaged; runs go to Dask. Writes OUT/calibration.json and OUT/distance.png.",
+        description="Find scene parameters (e.g. contact.ball_ball.e_t) whose runs, seen through the camera "
+                    "model, have in-plane speeds like the tracked balls. One parameter: a grid of runs with "
+                    "replicate seeds, a response surface of the slow half of the speed quantiles, and an "
+                    "interval from leave-one-out errors; several: Nelder-Mead on the mean W1. Runs go to "
+                    "Dask. Writes OUT/calibration.json and OUT/distance.png.",
     )
-    p.add_argument("scene", metavar="SCENE.toml", help="base scene (a drum without rotor)")
+    p.add_argument("scene", metavar="SCENE.toml", help="base scene (a mill drum, with or without rotor; [output] "
+                   "frame_interval_s = the video's frame interval)")
     p.add_argument("tracks", metavar="TRACKS", help="tracks of the chamber video (.csv or .parquet, pixels)")
     p.add_argument("--video", help="the tracked video (file or frame folder); the camera is fitted on frame 0")
     p.add_argument("--camera", help="camera JSON instead of the fit (a renderer truth.json works)")
@@ -20,10 +23,15 @@ def register(subparsers) -> None:
                    help="parameter and its bounds, in the key's scene units (repeat for several; "
                         "KEY1,KEY2=LO:HI sets several keys to one value)")
     p.add_argument("--out", required=True, help="output folder (must not exist unless --force)")
-    p.add_argument("--replicates", type=int, default=3, help="seeds per parameter point (default 3)")
+    p.add_argument("--replicates", type=int, default=4, help="seeds per parameter point (default 4)")
     p.add_argument("--first-seed", type=int, default=1, help="first replicate seed (default 1)")
-    p.add_argument("--t-min-s", type=float, default=0.0, help="ignore speeds before this time, s (default 0)")
-    p.add_argument("--grid", type=int, default=7, help="coarse grid points for one parameter (default 7)")
+    p.add_argument("--t-min-s", type=float, default=0.0,
+                   help="ignore speeds before this time, s, e.g. the rotor's start-up (default 0)")
+    p.add_argument("--t-max-s", type=float, help="ignore speeds after this time, s (default: the last tracked)")
+    p.add_argument("--method", choices=("auto", "surface", "search"), default="auto",
+                   help="surface (one parameter, the default then) or search (several parameters)")
+    p.add_argument("--grid", type=int, default=9, help="grid points of the one parameter (default 9)")
+    p.add_argument("--degree", type=int, default=3, help="polynomial degree of the response surface (default 3)")
     p.add_argument("--maxiter", type=int, default=8, help="refinement / Nelder-Mead iterations (default 8)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, help="local cluster worker processes (default: the cores)")
@@ -39,10 +47,11 @@ def _handler(args) -> int:
         raise ValueError("--video: give the tracked video (or --camera JSON) for the camera model")
     doc = calibrate(args.scene, args.tracks, args.out, params=args.param, video=args.video, camera=args.camera,
                     replicates=args.replicates, first_seed=args.first_seed, t_min_s=args.t_min_s,
-                    n_grid=args.grid, maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers,
-                    force=args.force, progress=False if args.no_progress else None)
+                    t_max_s=args.t_max_s, method=args.method, degree=args.degree, n_grid=args.grid,
+                    maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers, force=args.force, progress=False if args.no_progress else None)
     for name, r in doc["parameters"].items():
         lo, hi = r["interval"]
-        print(f"{name} = {r['best']:.4g}  (interval {lo:.4g} .. {hi:.4g})")
+        extra = f", sigma {r['sigma']:.3g}" if "sigma" in r else ""
+        print(f"{name} = {r['best']:.4g}  (interval {lo:.4g} .. {hi:.4g}{extra})")
     print(f"wrote {doc['out_dir']}/calibration.json and distance.png")
     return 0

@@ -217,7 +217,7 @@ def test_calibrate_recovers_known_e_t_on_tiny_drum(tmp_path):
 
     doc = calibrate(scene, tmp_path / "tracks.csv", tmp_path / "out",
                     params=["contact.ball_ball.e_t,contact.ball_wall.e_t=0.0:1.0"], camera=cam.to_dict(),
-                    replicates=4, n_grid=6, maxiter=6, n_workers=2, progress=False)
+                    replicates=4, n_grid=6, maxiter=6, n_workers=2, progress=False, method="search")
     r = doc["parameters"]["contact.ball_ball.e_t,contact.ball_wall.e_t"]
     lo, hi = r["interval"]
     assert abs(r["best"] - truth) < 0.05
@@ -258,8 +258,127 @@ def test_calibrate_on_rendered_and_tracked_video(tmp_path):
     tr.to_csv(tmp_path / "tracks.csv", index=False)
     doc = calibrate(scene, tmp_path / "tracks.csv", tmp_path / "out",
                     params=["contact.ball_ball.e_t,contact.ball_wall.e_t=0.0:1.0"], video=ch.video_path,
-                    replicates=4, n_grid=6, maxiter=6, n_workers=2, t_min_s=0.1, progress=False)
+                    replicates=4, n_grid=6, maxiter=6, n_workers=2, t_min_s=0.1, progress=False,
+                    method="search")
     r = doc["parameters"]["contact.ball_ball.e_t,contact.ball_wall.e_t"]
     lo, hi = r["interval"]
     assert abs(r["best"] - truth) < 0.1
     assert lo <= truth <= hi
+
+
+# ---------------------------------------------------------------- the response surface (no simulation)
+
+def _naive_estimate(x, q, q_obs, lo, hi, degree, n=20001):
+    """Reference: np.polyfit per probability, then the argmin over a dense grid."""
+    fits = [np.polyfit(x, q[:, j], degree) for j in range(q.shape[1])]
+    grid = np.linspace(lo, hi, n)
+    pred = np.stack([np.polyval(f, grid) for f in fits], axis=1)
+    return grid[np.argmin(np.mean(np.abs(pred - q_obs), axis=1))]
+
+
+def _synthetic_runs(truth_fn, xs, reps, noise, seed):
+    rng = np.random.default_rng(seed)
+    x = np.repeat(xs, reps)
+    q = np.stack([truth_fn(v) for v in x]) + noise * rng.standard_normal((x.size, truth_fn(0.0).size))
+    return x, q
+
+
+P5 = np.linspace(0.02, 0.5, 5)
+
+
+def _q_of(v):
+    """Quantiles that grow with the parameter, more at high p (like the mill's speeds with e_t)."""
+    return 0.3 + 1.5 * P5 + (0.2 + 0.4 * P5) * v + 0.1 * v * v
+
+
+def test_quantile_distance_full_range_is_w1():
+    from compare.calibrate_surface import quantile_distance, speed_quantiles
+    from compare.metrics import wasserstein_1d
+
+    rng = np.random.default_rng(3)
+    a, b = rng.gamma(2.0, 0.5, 200), rng.gamma(2.5, 0.4, 200)
+    p = np.arange(200) / 199  # linear quantiles at k/(n-1) are the order statistics
+    d = quantile_distance(speed_quantiles(a, p), speed_quantiles(b, p))
+    assert d == pytest.approx(np.mean(np.abs(np.sort(a) - np.sort(b))), rel=1e-12)
+    assert d == pytest.approx(wasserstein_1d(a, b), rel=1e-9)
+    with pytest.raises(ValueError, match="at least 2"):
+        speed_quantiles([np.nan, 1.0])
+
+
+def test_fit_response_and_estimate_agree_with_polyfit_and_dense_grid():
+    from compare.calibrate_surface import estimate, fit_response
+
+    x, q = _synthetic_runs(_q_of, np.linspace(0.2, 1.0, 9), 3, 0.01, seed=1)
+    resp = fit_response(x, q, 0.2, 1.0, degree=3)
+    xs = np.array([0.25, 0.61, 0.93])
+    ref = np.stack([np.polyval(np.polyfit(x, q[:, j], 3), xs) for j in range(q.shape[1])], axis=1)
+    assert resp.predict(xs) == pytest.approx(ref, abs=1e-10)
+    for truth in (0.33, 0.5, 0.8):
+        q_obs = _q_of(truth)
+        best, dist = estimate(resp, q_obs)
+        assert best == pytest.approx(_naive_estimate(x, q, q_obs, 0.2, 1.0, 3), abs=2e-4)
+        assert abs(best - truth) < 0.02  # noise 0.01 on slopes of 0.2..0.5 per unit, 27 runs
+    # a noiseless surface gives the truth exactly, also at a bound
+    x0, q0 = _synthetic_runs(_q_of, np.linspace(0.2, 1.0, 5), 1, 0.0, seed=0)
+    exact = fit_response(x0, q0, 0.2, 1.0, degree=2)
+    assert estimate(exact, _q_of(0.4711))[0] == pytest.approx(0.4711, abs=1e-5)
+    assert estimate(exact, _q_of(0.2))[0] == pytest.approx(0.2, abs=1e-5)
+    with pytest.raises(ValueError, match="distinct"):
+        fit_response([0.2, 0.2, 0.5], np.zeros((3, 5)), 0.2, 1.0, degree=2)
+
+
+def test_cross_validate_matches_naive_refits():
+    from compare.calibrate_surface import cross_validate
+
+    x, q = _synthetic_runs(_q_of, np.linspace(0.2, 1.0, 5), 2, 0.02, seed=4)
+    cv = cross_validate(x, q, 0.2, 1.0, degree=2)
+    for i in (0, 3, 9):
+        keep = np.arange(x.size) != i
+        assert cv[i] == pytest.approx(_naive_estimate(x[keep], q[keep], q[i], 0.2, 1.0, 2), abs=2e-4)
+
+
+def test_cv_interval_rule_and_coverage():
+    from compare.calibrate_surface import cross_validate, cv_interval, estimate, fit_response
+
+    # naive rule: the two grid values on each side of best; sigma = RMS error of their runs
+    x = np.array([0.2, 0.2, 0.4, 0.4, 0.6, 0.6, 0.8, 0.8, 1.0, 1.0])
+    err = np.array([0.5, -0.5, 0.1, -0.1, 0.2, 0.0, -0.1, 0.1, 0.5, 0.5])
+    iv = cv_interval(0.55, x, x + err, 0.2, 1.0)
+    used = np.isin(x, [0.2, 0.4, 0.6, 0.8])
+    sigma = math.sqrt(np.mean(err[used] ** 2))
+    assert iv["x_used"] == [0.2, 0.4, 0.6, 0.8] and iv["sigma"] == pytest.approx(sigma)
+    assert iv["interval"] == pytest.approx([max(0.2, 0.55 - 2 * sigma), min(1.0, 0.55 + 2 * sigma)])
+    assert cv_interval(0.9, x, x + err, 0.2, 1.0)["x_used"] == [0.6, 0.8, 1.0]
+    # coverage: the experiment is one more noisy run at the truth; the interval holds it nearly always
+    hits, widths = 0, []
+    for seed in range(20):
+        xr, qr = _synthetic_runs(_q_of, np.linspace(0.2, 1.0, 9), 3, 0.03, seed=seed)
+        q_exp = _q_of(0.6) + 0.03 * np.random.default_rng(100 + seed).standard_normal(P5.size)
+        best, _ = estimate(fit_response(xr, qr, 0.2, 1.0, 3), q_exp)
+        iv = cv_interval(best, xr, cross_validate(xr, qr, 0.2, 1.0, 3), 0.2, 1.0)
+        hits += iv["interval"][0] <= 0.6 <= iv["interval"][1]
+        widths.append(iv["interval"][1] - iv["interval"][0])
+    assert hits >= 18
+    assert 0.05 < np.median(widths) < 0.5  # an interval that reflects the noise, not the whole range
+
+
+def test_calibrate_refuses_bad_method_options_before_any_run(tmp_path):
+    from compare.calibrate import calibrate
+
+    scene = tmp_path / "drum.toml"
+    scene.write_text(DRUM)
+    tracks = tmp_path / "tracks.csv"
+    tracks.write_text("frame,t_s,particle,x_px,y_px\n0,0,0,1,1\n1,0.002,0,1,1\n2,0.004,0,1,1\n")
+    one = ["contact.ball_ball.e_t=0:1"]
+    with pytest.raises(ValueError, match="--method surface"):
+        calibrate(scene, tracks, tmp_path / "o", params=one + ["contact.ball_ball.e_n=0.5:0.9"], method="surface")
+    with pytest.raises(ValueError, match="--method"):
+        calibrate(scene, tracks, tmp_path / "o", params=one, method="bayes")
+    with pytest.raises(ValueError, match="--grid 3"):
+        calibrate(scene, tracks, tmp_path / "o", params=one, n_grid=3, degree=3)
+    with pytest.raises(ValueError, match="p_range"):
+        calibrate(scene, tracks, tmp_path / "o", params=one, p_range=(0.5, 0.2))
+    # the scene records frames every 4 ms, the tracks were taken every 2 ms
+    with pytest.raises(ValueError, match="frame_interval_s = 0.004 s.*every 0.002 s"):
+        calibrate(scene, tracks, tmp_path / "o", params=one, camera={"px_per_m": 1000.0, "centre_px": [0, 0]})
+    assert not (tmp_path / "o").exists()

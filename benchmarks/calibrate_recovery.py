@@ -1,0 +1,218 @@
+"""Calibration end to end: recover a known e_t from a rendered and tracked rotor-mill video.
+
+For every true value of e_t (all three contact types together; e_n = 0.8 known):
+
+1. simulate the "experiment": a rotor mill (drum 0.13 m x 0.15 m, 4 blades at ``--rpm``,
+   ``--balls`` balls) with a seed that no calibration run uses;
+2. render it as a chamber video (1000 fps) and track it (chamber mode); the camera is fitted on
+   frame 0 of the video, as a user would;
+3. ``compare.calibrate.calibrate`` over e_t in [0.2, 1.0]: a grid of runs with replicate seeds
+   (2 local Dask workers, 1 thread each), the response surface of the trimmed speed quantiles
+   after the start-up transient, and its leave-one-out interval.
+
+The calibration runs do not depend on the true value, so the second calibration reuses them.
+As a diagnostic, the same surface also estimates e_t from the experiment observed through the
+camera model (no rendering, no tracking): the gap between the two is the tracker's share of the
+error. Prints a table; writes ``benchmarks/results/calibrate_recovery.json`` and ``.png``.
+
+Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--balls 300] [--rpm 600]
+       [--duration 2.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560] [--keep DIR]
+"""
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _results import RESULTS, write_result  # noqa: E402
+
+PARAM = "contact.ball_ball.e_t,contact.ball_wall.e_t,contact.ball_rotor.e_t"
+
+SCENE = """
+[scene]
+type = "mill"
+duration_s = {duration}
+seed = 1
+
+[balls]
+count = {balls}
+radius_m = 0.0025
+density_kg_m3 = 7800.0
+speed_mps = 1.0
+
+[drum]
+radius_m = 0.065
+length_m = 0.15
+
+[rotor]
+hub_radius_m = 0.015
+blades = 4
+thickness_m = 0.005
+tip_radius_m = 0.050
+axial_width_m = 0.025
+rpm = {rpm}
+
+[gravity]
+g_mps2 = 9.81
+
+[contact.ball_ball]
+e_n = 0.8
+e_t = 0.6
+[contact.ball_wall]
+e_n = 0.8
+e_t = 0.6
+[contact.ball_rotor]
+e_n = 0.8
+e_t = 0.6
+
+[output]
+frame_interval_s = {frame_s}
+"""
+
+
+def experiment(scene, work: Path, truth: float, seed: int, fps: float, width: int) -> dict:
+    """Simulate, render and track the synthetic experiment; return paths and timings."""
+    from data_samples.chamber import options_from_run
+    from data_samples.render import render_chamber
+    from simulator import simulate
+    from tracking.track import track
+
+    tag = f"et{truth:g}_seed{seed}"
+    run = work / f"exp_{tag}"
+    t0 = time.perf_counter()
+    if not (run / "summary.json").is_file():
+        simulate(scene, run, overrides={k: truth for k in PARAM.split(",")} | {"scene.seed": seed}, progress=False)
+    t1 = time.perf_counter()
+    video = work / f"video_{tag}"
+    if not (video / "truth.json").is_file():
+        render_chamber(video, run, fps=fps, width_px=width, height_px=width, supersample=2, progress=False,
+                       force=True, **options_from_run(run))
+    t2 = time.perf_counter()
+    truth_doc = json.loads((video / "truth.json").read_text())
+    frames = video / "frames" if (video / "frames").is_dir() else video
+    tracks_path = work / f"tracks_{tag}.csv"
+    if not tracks_path.is_file():
+        tr = track(frames, fps=fps, mode="chamber", progress=False,
+                   ball_radius_px=0.0025 * truth_doc["camera"]["px_per_m"])
+        tr.to_csv(tracks_path, index=False)
+    t3 = time.perf_counter()
+    return {"run": run, "video": frames, "tracks": tracks_path, "camera_truth": truth_doc["camera"],
+            "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
+
+
+def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float) -> float:
+    """e_t estimated from the experiment observed through the fitted camera (no tracker)."""
+    import pandas as pd
+
+    from compare import calibrate_surface as cs
+    from compare.calibrate import _mill_geometry, _speeds
+    from compare.camera import ChamberCamera
+    from compare.observe import observe_trajectories
+
+    cam = ChamberCamera.from_dict(doc["camera"])
+    scene = json.loads((run / "scene.json").read_text())
+    geom = _mill_geometry(scene)
+    seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, 0.0025,
+                                depth_m=geom.drum_length_m)
+    q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max), doc["p"])
+    r = doc["parameters"][PARAM]
+    x = np.array(r["leave_one_out"]["x"])
+    qs = np.array([s["quantiles"] for h in doc["evaluations"] for s in h["seeds"] if "quantiles" in s])
+    resp = cs.fit_response(x, qs, *r["bounds"], r["degree"])
+    return cs.estimate(resp, q)[0]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--truth", type=float, nargs="+", default=[0.5, 0.8], help="true e_t values")
+    ap.add_argument("--balls", type=int, default=300)
+    ap.add_argument("--rpm", type=float, default=600.0, help="rotor speed, 1/min")
+    ap.add_argument("--duration", type=float, default=2.0, help="simulated (and filmed) time, s")
+    ap.add_argument("--t-min", type=float, default=0.2, help="start-up transient left out, s")
+    ap.add_argument("--grid", type=int, default=9)
+    ap.add_argument("--replicates", type=int, default=4)
+    ap.add_argument("--width", type=int, default=560, help="video frame size, px (square)")
+    ap.add_argument("--fps", type=float, default=1000.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
+    a = ap.parse_args()
+
+    from compare.calibrate import calibrate
+
+    work = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="calib_recovery_"))
+    work.mkdir(parents=True, exist_ok=True)
+    scene = work / "mill.toml"
+    scene.write_text(SCENE.format(duration=a.duration, balls=a.balls, rpm=a.rpm, frame_s=1.0 / a.fps))
+    rows, docs = [], []
+    for k, truth in enumerate(a.truth):
+        exp = experiment(scene, work, truth, 1000 + k, a.fps, a.width)
+        t0 = time.perf_counter()
+        doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
+                        video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
+                        n_workers=a.workers, force=True, progress=False)
+        t_cal = time.perf_counter() - t0
+        shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")
+        r = doc["parameters"][PARAM]
+        ideal = ideal_estimate(doc, exp["run"], a.t_min, doc["t_max_s"])
+        lo, hi = r["interval"]
+        rows.append({"truth": truth, "best": r["best"], "interval": [lo, hi], "width": hi - lo,
+                     "error": r["best"] - truth, "covered": bool(lo <= truth <= hi), "sigma": r["sigma"],
+                     "bias_loo": r["bias"], "estimate_camera_model": ideal, "grid_best": r["grid_best"],
+                     "n_tracked_speeds": doc["n_tracked_speeds"], "runs": r["n_runs"],
+                     "sim_s": exp["sim_s"], "render_s": exp["render_s"], "track_s": exp["track_s"],
+                     "calibrate_s": t_cal, "curve": r["curve"],
+                     "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]]})
+        docs.append(doc)
+        print(f"e_t {truth:.2f}: best {r['best']:.3f} [{lo:.3f}, {hi:.3f}] (error {r['best'] - truth:+.3f}, "
+              f"sigma {r['sigma']:.3f}); camera model without tracker {ideal:.3f}; "
+              f"render {exp['render_s']:.0f} s, track {exp['track_s']:.0f} s, calibrate {t_cal:.0f} s", flush=True)
+
+    print()
+    print(f"{'true e_t':>8} {'best':>7} {'interval':>16} {'width':>6} {'error':>7} {'covered':>8} {'no tracker':>10}")
+    for r in rows:
+        print(f"{r['truth']:8.2f} {r['best']:7.3f} [{r['interval'][0]:6.3f}, {r['interval'][1]:6.3f}] "
+              f"{r['width']:6.3f} {r['error']:+7.3f} {str(r['covered']):>8} {r['estimate_camera_model']:10.3f}")
+    _plot(rows, os.path.join(RESULTS, "calibrate_recovery.png"))
+    write_result("calibrate_recovery", {
+        "settings": vars(a) | {"param": PARAM, "scene": scene.read_text()},
+        "goal": "|best - truth| <= 0.05, truth inside the interval, width <= 0.2",
+        "results": rows,
+    })
+    return 0
+
+
+def _plot(rows, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(rows), figsize=(5 * len(rows), 3.6), squeeze=False)
+    for ax, r in zip(axes[0], rows):
+        g = r["grid"]
+        ax.errorbar([h["x"] for h in g], [h["mean"] for h in g], yerr=[h["se"] for h in g], fmt="o", ms=4,
+                    capsize=2, label="runs (mean over seeds +- se)")
+        ax.plot(r["curve"]["x"], r["curve"]["distance_mps"], "-", color="C2", label="response surface")
+        ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
+        ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3f}")
+        ax.axvline(r["truth"], color="k", ls="--", label=f"truth {r['truth']:g}")
+        ax.set_xlabel("e_t (all contacts)")
+        ax.set_ylabel("trimmed quantile distance, m/s")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    print("wrote", path)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -63,3 +63,25 @@ def choice(name: str, value, allowed) -> str:
     if value not in allowed:
         raise ValueError(f"{name} = {value!r}: allowed are {', '.join(map(repr, allowed))}")
     return value
+
+
+def drop_basics(*, radius_m, px_per_m, fps, width_px, height_px, drop_height_m, vx_mps, e_n, g_mps2,
+                max_px: int = 8192) -> tuple:
+    """Validate the options every drop render shares.
+
+    Returns
+    -------
+    tuple
+        ``(R, S, fps, W, H, h0, vx, e_n, g)``: radius (m), scale (px/m), frame
+        rate (Hz), frame size (px), drop height (m), launch speed (m/s), normal
+        restitution and gravity (m/s^2), as checked floats and ints.
+    """
+    return (positive("radius_m", radius_m, "m"),
+            positive("px_per_m", px_per_m, "px/m"),
+            positive("fps", fps, "Hz"),
+            integer("width_px", width_px, lo=16, hi=max_px),
+            integer("height_px", height_px, lo=16, hi=max_px),
+            number("drop_height_m", drop_height_m, lo=0.0, unit="m"),
+            number("vx_mps", vx_mps, lo=-100.0, hi=100.0, unit="m/s"),
+            number("e_n", e_n, lo=0.0, hi=1.0),
+            positive("g_mps2", g_mps2, "m/s^2"))

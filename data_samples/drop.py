@@ -122,18 +122,12 @@ def render_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 5000.0,
     RenderResult
     """
     # ---- validate everything before touching the disk
-    R = checks.positive("radius_m", radius_m, "m")
-    S = checks.positive("px_per_m", px_per_m, "px/m")
-    fps = checks.positive("fps", fps, "Hz")
-    W = checks.integer("width_px", width_px, lo=16, hi=8192)
-    H = checks.integer("height_px", height_px, lo=16, hi=8192)
-    h0 = checks.number("drop_height_m", drop_height_m, lo=0.0, unit="m")
-    vx = checks.number("vx_mps", vx_mps, lo=-100.0, hi=100.0, unit="m/s")
+    R, S, fps, W, H, h0, vx, e_n, g = checks.drop_basics(
+        radius_m=radius_m, px_per_m=px_per_m, fps=fps, width_px=width_px, height_px=height_px,
+        drop_height_m=drop_height_m, vx_mps=vx_mps, e_n=e_n, g_mps2=g_mps2)
     om0 = checks.number("omega0_radps", omega0_radps, lo=-1e5, hi=1e5, unit="rad/s")
-    e_n = checks.number("e_n", e_n, lo=0.0, hi=1.0)
     if e_t is not None:
         e_t = checks.number("e_t", e_t, lo=-1.0, hi=1.0)
-    g = checks.positive("g_mps2", g_mps2, "m/s^2")
     max_dur = checks.positive("max_duration_s", max_duration_s, "s")
     if duration_s is not None:
         duration_s = checks.positive("duration_s", duration_s, "s")

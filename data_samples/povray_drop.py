@@ -180,15 +180,9 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
     -------
     RenderResult
     """
-    R = checks.positive("radius_m", radius_m, "m")
-    S = checks.positive("px_per_m", px_per_m, "px/m")
-    fps = checks.positive("fps", fps, "Hz")
-    W = checks.integer("width_px", width_px, lo=16, hi=4096)
-    H = checks.integer("height_px", height_px, lo=16, hi=4096)
-    h0 = checks.number("drop_height_m", drop_height_m, lo=0.0, unit="m")
-    vx = checks.number("vx_mps", vx_mps, lo=-100.0, hi=100.0, unit="m/s")
-    e_n = checks.number("e_n", e_n, lo=0.0, hi=1.0)
-    g = checks.positive("g_mps2", g_mps2, "m/s^2")
+    R, S, fps, W, H, h0, vx, e_n, g = checks.drop_basics(
+        radius_m=radius_m, px_per_m=px_per_m, fps=fps, width_px=width_px, height_px=height_px,
+        drop_height_m=drop_height_m, vx_mps=vx_mps, e_n=e_n, g_mps2=g_mps2, max_px=4096)
     dur = checks.positive("duration_s", duration_s, "s")
     checks.choice("look", look, POV_LOOKS)
     tilt_d = checks.number("tilt_deg", tilt_deg, lo=0.0, hi=10.0, unit="deg")

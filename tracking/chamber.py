@@ -86,6 +86,9 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
 _MAX_BALL_TO_DRUM = 0.15
 #: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
 _MAX_RMS_SPREAD = 0.35
+#: The fast fit's fine stages use every other pixel of the band: half the cost, and the
+#: centre error is set by the model (a few hundredths of a pixel) more than by the noise.
+_SUBSAMPLE = 2
 #: Balls fitted in full (free radius, all shading parameters) to find the typical ball.
 _N_TYPICAL = 32
 #: Gains (relative to the typical ball) a fast fit of a ball may end with.
@@ -313,6 +316,7 @@ class ChamberTracker:
             self._scratch = np.empty(frame.shape, np.uint8)
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
+                         subsample=_SUBSAMPLE,
                          scratch=self._scratch)
 
     def _good_fast(self, out):
@@ -339,15 +343,17 @@ class ChamberTracker:
         cols = [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]
         found = np.zeros((0, len(cols)))
         rms = np.zeros(0)
+        motion = lk.motion(i) if act else None
         if act:
             starts = np.empty((len(act), 6))
-            cold = np.zeros(len(act), bool)
+            starts[:, :2] = motion[0]
+            cold = motion[3] | (motion[2] > 1)  # without a velocity, or after a gap, the prediction is rough
             for k, t in enumerate(act):
-                starts[k, :2] = t.predict(i, lk.accel)
-                warm = t.params is not None and len(t.params) == 4
-                starts[k, 2:] = t.params if warm else self._cold
-                # without a velocity (seen once) or after a gap the prediction is rough
-                cold[k] = not warm or len(t.frames) < 2 or t.misses > 0
+                if t.params is not None and len(t.params) == 4:
+                    starts[k, 2:] = t.params
+                else:
+                    starts[k, 2:] = self._cold
+                    cold[k] = True
             inside = self._inside_idx(starts, r)
             starts, cold = starts[inside], cold[inside]
             out = self._fit_fast(frame, starts, cold=cold)
@@ -382,7 +388,7 @@ class ChamberTracker:
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
-        for t, j in lk.step(i, det):
+        for t, j in lk.step(i, det, motion=motion):
             t.params = found[j, 2:].copy()
 
     def _calibrate_search(self, frame8, centres):

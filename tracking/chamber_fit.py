@@ -45,6 +45,8 @@ OK = 0
 TOO_FEW_PIXELS = 1
 SINGULAR = 2
 MOVED_TOO_FAR = 3
+NO_BALL = 4  # after the coarse stage the gain is far below a ball's: not worth finishing
+_MIN_COARSE_GAIN = 0.25
 
 _NPAR = 6  # cx, cy, b, g, bx, by
 _MIN_PIX = 30
@@ -395,10 +397,11 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
-                     excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, cnt,
-                     out):
+                     excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
+                     cnt, out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
+    ``sub``: the fine stages use every ``sub``-th pixel of the band.
     ``cold[i]``: the start is rough (a new ball, a track without velocity) and
     gets a coarse stage first.
     ``others`` (m, 2): centres of balls that are not fitted but claim their
@@ -446,6 +449,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                 status = SINGULAR
             elif abs(p[0] - xi) > max_shift or abs(p[1] - yi) > max_shift:
                 status = MOVED_TOO_FAR
+        if status == OK and cold[i] and p[3] < _MIN_COARSE_GAIN:
+            status = NO_BALL
         if status == OK and math.hypot(p[0] - xi, p[1] - yi) > reselect:
             # the band was taken around a start that was off: take it again around the estimate
             n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
@@ -457,7 +462,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             # fine: all pixels
             for t in range(n):
                 wt[t] = 1.0
-            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
+            it, ok = _gn(p, xs, ys, vs, wt, n, sub, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
                          0.3 * r, tol)
             total += it
             if not ok:
@@ -486,7 +491,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                     for t in range(n):
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
-                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
+                    it, ok = _gn(p, xs, ys, vs, wt, n, sub, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
                     total += it
                     if not ok:
                         status = SINGULAR
@@ -538,7 +543,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               mask: np.ndarray | None = None, inner_frac: float = 0.6, outer_px: float = 2.5,
               excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
               tol_px: float = 0.01, robust: bool = True, noise: float = 0.0,
-              reselect_px: float = 1.5, cold: np.ndarray | bool = True, others: np.ndarray | None = None,
+              reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
+              others: np.ndarray | None = None,
               scratch: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
@@ -580,6 +586,9 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         Rough starts (more than a few tenths of a pixel off): these get a
         coarse stage on every other pixel first; the others go straight to
         the fit on all pixels.
+    subsample : int
+        The fine stages use every ``subsample``-th pixel of the band (2 halves
+        the cost; the noise part of the error grows by about sqrt 2).
     others : ndarray, shape (m, 2), optional
         Centres [px] of balls found otherwise: not fitted, but their pixels
         are left out like a neighbour's.
@@ -617,8 +626,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
-                     float(tol_px), bool(robust), float(noise), float(reselect_px), scratch, out)
+                     float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), scratch, out)
     return out
 
 
-__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "FAST_COLUMNS", "COL", "OK"]
+__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]

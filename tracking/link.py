@@ -171,11 +171,51 @@ class Linker:
         self._next_id += 1
         return t
 
-    def step(self, frame: int, det: np.ndarray) -> list:
+    def motion(self, frame: int):
+        """Where the active tracks are expected in ``frame``, in one pass over them.
+
+        Returns
+        -------
+        pred : ndarray, shape (m, 2)
+            Predicted centres [px] (as :meth:`Track.predict`).
+        speed : ndarray, shape (m,)
+            Speed at the last detection [px/frame].
+        gaps : ndarray, shape (m,), int
+            Frames since the last detection.
+        young : ndarray, shape (m,), bool
+            Seen once (no velocity yet).
+        """
+        m = len(self.active)
+        pred = np.empty((m, 2))
+        speed = np.zeros(m)
+        gaps = np.empty(m, np.int64)
+        young = np.zeros(m, bool)
+        ax, ay = self.accel
+        for i, t in enumerate(self.active):
+            k = frame - t.frames[-1]
+            gaps[i] = k
+            x1 = t.x[-1]
+            y1 = t.y[-1]
+            if len(t.frames) < 2:
+                young[i] = True
+                pred[i, 0] = x1
+                pred[i, 1] = y1
+                continue
+            dt = t.frames[-1] - t.frames[-2]
+            vx = (x1 - t.x[-2]) / dt + ax * dt / 2.0
+            vy = (y1 - t.y[-2]) / dt + ay * dt / 2.0
+            speed[i] = (vx * vx + vy * vy) ** 0.5
+            pred[i, 0] = x1 + vx * k + 0.5 * ax * k * k
+            pred[i, 1] = y1 + vy * k + 0.5 * ay * k * k
+        return pred, speed, gaps, young
+
+    def step(self, frame: int, det: np.ndarray, motion=None) -> list:
         """Link the detections ``det`` (rows ``x_px, y_px, r_px, ...``) of ``frame``.
 
-        Returns the ``(track, j)`` pairs of this frame: each track that took
-        detection ``j``, continued or new.
+        ``motion``: what :meth:`motion` returned for this frame, if already
+        computed (the tracks must not have changed since).  Returns the
+        ``(track, j)`` pairs of this frame: each track that took detection
+        ``j``, continued or new.
         """
         self._frames_seen += 1
         if self._fixed_accel is None and self._frames_seen % 25 == 0:
@@ -187,12 +227,9 @@ class Linker:
         taken = np.zeros(len(det), bool)
         pairs = []
         if m and len(det):
-            pred = np.array([t.predict(frame, self.accel) for t in self.active])
-            speed = np.array([np.hypot(*t.velocity(self.accel)) for t in self.active])
-            gaps = np.array([frame - t.frames[-1] for t in self.active])
+            pred, speed, gaps, young = self.motion(frame) if motion is None else motion
             gate = self.gate_px + self.gate_speed * speed * gaps
             # a track seen once has no velocity yet: allow the largest plausible step
-            young = np.array([len(t.frames) < 2 for t in self.active])
             gate[young] = np.maximum(gate[young], self.gate_new_px * gaps[young])
             for i, j in assign(pred, det[:, :2], gate):
                 self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])

@@ -30,6 +30,7 @@ CLI_MODULES = (
     "restitution.cli",
     "simulator.cli",
     "simulator.sweep_cli",
+    "simulator.experiments_cli",
     "compare.cli",
     "compare.calibrate_cli",
 )

@@ -499,8 +499,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                     if abs(p[0] - xi) > max_shift or abs(p[1] - yi) > max_shift:
                         status = MOVED_TOO_FAR
                         break
-        # residual and spread of the pixels (what a fit with no ball would leave)
-        _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
+        # residual and spread of the pixels (what a fit with no ball would leave); the
+        # residuals of the robust check are still those of p unless weights moved it
+        if weighted or not (status == OK and robust):
+            _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
         ss = 0.0
         sw = 0.0
         m1 = 0.0
@@ -542,7 +544,7 @@ _NO_MASK = np.ones((1, 1), np.uint8)
 def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, scale: float = 1.0,
               mask: np.ndarray | None = None, inner_frac: float = 0.6, outer_px: float = 2.5,
               excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
-              tol_px: float = 0.01, robust: bool = True, noise: float = 0.0,
+              tol_px: float = 0.02, robust: bool = True, noise: float = 0.0,
               reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
               others: np.ndarray | None = None,
               scratch: np.ndarray | None = None) -> np.ndarray:

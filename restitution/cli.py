@@ -44,10 +44,11 @@ def register(subparsers) -> None:
     p.add_argument("--centre-sys-px", type=float, default=0.0,
                    help="systematic centre error of the tracker that does not average out, px "
                         "(added to e_n_err; default 0)")
-    p.add_argument("--centre-bias-gradient", type=float, default=7e-4,
+    p.add_argument("--centre-bias-gradient", type=float, default=None,
                    help="change of the tracker's centre bias per unit of travel in the image, px per px "
                         "(tilts each flight by this fraction of its mean velocity; added to e_n_err; "
-                        "default 7e-4, measured on the project's tracker; 0 leaves it out)")
+                        "default: measured per flight from its curvature, plus a floor of 1e-4; "
+                        "0 leaves it out)")
     p.add_argument("--force", action="store_true", help="replace outputs that exist")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=_handler)

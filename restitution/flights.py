@@ -58,6 +58,12 @@ class FlightFit:
     inflation_z, inflation_s : float
         Factors (>= 1) by which correlated residuals widened the covariances
         (:func:`correlation_inflation`); 1 for independent errors.
+    g_free, g_free_err : float
+        The flight's own acceleration along -z (m/s^2) when it is fitted
+        freely to the same points, and its 1-sigma error (with the same
+        correlation widening); NaN for fewer than 4 points. A flight whose
+        own curvature differs from ``g`` is seen through a distorted scale
+        (a centre bias that changes along the image).
     """
 
     a: float
@@ -76,6 +82,8 @@ class FlightFit:
     rms: float
     inflation_z: float = 1.0
     inflation_s: float = 1.0
+    g_free: float = float("nan")
+    g_free_err: float = float("nan")
 
     def z(self, t):
         """Normal height (m) at times ``t`` (s)."""
@@ -294,13 +302,30 @@ def fit_flight(t, z, s, g, sigma_floor=0.0, reject=5.0, max_iter=4, correlated=T
     inv = np.linalg.inv(A.T @ A)
     fz = correlation_inflation(rz, A) if correlated else 1.0
     fs = correlation_inflation(rs, A) if correlated else 1.0
+    g_free, g_free_err = _free_curvature(tau, zz, fz)
     return FlightFit(
         a=float(coef_z[0]), b=float(coef_z[1]), c=float(coef_s[0]), d=float(coef_s[1]),
         tm=tm, g=float(g), cov_ab=inv * sig_z**2 * fz, cov_cd=inv * sig_s**2 * fs,
         sigma_z=sig_z, sigma_s=sig_s, n=int(tt.size), t_first=float(tt[0]),
         t_last=float(tt[-1]), rms=float(np.sqrt(np.mean(rz * rz))),
-        inflation_z=fz, inflation_s=fs,
+        inflation_z=fz, inflation_s=fs, g_free=g_free, g_free_err=g_free_err,
     )
+
+
+def _free_curvature(tau, z, inflation):
+    """Acceleration along -z (m/s^2) of a parabola fitted freely to (tau, z), and its 1-sigma error."""
+    n = tau.size
+    if n < 4:
+        return float("nan"), float("nan")
+    A = np.column_stack([np.ones(n), tau, -0.5 * tau * tau])
+    coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+    r = z - A @ coef
+    var = float(r @ r) / (n - 3)
+    try:
+        cov = np.linalg.inv(A.T @ A) * var * inflation
+    except np.linalg.LinAlgError:
+        return float("nan"), float("nan")
+    return float(coef[2]), float(np.sqrt(max(cov[2, 2], 0.0)))
 
 
 def _robust_start(t, z, g, reject, sigma_floor):

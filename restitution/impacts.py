@@ -20,10 +20,11 @@ For each tracks source (a file or a DataFrame; one camera, one plate):
    covariances and the error of ``z_c``. The flight covariances come from the
    scatter about the parabola, widened for time-correlated tracker errors
    (:func:`flights.correlation_inflation`), plus a term for a centre bias
-   that changes along the image (``centre_bias_gradient``) and an optional
-   fixed centre systematic (``centre_sys_px``). Checked over 211 rendered and
-   tracked impacts (benchmarks/restitution_coverage.py): 0.77 within 1 sigma,
-   0.96 within 2 sigma.
+   that changes along the image (``centre_bias_gradient``: by default
+   measured per flight, from how far the flight's own curvature departs from
+   g, plus a small floor) and an optional fixed centre systematic
+   (``centre_sys_px``). Coverage over rendered and tracked impacts: see
+   benchmarks/restitution_coverage.py and its results JSON.
 
 A track that follows a longer track's ball over most of its frames (a
 highlight tracked beside the ball) is left out, so no impact is reported twice.
@@ -83,6 +84,11 @@ STITCH_MAX_GAP_FRAMES = 30
 #: flight was 1e-5 to 3e-3, larger at low frame rates and frontlit (1e-4 to
 #: 2.7e-4 frontlit at 1500-3000 fps); the default is its rms over all drops.
 CENTRE_BIAS_GRADIENT = 7e-4
+#: Part of the centre-bias gradient that no flight's curvature shows (px per px),
+#: added in quadrature to each flight's measured one (:func:`flight_gradient`).
+CENTRE_BIAS_GRADIENT_FLOOR = 1e-4
+#: A flight's curvature counts as distorted beyond this many of its own sigmas.
+MEASURED_GRADIENT_SIGMAS = 2.0
 #: Impacts spread further than this along the plate (m) also give its slope.
 SLOPE_MIN_SPREAD_M = 0.002
 
@@ -459,7 +465,9 @@ def analyse_track(track, up, analysis):
     cross = analysis.crossings(fits, line)
     if analysis.centre_sys_m > 0:
         fits = [None if f is None else _with_systematic(f, analysis.centre_sys_m) for f in fits]
-    if analysis.bias_gradient > 0:
+    if analysis.bias_gradient is None:
+        fits = [None if f is None else _with_bias_gradient(f, flight_gradient(f, g)) for f in fits]
+    elif analysis.bias_gradient > 0:
         fits = [None if f is None else _with_bias_gradient(f, analysis.bias_gradient) for f in fits]
     first = next((f for f in fits if f is not None), None)
     rows = []
@@ -520,6 +528,32 @@ def _with_bias_gradient(f, kappa):
     return replace(f, cov_ab=f.cov_ab + extra_ab, cov_cd=f.cov_cd + extra_cd)
 
 
+def measured_gradient(f, g_ref):
+    """Centre-bias gradient (m per m) that one flight's own curvature shows.
+
+    A centre bias that grows by ``kappa`` per unit of height stretches the
+    measured flight by ``1 + kappa``: its freely fitted acceleration is
+    ``(1 + kappa) g``, while the flight is fitted with ``g_ref``, which tilts
+    the fitted line by ``kappa`` times the flight's mean velocity. The
+    estimate is ``|g_free / g_ref - 1|`` where that exceeds
+    :data:`MEASURED_GRADIENT_SIGMAS` of its own error, else 0: a flight
+    consistent with ``g_ref`` adds nothing (counting noise-level deviations
+    too made errors of white-noise tracks 5 % too wide).
+    ``g_ref`` is the acceleration the flights are fitted with, so a slightly
+    wrong scale shows here as well.
+    """
+    if not (np.isfinite(f.g_free) and np.isfinite(f.g_free_err)) or not g_ref > 0:
+        return 0.0
+    d = f.g_free / g_ref - 1.0
+    e = f.g_free_err / g_ref
+    return abs(d) if abs(d) > MEASURED_GRADIENT_SIGMAS * e else 0.0
+
+
+def flight_gradient(f, g_ref, floor=CENTRE_BIAS_GRADIENT_FLOOR):
+    """The gradient term used for one flight by default: measured, plus a floor, in quadrature."""
+    return math.hypot(measured_gradient(f, g_ref), floor)
+
+
 def _tangential(first, f1, f2):
     """e_t and its error under the no-spin-in-the-first-flight assumption."""
     if first is f1:
@@ -548,7 +582,7 @@ def _tangential(first, f1, f2):
 
 def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolerance=0.03,
                 fit_direction=True, guard_intervals=1.0, exposure_s=None, min_points=5,
-                stitch=True, centre_sys_px=0.0, centre_bias_gradient=CENTRE_BIAS_GRADIENT,
+                stitch=True, centre_sys_px=0.0, centre_bias_gradient=None,
                 progress=None):
     """One row per impact from tracked drop tests.
 
@@ -587,12 +621,15 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         over a flight (px, e.g. 0.005 for sub-pixel locking of a very clean
         video); added to every flight's covariance, so ``e_n_err`` includes
         it. Default 0: errors from the scatter about the parabolas only.
-    centre_bias_gradient : float
+    centre_bias_gradient : float or None
         How much the tracker's centre bias changes per unit of travel in the
         image (px per px, dimensionless): it tilts each flight's fitted line
         by this fraction of the flight's mean velocity, which the residuals
-        cannot show. Default :data:`CENTRE_BIAS_GRADIENT`, measured on the
-        project's tracker; 0 leaves it out.
+        cannot show. None (default): measured per flight from its own
+        curvature (:func:`measured_gradient`), plus
+        :data:`CENTRE_BIAS_GRADIENT_FLOOR` in quadrature; a number: that
+        gradient for every flight (the earlier default was
+        :data:`CENTRE_BIAS_GRADIENT`); 0 leaves it out.
     stitch : bool
         Join tracks that a tracker broke (one ends, another starts within
         :data:`STITCH_MAX_GAP_FRAMES` frames nearby): a drop test has one ball,
@@ -622,7 +659,7 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
         raise ValueError(f"min_points = {min_points!r}: must be >= 3")
     if not centre_sys_px >= 0:
         raise ValueError(f"centre_sys_px = {centre_sys_px!r}: must be >= 0 (px)")
-    if not centre_bias_gradient >= 0:
+    if centre_bias_gradient is not None and not centre_bias_gradient >= 0:
         raise ValueError(f"centre_bias_gradient = {centre_bias_gradient!r}: must be >= 0 (px per px)")
     if not guard_intervals >= 0:
         raise ValueError(f"guard_intervals = {guard_intervals!r}: must be >= 0")
@@ -636,7 +673,8 @@ def restitution(tracks, fps, px_per_m, *, g_mps2=9.81, gravity="fixed", g_tolera
     for label, df in tqdm(sources, desc="restitution", unit="source", disable=not show, file=sys.stderr):
         src_rows, diag = _analyse_source(label, df, fps, px_per_m, g_mps2, gravity, g_tolerance,
                                          fit_direction, guard, int(min_points), bool(stitch),
-                                         float(centre_sys_px), float(centre_bias_gradient))
+                                         float(centre_sys_px),
+                                         None if centre_bias_gradient is None else float(centre_bias_gradient))
         rows.extend(src_rows)
         diags.append(diag)
     out = pd.DataFrame(rows, columns=IMPACT_COLUMNS + EXTRA_COLUMNS)

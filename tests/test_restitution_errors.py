@@ -148,3 +148,20 @@ def test_one_ball_tracked_twice_is_reported_once():
     late = _Track("s", 3, np.arange(5, 15), np.arange(5, 15) / fps, np.zeros((10, 2)), np.nan)
     kept, n = _drop_shadows([a, near, far, late])
     assert n == 1 and [k.particle for k in kept] == [0, 2, 3]
+
+
+def test_measured_gradient_reads_a_stretched_flight_and_ignores_a_true_one():
+    """Naive reference: a release flight drawn with a known stretch (1 + kappa) of its heights."""
+    from restitution.impacts import measured_gradient
+
+    rng = np.random.default_rng(11)
+    t = np.arange(250) / 2000.0
+    z_true = 0.08 - 0.5 * G * t**2
+    for kappa in (3e-4, 1e-3):
+        z = z_true * (1 + kappa) + rng.normal(0, 2e-6, t.size)
+        f = fit_flight(t, z, np.zeros(t.size), G)
+        assert measured_gradient(f, G) == pytest.approx(kappa, rel=0.1)
+    zero = [measured_gradient(fit_flight(t, z_true + rng.normal(0, 2e-6, t.size), np.zeros(t.size), G), G)
+            for _ in range(200)]
+    # only deviations beyond two of their own sigmas count: ~5 % of true flights
+    assert 0.01 < np.mean(np.asarray(zero) > 0) < 0.12

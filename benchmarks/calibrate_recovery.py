@@ -16,7 +16,8 @@ camera model (no rendering, no tracking): the gap between the two is the tracker
 error. Prints a table; writes ``benchmarks/results/calibrate_recovery.json`` and ``.png``.
 
 Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--balls 300] [--rpm 600]
-       [--duration 2.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560] [--keep DIR]
+       [--duration 2.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560]
+       [--roi 0.045] [--min-visible 0.9] [--keep DIR]
 """
 
 import argparse
@@ -107,12 +108,13 @@ def experiment(scene, work: Path, truth: float, seed: int, fps: float, width: in
             "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
 
 
-def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float) -> float:
+def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float, min_visible: float) -> float:
     """e_t estimated from the experiment observed through the fitted camera (no tracker)."""
     import pandas as pd
 
     from compare import calibrate_surface as cs
     from compare.calibrate import _mill_geometry, _speeds
+    from compare.calibrate_view import keep_well_visible
     from compare.camera import ChamberCamera
     from compare.observe import observe_trajectories
 
@@ -121,7 +123,8 @@ def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float) -> float:
     geom = _mill_geometry(scene)
     seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, 0.0025,
                                 depth_m=geom.drum_length_m)
-    q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max), doc["p"])
+    seen = keep_well_visible(seen, min_visible)
+    q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max, roi), doc["p"])
     r = doc["parameters"][PARAM]
     x = np.array(r["leave_one_out"]["x"])
     qs = np.array([s["quantiles"] for h in doc["evaluations"] for s in h["seeds"] if "quantiles" in s])
@@ -141,6 +144,8 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=560, help="video frame size, px (square)")
     ap.add_argument("--fps", type=float, default=1000.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--roi", type=float, default=0.045, help="compared region: radius about the axis, m")
+    ap.add_argument("--min-visible", type=float, default=0.9, help="least unhidden share of a simulated ball")
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
     a = ap.parse_args()
 
@@ -156,11 +161,12 @@ def main() -> int:
         t0 = time.perf_counter()
         doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
-                        n_workers=a.workers, force=True, progress=False)
+                        roi_radius_m=a.roi, min_visible=a.min_visible, n_workers=a.workers, force=True,
+                        progress=False)
         t_cal = time.perf_counter() - t0
         shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")
         r = doc["parameters"][PARAM]
-        ideal = ideal_estimate(doc, exp["run"], a.t_min, doc["t_max_s"])
+        ideal = ideal_estimate(doc, exp["run"], a.t_min, doc["t_max_s"], a.roi, a.min_visible)
         lo, hi = r["interval"]
         rows.append({"truth": truth, "best": r["best"], "interval": [lo, hi], "width": hi - lo,
                      "error": r["best"] - truth, "covered": bool(lo <= truth <= hi), "sigma": r["sigma"],

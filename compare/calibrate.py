@@ -240,14 +240,21 @@ def quadratic_sigma(history: list[dict], n_points: int = 5) -> dict | None:
 
 # ---------------------------------------------------------------- one run's distance (on a worker)
 
-def _speeds(tracks, camera, depth_m: float, t_min_s: float, t_max_s: float = math.inf) -> np.ndarray:
+def _speeds(tracks, camera, depth_m: float, t_min_s: float, t_max_s: float = math.inf,
+            roi_radius_m: float | None = None) -> np.ndarray:
+    """In-plane speeds (m/s) along tracks in a time window, optionally only within ``roi_radius_m``
+    of the drum axis (position of the middle detection, unprojected at ``depth_m``)."""
     from compare.motion import to_drum_plane
     from compare.steady import track_speeds
 
     plane = to_drum_plane(tracks, camera, depth_m)
     v = track_speeds(plane, pos_cols=("y_m", "z_m"))
-    v = v[(v["t_s"] >= t_min_s) & (v["t_s"] <= t_max_s)]
-    return v["speed_mps"].to_numpy(float)
+    keep = ((v["t_s"] >= t_min_s) & (v["t_s"] <= t_max_s)).to_numpy(copy=True)
+    if roi_radius_m is not None:
+        yz = v[["frame", "particle"]].merge(plane[["frame", "particle", "y_m", "z_m"]].drop_duplicates(
+            ["frame", "particle"]), on=["frame", "particle"], how="left")[["y_m", "z_m"]].to_numpy(float)
+        keep &= np.hypot(yz[:, 0], yz[:, 1]) <= roi_radius_m
+    return v["speed_mps"].to_numpy(float)[keep]
 
 
 def _mill_geometry(scene: dict):
@@ -264,12 +271,15 @@ def _mill_geometry(scene: dict):
 
 
 def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
-                 camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None) -> dict:
+                 camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None,
+                 roi_radius_m: float | None = None, min_visible: float = 0.0) -> dict:
     """Run (or reuse) one simulation and return what the camera sees of it, against the video.
 
     Executed on a Dask worker. The simulated balls are observed through the camera model
-    (:func:`compare.observe.observe_trajectories`, rotor blades included), their in-plane speeds
-    taken like the tracked ones, in the same time window ``[t_min_s, t_max_s]``.
+    (:func:`compare.observe.observe_trajectories`, rotor blades included), those less than
+    ``min_visible`` unhidden dropped (:func:`compare.calibrate_view.keep_well_visible`), and their
+    in-plane speeds taken like the tracked ones, in the same time window ``[t_min_s, t_max_s]``
+    and region (``roi_radius_m``).
 
     Returns
     -------
@@ -296,8 +306,11 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         radius = float(scene["balls"]["radius_m"])
         cam = ChamberCamera.from_dict(camera)
         traj = pd.read_parquet(run / "trajectories.parquet")
+        from compare.calibrate_view import keep_well_visible
+
         seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
-        sim = _speeds(seen, cam, radius, t_min_s, t_max_s)
+        seen = keep_well_visible(seen, float(min_visible))
+        sim = _speeds(seen, cam, radius, t_min_s, t_max_s, roi_radius_m)
         if sim.size < 2:
             raise ValueError(f"only {sim.size} simulated speeds seen between t = {t_min_s} and {t_max_s} s")
         out = {"key": key, "status": rec["status"], "distance": wasserstein_1d(sim, tracked_speeds),
@@ -383,6 +396,8 @@ def calibrate(
     maxiter: int = 8,
     degree: int = 3,
     p_range: tuple[float, float] = (0.02, 0.5),
+    roi_radius_m: float | None = None,
+    min_visible: float = 0.0,
     scheduler: str | None = None,
     n_workers: int | None = None,
     force: bool = False,
@@ -422,6 +437,13 @@ def calibrate(
         Polynomial degree of the surface.
     p_range : (float, float)
         Probabilities between which the surface compares quantiles (25 values).
+    roi_radius_m : float, optional
+        Compare only speeds of balls within this distance of the drum axis, m (both sides):
+        the region where the tracker finds balls reliably (a packed bed at the drum wall is
+        where it misses most).
+    min_visible : float
+        Simulated balls count as seen only when at least this share of their image disk is
+        not hidden by nearer balls (0 .. 1; 0: when the centre is visible).
     scheduler : str, optional
         Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
     force : bool
@@ -460,6 +482,10 @@ def calibrate(
             raise ValueError(f"--method surface: calibrates one --param, got {len(params)}; use --method search")
         if int(n_grid) <= int(degree):
             raise ValueError(f"--grid {n_grid}: the degree-{degree} surface needs more than {degree} grid points")
+    if roi_radius_m is not None and not (math.isfinite(roi_radius_m) and roi_radius_m > 0):
+        raise ValueError(f"--roi-radius-m {roi_radius_m}: must be a positive radius in m")
+    if not 0.0 <= min_visible <= 1.0:
+        raise ValueError(f"--min-visible {min_visible}: must be a share between 0 and 1")
     lo_p, hi_p = (float(v) for v in p_range)
     if not 0.0 <= lo_p < hi_p <= 1.0:
         raise ValueError(f"p_range = {tuple(p_range)}: need 0 <= lo < hi <= 1")
@@ -473,7 +499,7 @@ def calibrate(
     radius = float((scene_doc.get("balls") or {}).get("radius_m", 0.0025))
     if t_max_s is None:
         t_max_s = float(trk["t_s"].max())
-    tracked = _speeds(trk, ChamberCamera.from_dict(cam_d), radius, t_min_s, t_max_s)
+    tracked = _speeds(trk, ChamberCamera.from_dict(cam_d), radius, t_min_s, t_max_s, roi_radius_m)
     if tracked.size < 2:
         raise ValueError(f"TRACKS: only {tracked.size} speeds between t = {t_min_s} and {t_max_s} s; "
                          f"tracks need runs of 3 frames")
@@ -525,6 +551,7 @@ def calibrate(
                     key = run_key(doc, s, scene.parent, version)
                     futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
                                               cam_d, float(t_min_s), float(t_max_s), p_grid,
+                                              roi_radius_m, float(min_visible),
                                               key=f"ballmill-calib-{key}", pure=False))
             recs = []
             for f in futs:
@@ -590,6 +617,7 @@ def calibrate(
             else "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the next "
                  "evaluated point on each side",
             "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
+            "roi_radius_m": roi_radius_m, "min_visible": float(min_visible),
             "n_tracked_speeds": int(tracked.size), "p": p_grid.tolist(), "tracked_quantiles_mps": q_obs.tolist(),
             "parameters": results, "evaluations": history,
         }

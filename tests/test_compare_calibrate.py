@@ -382,3 +382,71 @@ def test_calibrate_refuses_bad_method_options_before_any_run(tmp_path):
     with pytest.raises(ValueError, match="frame_interval_s = 0.004 s.*every 0.002 s"):
         calibrate(scene, tracks, tmp_path / "o", params=one, camera={"px_per_m": 1000.0, "centre_px": [0, 0]})
     assert not (tmp_path / "o").exists()
+
+
+# ---------------------------------------------------------------- what a tracker needs to see, and the region
+
+def _raster_visible(px, r, x, step=0.02):
+    """Naive reference: paint the disks far to near on a fine grid, count each disk's own pixels."""
+    lo, hi = (px - r[:, None]).min(0) - 1, (px + r[:, None]).max(0) + 1
+    gx, gy = np.meshgrid(np.arange(lo[0], hi[0], step), np.arange(lo[1], hi[1], step))
+    owner = np.full(gx.shape, -1)
+    for i in np.argsort(x):  # far first, nearer balls paint over
+        owner[(gx - px[i, 0]) ** 2 + (gy - px[i, 1]) ** 2 <= r[i] ** 2] = i
+    return np.array([(owner == i).sum() * step**2 / (np.pi * r[i] ** 2) for i in range(x.size)])
+
+
+def test_lens_area_against_raster():
+    from compare.calibrate_view import lens_area
+
+    step = 0.005
+    g = np.arange(-3, 3, step)
+    gx, gy = np.meshgrid(g, g)
+    for d, r1, r2 in [(0.5, 1.0, 1.0), (1.3, 1.0, 0.7), (0.2, 1.0, 0.5), (2.5, 1.0, 1.0), (1.0, 1.0, 1.0)]:
+        both = ((gx**2 + gy**2) <= r1**2) & (((gx - d) ** 2 + gy**2) <= r2**2)
+        assert lens_area(d, r1, r2) == pytest.approx(both.sum() * step**2, abs=0.01)
+
+
+def test_visible_share_against_painter_raster():
+    from compare.calibrate_view import visible_share
+
+    # a far ball hidden in part by two nearer ones that do not overlap each other, a lone ball
+    px = np.array([[0.0, 0.0], [1.4, 0.0], [-1.2, 0.9], [6.0, 6.0]])
+    r = np.array([1.0, 1.0, 0.8, 1.0])
+    x = np.array([-0.02, 0.01, 0.0, -0.05])
+    assert visible_share(px, r, x) == pytest.approx(_raster_visible(px, r, x), abs=0.01)
+    assert visible_share(px, r, x)[[1, 2, 3]] == pytest.approx([1.0, 1.0, 1.0])
+
+
+def test_keep_well_visible_per_frame():
+    import pandas as pd
+
+    from compare.calibrate_view import keep_well_visible
+
+    # frame 0: ball 1 sits in front of ball 0 at 0.5 radii (ball 0 about 69 % hidden); frame 1: apart
+    seen = pd.DataFrame({"frame": [0, 0, 1, 1], "particle": [0, 1, 0, 1], "x_px": [0.0, 5.0, 0.0, 30.0],
+                         "y_px": [0.0, 0.0, 0.0, 0.0], "r_px": [10.0] * 4, "x_m": [0.0, 0.01, 0.0, 0.01]})
+    kept = keep_well_visible(seen, 0.9)
+    assert list(zip(kept["frame"], kept["particle"])) == [(0, 1), (1, 0), (1, 1)]
+    assert len(keep_well_visible(seen, 0.0)) == 4 and len(keep_well_visible(seen, 0.25)) == 4
+    with pytest.raises(ValueError, match="min_visible"):
+        keep_well_visible(seen, 1.5)
+
+
+def test_speeds_region_and_window():
+    import pandas as pd
+
+    from compare.calibrate import _speeds
+    from compare.camera import ChamberCamera
+
+    cam = ChamberCamera(px_per_m=1000.0, cx_px=100.0, cy_px=100.0, wall_x_m=0.05)
+    f = np.arange(10)
+    # particle 0 near the axis at 1 m/s (1 px per 1 ms frame), particle 1 at 40 mm out at 2 m/s
+    rows = [pd.DataFrame({"frame": f, "t_s": f * 1e-3, "particle": 0, "x_px": 100.0 + f, "y_px": 100.0}),
+            pd.DataFrame({"frame": f, "t_s": f * 1e-3, "particle": 1, "x_px": 140.0, "y_px": 100.0 - 2.0 * f})]
+    trk = pd.concat(rows, ignore_index=True)
+    v_all = _speeds(trk, cam, 0.0, 0.0)
+    assert sorted(np.round(v_all, 9)) == [1.0] * 8 + [2.0] * 8
+    assert np.allclose(_speeds(trk, cam, 0.0, 0.0, roi_radius_m=0.03), 1.0)
+    assert _speeds(trk, cam, 0.0, 0.0, roi_radius_m=0.03).size == 8
+    assert _speeds(trk, cam, 0.0, 0.0025, 0.0055).size == 2 * 3  # frames 3, 4, 5 of each particle

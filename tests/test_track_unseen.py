@@ -5,8 +5,10 @@ above the contact line, brighter than the wall behind the ball; the contact
 line itself has no edge, and the strongest step (the plate's front edge) lies
 below it. Near the bounce the ball is seen in front of that band. The slow
 test runs the tracker and the restitution analysis on ray-traced clips
-(``data_samples.povray_drop``); the default test builds the same layout from
-``tracking.synth`` in a second.
+(``data_samples.povray_drop``) and is the one that caught the track jumping
+onto the plate face at the first bounce; the default test builds a similar
+layout from ``tracking.synth`` in a second and checks the ball is followed
+through the bounce.
 """
 
 from __future__ import annotations
@@ -61,7 +63,10 @@ def test_ball_followed_through_a_bounce_in_front_of_the_plate_face():
     fr = np.asarray(t.frames)
     err = np.hypot(np.asarray(t.x) - 80.3, np.asarray(t.y) - ys[fr])
     assert len(fr) >= len(frames) - 1, "frames lost"
-    assert err.max() < 1.0, (fr[np.argmax(err)], err.max())
+    # a ball astride the band's edge is fitted against one background level, which
+    # costs up to ~1 px there; losing the ball costs tens of pixels
+    assert err.max() < 2.0, (fr[np.argmax(err)], err.max())
+    assert np.median(err) < 0.15, np.median(err)
 
 
 @pytest.mark.slow

@@ -90,7 +90,7 @@ _MAX_RMS_SPREAD = 0.35
 #: centre error is set by the model (a few hundredths of a pixel) more than by the noise.
 _SUBSAMPLE = 2
 #: Balls fitted in full (free radius, all shading parameters) to find the typical ball.
-_N_TYPICAL = 32
+_N_TYPICAL = 16
 #: Gains (relative to the typical ball) a fast fit of a ball may end with.
 _GAIN_RANGE = (0.4, 2.5)
 #: A fast fit needs at least this fraction of a free ball's band pixels (after exclusions and
@@ -180,19 +180,31 @@ class ChamberTracker:
         return good
 
     def _setup(self, frame, frame8):
+        import cv2
+
         if isinstance(self.drum, str):
             self.drum = find_drum(frame8)
         if self.drum is not None:
             self.mask = drum_mask(frame8.shape, self.drum)
         # a strict circle search over the whole radius range finds the clearest balls;
-        # small balls collect fewer votes, so the threshold is lowered until enough are found
-        for strictness in (30, 22, 16, 12):
-            c = hough_candidates(frame8, self.r_min, self.r_max, min_dist=max(6.0, 2.0 * self.r_min),
-                                 param2=strictness)
-            c = self._inside(c, c[:, 2] if len(c) else 0.0)
-            if self.drum is not None and len(c):
-                c = c[c[:, 2] < _MAX_BALL_TO_DRUM * self.drum[2]]  # not the hub or the drum itself
-            if len(c) >= 5:
+        # small balls collect fewer votes, so the threshold is lowered until enough are found.
+        # The search over all radii is costly: it is tried on a half-size copy first (a few
+        # clear balls are all the radius estimate needs), then at full size
+        small = cv2.resize(frame8, (frame8.shape[1] // 2, frame8.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        c = np.zeros((0, 3))
+        for f, img, enough in ((2, small, 8), (1, frame8, 5)):
+            for strictness in (30, 22, 16, 12):
+                c = hough_candidates(img, max(self.r_min / f, 2.0), self.r_max / f,
+                                     min_dist=max(6.0, 2.0 * self.r_min) / f, param2=strictness)
+                if f > 1 and len(c):
+                    c[:, :2] = (c[:, :2] + 0.5) * f - 0.5
+                    c[:, 2] *= f
+                c = self._inside(c, c[:, 2] if len(c) else 0.0)
+                if self.drum is not None and len(c):
+                    c = c[c[:, 2] < _MAX_BALL_TO_DRUM * self.drum[2]]  # not the hub or the drum itself
+                if len(c) >= enough:
+                    break
+            if len(c) >= enough:
                 break
         if len(c) == 0:
             raise ValueError("chamber mode: no balls found in the first frame; check --r-min-px/--r-max-px")

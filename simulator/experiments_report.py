@@ -182,6 +182,10 @@ def verdicts(measures):
             rows.append((3, "less periodic than with constant e_n", (p3 < p1) if (p1 > 0 or p3 > 0) else None,
                          f"autocorrelation peak {_fmt(p3, 2)} against {_fmt(p1, 2)}"
                          + ("" if (p1 > 0 or p3 > 0) else " (neither run shows a periodic lobe: not decided)")))
+        rows.append((3, "balls no longer confined to the drum (the paper: realistic motion)",
+                     m3["crowding"] < CROWDING_RATIO,
+                     f"{_fmt(100 * m3['wall_fraction'], 3)} % within one diameter of the drum, "
+                     f"{_fmt(m3['crowding'], 2)} x a uniform spread (confined means >= {CROWDING_RATIO} x)"))
         ref = m2 if m2 is not None else m1
         if ref is not None:
             rows.append((3, "fewer balls at the drum than without spin", m3["crowding"] < ref["crowding"],
@@ -393,6 +397,13 @@ def _why(rows, measures):
             out.append(base + "; a saw-tooth needs several of its periods inside the window "
                        f"(the longest lag searched is {_fmt(0.5 * (s['sim_time_s'] - m['t_skip_s']))} s), and our "
                        "e_n and rpm are choices, not the paper's values.")
+        elif "confined" in claim:
+            rot = m["scene"]["rotor"]
+            om = 2 * math.pi * float(rot["rpm"]) / 60.0
+            fr = om * om * float(rot["tip_radius_m"]) / float(m["scene"]["gravity"]["g_mps2"])
+            out.append(base + f"; at {float(rot['rpm']):g} rpm the blade tips fling balls at Froude number "
+                       f"{_fmt(fr)} (centrifugal over gravity), and e_t = {m['scene']['contact']['ball_ball'].get('e_t', 1):g} "
+                       "is our choice, so how far spin frees the balls from the wall is not pinned down here.")
         elif "drum" in claim:
             out.append(base + f"; with {_fmt(100 * m['wall_fraction'], 3)} % near the wall the balls have not (or "
                        "not yet) been driven into a layer there; the paper's geometry and rpm are not known exactly.")

@@ -133,8 +133,8 @@ def _measures(periodicity, crowding, width, steady):
 def test_verdicts_follow_the_measures():
     paper_like = {1: _measures(0.9, 4.0, 0.6, None), 2: _measures(0.7, 3.0, 0.3, None), 3: _measures(0.1, 1.2, 0.4, 0.3)}
     rows = verdicts(paper_like)
-    assert len(rows) == 8 and all(r[2] is True for r in rows)
-    opposite = {1: _measures(0.2, 1.0, 0.3, None), 2: _measures(0.2, 1.0, 0.6, None), 3: _measures(0.5, 1.5, 0.4, 0.8)}
+    assert len(rows) == 9 and all(r[2] is True for r in rows)
+    opposite = {1: _measures(0.2, 1.0, 0.3, None), 2: _measures(0.2, 1.0, 0.6, None), 3: _measures(0.5, 2.5, 0.4, 0.8)}
     assert all(ok is False for _, _, ok, _ in verdicts(opposite))
     flat = verdicts({1: _measures(0.0, 4.0, 0.6, None), 3: _measures(0.0, 1.2, 0.4, 0.3)})
     assert [r[2] for r in flat if "periodic" in r[1]] == [False, None]
@@ -180,7 +180,7 @@ def test_experiments_command_on_a_tiny_mill_writes_the_report_and_its_measures_m
         w = np.concatenate([[0.0], on["wall_work_J"]])
         np.testing.assert_allclose(m["power_W"], np.diff(w) / 0.03, rtol=1e-9)
     # each claim of the paper has a row with a computed verdict
-    assert text.count("| agrees |") + text.count("| **does not agree** |") + text.count("| not tested |") == 8
+    assert text.count("| agrees |") + text.count("| **does not agree** |") + text.count("| not tested |") == 9
     # the report is rebuilt from the runs without simulating, and existing runs are not overwritten by mistake
     os.remove(out / "report.md")
     assert cli(["experiments", "--out", str(out), "--report-only", "--only", "2"]) == 0

@@ -34,78 +34,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _results import RESULTS, write_result  # noqa: E402
 
-PARAM = "contact.ball_ball.e_t,contact.ball_wall.e_t,contact.ball_rotor.e_t"
-
-SCENE = """
-[scene]
-type = "mill"
-duration_s = {duration}
-seed = 1
-
-[balls]
-count = {balls}
-radius_m = 0.0025
-density_kg_m3 = 7800.0
-speed_mps = 1.0
-
-[drum]
-radius_m = 0.065
-length_m = 0.15
-
-[rotor]
-hub_radius_m = 0.015
-blades = 4
-thickness_m = 0.005
-tip_radius_m = 0.050
-axial_width_m = 0.025
-rpm = {rpm}
-
-[gravity]
-g_mps2 = 9.81
-
-[contact.ball_ball]
-e_n = 0.8
-e_t = 0.6
-[contact.ball_wall]
-e_n = 0.8
-e_t = 0.6
-[contact.ball_rotor]
-e_n = 0.8
-e_t = 0.6
-
-[output]
-frame_interval_s = {frame_s}
-"""
-
-
-def experiment(scene, work: Path, truth: float, seed: int, fps: float, width: int) -> dict:
-    """Simulate, render and track the synthetic experiment; return paths and timings."""
-    from data_samples.chamber import options_from_run
-    from data_samples.render import render_chamber
-    from simulator import simulate
-    from tracking.track import track
-
-    tag = f"et{truth:g}_seed{seed}"
-    run = work / f"exp_{tag}"
-    t0 = time.perf_counter()
-    if not (run / "summary.json").is_file():
-        simulate(scene, run, overrides={k: truth for k in PARAM.split(",")} | {"scene.seed": seed}, progress=False)
-    t1 = time.perf_counter()
-    video = work / f"video_{tag}"
-    if not (video / "truth.json").is_file():
-        render_chamber(video, run, fps=fps, width_px=width, height_px=width, supersample=2, progress=False,
-                       force=True, **options_from_run(run))
-    t2 = time.perf_counter()
-    truth_doc = json.loads((video / "truth.json").read_text())
-    frames = video / "frames" if (video / "frames").is_dir() else video
-    tracks_path = work / f"tracks_{tag}.csv"
-    if not tracks_path.is_file():
-        tr = track(frames, fps=fps, mode="chamber", progress=False,
-                   ball_radius_px=0.0025 * truth_doc["camera"]["px_per_m"])
-        tr.to_csv(tracks_path, index=False)
-    t3 = time.perf_counter()
-    return {"run": run, "video": frames, "tracks": tracks_path, "camera_truth": truth_doc["camera"],
-            "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
+from compare.calibrate_synthetic import E_T_PARAM as PARAM  # noqa: E402
+from compare.calibrate_synthetic import mill_scene_text, synthetic_experiment  # noqa: E402
 
 
 def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float, min_visible: float) -> float:
@@ -154,10 +84,10 @@ def main() -> int:
     work = Path(a.keep) if a.keep else Path(tempfile.mkdtemp(prefix="calib_recovery_"))
     work.mkdir(parents=True, exist_ok=True)
     scene = work / "mill.toml"
-    scene.write_text(SCENE.format(duration=a.duration, balls=a.balls, rpm=a.rpm, frame_s=1.0 / a.fps))
+    scene.write_text(mill_scene_text(duration_s=a.duration, balls=a.balls, rpm=a.rpm, fps=a.fps))
     rows, docs = [], []
     for k, truth in enumerate(a.truth):
-        exp = experiment(scene, work, truth, 1000 + k, a.fps, a.width)
+        exp = synthetic_experiment(scene, work, truth, 1000 + k, fps=a.fps, width_px=a.width)
         t0 = time.perf_counter()
         doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,

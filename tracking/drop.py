@@ -192,7 +192,11 @@ class DropTracker:
         shaded = self._best_of_starts(frame, cands, max_shift, "shaded")
         rows, models = [], []
         for a, b in zip(flat, shaded):
-            use_b = b[9] == OK and (a[9] != OK or b[6] < _SHADED_GAIN * a[6])
+            # on a silhouette the shaded model reduces to the flat one (same disk); where
+            # the two disks disagree the flat one has settled on the lit part
+            apart = a[9] == OK and (math.hypot(a[0] - b[0], a[1] - b[1]) > 0.2 * b[2]
+                                    or abs(a[2] - b[2]) > 0.15 * b[2])
+            use_b = b[9] == OK and (a[9] != OK or b[6] < _SHADED_GAIN * a[6] or (apart and b[6] < a[6]))
             rows.append(b if use_b else a)
             models.append("shaded" if use_b else "flat")
         return np.array(rows), models

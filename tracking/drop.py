@@ -9,6 +9,13 @@ searched with the cheap detector and the nearest candidate is fitted.  The
 whole frame is scanned only at the start, when no ball is being followed, and
 every ``rescan_every`` frames (for balls entering the view).
 
+A silhouette that moves more than a small fraction of its radius per frame
+is smeared along its path by the exposure: it is fitted with the radius free
+to grow (a disk of the known radius would settle at one end of the streak) and
+reported with its known radius.  A new ball gets the shaded model when that
+explains it clearly better than the flat one, or when the two disagree on the
+disk (on a silhouette they coincide).
+
 The plate line is found in the first frame (:func:`tracking.detect.find_plate_line`);
 pixels below it never enter a fit, so the ball's mirror image in a polished
 plate neither pulls the fit nor starts a track.  Without a visible plate line,

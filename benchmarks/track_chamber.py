@@ -80,6 +80,8 @@ def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> di
     p = pd.DataFrame(pairs, columns=["frame", "true", "found", "seen"]).sort_values(["true", "frame"])
 
     def switches(q):
+        if len(q) == 0:
+            return 0
         return int(q.groupby("true")["found"].apply(lambda s: int((s.to_numpy()[1:] != s.to_numpy()[:-1]).sum())).sum())
 
     # the issue's figure counts balls at least 60 % visible: a change of track id between two
@@ -158,6 +160,39 @@ def run_trackpy(clip: Path, n: int, r_px: float, search_range: float, invert: bo
             n / wall, n / cpu, settings)
 
 
+#: Knobs of the chamber tracker for the run time against error curve (label, ChamberTracker options).
+KNOBS = [
+    ("fast, every pixel", {"subsample": 1}),
+    ("fast, every 2nd pixel (default)", {}),
+    ("fast, every 3rd pixel", {"subsample": 3}),
+    ("fast, no robust refits", {"robust": False}),
+    ("full disk fit every frame", {"fast": False}),
+    ("no refinement (circle centres)", {"refine": False}),
+]
+
+
+def run_knobs(clip: Path, n: int, truth: pd.DataFrame) -> list:
+    """Run time against error of the chamber tracker's knobs on the first ``n`` frames."""
+    from tracking.chamber import ChamberTracker
+    from tracking.track import tracks_table
+
+    def run(kw):
+        with open_video(clip / "frames") as rd:
+            tr = ChamberTracker(bit_depth=rd.info.bit_depth, **kw)
+            for i, f in rd:
+                if i >= n:
+                    break
+                tr.step(f, i)
+            return tracks_table(tr.tracks(min_length=5), rd.info.fps, rd.info.height_px)
+
+    rows = []
+    for label, kw in KNOBS:
+        df, wall, cpu = _timed(lambda: run(kw), 1)
+        rows.append({"knobs": label, "frames": n, "frames_per_s": n / wall, "frames_per_s_cpu": n / cpu,
+                     **score(df, truth[truth.frame < n])})
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--balls", type=int, default=150)
@@ -166,6 +201,8 @@ def main(argv=None):
     ap.add_argument("--fps", type=float, default=2000.0)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of ballmill per clip (median)")
+    ap.add_argument("--no-knobs", dest="knobs", action="store_false",
+                    help="skip the run time against error curve of the tracker's knobs")
     ap.add_argument("--work", default=os.environ.get("BALLMILL_BENCH_WORK", "/tmp/ballmill_bench"))
     args = ap.parse_args(argv)
     import cv2
@@ -193,18 +230,22 @@ def main(argv=None):
             break
         rows.append({"tool": "trackpy", "frames": n, "frames_per_s": fpst, "frames_per_s_cpu": fpst_cpu,
                      **score(dft, truth[truth.frame < n]), "settings": settings})
+    knobs = run_knobs(clip, min(args.peer_frames, args.frames), truth) if args.knobs else []
     table = pd.DataFrame(rows)
     print(f"\nChamber mode, 800x800, {args.balls} balls (frames/s include reading the video)")
     print(table.drop(columns=["settings"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for r in rows:
         if r["tool"] == "trackpy":
             print("trackpy:", r["settings"])
+    if knobs:
+        print("\nRun time against error, chamber tracker knobs (same clip)")
+        print(pd.DataFrame(knobs).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     out = HERE / "results" / "track_chamber.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0]
     out.write_text(json.dumps({"balls": args.balls, "fps": args.fps, "seed": args.seed,
                                "load_avg_1min": load, "load_avg_1min_start": load0,
-                               "cores": os.cpu_count(), "results": rows}, indent=1))
+                               "cores": os.cpu_count(), "results": rows, "knobs": knobs}, indent=1))
     print(f"\nwrote {out} (machine load average {load0:.1f} at the start, {load:.1f} at the end, "
           f"{os.cpu_count()} cores)")
 

@@ -86,9 +86,6 @@ def hough_candidates(frame8, r_lo, r_hi, min_dist, param1=100, param2=12):
 _MAX_BALL_TO_DRUM = 0.15
 #: A fit leaving more than this fraction of the pixels' spread unexplained found no ball.
 _MAX_RMS_SPREAD = 0.35
-#: The fast fit's fine stages use every other pixel of the band: half the cost, and the
-#: centre error is set by the model (a few hundredths of a pixel) more than by the noise.
-_SUBSAMPLE = 2
 #: Balls fitted in full (free radius, all shading parameters) to find the typical ball.
 _N_TYPICAL = 16
 #: Gains (relative to the typical ball) a fast fit of a ball may end with.
@@ -128,10 +125,18 @@ class ChamberTracker:
         search only the unclaimed pixels for new balls
         (:mod:`tracking.chamber_search`); else every frame gets the circle
         search and the full disk fit.  Needs ``refine``.
+    subsample : int
+        Fast path: the fits use every ``subsample``-th pixel of a ball's band
+        (2 halves the cost; the centre error is set by the model, a few
+        hundredths of a pixel, more than by the noise).
+    robust : bool
+        Fast path: Tukey-weighted refits where the residuals show something
+        the model cannot explain (a ball hidden behind, a blade edge).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
-                 downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True):
+                 downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
+                 subsample=2, robust=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -148,6 +153,8 @@ class ChamberTracker:
         self.rms_lim = None
         self._last_par = None
         self.fast = bool(fast) and bool(refine)
+        self.subsample = int(subsample)
+        self.robust = bool(robust)
         self.template = None
         self.fast_rms_lim = None
         self._cold = None  # linear parameters (bg, gain, bx, by) a new ball's fit starts from
@@ -328,7 +335,7 @@ class ChamberTracker:
             self._scratch = np.empty(frame.shape, np.uint8)
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
-                         subsample=_SUBSAMPLE,
+                         subsample=self.subsample, robust=self.robust,
                          scratch=self._scratch)
 
     def _good_fast(self, out):
@@ -346,7 +353,6 @@ class ChamberTracker:
     def _step_fast(self, frame, frame8, i):
         """One frame of the fast path: fits from the predictions, a search of the rest, linking."""
         from .chamber_fit import COL
-        from .chamber_fit import OK as FAST_OK
         from .chamber_search import search_unclaimed
 
         lk = self.linker

@@ -165,8 +165,8 @@ def _paint(cnt, cx, cy, rad, delta):
 
 
 @njit(cache=True)
-def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, xs, ys, vs):
-    """Pixels of the band ``r_in..r_out`` around (cx, cy) that no other ball claims.
+def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs, ys, vs):
+    """Every ``sub``-th pixel of the band ``r_in..r_out`` around (cx, cy) that no other ball claims.
 
     ``cnt`` counts the claims (see :func:`claim_map`); the ball's own claim, a
     disc of ``excl_r`` around (own_x, own_y), is discounted.  Returns how many.
@@ -177,6 +177,7 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, xs, ys, 
     e2 = excl_r * excl_r
     cap = xs.shape[0]
     n = 0
+    seen = 0
     y_lo = max(0, int(math.ceil(cy - r_out)))
     y_hi = min(h - 1, int(math.floor(cy + r_out)))
     for y in range(y_lo, y_hi + 1):
@@ -197,6 +198,9 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, xs, ys, 
             if ox * ox + oy * oy < e2:
                 c -= 1
             if c > 0:
+                continue
+            seen += 1
+            if (seen - 1) % sub != 0:
                 continue
             if n < cap:
                 xs[n] = x
@@ -401,7 +405,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                      cnt, out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
-    ``sub``: the fine stages use every ``sub``-th pixel of the band.
+    ``sub``: every ``sub``-th pixel of the band is fitted.
     ``cold[i]``: the start is rough (a new ball, a track without velocity) and
     gets a coarse stage first.
     ``others`` (m, 2): centres of balls that are not fitted but claim their
@@ -437,7 +441,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         status = OK
         total = 0
         # coarse (cold starts only): every other pixel of the band, until the centre settles
-        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
+        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
         if n < _MIN_PIX:
             status = TOO_FEW_PIXELS
         elif cold[i]:
@@ -453,7 +457,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             status = NO_BALL
         if status == OK and math.hypot(p[0] - xi, p[1] - yi) > reselect:
             # the band was taken around a start that was off: take it again around the estimate
-            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, xs, ys, vs)
+            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
             if n < _MIN_PIX:
                 status = TOO_FEW_PIXELS
             for t in range(n):
@@ -462,7 +466,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             # fine: all pixels
             for t in range(n):
                 wt[t] = 1.0
-            it, ok = _gn(p, xs, ys, vs, wt, n, sub, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
+            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
                          0.3 * r, tol)
             total += it
             if not ok:
@@ -491,7 +495,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                     for t in range(n):
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
-                    it, ok = _gn(p, xs, ys, vs, wt, n, sub, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
+                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
                     total += it
                     if not ok:
                         status = SINGULAR
@@ -525,7 +529,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         out[i, 5] = p[5]
         out[i, 6] = math.sqrt(ss / sw) if sw > 0.0 else np.nan
         out[i, 7] = math.sqrt(m2 / sw) if sw > 0.0 else np.nan
-        out[i, 8] = sw
+        out[i, 8] = sw * sub  # in pixels of the whole band
         out[i, 9] = total
         out[i, 10] = status
         if status == OK:
@@ -589,8 +593,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         coarse stage on every other pixel first; the others go straight to
         the fit on all pixels.
     subsample : int
-        The fine stages use every ``subsample``-th pixel of the band (2 halves
-        the cost; the noise part of the error grows by about sqrt 2).
+        Fit every ``subsample``-th pixel of the band (2 halves the cost; the
+        noise part of the error grows by about sqrt 2).
     others : ndarray, shape (m, 2), optional
         Centres [px] of balls found otherwise: not fitted, but their pixels
         are left out like a neighbour's.

@@ -1,7 +1,8 @@
 """Benchmark: the elastic periodic box at N = 1e3, 1e4, 1e5 and packing 0.1, 0.3.
 
 Prints a table and writes benchmarks/results/sim_box.json: ball-ball collisions
-per wall second (cell crossings and stale events counted apart), events per
+per wall second and per CPU second of the process (other jobs on a shared machine slow the
+wall clock more than the CPU clock; cell crossings and stale events counted apart), events per
 second, wall seconds per simulated second, and the cost per collision against
 N. Kernels are compiled (or loaded from cache) before any timing. Usage:
 
@@ -11,6 +12,7 @@ N. Kernels are compiled (or loaded from cache) before any timing. Usage:
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
@@ -43,8 +45,10 @@ def one(n, phi, n_coll, seed=1):
     # one chunk sized from the measured rate, so the driver loop costs nothing
     rate_sim = c0 / t_sim0
     w0 = time.perf_counter()
+    p0 = time.process_time()
     system.run_to(t_sim0 + n_coll / rate_sim)
     wall = time.perf_counter() - w0
+    cpu = time.process_time() - p0
     coll = int(system.rec.cnt[C_BALL_BALL]) - c0
     ev = int(system.rec.cnt[N_EVENTS]) - e0
     return {
@@ -55,8 +59,10 @@ def one(n, phi, n_coll, seed=1):
         "cell_crossings": int(system.rec.cnt[N_CROSS]) - x0,
         "stale": int(system.rec.cnt[N_STALE]) - s0,
         "wall_s": wall,
+        "cpu_s": cpu,
         "sim_s": system.time - t_sim0,
         "collisions_per_s": coll / wall,
+        "collisions_per_cpu_s": coll / cpu,
         "events_per_s": ev / wall,
         "wall_s_per_sim_s": wall / (system.time - t_sim0),
         "ns_per_collision": wall / coll * 1e9,
@@ -70,13 +76,15 @@ def main(argv=None):
     ap.add_argument("--phis", type=float, nargs="+", default=[0.1, 0.3])
     args = ap.parse_args(argv)
     rows = []
-    print(f"{'N':>7} {'phi':>4} {'coll/s':>10} {'events/s':>10} {'cross/coll':>10} {'stale/coll':>10} "
-          f"{'ns/coll':>8} {'wall s/sim s':>12}")
+    print("load average before:", os.getloadavg())
+    print(f"{'N':>7} {'phi':>4} {'coll/s':>10} {'coll/cpu s':>10} {'events/s':>10} {'cross/coll':>10} "
+          f"{'stale/coll':>10} {'ns/coll':>8} {'wall s/sim s':>12}")
     for phi in args.phis:
         for n in args.sizes:
             r = one(n, phi, int(args.collisions))
             rows.append(r)
-            print(f"{n:>7} {phi:>4} {r['collisions_per_s']:>10.3g} {r['events_per_s']:>10.3g} "
+            print(f"{n:>7} {phi:>4} {r['collisions_per_s']:>10.3g} {r['collisions_per_cpu_s']:>10.3g} "
+                  f"{r['events_per_s']:>10.3g} "
                   f"{r['cell_crossings'] / r['collisions']:>10.2f} {r['stale'] / r['collisions']:>10.2f} "
                   f"{r['ns_per_collision']:>8.0f} {r['wall_s_per_sim_s']:>12.3g}", flush=True)
     # cost per collision against N: slope of log(ns/coll) vs log N per packing fraction

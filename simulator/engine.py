@@ -12,7 +12,12 @@ events are skipped and the ball re-predicted (Lubachevsky 1991).
 
 :func:`run_until` processes events up to ``t_stop`` (or a budget of events)
 and returns a status bit set (``kinds.S_*``): kernels do not raise, the driver
-does. Everything a run books (collisions by contact type, dissipated energy,
+does. An event handler only changes state and lists the balls it touched
+in ``Sched.todo``; the loop re-predicts them at its one call site of
+:func:`predict`. The handlers, ``predict`` and the small helpers on the
+state tuples are inlined (``inline="always"``): a call that receives the
+tuples of arrays pays two atomic reference counts per array, which was a
+third of the run time before. Everything a run books (collisions by contact type, dissipated energy,
 work of moving walls, rest losses, the collision virial, the deepest overlap)
 goes into the float ledger ``led`` and the counters ``cnt`` (indices in
 :mod:`simulator.kinds`).
@@ -136,6 +141,7 @@ class Sched(NamedTuple):
     tree: np.ndarray  #: (2P,) int64
     tree_t: np.ndarray  #: (2P,) float64
     stack: np.ndarray  #: (N,) int64 scratch (wake cascades)
+    todo: np.ndarray  #: (N + 2,) int64 the balls the current event touched, to re-predict
     st_cell: np.ndarray  #: (27,) int64 scratch: cells of a stencil
     st_shift: np.ndarray  #: (27, 3) scratch: periodic image shift of each stencil cell, m
 
@@ -186,7 +192,7 @@ class Record(NamedTuple):
 # --------------------------------------------------------------------- helpers
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def state_at(b, g, j, t):
     """Position and velocity of ball ``j`` at time ``t`` (s), from its last update."""
     if b.resting[j]:
@@ -202,7 +208,7 @@ def state_at(b, g, j, t):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def advance(b, g, i, t):
     """Bring ball ``i`` to time ``t`` (s) in place."""
     if b.resting[i]:
@@ -217,7 +223,7 @@ def advance(b, g, i, t):
     b.t[i] = t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def restitution(laws, c, v):
     """Normal restitution of contact type ``c`` at normal impact speed ``v`` (m/s)."""
     mid = laws.en_model[c]
@@ -242,7 +248,7 @@ def wall_normal(walls, w, x, y, z):
     return 0.0, -y / rho, -z / rho, rho
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wall_time(walls, w, g, radius, x, y, z, vx, vy, vz, t_hi):
     """Time from now to the contact of a ball with wall ``w`` (dispatch on the kind)."""
     k = walls.kind[w]
@@ -329,7 +335,7 @@ def rotor_contact(walls, x, y, z, t):
 # --------------------------------------------------------------------- prediction
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def schedule(s, i):
     """Pick the earlier of candidate and crossing as ball ``i``'s event."""
     if s.cross_t[i] < s.cand_t[i]:
@@ -340,7 +346,7 @@ def schedule(s, i):
         _queue.update(s.tree, s.tree_t, i, s.cand_t[i])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def stencil(gr, s, c, pax, pdir):
     """List the neighbour cells of cell ``c`` into ``s.st_cell`` / ``s.st_shift``.
 
@@ -353,42 +359,57 @@ def stencil(gr, s, c, pax, pdir):
     int
         Number of cells listed.
     """
-    cx, cy, cz = _cells.coords(gr.n, c)
+    # plain locals: an array fetched from a tuple inside the loops costs a reference count each time
+    n0 = gr.n[0]
+    n1 = gr.n[1]
+    n2 = gr.n[2]
+    p0 = gr.periodic[0]
+    p1 = gr.periodic[1]
+    p2 = gr.periodic[2]
+    l0 = gr.length[0]
+    l1 = gr.length[1]
+    l2 = gr.length[2]
+    st_cell = s.st_cell
+    st_shift = s.st_shift
+    cz = c % n2
+    r = c // n2
+    cx = r // n1
+    cy = r % n1
     k = 0
     for ox in range(-1, 2):
         if pax == 0 and ox != pdir:
             continue
         ncx = cx + ox
         shx = 0.0
-        if ncx < 0 or ncx >= gr.n[0]:
-            if not gr.periodic[0]:
+        if ncx < 0 or ncx >= n0:
+            if not p0:
                 continue
-            shx = -gr.length[0] if ncx < 0 else gr.length[0]
-            ncx = ncx % gr.n[0]
+            shx = -l0 if ncx < 0 else l0
+            ncx = ncx % n0
         for oy in range(-1, 2):
             if pax == 1 and oy != pdir:
                 continue
             ncy = cy + oy
             shy = 0.0
-            if ncy < 0 or ncy >= gr.n[1]:
-                if not gr.periodic[1]:
+            if ncy < 0 or ncy >= n1:
+                if not p1:
                     continue
-                shy = -gr.length[1] if ncy < 0 else gr.length[1]
-                ncy = ncy % gr.n[1]
+                shy = -l1 if ncy < 0 else l1
+                ncy = ncy % n1
             for oz in range(-1, 2):
                 if pax == 2 and oz != pdir:
                     continue
                 ncz = cz + oz
                 shz = 0.0
-                if ncz < 0 or ncz >= gr.n[2]:
-                    if not gr.periodic[2]:
+                if ncz < 0 or ncz >= n2:
+                    if not p2:
                         continue
-                    shz = -gr.length[2] if ncz < 0 else gr.length[2]
-                    ncz = ncz % gr.n[2]
-                s.st_cell[k] = _cells.index_of(gr.n, ncx, ncy, ncz)
-                s.st_shift[k, 0] = shx
-                s.st_shift[k, 1] = shy
-                s.st_shift[k, 2] = shz
+                    shz = -l2 if ncz < 0 else l2
+                    ncz = ncz % n2
+                st_cell[k] = (ncx * n1 + ncy) * n2 + ncz
+                st_shift[k, 0] = shx
+                st_shift[k, 1] = shy
+                st_shift[k, 2] = shz
                 k += 1
     return k
 
@@ -447,7 +468,7 @@ def predict_resting(b, gr, s, walls, rec, i, t):
     schedule(s, i)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     """Re-predict ball ``i`` at time ``t`` (s): candidate, crossing, schedule.
 
@@ -518,21 +539,30 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         ncell = stencil(gr, s, gr.cell[i], pax, pdir)
     else:
         ncell = stencil(gr, s, gr.cell[i], -1, 0)
+    # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
+    pos = b.pos
+    vel = b.vel
+    bt = b.t
+    resting = b.resting
+    head = gr.head
+    nxt = gr.nxt
+    st_cell = s.st_cell
+    st_shift = s.st_shift
     for kc in range(ncell):
-        shx = s.st_shift[kc, 0]
-        shy = s.st_shift[kc, 1]
-        shz = s.st_shift[kc, 2]
-        j = gr.head[s.st_cell[kc]]
+        shx = st_shift[kc, 0]
+        shy = st_shift[kc, 1]
+        shz = st_shift[kc, 2]
+        j = head[st_cell[kc]]
         while j >= 0:
             if j != i:
-                if b.resting[j]:
+                if resting[j]:
                     hor = min(best, best_cross)
                     if hor == INF:
                         hor = 1e30
                     tt = sphere_static_time(
-                        xi - b.pos[j, 0] - shx,
-                        yi - b.pos[j, 1] - shy,
-                        zi - b.pos[j, 2] - shz,
+                        xi - pos[j, 0] - shx,
+                        yi - pos[j, 1] - shy,
+                        zi - pos[j, 2] - shz,
                         vxi,
                         vyi,
                         vzi,
@@ -541,22 +571,24 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
                         hor,
                     )
                 else:
-                    dtj = t - b.t[j]
-                    vzj = b.vel[j, 2] - g * dtj
+                    dtj = t - bt[j]
+                    vxj = vel[j, 0]
+                    vyj = vel[j, 1]
+                    vzj = vel[j, 2]
                     tt = pair_time(
-                        xi - (b.pos[j, 0] + b.vel[j, 0] * dtj + shx),
-                        yi - (b.pos[j, 1] + b.vel[j, 1] * dtj + shy),
-                        zi - (b.pos[j, 2] + (b.vel[j, 2] - 0.5 * g * dtj) * dtj + shz),
-                        vxi - b.vel[j, 0],
-                        vyi - b.vel[j, 1],
-                        vzi - vzj,
+                        xi - (pos[j, 0] + vxj * dtj + shx),
+                        yi - (pos[j, 1] + vyj * dtj + shy),
+                        zi - (pos[j, 2] + (vzj - 0.5 * g * dtj) * dtj + shz),
+                        vxi - vxj,
+                        vyi - vyj,
+                        vzi - (vzj - g * dtj),
                         sig2,
                     )
                 if tt < best:
                     best = tt
                     kind = K_BALL
                     part = j
-            j = gr.nxt[j]
+            j = nxt[j]
     for w in range(walls.kind.size):
         tt = wall_time(walls, w, g, radius, xi, yi, zi, vxi, vyi, vzi, min(best, best_cross))
         if tt < best:
@@ -588,6 +620,23 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
 
 
 @njit(cache=True)
+def _todo(s, i, j, nwoken):
+    """List ``i``, ``j`` (if >= 0) and the balls woken with them (``s.stack[1:nwoken]``) for re-prediction.
+
+    Returns the number listed in ``s.todo``.
+    """
+    s.todo[0] = i
+    n = 1
+    if j >= 0:
+        s.todo[1] = j
+        n = 2
+    for k in range(1, nwoken):
+        s.todo[n] = s.stack[k]
+        n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
 def book(rec, c, t, i, j, gn, e, gt, d):
     """Count a collision of contact type ``c``; histogram and log when asked."""
     rec.cnt[c] += 1
@@ -723,7 +772,7 @@ def wake(b, gr, s, rec, j, t):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def min_image(gr, ax, d):
     """Nearest periodic image of a separation component ``d`` (m) along ``ax``."""
     if gr.periodic[ax]:
@@ -748,11 +797,12 @@ def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
     b.last_t[i] = t
     maybe_rest(b, rec, i, nx, ny, nz)
     hop(b, rec, i, nx, ny, nz)
-    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
-    predict_resting(b, gr, s, walls, rec, j, t)
+    s.todo[0] = i
+    s.todo[1] = j
+    return 2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     """Process the collision of balls ``i`` and ``j`` at time ``t`` (s)."""
     g = rec.prm[P_G]
@@ -776,8 +826,7 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     if b.resting[j]:
         gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
         if gn_in < rec.prm[P_V_WAKE]:
-            collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
-            return
+            return collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
         nwoken = wake(b, gr, s, rec, j, t)
     gx = b.vel[i, 0] - b.vel[j, 0]
     gy = b.vel[i, 1] - b.vel[j, 1]
@@ -800,10 +849,7 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     b.count[j] += 1
     b.last_t[i] = t
     b.last_t[j] = t
-    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
-    predict(b, gr, s, walls, rec, j, t, False, 0, 0)
-    for k in range(1, nwoken):
-        predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
+    return _todo(s, i, j, nwoken)
 
 
 @njit(cache=True)
@@ -840,10 +886,7 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     gn_in = -((b.vel[i, 0]) * nx + (b.vel[i, 1] - uy) * ny + (b.vel[i, 2] - uz) * nz)
     if gn_in <= 0.0 and ov < 0.5 * radius:
         # receding within round-off (the prediction's tolerance): nothing to do, look again
-        predict(b, gr, s, walls, rec, i, t, False, 0, 0)
-        for k in range(1, nwoken):
-            predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
-        return
+        return _todo(s, i, -1, nwoken)
     e = restitution(laws, c, gn_in)
     tmode = laws.tmode[c] if rec.flg[F_HAS_SPIN] else T_SMOOTH
     gn, gt, dd, work = ball_wall(
@@ -867,17 +910,14 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
             b.vel[i, 2] += dv * nz
             e1 = b.vel[i, 0] ** 2 + b.vel[i, 1] ** 2 + b.vel[i, 2] ** 2
             rec.led[L_WALL_WORK] += 0.5 * m * (e1 - e0)
-    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
-    for k in range(1, nwoken):
-        predict(b, gr, s, walls, rec, s.stack[k], t, False, 0, 0)
+    return _todo(s, i, -1, nwoken)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     """Process the collision of ball ``i`` with wall ``w`` at time ``t`` (s)."""
     if walls.kind[w] == WALL_ROTOR:
-        collide_rotor(b, gr, s, walls, laws, rec, i, w, t)
-        return
+        return collide_rotor(b, gr, s, walls, laws, rec, i, w, t)
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]
     advance(b, g, i, t)
@@ -904,10 +944,11 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     maybe_rest(b, rec, i, nx, ny, nz)
     if walls.kind[w] != WALL_PLANE:
         hop(b, rec, i, nx, ny, nz)
-    predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+    s.todo[0] = i
+    return 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cross_cell(b, gr, s, walls, rec, i, t):
     """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s)."""
     advance(b, rec.prm[P_G], i, t)
@@ -935,7 +976,8 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     _cells.remove(gr.head, gr.nxt, gr.prv, gr.cell, i)
     _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.n, cx, cy, cz))
     rec.cnt[N_CROSS] += 1
-    predict(b, gr, s, walls, rec, i, t, rec.flg[F_PARTIAL] != 0, ax, d)
+    s.todo[0] = i
+    return ax, d
 
 
 # --------------------------------------------------------------------- the loop
@@ -981,19 +1023,27 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
         done += 1
         rec.cnt[N_EVENTS] += 1
         kind = s.ev_kind[i]
+        nt = 1
+        pax = -1
+        pdir = 0
         if kind == K_CELL:
-            cross_cell(b, gr, s, walls, rec, i, t)
+            pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
             j = s.cand_p[i]
             if b.count[j] != s.cand_pc[i]:
                 rec.cnt[N_STALE] += 1
-                predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+                s.todo[0] = i
             else:
-                collide_balls(b, gr, s, walls, laws, rec, i, j, t)
+                nt = collide_balls(b, gr, s, walls, laws, rec, i, j, t)
         elif kind == K_WALL:
-            collide_wall(b, gr, s, walls, laws, rec, i, s.cand_p[i], t)
+            nt = collide_wall(b, gr, s, walls, laws, rec, i, s.cand_p[i], t)
         elif kind == K_RECHECK:
             advance(b, rec.prm[P_G], i, t)
-            predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+            s.todo[0] = i
         else:
             _queue.update(s.tree, s.tree_t, i, INF)
+            nt = 0
+        # the balls the event touched are re-predicted here, at the loop's one call site of predict
+        partial = pax >= 0 and rec.flg[F_PARTIAL] != 0
+        for k in range(nt):
+            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir)

@@ -197,6 +197,7 @@ class System:
             tree=tree,
             tree_t=tree_t,
             stack=np.zeros(n, dtype=np.int64),
+            todo=np.zeros(n + 2, dtype=np.int64),
             st_cell=np.zeros(27, dtype=np.int64),
             st_shift=np.zeros((27, 3)),
         )

@@ -461,7 +461,8 @@ def _write_animation(folder, names, width_px, height_px):
         fh.write("// ballmill POV-Ray animation driver: POV-Ray frame k renders the k-th file below\n"
                  "#version 3.6;\n"
                  "#declare Frames = array[%d] {\n  %s\n}\n"
-                 "#include Frames[frame_number - 1]\n" % (len(names), arr))
+                 "// a one-frame run is not an animation for POV-Ray (frame_number 0): render the first file\n"
+                 "#include Frames[max(frame_number - 1, 0)]\n" % (len(names), arr))
     with open(os.path.join(folder, "animation.ini"), "w", encoding="ascii") as fh:
         fh.write("; ballmill POV-Ray animation: povray animation.ini (from this folder)\n"
                  "Input_File_Name=animation.pov\n"

@@ -405,7 +405,7 @@ def load_scene(path_or_dict, overrides=None):
     s["duration_s"] = _number("scene", "duration_s", s["duration_s"], 0.0, lo_open=True, unit="s")
     s["seed"] = _int("scene", "seed", s["seed"], 0)
     b = cfg["balls"]
-    b["radius_m"] = _number("balls", "radius_m", b["radius_m"], 0.0, lo_open=True, unit="m")
+    b["radius_m"] = _number("balls", "radius_m", b["radius_m"], 0.0, 1e3, lo_open=True, unit="m")  # above 1 km the volume overflows
     b["density_kg_m3"] = _number("balls", "density_kg_m3", b["density_kg_m3"], 0.0, lo_open=True, unit="kg/m^3")
     b["speed_mps"] = _number("balls", "speed_mps", b["speed_mps"], 0.0, unit="m/s")
     if "positions_m" in b:

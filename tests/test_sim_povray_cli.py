@@ -3,6 +3,8 @@
 import math
 import os
 import re
+import shutil
+import subprocess
 
 import numpy as np
 import pandas as pd
@@ -109,3 +111,16 @@ def test_povray_time_outside_the_run_is_refused_before_anything_is_written(scene
                         "--povray-size", "12xq"])
     assert rc == 2 and "--povray-size" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.skipif(shutil.which("povray") is None, reason="needs the povray program")
+def test_one_frame_animation_renders_with_povray(scene_file, tmp_path):
+    # POV-Ray does not animate a one-frame range (frame_number = 0): the driver must still pick the file
+    out = tmp_path / "run"
+    assert ballmill.main(["simulate", str(scene_file), "--out", str(out), "--no-progress", "--povray",
+                          "--povray-size", "32x24"]) == 0
+    proc = subprocess.run(["povray", "animation.ini", "-D", "+A0.5", "Verbose=off"], cwd=out / "povray",
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-500:]
+    pngs = [f for f in os.listdir(out / "povray") if f.endswith(".png")]
+    assert len(pngs) == 1

@@ -534,10 +534,17 @@ def calibrate(
         if scheduler:
             client = Client(scheduler)
         else:
-            cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                                   processes=True, dashboard_address=None)
+            import dask
+
+            # a run holds the GIL inside numba for its whole length, so a worker cannot answer
+            # heartbeats meanwhile; on a loaded machine that takes minutes, and the default
+            # time-to-live would have the scheduler restart it and lose the calibration
+            with dask.config.set({"distributed.scheduler.worker-ttl": None}):
+                cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
+                                       processes=True, dashboard_address=None)
             client = Client(cluster)
-        tracked_f = client.scatter(tracked, broadcast=True)
+        # passed with every task, not scattered: scattered data dies with a restarted worker
+        tracked_f = tracked
 
         def evaluate(points):
             futs = []

@@ -450,3 +450,26 @@ def test_speeds_region_and_window():
     assert np.allclose(_speeds(trk, cam, 0.0, 0.0, roi_radius_m=0.03), 1.0)
     assert _speeds(trk, cam, 0.0, 0.0, roi_radius_m=0.03).size == 8
     assert _speeds(trk, cam, 0.0, 0.0025, 0.0055).size == 2 * 3  # frames 3, 4, 5 of each particle
+
+
+@pytest.mark.slow
+def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
+    """The issue's point, end to end (the first row of benchmarks/calibrate_recovery.py, same seeds):
+    a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 2 s, rendered at 1000 fps,
+    560 x 560 px, tracked in chamber mode, camera fitted on the video; calibrated over e_t in
+    [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers), speeds after 0.2 s of balls within
+    45 mm of the axis, simulated balls at least 90 % unhidden. FIGURES"""
+    from compare.calibrate import calibrate
+    from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
+
+    scene = tmp_path / "mill.toml"
+    scene.write_text(mill_scene_text())
+    truth = 0.5
+    exp = synthetic_experiment(scene, tmp_path, truth, 1000)
+    doc = calibrate(scene, exp["tracks"], tmp_path / "out", params=[f"{E_T_PARAM}=0.2:1.0"], video=exp["video"],
+                    replicates=4, n_grid=9, t_min_s=0.2, roi_radius_m=0.045, min_visible=0.9, n_workers=2,
+                    progress=False)
+    r = doc["parameters"][E_T_PARAM]
+    lo, hi = r["interval"]
+    assert abs(r["best"] - truth) < 0.05
+    assert lo <= truth <= hi

@@ -1,22 +1,28 @@
 """Chamber mode: many balls behind the transparent end wall, blades passing in front.
 
-Per frame:
+The first frame sets the scene up: the drum interior (the largest bright region,
+its outline fitted by a circle) unless given as ``(x_px, y_px, r_px)``, the ball
+radius from the circles of the gradient Hough transform unless given, and the
+*typical ball*: the full disk model of :mod:`tracking.refine` (edge width,
+shading, limb darkening) fitted to a few isolated balls, tabulated by
+:mod:`tracking.chamber_fit`.  Then, per frame (the fast path, default):
 
-1. candidates: circles found by the gradient Hough transform (robust to
-   touching balls, which merge in any threshold map), restricted to the drum
-   interior, plus the predicted positions of tracks that no circle explains
-   (a ball half hidden by a blade still gets a chance);
-2. every candidate is refined by the disk fit (shaded model by default) with
-   pixels outside the drum masked and pixels that belong to a neighbouring
-   candidate's disk excluded; fits that fail, change radius a lot, or explain
-   the pixels poorly are dropped;
-3. duplicates (two candidates that converged onto one ball) are merged and
-   the rest linked by :class:`tracking.link.Linker` (optimal assignment with
-   gating, gaps bridged for a few frames).
+1. every track's predicted centre starts a fit of the tabulated ball (gain,
+   background and its gradient free; a few Gauss-Newton steps), with the
+   pixels nearer another ball's centre than a radius left out, and
+   Tukey-weighted refits where something the model cannot explain is in the
+   band (a ball hidden behind, a blade edge);
+2. the pixels no accepted fit claims are searched for further balls
+   (:mod:`tracking.chamber_search`: gradient votes for centres one radius
+   away), and those candidates fitted the same way (the first frame takes every
+   Hough circle instead);
+3. fits that failed, explain the pixels poorly, have an implausible gain or
+   too few pixels (a ball mostly hidden) are dropped, duplicates (two fits on
+   one ball) merged, and the rest linked by :class:`tracking.link.Linker`
+   (optimal assignment with gating, gaps bridged for a few frames).
 
-The drum interior is found in the first frame (the largest bright region, its
-outline fitted by a circle) unless given as ``(x_px, y_px, r_px)``; the
-ball radius is estimated from the first frame's circles unless given.
+``fast=False`` keeps the earlier path: Hough circles in every frame and the
+full disk fit of every candidate (about ten times slower).
 """
 
 from __future__ import annotations

@@ -994,7 +994,7 @@ def predict_all(b, gr, s, walls, rec, t):
             predict_resting(b, gr, s, walls, rec, i, t)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
     """Process events with times <= ``t_stop`` (s), at most ``max_events`` of them.
 

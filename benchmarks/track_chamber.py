@@ -11,12 +11,13 @@ matched frame).  One core: OpenCV and BLAS are held to one thread, trackpy runs 
 (the machine is shared, so the CPU figure is the steadier one).  Each tool's time is the
 median of ``--repeats`` runs after a warm-up.
 
-trackpy is run with its documented settings for this kind of image: ``diameter`` the odd
-number just above the ball's diameter, ``separation`` a little under a diameter (the balls
-touch), ``minmass`` from the histogram of the first frame's feature masses (Otsu's split of
-log mass), ``tp.batch`` then ``tp.link`` with ``search_range`` the largest displacement of a
-ball between frames in the truth and ``memory=3``; both polarities (``invert``) are shown,
-since a front-lit ball is darker than the drum's far wall but its lit side is brighter.
+trackpy runs on the full clip with its documented settings for this kind of image:
+``diameter`` the odd number just above the ball's diameter, ``separation`` a little under
+a diameter (the balls touch), ``minmass`` from the histogram of the first frame's feature
+masses (Otsu's split of log mass), ``tp.batch`` then ``tp.link`` with ``search_range`` the
+largest displacement of a ball between frames in the truth and ``memory=3``; both
+polarities (``invert``) are shown, since a front-lit ball is darker than the drum's far
+wall but its lit side is brighter.
 """
 
 from __future__ import annotations
@@ -197,7 +198,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--balls", type=int, default=150)
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--peer-frames", type=int, default=20)
+    ap.add_argument("--peer-frames", type=int, default=20,
+                    help="frames of the short clip (second ballmill row and the knob curve); trackpy runs "
+                         "on all --frames")
     ap.add_argument("--fps", type=float, default=2000.0)
     ap.add_argument("--seed", type=int, default=5)
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of ballmill per clip (median)")
@@ -219,7 +222,8 @@ def main(argv=None):
         df, fps, fps_cpu = run_ballmill(clip, n, args.repeats)
         rows.append({"tool": "ballmill", "frames": n, "frames_per_s": fps, "frames_per_s_cpu": fps_cpu,
                      **score(df, truth[truth.frame < n]), "settings": "defaults"})
-    n = min(args.peer_frames, args.frames)
+    # the peer on the full clip, the same frames as the first ballmill row
+    n = args.frames
     step = truth.sort_values(["particle", "frame"]).groupby("particle")[["x_px", "y_px"]].diff()
     search_range = float(np.ceil(np.nanmax(np.hypot(step["x_px"], step["y_px"]))))
     for invert in (False, True):

@@ -17,7 +17,10 @@ in ``Sched.todo``; the loop re-predicts them at its one call site of
 :func:`predict`. The handlers, ``predict`` and the small helpers on the
 state tuples are inlined (``inline="always"``): a call that receives the
 tuples of arrays pays two atomic reference counts per array, which was a
-third of the run time before. Everything a run books (collisions by contact type, dissipated energy,
+third of the run time before. :func:`run_until` itself is compiled without
+reference counting (``_nrt=False``): every array it touches is owned by the
+caller for the whole call and nothing inlined into it allocates, so the counts
+it would make (another third of the time) protect nothing. Everything a run books (collisions by contact type, dissipated energy,
 work of moving walls, rest losses, the collision virial, the deepest overlap)
 goes into the float ledger ``led`` and the counters ``cnt`` (indices in
 :mod:`simulator.kinds`).
@@ -233,7 +236,7 @@ def restitution(laws, c, v):
     return curve_value(mid, laws.en_prm[c], laws.en_tv[c, :n], laws.en_tval[c, :n], v)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wall_normal(walls, w, x, y, z):
     """Unit normal of wall ``w`` at the contact of a ball centred at (x, y, z), towards the ball."""
     k = walls.kind[w]
@@ -264,7 +267,7 @@ def wall_time(walls, w, g, radius, x, y, z, vx, vy, vz, t_hi):
     return INF
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     """Earliest approaching rotor contact of a ball within ``hor`` (s) from ``t`` (s).
 
@@ -296,7 +299,7 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     return max(out[OUT_T] - t, 0.0), K_RECHECK
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rotor_contact(walls, x, y, z, t):
     """Closest rotor feature of a ball centred at (x, y, z) at time ``t`` (s).
 
@@ -619,7 +622,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
 # --------------------------------------------------------------------- event actions
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _todo(s, i, j, nwoken):
     """List ``i``, ``j`` (if >= 0) and the balls woken with them (``s.stack[1:nwoken]``) for re-prediction.
 
@@ -667,7 +670,7 @@ def book(rec, c, t, i, j, gn, e, gt, d):
         rec.cnt[N_LOGGED] = k + 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def put_to_rest(b, rec, i):
     """Freeze ball ``i``: its kinetic energy goes to the rest entry of the ledger."""
     m = rec.prm[P_MASS]
@@ -687,7 +690,7 @@ def put_to_rest(b, rec, i):
     rec.cnt[N_RESTS] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def maybe_rest(b, rec, i, nx, ny, nz):
     """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
     g = rec.prm[P_G]
@@ -705,7 +708,7 @@ def maybe_rest(b, rec, i, nx, ny, nz):
         put_to_rest(b, rec, i)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hop(b, rec, i, nx, ny, nz):
     """Keep a ball that stays moving off a fixed surface from sliding along it in ever shorter hops.
 
@@ -852,7 +855,7 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     return _todo(s, i, j, nwoken)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     """Ball ``i`` hits the turning rotor (wall ``w``) at time ``t`` (s).
 

@@ -85,6 +85,15 @@ def analyse_run(run_dir):
     out["speed_hist"] = (g["bin_lo"].to_numpy(), g["bin_hi"].to_numpy(), g["count"].to_numpy())
     out["speed_q"] = em.histogram_quantiles(*out["speed_hist"])
     out["speed_width"] = em.relative_width(*out["speed_hist"])
+    # the paper's histograms are per interval: the width of each tick's speed histogram, median over the window
+    iqr, rel = [], []
+    for _, part in sp.groupby("t_s", sort=True):
+        q1, q2, q3 = em.histogram_quantiles(part["bin_lo"], part["bin_hi"], part["count"])
+        if q2 > 0:
+            iqr.append(q3 - q1)
+            rel.append((q3 - q1) / q2)
+    out["tick_iqr_mps"] = float(np.median(iqr)) if iqr else float("nan")
+    out["tick_width"] = float(np.median(rel)) if rel else float("nan")
     imp = hist[(hist["quantity"] == "impact_gn") & (hist["t_s"] > t_skip + 1e-12)]
     out["impact"] = {}
     for c, part in imp.groupby("contact", sort=True):
@@ -153,15 +162,17 @@ def verdicts(measures):
                      f"crowding means >= {CROWDING_RATIO} x"))
     if m2 is not None:
         if m1 is not None:
-            iqr1 = m1["speed_q"][2] - m1["speed_q"][0]
-            iqr2 = m2["speed_q"][2] - m2["speed_q"][0]
-            rows.append((2, "narrower speed distribution than with constant e_n (interquartile range)", iqr2 < iqr1,
-                         f"interquartile range of the speeds {_fmt(iqr2)} m/s against {_fmt(iqr1)} m/s in "
-                         "experiment 1"))
+            rows.append((2, "narrower speed distribution than with constant e_n (interquartile range)",
+                         m2["tick_iqr_mps"] < m1["tick_iqr_mps"],
+                         f"interquartile range of each interval's speed histogram, median over the window: "
+                         f"{_fmt(m2['tick_iqr_mps'])} m/s against {_fmt(m1['tick_iqr_mps'])} m/s in experiment 1 "
+                         f"(pooled over the window: {_fmt(m2['speed_q'][2] - m2['speed_q'][0])} against "
+                         f"{_fmt(m1['speed_q'][2] - m1['speed_q'][0])} m/s)"))
             rows.append((2, "narrower speed distribution than with constant e_n (relative to the median)",
-                         m2["speed_width"] < m1["speed_width"],
-                         f"interquartile range / median {_fmt(m2['speed_width'])} against {_fmt(m1['speed_width'])} "
-                         f"(medians {_fmt(m2['speed_q'][1])} and {_fmt(m1['speed_q'][1])} m/s)"))
+                         m2["tick_width"] < m1["tick_width"],
+                         f"interquartile range / median per interval {_fmt(m2['tick_width'])} against "
+                         f"{_fmt(m1['tick_width'])} (pooled: {_fmt(m2['speed_width'])} against "
+                         f"{_fmt(m1['speed_width'])})"))
         else:
             rows += [(2, f"narrower speed distribution than with constant e_n ({w})", None,
                       "needs experiment 1 in the same report") for w in ("interquartile range", "relative to the median")]
@@ -332,12 +343,12 @@ def write_report(out_dir, chosen):
         L.append(f"| {k} | {claim} | {word} | {ev} |")
     L += ["", *_why(rows, measures), ""]
     L += ["## Measures", "",
-          "| exp. | periodicity (period s) | speed quartiles (m/s) | IQR/median | within 1 d of the drum | "
-          "settled from (s) | mean motor power (W) |", "|---|---|---|---|---|---|---|"]
+          "| exp. | periodicity (period s) | speed quartiles, pooled (m/s) | IQR/median pooled, per interval | "
+          "within 1 d of the drum | settled from (s) | mean motor power (W) |", "|---|---|---|---|---|---|---|"]
     for k, m in measures.items():
         q = m["speed_q"]
         L.append(f"| {k} | {_fmt(m['periodicity'], 2)} ({_fmt(m['period_s'])}) | {_fmt(q[0])} / {_fmt(q[1])} / "
-                 f"{_fmt(q[2])} | {_fmt(m['speed_width'])} | {_fmt(100 * m['wall_fraction'], 3)} % "
+                 f"{_fmt(q[2])} | {_fmt(m['speed_width'])}, {_fmt(m['tick_width'])} | {_fmt(100 * m['wall_fraction'], 3)} % "
                  f"({_fmt(m['crowding'], 2)} x uniform) | {_fmt(m['steady_s'])} | {_fmt(m['mean_power_W'], 4)} |")
     L += ["", "## Plots", ""]
     for key, cap in (("median", "Median speed over time"), ("profile", "Radial occupancy profile"),

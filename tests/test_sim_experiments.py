@@ -127,6 +127,7 @@ def _measures(periodicity, crowding, width, steady):
     return {"periodicity": periodicity, "period_s": 0.1, "blade_period_s": 60 / 1300 / 4, "acf_blade": 0.0,
             "crowding": crowding, "wall_fraction": crowding / 6, "uniform_wall_fraction": 1 / 6,
             "speed_width": width, "speed_q": np.array([2.0 - width, 2.0, 2.0 + width]), "steady_s": steady,
+            "tick_width": width, "tick_iqr_mps": 2 * width,
             "steady_window_s": 0.3, "summary": {"sim_time_s": 1.0}}
 
 
@@ -177,6 +178,16 @@ def test_experiments_command_on_a_tiny_mill_writes_the_report_and_its_measures_m
         ts = pd.read_csv(run / "timeseries.csv")
         on = ts[np.isclose(ts["t_s"] / 0.03, np.round(ts["t_s"] / 0.03)) & (ts["t_s"] > 0.01)]
         np.testing.assert_allclose(m["median"], on["median_speed_mps"])
+        h = pd.read_parquet(run / "histograms.parquet")
+        last = h[(h["quantity"] == "speed") & np.isclose(h["t_s"], 0.05)]
+        sp = np.sqrt(tr[np.isclose(tr["t_s"], 0.05)][["vx_mps", "vy_mps", "vz_mps"]].pow(2).sum(axis=1))
+        q = em.histogram_quantiles(last["bin_lo"], last["bin_hi"], last["count"])
+        # 100 samples: quantile conventions differ by up to the gap between neighbouring speeds, plus one bin
+        srt = np.sort(sp.to_numpy())
+        for qq, got in zip((0.25, 0.5, 0.75), q):
+            k = qq * (srt.size - 1)
+            gap = srt[int(np.ceil(k)) + 1] - srt[int(np.floor(k)) - 1]
+            assert abs(got - np.quantile(srt, qq)) <= 0.1 + gap
         w = np.concatenate([[0.0], on["wall_work_J"]])
         np.testing.assert_allclose(m["power_W"], np.diff(w) / 0.03, rtol=1e-9)
     # each claim of the paper has a row with a computed verdict

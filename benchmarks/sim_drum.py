@@ -3,7 +3,8 @@
 The balls start at 1 m/s in random directions and fall into a bed; the table
 gives collisions per wall second, events per second and wall seconds per
 simulated second over the first simulated second (flight, impact, settling),
-plus how many balls rest at the end. Writes benchmarks/results/sim_drum.json.
+plus how many balls rest at the end. Collisions are also counted per CPU second of the process (a shared machine's load
+slows the wall clock more than the CPU clock). Writes benchmarks/results/sim_drum.json.
 
     .venv/bin/python benchmarks/sim_drum.py [--balls 5000] [--duration 1.0] [--speed 1.0]
 """
@@ -42,22 +43,26 @@ def main(argv=None):
         c0 = int(system.rec.cnt[:N_CONTACT].sum())
         e0 = int(system.rec.cnt[N_EVENTS])
         w0 = time.perf_counter()
+        p0 = time.process_time()
         system.run_to(k * step)
         wall = time.perf_counter() - w0
+        cpu = time.process_time() - p0
         c = int(system.rec.cnt[:N_CONTACT].sum()) - c0
         e = int(system.rec.cnt[N_EVENTS]) - e0
-        r = {"t_s": k * step, "collisions": c, "events": e, "wall_s": wall, "collisions_per_s": c / wall if wall else None,
+        r = {"t_s": k * step, "collisions": c, "events": e, "wall_s": wall, "cpu_s": cpu, "collisions_per_s": c / wall if wall else None,
              "events_per_s": e / wall if wall else None, "wall_s_per_sim_s": wall / step,
              "resting": int(system.balls.resting.sum())}
         rows.append(r)
         print(f"{r['t_s']:>5.2f} {c / max(wall, 1e-9):>10.3g} {e / max(wall, 1e-9):>10.3g} {wall / step:>12.3g} {r['resting']:>8}",
               flush=True)
     total_wall = sum(r["wall_s"] for r in rows)
+    total_cpu = sum(r["cpu_s"] for r in rows)
     cnt = system.rec.cnt
     total = {
         "collisions_by_type": {CONTACT_NAMES[c]: int(cnt[c]) for c in range(N_CONTACT)},
         "events": int(cnt[N_EVENTS]), "cell_crossings": int(cnt[N_CROSS]), "stale": int(cnt[N_STALE]),
-        "rests": int(cnt[N_RESTS]), "wakes": int(cnt[N_WAKES]), "wall_s": total_wall,
+        "rests": int(cnt[N_RESTS]), "wakes": int(cnt[N_WAKES]), "wall_s": total_wall, "cpu_s": total_cpu,
+        "collisions_per_cpu_s": int(cnt[:N_CONTACT].sum()) / total_cpu,
         "collisions_per_s": int(cnt[:N_CONTACT].sum()) / total_wall, "events_per_s": int(cnt[N_EVENTS]) / total_wall,
     }
     print("total:", json.dumps(total))

@@ -4,7 +4,8 @@ For each rotor speed the run starts from the shipped scene (balls at 1 m/s in ra
 directions, rotor turning from t = 0) and is timed in ten equal slices of the simulated
 duration: collisions per wall second, events per wall second, wall seconds per simulated
 second and the share of ball-rotor collisions; at the end, the share of a full
-re-prediction's time spent searching the rotor. Writes benchmarks/results/sim_mill.json.
+re-prediction's time spent searching the rotor. Collisions are also counted per CPU second of the process (a shared machine's load
+slows the wall clock more than the CPU clock). Writes benchmarks/results/sim_mill.json.
 
     .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000]
 """
@@ -38,22 +39,26 @@ def run_one(rpm, balls, duration):
         r0 = int(cnt[int(Contact.BALL_ROTOR)])
         e0 = int(cnt[N_EVENTS])
         w0 = time.perf_counter()
+        p0 = time.process_time()
         system.run_to(k * step)
         wall = time.perf_counter() - w0
+        cpu = time.process_time() - p0
         c = int(cnt[:N_CONTACT].sum()) - c0
         e = int(cnt[N_EVENTS]) - e0
         rot = int(cnt[int(Contact.BALL_ROTOR)]) - r0
-        r = {"t_s": k * step, "collisions": c, "events": e, "rotor_collisions": rot, "wall_s": wall,
+        r = {"t_s": k * step, "collisions": c, "events": e, "rotor_collisions": rot, "wall_s": wall, "cpu_s": cpu,
              "collisions_per_s": c / wall if wall else None, "events_per_s": e / wall if wall else None,
              "wall_s_per_sim_s": wall / step}
         rows.append(r)
         print(f"{r['t_s']:>6.3f} {c / max(wall, 1e-9):>10.3g} {e / max(wall, 1e-9):>10.3g} {wall / step:>12.3g} "
               f"{100.0 * rot / max(c, 1):>8.1f}", flush=True)
     total_wall = sum(r["wall_s"] for r in rows)
+    total_cpu = sum(r["cpu_s"] for r in rows)
     total = {
         "collisions_by_type": {CONTACT_NAMES[c]: int(cnt[c]) for c in range(N_CONTACT)},
         "events": int(cnt[N_EVENTS]), "cell_crossings": int(cnt[N_CROSS]), "stale": int(cnt[N_STALE]),
-        "rests": int(cnt[N_RESTS]), "wakes": int(cnt[N_WAKES]), "wall_s": total_wall,
+        "rests": int(cnt[N_RESTS]), "wakes": int(cnt[N_WAKES]), "wall_s": total_wall, "cpu_s": total_cpu,
+        "collisions_per_cpu_s": int(cnt[:N_CONTACT].sum()) / total_cpu,
         "collisions_per_s": int(cnt[:N_CONTACT].sum()) / total_wall, "events_per_s": int(cnt[N_EVENTS]) / total_wall,
         "wall_s_per_sim_s": total_wall / duration,
         "max_overlap_m": float(system.rec.led[N_CONTACT + 3]),

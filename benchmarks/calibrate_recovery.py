@@ -76,6 +76,7 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--roi", type=float, default=0.045, help="compared region: radius about the axis, m")
     ap.add_argument("--min-visible", type=float, default=0.9, help="least unhidden share of a simulated ball")
+    ap.add_argument("--run-timeout", type=float, default=150.0, help="abandon a calibration run after this, s")
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
     a = ap.parse_args()
 
@@ -91,7 +92,8 @@ def main() -> int:
         t0 = time.perf_counter()
         doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
-                        roi_radius_m=a.roi, min_visible=a.min_visible, n_workers=a.workers, force=True,
+                        roi_radius_m=a.roi, min_visible=a.min_visible, run_timeout_s=a.run_timeout,
+                        n_workers=a.workers, force=True,
                         progress=False)
         t_cal = time.perf_counter() - t0
         shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")

@@ -270,9 +270,31 @@ def _mill_geometry(scene: dict):
     return MillGeometry(drum_radius_m=float(drum["radius_m"]), drum_length_m=float(drum["length_m"]))
 
 
+def _execute_with_timeout(base: str, overrides: dict, runs_dir: str, key: str, timeout_s: float) -> dict:
+    """:func:`simulator.sweep.execute_run` in a child process that is killed after ``timeout_s``.
+
+    A numba kernel cannot be interrupted from Python, and a run that stops advancing its clock
+    would hold its worker for ever; a child process can be killed.
+    """
+    import subprocess
+
+    code = ("import json, sys; from simulator.sweep import execute_run; "
+            "print(json.dumps(execute_run(*json.loads(sys.argv[1]))))")
+    try:
+        res = subprocess.run([sys.executable, "-c", code, json.dumps([base, overrides, runs_dir, key])],
+                             capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return {"key": key, "status": "failed", "error": f"the run did not finish within {timeout_s:g} s"}
+    lines = res.stdout.strip().splitlines()
+    if res.returncode != 0 or not lines:
+        return {"key": key, "status": "failed", "error": f"run process exited {res.returncode}: {res.stderr[-300:]}"}
+    return json.loads(lines[-1])
+
+
 def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
                  camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None,
-                 roi_radius_m: float | None = None, min_visible: float = 0.0) -> dict:
+                 roi_radius_m: float | None = None, min_visible: float = 0.0,
+                 run_timeout_s: float | None = None) -> dict:
     """Run (or reuse) one simulation and return what the camera sees of it, against the video.
 
     Executed on a Dask worker. The simulated balls are observed through the camera model
@@ -287,7 +309,8 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         ``distance`` (W1 of the speeds to ``tracked_speeds``, m/s), ``n_simulated`` and, when
         probabilities ``p`` are given, ``quantiles`` (list, m/s, see
         :mod:`compare.calibrate_surface`). Never raises: a failed run comes back with ``status``
-        "failed" and a NaN distance.
+        "failed" and a NaN distance; with ``run_timeout_s`` the simulation runs in a child process
+        and counts as failed when it does not finish in that time.
     """
     import pandas as pd
 
@@ -296,7 +319,8 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
     from compare.observe import observe_trajectories
     from simulator.sweep import execute_run
 
-    rec = execute_run(base, overrides, runs_dir, key)
+    rec = execute_run(base, overrides, runs_dir, key) if run_timeout_s is None else \
+        _execute_with_timeout(base, overrides, runs_dir, key, float(run_timeout_s))
     if rec["status"] == "failed":
         return {"key": key, "status": "failed", "error": rec.get("error"), "distance": math.nan}
     run = Path(runs_dir) / key
@@ -398,6 +422,7 @@ def calibrate(
     p_range: tuple[float, float] = (0.02, 0.5),
     roi_radius_m: float | None = None,
     min_visible: float = 0.0,
+    run_timeout_s: float | None = None,
     scheduler: str | None = None,
     n_workers: int | None = None,
     force: bool = False,
@@ -444,6 +469,9 @@ def calibrate(
     min_visible : float
         Simulated balls count as seen only when at least this share of their image disk is
         not hidden by nearer balls (0 .. 1; 0: when the centre is visible).
+    run_timeout_s : float, optional
+        Wall time after which a simulation is abandoned and counts as failed, s (each run then
+        goes to a child process of its worker); default: no limit.
     scheduler : str, optional
         Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
     force : bool
@@ -558,7 +586,7 @@ def calibrate(
                     key = run_key(doc, s, scene.parent, version)
                     futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
                                               cam_d, float(t_min_s), float(t_max_s), p_grid,
-                                              roi_radius_m, float(min_visible),
+                                              roi_radius_m, float(min_visible), run_timeout_s,
                                               key=f"ballmill-calib-{key}", pure=False))
             recs = []
             for f in futs:

@@ -177,16 +177,16 @@ def first_contact_poly4(c0, c1, c2, c3, c4, t_hi):
     """
     if not (t_hi > 0.0) or t_hi == INF:
         return INF
-    # critical points of h': roots of the quadratic h'' = 2c2 + 6c3 t + 12c4 t^2
+    # critical points of h': roots of the quadratic h'' = 2c2 + 6c3 t + 12c4 t^2,
+    # kept as scalars p1 < p2 (m of them inside (0, t_hi)): no array is allocated per call
     q0 = 0.0
     q1 = t_hi
     qa = 12.0 * c4
     qb = 6.0 * c3
     qc = 2.0 * c2
-    brk = np.empty(6)
-    nb = 0
-    brk[nb] = 0.0
-    nb += 1
+    m = 0
+    p1 = 0.0
+    p2 = 0.0
     if qa != 0.0:
         disc = qb * qb - 4.0 * qa * qc
         if disc > 0.0:
@@ -199,49 +199,58 @@ def first_contact_poly4(c0, c1, c2, c3, c4, t_hi):
             if r1 > r2:
                 r1, r2 = r2, r1
             if q0 < r1 < q1:
-                brk[nb] = r1
-                nb += 1
+                p1 = r1
+                m = 1
             if q0 < r2 < q1 and r2 != r1:
-                brk[nb] = r2
-                nb += 1
+                if m == 0:
+                    p1 = r2
+                else:
+                    p2 = r2
+                m += 1
     elif qb != 0.0:
         r1 = -qc / qb
         if q0 < r1 < q1:
-            brk[nb] = r1
-            nb += 1
-    brk[nb] = t_hi
-    nb += 1
-    # critical points of h: at most one root of h' per piece
-    pts = np.empty(6)
-    npt = 0
-    pts[npt] = 0.0
-    npt += 1
-    for k in range(nb - 1):
-        a = brk[k]
-        b = brk[k + 1]
-        fa = _d4(c1, c2, c3, c4, a)
-        fb = _d4(c1, c2, c3, c4, b)
-        if (fa < 0.0 and fb > 0.0) or (fa > 0.0 and fb < 0.0):
-            r = _root_d4(c1, c2, c3, c4, a, b)
-            if r > pts[npt - 1] and r < t_hi:
-                pts[npt] = r
-                npt += 1
-    pts[npt] = t_hi
-    npt += 1
-    # walk the monotone pieces of h
+            p1 = r1
+            m = 1
+    # pieces [0, p1], [p1, p2], [p2, t_hi] (as many as there are) hold at most one root of h' each;
+    # those roots split [0, t_hi] into pieces where h is monotone, walked in order
+    a = 0.0
     ha = _p4(c0, c1, c2, c3, c4, 0.0)
-    for k in range(npt - 1):
-        a = pts[k]
-        b = pts[k + 1]
-        hb = _p4(c0, c1, c2, c3, c4, b)
-        decreasing = hb < ha or (hb == ha and _d4(c1, c2, c3, c4, 0.5 * (a + b)) < 0.0)
-        if decreasing:
-            if ha <= 0.0:
-                return a  # touching and turning (back) towards contact
-            if hb <= 0.0:
-                return _root_h4(c0, c1, c2, c3, c4, a, b)
-        ha = hb
+    for k in range(m + 1):
+        lo = 0.0 if k == 0 else (p1 if k == 1 else p2)
+        hi = t_hi if k == m else (p1 if k == 0 else p2)
+        fa = _d4(c1, c2, c3, c4, lo)
+        fb = _d4(c1, c2, c3, c4, hi)
+        if (fa < 0.0 and fb > 0.0) or (fa > 0.0 and fb < 0.0):
+            r = _root_d4(c1, c2, c3, c4, lo, hi)
+            if r > a and r < t_hi:
+                res, ha = _monotone_piece(c0, c1, c2, c3, c4, a, r, ha)
+                if res >= 0.0:
+                    return res
+                a = r
+    res, ha = _monotone_piece(c0, c1, c2, c3, c4, a, t_hi, ha)
+    if res >= 0.0:
+        return res
     return INF
+
+
+@njit(cache=True)
+def _monotone_piece(c0, c1, c2, c3, c4, a, b, ha):
+    """First entering root of h on [a, b] where h is monotone (``ha = h(a)``).
+
+    Returns
+    -------
+    (float, float)
+        The root (-1 if h does not enter contact there) and ``h(b)``.
+    """
+    hb = _p4(c0, c1, c2, c3, c4, b)
+    decreasing = hb < ha or (hb == ha and _d4(c1, c2, c3, c4, 0.5 * (a + b)) < 0.0)
+    if decreasing:
+        if ha <= 0.0:
+            return a, hb  # touching and turning (back) towards contact
+        if hb <= 0.0:
+            return _root_h4(c0, c1, c2, c3, c4, a, b), hb
+    return -1.0, hb
 
 
 @njit(cache=True)

@@ -36,6 +36,8 @@ def register(subparsers) -> None:
                    help="compare only balls within this distance of the drum axis, m (default: all)")
     p.add_argument("--min-visible", type=float, default=0.0,
                    help="simulated balls count as seen when this share of their disk is unhidden (default 0)")
+    p.add_argument("--run-timeout-s", type=float,
+                   help="abandon a simulation after this wall time, s; it counts as failed (default: no limit)")
     p.add_argument("--maxiter", type=int, default=8, help="refinement / Nelder-Mead iterations (default 8)")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
     p.add_argument("--workers", type=int, help="local cluster worker processes (default: the cores)")
@@ -52,7 +54,7 @@ def _handler(args) -> int:
     doc = calibrate(args.scene, args.tracks, args.out, params=args.param, video=args.video, camera=args.camera,
                     replicates=args.replicates, first_seed=args.first_seed, t_min_s=args.t_min_s,
                     t_max_s=args.t_max_s, method=args.method, degree=args.degree, n_grid=args.grid,
-                    roi_radius_m=args.roi_radius_m, min_visible=args.min_visible,
+                    roi_radius_m=args.roi_radius_m, min_visible=args.min_visible, run_timeout_s=args.run_timeout_s,
                     maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers, force=args.force, progress=False if args.no_progress else None)
     for name, r in doc["parameters"].items():
         lo, hi = r["interval"]

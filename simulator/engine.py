@@ -300,38 +300,61 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
 
 
 @njit(cache=True, inline="always")
-def rotor_contact(walls, x, y, z, t):
-    """Closest rotor feature of a ball centred at (x, y, z) at time ``t`` (s).
+def _feature(walls, k, x, y, z, t):
+    """Signed distance, unit normal (rotor -> ball centre) and code of rotor feature ``k`` (-1 = hub)."""
+    if k < 0:
+        d = hub_signed_distance(y, z, walls.rot_prm[1])
+        rho = np.sqrt(y * y + z * z)
+        if rho > 0.0:
+            return d, 0.0, y / rho, z / rho, FEATURE_HUB
+        return d, 0.0, 0.0, 1.0, FEATURE_HUB
+    bl = walls.rot_bl
+    return blade_signed_distance(x, y, z, bl[0, k] + walls.rot_prm[0] * t, bl[1, k], bl[2, k], bl[3, k],
+                                 bl[4, k], bl[5, k])
+
+
+@njit(cache=True, inline="always")
+def rotor_contact(walls, x, y, z, vx, vy, vz, t, tol):
+    """The rotor feature a ball centred at (x, y, z) with velocity v touches at time ``t`` (s).
+
+    Among the features within ``tol`` (m) of the closest one, the one the ball
+    approaches fastest (relative to the surface) is taken: a ball wedged where
+    the hub meets a turning blade face touches both, and only the face pushes.
 
     Returns
     -------
     d : float
-        Signed distance of the centre from the rotor surface (m); contact at ``d = radius``.
+        Signed distance of the centre from that feature (m); contact at ``d = radius``.
     nx, ny, nz : float
         Unit normal from the rotor towards the ball centre.
     feature : int
         ``FEATURE_HUB`` or the blade feature code.
     """
-    d = hub_signed_distance(y, z, walls.rot_prm[1])
-    rho = np.sqrt(y * y + z * z)
+    nb = walls.rot_bl.shape[1]
+    om = walls.rot_prm[0]
+    d_min = INF
+    for k in range(-1, nb):
+        dk, kx, ky, kz, fk = _feature(walls, k, x, y, z, t)
+        if dk < d_min:
+            d_min = dk
+    best_gn = -INF
+    d = INF
     nx = 0.0
     ny = 0.0
     nz = 1.0
-    if rho > 0.0:
-        ny = y / rho
-        nz = z / rho
     feat = FEATURE_HUB
-    bl = walls.rot_bl
-    om = walls.rot_prm[0]
-    for k in range(bl.shape[1]):
-        dk, kx, ky, kz, fk = blade_signed_distance(x, y, z, bl[0, k] + om * t, bl[1, k], bl[2, k], bl[3, k],
-                                                    bl[4, k], bl[5, k])
-        if dk < d:
-            d = dk
-            nx = kx
-            ny = ky
-            nz = kz
-            feat = fk
+    for k in range(-1, nb):
+        dk, kx, ky, kz, fk = _feature(walls, k, x, y, z, t)
+        if dk <= d_min + tol:
+            # approach speed against the surface velocity Omega x_hat x r_c at the contact point
+            gn = -(vx * kx + (vy + om * (z - dk * kz)) * ky + (vz - om * (y - dk * ky)) * kz)
+            if gn > best_gn:
+                best_gn = gn
+                d = dk
+                nx = kx
+                ny = ky
+                nz = kz
+                feat = fk
     return d, nx, ny, nz, feat
 
 
@@ -876,7 +899,7 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     x = b.pos[i, 0]
     y = b.pos[i, 1]
     z = b.pos[i, 2]
-    d, nx, ny, nz, feat = rotor_contact(walls, x, y, z, t)
+    d, nx, ny, nz, feat = rotor_contact(walls, x, y, z, b.vel[i, 0], b.vel[i, 1], b.vel[i, 2], t, 1e-9 * radius)
     ov = radius - d
     if ov > rec.led[L_MAX_OVERLAP]:
         rec.led[L_MAX_OVERLAP] = ov

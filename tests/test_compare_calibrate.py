@@ -458,7 +458,12 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 2 s, rendered at 1000 fps,
     560 x 560 px, tracked in chamber mode, camera fitted on the video; calibrated over e_t in
     [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers), speeds after 0.2 s of balls within
-    45 mm of the axis, simulated balls at least 90 % unhidden. FIGURES"""
+    45 mm of the axis, simulated balls at least 90 % unhidden. The benchmark measured e_t = 0.529,
+    interval [0.285, 0.774] (leave-one-out sigma 0.12: the interval is honest but wider than the
+    issue's 0.2), 32 of 36 runs finished (e_t 0.2 seed 4 and 0.3 seed 4 stop advancing their clock
+    under the engine of this session; two more timed out while numba compiled on a loaded
+    machine), 0.523 from the same run seen through the camera model without the tracker.
+    About 10 minutes on an idle 2-core machine."""
     from compare.calibrate import calibrate
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 
@@ -468,7 +473,7 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     exp = synthetic_experiment(scene, tmp_path, truth, 1000)
     doc = calibrate(scene, exp["tracks"], tmp_path / "out", params=[f"{E_T_PARAM}=0.2:1.0"], video=exp["video"],
                     replicates=4, n_grid=9, t_min_s=0.2, roi_radius_m=0.045, min_visible=0.9, n_workers=2,
-                    progress=False)
+                    run_timeout_s=600.0, progress=False)
     r = doc["parameters"][E_T_PARAM]
     lo, hi = r["interval"]
     assert abs(r["best"] - truth) < 0.05

@@ -150,7 +150,7 @@ def test_resting_balls_on_a_slow_thin_rotor_with_spin():
 
 @pytest.mark.slow
 def test_reference_mill_runs_30_simulated_seconds_without_a_stall(tmp_path):
-    # the shipped scene as it is (5000 balls, 1300 rpm), 30 s: an hour or more of wall time
+    # the shipped scene as it is (5000 balls, 1300 rpm), 30 s: 21 min wall at 3.9e5 events/s on 2 busy cores (load ~5)
     res = simulate(ROOT / "scenes" / "reference_mill.toml", tmp_path / "run", duration_s=30.0, progress=False)
     s = res.summary
     e = s["energy"]

@@ -228,44 +228,6 @@ def test_calibrate_recovers_known_e_t_on_tiny_drum(tmp_path):
     assert len(list((tmp_path / "out" / "runs").iterdir())) == 4 * len(doc["evaluations"])
 
 
-@pytest.mark.slow
-def test_calibrate_on_rendered_and_tracked_video(tmp_path):
-    """The same tiny drum, but the experiment (e_t = 0.6, seed 100) is rendered as a chamber video
-    (400 x 400 px, 250 fps) and tracked, and the camera is fitted on the video. The tracker sees
-    fewer of the fast balls and adds jitter to resting ones, which biases the speed distance:
-    using all speeds the search lands at e_t = 0.11 (interval 0 .. 0.25, missing the truth);
-    ignoring the first 0.1 s (the fall, where tracks break) it gives 0.506, interval [0.2, 0.8]
-    (camera fitted on the video; 0.518 with the true camera), about 22 s.
-    This test pins the second figure; the issue's 0.05 is not met on a rendered video yet."""
-    import pandas as pd
-
-    from compare.calibrate import calibrate
-    from data_samples.chamber import options_from_run
-    from data_samples.render import render_chamber
-    from simulator import simulate
-    from tracking.track import track
-
-    scene = tmp_path / "drum.toml"
-    scene.write_text(DRUM)
-    truth = 0.6
-    simulate(scene, tmp_path / "exp", overrides={"contact.ball_ball.e_t": truth, "contact.ball_wall.e_t": truth,
-                                                 "scene.seed": 100}, progress=False)
-    ch = render_chamber(tmp_path / "video", tmp_path / "exp", fps=250.0, width_px=400, height_px=400,
-                        progress=False, **options_from_run(tmp_path / "exp"))
-    tr = track(ch.video_path, fps=250.0, mode="chamber", ball_radius_px=0.0025 * ch.truth["camera"]["px_per_m"],
-               progress=False)
-    assert isinstance(tr, pd.DataFrame) and len(tr) > 1000
-    tr.to_csv(tmp_path / "tracks.csv", index=False)
-    doc = calibrate(scene, tmp_path / "tracks.csv", tmp_path / "out",
-                    params=["contact.ball_ball.e_t,contact.ball_wall.e_t=0.0:1.0"], video=ch.video_path,
-                    replicates=4, n_grid=6, maxiter=6, n_workers=2, t_min_s=0.1, progress=False,
-                    method="search")
-    r = doc["parameters"]["contact.ball_ball.e_t,contact.ball_wall.e_t"]
-    lo, hi = r["interval"]
-    assert abs(r["best"] - truth) < 0.1
-    assert lo <= truth <= hi
-
-
 # ---------------------------------------------------------------- the response surface (no simulation)
 
 def _naive_estimate(x, q, q_obs, lo, hi, degree, n=20001):

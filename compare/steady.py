@@ -5,8 +5,10 @@ Both sources give ball speeds per frame: the simulator's ``trajectories.parquet`
 takes central differences along each track. :func:`median_speed_series` reduces either to one
 median per frame; :func:`median_filter3` is the paper's 3-point median filter; and
 :func:`time_to_steady_state` finds where the filtered median stops drifting: the first window of
-``window_s`` whose fitted linear drift is below ``drift_tol`` of its mean (and, when motor power is
-given, whose mean ratio of input power to dissipated power is within ``power_tol`` of 1).
+``window_s`` whose fitted linear drift (over the window and over each of its halves) is below
+``drift_tol`` of its mean (and, when motor power is given, whose mean ratio of input power to
+dissipated power is within ``power_tol`` of 1). The window test is the simulator's own
+(:func:`simulator.observers.steady_state_scan`), so a run's summary and a comparison agree.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+
+from simulator import observers as _observers
 
 __all__ = [
     "SteadyState",
@@ -26,7 +30,7 @@ __all__ = [
 
 
 def median_filter3(x, causal: bool = False) -> np.ndarray:
-    """The paper's 3-point median filter.
+    """The paper's 3-point median filter (the simulator's own, :func:`simulator.observers.median_filter3`).
 
     Parameters
     ----------
@@ -42,16 +46,7 @@ def median_filter3(x, causal: bool = False) -> np.ndarray:
         Filtered samples; missing neighbours at the ends repeat the nearest sample, so the first
         (and, centred, the last) value is kept as it is.
     """
-    m = np.asarray(x, dtype=np.float64).ravel()
-    if m.size < 3:
-        return m.copy()
-    if causal:
-        padded = np.concatenate([[m[0], m[0]], m])
-        stack = np.stack([padded[:-2], padded[1:-1], padded[2:]])
-    else:
-        padded = np.concatenate([[m[0]], m, [m[-1]]])
-        stack = np.stack([padded[:-2], padded[1:-1], padded[2:]])
-    return np.median(stack, axis=0)
+    return _observers.median_filter3(x, causal)
 
 
 def track_speeds(
@@ -169,24 +164,6 @@ class SteadyState:
         return bool(np.isfinite(self.t_steady_s))
 
 
-def _window_drift(t: np.ndarray, m: np.ndarray, n: int):
-    """Relative drift and mean of every window of n consecutive samples (sliding sums)."""
-    tc = t - t.mean()  # centred to keep the sums well conditioned
-
-    def sums(x):
-        c = np.concatenate([[0.0], np.cumsum(x)])
-        return c[n:] - c[:-n]
-
-    st, sm, stt, stm = sums(tc), sums(m), sums(tc * tc), sums(tc * m)
-    var = stt - st * st / n
-    with np.errstate(divide="ignore", invalid="ignore"):
-        slope = (stm - st * sm / n) / var
-        mean = sm / n
-        span = t[n - 1 :] - t[: t.size - n + 1]
-        drift = slope * span / mean
-    return drift, mean
-
-
 def time_to_steady_state(
     t_s,
     median_speed_mps,
@@ -209,7 +186,7 @@ def time_to_steady_state(
     window_s : float
         Length of the test window, s (the paper's ~1 s = 34 samples at 0.03 s).
     drift_tol : float
-        Largest allowed ``|slope * window / mean|`` of a linear fit over the window.
+        Largest allowed ``|slope * window / mean|`` of a linear fit over the window (and over each half).
     power_in_W, power_diss_W : array_like, shape (K,), optional
         Motor (rotor) input power and dissipated power, W; when given, the window's mean
         ``P_in / P_diss`` must also be within ``power_tol`` of 1.
@@ -235,23 +212,10 @@ def time_to_steady_state(
     n = int(round(window_s / dt)) + 1 if np.isfinite(dt) else 0
     if n < 3 or n > t.size:
         return SteadyState(np.nan, np.nan, np.nan, f"series of {t.size} samples is shorter than a window of {window_s} s")
-    drift, mean = _window_drift(t, mf, n)
-    ok = np.abs(drift) < drift_tol
-    if (power_in_W is None) != (power_diss_W is None):
-        raise ValueError("power_in_W and power_diss_W: give both or neither")
-    if power_in_W is not None:
-        pin = np.asarray(power_in_W, dtype=np.float64).ravel()
-        pdi = np.asarray(power_diss_W, dtype=np.float64).ravel()
-        if pin.shape != t.shape or pdi.shape != t.shape:
-            raise ValueError("power_in_W, power_diss_W: need one value per sample time")
-        c_in = np.concatenate([[0.0], np.cumsum(pin)])
-        c_di = np.concatenate([[0.0], np.cumsum(pdi)])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ratio = (c_in[n:] - c_in[:-n]) / (c_di[n:] - c_di[:-n])
-        ok &= np.abs(ratio - 1.0) <= power_tol
-    hits = np.flatnonzero(ok)
-    if hits.size == 0:
+    k, drift, mean = _observers.steady_state_scan(
+        t, mf, window_s, drift_tol, power_in_W, power_diss_W, power_tol
+    )
+    if k < 0:
         best = float(np.nanmin(np.abs(drift))) if np.any(np.isfinite(drift)) else np.nan
         return SteadyState(np.nan, np.nan, np.nan, f"no window of {window_s} s qualifies; smallest drift {best:.3g} (tolerance {drift_tol})")
-    k = int(hits[0])
     return SteadyState(float(t[k]), float(mean[k]), float(drift[k]))

@@ -394,7 +394,14 @@ def _run(sc, system, progress):
     for r, f in zip(rows, filt):
         r["median_speed_filtered_mps"] = float(f)
     t_ticks = np.array([r["t_s"] for r in rows])
-    steady = steady_state_time(t_ticks, filt, o["steady_window_s"]) if len(rows) >= 3 else None
+    power = {}
+    if system.rotor is not None and rows:
+        # a driven mill is steady only once the motor's input balances the dissipation (physics.md 7)
+        diss = np.array([r["dissipated_J"] for r in rows])
+        dt = np.diff(np.concatenate([[0.0], t_ticks]))
+        power = {"power_in_W": np.array([r["motor_power_W"] for r in rows]),
+                 "power_diss_W": np.diff(np.concatenate([[0.0], diss])) / np.where(dt > 0, dt, np.inf)}
+    steady = steady_state_time(t_ticks, filt, o["steady_window_s"], **power) if len(rows) >= 3 else None
     e1 = system.energies(dur)
     led = rec.led
     diss_by = {CONTACT_NAMES[c]: float(led[c]) for c in range(N_CONTACT)}

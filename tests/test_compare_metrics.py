@@ -327,11 +327,14 @@ def test_median_speed_series_from_trajectories(rng):
 
 
 def naive_steady(t, m, window_s, tol):
+    def drift(tt, mm):
+        return abs(np.polyfit(tt, mm, 1)[0] * (tt[-1] - tt[0]) / mm.mean())
+
     n = int(round(window_s / np.median(np.diff(t)))) + 1
+    nh = (n + 1) // 2
     for k in range(len(t) - n + 1):
         tt, mm = t[k : k + n], m[k : k + n]
-        slope = np.polyfit(tt, mm, 1)[0]
-        if abs(slope * (tt[-1] - tt[0]) / mm.mean()) < tol:
+        if drift(tt, mm) < tol and drift(tt[:nh], mm[:nh]) < tol and drift(tt[-nh:], mm[-nh:]) < tol:
             return t[k]
     return np.nan
 
@@ -346,6 +349,19 @@ def test_time_to_steady_state_matches_naive_sliding_fit(rng):
     # a 2 % drift over 1 s of an exponential 3(1 - exp(-t/0.6)) is reached near t = 1.6 s
     assert 1.0 < res.t_steady_s < 2.5
     assert abs(res.drift) < 0.02 and res.mean_mps == pytest.approx(3.0, rel=0.05)
+
+
+def test_a_rise_and_fall_is_not_steady_though_its_net_drift_is_zero():
+    t = np.arange(0, 4, 0.03)
+    bump = np.exp(-(((t - 1.5) / 0.4) ** 2))  # rises and falls by 20 % around t = 1.5 s
+    m = 2.0 + 0.4 * bump
+    res = M.time_to_steady_state(t, m, window_s=1.0)
+    # the window centred on the bump (starting near 1.0 s) has no net slope but is not steady
+    k = int(np.argmin(np.abs(t - 0.99)))
+    whole = np.polyfit(t[k : k + 34], m[k : k + 34], 1)[0] * 1.0 / m[k : k + 34].mean()
+    assert abs(whole) < 0.02  # the whole-window test alone would accept it
+    assert res and res.t_steady_s > 1.8  # only once the fall is over
+    assert res.t_steady_s == pytest.approx(naive_steady(t, M.median_filter3(m), 1.0, 0.02))
 
 
 def test_time_to_steady_state_needs_power_balance_when_given():

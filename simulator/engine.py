@@ -41,6 +41,21 @@ Collapse and rest (physics.md 4)
   ball touching it from above, recursively) when hit with a normal speed of at
   least ``v_wake``; softer hits bounce off it as off a fixed sphere. This ends
   Zeno bouncing in a bounded number of events.
+* Blade pushes: a blade contact starts a *push* of the ball it hits (its start
+  time in ``walls.rot_push``); a ball-ball collision passes a push either ball
+  is in on to the other, with the push's start time, so a push reaches through
+  a chain of touching balls for ``tc`` (the whole chain when it is touched at
+  one instant). A ball in a push is held between a moving blade and what lies
+  ahead of it: it is never put to rest, and a resting ball it hits is woken
+  however soft the hit (the blade moves it, through the chain, instead of
+  meeting a frozen sphere). Without this, a ball under a slow blade's tip,
+  kicked off the blade at ``v_rest``, bounced softly off a resting ball, was put
+  to rest, and the blade found it again at the same instant: an endless cycle
+  of zero-length events (rotor work booked, then removed as rest losses). A
+  push changes no velocity itself: its energy is the blade's work
+  (``L_WALL_WORK``) and the contacts' dissipation, booked as for any contact;
+  a push expires ``tc`` after the blade contact that started it, so the rest
+  rule applies again once the blade has passed.
 * Hops: a ball that is not put to rest but rebounds from a curved fixed surface
   (drum, resting ball) slower than ``v_rest`` has its velocity turned towards
   the normal until the rebound is ``v_rest``, at unchanged speed (no energy
@@ -163,6 +178,7 @@ class Walls(NamedTuple):
     rot_out: np.ndarray  #: (OUT_SIZE,) scratch of the rotor prediction
     rot_r: np.ndarray  #: (3,) scratch: ball centre, m
     rot_v: np.ndarray  #: (3,) scratch: ball velocity, m/s
+    rot_push: np.ndarray  #: (N,) start of the blade push each ball is in, s (-inf: none); (0,) without a rotor
 
 
 class Laws(NamedTuple):
@@ -694,6 +710,27 @@ def book(rec, c, t, i, j, gn, e, gt, d):
 
 
 @njit(cache=True, inline="always")
+def pushed(walls, rec, i, t):
+    """Whether ball ``i`` is in a blade push at time ``t`` (s): one started at most ``tc`` before ``t``."""
+    return walls.rot_push.size > 0 and t - walls.rot_push[i] <= rec.prm[P_TC]
+
+
+@njit(cache=True, inline="always")
+def pass_push(walls, rec, i, j, t):
+    """After a collision of ``i`` and ``j`` at ``t`` (s): a push either is in goes on to the other.
+
+    The push keeps the time it started at the blade, so it reaches through a chain of contacts only
+    for ``tc`` (a chain touched at the same instant is reached whole).
+    """
+    if walls.rot_push.size == 0:
+        return
+    p = max(walls.rot_push[i], walls.rot_push[j])
+    if t - p <= rec.prm[P_TC]:
+        walls.rot_push[i] = p
+        walls.rot_push[j] = p
+
+
+@njit(cache=True, inline="always")
 def put_to_rest(b, rec, i):
     """Freeze ball ``i``: its kinetic energy goes to the rest entry of the ledger."""
     m = rec.prm[P_MASS]
@@ -851,9 +888,9 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     nwoken = 0
     if b.resting[j]:
         gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
-        if gn_in < rec.prm[P_V_WAKE]:
+        if gn_in < rec.prm[P_V_WAKE] and not pushed(walls, rec, i, t):
             return collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
-        nwoken = wake(b, gr, s, rec, j, t)
+        nwoken = wake(b, gr, s, rec, j, t)  # a ball in a blade push moves the resting one, however soft
     gx = b.vel[i, 0] - b.vel[j, 0]
     gy = b.vel[i, 1] - b.vel[j, 1]
     gz = b.vel[i, 2] - b.vel[j, 2]
@@ -870,6 +907,7 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
         rec.prm[P_MASS], radius, rec.prm[P_Q],
     )
     rec.led[L_VIRIAL] += jn * dist
+    pass_push(walls, rec, i, j, t)
     book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
     b.count[i] += 1
     b.count[j] += 1
@@ -886,8 +924,9 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     velocity ``Omega x_hat x r_c`` at the contact point; its work ``W`` goes to ``L_WALL_WORK``.
     A resting ball is woken first (with the resting balls on top of it). After a blade hit the
     ball leaves the blade at least at ``v_rest`` relative to the surface; the kinetic energy this
-    adds is booked as rotor work, so the ledger stays closed. A hub hit rests and hops like a
-    drum hit (the hub surface moves only tangentially).
+    adds is booked as rotor work, so the ledger stays closed. A blade hit starts a push (module
+    docstring: the ball cannot rest while it lasts). A hub hit rests and hops like a drum hit
+    (the hub surface moves only tangentially).
     """
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]
@@ -923,9 +962,11 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     b.count[i] += 1
     b.last_t[i] = t
     if feat == FEATURE_HUB:
-        maybe_rest(b, rec, i, nx, ny, nz)
+        if not pushed(walls, rec, i, t):
+            maybe_rest(b, rec, i, nx, ny, nz)
         hop(b, rec, i, nx, ny, nz)
     else:
+        walls.rot_push[i] = t  # a blade push starts (or starts again)
         v_min = rec.prm[P_V_REST]
         gn_out = b.vel[i, 0] * nx + (b.vel[i, 1] - uy) * ny + (b.vel[i, 2] - uz) * nz
         if gn_out < v_min:
@@ -967,7 +1008,8 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     book(rec, c, t, i, w, gn, e, gt, d)
     b.count[i] += 1
     b.last_t[i] = t
-    maybe_rest(b, rec, i, nx, ny, nz)
+    if not pushed(walls, rec, i, t):
+        maybe_rest(b, rec, i, nx, ny, nz)  # a ball a blade pushes against the wall is not at rest
     if walls.kind[w] != WALL_PLANE:
         hop(b, rec, i, nx, ny, nz)
     s.todo[0] = i

@@ -219,6 +219,7 @@ class System:
             rot_out=np.zeros(OUT_SIZE),
             rot_r=np.zeros(3),
             rot_v=np.zeros(3),
+            rot_push=np.full(n if rotor is not None else 0, -np.inf),
         )
         assert len(laws) == N_CONTACT
         self.laws = _pack_laws(laws)

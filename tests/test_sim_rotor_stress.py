@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from simulator.driver import build_system, simulate
-from simulator.kinds import L_MAX_OVERLAP, L_REST, L_WALL_WORK, N_CONTACT, Contact
+from simulator.kinds import L_MAX_OVERLAP, L_REST, L_WALL_WORK, N_CONTACT, N_RESTS, Contact
 from simulator.rotor_geometry import REFERENCE_ROTOR, blade_distance, blade_root_s, hub_distance, rotor_from_dict
 from simulator.scene import load_scene
 
@@ -139,6 +139,22 @@ def test_balls_starting_on_a_blade_are_kicked_off_without_overlap(rpm, thickness
     sc, n_touch = stress_scene(rpm, thickness)
     system = run_checked(sc, 0.1)
     assert system.rec.cnt[int(Contact.BALL_ROTOR)] > 2 * n_touch
+
+
+def test_a_slow_blade_pushing_into_a_resting_bed_does_not_stall():
+    # 700 balls settle on a slow thin rotor; at t = 0.357 s a blade tip pushes a ball into a chain of
+    # balls resting on the drum. Without blade pushes the pushed ball bounced softly off a resting one,
+    # was put to rest, and the blade found it again at the same instant: a rest/wake cycle of zero-length
+    # events that used up any event budget (1e6 per 0.02 s slice here; a normal slice needs ~1e4)
+    sc, _ = stress_scene(120.0, 0.002, n_free=700, seed=4, duration=0.4, contact=False, e_t=0.4)
+    sc["output"] = {"events": True}
+    system = run_checked(sc, 0.4, n_slices=20, events_per_s=5e7)
+    rest = system.rec.cnt[int(N_RESTS)]
+    assert rest > 1000 and system.balls.resting.sum() > 0  # the bed does settle: rest stays in use
+    # bounded work at one instant: the largest burst of collisions at one time is a chain through the
+    # bed (432 measured), not a cycle
+    _, burst = np.unique(system.event_log()["t_s"], return_counts=True)
+    assert burst.max() < 5 * system.n
 
 
 @pytest.mark.slow

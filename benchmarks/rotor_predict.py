@@ -39,8 +39,8 @@ from test_rotor_oracle import (  # noqa: E402
 def _predict_all(r0s, v0s, t0s, this, radius, g, omega, hub_r, th0, hb, rr, rt, xlo, xhi, stats):
     out = np.zeros(OUT_SIZE)
     for i in range(r0s.shape[0]):
-        st = predict_rotor(r0s[i], v0s[i], t0s[i], this[i], radius, g, omega, hub_r, th0, hb, rr, rt,
-                           xlo, xhi, out)
+        st = predict_rotor(r0s[i], v0s[i], t0s[i], this[i], radius, g, omega[0], hub_r, th0, hb, rr, rt,
+                           xlo, xhi, out, omega[1], omega[2])
         stats[i, 0] = st
         stats[i, 1] = out[OUT_SEARCHED]
         stats[i, 2] = out[OUT_ITER]

@@ -365,13 +365,16 @@ def _run(sc, system, progress):
                     "wall_work_J": float(rec.led[L_WALL_WORK]),
                 })
                 if system.rotor is not None:
-                    # driven rotor: the work it did over the interval gives mean motor power and torque
+                    # driven rotor: the work it did over the interval gives the mean motor power, and
+                    # the work per angle turned the mean torque (the speed changes on a start-up ramp)
+                    rot = system.rotor
                     w_now = float(rec.led[L_WALL_WORK])
                     dt = stop - prev_tick[0]
-                    p_w = (w_now - prev_tick[1]) / dt if dt > 0 else 0.0
-                    om = system.rotor.omega_radps
-                    rows[-1]["motor_power_W"] = p_w
-                    rows[-1]["motor_torque_Nm"] = p_w / om if om != 0.0 else 0.0
+                    dw = w_now - prev_tick[1]
+                    dth = rot.angle(stop) - rot.angle(prev_tick[0])
+                    rows[-1]["motor_power_W"] = dw / dt if dt > 0 else 0.0
+                    rows[-1]["motor_torque_Nm"] = dw / dth if dth != 0.0 else 0.0
+                    rows[-1]["rotor_rpm"] = rot.speed(stop) * 60.0 / (2.0 * math.pi)
                     prev_tick = (stop, w_now)
                 from simulator.observers import speed_histogram
 

@@ -118,7 +118,13 @@ from simulator.kinds import (
     WALL_PLANE,
     WALL_ROTOR,
 )
-from simulator.rotor_geometry import FEATURE_HUB, blade_signed_distance, hub_signed_distance
+from simulator.rotor_geometry import (
+    FEATURE_HUB,
+    blade_signed_distance,
+    hub_signed_distance,
+    rotor_angle,
+    rotor_speed,
+)
 from simulator.rotor_predict import OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERLAP, predict_rotor
 from simulator.predict import (
     boundary_time,
@@ -173,7 +179,8 @@ class Walls(NamedTuple):
     kind: np.ndarray  #: (W,) int64 ``kinds.WallKind``
     contact: np.ndarray  #: (W,) int64 ``kinds.Contact`` for laws and ledger
     par: np.ndarray  #: (W, 4) geometry (see ``kinds.WallKind``)
-    rot_prm: np.ndarray  #: (3,) rotor speed about +x (rad/s), hub radius (m), index of the rotor wall
+    rot_prm: np.ndarray  #: (5,) final rotor speed about +x (rad/s), hub radius (m), index of the rotor wall,
+    #: start-up ramp: angular acceleration (rad/s^2) and its end (s), see ``rotor_geometry.rotor_angle``
     rot_bl: np.ndarray  #: (6, NB) per blade: theta0 (rad), half thickness, root, tip radius, x_lo, x_hi (m)
     rot_out: np.ndarray  #: (OUT_SIZE,) scratch of the rotor prediction
     rot_r: np.ndarray  #: (3,) scratch: ball centre, m
@@ -305,7 +312,7 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     bl = walls.rot_bl
     out = walls.rot_out
     st = predict_rotor(r, v, t, t + hor, radius, g, walls.rot_prm[0], walls.rot_prm[1], bl[0], bl[1],
-                       bl[2], bl[3], bl[4], bl[5], out)
+                       bl[2], bl[3], bl[4], bl[5], out, walls.rot_prm[3], walls.rot_prm[4])
     if st == STATUS_NONE:
         return INF, K_NONE
     if st == STATUS_HIT:
@@ -313,6 +320,30 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     if st == STATUS_OVERLAP:
         return 0.0, K_WALL  # deep inside a blade: pushed out now (booked as overlap)
     return max(out[OUT_T] - t, 0.0), K_RECHECK
+
+
+@njit(cache=True, inline="always")
+def rotor_omega(walls, t):
+    """Rotor speed about +x (rad/s) at time ``t`` (s), on or after the start-up ramp."""
+    p = walls.rot_prm
+    return rotor_speed(p[0], p[3], p[4], t)
+
+
+@njit(cache=True, inline="always")
+def turn_time(walls, t, turns):
+    """Time (s) from ``t`` (s) until the rotor has made ``turns`` more turns; 0 if it never does."""
+    p = walls.rot_prm
+    phi = 2.0 * np.pi * turns
+    om = abs(p[0])
+    aa = abs(p[3])
+    left = p[4] - t  # time left on the ramp
+    if left > 0.0 and aa > 0.0:
+        w0 = abs(rotor_speed(p[0], p[3], p[4], t))
+        on_ramp = (w0 + 0.5 * aa * left) * left  # turned by the ramp's end
+        if on_ramp >= phi:
+            return 2.0 * phi / (w0 + np.sqrt(w0 * w0 + 2.0 * aa * phi))
+        return left + (phi - on_ramp) / om
+    return 2.0 * np.pi / om * turns if om > 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -325,7 +356,8 @@ def _feature(walls, k, x, y, z, t):
             return d, 0.0, y / rho, z / rho, FEATURE_HUB
         return d, 0.0, 0.0, 1.0, FEATURE_HUB
     bl = walls.rot_bl
-    return blade_signed_distance(x, y, z, bl[0, k] + walls.rot_prm[0] * t, bl[1, k], bl[2, k], bl[3, k],
+    p = walls.rot_prm
+    return blade_signed_distance(x, y, z, bl[0, k] + rotor_angle(p[0], p[3], p[4], t), bl[1, k], bl[2, k], bl[3, k],
                                  bl[4, k], bl[5, k])
 
 
@@ -347,7 +379,7 @@ def rotor_contact(walls, x, y, z, vx, vy, vz, t, tol):
         ``FEATURE_HUB`` or the blade feature code.
     """
     nb = walls.rot_bl.shape[1]
-    om = walls.rot_prm[0]
+    om = rotor_omega(walls, t)
     d_min = INF
     for k in range(-1, nb):
         dk, kx, ky, kz, fk = _feature(walls, k, x, y, z, t)
@@ -492,10 +524,9 @@ def predict_resting(b, gr, s, walls, rec, i, t):
             j = gr.nxt[j]
     if walls.rot_bl.shape[1] > 0:
         # a resting ball is a fixed sphere: a blade reaches it within one turn or never
-        om = abs(walls.rot_prm[0])
         hor = best
         if hor == INF:
-            hor = 2.0 * np.pi / om * 1.0001 if om > 0.0 else 0.0
+            hor = turn_time(walls, t, 1.0001)
         if hor > 0.0:
             tt, kk = rotor_time(walls, rec.prm[P_RADIUS], 0.0, xi, yi, zi, 0.0, 0.0, 0.0, t, hor)
             if tt < best:
@@ -942,7 +973,7 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     ov = radius - d
     if ov > rec.led[L_MAX_OVERLAP]:
         rec.led[L_MAX_OVERLAP] = ov
-    om = walls.rot_prm[0]
+    om = rotor_omega(walls, t)
     cy = y - d * ny
     cz = z - d * nz
     uy = -om * cz

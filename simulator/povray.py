@@ -264,7 +264,10 @@ def frame_scene(pos_m, vel_mps, *, t_s, frame, drum_radius_m, drum_length_m, rad
         lines.append("cylinder { <%.6f, 0, 0>, <%.6f, 0, 0>, %.6f %s }  // hub"
                      % (-half_l + 0.01, half_l - 0.01, hub, steel))
         for k in range(rotor.n_blades):
-            theta = float(rotor.theta0_rad[k] + rotor.omega_radps * (t_s - t0_rotor_s))
+            if hasattr(rotor, "blade_angle"):  # a Rotor: follows a start-up ramp too
+                theta = rotor.blade_angle(k, t_s - t0_rotor_s)
+            else:
+                theta = float(rotor.theta0_rad[k] + rotor.omega_radps * (t_s - t0_rotor_s))
             c, s = math.cos(theta), math.sin(theta)
             hb = float(rotor.half_thickness_m[k])
             s_lo = float(blade_root_s(hb, float(rotor.root_radius_m[k])))

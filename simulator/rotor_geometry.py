@@ -4,7 +4,8 @@ Contract
 --------
 A rotor is a :class:`Rotor` of flat float64 arrays (one entry per blade) plus scalars. Blade ``k`` is a
 box in the frame that turns with it (physics.md 3.5). With the blade angle
-``theta_k(t) = theta0_k + omega * t`` and the unit vectors ``s_hat = (cos theta, sin theta)`` (radial,
+``theta_k(t) = theta0_k + Theta(t)`` (:func:`rotor_angle`: ``omega * t`` at constant speed; with a
+start-up ramp ``omega0 t + alpha t**2 / 2`` up to the ramp's end, linear after) and the unit vectors ``s_hat = (cos theta, sin theta)`` (radial,
 along the blade) and ``w_hat = (-sin theta, cos theta)`` (blade normal) in the y-z plane, a lab point
 ``(x, y, z)`` has blade coordinates ``x``, ``s = (y, z) . s_hat``, ``w = (y, z) . w_hat`` and the blade is
 ``x_lo <= x <= x_hi``, ``s_root <= s <= r_tip``, ``|w| <= h_b``.
@@ -182,6 +183,37 @@ def blade_signed_distance(px, py, pz, theta, half_thickness, root_radius, tip_ra
 
 
 @njit(cache=True)
+def rotor_angle(omega, alpha, ramp_s, t):
+    """Angle (rad) the rotor has turned through at time ``t`` (s).
+
+    The rotor turns at ``omega - alpha * (ramp_s - t)`` for ``t < ramp_s`` (constant angular
+    acceleration ``alpha``, rad/s^2, from ``omega0 = omega - alpha * ramp_s``) and at ``omega``
+    (rad/s) after, so ``Theta(t) = omega0 t + alpha t**2 / 2`` up to ``ramp_s`` and linear after.
+    With ``alpha = 0`` this is exactly ``omega * t``.
+    """
+    r = ramp_s - min(t, ramp_s)
+    return omega * t + 0.5 * alpha * (r * r - ramp_s * ramp_s)
+
+
+@njit(cache=True)
+def rotor_turn(omega, alpha, ramp_s, t0, tau):
+    """Angle (rad) turned from ``t0`` to ``t0 + tau`` (s): ``rotor_angle(t0 + tau) - rotor_angle(t0)``.
+
+    Without the large ``omega * t0`` term, so a search that starts late in a long run keeps its
+    precision; exactly ``omega * tau`` when ``alpha = 0``.
+    """
+    r0 = ramp_s - min(t0, ramp_s)
+    r1 = ramp_s - min(t0 + tau, ramp_s)
+    return omega * tau + 0.5 * alpha * (r1 * r1 - r0 * r0)
+
+
+@njit(cache=True)
+def rotor_speed(omega, alpha, ramp_s, t):
+    """Rotor speed (rad/s) at time ``t`` (s): ``omega - alpha * (ramp_s - t)`` on the ramp, ``omega`` after."""
+    return omega - alpha * (ramp_s - min(t, ramp_s))
+
+
+@njit(cache=True)
 def hub_signed_distance(py, pz, hub_radius):
     """Signed distance (m) from a lab point to the hub cylinder (radius ``hub_radius`` about x)."""
     return math.hypot(py, pz) - hub_radius
@@ -193,7 +225,8 @@ class Rotor(NamedTuple):
     Attributes
     ----------
     omega_radps : float
-        Rotation speed about +x (rad/s); positive turns +y towards +z.
+        Rotation speed about +x (rad/s); positive turns +y towards +z. With a start-up ramp, the
+        speed reached at its end.
     hub_radius_m : float
         Hub (shaft) radius (m); the hub is a cylinder on the x axis spanning the drum.
     theta0_rad : ndarray, (N,)
@@ -206,6 +239,10 @@ class Rotor(NamedTuple):
         Blade tip radius r_t (m).
     x_lo_m, x_hi_m : ndarray, (N,)
         Axial extent of each blade (m).
+    alpha_radps2 : float
+        Angular acceleration on the start-up ramp (rad/s^2); 0 without a ramp.
+    ramp_s : float
+        End of the start-up ramp (s); 0 = constant speed from t = 0.
     """
 
     omega_radps: float
@@ -216,14 +253,24 @@ class Rotor(NamedTuple):
     tip_radius_m: np.ndarray
     x_lo_m: np.ndarray
     x_hi_m: np.ndarray
+    alpha_radps2: float = 0.0
+    ramp_s: float = 0.0
 
     @property
     def n_blades(self) -> int:
         return int(self.theta0_rad.shape[0])
 
+    def angle(self, t: float) -> float:
+        """Angle (rad) the rotor has turned through at time ``t`` (s), see :func:`rotor_angle`."""
+        return float(rotor_angle(self.omega_radps, self.alpha_radps2, self.ramp_s, float(t)))
+
+    def speed(self, t: float) -> float:
+        """Rotor speed (rad/s) at time ``t`` (s)."""
+        return float(rotor_speed(self.omega_radps, self.alpha_radps2, self.ramp_s, float(t)))
+
     def blade_angle(self, k: int, t: float) -> float:
         """Angle (rad) of blade ``k`` at time ``t`` (s)."""
-        return float(self.theta0_rad[k] + self.omega_radps * t)
+        return float(self.theta0_rad[k] + self.angle(t))
 
     @property
     def reach_radius_m(self) -> float:
@@ -279,6 +326,9 @@ _KEYS = {
     "axial_centers_m": "list of N blade centre positions along x, m (default: pitch 1.5 widths, centred on 0)",
     "angles_deg": "list of N blade angles at t = 0, degrees (default: k * 360 / N)",
     "rpm": "rotation speed about +x, revolutions per minute (sign gives the direction)",
+    "ramp_s": "start-up ramp, s: the rotor accelerates at a constant rate from rpm_start to rpm over "
+              "0 <= t <= ramp_s (default 0: constant speed from t = 0)",
+    "rpm_start": "speed at t = 0 on a start-up ramp, rev/min, between 0 and rpm (default 0: from rest)",
 }
 _REQUIRED = ("hub_radius_m", "blades", "thickness_m", "tip_radius_m", "axial_width_m", "rpm")
 
@@ -304,7 +354,8 @@ def rotor_from_dict(table: Mapping[str, Any], section: str = "rotor") -> Rotor:
     """Build a :class:`Rotor` from a plain dict like a scene's ``[rotor]`` table.
 
     Keys: ``hub_radius_m``, ``blades`` (N), ``thickness_m``, ``tip_radius_m``, ``axial_width_m``,
-    ``rpm`` (required); ``axial_centers_m`` (N blade centres along x, m; default: pitch 1.5 widths,
+    ``rpm`` (required); ``ramp_s`` and ``rpm_start`` (a start-up ramp at constant angular
+    acceleration from ``rpm_start``, default 0, to ``rpm`` over ``ramp_s`` seconds); ``axial_centers_m`` (N blade centres along x, m; default: pitch 1.5 widths,
     centred on x = 0, which staggers the reference rotor along its shaft) and ``angles_deg``
     (N angles at t = 0; default ``k * 360 / N``, i.e. 90 degrees apart for four blades).
 
@@ -341,6 +392,21 @@ def rotor_from_dict(table: Mapping[str, Any], section: str = "rotor") -> Rotor:
     if width <= 0.0:
         raise ValueError(f"axial_width_m = {width!r} in [{section}]: must be > 0")
     rpm = _number(table, "rpm", section)
+    ramp = _number(table, "ramp_s", section) if "ramp_s" in table else 0.0
+    if ramp < 0.0:
+        raise ValueError(f"ramp_s = {ramp!r} in [{section}]: must be >= 0 (seconds of start-up ramp; "
+                         f"0 = constant speed)")
+    rpm0 = rpm
+    if "rpm_start" in table:
+        rpm0 = _number(table, "rpm_start", section)
+        if ramp == 0.0:
+            raise ValueError(f"rpm_start = {rpm0!r} in [{section}]: needs a start-up ramp, set ramp_s > 0 "
+                             f"(or drop rpm_start)")
+        if not (0.0 <= rpm0 <= rpm or rpm <= rpm0 <= 0.0):
+            raise ValueError(f"rpm_start = {rpm0!r} in [{section}]: must lie between 0 and rpm ({rpm!r}) "
+                             f"inclusive: the ramp accelerates the rotor in the direction of rpm")
+    elif ramp > 0.0:
+        rpm0 = 0.0
     if "axial_centers_m" in table:
         centers = _number_list(table, "axial_centers_m", blades, section)
     else:
@@ -350,8 +416,9 @@ def rotor_from_dict(table: Mapping[str, Any], section: str = "rotor") -> Rotor:
     else:
         theta0 = 2.0 * np.pi * np.arange(blades) / blades
     n = np.ones(blades)
+    omega = 2.0 * math.pi * rpm / 60.0
     return Rotor(
-        omega_radps=2.0 * math.pi * rpm / 60.0,
+        omega_radps=omega,
         hub_radius_m=hub,
         theta0_rad=np.ascontiguousarray(theta0, dtype=np.float64),
         half_thickness_m=0.5 * thick * n,
@@ -359,6 +426,8 @@ def rotor_from_dict(table: Mapping[str, Any], section: str = "rotor") -> Rotor:
         tip_radius_m=tip * n,
         x_lo_m=np.ascontiguousarray(centers - 0.5 * width),
         x_hi_m=np.ascontiguousarray(centers + 0.5 * width),
+        alpha_radps2=(omega - 2.0 * math.pi * rpm0 / 60.0) / ramp if ramp > 0.0 else 0.0,
+        ramp_s=ramp,
     )
 
 

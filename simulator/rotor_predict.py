@@ -35,7 +35,9 @@ blade's tip corners plus R, again a quartic). Inside that window, conservative a
 3.5 steps 1-3, 5): at each point the gap ``h`` and its exact rate ``h'`` are known. The distance to a
 convex box is a convex function of the ball's blade-frame position ``q``, so along the flight
 ``h(t + d) >= h + h' d - A2 d**2 / 2`` with ``A2`` any bound on ``|q''|`` over the window,
-``A2 = g + 2 |Omega| |v_p|max + Omega**2 rho_max`` (gravity, Coriolis, centrifugal); the edge and corner
+``A2 = g + 2 |Omega| |v_p|max + Omega**2 rho_max + |alpha| rho_max`` (gravity, Coriolis, centrifugal, and
+the Euler term of a start-up ramp's angular acceleration ``alpha``, rad/s^2; ``|Omega|`` is its largest value
+on the ramp, the final speed); the edge and corner
 curvature only helps and needs no term of its own. The distance is also 1-Lipschitz, so
 ``|h'| <= V1 = |v|max + |Omega| rho_max``. No contact happens before the positive root of that parabola,
 nor before ``h / V1``; while the closest feature stays one face, the face coordinate's own acceleration
@@ -57,7 +59,7 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
-from simulator.rotor_geometry import FEATURE_HUB, blade_root_s, box_signed_distance
+from simulator.rotor_geometry import FEATURE_HUB, blade_root_s, box_signed_distance, rotor_angle, rotor_turn
 
 
 class Status(IntEnum):
@@ -315,7 +317,8 @@ def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x
 
 
 @njit(cache=True)
-def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi):
+def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi,
+               alpha, t_ramp, t0):
     """Gap h, its rate h', distance d, feature, blade-frame normal and local kinematics at tau."""
     px = r0[0] + v0[0] * tau
     py = r0[1] + v0[1] * tau
@@ -323,7 +326,8 @@ def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_
     vx = v0[0]
     vy = v0[1]
     vz = v0[2] - g * tau
-    th = phase0 + omega * tau
+    th = phase0 + rotor_turn(omega, alpha, t_ramp, t0, tau)
+    omega = omega - alpha * (t_ramp - min(t0 + tau, t_ramp))  # the speed at t0 + tau
     c = math.cos(th)
     sn = math.sin(th)
     s = py * c + pz * sn
@@ -362,13 +366,14 @@ def _safe_step(h, hd, a2):
 
 @njit(cache=True)
 def _face_step(h, hd, feat, xb, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel, half_thickness, s_lo,
-               tip_radius, x_lo, x_hi):
+               tip_radius, x_lo, x_hi, aa):
     """Safe step from the tighter bound that holds while the closest feature stays one face.
 
     In a face region the gap is that blade coordinate itself, so only its own acceleration counts:
     zero along x, and for s and w the gravity part follows the blade angle while the centrifugal
     part of w scales with |w|, not with the radius. This holds while the other two coordinates
-    cannot reach the ends of their ranges, which sets the window. Returns 0 elsewhere.
+    cannot reach the ends of their ranges, which sets the window. An angular acceleration ``aa``
+    (rad/s^2, absolute) adds its Euler term ``aa |w|`` to s'' and ``aa |s|`` to w''. Returns 0 elsewhere.
     """
     ix = feat // 9 - 1
     i_s = (feat // 3) % 3 - 1
@@ -392,15 +397,16 @@ def _face_step(h, hd, feat, xb, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel, ha
         a2 = 0.0  # axial motion is free flight: x'' = 0
     elif i_s != 0:
         a2 = g * min(1.0, abs(sn) + aw * wf) + 2.0 * aw * vp_max + aw * aw * (
-            rho + vp * wf + 0.5 * g * wf * wf)
+            rho + vp * wf + 0.5 * g * wf * wf) + aa * (abs(wb) + v1f * wf)
     else:
-        a2 = g * min(1.0, abs(c) + aw * wf) + 2.0 * aw * vp_max + aw * aw * (abs(wb) + v1f * wf)
+        a2 = g * min(1.0, abs(c) + aw * wf) + 2.0 * aw * vp_max + aw * aw * (abs(wb) + v1f * wf) + aa * (
+            rho + vp * wf + 0.5 * g * wf * wf)
     return min(_safe_step(h, hd, a2), wf)
 
 
 @njit(cache=True)
 def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius,
-                  tip_radius, x_lo, x_hi, out):
+                  tip_radius, x_lo, x_hi, out, alpha=0.0, t_ramp=0.0):
     """Earliest approaching contact of the ball with one turning blade on [t0, t_hi].
 
     Parameters
@@ -412,13 +418,16 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     radius, g : float
         Ball radius (m); gravity (m/s^2) along -z.
     omega : float
-        Rotor speed about +x (rad/s).
+        Rotor speed about +x (rad/s); with a ramp, the speed at its end.
     theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi : float
         The blade (rad, m): angle at t = 0 and box extent, as in :class:`~simulator.rotor_geometry.Rotor`.
     out : ndarray, (OUT_SIZE,)
         Filled on a hit (blade index left to the caller) or with the recheck time;
         ``out[OUT_ITER]`` is incremented by the steps spent, ``out[OUT_SEARCHED]`` by 1 if the blade
         survived the cheap rejection.
+    alpha, t_ramp : float
+        Start-up ramp: angular acceleration (rad/s^2) until ``t_ramp`` (s); the blade angle is
+        ``theta0 + rotor_angle(omega, alpha, t_ramp, t)``. Default: constant speed.
 
     Returns
     -------
@@ -432,15 +441,16 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     if tau < 0.0:
         return STATUS_NONE
     out[OUT_SEARCHED] += 1.0
-    phase0 = theta0 + omega * t0
+    phase0 = theta0 + rotor_angle(omega, alpha, t_ramp, t0)
     phase0 -= 2.0 * math.pi * math.floor(phase0 / (2.0 * math.pi))
     s_lo = blade_root_s(half_thickness, root_radius)
-    aw = abs(omega)
+    aw = max(abs(omega), abs(omega - alpha * t_ramp))  # the largest speed, at one end of the ramp
     h_tol = H_TOL_REL * radius
     step_prev = 0.0
     for it in range(MAX_ITER):
         h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz, sb, wb = _blade_gap(
-            r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi)
+            r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi,
+            alpha, t_ramp, t0)
         if h < -0.5 * radius:
             out[OUT_T] = t0 + tau
             out[OUT_ITER] += it + 1
@@ -465,7 +475,9 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
         # Bounds over the window [tau, tau + win]. The distance to a convex box is a convex
         # function of the blade-frame position q, so h(tau + t) >= h + h' t - a2 t^2 / 2 with a2 any
         # bound on |q''| (the curvature of the distance only helps); |q''| <= g + 2 Omega |v_p| +
-        # Omega^2 rho in the turning frame. Also |h'| <= v1 (the distance is 1-Lipschitz).
+        # Omega^2 rho (+ |alpha| rho on a ramp) in the turning frame. Also |h'| <= v1 (the distance
+        # is 1-Lipschitz).
+        aa = abs(alpha) if t0 + tau < t_ramp else 0.0
         vz = v0[2] - g * tau
         vp = math.hypot(v0[1], vz)
         vv = math.hypot(v0[0], vp)
@@ -473,7 +485,7 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
         vrel = vv + aw * rho
         win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
         v1 = _v1_bound(vv, vp, rho, g, aw, win)
-        a2 = g + 2.0 * aw * (vp + g * win) + aw * aw * (rho + vp * win + 0.5 * g * win * win)
+        a2 = g + 2.0 * aw * (vp + g * win) + (aw * aw + aa) * (rho + vp * win + 0.5 * g * win * win)
         # Touching within round-off and not approaching: allow the gap to fall by half the contact
         # tolerance below min(h, 0) before looking again (a tangential touch otherwise stalls).
         h_eff = h if h > h_tol else max(h, 0.0) + 0.5 * h_tol
@@ -481,7 +493,7 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
         if h > 0.0:
             step = max(step, min(h / v1, win))
         step = max(step, _face_step(h_eff, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
-                                    half_thickness, s_lo, tip_radius, x_lo, x_hi))
+                                    half_thickness, s_lo, tip_radius, x_lo, x_hi, aa))
         floor = FLOOR_REL * radius / v1
         if step < floor:
             step = floor
@@ -499,7 +511,7 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
 
 @njit(cache=True)
 def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_thickness,
-                  root_radius, tip_radius, x_lo, x_hi, out):
+                  root_radius, tip_radius, x_lo, x_hi, out, alpha=0.0, t_ramp=0.0):
     """Earliest approaching contact of the ball with the hub or any blade on [t0, t_hi].
 
     Parameters
@@ -514,6 +526,8 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
         The blades, as in :class:`~simulator.rotor_geometry.Rotor` (rad, m).
     out : ndarray, (OUT_SIZE,)
         Result (see module docstring); ``out[OUT_ITER]`` and ``out[OUT_SEARCHED]`` are reset here.
+    alpha, t_ramp : float
+        Start-up ramp (rad/s^2, s), as in :func:`predict_blade`; ``omega`` is then the final speed.
 
     Returns
     -------
@@ -529,7 +543,7 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
         tmp[OUT_ITER] = 0.0
         tmp[OUT_SEARCHED] = 0.0
         st = predict_blade(r0, v0, t0, t_best, radius, g, omega, theta0[k], half_thickness[k],
-                           root_radius[k], tip_radius[k], x_lo[k], x_hi[k], tmp)
+                           root_radius[k], tip_radius[k], x_lo[k], x_hi[k], tmp, alpha, t_ramp)
         out[OUT_ITER] += tmp[OUT_ITER]
         out[OUT_SEARCHED] += tmp[OUT_SEARCHED]
         if st == STATUS_NONE:
@@ -559,5 +573,6 @@ def predict_rotor_contact(rotor, r0, v0, t0, t_hi, radius, g=9.81):
     st = predict_rotor(np.asarray(r0, dtype=np.float64), np.asarray(v0, dtype=np.float64),
                        float(t0), float(t_hi), float(radius), float(g), float(rotor.omega_radps),
                        float(rotor.hub_radius_m), rotor.theta0_rad, rotor.half_thickness_m,
-                       rotor.root_radius_m, rotor.tip_radius_m, rotor.x_lo_m, rotor.x_hi_m, out)
+                       rotor.root_radius_m, rotor.tip_radius_m, rotor.x_lo_m, rotor.x_hi_m, out,
+                       float(rotor.alpha_radps2), float(rotor.ramp_s))
     return Status(st), out

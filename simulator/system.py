@@ -202,11 +202,11 @@ class System:
             st_shift=np.zeros((27, 3)),
         )
         walls = list(walls)
-        rot_prm = np.zeros(3)
+        rot_prm = np.zeros(5)
         rot_bl = np.zeros((6, 0))
         self.rotor = rotor
         if rotor is not None:
-            rot_prm[:] = (rotor.omega_radps, rotor.hub_radius_m, len(walls))
+            rot_prm[:] = (rotor.omega_radps, rotor.hub_radius_m, len(walls), rotor.alpha_radps2, rotor.ramp_s)
             rot_bl = np.ascontiguousarray(np.vstack([rotor.theta0_rad, rotor.half_thickness_m, rotor.root_radius_m,
                                                      rotor.tip_radius_m, rotor.x_lo_m, rotor.x_hi_m]), dtype=np.float64)
             walls.append((WallKind.ROTOR, Contact.BALL_ROTOR, ()))

@@ -25,7 +25,8 @@ import numpy as np
 from numba import njit
 
 from simulator.rotor_geometry import (
-    blade_root_s, blade_signed_distance, hub_signed_distance, rotor_from_dict, REFERENCE_ROTOR)
+    blade_root_s, blade_signed_distance, hub_signed_distance, rotor_angle, rotor_from_dict, rotor_speed,
+    REFERENCE_ROTOR)
 from simulator.rotor_predict import (
     H_TOL_REL, OUT_BLADE, OUT_C, OUT_N, OUT_SIZE, OUT_T, STATUS_HIT, STATUS_NONE, STATUS_RECHECK, predict_rotor)
 
@@ -44,6 +45,10 @@ ROTORS = {
     "reverse_3blades": {**REFERENCE_ROTOR, "blades": 3, "rpm": -800.0, "angles_deg": [10.0, 130.0, 250.0],
                         "axial_centers_m": [-0.04, 0.0, 0.04], "axial_width_m": 0.03},
     "still": {**REFERENCE_ROTOR, "rpm": 0.0},
+    # start-up ramps (flights start at 0 .. 0.2 s, so on the ramp and after it)
+    "ramp_from_rest_1300rpm": {**REFERENCE_ROTOR, "ramp_s": 0.1},
+    "ramp_600_to_3000rpm": {**REFERENCE_ROTOR, "rpm": 3000.0, "rpm_start": 600.0, "ramp_s": 0.12},
+    "ramp_reverse_thin": {**REFERENCE_ROTOR, "rpm": -2000.0, "thickness_m": 0.001, "ramp_s": 0.05},
 }
 
 NRES = 10
@@ -56,8 +61,11 @@ N_KINDS = 5
 
 
 def rotor_arrays(table):
+    """The rotor as the oracle's arguments; the first is its motion ``kin = (omega, alpha, ramp_s)``
+    (final speed rad/s, ramp acceleration rad/s^2, ramp end s: :func:`rotor_angle`)."""
     r = rotor_from_dict(table)
-    return (r.omega_radps, r.hub_radius_m, r.theta0_rad, r.half_thickness_m, r.root_radius_m,
+    return (np.array([r.omega_radps, r.alpha_radps2, r.ramp_s]), r.hub_radius_m, r.theta0_rad,
+            r.half_thickness_m, r.root_radius_m,
             r.tip_radius_m, r.x_lo_m, r.x_hi_m)
 
 
@@ -72,7 +80,8 @@ def part_gap(part, r0, v0, t0, t, g, radius, omega, hub_r, th0, hb, rr, rt, xlo,
     pz = r0[2] + v0[2] * tau - 0.5 * g * tau * tau
     if part < 0:
         return hub_signed_distance(py, pz, hub_r) - radius
-    d, nx, ny, nz, f = blade_signed_distance(px, py, pz, th0[part] + omega * t, hb[part], rr[part],
+    d, nx, ny, nz, f = blade_signed_distance(px, py, pz, th0[part] + rotor_angle(omega[0], omega[1], omega[2], t),
+                                             hb[part], rr[part],
                                              rt[part], xlo[part], xhi[part])
     return d - radius
 
@@ -104,7 +113,8 @@ def oracle_min_gap(r0, v0, t0, t_end, g, radius, omega, hub_r, th0, hb, rr, rt, 
     span = max(t_end - t0, 0.0)
     vmax = math.sqrt(v0[0] ** 2 + v0[1] ** 2 + v0[2] ** 2) + g * span
     rho_max = math.hypot(r0[1], r0[2]) + math.hypot(v0[1], v0[2]) * span + 0.5 * g * span * span
-    vrel = vmax + abs(omega) * rho_max + 1e-12
+    om_max = max(abs(omega[0]), abs(omega[0] - omega[1] * omega[2]))  # the ramp's end or start
+    vrel = vmax + om_max * rho_max + 1e-12
     n = int(math.ceil(span * vrel / (RES_REL * radius))) + 1
     best = np.inf
     best_part = -2
@@ -154,7 +164,8 @@ def check_flights(r0s, v0s, t0s, this, g, radius, omega, hub_r, th0, hb, rr, rt,
         v0 = v0s[i]
         t0 = t0s[i]
         t_hi = this[i]
-        st = predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_r, th0, hb, rr, rt, xlo, xhi, out)
+        st = predict_rotor(r0, v0, t0, t_hi, radius, g, omega[0], hub_r, th0, hb, rr, rt, xlo, xhi, out,
+                           omega[1], omega[2])
         res[i, 0] = st
         if st == STATUS_HIT or st == STATUS_RECHECK:
             tp = out[OUT_T] + t_shift
@@ -175,7 +186,7 @@ def check_flights(r0s, v0s, t0s, this, g, radius, omega, hub_r, th0, hb, rr, rt,
             hb2 = part_gap(part, r0, v0, t0, tp + eps, g, radius, omega, hub_r, th0, hb, rr, rt, xlo, xhi)
             res[i, 5] = (hb2 - ha) / (2.0 * eps)
             # round-off of a gap evaluated at time tp (the blade angle omega t carries |t| ulps)
-            noise = 1e-15 * (abs(tp) * (abs(omega) * 0.1 + vv) + 0.1)
+            noise = 1e-15 * (abs(tp) * (abs(omega[0]) * 0.1 + vv) + 0.1)
             res[i, 9] = 1e-6 + 2.0 * noise / eps
             # geometric normal at tp
             tau = tp - t0
@@ -186,7 +197,9 @@ def check_flights(r0s, v0s, t0s, this, g, radius, omega, hub_r, th0, hb, rr, rt,
                 rho = math.hypot(py, pz)
                 nx, ny, nz = 0.0, py / rho, pz / rho
             else:
-                d, nx, ny, nz, f = blade_signed_distance(px, py, pz, th0[part] + omega * tp, hb[part],
+                d, nx, ny, nz, f = blade_signed_distance(px, py, pz,
+                                                         th0[part] + rotor_angle(omega[0], omega[1], omega[2], tp),
+                                                         hb[part],
                                                          rr[part], rt[part], xlo[part], xhi[part])
             res[i, 6] = 1.0 - (nx * out[OUT_N] + ny * out[OUT_N + 1] + nz * out[OUT_N + 2])
             # the contact point is r - R n
@@ -344,13 +357,14 @@ def _build_flights(u, kinds, t_offset, radius, omega, hub_r, th0, hb, rr, rt, xl
             vx -= vn * nx
             vs -= vn * ns
             vw -= vn * nw
-        th = th0[k] + omega * t_ref
+        th = th0[k] + rotor_angle(omega[0], omega[1], omega[2], t_ref)
+        om = rotor_speed(omega[0], omega[1], omega[2], t_ref)
         c, sn = math.cos(th), math.sin(th)
         py = qs * c - qw * sn
         pz = qs * sn + qw * c
         # lab velocity = blade-frame velocity rotated + Omega x r
-        vy = vs * c - vw * sn - omega * pz
-        vz = vs * sn + vw * c + omega * py
+        vy = vs * c - vw * sn - om * pz
+        vz = vs * sn + vw * c + om * py
         if kind == KIND_GRAZE:
             back = horizon * uu[12]
             # back-propagate the parabola to t0 = t_ref - back

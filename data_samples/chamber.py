@@ -254,6 +254,10 @@ def options_from_run(run_dir) -> dict:
     if not rotor:
         out.update(hub_radius_m=0.0, n_blades=0)
         return out
+    if float(rotor.get("ramp_s", 0.0)) > 0.0:
+        raise ValueError(f"--tracks {run_dir}: the run's rotor has a start-up ramp (ramp_s = "
+                         f"{rotor['ramp_s']!r}); the chamber renderer draws blades turning at constant "
+                         f"speed only, so it would show them at the wrong angles (render a run without ramp_s)")
     keys = {"hub_radius_m": "hub_radius_m", "blades": "n_blades",
             "thickness_m": "blade_thickness_m", "tip_radius_m": "tip_radius_m",
             "axial_width_m": "blade_width_m", "rpm": "rpm", "axial_centers_m": "blade_centers_m",

@@ -17,7 +17,8 @@ Keys (tables and their keys; units are in the names)::
     [plate]    z_m (height of the plate surface)
     [drum]     radius_m, length_m (axis = x, end walls at x = -+ length/2)
     [rotor]    mill only: hub_radius_m, blades, thickness_m, tip_radius_m, axial_width_m, rpm,
-               optional axial_centers_m, angles_deg (see simulator.rotor_geometry.rotor_from_dict)
+               optional axial_centers_m, angles_deg, and a start-up ramp ramp_s (s, default 0:
+               constant speed), rpm_start (default 0) (see simulator.rotor_geometry.rotor_from_dict)
     [gravity]  g_mps2 (along -z)
     [contact.PAIR] for PAIR in ball_ball, ball_wall, ball_plate, ball_drum, ball_rotor:
                e_n = number | {curve = "file.json", extrapolation = ...} | {model = NAME, ...params}

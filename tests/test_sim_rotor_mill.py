@@ -181,3 +181,125 @@ def test_timeseries_reports_motor_power_from_the_rotor_work(tmp_path):
     om = 1300.0 * 2 * math.pi / 60.0
     np.testing.assert_allclose(ts["motor_torque_Nm"], ts["motor_power_W"] / om, rtol=1e-12)
     assert ts["wall_work_J"].iloc[-1] == pytest.approx(res.summary["energy"]["wall_work_J"], rel=1e-12)
+
+
+# --- start-up ramp ------------------------------------------------------------------------------
+
+RAMP_S = 0.05
+
+
+def test_ramped_mill_closes_its_ledger_and_never_overlaps():
+    sc = mill_scene(duration=0.06)
+    sc["rotor"] = dict(REFERENCE_ROTOR, ramp_s=RAMP_S, rpm_start=200.0)
+    check_mill(sc, 0.06)
+
+
+@pytest.mark.parametrize("resting", [False, True], ids=["free-no-gravity", "resting-under-gravity"])
+def test_a_ramped_blade_meets_a_ball_at_the_ramp_angle_and_kicks_it_at_the_ramp_speed(resting):
+    from simulator.engine import predict_all
+
+    e_n = 0.6
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, blades=1, angles_deg=[0.0], axial_centers_m=[0.0], ramp_s=0.2))
+    hb = rotor.half_thickness_m[0]
+    alpha = (1300.0 * 2 * math.pi / 60.0) / 0.2  # from rest: theta(t) = alpha t^2 / 2 on the ramp
+    y0, z0 = 0.030, 0.012  # ahead of the +w face of the blade lying along +y at t = 0
+    system = _single_ball_system([0.0, y0, z0], 9.81 if resting else 0.0, rotor, e_n)
+    if resting:  # a resting ball looks for the blade one turn ahead, although the rotor starts at rest
+        system.balls.resting[0] = 1
+        predict_all(system.balls, system.grid, system.sched, system.walls, system.rec, 0.0)
+    theta = brentq(lambda a: -y0 * math.sin(a) + z0 * math.cos(a) - (hb + R), 0.0, 1.0)
+    t_hit = math.sqrt(2.0 * theta / alpha)
+    assert t_hit < 0.2  # on the ramp
+    om_hit = alpha * t_hit
+    s = y0 * math.cos(theta) + z0 * math.sin(theta)
+    n = np.array([0.0, -math.sin(theta), math.cos(theta)])
+    t_end = t_hit + 1e-4
+    system.run_to(t_end)
+    log = system.event_log()
+    assert log["contact"].tolist() == [int(Contact.BALL_ROTOR)]
+    assert log["t_s"][0] == pytest.approx(t_hit, rel=1e-9, abs=1e-12)
+    assert log["gn_mps"][0] == pytest.approx(om_hit * s, rel=1e-9)
+    _, vel = system.snapshot(t_end, wrap=False)
+    v = vel[0] + np.array([0.0, 0.0, system.g * (t_end - t_hit)])
+    np.testing.assert_allclose(v, (1.0 + e_n) * om_hit * s * n, rtol=1e-9, atol=1e-12)
+
+
+def test_rotor_angle_and_speed_follow_the_ramp():
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, rpm=1200.0, rpm_start=300.0, ramp_s=0.5))
+    om0, om1 = 300.0 * 2 * math.pi / 60.0, 1200.0 * 2 * math.pi / 60.0
+    alpha = (om1 - om0) / 0.5
+    assert rotor.alpha_radps2 == pytest.approx(alpha, rel=1e-14)
+    for t in (0.0, 0.1, 0.37, 0.5):
+        assert rotor.angle(t) == pytest.approx(om0 * t + 0.5 * alpha * t * t, rel=1e-13, abs=1e-15)
+        assert rotor.speed(t) == pytest.approx(om0 + alpha * t, rel=1e-13)
+    th_end = om0 * 0.5 + 0.5 * alpha * 0.25
+    for t in (0.5, 0.8, 30.0):
+        assert rotor.angle(t) == pytest.approx(th_end + om1 * (t - 0.5), rel=1e-13)
+        assert rotor.speed(t) == om1
+    assert rotor.blade_angle(1, 0.2) == pytest.approx(rotor.theta0_rad[1] + rotor.angle(0.2), rel=1e-15)
+    still = rotor_from_dict(dict(REFERENCE_ROTOR))
+    assert still.angle(7.3) == still.omega_radps * 7.3  # no ramp: exactly omega t, as before ramps existed
+
+
+def test_timeseries_motor_power_torque_and_speed_follow_the_ramp(tmp_path):
+    import pandas as pd
+
+    sc = mill_scene(count=150, duration=0.1)
+    sc["rotor"] = dict(REFERENCE_ROTOR, ramp_s=RAMP_S)
+    sc["output"] = {"histogram_interval_s": 0.01}
+    res = simulate(sc, tmp_path / "run", progress=False)
+    assert abs(res.summary["energy"]["balance_residual_J"]) < 1e-9 * res.summary["energy"]["wall_work_J"]
+    ts = pd.read_csv(tmp_path / "run" / "timeseries.csv")
+    t = ts["t_s"].to_numpy()
+    om1 = 1300.0 * 2 * math.pi / 60.0
+    alpha = om1 / RAMP_S
+    np.testing.assert_allclose(ts["rotor_rpm"], 1300.0 * np.minimum(t / RAMP_S, 1.0), rtol=1e-12)
+    tt = np.concatenate([[0.0], t])
+    theta = np.where(tt < RAMP_S, 0.5 * alpha * tt**2, 0.5 * alpha * RAMP_S**2 + om1 * (tt - RAMP_S))
+    w = np.concatenate([[0.0], ts["wall_work_J"].to_numpy()])
+    np.testing.assert_allclose(ts["motor_power_W"], np.diff(w) / np.diff(tt), rtol=1e-12)
+    np.testing.assert_allclose(ts["motor_torque_Nm"], np.diff(w) / np.diff(theta), rtol=1e-9)
+    # the motor draws more as the rotor speeds up (0.26 W in the first interval, 30 W at full speed)
+    p = ts["motor_power_W"].to_numpy()
+    assert np.all(np.diff(p[t <= RAMP_S + 1e-9]) > 0.0)
+    assert p[0] < 0.1 * p[t > RAMP_S + 0.01].mean()
+
+
+@pytest.mark.parametrize("keys, words", [
+    ({"ramp_s": -0.5}, ["ramp_s = -0.5", ">= 0"]),
+    ({"ramp_s": "slow"}, ["ramp_s = 'slow'", "finite number"]),
+    ({"ramp_s": float("inf")}, ["ramp_s = inf", "finite number"]),
+    ({"rpm_start": 100.0}, ["rpm_start = 100.0", "ramp_s > 0"]),
+    ({"ramp_s": 0.5, "rpm_start": 2000.0}, ["rpm_start = 2000.0", "between 0 and rpm (1300.0)"]),
+    ({"ramp_s": 0.5, "rpm_start": -100.0}, ["rpm_start = -100.0", "between 0 and rpm"]),
+    ({"ramp_s": 0.5, "rpm": -1300.0, "rpm_start": 100.0}, ["rpm_start = 100.0", "between 0 and rpm (-1300.0)"]),
+    ({"ramp_time": 0.5}, ["unknown key 'ramp_time'", "ramp_s", "rpm_start"]),
+])
+def test_ramp_keys_are_validated_with_actionable_errors(keys, words):
+    with pytest.raises(ValueError) as exc:
+        load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, **keys)})
+    for w in words:
+        assert w in str(exc.value), (w, str(exc.value))
+
+
+def test_ramp_keys_are_accepted():
+    for keys in ({"ramp_s": 0.0}, {"ramp_s": 0.5}, {"ramp_s": 0.5, "rpm_start": 1300.0},
+                 {"ramp_s": 0.5, "rpm": -800.0, "rpm_start": -200.0}):
+        rot = rotor_from_dict(load_scene(mill_scene() | {"rotor": dict(REFERENCE_ROTOR, **keys)}).config["rotor"])
+        assert rot.speed(1.0) == rot.omega_radps
+    rot = rotor_from_dict(dict(REFERENCE_ROTOR, ramp_s=0.5))
+    assert rot.speed(0.0) == 0.0 and rot.ramp_s == 0.5  # from rest by default
+
+
+def test_shipped_ramp_scene_ramps_the_reference_mill_to_1300_rpm():
+    import pathlib
+
+    scenes = pathlib.Path(__file__).resolve().parents[1] / "scenes"
+    ramp = load_scene(scenes / "reference_mill_ramp.toml")
+    ref = load_scene(scenes / "reference_mill.toml")
+    rot = rotor_from_dict(ramp.config["rotor"])
+    assert rot.ramp_s == 0.5 and rot.speed(0.0) == 0.0
+    assert rot.speed(0.5) == pytest.approx(1300.0 * 2 * math.pi / 60.0)
+    # otherwise the reference mill
+    assert {k: v for k, v in ramp.config.items() if k not in ("rotor", "scene")} == \
+        {k: v for k, v in ref.config.items() if k not in ("rotor", "scene")}

@@ -46,16 +46,24 @@ Collapse and rest (physics.md 4)
   is in on to the other, with the push's start time, so a push reaches through
   a chain of touching balls for ``tc`` (the whole chain when it is touched at
   one instant). A ball in a push is held between a moving blade and what lies
-  ahead of it: it is never put to rest, and a resting ball it hits is woken
-  however soft the hit (the blade moves it, through the chain, instead of
-  meeting a frozen sphere). Without this, a ball under a slow blade's tip,
-  kicked off the blade at ``v_rest``, bounced softly off a resting ball, was put
-  to rest, and the blade found it again at the same instant: an endless cycle
-  of zero-length events (rotor work booked, then removed as rest losses). A
-  push changes no velocity itself: its energy is the blade's work
-  (``L_WALL_WORK``) and the contacts' dissipation, booked as for any contact;
-  a push expires ``tc`` after the blade contact that started it, so the rest
-  rule applies again once the blade has passed.
+  ahead of it: it wakes a resting ball it hits however soft the hit (above
+  ``PUSH_WAKE_REL * v_wake``: a touch at round-off speed is no hit), so the
+  blade moves the bed through the chain instead of meeting frozen spheres; and
+  of the rest rules only the jam rule applies to it (it rests only when it
+  hardly moves at all, below ``v_rest``), so a chain does not freeze at the
+  instant it is pushed. Without pushes, a ball under a slow blade's tip,
+  kicked off the blade at ``v_rest``, bounced softly off a resting ball, was
+  put to rest, and the blade found it again at the same instant: an endless
+  cycle of zero-length events (rotor work booked, then removed as rest
+  losses). Without the two limits, a pushed ball touching the drum and a ball
+  at round-off speed bounced between them for ever, or woke a resting ball
+  that the drum put to rest again at once. A push changes no velocity itself:
+  its energy is the blade's work (``L_WALL_WORK``) and the contacts'
+  dissipation and rest losses, booked as for any contact; it expires ``tc``
+  after the blade contact that started it. Bounded in practice, not by proof:
+  the largest burst of collisions at one instant in the stress runs is a few
+  hundred (a chain through the bed); a true jam (balls that fit nowhere
+  between a blade and the drum) would still not end.
 * Hops: a ball that is not put to rest but rebounds from a curved fixed surface
   (drum, resting ball) slower than ``v_rest`` has its velocity turned towards
   the normal until the rebound is ``v_rest``, at unchanged speed (no energy
@@ -136,6 +144,9 @@ from simulator.predict import (
 from simulator.response import ball_ball, ball_wall
 
 INF = np.inf
+#: A ball in a blade push wakes a resting ball it hits at a normal speed above this fraction of
+#: ``v_wake`` (touches at round-off speed, ~1e-16 m/s, leave it resting)
+PUSH_WAKE_REL = 1e-6
 _M_CONSTANT = int(ModelId.CONSTANT)
 
 
@@ -782,8 +793,11 @@ def put_to_rest(b, rec, i):
 
 
 @njit(cache=True, inline="always")
-def maybe_rest(b, rec, i, nx, ny, nz):
-    """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
+def maybe_rest(b, rec, i, nx, ny, nz, held):
+    """Put ``i`` to rest after an impact on a support if it rebounds too slowly.
+
+    ``held``: the ball is in a blade push, and only the jam rule applies (hardly moving at all).
+    """
     g = rec.prm[P_G]
     if g <= 0.0:
         return
@@ -792,7 +806,7 @@ def maybe_rest(b, rec, i, nx, ny, nz):
     if v2 < v_rest * v_rest:
         put_to_rest(b, rec, i)  # hardly moving against a fixed surface: held there (jams, corners)
         return
-    if nz <= rec.prm[P_COS_SUPPORT]:
+    if held or nz <= rec.prm[P_COS_SUPPORT]:
         return
     vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
     if vn < v_rest:
@@ -889,7 +903,7 @@ def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
     book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
     b.count[i] += 1
     b.last_t[i] = t
-    maybe_rest(b, rec, i, nx, ny, nz)
+    maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))
     hop(b, rec, i, nx, ny, nz)
     s.todo[0] = i
     s.todo[1] = j
@@ -919,7 +933,8 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     nwoken = 0
     if b.resting[j]:
         gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
-        if gn_in < rec.prm[P_V_WAKE] and not pushed(walls, rec, i, t):
+        v_wake = rec.prm[P_V_WAKE]
+        if gn_in < v_wake and not (gn_in > PUSH_WAKE_REL * v_wake and pushed(walls, rec, i, t)):
             return collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
         nwoken = wake(b, gr, s, rec, j, t)  # a ball in a blade push moves the resting one, however soft
     gx = b.vel[i, 0] - b.vel[j, 0]
@@ -952,7 +967,8 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     """Ball ``i`` hits the turning rotor (wall ``w``) at time ``t`` (s).
 
     The response is the moving-wall one of :func:`simulator.response.ball_wall` with the surface
-    velocity ``Omega x_hat x r_c`` at the contact point; its work ``W`` goes to ``L_WALL_WORK``.
+    velocity ``Omega(t) x_hat x r_c`` at the contact point (``Omega(t)`` follows a start-up ramp,
+    :func:`rotor_omega`); its work ``W`` goes to ``L_WALL_WORK``.
     A resting ball is woken first (with the resting balls on top of it). After a blade hit the
     ball leaves the blade at least at ``v_rest`` relative to the surface; the kinetic energy this
     adds is booked as rotor work, so the ledger stays closed. A blade hit starts a push (module
@@ -993,8 +1009,7 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     b.count[i] += 1
     b.last_t[i] = t
     if feat == FEATURE_HUB:
-        if not pushed(walls, rec, i, t):
-            maybe_rest(b, rec, i, nx, ny, nz)
+        maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))
         hop(b, rec, i, nx, ny, nz)
     else:
         walls.rot_push[i] = t  # a blade push starts (or starts again)
@@ -1039,8 +1054,7 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     book(rec, c, t, i, w, gn, e, gt, d)
     b.count[i] += 1
     b.last_t[i] = t
-    if not pushed(walls, rec, i, t):
-        maybe_rest(b, rec, i, nx, ny, nz)  # a ball a blade pushes against the wall is not at rest
+    maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))  # a pushed ball rests only when jammed
     if walls.kind[w] != WALL_PLANE:
         hop(b, rec, i, nx, ny, nz)
     s.todo[0] = i

@@ -62,12 +62,15 @@ def contact_positions(rotor):
     return np.array(out)
 
 
-def stress_scene(rpm, thickness, n_free=800, seed=5, duration=0.1, contact=True, e_t=None):
-    """A reference-like mill with ``n_free`` random balls plus (optionally) balls touching every blade at t = 0."""
+def stress_scene(rpm, thickness, n_free=800, seed=5, duration=0.1, contact=True, e_t=None, **ramp):
+    """A reference-like mill with ``n_free`` random balls plus (optionally) balls touching every blade at t = 0.
+
+    ``ramp``: ``ramp_s`` and ``rpm_start`` of the rotor (default: constant speed).
+    """
     from simulator import initial
     from simulator.driver import _rotor_clearance
 
-    rotor_tab = dict(REFERENCE_ROTOR, rpm=rpm, thickness_m=thickness)
+    rotor_tab = dict(REFERENCE_ROTOR, rpm=rpm, thickness_m=thickness, **ramp)
     rotor = rotor_from_dict(rotor_tab)
     rng = np.random.default_rng(seed)
     touch = contact_positions(rotor) if contact else np.zeros((0, 3))
@@ -162,6 +165,21 @@ def test_resting_balls_on_a_slow_thin_rotor_with_spin():
     # friction keeps spin, blades thinner than a ball radius turn slowly through a bed that settles on them
     sc, _ = stress_scene(120.0, 0.002, n_free=1500, duration=0.3, e_t=0.4)
     run_checked(sc, 0.3, n_slices=15)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rpm, ramp, t_end", [(1300.0, {"ramp_s": 2.0}, 0.4),
+                                               (3000.0, {"ramp_s": 0.1, "rpm_start": 100.0}, 0.3)],
+                         ids=["slow-ramp-from-rest", "100-to-3000rpm-in-0.1s"])
+def test_a_rotor_ramping_up_under_a_settling_bed(rpm, ramp, t_end):
+    # from rest to 1300 rpm in 2 s: 0 .. 260 rpm in the 0.4 s run, so a bed of ~1000 resting balls
+    # settles on blades that barely move and is pushed as they speed up (it stalled at t = 0.28 s
+    # while pushed balls could not rest at all, and at 0.22 s and 0.20 s while a push woke
+    # resting balls at round-off speeds); and a fast ramp with balls touching every blade
+    sc, n_touch = stress_scene(rpm, 0.002, n_free=1500, duration=t_end, e_t=0.4, **ramp)
+    system = run_checked(sc, t_end, n_slices=20)
+    assert system.rec.cnt[int(Contact.BALL_ROTOR)] > 2 * n_touch
+    assert system.rec.cnt[int(N_RESTS)] > 0
 
 
 @pytest.mark.slow

@@ -368,8 +368,8 @@ def _feature(walls, k, x, y, z, t):
         return d, 0.0, 0.0, 1.0, FEATURE_HUB
     bl = walls.rot_bl
     p = walls.rot_prm
-    return blade_signed_distance(x, y, z, bl[0, k] + rotor_angle(p[0], p[3], p[4], t), bl[1, k], bl[2, k], bl[3, k],
-                                 bl[4, k], bl[5, k])
+    return blade_signed_distance(x, y, z, bl[0, k] + rotor_angle(p[0], p[3], p[4], t), bl[1, k], bl[2, k],
+                                 bl[3, k], bl[4, k], bl[5, k])
 
 
 @njit(cache=True, inline="always")
@@ -972,8 +972,8 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     A resting ball is woken first (with the resting balls on top of it). After a blade hit the
     ball leaves the blade at least at ``v_rest`` relative to the surface; the kinetic energy this
     adds is booked as rotor work, so the ledger stays closed. A blade hit starts a push (module
-    docstring: the ball cannot rest while it lasts). A hub hit rests and hops like a drum hit
-    (the hub surface moves only tangentially).
+    docstring: while it lasts the ball wakes what it hits and rests only when jammed). A hub hit
+    rests and hops like a drum hit (the hub surface moves only tangentially).
     """
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]

@@ -5,9 +5,10 @@ Contract
 A rotor is a :class:`Rotor` of flat float64 arrays (one entry per blade) plus scalars. Blade ``k`` is a
 box in the frame that turns with it (physics.md 3.5). With the blade angle
 ``theta_k(t) = theta0_k + Theta(t)`` (:func:`rotor_angle`: ``omega * t`` at constant speed; with a
-start-up ramp ``omega0 t + alpha t**2 / 2`` up to the ramp's end, linear after) and the unit vectors ``s_hat = (cos theta, sin theta)`` (radial,
-along the blade) and ``w_hat = (-sin theta, cos theta)`` (blade normal) in the y-z plane, a lab point
-``(x, y, z)`` has blade coordinates ``x``, ``s = (y, z) . s_hat``, ``w = (y, z) . w_hat`` and the blade is
+start-up ramp ``omega0 t + alpha t**2 / 2`` up to the ramp's end, linear after) and the unit
+vectors ``s_hat = (cos theta, sin theta)`` (radial, along the blade) and
+``w_hat = (-sin theta, cos theta)`` (blade normal) in the y-z plane, a lab point ``(x, y, z)`` has
+blade coordinates ``x``, ``s = (y, z) . s_hat``, ``w = (y, z) . w_hat`` and the blade is
 ``x_lo <= x <= x_hi``, ``s_root <= s <= r_tip``, ``|w| <= h_b``.
 
 The root end ``s_root = sqrt(r_hub**2 - h_b**2)`` lies inside the hub, so the blade meets the hub in a
@@ -355,9 +356,10 @@ def rotor_from_dict(table: Mapping[str, Any], section: str = "rotor") -> Rotor:
 
     Keys: ``hub_radius_m``, ``blades`` (N), ``thickness_m``, ``tip_radius_m``, ``axial_width_m``,
     ``rpm`` (required); ``ramp_s`` and ``rpm_start`` (a start-up ramp at constant angular
-    acceleration from ``rpm_start``, default 0, to ``rpm`` over ``ramp_s`` seconds); ``axial_centers_m`` (N blade centres along x, m; default: pitch 1.5 widths,
-    centred on x = 0, which staggers the reference rotor along its shaft) and ``angles_deg``
-    (N angles at t = 0; default ``k * 360 / N``, i.e. 90 degrees apart for four blades).
+    acceleration from ``rpm_start``, default 0, to ``rpm`` over ``ramp_s`` seconds);
+    ``axial_centers_m`` (N blade centres along x, m; default: pitch 1.5 widths, centred on x = 0,
+    which staggers the reference rotor along its shaft) and ``angles_deg`` (N angles at t = 0;
+    default ``k * 360 / N``, i.e. 90 degrees apart for four blades).
 
     Raises
     ------

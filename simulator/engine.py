@@ -41,6 +41,29 @@ Collapse and rest (physics.md 4)
   ball touching it from above, recursively) when hit with a normal speed of at
   least ``v_wake``; softer hits bounce off it as off a fixed sphere. This ends
   Zeno bouncing in a bounded number of events.
+* Blade pushes: a blade contact starts a *push* of the ball it hits (its start
+  time in ``walls.rot_push``); a ball-ball collision passes a push either ball
+  is in on to the other, with the push's start time, so a push reaches through
+  a chain of touching balls for ``tc`` (the whole chain when it is touched at
+  one instant). A ball in a push is held between a moving blade and what lies
+  ahead of it: it wakes a resting ball it hits however soft the hit (above
+  ``PUSH_WAKE_REL * v_wake``: a touch at round-off speed is no hit), so the
+  blade moves the bed through the chain instead of meeting frozen spheres; and
+  of the rest rules only the jam rule applies to it (it rests only when it
+  hardly moves at all, below ``v_rest``), so a chain does not freeze at the
+  instant it is pushed. Without pushes, a ball under a slow blade's tip,
+  kicked off the blade at ``v_rest``, bounced softly off a resting ball, was
+  put to rest, and the blade found it again at the same instant: an endless
+  cycle of zero-length events (rotor work booked, then removed as rest
+  losses). Without the two limits, a pushed ball touching the drum and a ball
+  at round-off speed bounced between them for ever, or woke a resting ball
+  that the drum put to rest again at once. A push changes no velocity itself:
+  its energy is the blade's work (``L_WALL_WORK``) and the contacts'
+  dissipation and rest losses, booked as for any contact; it expires ``tc``
+  after the blade contact that started it. Bounded in practice, not by proof:
+  the largest burst of collisions at one instant in the stress runs is a few
+  hundred (a chain through the bed); a true jam (balls that fit nowhere
+  between a blade and the drum) would still not end.
 * Hops: a ball that is not put to rest but rebounds from a curved fixed surface
   (drum, resting ball) slower than ``v_rest`` has its velocity turned towards
   the normal until the rebound is ``v_rest``, at unchanged speed (no energy
@@ -103,7 +126,13 @@ from simulator.kinds import (
     WALL_PLANE,
     WALL_ROTOR,
 )
-from simulator.rotor_geometry import FEATURE_HUB, blade_signed_distance, hub_signed_distance
+from simulator.rotor_geometry import (
+    FEATURE_HUB,
+    blade_signed_distance,
+    hub_signed_distance,
+    rotor_angle,
+    rotor_speed,
+)
 from simulator.rotor_predict import OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERLAP, predict_rotor
 from simulator.predict import (
     boundary_time,
@@ -115,6 +144,9 @@ from simulator.predict import (
 from simulator.response import ball_ball, ball_wall
 
 INF = np.inf
+#: A ball in a blade push wakes a resting ball it hits at a normal speed above this fraction of
+#: ``v_wake`` (touches at round-off speed, ~1e-16 m/s, leave it resting)
+PUSH_WAKE_REL = 1e-6
 _M_CONSTANT = int(ModelId.CONSTANT)
 
 
@@ -158,11 +190,13 @@ class Walls(NamedTuple):
     kind: np.ndarray  #: (W,) int64 ``kinds.WallKind``
     contact: np.ndarray  #: (W,) int64 ``kinds.Contact`` for laws and ledger
     par: np.ndarray  #: (W, 4) geometry (see ``kinds.WallKind``)
-    rot_prm: np.ndarray  #: (3,) rotor speed about +x (rad/s), hub radius (m), index of the rotor wall
+    rot_prm: np.ndarray  #: (5,) final rotor speed about +x (rad/s), hub radius (m), index of the rotor wall,
+    #: start-up ramp: angular acceleration (rad/s^2) and its end (s), see ``rotor_geometry.rotor_angle``
     rot_bl: np.ndarray  #: (6, NB) per blade: theta0 (rad), half thickness, root, tip radius, x_lo, x_hi (m)
     rot_out: np.ndarray  #: (OUT_SIZE,) scratch of the rotor prediction
     rot_r: np.ndarray  #: (3,) scratch: ball centre, m
     rot_v: np.ndarray  #: (3,) scratch: ball velocity, m/s
+    rot_push: np.ndarray  #: (N,) start of the blade push each ball is in, s (-inf: none); (0,) without a rotor
 
 
 class Laws(NamedTuple):
@@ -289,7 +323,7 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     bl = walls.rot_bl
     out = walls.rot_out
     st = predict_rotor(r, v, t, t + hor, radius, g, walls.rot_prm[0], walls.rot_prm[1], bl[0], bl[1],
-                       bl[2], bl[3], bl[4], bl[5], out)
+                       bl[2], bl[3], bl[4], bl[5], out, walls.rot_prm[3], walls.rot_prm[4])
     if st == STATUS_NONE:
         return INF, K_NONE
     if st == STATUS_HIT:
@@ -297,6 +331,30 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     if st == STATUS_OVERLAP:
         return 0.0, K_WALL  # deep inside a blade: pushed out now (booked as overlap)
     return max(out[OUT_T] - t, 0.0), K_RECHECK
+
+
+@njit(cache=True, inline="always")
+def rotor_omega(walls, t):
+    """Rotor speed about +x (rad/s) at time ``t`` (s), on or after the start-up ramp."""
+    p = walls.rot_prm
+    return rotor_speed(p[0], p[3], p[4], t)
+
+
+@njit(cache=True, inline="always")
+def turn_time(walls, t, turns):
+    """Time (s) from ``t`` (s) until the rotor has made ``turns`` more turns; 0 if it never does."""
+    p = walls.rot_prm
+    phi = 2.0 * np.pi * turns
+    om = abs(p[0])
+    aa = abs(p[3])
+    left = p[4] - t  # time left on the ramp
+    if left > 0.0 and aa > 0.0:
+        w0 = abs(rotor_speed(p[0], p[3], p[4], t))
+        on_ramp = (w0 + 0.5 * aa * left) * left  # turned by the ramp's end
+        if on_ramp >= phi:
+            return 2.0 * phi / (w0 + np.sqrt(w0 * w0 + 2.0 * aa * phi))
+        return left + (phi - on_ramp) / om
+    return 2.0 * np.pi / om * turns if om > 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -309,8 +367,9 @@ def _feature(walls, k, x, y, z, t):
             return d, 0.0, y / rho, z / rho, FEATURE_HUB
         return d, 0.0, 0.0, 1.0, FEATURE_HUB
     bl = walls.rot_bl
-    return blade_signed_distance(x, y, z, bl[0, k] + walls.rot_prm[0] * t, bl[1, k], bl[2, k], bl[3, k],
-                                 bl[4, k], bl[5, k])
+    p = walls.rot_prm
+    return blade_signed_distance(x, y, z, bl[0, k] + rotor_angle(p[0], p[3], p[4], t), bl[1, k], bl[2, k],
+                                 bl[3, k], bl[4, k], bl[5, k])
 
 
 @njit(cache=True, inline="always")
@@ -331,7 +390,7 @@ def rotor_contact(walls, x, y, z, vx, vy, vz, t, tol):
         ``FEATURE_HUB`` or the blade feature code.
     """
     nb = walls.rot_bl.shape[1]
-    om = walls.rot_prm[0]
+    om = rotor_omega(walls, t)
     d_min = INF
     for k in range(-1, nb):
         dk, kx, ky, kz, fk = _feature(walls, k, x, y, z, t)
@@ -476,10 +535,9 @@ def predict_resting(b, gr, s, walls, rec, i, t):
             j = gr.nxt[j]
     if walls.rot_bl.shape[1] > 0:
         # a resting ball is a fixed sphere: a blade reaches it within one turn or never
-        om = abs(walls.rot_prm[0])
         hor = best
         if hor == INF:
-            hor = 2.0 * np.pi / om * 1.0001 if om > 0.0 else 0.0
+            hor = turn_time(walls, t, 1.0001)
         if hor > 0.0:
             tt, kk = rotor_time(walls, rec.prm[P_RADIUS], 0.0, xi, yi, zi, 0.0, 0.0, 0.0, t, hor)
             if tt < best:
@@ -694,6 +752,27 @@ def book(rec, c, t, i, j, gn, e, gt, d):
 
 
 @njit(cache=True, inline="always")
+def pushed(walls, rec, i, t):
+    """Whether ball ``i`` is in a blade push at time ``t`` (s): one started at most ``tc`` before ``t``."""
+    return walls.rot_push.size > 0 and t - walls.rot_push[i] <= rec.prm[P_TC]
+
+
+@njit(cache=True, inline="always")
+def pass_push(walls, rec, i, j, t):
+    """After a collision of ``i`` and ``j`` at ``t`` (s): a push either is in goes on to the other.
+
+    The push keeps the time it started at the blade, so it reaches through a chain of contacts only
+    for ``tc`` (a chain touched at the same instant is reached whole).
+    """
+    if walls.rot_push.size == 0:
+        return
+    p = max(walls.rot_push[i], walls.rot_push[j])
+    if t - p <= rec.prm[P_TC]:
+        walls.rot_push[i] = p
+        walls.rot_push[j] = p
+
+
+@njit(cache=True, inline="always")
 def put_to_rest(b, rec, i):
     """Freeze ball ``i``: its kinetic energy goes to the rest entry of the ledger."""
     m = rec.prm[P_MASS]
@@ -714,8 +793,11 @@ def put_to_rest(b, rec, i):
 
 
 @njit(cache=True, inline="always")
-def maybe_rest(b, rec, i, nx, ny, nz):
-    """Put ``i`` to rest after an impact on a support if it rebounds too slowly."""
+def maybe_rest(b, rec, i, nx, ny, nz, held):
+    """Put ``i`` to rest after an impact on a support if it rebounds too slowly.
+
+    ``held``: the ball is in a blade push, and only the jam rule applies (hardly moving at all).
+    """
     g = rec.prm[P_G]
     if g <= 0.0:
         return
@@ -724,7 +806,7 @@ def maybe_rest(b, rec, i, nx, ny, nz):
     if v2 < v_rest * v_rest:
         put_to_rest(b, rec, i)  # hardly moving against a fixed surface: held there (jams, corners)
         return
-    if nz <= rec.prm[P_COS_SUPPORT]:
+    if held or nz <= rec.prm[P_COS_SUPPORT]:
         return
     vn = b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz
     if vn < v_rest:
@@ -821,7 +903,7 @@ def collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz):
     book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
     b.count[i] += 1
     b.last_t[i] = t
-    maybe_rest(b, rec, i, nx, ny, nz)
+    maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))
     hop(b, rec, i, nx, ny, nz)
     s.todo[0] = i
     s.todo[1] = j
@@ -851,9 +933,10 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
     nwoken = 0
     if b.resting[j]:
         gn_in = -(b.vel[i, 0] * nx + b.vel[i, 1] * ny + b.vel[i, 2] * nz)
-        if gn_in < rec.prm[P_V_WAKE]:
+        v_wake = rec.prm[P_V_WAKE]
+        if gn_in < v_wake and not (gn_in > PUSH_WAKE_REL * v_wake and pushed(walls, rec, i, t)):
             return collide_static_sphere(b, gr, s, walls, laws, rec, i, j, t, nx, ny, nz)
-        nwoken = wake(b, gr, s, rec, j, t)
+        nwoken = wake(b, gr, s, rec, j, t)  # a ball in a blade push moves the resting one, however soft
     gx = b.vel[i, 0] - b.vel[j, 0]
     gy = b.vel[i, 1] - b.vel[j, 1]
     gz = b.vel[i, 2] - b.vel[j, 2]
@@ -870,6 +953,7 @@ def collide_balls(b, gr, s, walls, laws, rec, i, j, t):
         rec.prm[P_MASS], radius, rec.prm[P_Q],
     )
     rec.led[L_VIRIAL] += jn * dist
+    pass_push(walls, rec, i, j, t)
     book(rec, C_BALL_BALL, t, i, j, gn, e, gt, d)
     b.count[i] += 1
     b.count[j] += 1
@@ -883,11 +967,13 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     """Ball ``i`` hits the turning rotor (wall ``w``) at time ``t`` (s).
 
     The response is the moving-wall one of :func:`simulator.response.ball_wall` with the surface
-    velocity ``Omega x_hat x r_c`` at the contact point; its work ``W`` goes to ``L_WALL_WORK``.
+    velocity ``Omega(t) x_hat x r_c`` at the contact point (``Omega(t)`` follows a start-up ramp,
+    :func:`rotor_omega`); its work ``W`` goes to ``L_WALL_WORK``.
     A resting ball is woken first (with the resting balls on top of it). After a blade hit the
     ball leaves the blade at least at ``v_rest`` relative to the surface; the kinetic energy this
-    adds is booked as rotor work, so the ledger stays closed. A hub hit rests and hops like a
-    drum hit (the hub surface moves only tangentially).
+    adds is booked as rotor work, so the ledger stays closed. A blade hit starts a push (module
+    docstring: while it lasts the ball wakes what it hits and rests only when jammed). A hub hit
+    rests and hops like a drum hit (the hub surface moves only tangentially).
     """
     g = rec.prm[P_G]
     radius = rec.prm[P_RADIUS]
@@ -903,7 +989,7 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     ov = radius - d
     if ov > rec.led[L_MAX_OVERLAP]:
         rec.led[L_MAX_OVERLAP] = ov
-    om = walls.rot_prm[0]
+    om = rotor_omega(walls, t)
     cy = y - d * ny
     cz = z - d * nz
     uy = -om * cz
@@ -923,9 +1009,10 @@ def collide_rotor(b, gr, s, walls, laws, rec, i, w, t):
     b.count[i] += 1
     b.last_t[i] = t
     if feat == FEATURE_HUB:
-        maybe_rest(b, rec, i, nx, ny, nz)
+        maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))
         hop(b, rec, i, nx, ny, nz)
     else:
+        walls.rot_push[i] = t  # a blade push starts (or starts again)
         v_min = rec.prm[P_V_REST]
         gn_out = b.vel[i, 0] * nx + (b.vel[i, 1] - uy) * ny + (b.vel[i, 2] - uz) * nz
         if gn_out < v_min:
@@ -967,7 +1054,7 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
     book(rec, c, t, i, w, gn, e, gt, d)
     b.count[i] += 1
     b.last_t[i] = t
-    maybe_rest(b, rec, i, nx, ny, nz)
+    maybe_rest(b, rec, i, nx, ny, nz, pushed(walls, rec, i, t))  # a pushed ball rests only when jammed
     if walls.kind[w] != WALL_PLANE:
         hop(b, rec, i, nx, ny, nz)
     s.todo[0] = i

@@ -4,7 +4,8 @@ Sim frame (physics.md section 0): drum axis along x through the origin, gravity 
 spans ``-L/2 <= x <= +L/2``, the transparent end wall is at ``x = +L/2``. Blade k is the box
 ``hub_radius_m <= s <= tip_radius_m``, ``|w| <= blade_half_thickness_m``,
 ``blade_x_lo_m[k] <= x <= blade_x_hi_m[k]`` in the rotor frame, where at time t, with
-``theta_k(t) = blade_angle0_rad[k] + omega_rad_s * t``, ``s = y cos(theta) + z sin(theta)``
+``theta_k(t) = blade_angle0_rad[k] + Theta(t)`` (``Theta = omega_rad_s * t``, or the simulator's start-up
+ramp: constant angular acceleration up to ``ramp_s``, then ``omega_rad_s``), ``s = y cos(theta) + z sin(theta)``
 (radial, along the blade) and ``w = -y sin(theta) + z cos(theta)`` (blade normal), as in
 physics.md section 3.5.
 """
@@ -37,7 +38,12 @@ class MillGeometry:
     blade_x_lo_m, blade_x_hi_m : ndarray, shape (K,)
         Axial extent of every blade, m.
     omega_rad_s : float
-        Rotor angular velocity about +x, rad/s (``2 pi rpm / 60``).
+        Rotor angular velocity about +x, rad/s (``2 pi rpm / 60``); the final speed when ramped.
+    alpha_rad_s2 : float
+        Angular acceleration on the start-up ramp, rad/s^2 (0: constant speed).
+    ramp_s : float
+        End of the start-up ramp, s (the rotor turns at ``omega_rad_s - alpha_rad_s2 * (ramp_s - t)``
+        before it), as the simulator's ``[rotor] ramp_s``.
     """
 
     drum_radius_m: float
@@ -49,6 +55,8 @@ class MillGeometry:
     blade_x_lo_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     blade_x_hi_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     omega_rad_s: float = 0.0
+    alpha_rad_s2: float = 0.0
+    ramp_s: float = 0.0
 
     def __post_init__(self):
         for name in ("blade_angle0_rad", "blade_x_lo_m", "blade_x_hi_m"):
@@ -90,8 +98,14 @@ class MillGeometry:
 
     def blade_angles(self, t_s) -> np.ndarray:
         """Blade angles at the given times, rad, shape ``t_s.shape + (K,)``."""
+        return self.blade_angle0_rad + self.rotor_angle(t_s)[..., None]
+
+    def rotor_angle(self, t_s) -> np.ndarray:
+        """Angle the rotor has turned through since t = 0, rad, shape of ``t_s`` (the simulator's
+        closed form, :func:`simulator.rotor_geometry.rotor_angle`)."""
         t = np.asarray(t_s, dtype=np.float64)
-        return self.blade_angle0_rad + self.omega_rad_s * t[..., None]
+        r = self.ramp_s - np.minimum(t, self.ramp_s)
+        return self.omega_rad_s * t + 0.5 * self.alpha_rad_s2 * (r * r - self.ramp_s * self.ramp_s)
 
     def to_dict(self) -> dict:
         """JSON-ready description (the keys of the renderer's ``truth.json`` geometry)."""
@@ -106,6 +120,8 @@ class MillGeometry:
             "blade_x_lo_m": self.blade_x_lo_m.tolist(),
             "blade_x_hi_m": self.blade_x_hi_m.tolist(),
             "rpm": float(self.omega_rad_s * 60.0 / (2 * np.pi)),
+            "ramp_s": float(self.ramp_s),
+            "rpm_start": float((self.omega_rad_s - self.alpha_rad_s2 * self.ramp_s) * 60.0 / (2 * np.pi)),
         }
 
     @classmethod
@@ -124,6 +140,7 @@ class MillGeometry:
                 blade_x_lo_m=d.get("blade_x_lo_m", []),
                 blade_x_hi_m=d.get("blade_x_hi_m", []),
                 omega_rad_s=2 * np.pi * float(d.get("rpm", 0.0)) / 60.0,
+                **_ramp(d),
             )
         except (KeyError, TypeError) as exc:
             raise ValueError(f"geometry: need drum_radius_m and drum_length_m (and the blade lists); "
@@ -143,6 +160,8 @@ class MillGeometry:
             blade_x_lo_m=np.asarray(rotor.x_lo_m, dtype=np.float64),
             blade_x_hi_m=np.asarray(rotor.x_hi_m, dtype=np.float64),
             omega_rad_s=float(rotor.omega_radps),
+            alpha_rad_s2=float(getattr(rotor, "alpha_radps2", 0.0)),
+            ramp_s=float(getattr(rotor, "ramp_s", 0.0)),
         )
 
     @classmethod
@@ -176,3 +195,12 @@ class MillGeometry:
             blade_x_hi_m=centres + 0.5 * blade_width_m,
             omega_rad_s=2 * np.pi * rpm / 60.0,
         )
+
+
+def _ramp(d: dict) -> dict:
+    """``alpha_rad_s2`` and ``ramp_s`` from a geometry dict's ``rpm``, ``rpm_start`` and ``ramp_s``."""
+    ramp = float(d.get("ramp_s", 0.0))
+    if ramp <= 0.0:
+        return {"alpha_rad_s2": 0.0, "ramp_s": 0.0}
+    rpm, rpm0 = float(d.get("rpm", 0.0)), float(d.get("rpm_start", 0.0))
+    return {"alpha_rad_s2": 2 * np.pi * (rpm - rpm0) / 60.0 / ramp, "ramp_s": ramp}

@@ -242,7 +242,7 @@ def log_mill(rec: rr.RecordingStream, geometry: MillGeometry, times_s, *, entity
         )
     t = np.unique(np.asarray(times_s, dtype=np.float64))
     if t.size:
-        ang = g.omega_rad_s * t
+        ang = g.rotor_angle(t)
         q = np.column_stack([np.sin(ang / 2), np.zeros_like(ang), np.zeros_like(ang), np.cos(ang / 2)])
         rec.send_columns(f"{entity}/rotor", indexes=[_time(t)], columns=rr.Transform3D.columns(quaternion=q))
 

@@ -3,7 +3,9 @@
 Geometry defaults are physics.md section 6 (and the simulator's reference rotor): drum radius
 0.065 m, length 0.15 m, hub radius 0.015 m, 4 blades 5 mm thick, tip radius 0.05 m, axial width
 25 mm, blade centres staggered along the shaft at a pitch of 1.5 widths around x = 0, blade ``k``
-at angle ``initial_angle + k * 360 / n_blades + Omega t`` (``s_hat = (cos, sin)`` in the y-z plane).
+at angle ``initial_angle + k * 360 / n_blades + Theta(t)`` (``s_hat = (cos, sin)`` in the y-z plane),
+``Theta = Omega t``, or with a start-up ramp the simulator's ``Omega0 t + alpha t^2 / 2`` up to ``ramp_s``
+and linear after.
 
 Camera: see :mod:`data_samples.chamber_raster` (optionally rolled by ``roll_deg``). The drum
 axis appears at the image centre ``((W - 1) / 2, (H - 1) / 2)``; orthographic by default (``px_per_m`` everywhere), or a pinhole on
@@ -52,6 +54,14 @@ class _Scene(NamedTuple):
     blades0: np.ndarray
     omega: float
     dim: float
+    alpha: float = 0.0
+    ramp: float = 0.0
+
+
+def _turned(sc: _Scene, t: float) -> float:
+    """Angle the rotor has turned through at ``t`` (s), rad (the simulator's closed form)."""
+    r = sc.ramp - min(t, sc.ramp)
+    return sc.omega * t + 0.5 * sc.alpha * (r * r - sc.ramp * sc.ramp)
 
 
 def _project(sc: _Scene, xyz: np.ndarray, rad: np.ndarray):
@@ -70,7 +80,7 @@ def _render_instant(sc: _Scene, t: float, xyz: np.ndarray, rad: np.ndarray, img:
     nb = sc.blades0.shape[0]
     blades = np.zeros((nb, 8))
     blades[:, :6] = sc.blades0
-    blades[:, 0] += sc.omega * t
+    blades[:, 0] += _turned(sc, t)
     blades[:, 6] = np.cos(blades[:, 0])
     blades[:, 7] = np.sin(blades[:, 0])
     balls = np.column_stack([xyz, rad])
@@ -229,7 +239,7 @@ def options_from_run(run_dir) -> dict:
     keyword arguments of :func:`render_chamber` it determines: ``radius_m``, ``drum_radius_m``,
     ``drum_length_m`` and, with a ``[rotor]`` table, ``hub_radius_m``, ``n_blades``,
     ``blade_thickness_m``, ``tip_radius_m``, ``blade_width_m``, ``rpm``, ``blade_centers_m``,
-    ``blade_angles_deg``; without one, no hub and no blades.
+    ``blade_angles_deg``, ``ramp_s``, ``rpm_start``; without one, no hub and no blades.
 
     Raises
     ------
@@ -254,14 +264,10 @@ def options_from_run(run_dir) -> dict:
     if not rotor:
         out.update(hub_radius_m=0.0, n_blades=0)
         return out
-    if float(rotor.get("ramp_s", 0.0)) > 0.0:
-        raise ValueError(f"--tracks {run_dir}: the run's rotor has a start-up ramp (ramp_s = "
-                         f"{rotor['ramp_s']!r}); the chamber renderer draws blades turning at constant "
-                         f"speed only, so it would show them at the wrong angles (render a run without ramp_s)")
     keys = {"hub_radius_m": "hub_radius_m", "blades": "n_blades",
             "thickness_m": "blade_thickness_m", "tip_radius_m": "tip_radius_m",
             "axial_width_m": "blade_width_m", "rpm": "rpm", "axial_centers_m": "blade_centers_m",
-            "angles_deg": "blade_angles_deg"}
+            "angles_deg": "blade_angles_deg", "ramp_s": "ramp_s", "rpm_start": "rpm_start"}
     out.update({mine: rotor[theirs] for theirs, mine in keys.items() if theirs in rotor})
     return out
 
@@ -272,7 +278,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                    hub_radius_m: float = 0.015, n_blades: int = 4, blade_thickness_m: float = 0.005,
                    tip_radius_m: float = 0.05, blade_width_m: float = 0.025,
                    blade_centers_m=None, blade_angles_deg=None, rpm: float = 1300.0,
-                   initial_angle_deg: float = 0.0,
+                   initial_angle_deg: float = 0.0, ramp_s: float = 0.0, rpm_start: float = 0.0,
                    distance_m: float | None = None, roll_deg: float = 0.0,
                    exposure_s: float = 0.0, supersample: int = 3,
                    noise_sigma: float = 0.008, shot_noise_e: float | None = None,
@@ -311,9 +317,12 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
         Blade angles at ``t = 0`` before ``initial_angle_deg`` is added (deg); None:
         ``k * 360 / n_blades``.
     rpm : float
-        Rotor speed (1/min, counter-clockwise about +x).
+        Rotor speed (1/min, counter-clockwise about +x); the final speed with a ramp.
     initial_angle_deg : float
         Angle of blade 0 at ``t = 0`` (deg).
+    ramp_s, rpm_start : float
+        Start-up ramp as the simulator's ``[rotor]``: from ``rpm_start`` (1/min) at ``t = 0`` to
+        ``rpm`` at constant angular acceleration over ``ramp_s`` (s); ``ramp_s = 0``: constant speed.
     distance_m : float or None
         Pinhole distance in front of the wall (m); None: orthographic.
     roll_deg : float
@@ -350,6 +359,8 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     bw = checks.positive("blade_width_m", blade_width_m, "m") if nb else 0.0
     rpm = checks.number("rpm", rpm, lo=-1e5, hi=1e5, unit="1/min")
     ang0 = checks.number("initial_angle_deg", initial_angle_deg, unit="deg")
+    ramp = checks.number("ramp_s", ramp_s, lo=0.0, unit="s")
+    rpm0 = checks.number("rpm_start", rpm_start, lo=-1e5, hi=1e5, unit="1/min") if ramp > 0 else rpm
     if px_per_m is None:
         px_per_m = 0.47 * min(W, H) / Rd
     S = checks.positive("px_per_m", px_per_m, "px/m")
@@ -410,7 +421,9 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
     blades0 = rotor_blades(nb, thick, rt, bw, rh, centers, angles)
     blades0[:, 0] += math.radians(ang0)
     omega = 2 * math.pi * rpm / 60.0
-    scene = _Scene(W, H, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh, blades0, omega, dim)
+    alpha = 2 * math.pi * (rpm - rpm0) / 60.0 / ramp if ramp > 0 else 0.0
+    scene = _Scene(W, H, cu, cv, S, cr, sr, k0, k1, ss, xw, Rd, L, rh, blades0, omega, dim, alpha, ramp)
+    omega_max = max(abs(omega), abs(2 * math.pi * rpm0 / 60.0))
     u, v, r_px = _project(scene, xyz, rad)
     gain = vignette_gain(W, H, vig)
     rng = np.random.default_rng(seed)
@@ -428,7 +441,7 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
             else:
                 # sub-steps no more than half a pixel apart for the fastest ball or blade tip
                 step = np.abs(d1[a:b]).max(initial=0.0) * S * tau * fps
-                step = max(step, abs(omega) * rt * S * tau)
+                step = max(step, omega_max * rt * S * tau)
                 n_sub = 2 * max(1, int(math.ceil(step))) + 1  # odd: one sub-step at mid-exposure
                 offsets = tau * (np.linspace(0.0, 1.0, n_sub) - 0.5)
                 weights = blur_weights(n_sub)
@@ -473,10 +486,12 @@ def render_chamber(out_dir, tracks, *, radius_m: float = 0.0025, px_per_m: float
                 "blade_width_m": bw,
                 "blade_x_lo_m": blades0[:, 4].tolist(), "blade_x_hi_m": blades0[:, 5].tolist(),
                 "blade_angle0_rad": blades0[:, 0].tolist(),
-                "blade_angle": "theta_k(t) = blade_angle0_rad[k] + 2 pi rpm / 60 t with "
+                "blade_angle": "theta_k(t) = blade_angle0_rad[k] + Theta(t) with "
                                "t = t0_s + frame / fps (the tracks' clock), s_hat = (cos, sin) "
-                               "in the y-z plane",
-                "rpm": rpm, "initial_angle_deg": ang0,
+                               "in the y-z plane; Theta = 2 pi rpm / 60 t, or with ramp_s > 0 "
+                               "Theta = w0 t + a t^2 / 2 up to ramp_s (w0 = 2 pi rpm_start / 60, "
+                               "a = 2 pi (rpm - rpm_start) / 60 / ramp_s) and linear after",
+                "rpm": rpm, "initial_angle_deg": ang0, "ramp_s": ramp, "rpm_start": rpm0,
             },
             "look": "frontlit", "exposure_s": tau, "supersample": ss, "noise_sigma": sigma,
             "shot_noise_e": shot_noise_e, "vignette": vig, "depth_dimming_per_m": dim,

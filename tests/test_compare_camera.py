@@ -258,6 +258,21 @@ def test_geometry_from_the_simulator_rotor_and_per_blade_sizes():
         MillGeometry(0.065, 0.15, 0.015, [0.05], 0.002, [0.0, 1.0], [0.0, 0.0], [0.01, 0.01])
 
 
+def test_ramped_rotor_angles_follow_the_simulator():
+    from simulator.rotor_geometry import REFERENCE_ROTOR, rotor_from_dict
+
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, rpm=1300.0, rpm_start=200.0, ramp_s=0.05))
+    g = MillGeometry.from_rotor(rotor, 0.065, 0.15)
+    again = MillGeometry.from_dict(g.to_dict())  # what a chamber truth.json carries
+    for t in (0.0, 0.01, 0.049, 0.05, 0.3):
+        want = [rotor.blade_angle(k, t) for k in range(rotor.n_blades)]
+        assert np.allclose(g.blade_angles(t), want, rtol=0, atol=1e-12)
+        assert np.allclose(again.blade_angles(t), want, rtol=0, atol=1e-12)
+    # on the ramp the blades lag a constant-speed rotor: half the speed difference times the time
+    lag = g.omega_rad_s * 0.05 - g.rotor_angle(0.05)
+    assert lag == pytest.approx(0.5 * 2 * np.pi * (1300.0 - 200.0) / 60.0 * 0.05)
+
+
 def test_observe_trajectories_is_visible_balls_frame_by_frame(rng):
     cam = ChamberCamera(px_per_m=3000.0, cx_px=260.0, cy_px=240.0, wall_x_m=GEOM.wall_x_m, width_px=520, height_px=480)
     r = 0.0025

@@ -295,6 +295,27 @@ def test_rotor_turns_with_the_tracks_clock(tmp_path):
         render_chamber(tmp_path / "c", bad, fps=fps, **FAST)
 
 
+def test_ramped_rotor_is_drawn_where_the_simulator_has_it(tmp_path):
+    # a rotor ramping 0 -> 1200 rpm over 0.02 s, seen at t0 = 0.015 s, against a constant-speed
+    # rotor started at the angle the simulator gives for that instant
+    from simulator.rotor_geometry import REFERENCE_ROTOR, rotor_from_dict
+
+    fps, t0 = 1000.0, 0.015
+    rotor = rotor_from_dict(dict(REFERENCE_ROTOR, rpm=1200.0, ramp_s=0.02))
+    df = table([(0, 0, 0.07, 0.0, 0.058)], fps).assign(t_s=t0)
+    a = render_chamber(tmp_path / "a", df, rpm=1200.0, ramp_s=0.02, fps=fps, **FAST)
+    ang = np.degrees(rotor.angle(t0))
+    b = render_chamber(tmp_path / "b", df.assign(t_s=0.0), rpm=0.0, initial_angle_deg=ang, fps=fps, **FAST)
+    c = render_chamber(tmp_path / "c", df, rpm=1200.0, fps=fps, **FAST)  # no ramp: elsewhere
+    ia, ib, ic = (cv2.imread(str(sorted(r.video_path.iterdir())[0]), cv2.IMREAD_UNCHANGED).astype(int)
+                  for r in (a, b, c))
+    assert np.abs(ia - ib).max() <= 1
+    assert (np.abs(ia - ic) > 10).sum() > 200  # the blades stand elsewhere
+    assert a.truth["geometry"]["ramp_s"] == 0.02 and a.truth["geometry"]["rpm_start"] == 0.0
+    with pytest.raises(ValueError, match="ramp_s"):
+        render_chamber(tmp_path / "d", df, ramp_s=-1.0, fps=fps, **FAST)
+
+
 def test_run_folder_gives_geometry_and_rotor(tmp_path):
     from data_samples.chamber import options_from_run
 

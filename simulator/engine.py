@@ -108,7 +108,6 @@ from simulator.rotor_predict import OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERL
 from simulator.predict import (
     boundary_time,
     drum_time,
-    pair_time,
     quadratic_gap_time,
     sphere_static_time,
 )
@@ -147,6 +146,8 @@ class Sched(NamedTuple):
     todo: np.ndarray  #: (N + 2,) int64 the balls the current event touched, to re-predict
     st_cell: np.ndarray  #: (27,) int64 scratch: cells of a stencil
     st_shift: np.ndarray  #: (27, 3) scratch: periodic image shift of each stencil cell, m
+    nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
+    nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
 
 
 class Walls(NamedTuple):
@@ -402,6 +403,24 @@ def stencil(gr, s, c, pax, pdir):
     cx = r // n1
     cy = r % n1
     k = 0
+    if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and 0 < cz < n2 - 1:
+        # an inner cell (most of them): no wrap, no shift
+        for ox in range(-1, 2):
+            if pax == 0 and ox != pdir:
+                continue
+            for oy in range(-1, 2):
+                if pax == 1 and oy != pdir:
+                    continue
+                base = ((cx + ox) * n1 + cy + oy) * n2 + cz
+                for oz in range(-1, 2):
+                    if pax == 2 and oz != pdir:
+                        continue
+                    st_cell[k] = base + oz
+                    st_shift[k, 0] = 0.0
+                    st_shift[k, 1] = 0.0
+                    st_shift[k, 2] = 0.0
+                    k += 1
+        return k
     for ox in range(-1, 2):
         if pax == 0 and ox != pdir:
             continue
@@ -574,47 +593,83 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     nxt = gr.nxt
     st_cell = s.st_cell
     st_shift = s.st_shift
+    nbj = s.nb_j
+    nbk = s.nb_k
+    # the stencil's balls as one flat list: the cell heads first (independent loads), then the
+    # rest of the few cells that hold more than one ball
+    m = 0
     for kc in range(ncell):
-        shx = st_shift[kc, 0]
-        shy = st_shift[kc, 1]
-        shz = st_shift[kc, 2]
         j = head[st_cell[kc]]
+        nbj[m] = j
+        nbk[m] = kc
+        if j >= 0:
+            m += 1
+    m1 = m
+    for q in range(m1):
+        j = nxt[nbj[q]]
         while j >= 0:
-            if j != i:
-                if resting[j]:
-                    hor = min(best, best_cross)
-                    if hor == INF:
-                        hor = 1e30
-                    tt = sphere_static_time(
-                        xi - pos[j, 0] - shx,
-                        yi - pos[j, 1] - shy,
-                        zi - pos[j, 2] - shz,
-                        vxi,
-                        vyi,
-                        vzi,
-                        g,
-                        sig2,
-                        hor,
-                    )
-                else:
-                    dtj = t - bt[j]
-                    vxj = vel[j, 0]
-                    vyj = vel[j, 1]
-                    vzj = vel[j, 2]
-                    tt = pair_time(
-                        xi - (pos[j, 0] + vxj * dtj + shx),
-                        yi - (pos[j, 1] + vyj * dtj + shy),
-                        zi - (pos[j, 2] + (vzj - 0.5 * g * dtj) * dtj + shz),
-                        vxi - vxj,
-                        vyi - vyj,
-                        vzi - (vzj - g * dtj),
-                        sig2,
-                    )
-                if tt < best:
-                    best = tt
-                    kind = K_BALL
-                    part = j
+            nbj[m] = j
+            nbk[m] = nbk[q]
+            m += 1
             j = nxt[j]
+    # moving partners: pair_time written out, so that the loop makes no call; the resting
+    # partners (quartic, a call) are set aside at the front of the list and searched after it
+    hg = 0.5 * g
+    nrest = 0
+    for q in range(m):
+        j = nbj[q]
+        kc = nbk[q]
+        if resting[j]:
+            nbj[nrest] = j
+            nbk[nrest] = kc
+            nrest += 1
+            continue
+        dtj = t - bt[j]
+        vxj = vel[j, 0]
+        vyj = vel[j, 1]
+        vzj = vel[j, 2]
+        dx = xi - (pos[j, 0] + vxj * dtj + st_shift[kc, 0])
+        dy = yi - (pos[j, 1] + vyj * dtj + st_shift[kc, 1])
+        dz = zi - (pos[j, 2] + (vzj - hg * dtj) * dtj + st_shift[kc, 2])
+        dvx = vxi - vxj
+        dvy = vyi - vyj
+        dvz = vzi - (vzj - g * dtj)
+        bb = dx * dvx + dy * dvy + dz * dvz
+        if bb < 0.0:  # approaching (ball i itself has bb = 0)
+            cc = dx * dx + dy * dy + dz * dz - sig2
+            if cc <= 0.0:
+                tt = 0.0
+            else:
+                aa = dvx * dvx + dvy * dvy + dvz * dvz
+                disc = bb * bb - aa * cc
+                # cancellation-free root, as predict.pair_time
+                tt = cc / (-bb + np.sqrt(disc)) if disc >= 0.0 else INF
+            if tt < best and j != i:
+                best = tt
+                kind = K_BALL
+                part = j
+    for q in range(nrest):
+        j = nbj[q]
+        kc = nbk[q]
+        if j != i:
+            hor = min(best, best_cross)
+            if hor == INF:
+                hor = 1e30
+            tt = sphere_static_time(
+                xi - pos[j, 0] - st_shift[kc, 0],
+                yi - pos[j, 1] - st_shift[kc, 1],
+                zi - pos[j, 2] - st_shift[kc, 2],
+                vxi,
+                vyi,
+                vzi,
+                g,
+                sig2,
+                hor,
+            )
+            if tt < best:
+                best = tt
+                kind = K_BALL
+                part = j
     for w in range(walls.kind.size):
         tt = wall_time(walls, w, g, radius, xi, yi, zi, vxi, vyi, vzi, min(best, best_cross))
         if tt < best:

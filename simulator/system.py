@@ -200,6 +200,8 @@ class System:
             todo=np.zeros(n + 2, dtype=np.int64),
             st_cell=np.zeros(27, dtype=np.int64),
             st_shift=np.zeros((27, 3)),
+            nb_j=np.zeros(n + 27, dtype=np.int64),
+            nb_k=np.zeros(n + 27, dtype=np.int64),
         )
         walls = list(walls)
         rot_prm = np.zeros(3)

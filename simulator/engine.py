@@ -161,7 +161,7 @@ class Walls(NamedTuple):
     par: np.ndarray  #: (W, 4) geometry (see ``kinds.WallKind``)
     rot_prm: np.ndarray  #: (3,) rotor speed about +x (rad/s), hub radius (m), index of the rotor wall
     rot_bl: np.ndarray  #: (6, NB) per blade: theta0 (rad), half thickness, root, tip radius, x_lo, x_hi (m)
-    rot_out: np.ndarray  #: (OUT_SIZE,) scratch of the rotor prediction
+    rot_out: np.ndarray  #: (2 OUT_SIZE,) scratch of the rotor prediction (result, per-blade scratch)
     rot_r: np.ndarray  #: (3,) scratch: ball centre, m
     rot_v: np.ndarray  #: (3,) scratch: ball velocity, m/s
 

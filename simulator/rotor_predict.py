@@ -512,8 +512,9 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
         Ball radius (m), gravity (m/s^2, along -z), rotor speed about +x (rad/s), hub radius (m).
     theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi : ndarray, (N,)
         The blades, as in :class:`~simulator.rotor_geometry.Rotor` (rad, m).
-    out : ndarray, (OUT_SIZE,)
+    out : ndarray, (OUT_SIZE,) or (2 OUT_SIZE,)
         Result (see module docstring); ``out[OUT_ITER]`` and ``out[OUT_SEARCHED]`` are reset here.
+        With ``2 OUT_SIZE`` entries the second half is the per-blade scratch (no allocation).
 
     Returns
     -------
@@ -522,9 +523,25 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
     """
     out[OUT_ITER] = 0.0
     out[OUT_SEARCHED] = 0.0
+    # cheap rejection of the whole rotor (most balls of a mill, far from it): the ball cannot come
+    # within the reach of any feature, a bound looser than each feature's own rejection below
+    tau_hi = t_hi - t0
+    reach = hub_radius
+    for k in range(theta0.shape[0]):
+        reach = max(reach, tip_radius[k] + half_thickness[k])
+    reach = (reach + radius) * (1.0 + _MARGIN_REL) + _MARGIN_REL * radius
+    rho = math.sqrt(r0[1] * r0[1] + r0[2] * r0[2])
+    vp = math.sqrt(v0[1] * v0[1] + v0[2] * v0[2])
+    if tau_hi < 0.0 or rho - vp * tau_hi - 0.5 * g * tau_hi * tau_hi > reach * (1.0 + 1e-9):
+        return STATUS_NONE
     status = predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out)
     t_best = out[OUT_T] if status == STATUS_HIT else t_hi
-    tmp = np.empty(OUT_SIZE)
+    # per-blade scratch: the second half of ``out`` when the caller gave one (the engine does),
+    # so that the engine's prediction allocates nothing
+    if out.shape[0] >= 2 * OUT_SIZE:
+        tmp = out[OUT_SIZE:2 * OUT_SIZE]
+    else:
+        tmp = np.empty(OUT_SIZE)
     for k in range(theta0.shape[0]):
         tmp[OUT_ITER] = 0.0
         tmp[OUT_SEARCHED] = 0.0

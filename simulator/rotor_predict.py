@@ -157,6 +157,35 @@ def _bisect_p4(c4, c3, c2, c1, c0, a, b):
 
 
 @njit(cache=True)
+def _nth(i, lo, q1, q2, hi, k1, k2):
+    """Knot ``i`` of lo, (q1 if k1), (q2 if k2), hi."""
+    if i == 0:
+        return lo
+    if k1:
+        if i == 1:
+            return q1
+        i -= 1
+    if k2:
+        if i == 1:
+            return q2
+    return hi
+
+
+@njit(cache=True)
+def _nth3(i, lo, r1, r2, r3, hi, nr):
+    """Point ``i`` of lo, r1 .. r_nr, hi."""
+    if i == 0:
+        return lo
+    if i > nr:
+        return hi
+    if i == 1:
+        return r1
+    if i == 2:
+        return r2
+    return r3
+
+
+@njit(cache=True)
 def quartic_first_root(c4, c3, c2, c1, c0, lo, hi, logical):
     """Earliest contact time of the gap polynomial ``f(t) = c4 t^4 + ... + c0`` on [lo, hi].
 
@@ -166,37 +195,33 @@ def quartic_first_root(c4, c3, c2, c1, c0, lo, hi, logical):
     """
     if hi < lo:
         return -1.0
-    # breakpoints: roots of f' inside (lo, hi), found inside the monotone pieces of f'
+    # breakpoints: roots of f' inside (lo, hi), found inside the monotone pieces of f'; the knots
+    # lo, q1, q2, hi and the points lo, r1..r3, hi are kept in scalars (no allocation per call)
     n2, q1, q2 = _quadratic_roots(12.0 * c4, 6.0 * c3, 2.0 * c2)
-    knots = np.empty(4)
-    nk = 0
-    knots[nk] = lo
-    nk += 1
-    if n2 >= 1 and lo < q1 < hi:
-        knots[nk] = q1
-        nk += 1
-    if n2 == 2 and q2 > q1 and lo < q2 < hi:
-        knots[nk] = q2
-        nk += 1
-    knots[nk] = hi
-    nk += 1
-    pts = np.empty(5)
-    npts = 0
-    pts[npts] = lo
-    npts += 1
+    k1 = n2 >= 1 and lo < q1 < hi
+    k2 = n2 == 2 and q2 > q1 and lo < q2 < hi
+    nk = 2 + int(k1) + int(k2)
+    r1 = 0.0
+    r2 = 0.0
+    r3 = 0.0
+    nr = 0
     for i in range(nk - 1):
-        a = knots[i]
-        b = knots[i + 1]
+        a = _nth(i, lo, q1, q2, hi, k1, k2)
+        b = _nth(i + 1, lo, q1, q2, hi, k1, k2)
         da = _dp4(c4, c3, c2, c1, a)
         db = _dp4(c4, c3, c2, c1, b)
         if (da < 0.0 < db) or (db < 0.0 < da):
-            pts[npts] = _bisect_dp4(c4, c3, c2, c1, a, b)
-            npts += 1
-    pts[npts] = hi
-    npts += 1
-    for i in range(npts - 1):
-        a = pts[i]
-        b = pts[i + 1]
+            r = _bisect_dp4(c4, c3, c2, c1, a, b)
+            if nr == 0:
+                r1 = r
+            elif nr == 1:
+                r2 = r
+            else:
+                r3 = r
+            nr += 1
+    for i in range(nr + 1):
+        a = _nth3(i, lo, r1, r2, r3, hi, nr)
+        b = _nth3(i + 1, lo, r1, r2, r3, hi, nr)
         fa = _p4(c4, c3, c2, c1, c0, a)
         fb = _p4(c4, c3, c2, c1, c0, b)
         if logical:

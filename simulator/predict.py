@@ -277,6 +277,11 @@ def drum_time(y0, z0, vy, vz, g, rc, t_hi):
     float
         Time from now, s, or ``inf``.
     """
+    # cheap rejection: |r(t) - axis| <= rho0 + |v| t + g t^2 / 2 stays clearly inside rc up to t_hi
+    if t_hi < INF:
+        reach = np.sqrt(y0 * y0 + z0 * z0) + np.sqrt(vy * vy + vz * vz) * t_hi + 0.5 * abs(g) * t_hi * t_hi
+        if reach < rc * (1.0 - 1e-9):
+            return INF
     c0 = rc * rc - y0 * y0 - z0 * z0
     c1 = -2.0 * (y0 * vy + z0 * vz)
     c2 = -(vy * vy + vz * vz - g * z0)

@@ -20,14 +20,16 @@ from simulator import queue as _queue
 from simulator.response import ball_ball
 
 
-@njit(cache=True)
+# compiled like engine.run_until, without reference counting: with it, every array fetched from the
+# state tuples inside the inlined prediction pays atomic counts, which doubled the figures below
+@njit(cache=True, _nrt=False)
 def _full(b, gr, s, walls, rec, t, reps):
     for _ in range(reps):
         for i in range(b.pos.shape[0]):
             engine.predict(b, gr, s, walls, rec, i, t, False, 0, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _partial(b, gr, s, walls, rec, t, reps):
     for _ in range(reps):
         for i in range(b.pos.shape[0]):

@@ -81,9 +81,9 @@ def rotor_share(system, repeats=5):
     def best(walls):
         ts = []
         for _ in range(repeats):
-            w0 = time.perf_counter()
+            w0 = time.process_time()  # CPU time: wall time on a loaded machine made the share noise
             predict_all(system.balls, system.grid, system.sched, walls, system.rec, system.time)
-            ts.append(time.perf_counter() - w0)
+            ts.append(time.process_time() - w0)
         return min(ts)
 
     bare = system.walls._replace(rot_bl=np.zeros((6, 0)))

@@ -32,6 +32,7 @@ import numpy as np
 from .detect import find_candidates, find_plate_line
 from .link import Track, estimate_accel
 from .refine import N_FIT, OK, fit_disks
+from .rim import edge_sectors, rim_contrast
 
 
 #: Starting radii (factors of the detector's) tried for a new ball.
@@ -57,6 +58,19 @@ _ALT_GAIN = 0.95
 #: plate, and along it only by the friction impulse, a small part of a frame's path.
 _ALONG_FRAC = 0.25
 
+
+#: Rim directions measured for a shaded ball; a run of at least _SECTOR_RUN of them
+#: (90 degrees) whose rim contrast is below _SECTOR_FRAC of the strongest is a side
+#: without an edge and stays out of the fit (:mod:`tracking.rim`).  Tried on
+#: ray-traced front-lit footage: 0.35 of the strongest (or runs of 3) also cuts
+#: the sectors where the rim turns from bright to dark on the project's own
+#: renders, and the fit there gets lopsided; 0.45 leaves a half-lit sector in
+#: that pulls the centre 0.05 px.
+_N_SECTORS = 16
+_SECTOR_FRAC = 0.5
+_SECTOR_RUN = 4
+#: ... and only while the ball's rim is this far clear of the plate line [px].
+_SECTOR_PLATE_PX = 3.0
 
 #: A ball moving faster than this fraction of its radius per frame is smeared
 #: along its path (motion blur over the exposure): a disk of the known radius
@@ -130,11 +144,15 @@ class DropTracker:
     model : {"auto", "flat", "shaded"}
         Brightness model of the fit; "auto" picks per track, from its first
         detection, the shaded model when it explains the ball clearly better.
+    rim_sectors : bool
+        Fit a shaded ball only on the part of its rim that shows an edge
+        against the background (:mod:`tracking.rim`): where the limb is as
+        dark as the wall the fit would settle inside the ball.
     """
 
     def __init__(self, *, bit_depth=8, accel=None, r_min_px=3.0, r_max_px=80.0, max_balls=4,
                  rescan_every=50, max_gap=8, downscale=2, refine=True, window_scale=2.5,
-                 plate_line="auto", inner_frac=None, model="auto"):
+                 plate_line="auto", inner_frac=None, model="auto", rim_sectors=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self._fixed_accel = accel
@@ -150,6 +168,7 @@ class DropTracker:
         self.plate = plate_line
         self.inner_frac = inner_frac
         self.model = model
+        self.rim_sectors = rim_sectors
         self.model_fix_r = True
         self.active: list[Track] = []
         self.finished: list[Track] = []
@@ -159,8 +178,17 @@ class DropTracker:
         self.n_fallbacks = 0
 
     # -- helpers -------------------------------------------------------------
+    def _edge_sectors(self, frame, x, y, r, model):
+        """For a shaded ball: the rim sectors that show an edge (see :mod:`tracking.rim`), else None."""
+        if model != "shaded" or not self.refine or not self.rim_sectors:
+            return None
+        if self.plate is not None and _plate_y(self.plate, x) - y < r + _SECTOR_PLATE_PX:
+            return None  # the rim cut by the plate line: its lower sectors are no evidence
+        c, se = rim_contrast(frame, x, y, r, n_sectors=_N_SECTORS, scale=self.scale, plate_line=self.plate)
+        return edge_sectors(c, se, _SECTOR_FRAC, _SECTOR_RUN)
+
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
-             init=None, with_params=False):
+             init=None, with_params=False, sectors=None):
         if not self.refine:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
@@ -168,7 +196,8 @@ class DropTracker:
         inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
         out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
-                             fix_radius=fix_radius, init=init, return_params=True)
+                             fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
+                             settle=sectors is not None)
         return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
@@ -244,7 +273,8 @@ class DropTracker:
             if row[9] == OK and self.refine:
                 # a second fit from the first one's result: the detector's start can be
                 # a few pixels off, outside the first fit's reliable reach
-                again = self._fit(frame, np.array([row[:4]]), max_shift=0.5 * row[2], model=m)[0]
+                again = self._fit(frame, np.array([row[:4]]), max_shift=0.5 * row[2], model=m,
+                                  sectors=self._edge_sectors(frame, row[0], row[1], row[2], m))[0]
                 if again[9] == OK:
                     row = again
             if row[9] != OK or self._below_plate(row[0], row[1], row[2]):
@@ -260,7 +290,7 @@ class DropTracker:
             t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
 
-    def _search_window(self, frame, t, px, py, i):
+    def _search_window(self, frame, t, px, py, i, sectors=None):
         """Fallback: cheap detection in a window around the prediction."""
         self.n_fallbacks += 1
         r = t.radius
@@ -299,7 +329,7 @@ class DropTracker:
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
         fixed, r_range, _ = _fit_shape(t, True, math.hypot(vx, vy))
         out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
-                        r_range=r_range, fix_radius=fixed)
+                        r_range=r_range, fix_radius=fixed, sectors=sectors)
         if out[0, 9] != OK:
             return None
         return out[0]
@@ -331,6 +361,7 @@ class DropTracker:
             out = np.full((len(preds), N_FIT), np.nan)
             out[:, 9] = -1
             params = [None] * len(preds)
+            secs = [None] * len(preds)
             if self.refine:
                 for k, (t, p) in enumerate(zip(self.active, preds)):
                     fixed, r_range, blurred = shapes[k]
@@ -342,22 +373,26 @@ class DropTracker:
                         p[3] = max(p[3], _BLUR_S_FRAC * speeds[k])
                         if init is not None:
                             init[0, 3] = max(init[0, 3], p[3])
+                    sec = secs[k] = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
+                    if sec is not None and len(t.frames) < 5:
+                        init = None
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                        r_range=r_range, fix_radius=fixed, init=init,
-                                       with_params=True)
+                                       with_params=True, sectors=sec)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
-                                           r_range=r_range, fix_radius=fixed, with_params=True)
+                                           r_range=r_range, fix_radius=fixed, with_params=True,
+                                           sectors=sec)
                     out[k] = o[0]
                     params[k] = par[0]
-            for t, p, row, b, par, shape in zip(self.active, preds, out, bounced, params, shapes):
+            for t, p, row, b, par, shape, sec in zip(self.active, preds, out, bounced, params, shapes, secs):
                 r_hi = shape[1][1] - 1.0
                 good = (row[9] == OK and -0.15 * p[2] - 0.5 < row[2] - p[2] < r_hi * p[2] + 0.5
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
                     t.uncertain = 2  # this frame and the next: the velocity changed
                 if not good or t.uncertain > 0:
-                    alt = self._search_window(frame, t, p[0], p[1], i)
+                    alt = self._search_window(frame, t, p[0], p[1], i, sec)
                     # a new track's own fit is trusted unless clearly worse; after a
                     # bounce the prediction is not, and the better fit wins
                     gain = _ALT_GAIN if len(t.frames) < 5 else 1.0

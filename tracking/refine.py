@@ -73,8 +73,14 @@ _S_MAX_PX = 2.5
 
 @njit(cache=True)
 def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, self_idx, use_excl,
-            plate, xs, ys, vs, cap):
-    """Collect the pixels of the edge band around (cx, cy, r); return how many."""
+            plate, sectors, xs, ys, vs, cap):
+    """Collect the pixels of the edge band around (cx, cy, r); return how many.
+
+    ``sectors`` (m,) uint8: with m > 0, a pixel whose direction from the centre
+    falls in sector ``j`` (of m equal angles from +x towards +y) is used only
+    if ``sectors[j]``.
+    """
+    n_sec = sectors.shape[0]
     h, w = img.shape
     ro = r + outer
     ri = inner_frac * r
@@ -105,6 +111,10 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
                 continue
             if plate[0] != 0.0 and y > plate[1] + plate[2] * x - 0.5:
                 continue
+            if n_sec > 0:
+                j = int((math.atan2(dy, dx) / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
+                if sectors[j] == 0:
+                    continue
             if use_excl:
                 own = d - r
                 taken = False
@@ -363,7 +373,7 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 
 
 @njit(cache=True)
-def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac, outer,
+def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, inner_frac, outer,
              max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
              has_init, xs, ys, vs, wts, jm, rw, out, pout):
     cx0 = cands[idx, 0]
@@ -390,7 +400,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
     n = 0
     # a warm start needs one round unless the ball was found away from where its
     # pixel band was taken; then the band is taken again around the new estimate
-    rounds = 1 if has_init else 2
+    rounds = 1 if has_init == 1 else 2
     rnd = -1
     while rnd + 1 < rounds:
         rnd += 1
@@ -398,7 +408,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
         by = p[1]
         # the pixel set follows the current estimate (a motion-blurred ball is longer than r)
         n = _select(img, scale, mask, use_mask, p[0], p[1], p[2], inner_frac, outer + p[3],
-                    cands, idx, use_excl, plate, xs, ys, vs, cap)
+                    cands, idx, use_excl, plate, sectors, xs, ys, vs, cap)
         if n < 12:
             status = TOO_FEW_PIXELS
             break
@@ -463,7 +473,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, inner_frac
 
 
 @njit(cache=True)
-def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_frac, outer,
+def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
                      has_init, n_sweeps, out, pout):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
@@ -495,7 +505,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
                 work[i, 0] = cands[i, 0]
                 work[i, 1] = cands[i, 1]
                 work[i, 2] = cands[i, 2]
-            _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, inner_frac, outer,
+            _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
                      has_init, xs, ys, vs, wts, jm, rw, out[i], pout[i])
             if out[i, 9] == OK:
@@ -509,6 +519,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, inner_f
 
 _EMPTY_MASK = np.ones((1, 1), np.uint8)
 _NO_PLATE = np.zeros(3)
+_ALL_SECTORS = np.zeros(0, np.uint8)
 
 
 def fit_disks(
@@ -532,6 +543,8 @@ def fit_disks(
     return_params: bool = False,
     s_max_px: float | None = None,
     sweeps: int = 2,
+    sectors: np.ndarray | None = None,
+    settle: bool = False,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -586,6 +599,16 @@ def fit_disks(
     sweeps : int
         With ``exclude_neighbours``: passes over all candidates (the second
         uses the neighbours' refined positions; 1 when the starts are good).
+    sectors : ndarray of bool, shape (m,), optional
+        Use only the pixels in the directions (from the centre) of the sectors
+        that are True: sector ``j`` spans the angles ``2 pi j / m`` to
+        ``2 pi (j + 1) / m`` from +x towards +y (down).  Leaves out the part of
+        the rim that has no contrast (see :func:`tracking.rim.rim_contrast`).
+    settle : bool
+        With ``init``: two rounds as from a cold start (the robust weights are
+        taken at the first round's result, not at the start), so that a start
+        a few tenths of a pixel off cannot down-weight the very pixels that
+        would move the fit; costs a second round.
 
     Returns
     -------
@@ -608,7 +631,7 @@ def fit_disks(
     pout = np.zeros((len(cands), _NP))
     if len(cands) == 0:
         return (out, pout) if return_params else out
-    has_init = init is not None
+    has_init = 0 if init is None else (2 if settle else 1)
     if has_init:
         init = np.ascontiguousarray(init, dtype=np.float64)
         if init.shape != (len(cands), _NP):
@@ -624,7 +647,8 @@ def fit_disks(
         max_shift_px = float(max(2.0, cands[:, 2].max()))
     if r_max_px is None:
         r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
-    fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate,
+    sec = _ALL_SECTORS if sectors is None else np.ascontiguousarray(sectors, dtype=np.uint8)
+    fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate, sec,
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
                      0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,

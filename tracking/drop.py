@@ -374,6 +374,7 @@ class DropTracker:
                         if init is not None:
                             init[0, 3] = max(init[0, 3], p[3])
                     sec = secs[k] = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
+                    warm = init
                     if sec is not None and len(t.frames) < 5:
                         init = None
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
@@ -383,6 +384,10 @@ class DropTracker:
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,
                                            sectors=sec)
+                    if o[0, 9] != OK and sec is not None:  # the part of the rim was not enough: all of it
+                        sec = secs[k] = None
+                        o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
+                                           r_range=r_range, fix_radius=fixed, init=warm, with_params=True)
                     out[k] = o[0]
                     params[k] = par[0]
             for t, p, row, b, par, shape, sec in zip(self.active, preds, out, bounced, params, shapes, secs):

@@ -375,7 +375,7 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, inner_frac, outer,
              max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-             has_init, xs, ys, vs, wts, jm, rw, out, pout):
+             has_init, tol, xs, ys, vs, wts, jm, rw, out, pout):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -428,7 +428,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
             for t in range(n):
                 q = res[t] / c
                 wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
-        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, 2e-3, jm,
+        total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, tol, jm,
                         rw)
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
@@ -475,7 +475,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, n_sweeps, out, pout):
+                     has_init, n_sweeps, out, pout, tol=2e-3):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -507,7 +507,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors
                 work[i, 2] = cands[i, 2]
             _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, xs, ys, vs, wts, jm, rw, out[i], pout[i])
+                     has_init, tol, xs, ys, vs, wts, jm, rw, out[i], pout[i])
             if out[i, 9] == OK:
                 n_ok += 1
                 if use_excl:
@@ -545,6 +545,7 @@ def fit_disks(
     sweeps: int = 2,
     sectors: np.ndarray | None = None,
     settle: bool = False,
+    tol_px: float = 2e-3,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -609,6 +610,11 @@ def fit_disks(
         taken at the first round's result, not at the start), so that a start
         a few tenths of a pixel off cannot down-weight the very pixels that
         would move the fit; costs a second round.
+    tol_px : float
+        Convergence: an accepted step moving centre and radius by less than
+        this [px] ends a round.  1e-2 saves one pass in four on clean footage
+        but loses a front-lit ball in 5 % sensor noise (a round ended before a
+        slow slide was over), so the default stays at 2e-3.
 
     Returns
     -------
@@ -652,7 +658,7 @@ def fit_disks(
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
                      0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
-                     has_init, int(sweeps), out, pout)
+                     has_init, int(sweeps), out, pout, float(tol_px))
     return (out, pout) if return_params else out
 
 

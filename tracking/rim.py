@@ -116,48 +116,70 @@ def rim_contrast(frame: np.ndarray, cx: float, cy: float, r: float, *, n_sectors
     return out, err
 
 
+@njit(cache=True)
+def _weak_runs(c, se, frac, min_run, min_keep, keep):
+    """Fill ``keep``; return False when the whole rim should be used (see :func:`edge_sectors`)."""
+    m = c.shape[0]
+    cmax = 0.0
+    n_known = 0
+    for j in range(m):
+        if math.isfinite(c[j]):
+            n_known += 1
+            cmax = max(cmax, abs(c[j]))
+    if n_known == 0:
+        return False
+    weak = np.zeros(m, np.bool_)
+    first_strong = -1
+    for j in range(m):
+        e = se[j] if math.isfinite(se[j]) else 0.0
+        weak[j] = math.isfinite(c[j]) and abs(c[j]) + 2.0 * e < frac * cmax
+        if not weak[j] and first_strong < 0:
+            first_strong = j
+        keep[j] = True
+    if first_strong < 0:
+        return False
+    # circular runs of weak sectors, walking round from a strong one
+    dropped = False
+    j = 0
+    while j < m:
+        if not weak[(first_strong + j) % m]:
+            j += 1
+            continue
+        j0 = j
+        while j < m and weak[(first_strong + j) % m]:
+            j += 1
+        if j - j0 >= min_run:
+            dropped = True
+            for q in range(j0, j):
+                keep[(first_strong + q) % m] = False
+    if not dropped:
+        return False
+    n_keep = 0
+    for j in range(m):
+        if keep[j] and math.isfinite(c[j]):
+            n_keep += 1
+    return n_keep >= min_keep
+
+
 def edge_sectors(contrast: np.ndarray, stderr: np.ndarray | None = None, frac: float = 0.5,
                  min_run: int = 4, min_keep: int = 6) -> np.ndarray | None:
     """Sectors to fit: all but runs of ``min_run`` or more neighbours with a weak rim.
 
     A sector is weak when its rim contrast is below ``frac`` of the strongest
     (either sign) by more than twice its standard error ``stderr`` (in strong
-    noise no sector is weak and the whole rim is used).  Only a run of weak sectors is left out: that is a side with
-    no edge (a limb as dark as the wall); one or two weak sectors are where the
-    rim turns from brighter than the background to darker, which the shaded
-    model describes, and leaving them out would make the fitted rim lopsided
-    for no gain.  Sectors without a measurement (NaN: cut off by the plate or
-    the frame) count as strong, their pixels are left out anyway.  Returns
-    None (use the whole rim) when nothing is left out or fewer than
-    ``min_keep`` sectors would remain.
+    noise no sector is weak and the whole rim is used).  Only a run of weak
+    sectors is left out: that is a side with no edge (a limb as dark as the
+    wall); one or two weak sectors are where the rim turns from brighter than
+    the background to darker, which the shaded model describes, and leaving
+    them out would make the fitted rim lopsided for no gain.  Sectors without
+    a measurement (NaN: cut off by the plate or the frame) count as strong,
+    their pixels are left out anyway.  Returns None (use the whole rim) when
+    nothing is left out or fewer than ``min_keep`` measured sectors remain.
     """
-    c = np.abs(np.asarray(contrast, dtype=float))
-    m = len(c)
-    known = np.isfinite(c)
-    if not known.any():
-        return None
-    se = np.zeros(m) if stderr is None else np.nan_to_num(np.asarray(stderr, dtype=float), nan=0.0)
-    weak = known & (c + 2.0 * se < frac * np.nanmax(c))
-    if weak.all():
-        return None
-    keep = np.ones(m, bool)
-    # circular runs of weak sectors, starting after a strong one
-    start = int(np.flatnonzero(~weak)[0])
-    j = 0
-    while j < m:
-        k = (start + j) % m
-        if not weak[k]:
-            j += 1
-            continue
-        run = []
-        while j < m and weak[(start + j) % m]:
-            run.append((start + j) % m)
-            j += 1
-        if len(run) >= min_run:
-            keep[run] = False
-    if keep.all() or keep[known].sum() < min_keep:
-        return None
-    return keep
+    c = np.ascontiguousarray(contrast, dtype=np.float64)
+    se = np.zeros(len(c)) if stderr is None else np.ascontiguousarray(stderr, dtype=np.float64)
+    keep = np.empty(len(c), np.bool_)
+    return keep if _weak_runs(c, se, float(frac), int(min_run), int(min_keep), keep) else None
 
 
 __all__ = ["rim_contrast", "edge_sectors"]

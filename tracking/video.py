@@ -181,7 +181,12 @@ class VideoReader:
                     f"video {p}: suffix {p.suffix!r} not supported; use .mp4, .avi, .mkv "
                     "or a folder of numbered .png/.tif frames"
                 )
-            cap = cv2.VideoCapture(str(p))
+            # one decoding thread: the tracker is single-threaded and keeps up with it, and
+            # FFmpeg's frame threads cost more CPU per frame than they save in wall time
+            # (mp4v 640x800: 0.46 ms per frame on one thread, 0.66 ms CPU on its default)
+            cap = cv2.VideoCapture(str(p), cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])
+            if not cap.isOpened():
+                cap = cv2.VideoCapture(str(p))  # another backend
             if not cap.isOpened():
                 raise ValueError(f"video {p}: cannot be opened (not a video, or a damaged file)")
             cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)

@@ -4,8 +4,11 @@ error curve for the tracker's knobs.
 
 Run: .venv/bin/python benchmarks/track_drop.py [--frames N] [--work DIR] [--quick]
 Writes benchmarks/results/track_drop.json and prints tables.  Timings are whole calls of
-``tracking.track`` (reading the video included) after a warm-up that pays the numba compile;
-the machine is shared, so compare ratios measured in the same run rather than absolute times.
+``tracking.track`` (reading the video included) after a warm-up that pays the numba compile,
+as CPU time of this process (``frames_per_s``; everything here runs on one core) and as wall
+time (``frames_per_s_wall``, which depends on the machine's load, recorded with the results).
+trackpy runs ``locate`` (diameter a little over the ball's, ``invert`` for silhouettes, the two
+brightest features per frame) and ``link`` (search range one radius, memory 3).
 """
 
 from __future__ import annotations
@@ -67,10 +70,10 @@ def errors(df: pd.DataFrame, truth: pd.DataFrame, r_px: float):
 def run_ballmill(clip: Path, n: int, **kw):
     video = video_of(clip)
     track(video, max_frames=20, progress=False, **kw)  # warm-up (compile, caches)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     df = track(video, max_frames=n, progress=False, **kw)
-    dt = time.perf_counter() - t0
-    return df, n / dt
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
+    return df, n / dc, n / dt
 
 
 def run_trackpy(clip: Path, n: int, look: str, r_px: float):
@@ -78,7 +81,7 @@ def run_trackpy(clip: Path, n: int, look: str, r_px: float):
 
     tp.quiet()
     diameter = int(2 * np.ceil(r_px) + 3) | 1  # odd, a little larger than the ball
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     feats = []
     with open_video(video_of(clip)) as rd:
         for i, frame in rd:
@@ -94,9 +97,9 @@ def run_trackpy(clip: Path, n: int, look: str, r_px: float):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         linked = tp.link(feats, search_range=r_px, memory=3)
-    dt = time.perf_counter() - t0
+    dt, dc = time.perf_counter() - t0, time.process_time() - c0
     df = linked.rename(columns={"x": "x_px", "y": "y_px"})[["frame", "particle", "x_px", "y_px"]]
-    return df, n / dt
+    return df, n / dc, n / dt
 
 
 def main(argv=None):
@@ -109,6 +112,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     r_px = SCENE["radius_m"] * SCENE["px_per_m"]
     looks = ["backlit"] if args.quick else ["backlit", "frontlit"]
     fmts = ["mp4"] if args.quick else ["png", "mp4", "mkv"]
@@ -117,21 +121,24 @@ def main(argv=None):
         for fmt in fmts:
             clip = render(work, look, fmt, args.frames)
             truth = pd.read_csv(clip / "truth_tracks.csv")
-            df, fps = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"])
+            df, fps, fpsw = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"])
             rows.append({"look": look, "format": fmt, "tool": "ballmill", "frames": args.frames,
-                         "frames_per_s": fps, **errors(df, truth[truth.frame < args.frames], r_px)})
+                         "frames_per_s": fps, "frames_per_s_wall": fpsw,
+                         **errors(df, truth[truth.frame < args.frames], r_px)})
             n = min(args.peer_frames, args.frames)
-            dfb, fpsb = run_ballmill(clip, n, px_per_m=SCENE["px_per_m"])
+            dfb, fpsb, fpsbw = run_ballmill(clip, n, px_per_m=SCENE["px_per_m"])
             rows.append({"look": look, "format": fmt, "tool": "ballmill", "frames": n,
-                         "frames_per_s": fpsb, **errors(dfb, truth[truth.frame < n], r_px)})
+                         "frames_per_s": fpsb, "frames_per_s_wall": fpsbw,
+                         **errors(dfb, truth[truth.frame < n], r_px)})
             try:
-                dft, fpst = run_trackpy(clip, n, look, r_px)
+                dft, fpst, fpstw = run_trackpy(clip, n, look, r_px)
                 rows.append({"look": look, "format": fmt, "tool": "trackpy", "frames": n,
-                             "frames_per_s": fpst, **errors(dft, truth[truth.frame < n], r_px)})
+                             "frames_per_s": fpst, "frames_per_s_wall": fpstw,
+                             **errors(dft, truth[truth.frame < n], r_px)})
             except ImportError:
                 print("trackpy not installed: pip install trackpy (benchmark peer only)")
     table = pd.DataFrame(rows)
-    print("\nDrop mode, 640x800, per look and format (frames/s include reading the video)")
+    print("\nDrop mode, 640x800, per look and format (frames per CPU second, reading the video included)")
     print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
 
     knobs = []
@@ -142,11 +149,11 @@ def main(argv=None):
                     ("inner_frac 0.3", {"inner_frac": 0.3}), ("inner_frac 0.8", {"inner_frac": 0.8}),
                     ("scan downscale 1", {"downscale": 1}), ("scan downscale 4", {"downscale": 4})]
         for name, kw in settings:
-            df, fps = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"], **kw)
+            df, fps, _ = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"], **kw)
             knobs.append({"setting": name, "frames_per_s": fps,
                           **errors(df, truth[truth.frame < args.frames], r_px)})
         for scale in (1.5, 4.0):  # search window half-size, in radii
-            df, fps = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"], window_scale=scale)
+            df, fps, _ = run_ballmill(clip, args.frames, px_per_m=SCENE["px_per_m"], window_scale=scale)
             knobs.append({"setting": f"window {scale} r", "frames_per_s": fps,
                           **errors(df, truth[truth.frame < args.frames], r_px)})
         kt = pd.DataFrame(knobs)
@@ -156,7 +163,9 @@ def main(argv=None):
     out = HERE / "results" / "track_drop.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-    out.write_text(json.dumps({"scene": SCENE, "load_avg_1min": load, "results": rows, "knobs": knobs},
+    out.write_text(json.dumps({"scene": SCENE, "load_avg_1min": load, "load_avg_1min_start": load0,
+                               "timing": "frames_per_s: CPU time of the process; frames_per_s_wall: wall time",
+                               "results": rows, "knobs": knobs},
                               indent=1))
     print(f"\nwrote {out} (machine load average {load})")
 

@@ -58,9 +58,10 @@ def evaluate(folder: Path, truth: dict) -> dict:
     from tracking.track import track
 
     video = folder / truth["video"]
-    w0 = time.perf_counter()
+    track(video, mode="drop", px_per_m=truth["px_per_m"], progress=False, max_frames=10)  # warm-up
+    c0 = time.process_time()
     df = track(video, mode="drop", px_per_m=truth["px_per_m"], progress=False)
-    wall = time.perf_counter() - w0
+    cpu = time.process_time() - c0
     tt = pd.read_csv(folder / "truth_tracks.csv")
     m = df.merge(tt, on="frame", suffixes=("", "_t"))
     dx, dy = m.x_px - m.x_px_t, m.y_px - m.y_px_t
@@ -70,7 +71,7 @@ def evaluate(folder: Path, truth: dict) -> dict:
         "tracks": int(df.particle.nunique()),
         "frames": int(truth["frame_count"]),
         "frames_tracked": float(m[good].frame.nunique() / truth["frame_count"]),
-        "frames_per_s": float(truth["frame_count"] / wall),
+        "frames_per_s": float(truth["frame_count"] / cpu),  # CPU time, reading included
         "rms_px": float(np.sqrt(np.mean(err[good] ** 2))) if good.any() else None,
         "bias_x_px": float(dx[good].mean()) if good.any() else None,
         "bias_y_px": float(dy[good].mean()) if good.any() else None,

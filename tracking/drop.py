@@ -14,7 +14,11 @@ is smeared along its path by the exposure: it is fitted with the radius free
 to grow (a disk of the known radius would settle at one end of the streak) and
 reported with its known radius.  A new ball gets the shaded model when that
 explains it clearly better than the flat one, or when the two disagree on the
-disk (on a silhouette they coincide).
+disk (on a silhouette they coincide).  A shaded ball is fitted only on the
+part of its rim that shows an edge against the background (:mod:`tracking.rim`):
+a side turned away from the light whose limb is as dark as the wall (ray-traced
+steel) would hold the disk inside the ball there and pull the centre towards
+the light; if that partial fit fails, the whole rim is fitted.
 
 The plate line is found in the first frame (:func:`tracking.detect.find_plate_line`);
 pixels below it never enter a fit, so the ball's mirror image in a polished

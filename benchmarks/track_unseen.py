@@ -3,7 +3,8 @@
 The clips are ray-traced by POV-Ray (``data_samples.povray_drop``): a polished
 steel ball with highlights and environment reflection, a plate that mirrors it,
 anti-aliased edges, for a level camera and one tilted down so the plate's top
-face and the mirror image show. The physics and the truth are those of the
+face and the mirror image show, and with the key light at 20, 50 (default) and
+80 degrees of elevation. The physics and the truth are those of the
 project's own renderer, the image formation is not. Per clip it prints and
 writes to benchmarks/results/track_unseen.json:
 
@@ -35,6 +36,9 @@ CLIPS = {
     "frontlit-level-mp4": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "mp4"},
     "frontlit-tilted": {"look": "frontlit", "tilt_deg": 1.5, "video_format": "png"},
     "backlit-level": {"look": "backlit", "tilt_deg": 0.0, "video_format": "png"},
+    # the key light lower and higher than the default 50 degrees of elevation
+    "frontlit-light20": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 20.0},
+    "frontlit-light80": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 80.0},
 }
 SCENE = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
          "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 3}

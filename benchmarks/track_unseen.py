@@ -3,7 +3,8 @@
 The clips are ray-traced by POV-Ray (``data_samples.povray_drop``): a polished
 steel ball with highlights and environment reflection, a plate that mirrors it,
 anti-aliased edges, for a level camera and one tilted down so the plate's top
-face and the mirror image show. The physics and the truth are those of the
+face and the mirror image show, and with the key light at 20, 50 (default) and
+80 degrees of elevation. The physics and the truth are those of the
 project's own renderer, the image formation is not. Per clip it prints and
 writes to benchmarks/results/track_unseen.json:
 
@@ -35,6 +36,9 @@ CLIPS = {
     "frontlit-level-mp4": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "mp4"},
     "frontlit-tilted": {"look": "frontlit", "tilt_deg": 1.5, "video_format": "png"},
     "backlit-level": {"look": "backlit", "tilt_deg": 0.0, "video_format": "png"},
+    # the key light lower and higher than the default 50 degrees of elevation
+    "frontlit-light20": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 20.0},
+    "frontlit-light80": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 80.0},
 }
 SCENE = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
          "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 3}
@@ -58,9 +62,10 @@ def evaluate(folder: Path, truth: dict) -> dict:
     from tracking.track import track
 
     video = folder / truth["video"]
-    w0 = time.perf_counter()
+    track(video, mode="drop", px_per_m=truth["px_per_m"], progress=False, max_frames=10)  # warm-up
+    c0 = time.process_time()
     df = track(video, mode="drop", px_per_m=truth["px_per_m"], progress=False)
-    wall = time.perf_counter() - w0
+    cpu = time.process_time() - c0
     tt = pd.read_csv(folder / "truth_tracks.csv")
     m = df.merge(tt, on="frame", suffixes=("", "_t"))
     dx, dy = m.x_px - m.x_px_t, m.y_px - m.y_px_t
@@ -70,7 +75,7 @@ def evaluate(folder: Path, truth: dict) -> dict:
         "tracks": int(df.particle.nunique()),
         "frames": int(truth["frame_count"]),
         "frames_tracked": float(m[good].frame.nunique() / truth["frame_count"]),
-        "frames_per_s": float(truth["frame_count"] / wall),
+        "frames_per_s": float(truth["frame_count"] / cpu),  # CPU time, reading included
         "rms_px": float(np.sqrt(np.mean(err[good] ** 2))) if good.any() else None,
         "bias_x_px": float(dx[good].mean()) if good.any() else None,
         "bias_y_px": float(dy[good].mean()) if good.any() else None,

@@ -420,12 +420,13 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 2 s, rendered at 1000 fps,
     560 x 560 px, tracked in chamber mode, camera fitted on the video; calibrated over e_t in
     [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers), speeds after 0.2 s of balls within
-    45 mm of the axis, simulated balls at least 90 % unhidden. The benchmark measured e_t = 0.529,
-    interval [0.285, 0.774] (leave-one-out sigma 0.12: the interval is honest but wider than the
-    issue's 0.2), 32 of 36 runs finished (e_t 0.2 seed 4 and 0.3 seed 4 stop advancing their clock
-    under the engine of this session; two more timed out while numba compiled on a loaded
-    machine), 0.523 from the same run seen through the camera model without the tracker.
-    About 10 minutes on an idle 2-core machine."""
+    45 mm of the axis, simulated balls at least 90 % unhidden. With the engine of 672fb83 the
+    benchmark measured e_t = 0.529, interval [0.285, 0.774], with 32 of 36 runs finished (two stalled).
+    With blade pushes (ff8cd69) all 36 finish and this test FAILS: e_t = 0.291, interval [0.2, 0.455];
+    the same experiment seen through the camera model without the tracker gives 0.297, so the miss is
+    the single 2 s experiment's own scatter (leave-one-out sigma 0.08-0.12), not the tracker. One
+    experiment of this size cannot pin e_t to 0.05; a longer or larger one would be needed.
+    About 5 minutes on an idle 2-core machine."""
     from compare.calibrate import calibrate
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 

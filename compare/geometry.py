@@ -101,11 +101,15 @@ class MillGeometry:
         return self.blade_angle0_rad + self.rotor_angle(t_s)[..., None]
 
     def rotor_angle(self, t_s) -> np.ndarray:
-        """Angle the rotor has turned through since t = 0, rad, shape of ``t_s`` (the simulator's
-        closed form, :func:`simulator.rotor_geometry.rotor_angle`)."""
+        """Angle the rotor has turned through since t = 0, rad, shape of ``t_s``
+        (:func:`simulator.rotor_geometry.rotor_angle` at every time)."""
+        from simulator.rotor_geometry import rotor_angle
+
         t = np.asarray(t_s, dtype=np.float64)
-        r = self.ramp_s - np.minimum(t, self.ramp_s)
-        return self.omega_rad_s * t + 0.5 * self.alpha_rad_s2 * (r * r - self.ramp_s * self.ramp_s)
+        out = np.empty(t.shape)
+        for k, tk in np.ndenumerate(t):
+            out[k] = rotor_angle(self.omega_rad_s, self.alpha_rad_s2, self.ramp_s, float(tk))
+        return out
 
     def to_dict(self) -> dict:
         """JSON-ready description (the keys of the renderer's ``truth.json`` geometry)."""

@@ -208,13 +208,11 @@ def time_to_steady_state(
     if not window_s > 0:
         raise ValueError(f"window_s = {window_s!r}: must be a positive duration in s")
     mf = m if filtered else median_filter3(m)
-    dt = float(np.median(np.diff(t))) if t.size > 1 else np.inf
-    n = int(round(window_s / dt)) + 1 if np.isfinite(dt) else 0
-    if n < 3 or n > t.size:
-        return SteadyState(np.nan, np.nan, np.nan, f"series of {t.size} samples is shorter than a window of {window_s} s")
     k, drift, mean = _observers.steady_state_scan(
         t, mf, window_s, drift_tol, power_in_W, power_diss_W, power_tol
     )
+    if drift.size == 0:
+        return SteadyState(np.nan, np.nan, np.nan, f"series of {t.size} samples is shorter than a window of {window_s} s")
     if k < 0:
         best = float(np.nanmin(np.abs(drift))) if np.any(np.isfinite(drift)) else np.nan
         return SteadyState(np.nan, np.nan, np.nan, f"no window of {window_s} s qualifies; smallest drift {best:.3g} (tolerance {drift_tol})")

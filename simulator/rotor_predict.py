@@ -18,7 +18,8 @@ into a preallocated ``out`` array (``OUT_SIZE`` float64, indices ``OUT_*``) and 
 * ``OVERLAP``: the ball centre is deep inside a blade (more than half a radius): an error for the driver.
 
 Contacts follow the logical-state rule (physics.md 3.0): a contact is the first time the gap ``h`` is
-<= 0 while ``dh/dt < 0``; a ball starting in (round-off) contact and approaching collides now, one
+<= 0 while ``dh/dt < 0`` (beyond round-off: a ball sliding along a blade face has a rate of order 1e-16
+of its speed, of either sign, and is not approaching it); a ball starting in (round-off) contact and approaching collides now, one
 starting in contact and receding does not collide until it approaches again. Only approaching contacts
 are returned. The gap rate of a blade equals the normal contact velocity ``g_n`` of physics.md 0, so
 a ball that has just been given ``g_n > 0`` by the response is never re-collided.
@@ -86,6 +87,9 @@ OUT_SEARCHED = 10  # number of blades that survived the cheap rejection
 OUT_SIZE = 11
 
 H_TOL_REL = 1e-10  # a contact is declared at a gap <= H_TOL_REL * R while approaching
+# ... and approaching means faster than round-off: the gap rate comes from velocities rotated into the
+# blade frame, which carries ~1e-16 of the speeds involved; a rate within HD_TOL_REL of them is a slide.
+HD_TOL_REL = 1e-13
 FLOOR_REL = 1e-10  # floor step: relative blade-ball motion of at most FLOOR_REL * R
 MAX_ITER = 4000  # advancement steps per blade before a RECHECK is returned
 _MARGIN_REL = 1e-9  # widening of the cheap-rejection ranges, relative to R
@@ -480,7 +484,8 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
             out[OUT_T] = t0 + tau
             out[OUT_ITER] += it + 1
             return STATUS_OVERLAP
-        if h <= h_tol and hd < 0.0:
+        if h <= h_tol and hd < 0.0 and hd < -HD_TOL_REL * (
+                abs(v0[0]) + abs(v0[1]) + abs(v0[2] - g * tau) + aw * (abs(sb) + abs(wb))):
             ny = ns * c - nw * sn
             nz = ns * sn + nw * c
             out[OUT_T] = t0 + tau

@@ -189,3 +189,26 @@ def test_hub_kernel_alone_reports_none_when_receding():
     assert predict_hub(r0, np.array([0.0, 0.0, 1.0]), 0.0, 0.01, R, 0.0, 0.015, out) == STATUS_NONE
     assert predict_hub(r0, np.array([0.0, 0.0, -1.0]), 0.0, 0.01, R, 0.0, 0.015, out) == STATUS_HIT
     assert out[OUT_T] == 0.0
+
+
+def test_ball_sliding_along_a_still_tip_face_over_its_edge_is_not_a_contact():
+    """A ball touching a still blade's tip face and sliding along it at 5 m/s towards the face's edge:
+    its gap rate is round-off (1e-16 of the speed, either sign), and past the edge the gap opens.
+    It once came back as a hit at the edge (a rate of -6e-16 m/s counted as approaching), which the
+    oracle judges "not approaching". The flight is the one the oracle benchmark found."""
+    rotor = rotor_arrays(ROTORS["still"])
+    r0 = np.array([[0.012701107868246747, -0.052499999999963486, -0.002475931531860411]])
+    v0 = np.array([[0.0022046559691289627, -6.174459158223798e-16, -5.041801819791554]])
+    t0 = np.array([0.003151794676133723])
+    t_hi = np.array([0.0031843132758536882])
+    flights = (r0, v0, t0, t_hi, np.array([2]))
+    res = run_check(rotor, flights)
+    assert res[0, 8] <= 0.0  # it starts touching (within round-off)
+    assert res[0, 0] == STATUS_NONE
+    fail = failures(res, t0, t_hi)
+    assert {k: len(v) for k, v in fail.items()} == {k: 0 for k in fail}
+    # the same ball pressed onto the face by a real (if slow) approach is a contact, now
+    v_in = v0.copy()
+    v_in[0, 1] = 1e-6  # towards the blade (the tip face's normal here is -y)
+    res = run_check(rotor, (r0, v_in, t0, t_hi, np.array([2])))
+    assert res[0, 0] == STATUS_HIT and res[0, 1] == t0[0]

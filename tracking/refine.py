@@ -142,25 +142,29 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
 
 @njit(cache=True)
 def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
-    """Model value at (x, y); with ``want_jac`` its gradient goes into row ``t`` of ``jm``."""
+    """Model value at (x, y); with ``want_jac`` its gradient goes into row ``t`` of ``jm``.
+
+    Written with few divisions (reciprocals taken once): this runs once per
+    pixel per pass and is most of a fit's time.
+    """
     dx = x - p[0]
     dy = y - p[1]
     d = math.sqrt(dx * dx + dy * dy)
     if d < 1e-9:
         d = 1e-9
     r = p[2]
-    s = p[3]
-    inv_r = 1.0 / r
-    u = (r - d) / s
+    inv_s = 1.0 / p[3]
+    u = (r - d) * inv_s
     e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
     g = _K_LOGISTIC * e * (1.0 - e)  # dE/du
     back = p[4] + p[5] * (x - x0) + p[6] * (y - y0)
     if not shaded:
         level = p[7]
         if want_jac:
-            lg = level * g / s
-            jm[t, 0] = lg * dx / d
-            jm[t, 1] = lg * dy / d
+            lg = level * g * inv_s
+            inv_d = 1.0 / d
+            jm[t, 0] = lg * dx * inv_d
+            jm[t, 1] = lg * dy * inv_d
             jm[t, 2] = lg
             jm[t, 3] = -lg * u
             jm[t, 4] = 1.0
@@ -170,6 +174,7 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
             for i in range(8, _NP):
                 jm[t, i] = 0.0
         return back + e * level
+    inv_r = 1.0 / r
     rho = d * d * inv_r * inv_r
     inside = rho < 1.0 - _SQ_MIN
     w = math.sqrt(1.0 - rho) if inside else math.sqrt(_SQ_MIN)
@@ -185,7 +190,7 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
         sg = 1.0
     else:
         ebz = math.exp(bz)
-        sp = math.log1p(ebz) / _BETA
+        sp = math.log1p(ebz) * (1.0 / _BETA)
         sg = ebz / (1.0 + ebz)
     amb = p[7] + sp
     lim = 1.0 - k + k * sw
@@ -193,8 +198,9 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
     if want_jac:
         # derivatives of w, sqrt(w) through rho (zero where w is clamped)
         if inside:
-            dw_cx = dx * inv_r * inv_r / w  # dw/dcx = -(1/2w) drho/dcx, drho/dcx = -2 dx / r^2
-            dw_cy = dy * inv_r * inv_r / w
+            c = inv_r * inv_r / w
+            dw_cx = dx * c  # dw/dcx = -(1/2w) drho/dcx, drho/dcx = -2 dx / r^2
+            dw_cy = dy * c
             dw_r = rho * inv_r / w
         else:
             dw_cx = 0.0
@@ -204,12 +210,15 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
         dz_cx = -lx * inv_r + q * dw_cx
         dz_cy = -ly * inv_r + q * dw_cy
         dz_r = -(lx * dx + ly * dy) * inv_r * inv_r + q * dw_r
-        dl_cx = sg * dz_cx * lim + amb * k * dsw * dw_cx
-        dl_cy = sg * dz_cy * lim + amb * k * dsw * dw_cy
-        dl_r = sg * dz_r * lim + amb * k * dsw * dw_r
-        lg = level * g / s
-        jm[t, 0] = lg * dx / d + e * dl_cx
-        jm[t, 1] = lg * dy / d + e * dl_cy
+        sgl = sg * lim
+        akd = amb * k * dsw
+        dl_cx = sgl * dz_cx + akd * dw_cx
+        dl_cy = sgl * dz_cy + akd * dw_cy
+        dl_r = sgl * dz_r + akd * dw_r
+        lg = level * g * inv_s
+        inv_d = 1.0 / d
+        jm[t, 0] = lg * dx * inv_d + e * dl_cx
+        jm[t, 1] = lg * dy * inv_d + e * dl_cy
         jm[t, 2] = lg + e * dl_r
         jm[t, 3] = -lg * u
         jm[t, 4] = 1.0
@@ -217,23 +226,29 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
         jm[t, 6] = y - y0
         el = e * lim
         jm[t, 7] = el
-        jm[t, 8] = el * sg * dx * inv_r
-        jm[t, 9] = el * sg * dy * inv_r
-        jm[t, 10] = el * sg * w
+        esg = el * sg
+        jm[t, 8] = esg * dx * inv_r
+        jm[t, 9] = esg * dy * inv_r
+        jm[t, 10] = esg * w
         jm[t, 11] = e * amb * (sw - 1.0)
     return back + e * level
 
 
 @njit(cache=True)
-def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw):
-    """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
+def _jac_res(p, xs, ys, vs, n, x0, y0, shaded, jm, rw):
+    """Rows of the Jacobian into ``jm[:n]`` and residuals (data - model) into ``rw[:n]``, unweighted."""
+    for t in range(n):
+        rw[t] = vs[t] - _eval(p, xs[t], ys[t], x0, y0, shaded, jm, t, True)
 
-    ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through BLAS.
-    """
+
+@njit(cache=True)
+def _accumulate(wts, n, fix_r, a, b, jm, rw):
+    """a = J^T W J and b = J^T W r from the rows left by :func:`_jac_res` (scaled in place);
+    return the weighted sum of squares."""
     ss = 0.0
     for t in range(n):
         sw = math.sqrt(wts[t])
-        res = sw * (vs[t] - _eval(p, xs[t], ys[t], x0, y0, shaded, jm, t, True))
+        res = sw * rw[t]
         rw[t] = res
         ss += res * res
         for i in range(_NP):
@@ -244,6 +259,16 @@ def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw):
     a[:, :] = np.dot(jn.T, jn)
     b[:] = np.dot(jn.T, rw[:n])
     return ss
+
+
+@njit(cache=True)
+def _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw):
+    """Fill a = J^T W J and b = J^T W r; return the weighted sum of squares.
+
+    ``jm`` (cap, _NP) and ``rw`` (cap,) are scratch; the products go through BLAS.
+    """
+    _jac_res(p, xs, ys, vs, n, x0, y0, shaded, jm, rw)
+    return _accumulate(wts, n, fix_r, a, b, jm, rw)
 
 
 @njit(cache=True)
@@ -294,11 +319,16 @@ def _clamp(p, r_lo, r_hi, s_cap):
 
 
 @njit(cache=True)
-def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, tol, jm, rw):
+def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, tol, jm, rw, ss_out,
+        have_rows):
     """Levenberg-Marquardt on p in place; return the number of passes over the pixels.
 
     Each pass evaluates the normal equations at a trial point; a trial that
-    raises the cost is undone and the damping raised.
+    raises the cost is undone and the damping raised.  A step that would move
+    the centre and the radius by less than ``tol`` ends the fit without being
+    ``ss_out[0]`` receives the weighted sum of squared residuals at the final
+    ``p``.  With ``have_rows``, ``jm`` and ``rw`` already hold the unweighted
+    rows at ``p`` (:func:`_jac_res`, as the robust weights were taken from them).
     """
     a = np.empty((_NP, _NP))
     b = np.empty(_NP)
@@ -308,7 +338,10 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_ca
     trial = np.empty(_NP)
     lam = 1e-3
     it = 1
-    ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw)
+    if have_rows:
+        ss = _accumulate(wts, n, fix_r, a, b, jm, rw)
+    else:
+        ss = _normal_eq(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, a, b, jm, rw)
     while it < max_iter:
         if not _solve(a, b, lam, step):
             lam *= 10.0
@@ -334,6 +367,7 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_ca
             lam *= 4.0
             if lam > 1e8:
                 break
+    ss_out[0] = ss
     return it
 
 
@@ -401,6 +435,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
     # a warm start needs one round unless the ball was found away from where its
     # pixel band was taken; then the band is taken again around the new estimate
     rounds = 1 if has_init == 1 else 2
+    ss_last = np.full(1, np.nan)  # weighted squared residuals at the last round's result
     rnd = -1
     while rnd + 1 < rounds:
         rnd += 1
@@ -418,18 +453,22 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
                 break
         for t in range(n):
             wts[t] = 1.0
+        have_rows = False
         if robust and rnd == rounds - 1:
             # Tukey biweight on residuals scaled by their median absolute deviation
+            # (the pass that gives them also gives the Jacobian LM starts from)
+            _jac_res(p, xs, ys, vs, n, cx0, cy0, shaded, jm, rw)
+            have_rows = True
             res = np.empty(n)
             for t in range(n):
-                res[t] = abs(vs[t] - _eval(p, xs[t], ys[t], cx0, cy0, shaded, jm, 0, False))
+                res[t] = abs(rw[t])
             mad = np.median(res) * 1.4826
             c = 4.685 * max(mad, 1e-6)
             for t in range(n):
                 q = res[t] / c
                 wts[t] = (1.0 - q * q) ** 2 if q < 1.0 else 0.0
         total_it += _lm(p, xs, ys, vs, wts, n, cx0, cy0, shaded, fix_r, max_iter, r_lo, r_hi, s_cap, tol, jm,
-                        rw)
+                        rw, ss_last, have_rows)
         if abs(p[0] - cx0) > max_shift or abs(p[1] - cy0) > max_shift:
             status = MOVED_TOO_FAR
             break
@@ -438,12 +477,10 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
     if status == OK and ((not fix_r and (p[2] <= r_lo * 1.0001 or p[2] >= r_hi * 0.9999))
                          or not math.isfinite(p[0] + p[1] + p[2])):
         status = BAD_SHAPE
-    ss = 0.0
+    ss = ss_last[0]
     sw = 0.0
-    if n > 0:
+    if n > 0 and math.isfinite(ss):
         for t in range(n):
-            res = vs[t] - _eval(p, xs[t], ys[t], cx0, cy0, shaded, jm, 0, False)
-            ss += wts[t] * res * res
             sw += wts[t]
     out[0] = p[0]
     out[1] = p[1]

@@ -211,8 +211,10 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
 
 
 @njit(cache=True)
-def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk):
+def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rb):
     """Normal equations (a = J^T W J, b = J^T W res) at p; return the weighted sum of squares.
+
+    The (unweighted) residuals go into ``rb`` (every ``stride``-th entry).
 
     The Jacobian row is ``(-g Tx, -g Ty, 1, T, x - x0, y - y0)``; its 21
     distinct products are summed in scalars (a loop over a 6 x 6 triangle
@@ -235,6 +237,7 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk)
         ux = xs[t] - x0
         uy = ys[t] - y0
         res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + g * tv)
+        rb[t] = res
         wq = wt[t]
         ss += wq * res * res
         j0 = -g * tx
@@ -344,8 +347,12 @@ def _solve6(a, b, lam, out):
 
 
 @njit(cache=True)
-def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol):
-    """Damped Gauss-Newton on p in place; return (passes over the pixels, ok)."""
+def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol, res, rtmp):
+    """Damped Gauss-Newton on p in place; return (passes over the pixels, ok).
+
+    ``res`` receives the residuals at the final ``p`` (every ``stride``-th
+    entry; with stride 1 no further pass is needed for them); ``rtmp`` is scratch.
+    """
     a = np.empty((_NPAR, _NPAR))
     b = np.empty(_NPAR)
     at = np.empty((_NPAR, _NPAR))
@@ -354,7 +361,10 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
     trial = np.empty(_NPAR)
     lk = np.empty(3)
     lam = 1e-4
-    ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk)
+    rcur = res
+    rtr = rtmp
+    swapped = False
+    ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rcur)
     it = 1
     ok = True
     while it < max_iter:
@@ -368,9 +378,11 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
         f = max_step / sh if sh > max_step else 1.0
         for i in range(_NPAR):
             trial[i] = p[i] + f * step[i]
-        ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk)
+        ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk, rtr)
         it += 1
         if ss_t <= ss:
+            rcur, rtr = rtr, rcur
+            swapped = not swapped
             for i in range(_NPAR):
                 p[i] = trial[i]
                 b[i] = bt[i]
@@ -384,6 +396,9 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
             lam *= 10.0
             if lam > 1e6:
                 break
+    if swapped:
+        for t in range(0, n, stride):
+            res[t] = rcur[t]
     return it, ok
 
 
@@ -426,6 +441,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     vs = np.empty(cap)
     wt = np.empty(cap)
     res = np.empty(cap)
+    rtmp = np.empty(cap)
     cur = starts[:, :2].copy()
     claim_map(img.shape[0], img.shape[1], cur, excl_r, mask, use_mask, cnt)
     for j in range(others.shape[0]):
@@ -440,6 +456,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             p[k] = starts[i, k]
         status = OK
         total = 0
+        res_ok = False  # res holds the residuals of every pixel at p
         # coarse (cold starts only): every other pixel of the band, until the centre settles
         n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
         if n < _MIN_PIX:
@@ -447,7 +464,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         elif cold[i]:
             for t in range(n):
                 wt[t] = 1.0
-            it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05)
+            it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05, res,
+                         rtmp)
             total += it
             if not ok:
                 status = SINGULAR
@@ -467,7 +485,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             for t in range(n):
                 wt[t] = 1.0
             it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
-                         0.3 * r, tol)
+                         0.3 * r, tol, res, rtmp)
+            res_ok = True
             total += it
             if not ok:
                 status = SINGULAR
@@ -479,7 +498,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             # behind, a blade edge, a highlight); only where some residuals stand out of the
             # noise.  The first unweighted fit may have been pulled towards the intruder, so
             # the cut starts wide and narrows (graduated: 3, then 1 times 4.7 sigma).
-            rms = _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
+            ssr = 0.0
+            for t in range(n):
+                ssr += res[t] * res[t]
+            rms = math.sqrt(ssr / max(n, 1))
             sig = noise if noise > 0.0 else rms
             n_out = 0
             c1 = 4.685 * sig + 1e-9
@@ -490,12 +512,11 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                 weighted = True
                 for stage in range(2):
                     c = c1 * (3.0, 1.0)[stage]
-                    if stage > 0:
-                        _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
                     for t in range(n):
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
-                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol)
+                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol, res,
+                                 rtmp)
                     total += it
                     if not ok:
                         status = SINGULAR
@@ -504,8 +525,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                         status = MOVED_TOO_FAR
                         break
         # residual and spread of the pixels (what a fit with no ball would leave); the
-        # residuals of the robust check are still those of p unless weights moved it
-        if weighted or not (status == OK and robust):
+        # last fine Gauss-Newton left the residuals at p
+        if not res_ok:
             _residuals(p, xs, ys, vs, n, xi, yi, tab, half, inv_step, res, lk)
         ss = 0.0
         sw = 0.0

@@ -376,6 +376,12 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
             continue
         sh = max(abs(step[0]), abs(step[1]))
         f = max_step / sh if sh > max_step else 1.0
+        if f * sh < tol and lam < 1e-3:
+            # converged: a step this small is taken without a pass to check it (near the
+            # minimum the Gauss-Newton step is good); the residuals stay those before it
+            for i in range(_NPAR):
+                p[i] += step[i]
+            break
         for i in range(_NPAR):
             trial[i] = p[i] + f * step[i]
         ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk, rtr)

@@ -348,6 +348,12 @@ def _lm(p, xs, ys, vs, wts, n, x0, y0, shaded, fix_r, max_iter, r_lo, r_hi, s_ca
             if lam > 1e8:
                 break
             continue
+        if abs(step[0]) < tol and abs(step[1]) < tol and abs(step[2]) < tol and lam < 1e-3:
+            # converged: a step this small is taken without a pass to check it
+            for i in range(_NP):
+                p[i] += step[i]
+            _clamp(p, r_lo, r_hi, s_cap)
+            break
         for i in range(_NP):
             trial[i] = p[i] + step[i]
         _clamp(trial, r_lo, r_hi, s_cap)

@@ -450,8 +450,8 @@ def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:
     n = len(out)
     if n < 2:
         return np.arange(n)
-    d = np.hypot(out[:, None, 0] - out[None, :, 0], out[:, None, 1] - out[None, :, 1])
-    close = d < tol
+    # squared distances written out per axis (np.hypot on the n x n grid costs several times more)
+    close = (out[:, None, 0] - out[None, :, 0]) ** 2 + (out[:, None, 1] - out[None, :, 1]) ** 2 < tol * tol
     np.fill_diagonal(close, False)
     if not close.any():
         return np.arange(n)

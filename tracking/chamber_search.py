@@ -120,6 +120,21 @@ def _peaks(acc, min_votes, min_sep, out):
     return n
 
 
+_MASK_CACHE: list = [None, None, None]  # (mask, size, reduced mask) of the last call
+
+
+def _reduced_mask(mask: np.ndarray, ws: int, hs: int) -> np.ndarray:
+    """``mask`` reduced to ``ws x hs`` (nearest); the drum's mask is the same every frame, so
+    the last one is kept (the array itself, so it cannot be mistaken for a new one)."""
+    import cv2
+
+    if _MASK_CACHE[0] is mask and _MASK_CACHE[1] == (ws, hs):
+        return _MASK_CACHE[2]
+    small = cv2.resize(mask, (ws, hs), interpolation=cv2.INTER_NEAREST)
+    _MASK_CACHE[:] = [mask, (ws, hs), small]
+    return small
+
+
 def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mask: np.ndarray | None = None,
                      claim_margin_px: float = 3.0, factor: int = 2, grad_thr: float = 6.0,
                      min_votes_frac: float = 0.35, max_found: int = 64) -> np.ndarray:
@@ -157,7 +172,7 @@ def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mas
     hs, ws = h // f, w // f
     small = cv2.resize(frame8, (ws, hs), interpolation=cv2.INTER_AREA) if f > 1 else frame8
     if mask is not None:
-        msmall = cv2.resize(mask, (ws, hs), interpolation=cv2.INTER_NEAREST) if f > 1 else mask
+        msmall = _reduced_mask(mask, ws, hs) if f > 1 else mask
         use_mask = True
     else:
         msmall = np.ones((1, 1), np.uint8)

@@ -121,18 +121,32 @@ def assign(pred: np.ndarray, det: np.ndarray, gate: np.ndarray):
 
     if len(pred) == 0 or len(det) == 0:
         return []
-    d2 = ((pred[:, None, :] - det[None, :, :]) ** 2).sum(axis=2)
+    # written out per axis: a sum over a trailing axis of length 2 costs ten times more
+    d2 = (pred[:, 0:1] - det[None, :, 0]) ** 2 + (pred[:, 1:2] - det[None, :, 1]) ** 2
     allowed = d2 <= (gate[:, None] ** 2)
     if not allowed.any():
         return []
     big = 1e12
-    cost = np.where(allowed, d2, big)
-    # only rows and columns that have an allowed pair take part
-    rows = np.nonzero(allowed.any(axis=1))[0]
-    cols = np.nonzero(allowed.any(axis=0))[0]
-    sub = cost[np.ix_(rows, cols)]
-    ri, ci = linear_sum_assignment(sub)
-    return [(int(rows[a]), int(cols[b])) for a, b in zip(ri, ci) if sub[a, b] < big]
+    # a track with a single detection in reach that no other track can reach is matched
+    # to it in every optimal assignment: only the rest need the assignment solver
+    n_row = allowed.sum(axis=1)
+    n_col = allowed.sum(axis=0)
+    single = np.nonzero(n_row == 1)[0]
+    j_single = allowed[single].argmax(axis=1)
+    mutual = n_col[j_single] == 1
+    pairs = list(zip(single[mutual].tolist(), j_single[mutual].tolist()))
+    row_left = n_row > 0
+    row_left[single[mutual]] = False
+    col_left = n_col > 0
+    col_left[j_single[mutual]] = False
+    rows = np.nonzero(row_left)[0]
+    cols = np.nonzero(col_left)[0]
+    if len(rows) and len(cols):
+        sub = np.where(allowed[np.ix_(rows, cols)], d2[np.ix_(rows, cols)], big)
+        ri, ci = linear_sum_assignment(sub)
+        pairs += [(int(rows[a]), int(cols[b])) for a, b in zip(ri, ci) if sub[a, b] < big]
+    pairs.sort()
+    return pairs
 
 
 class Linker:

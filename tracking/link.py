@@ -200,27 +200,28 @@ class Linker:
             Seen once (no velocity yet).
         """
         m = len(self.active)
-        pred = np.empty((m, 2))
-        speed = np.zeros(m)
-        gaps = np.empty(m, np.int64)
-        young = np.zeros(m, bool)
         ax, ay = self.accel
-        for i, t in enumerate(self.active):
-            k = frame - t.frames[-1]
-            gaps[i] = k
-            x1 = t.x[-1]
-            y1 = t.y[-1]
-            if len(t.frames) < 2:
-                young[i] = True
-                pred[i, 0] = x1
-                pred[i, 1] = y1
-                continue
-            dt = t.frames[-1] - t.frames[-2]
-            vx = (x1 - t.x[-2]) / dt + ax * dt / 2.0
-            vy = (y1 - t.y[-2]) / dt + ay * dt / 2.0
-            speed[i] = (vx * vx + vy * vy) ** 0.5
-            pred[i, 0] = x1 + vx * k + 0.5 * ax * k * k
-            pred[i, 1] = y1 + vy * k + 0.5 * ay * k * k
+        # one pass over the tracks to gather their last two detections, the arithmetic on arrays
+        last = np.array([(t.frames[-1], t.x[-1], t.y[-1],
+                          t.frames[-2] if len(t.frames) > 1 else t.frames[-1] - 1,
+                          t.x[-2] if len(t.frames) > 1 else t.x[-1],
+                          t.y[-2] if len(t.frames) > 1 else t.y[-1], len(t.frames) < 2)
+                         for t in self.active], dtype=np.float64).reshape(m, 7)
+        f1, x1, y1, f0, x0, y0 = (last[:, k] for k in range(6))
+        young = last[:, 6] != 0.0
+        k = frame - f1
+        gaps = k.astype(np.int64)
+        dt = f1 - f0
+        vx = (x1 - x0) / dt + ax * dt / 2.0
+        vy = (y1 - y0) / dt + ay * dt / 2.0
+        speed = (vx * vx + vy * vy) ** 0.5
+        pred = np.empty((m, 2))
+        pred[:, 0] = x1 + vx * k + 0.5 * ax * k * k
+        pred[:, 1] = y1 + vy * k + 0.5 * ay * k * k
+        # seen once: no velocity, the prediction is where it was
+        speed[young] = 0.0
+        pred[young, 0] = x1[young]
+        pred[young, 1] = y1[young]
         return pred, speed, gaps, young
 
     def step(self, frame: int, det: np.ndarray, motion=None) -> list:

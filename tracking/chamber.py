@@ -372,12 +372,10 @@ class ChamberTracker:
             starts = np.empty((len(act), 6))
             starts[:, :2] = motion[0]
             cold = motion[3] | (motion[2] > 1)  # without a velocity, or after a gap, the prediction is rough
-            for k, t in enumerate(act):
-                if t.params is not None and len(t.params) == 4:
-                    starts[k, 2:] = t.params
-                else:
-                    starts[k, 2:] = self._cold
-                    cold[k] = True
+            # each track's levels from its last fit (warm start), else the typical ball's
+            warm = [t.params is not None and len(t.params) == 4 for t in act]
+            starts[:, 2:] = [t.params if w else self._cold for t, w in zip(act, warm)]
+            cold |= ~np.array(warm, bool)
             inside = self._inside_idx(starts, r)
             starts, cold = starts[inside], cold[inside]
             out = self._fit_fast(frame, starts, cold=cold)
@@ -412,8 +410,9 @@ class ChamberTracker:
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
+        levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
-            t.params = found[j, 2:].copy()
+            t.params = levels[j]
 
     def _calibrate_search(self, frame8, centres):
         """Median offset [px] from the vote peaks to the fitted centres of the same balls.

@@ -128,3 +128,36 @@ def test_frontlit_ball_in_strong_noise_on_a_narrow_frame(tmp_path):
     # what this condition gives now: the radius comes out ~10 % small and the
     # centre ~0.5 px off (away from the light); before, the ball was lost
     assert np.median(err) < 0.8 and np.max(err) < 1.5
+
+
+def test_early_frames_of_a_shaded_ball_are_fitted_again_once_the_track_settles(clips):
+    """The first frames are refitted backwards, warm-started, with the anchored radius.
+
+    Before: a shaded ball's first frames kept their cold-start fits (on ray-traced
+    front-lit footage 0.2-0.4 px off in the first 5-10 frames, the rest of the
+    track within 0.05-0.1 px). Here the early positions are spoilt by 0.5 px
+    just before the refit; the refit must bring every one back onto the ball
+    (naive reference: the renderer's exact centres).
+    """
+    from tracking.drop import _REFIT_EARLY, DropTracker
+    from tracking.video import open_video
+
+    res = clips["frontlit"]
+    truth = pd.read_csv(res.truth_tracks_path).set_index("frame")
+    tr = DropTracker(accel=(0.0, 9.81 * SMALL["px_per_m"] / SMALL["fps"] ** 2))
+    with open_video(res.video_path) as rd:
+        for i, frame in rd:
+            if tr.active and len(tr.active[0].frames) == _REFIT_EARLY - 1:
+                t = tr.active[0]
+                assert t.model == "shaded" and t.pid in tr._early
+                for j in range(len(t.frames)):
+                    t.x[j] += 0.5  # what a fit in another minimum would leave
+            tr.step(frame, i)
+            if tr.active and len(tr.active[0].frames) >= _REFIT_EARLY:
+                break
+    t = tr.active[0]
+    assert tr.n_refits == _REFIT_EARLY - 1 and t.pid not in tr._early
+    f = np.asarray(t.frames)
+    err = np.hypot(np.asarray(t.x) - truth.x_px[f].to_numpy(), np.asarray(t.y) - truth.y_px[f].to_numpy())
+    # the last frame was fitted normally (from a spoilt velocity); the refitted ones are back
+    assert err[:-1].max() < 0.15, err

@@ -88,3 +88,32 @@ def test_ray_traced_drop_is_tracked_and_analysed(tmp_path, clip):
     assert row["impacts_matched"] == row["impacts_true"] >= 2, row
     assert row["e_n_max_abs_err"] < 0.02, row
     assert math.isfinite(row["v_in_max_rel_err"]) and row["v_in_max_rel_err"] < 0.005, row
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("povray") is None, reason="povray is not on PATH")
+def test_ray_traced_front_lit_ball_is_on_target_from_its_first_frame(tmp_path):
+    """The first frames of a ray-traced front-lit drop are as good as the rest of the track.
+
+    Before the early refit (``tracking.drop._REFIT_EARLY``) frames 1-8 of this
+    clip were 0.29-0.39 px off (cold-start shading, radius still free) while
+    the rest was within 0.1 px. Reference: the exact centres of the render.
+    """
+    import json
+
+    import pandas as pd
+
+    from data_samples.povray_drop import render_povray_drop
+    from tracking.track import track
+
+    scene = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
+             "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 3}
+    res = render_povray_drop(tmp_path / "clip", duration_s=0.03, look="frontlit", tilt_deg=0.0,
+                             video_format="png", progress=False, **scene)
+    truth = json.loads(open(res.truth_path).read())
+    df = track(tmp_path / "clip" / truth["video"], px_per_m=scene["px_per_m"], progress=False)
+    tt = pd.read_csv(res.truth_tracks_path)
+    m = df.merge(tt, on="frame", suffixes=("", "_t"))
+    err = np.hypot(m.x_px - m.x_px_t, m.y_px - m.y_px_t)
+    assert df["particle"].nunique() == 1 and len(m) == len(tt)
+    assert err.max() < 0.2, err.to_numpy().round(3)

@@ -18,7 +18,10 @@ disk (on a silhouette they coincide).  A shaded ball is fitted only on the
 part of its rim that shows an edge against the background (:mod:`tracking.rim`):
 a side turned away from the light whose limb is as dark as the wall (ray-traced
 steel) would hold the disk inside the ball there and pull the centre towards
-the light; if that partial fit fails, the whole rim is fitted.
+the light; if that partial fit fails, the whole rim is fitted.  A shaded ball's
+first frames (until its radius is anchored) are fitted again, backwards, once
+the track has settled, so that they are fitted as every later frame is: with
+the known radius and the shading carried over from the neighbouring frame.
 
 The plate line is found in the first frame (:func:`tracking.detect.find_plate_line`);
 pixels below it never enter a fit, so the ball's mirror image in a polished
@@ -87,6 +90,16 @@ _BLUR_R_GROWTH = 0.6
 _BLUR_R_MIN = 0.95
 #: ... and its fit starts with an edge width of this fraction of the path per frame.
 _BLUR_S_FRAC = 0.15
+
+#: A shaded ball's first frames are fitted again once the track has this many: the
+#: radius is then anchored (:attr:`tracking.link.Track.radius`, 15 detections) and
+#: the shading known from a warm-started run.  Until then each frame's fit starts
+#: cold, learns the shading from that frame alone with the radius still free, and
+#: can settle in another minimum: on ray-traced front-lit footage 0.2-0.4 px off
+#: towards the light in the first 5-10 frames while the rest of the track is
+#: within 0.05-0.1 px.  The refit runs backwards from the 15th frame, each fit
+#: warm-started from the one after it, as every later frame is.
+_REFIT_EARLY = 15
 
 
 def _fit_shape(t, model_fix_r, speed):
@@ -180,6 +193,9 @@ class DropTracker:
         self._last_scan = -10**9
         self.n_scans = 0
         self.n_fallbacks = 0
+        self.n_refits = 0
+        #: frames (references, not copies) of each young shaded track, by track id
+        self._early: dict[int, dict[int, np.ndarray]] = {}
 
     # -- helpers -------------------------------------------------------------
     def _edge_sectors(self, frame, x, y, r, model):
@@ -293,6 +309,8 @@ class DropTracker:
             t.model = m
             t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
+            if m == "shaded" and self.refine:
+                self._early[t.pid] = {i: frame}
 
     def _search_window(self, frame, t, px, py, i, sectors=None):
         """Fallback: cheap detection in a window around the prediction."""
@@ -337,6 +355,30 @@ class DropTracker:
         if out[0, 9] != OK:
             return None
         return out[0]
+
+    def _refit_early(self, t):
+        """Fit a shaded track's first frames again, backwards, as its later frames are fitted
+        (see ``_REFIT_EARLY``); a frame whose refit fails or moves implausibly keeps its fit."""
+        frames = self._early.pop(t.pid, {})
+        par = t.params
+        if par is None or t.model != "shaded" or not self.refine:
+            return
+        r = t.radius  # anchored now
+        for j in range(len(t.frames) - 2, -1, -1):
+            fr = frames.get(t.frames[j])
+            if fr is None:
+                break
+            x, y = t.x[j], t.y[j]
+            sec = self._edge_sectors(fr, x, y, r, t.model)
+            o, p2 = self._fit(fr, np.array([[x, y, r, t.s]]), 0.5 * r + 1.0, model=t.model,
+                              r_range=_TRACKED_R_RANGE, fix_radius=True, init=par[None, :].copy(),
+                              with_params=True, sectors=sec)
+            row = o[0]
+            if row[9] != OK or self._below_plate(row[0], row[1], r) or math.hypot(row[0] - x, row[1] - y) > 0.25 * r:
+                continue  # keep the first fit; the next (earlier) frame starts from the last good shading
+            t.x[j], t.y[j], t.r[j] = float(row[0]), float(row[1]), float(row[2])
+            par = p2[0]
+            self.n_refits += 1
 
     # -- main loop -----------------------------------------------------------
     def step(self, frame: np.ndarray, i: int) -> None:
@@ -424,7 +466,14 @@ class DropTracker:
             for t in self.active:
                 if t.frames[-1] != i:
                     t.misses += 1
+                if t.pid in self._early:
+                    if t.frames[-1] == i:
+                        self._early[t.pid][i] = frame
+                    if len(t.frames) >= _REFIT_EARLY:
+                        self._refit_early(t)
                 (self.finished if t.misses > self.max_gap else still).append(t)
+                if t.misses > self.max_gap:
+                    self._early.pop(t.pid, None)
             self.active = still
             self._drop_duplicates()
         if (not self.active) or (i - self._last_scan >= self.rescan_every
@@ -438,6 +487,7 @@ class DropTracker:
             if any(abs(t.x[-1] - k.x[-1]) < 0.5 * t.radius and abs(t.y[-1] - k.y[-1]) < 0.5 * t.radius
                    and k.frames[-1] == t.frames[-1] for k in keep):
                 self.finished.append(t)
+                self._early.pop(t.pid, None)
                 continue
             keep.append(t)
         self.active = keep

@@ -194,7 +194,7 @@ class DropTracker:
         self.n_scans = 0
         self.n_fallbacks = 0
         self.n_refits = 0
-        #: frames (references, not copies) of each young shaded track, by track id
+        #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
 
     # -- helpers -------------------------------------------------------------
@@ -310,7 +310,7 @@ class DropTracker:
             t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
             if m == "shaded" and self.refine:
-                self._early[t.pid] = {i: frame}
+                self._early[t.pid] = {i: frame.copy()}
 
     def _search_window(self, frame, t, px, py, i, sectors=None):
         """Fallback: cheap detection in a window around the prediction."""
@@ -468,7 +468,7 @@ class DropTracker:
                     t.misses += 1
                 if t.pid in self._early:
                     if t.frames[-1] == i:
-                        self._early[t.pid][i] = frame
+                        self._early[t.pid][i] = frame.copy()
                     if len(t.frames) >= _REFIT_EARLY:
                         self._refit_early(t)
                 (self.finished if t.misses > self.max_gap else still).append(t)

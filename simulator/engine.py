@@ -674,10 +674,11 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     # partners (quartic, a call) are set aside at the front of the list and searched after it
     hg = 0.5 * g
     nrest = 0
+    rests = g > 0.0  # without gravity no ball ever rests: its flag (another cache line) is not read
     for q in range(m):
         j = nbj[q]
         kc = nbk[q]
-        if resting[j]:
+        if rests and resting[j]:
             nbj[nrest] = j
             nbk[nrest] = kc
             nrest += 1

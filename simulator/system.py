@@ -54,35 +54,67 @@ from simulator.kinds import (
 _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages from this size on
 
 
-def _one_buffer(*tuples):
-    """The arrays of ``tuples`` (named tuples of arrays) copied into one 64-byte aligned buffer.
+#: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
+#: cache line) per group: what a prediction reads of a neighbour (its flight and the next ball of its
+#: cell), what the loop reads and writes of a ball's schedule, and its bookkeeping (rest flag,
+#: counter, cell list); per node of the tournament tree one row of 16 bytes, so that the two
+#: children a queue update compares share a line
+_ROW_GROUPS = (
+    (8, (("balls", "pos"), ("balls", "vel"), ("balls", "t"), ("grid", "nxt"))),
+    (8, (("sched", "cand_t"), ("sched", "cand_kind"), ("sched", "cand_p"), ("sched", "cand_pc"),
+         ("sched", "cross_t"), ("sched", "cross_ax"), ("sched", "cross_dir"), ("sched", "ev_kind"))),
+    (8, (("balls", "resting"), ("balls", "count"), ("balls", "last_t"), ("grid", "cell"), ("grid", "prv"))),
+    (2, (("sched", "tree_t"), ("sched", "tree"))),
+)
 
-    A large system's per-ball arrays are each below numpy's huge-page threshold; in one buffer they
-    are above it, so the event loop's random accesses miss the TLB far less (N = 1e5 box: +11 %
-    collisions per CPU second). Small systems (under 1 MiB) are returned as they are. The views
-    are C-contiguous, so the kernels' compiled types do not change.
+
+def _one_buffer(**tuples):
+    """The arrays of ``tuples`` (named tuples of arrays, by name) copied into one aligned buffer.
+
+    The per-ball arrays listed in ``_ROW_GROUPS`` are interleaved: ball ``i``'s values of one group
+    share one 64-byte row, so a prediction that visits a neighbour touches one cache line instead
+    of four (N = 1e4 box: the arrays outgrow the L2 cache). They are strided views (numba's
+    ``A`` layout); every other array is a C-contiguous block. A large system's buffer is above
+    numpy's huge-page threshold, so the event loop's random accesses miss the TLB far less
+    (N = 1e5 box: +11 % collisions per CPU second when this was one buffer of plain arrays).
 
     Returns
     -------
-    list
-        The tuples, each rebuilt on views of the buffer.
+    dict
+        The tuples by name, each rebuilt on views of the buffer.
     """
-    sizes = [-(-a.nbytes // 64) * 64 for t in tuples for a in t]
-    total = sum(sizes)
-    if total < 1 << 20:
-        return list(tuples)
-    buf = np.zeros(max(total, _HUGE_PAGE_MIN) + 4096, dtype=np.uint8)
+    grouped = {key for _, grp in _ROW_GROUPS for key in grp}
+    sizes = [-(-a.nbytes // 64) * 64 for name, t in tuples.items() for f, a in zip(t._fields, t)
+             if (name, f) not in grouped]
+    rows = [getattr(tuples[grp[0][0]], grp[0][1]).shape[0] for _, grp in _ROW_GROUPS]
+    widths = [w for w, _ in _ROW_GROUPS]
+    total = sum(sizes) + sum(-(-8 * r * w // 64) * 64 for r, w in zip(rows, widths))
+    size = max(total, _HUGE_PAGE_MIN) if total >= 1 << 20 else total
+    buf = np.zeros(size + 4096, dtype=np.uint8)
     off = -buf.ctypes.data % 4096
-    out = []
-    for t in tuples:
-        views = []
-        for a in t:
+    views = {name: dict(zip(t._fields, t)) for name, t in tuples.items()}
+    for (w, grp), r in zip(_ROW_GROUPS, rows):
+        block = buf[off:off + 8 * r * w].view(np.float64).reshape(r, w)
+        off += -(-8 * r * w // 64) * 64
+        col = 0
+        for name, f in grp:
+            a = views[name][f]
+            assert a.shape[0] == r and a.dtype.itemsize == 8, (name, f, a.shape, a.dtype)
+            k = 1 if a.ndim == 1 else a.shape[1]
+            v = block.view(a.dtype)[:, col] if a.ndim == 1 else block.view(a.dtype)[:, col:col + k]
+            v[...] = a
+            views[name][f] = v
+            col += k
+        assert col <= w
+    for name, t in tuples.items():
+        for f, a in zip(t._fields, t):
+            if (name, f) in grouped:
+                continue
             v = buf[off:off + a.nbytes].view(a.dtype).reshape(a.shape)
             v[...] = a
-            views.append(v)
+            views[name][f] = v
             off += -(-a.nbytes // 64) * 64
-        out.append(type(t)(*views))
-    return out
+    return {name: type(t)(**views[name]) for name, t in tuples.items()}
 
 
 @dataclass
@@ -237,7 +269,8 @@ class System:
             nb_j=np.zeros(n + 27, dtype=np.int64),
             nb_k=np.zeros(n + 27, dtype=np.int64),
         )
-        self.balls, self.grid, self.sched = _one_buffer(self.balls, self.grid, self.sched)
+        packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
+        self.balls, self.grid, self.sched = packed["balls"], packed["grid"], packed["sched"]
         walls = list(walls)
         rot_prm = np.zeros(5)
         rot_bl = np.zeros((6, 0))

@@ -71,12 +71,14 @@ _ROW_GROUPS = (
 def _one_buffer(**tuples):
     """The arrays of ``tuples`` (named tuples of arrays, by name) copied into one aligned buffer.
 
-    The per-ball arrays listed in ``_ROW_GROUPS`` are interleaved: ball ``i``'s values of one group
-    share one 64-byte row, so a prediction that visits a neighbour touches one cache line instead
-    of four (N = 1e4 box: the arrays outgrow the L2 cache). They are strided views (numba's
-    ``A`` layout); every other array is a C-contiguous block. A large system's buffer is above
-    numpy's huge-page threshold, so the event loop's random accesses miss the TLB far less
-    (N = 1e5 box: +11 % collisions per CPU second when this was one buffer of plain arrays).
+    The arrays listed in ``_ROW_GROUPS`` are interleaved: ball ``i``'s values of one group share
+    one 64-byte row, so a prediction that visits a neighbour touches one cache line (its flight
+    and its cell-list link) instead of five, and a tree node's time and ball share 16 bytes. At
+    N = 1e4 the per-ball arrays are larger than the L2 cache, so every visit to a neighbour is a
+    miss (box at packing 0.3: +2-5 % collisions per CPU second at N = 1e4, +37 % at 1e5). The grouped
+    arrays are strided views (numba's ``A`` layout); every other array is a C-contiguous block. A
+    large system's buffer is above numpy's huge-page threshold, so the event loop's random
+    accesses miss the TLB far less (N = 1e5 box: +11 % when this was one buffer of plain arrays).
 
     Returns
     -------

@@ -7,8 +7,9 @@ For every true value of e_t (all three contact types together; e_n = 0.8 known):
 2. render it as a chamber video (1000 fps) and track it (chamber mode); the camera is fitted on
    frame 0 of the video, as a user would;
 3. ``compare.calibrate.calibrate`` over e_t in [0.2, 1.0]: a grid of runs with replicate seeds
-   (2 local Dask workers, 1 thread each), the response surface of the trimmed speed quantiles
-   after the start-up transient, and its leave-one-out interval.
+   (2 local Dask workers, 1 thread each), the response surface of the observable after the
+   start-up transient (``--observable wall``, the default: the share of tangential velocity kept
+   at drum-wall impacts; ``speeds``: the trimmed speed quantiles), and its leave-one-out interval.
 
 The calibration runs do not depend on the true value, so the second calibration reuses them.
 As a diagnostic, the same surface also estimates e_t from the experiment observed through the
@@ -16,8 +17,8 @@ camera model (no rendering, no tracking): the gap between the two is the tracker
 error. Prints a table; writes ``benchmarks/results/calibrate_recovery.json`` and ``.png``.
 
 Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--balls 300] [--rpm 600]
-       [--duration 2.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560]
-       [--roi 0.045] [--min-visible 0.9] [--keep DIR]
+       [--duration 5.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560]
+       [--observable wall] [--roi 0.045] [--min-visible 0.9] [--keep DIR]
 """
 
 import argparse
@@ -38,12 +39,13 @@ from compare.calibrate_synthetic import E_T_PARAM as PARAM  # noqa: E402
 from compare.calibrate_synthetic import mill_scene_text, synthetic_experiment  # noqa: E402
 
 
-def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float, min_visible: float) -> float:
-    """e_t estimated from the experiment observed through the fitted camera (no tracker)."""
+def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float, min_visible: float) -> tuple:
+    """e_t estimated from the experiment observed through the fitted camera (no tracker), and
+    the observed statistic (the tangential share for ``wall``, else None)."""
     import pandas as pd
 
     from compare import calibrate_surface as cs
-    from compare.calibrate import _mill_geometry, _speeds
+    from compare.calibrate import _mill_geometry, _speeds, _wall_stats
     from compare.calibrate_view import keep_well_visible
     from compare.camera import ChamberCamera
     from compare.observe import observe_trajectories
@@ -54,12 +56,17 @@ def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float,
     seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, 0.0025,
                                 depth_m=geom.drum_length_m)
     seen = keep_well_visible(seen, min_visible)
-    q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max, roi), doc["p"])
     r = doc["parameters"][PARAM]
     x = np.array(r["leave_one_out"]["x"])
+    if doc["observable"] == "wall":
+        w = _wall_stats(seen, cam, 0.0025, geom.drum_radius_m - 0.0025, t_min, t_max)
+        ws = np.array([s["wall"] for h in doc["evaluations"] for s in h["seeds"] if "wall" in s])
+        resp = cs.fit_response(x, ws, *r["bounds"], r["degree"])
+        return cs.estimate(resp, [w["tangential"]], scale=cs.residual_scale(resp, x, ws))[0], w
+    q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max, roi), doc["p"])
     qs = np.array([s["quantiles"] for h in doc["evaluations"] for s in h["seeds"] if "quantiles" in s])
     resp = cs.fit_response(x, qs, *r["bounds"], r["degree"])
-    return cs.estimate(resp, q)[0]
+    return cs.estimate(resp, q)[0], None
 
 
 def main() -> int:
@@ -67,7 +74,8 @@ def main() -> int:
     ap.add_argument("--truth", type=float, nargs="+", default=[0.5, 0.8], help="true e_t values")
     ap.add_argument("--balls", type=int, default=300)
     ap.add_argument("--rpm", type=float, default=600.0, help="rotor speed, 1/min")
-    ap.add_argument("--duration", type=float, default=2.0, help="simulated (and filmed) time, s")
+    ap.add_argument("--duration", type=float, default=5.0, help="simulated (and filmed) time, s")
+    ap.add_argument("--observable", choices=("wall", "speeds"), default="wall", help="what runs are compared by")
     ap.add_argument("--t-min", type=float, default=0.2, help="start-up transient left out, s")
     ap.add_argument("--grid", type=int, default=9)
     ap.add_argument("--replicates", type=int, default=4)
@@ -89,28 +97,34 @@ def main() -> int:
     rows, docs = [], []
     for k, truth in enumerate(a.truth):
         exp = synthetic_experiment(scene, work, truth, 1000 + k, fps=a.fps, width_px=a.width)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
                         roi_radius_m=a.roi, min_visible=a.min_visible, run_timeout_s=a.run_timeout,
-                        n_workers=a.workers, force=True,
+                        n_workers=a.workers, force=True, observable=a.observable,
                         progress=False)
-        t_cal = time.perf_counter() - t0
+        t_cal, cpu_cal = time.perf_counter() - t0, time.process_time() - c0
         shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")
         r = doc["parameters"][PARAM]
-        ideal = ideal_estimate(doc, exp["run"], a.t_min, doc["t_max_s"], a.roi, a.min_visible)
+        ideal, ideal_wall = ideal_estimate(doc, exp["run"], a.t_min, doc["t_max_s"], a.roi, a.min_visible)
         lo, hi = r["interval"]
         rows.append({"truth": truth, "best": r["best"], "interval": [lo, hi], "width": hi - lo,
                      "error": r["best"] - truth, "covered": bool(lo <= truth <= hi), "sigma": r["sigma"],
                      "bias_loo": r["bias"], "estimate_camera_model": ideal, "grid_best": r["grid_best"],
                      "n_tracked_speeds": doc["n_tracked_speeds"], "runs": r["n_runs"],
                      "sim_s": exp["sim_s"], "render_s": exp["render_s"], "track_s": exp["track_s"],
-                     "calibrate_s": t_cal, "curve": r["curve"],
-                     "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]]})
+                     "calibrate_s": t_cal, "calibrate_cpu_s_main": cpu_cal, "curve": r["curve"],
+                     "observable": doc["observable"], "tracked_wall": doc.get("tracked_wall"),
+                     "camera_model_wall": ideal_wall, "experiment_noise": r.get("experiment_noise"),
+                     "load_avg_after": list(os.getloadavg()),
+                     "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]],
+                     "runs": [{"x": h["x"][0], "seed": sd["seed"], "wall": sd.get("wall"), "n_impacts": sd.get("n_impacts")}
+                              for h in doc["evaluations"] for sd in h["seeds"]]})
         docs.append(doc)
         print(f"e_t {truth:.2f}: best {r['best']:.3f} [{lo:.3f}, {hi:.3f}] (error {r['best'] - truth:+.3f}, "
               f"sigma {r['sigma']:.3f}); camera model without tracker {ideal:.3f}; "
-              f"render {exp['render_s']:.0f} s, track {exp['track_s']:.0f} s, calibrate {t_cal:.0f} s", flush=True)
+              f"render {exp['render_s']:.0f} s, track {exp['track_s']:.0f} s, calibrate {t_cal:.0f} s; "
+              f"load {os.getloadavg()[0]:.1f}", flush=True)
 
     print()
     print(f"{'true e_t':>8} {'best':>7} {'interval':>16} {'width':>6} {'error':>7} {'covered':>8} {'no tracker':>10}")
@@ -134,6 +148,24 @@ def _plot(rows, path) -> None:
 
     fig, axes = plt.subplots(1, len(rows), figsize=(5 * len(rows), 3.6), squeeze=False)
     for ax, r in zip(axes[0], rows):
+        if r["observable"] == "wall":
+            runs = [u for u in r["runs"] if u["wall"]]
+            ax.plot([u["x"] for u in runs], [u["wall"][0] for u in runs], "o", ms=3, alpha=0.6,
+                    label="runs (each seed)")
+            ax.plot(r["curve"]["x"], np.asarray(r["curve"]["expected"])[:, 0], "-", color="C2",
+                    label="response surface")
+            tw = r["tracked_wall"]
+            ax.axhspan(tw["tangential"] - 2 * tw["tangential_se"], tw["tangential"] + 2 * tw["tangential_se"],
+                       color="C3", alpha=0.15)
+            ax.axhline(tw["tangential"], color="C3", label=f"tracked video ({tw['n_impacts']} impacts) +- 2 se")
+            ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
+            ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3f}")
+            ax.axvline(r["truth"], color="k", ls="--", label=f"truth {r['truth']:g}")
+            ax.set_xlabel("e_t (all contacts)")
+            ax.set_ylabel("tangential share kept at drum-wall impacts")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+            continue
         g = r["grid"]
         ax.errorbar([h["x"] for h in g], [h["mean"] for h in g], yerr=[h["se"] for h in g], fmt="o", ms=4,
                     capsize=2, label="runs (mean over seeds +- se)")

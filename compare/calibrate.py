@@ -5,6 +5,22 @@ Every run is observed like the video: the simulated balls the camera would see
 included) give in-plane speeds by central differences along their tracks, in the same time
 window as the tracked ones (``t_min_s`` skips the start-up transient of a rotor mill).
 
+What is compared (``observable``):
+
+* ``speeds`` (the default): those in-plane speeds (optionally only within ``roi_radius_m`` of
+  the axis). They respond weakly to e_t: on a 300-ball rotor mill at 600 rpm one 2 s video
+  pins e_t only to about +-0.1 (leave-one-out sigma 0.08-0.12).
+* ``wall``: the share of tangential velocity kept at the drum-wall impacts of the seen balls
+  (:mod:`compare.wall_impacts`): pooled over the impacts in the time window, each impact's
+  ratio winsorised to :data:`WALL_RATIO_LIMITS`, impacts with a velocity jump above
+  :data:`WALL_MAX_JUMP_MPS` left out (a tracker loses most of those). The cylinder is seen
+  edge-on, so normal and tangential velocity are both in the image, and the tangential share a
+  rebound keeps is set by e_t directly; the pooled share is nearly free of the tracker's
+  position noise. Measured on simulated runs of that mill, observed through the camera model,
+  its e_t error per run is about 3.5 times smaller than that of the speeds. The surface
+  estimate's sigma also accounts for a video that shows fewer impacts than a run (a tracker
+  follows only part of the balls at the wall): see :func:`_surface_result`.
+
 Two methods:
 
 * ``surface`` (one parameter, the default then; :mod:`compare.calibrate_surface`): a grid of
@@ -48,8 +64,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Param", "parse_param", "check_params", "search", "noise_interval", "quadratic_sigma",
+__all__ = ["OBSERVABLES", "Param", "parse_param", "check_params", "search", "noise_interval", "quadratic_sigma",
            "calibrate", "run_distance"]
+
+#: What a run is reduced to (see the module docstring).
+OBSERVABLES = ("speeds", "wall")
+#: Drum-wall impacts with less tangential speed than this before the impact are left out, m/s.
+WALL_MIN_TANGENTIAL_MPS = 0.3
+#: Drum-wall impacts with a larger velocity jump are left out, m/s: a chamber tracker at 1000 fps
+#: loses most of them (measured on a rendered 600 rpm run: it follows about 20 % of the impacts
+#: the camera model sees up to a 3 m/s jump, 4-8 % above), and hard impacts keep less of their
+#: tangential velocity, so counting them in the simulation only would bias the share.
+WALL_MAX_JUMP_MPS = 3.0
+#: Winsorising limits of the per-impact tangential ratio (see :func:`compare.wall_impacts.kept_shares`).
+WALL_RATIO_LIMITS = (0.6, 1.2)
 
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+$")
 
@@ -257,6 +285,19 @@ def _speeds(tracks, camera, depth_m: float, t_min_s: float, t_max_s: float = mat
     return v["speed_mps"].to_numpy(float)[keep]
 
 
+def _wall_stats(tracks, camera, depth_m: float, contact_radius_m: float, t_min_s: float,
+                t_max_s: float = math.inf, min_tangential_mps: float = WALL_MIN_TANGENTIAL_MPS,
+                max_jump_mps: float = WALL_MAX_JUMP_MPS) -> dict:
+    """Drum-wall impacts of tracks in a time window and the velocity shares they keep
+    (:func:`compare.wall_impacts.kept_shares`; positions unprojected at ``depth_m``)."""
+    from compare.motion import to_drum_plane
+    from compare.wall_impacts import drum_wall_impacts, kept_shares
+
+    plane = to_drum_plane(tracks, camera, depth_m)
+    imp = drum_wall_impacts(plane, contact_radius_m, t_min_s=t_min_s, t_max_s=t_max_s)
+    return kept_shares(imp, min_tangential_mps, max_jump_mps, WALL_RATIO_LIMITS)
+
+
 def _mill_geometry(scene: dict):
     """The drum and (if the scene has one) the rotor of a resolved scene (RUN/scene.json)."""
     from compare.geometry import MillGeometry
@@ -294,21 +335,24 @@ def _execute_with_timeout(base: str, overrides: dict, runs_dir: str, key: str, t
 def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
                  camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None,
                  roi_radius_m: float | None = None, min_visible: float = 0.0,
-                 run_timeout_s: float | None = None) -> dict:
+                 run_timeout_s: float | None = None, wall: bool = False) -> dict:
     """Run (or reuse) one simulation and return what the camera sees of it, against the video.
 
     Executed on a Dask worker. The simulated balls are observed through the camera model
     (:func:`compare.observe.observe_trajectories`, rotor blades included), those less than
     ``min_visible`` unhidden dropped (:func:`compare.calibrate_view.keep_well_visible`), and their
     in-plane speeds taken like the tracked ones, in the same time window ``[t_min_s, t_max_s]``
-    and region (``roi_radius_m``).
+    and region (``roi_radius_m``). With ``wall``, the drum-wall impacts of the seen balls in
+    that time window are found too (:mod:`compare.wall_impacts`, every radius).
 
     Returns
     -------
     dict
         ``distance`` (W1 of the speeds to ``tracked_speeds``, m/s), ``n_simulated`` and, when
         probabilities ``p`` are given, ``quantiles`` (list, m/s, see
-        :mod:`compare.calibrate_surface`). Never raises: a failed run comes back with ``status``
+        :mod:`compare.calibrate_surface`); with ``wall`` also ``wall`` (the list
+        ``[tangential share kept]``, see :func:`compare.wall_impacts.kept_shares`), its
+        standard error ``wall_se``, ``wall_normal`` (normal share) and ``n_impacts``. Never raises: a failed run comes back with ``status``
         "failed" and a NaN distance; with ``run_timeout_s`` the simulation runs in a child process
         and counts as failed when it does not finish in that time.
     """
@@ -343,6 +387,12 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
             from compare.calibrate_surface import speed_quantiles
 
             out["quantiles"] = speed_quantiles(sim, p).tolist()
+        if wall:
+            w = _wall_stats(seen, cam, radius, geom.drum_radius_m - radius, t_min_s, t_max_s)
+            if not w["n_impacts"] >= 2:
+                raise ValueError(f"only {w['n_impacts']} drum-wall impacts seen between t = {t_min_s} and {t_max_s} s")
+            out.update(wall=[w["tangential"]], wall_se=w["tangential_se"], wall_normal=w["normal"],
+                       n_impacts=w["n_impacts"])
         return out
     except Exception as exc:  # recorded, the search goes on
         return {"key": key, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "distance": math.nan}
@@ -423,6 +473,7 @@ def calibrate(
     roi_radius_m: float | None = None,
     min_visible: float = 0.0,
     run_timeout_s: float | None = None,
+    observable: str = "speeds",
     scheduler: str | None = None,
     n_workers: int | None = None,
     force: bool = False,
@@ -472,6 +523,13 @@ def calibrate(
     run_timeout_s : float, optional
         Wall time after which a simulation is abandoned and counts as failed, s (each run then
         goes to a child process of its worker); default: no limit.
+    observable : {"speeds", "wall"}
+        What runs and video are compared by. "speeds": the in-plane speeds (their trimmed
+        quantiles for the surface, their W1 for the search), within ``roi_radius_m``. "wall":
+        the share of tangential velocity kept at drum-wall impacts, pooled over all impacts in
+        the time window (:func:`compare.wall_impacts.kept_shares`, every radius); it is set
+        by e_t directly and is nearly free of the tracker's position noise (the surface scales
+        it by its seed noise, the search takes its absolute difference).
     scheduler : str, optional
         Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
     force : bool
@@ -501,6 +559,8 @@ def calibrate(
     params = [parse_param(p) if isinstance(p, str) else p for p in params]
     if int(replicates) != replicates or replicates < 1:
         raise ValueError(f"--replicates {replicates}: must be an integer >= 1")
+    if observable not in OBSERVABLES:
+        raise ValueError(f"--observable {observable!r}: allowed {', '.join(repr(o) for o in OBSERVABLES)}")
     if method not in ("auto", "surface", "search"):
         raise ValueError(f"--method {method!r}: allowed 'auto', 'surface' or 'search'")
     if method == "auto":
@@ -533,6 +593,19 @@ def calibrate(
                          f"tracks need runs of 3 frames")
     p_grid = np.linspace(lo_p, hi_p, 25)
     q_obs = cs.speed_quantiles(tracked, p_grid)
+    use_wall = observable == "wall"
+    wall_obs = None
+    if use_wall:
+        drum_r = float((scene_doc.get("drum") or {}).get("radius_m", math.nan))
+        if not drum_r > radius:
+            raise ValueError(f"SCENE [drum] radius_m = {drum_r}: --observable wall needs a drum radius larger "
+                             f"than the ball radius {radius} m")
+        wall_obs = _wall_stats(trk, ChamberCamera.from_dict(cam_d), radius, drum_r - radius, t_min_s, t_max_s)
+        if not wall_obs["n_impacts"] >= 2:
+            raise ValueError(f"TRACKS: only {wall_obs['n_impacts']} drum-wall impacts (tangential speed >= "
+                             f"{WALL_MIN_TANGENTIAL_MPS} m/s) between t = {t_min_s} and {t_max_s} s; "
+                             f"use --observable speeds, or a longer video")
+    obs_vec = np.array([wall_obs["tangential"]]) if use_wall else q_obs
     if progress is None:
         progress = sys.stderr.isatty()
 
@@ -554,6 +627,8 @@ def calibrate(
     per_seed: dict[tuple, list] = {}
 
     def seed_distance(r):
+        if use_wall:
+            return abs(float(r["wall"][0]) - float(obs_vec[0])) if "wall" in r else math.nan
         if method == "surface":
             return float(cs.quantile_distance(r["quantiles"], q_obs)) if "quantiles" in r else math.nan
         return r["distance"]
@@ -586,7 +661,7 @@ def calibrate(
                     key = run_key(doc, s, scene.parent, version)
                     futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
                                               cam_d, float(t_min_s), float(t_max_s), p_grid,
-                                              roi_radius_m, float(min_visible), run_timeout_s,
+                                              roi_radius_m, float(min_visible), run_timeout_s, use_wall,
                                               key=f"ballmill-calib-{key}", pure=False))
             recs = []
             for f in futs:
@@ -629,7 +704,9 @@ def calibrate(
                           for s, r in zip(seeds, per_seed[tuple(h["x"])])]
         results = {}
         if method == "surface":
-            results[params[0].name] = _surface_result(history, params[0], q_obs, int(degree))
+            results[params[0].name] = _surface_result(history, params[0], obs_vec, int(degree),
+                                                      "wall" if use_wall else "quantiles",
+                                                      obs_se=wall_obs["tangential_se"] if use_wall else None)
         else:
             for j, p in enumerate(params):
                 best, lo, hi = noise_interval(history, j)
@@ -637,28 +714,41 @@ def calibrate(
             if len(params) == 1:
                 results[params[0].name]["quadratic"] = quadratic_sigma(history)
         surface = method == "surface"
+        if use_wall:
+            metric = ("share of tangential velocity kept at drum-wall impacts, sum(vt_out sign vt_in) / sum |vt_in| "
+                      f"(each ratio winsorised to {WALL_RATIO_LIMITS}) over impacts with |vt_in| >= "
+                      f"{WALL_MIN_TANGENTIAL_MPS:g} m/s and a velocity jump <= {WALL_MAX_JUMP_MPS:g} m/s, "
+                      "observed simulated balls vs "
+                      "tracked balls: " + ("squared difference in units of its seed noise (surface residuals)"
+                                           if surface else "absolute difference, mean over seeds"))
+        elif surface:
+            metric = (f"trimmed quantile distance (m/s): mean |q_tracked(p) - q_sim(p)| over p = {lo_p:g} .. "
+                      f"{hi_p:g} of in-plane speeds, observed simulated balls vs tracked balls")
+        else:
+            metric = "W1 of in-plane speeds (m/s), observed simulated balls vs tracked balls, mean over seeds"
         doc = {
             "scene": str(scene), "tracks": str(tracks) if not isinstance(tracks, pd.DataFrame) else "<DataFrame>",
-            "method": method,
-            "metric": (f"trimmed quantile distance (m/s): mean |q_tracked(p) - q_sim(p)| over p = {lo_p:g} .. "
-                       f"{hi_p:g} of in-plane speeds, observed simulated balls vs tracked balls") if surface
-            else "W1 of in-plane speeds (m/s), observed simulated balls vs tracked balls, mean over seeds",
+            "method": method, "observable": observable,
+            "metric": metric,
             "optimiser": (f"degree-{int(degree)} response surface of the quantiles over a {int(n_grid)}-point grid, "
                           f"minimised by scipy minimize_scalar (bounded)") if surface
             else "grid + scipy minimize_scalar (bounded)" if len(params) == 1
             else "scipy minimize (Nelder-Mead, bounded)",
             "interval_rule": ("best +- 2 sigma, sigma = RMS leave-one-out error of the runs at the two grid values "
-                              "on each side of the estimate (each run playing the experiment)") if surface
+                              "on each side of the estimate (each run playing the experiment)"
+                              + (", widened by the video's extra sampling noise (fewer impacts than a run)"
+                                 if use_wall else "")) if surface
             else "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the next "
                  "evaluated point on each side",
             "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
             "roi_radius_m": roi_radius_m, "min_visible": float(min_visible),
             "n_tracked_speeds": int(tracked.size), "p": p_grid.tolist(), "tracked_quantiles_mps": q_obs.tolist(),
+            "tracked_wall": wall_obs,
             "parameters": results, "evaluations": history,
         }
         (tmp / "calibration.json").write_text(json.dumps(doc, indent=1, allow_nan=True))
         if plot:
-            plot_distance(history, params, results, tmp / "distance.png")
+            plot_distance(history, params, results, tmp / "distance.png", observable)
         if out_dir.exists():
             shutil.rmtree(out_dir)
         tmp.rename(out_dir)
@@ -669,38 +759,71 @@ def calibrate(
     return doc
 
 
-def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree: int) -> dict:
-    """Fit the response surface to every finished run, estimate, and the leave-one-out interval."""
+def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree: int,
+                    stat: str = "quantiles", obs_se: float | None = None) -> dict:
+    """Fit the response surface to every finished run, estimate, and the leave-one-out interval.
+
+    ``stat`` is the key of every run's statistic vector: "quantiles" (speed quantiles, compared
+    by the trimmed quantile distance) or "wall" (compared in units of the seed noise).
+
+    With ``obs_se`` (the standard error of the observed one-component statistic from its own
+    sample, e.g. of a video with fewer impacts than a run sees), the leave-one-out sigma, which
+    measures the scatter of a *run*, is widened by the experiment's extra sampling noise:
+    ``sigma**2 = sigma_loo**2 + max(0, obs_se**2 - mean(run_se**2)) / slope**2``, ``slope`` the
+    surface's derivative at the estimate and ``run_se`` the runs' own standard errors (key
+    ``stat + "_se"``)."""
     from compare import calibrate_surface as cs
 
     xs, qs = [], []
     for h in history:
         for r in h["seeds"]:
-            if r.get("status") != "failed" and "quantiles" in r:
+            if r.get("status") != "failed" and stat in r:
                 xs.append(h["x"][0])
-                qs.append(r["quantiles"])
+                qs.append(r[stat])
     x, q = np.array(xs, float), np.array(qs, float)
     if np.unique(x).size <= degree:
         raise ValueError(f"only {np.unique(x).size} grid values have runs that finished; the degree-{degree} "
                          f"surface needs more than {degree}")
     resp = cs.fit_response(x, q, param.lo, param.hi, degree)
-    best, dist = cs.estimate(resp, q_obs)
-    x_cv = cs.cross_validate(x, q, param.lo, param.hi, degree)
+    scaled = stat != "quantiles"
+    scale = cs.residual_scale(resp, x, q) if scaled else None
+    best, dist = cs.estimate(resp, q_obs, scale=scale)
+    x_cv = cs.cross_validate(x, q, param.lo, param.hi, degree, scaled=scaled)
     iv = cs.cv_interval(best, x, x_cv, param.lo, param.hi)
+    extra = None
+    if obs_se is not None and q.shape[1] == 1:
+        run_se = np.array([r[stat + "_se"] for h in history for r in h["seeds"]
+                           if r.get("status") != "failed" and stat + "_se" in r], float)
+        h = 1e-4 * (param.hi - param.lo)
+        slope = float((resp.predict(min(best + h, param.hi))[0] - resp.predict(max(best - h, param.lo))[0])
+                      / (min(best + h, param.hi) - max(best - h, param.lo)))
+        var_extra = max(0.0, float(obs_se) ** 2 - float(np.mean(run_se ** 2))) if run_se.size else 0.0
+        extra = {"observed_se": float(obs_se), "run_se_rms": float(np.sqrt(np.mean(run_se ** 2))) if run_se.size
+                 else None, "slope": slope, "sigma_loo": iv["sigma"],
+                 "sigma_sampling_extra": float(math.sqrt(var_extra) / abs(slope)) if slope else math.inf}
+        sigma = math.hypot(iv["sigma"], extra["sigma_sampling_extra"])
+        iv = dict(iv, sigma=sigma, interval=[float(max(param.lo, best - 2 * sigma)),
+                                             float(min(param.hi, best + 2 * sigma))])
     curve_x = np.linspace(param.lo, param.hi, 161)
     grid_best, _, _ = noise_interval(history, 0)
     span = param.hi - param.lo
-    return {"best": best, "interval": iv["interval"], "bounds": [param.lo, param.hi],
+    return {"best": best, "interval": iv["interval"], "bounds": [param.lo, param.hi], "observed": list(map(float, q_obs)),
             "sigma": iv["sigma"], "bias": iv["bias"], "n_runs_interval": iv["n_runs"], "x_used": iv["x_used"],
-            "distance_at_best_mps": dist, "grid_best": grid_best,
+            "distance_at_best" + ("" if scaled else "_mps"): dist, "grid_best": grid_best,
+            "statistic": stat, "noise_scale": None if scale is None else scale.tolist(),
+            "experiment_noise": extra,
+            "expected_at_best": resp.predict(best).tolist(),
             "at_bound": bool(min(best - param.lo, param.hi - best) < 1e-3 * span),
             "degree": degree, "n_runs": int(x.size),
             "leave_one_out": {"x": x.tolist(), "estimate": x_cv.tolist()},
             "curve": {"x": curve_x.tolist(),
-                      "distance_mps": cs.quantile_distance(resp.predict(curve_x), q_obs).tolist()}}
+                      ("distance" if scaled else "distance_mps"):
+                          (cs.scaled_distance(resp.predict(curve_x), q_obs, scale) if scaled
+                           else cs.quantile_distance(resp.predict(curve_x), q_obs)).tolist(),
+                      "expected": resp.predict(curve_x).tolist()}}
 
 
-def plot_distance(history, params, results, path) -> None:
+def plot_distance(history, params, results, path, observable: str = "speeds") -> None:
     """Mean distance (with its se) against each parameter; best value and interval marked
     (and, for the response surface, its distance curve)."""
     import matplotlib
@@ -717,12 +840,17 @@ def plot_distance(history, params, results, path) -> None:
         ax.errorbar(x, [h["mean"] for h in ok], yerr=[h["se"] for h in ok],
                     fmt="o" if curve or len(params) > 1 else "o-",
                     ms=4, capsize=2, label="runs: mean over seeds +- se")
-        if curve:
+        if curve and observable == "wall":
+            # the runs' mean |difference| and the surface's |difference| share units
+            ax.plot(curve["x"], np.abs(np.asarray(curve["expected"])[:, 0] - results[p.name]["observed"][0]), "-",
+                    color="C2", label="response surface")
+        elif curve:
             ax.plot(curve["x"], curve["distance_mps"], "-", color="C2", label="response surface")
         ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
         ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3g}")
         ax.set_xlabel(p.name)
-        ax.set_ylabel("trimmed quantile distance, m/s" if curve else "W1 of speeds, m/s")
+        ax.set_ylabel("|kept tangential share - tracked|" if observable == "wall"
+                      else "trimmed quantile distance, m/s" if curve else "W1 of speeds, m/s")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()

@@ -28,6 +28,9 @@ def register(subparsers) -> None:
     p.add_argument("--t-min-s", type=float, default=0.0,
                    help="ignore speeds before this time, s, e.g. the rotor's start-up (default 0)")
     p.add_argument("--t-max-s", type=float, help="ignore speeds after this time, s (default: the last tracked)")
+    p.add_argument("--observable", choices=("speeds", "wall"), default="speeds",
+                   help="compare runs and video by their in-plane speeds (default) or by the share of tangential "
+                        "velocity kept at drum-wall impacts (set by e_t directly, nearly free of tracker noise)")
     p.add_argument("--method", choices=("auto", "surface", "search"), default="auto",
                    help="surface (one parameter, the default then) or search (several parameters)")
     p.add_argument("--grid", type=int, default=9, help="grid points of the one parameter (default 9)")
@@ -55,6 +58,7 @@ def _handler(args) -> int:
                     replicates=args.replicates, first_seed=args.first_seed, t_min_s=args.t_min_s,
                     t_max_s=args.t_max_s, method=args.method, degree=args.degree, n_grid=args.grid,
                     roi_radius_m=args.roi_radius_m, min_visible=args.min_visible, run_timeout_s=args.run_timeout_s,
+                    observable=args.observable,
                     maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers, force=args.force, progress=False if args.no_progress else None)
     for name, r in doc["parameters"].items():
         lo, hi = r["interval"]

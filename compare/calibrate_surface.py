@@ -19,6 +19,13 @@ lands wherever the noise puts it. Here the runs are used differently:
    interval ``best +- 2 sigma``. This includes the chaos of a single experiment of that length,
    which a distance-within-noise rule over replicate means leaves out.
 
+The observation need not be speed quantiles: any vector of summary statistics per run works
+(simulated method of moments). With several statistics of different units and noise, e.g. the
+tangential share kept at drum-wall impacts (:mod:`compare.wall_impacts`) stacked with speed
+quantiles, each is scaled by its own seed noise, measured as the RMS residual of the runs about
+the fitted surface (:func:`residual_scale`), and the distance is the mean squared scaled
+deviation (:func:`scaled_distance`); the leave-one-out estimates then rescale from the reduced fit.
+
 The functions here are pure numpy on arrays; :mod:`compare.calibrate` runs the simulations.
 """
 
@@ -28,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["DEFAULT_P", "Response", "speed_quantiles", "quantile_distance", "fit_response",
-           "estimate", "cross_validate", "cv_interval"]
+__all__ = ["DEFAULT_P", "Response", "speed_quantiles", "quantile_distance", "scaled_distance",
+           "fit_response", "residual_scale", "estimate", "cross_validate", "cv_interval"]
 
 #: Probabilities at which speed distributions are compared (the slow half, see the module).
 DEFAULT_P = np.linspace(0.02, 0.5, 25)
@@ -73,6 +80,27 @@ def quantile_distance(q_a, q_b) -> np.ndarray:
     ndarray, shape (...)
     """
     return np.mean(np.abs(np.asarray(q_a, float) - np.asarray(q_b, float)), axis=-1)
+
+
+def scaled_distance(q_a, q_b, scale) -> np.ndarray:
+    """Mean squared deviation of two statistic vectors, each component in units of its noise.
+
+    Parameters
+    ----------
+    q_a, q_b : array_like, shape (..., P)
+        Statistics (any units, the same per component); broadcast against each other.
+    scale : array_like, shape (P,)
+        Noise of every component, same units as it (> 0), e.g. :func:`residual_scale`.
+
+    Returns
+    -------
+    ndarray, shape (...)
+        ``mean_j ((q_a[j] - q_b[j]) / scale[j])**2`` (dimensionless).
+    """
+    sc = np.asarray(scale, dtype=np.float64)
+    if not np.all(np.isfinite(sc) & (sc > 0)):
+        raise ValueError(f"scale: every component's noise must be finite and > 0, got {sc}")
+    return np.mean(((np.asarray(q_a, float) - np.asarray(q_b, float)) / sc) ** 2, axis=-1)
 
 
 @dataclass(frozen=True)
@@ -138,44 +166,83 @@ def fit_response(x, q, lo: float, hi: float, degree: int = 3) -> Response:
     return Response(float(lo), float(hi), coef)
 
 
-def estimate(resp: Response, q_obs, n_dense: int = 401) -> tuple[float, float]:
-    """Parameter value whose expected quantiles are nearest the observed ones.
+def residual_scale(resp: Response, x, q) -> np.ndarray:
+    """Seed noise of every statistic: the RMS residual of the runs about the fitted surface.
+
+    Parameters
+    ----------
+    resp : Response
+        Surface fitted to ``x, q``.
+    x : array_like, shape (n,)
+        Parameter value of every run.
+    q : array_like, shape (n, P)
+        Statistics of every run.
+
+    Returns
+    -------
+    ndarray, shape (P,)
+        ``sqrt(sum of squared residuals / (n - degree - 1))`` per component (same units as it),
+        floored at 1e-12 times the largest so that a noiseless component cannot divide by zero.
+    """
+    x = np.asarray(x, dtype=np.float64).ravel()
+    q = np.asarray(q, dtype=np.float64)
+    dof = x.size - resp.degree - 1
+    if dof < 1:
+        raise ValueError(f"residual_scale: {x.size} runs leave no degree of freedom for a degree-{resp.degree} "
+                         f"surface; need at least {resp.degree + 2}")
+    s = np.sqrt(np.sum((q - resp.predict(x)) ** 2, axis=0) / dof)
+    return np.maximum(s, 1e-12 * max(float(s.max()), 1e-300))
+
+
+def estimate(resp: Response, q_obs, n_dense: int = 401, scale=None) -> tuple[float, float]:
+    """Parameter value whose expected statistics are nearest the observed ones.
 
     Parameters
     ----------
     resp : Response
     q_obs : array_like, shape (P,)
-        Observed quantiles, m/s.
+        Observed statistics (quantiles, m/s, for the default distance).
     n_dense : int
         Points of the dense grid over [lo, hi] that brackets the minimum.
+    scale : array_like, shape (P,), optional
+        Noise of every component: the distance is then :func:`scaled_distance` instead of
+        the trimmed quantile distance :func:`quantile_distance`.
 
     Returns
     -------
     (x_best, distance) : floats
-        The minimiser and ``D(x_best)`` (m/s).
+        The minimiser and ``D(x_best)`` (m/s, or dimensionless with ``scale``).
     """
     from scipy.optimize import minimize_scalar
 
     q_obs = np.asarray(q_obs, dtype=np.float64)
+
+    def dist(pred):
+        return quantile_distance(pred, q_obs) if scale is None else scaled_distance(pred, q_obs, scale)
+
     grid = np.linspace(resp.lo, resp.hi, int(n_dense))
-    d = quantile_distance(resp.predict(grid), q_obs)
+    d = dist(resp.predict(grid))
     i = int(np.argmin(d))
     a, b = grid[max(i - 1, 0)], grid[min(i + 1, grid.size - 1)]
     if b > a:
-        r = minimize_scalar(lambda v: float(quantile_distance(resp.predict(v), q_obs)), bounds=(a, b),
+        r = minimize_scalar(lambda v: float(dist(resp.predict(v))), bounds=(a, b),
                             method="bounded", options={"xatol": 1e-6 * (resp.hi - resp.lo)})
         if r.fun <= d[i]:
             return float(r.x), float(r.fun)
     return float(grid[i]), float(d[i])
 
 
-def cross_validate(x, q, lo: float, hi: float, degree: int = 3) -> np.ndarray:
+def cross_validate(x, q, lo: float, hi: float, degree: int = 3, scaled: bool = False) -> np.ndarray:
     """Leave-one-out estimates: each run plays the experiment against a surface fitted without it.
 
     Parameters
     ----------
     x, q, lo, hi, degree :
         As in :func:`fit_response`.
+    scaled : bool
+        Estimate with :func:`scaled_distance`, the noise taken from the reduced fit
+        (:func:`residual_scale`), as :func:`compare.calibrate.calibrate` does with several
+        statistics; otherwise with the trimmed quantile distance.
 
     Returns
     -------
@@ -189,7 +256,9 @@ def cross_validate(x, q, lo: float, hi: float, degree: int = 3) -> np.ndarray:
         keep = np.arange(x.size) != i
         if np.unique(x[keep]).size <= degree:
             continue
-        out[i] = estimate(fit_response(x[keep], q[keep], lo, hi, degree), q[i])[0]
+        resp = fit_response(x[keep], q[keep], lo, hi, degree)
+        scale = residual_scale(resp, x[keep], q[keep]) if scaled else None
+        out[i] = estimate(resp, q[i], scale=scale)[0]
     return out
 
 

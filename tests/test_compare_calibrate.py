@@ -186,6 +186,10 @@ def test_cli_registers_calibrate():
     args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--video", "v", "--param", "a.b=0:1",
                               "--param", "c.d=1:2", "--out", "o", "--replicates", "4"])
     assert args.param == ["a.b=0:1", "c.d=1:2"] and args.replicates == 4 and callable(args.func)
+    assert args.observable == "speeds"
+    args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--camera", "c.json", "--param", "a.b=0:1",
+                              "--out", "o", "--observable", "wall"])
+    assert args.observable == "wall"
 
 
 @pytest.mark.slow
@@ -324,6 +328,72 @@ def test_cv_interval_rule_and_coverage():
     assert 0.05 < np.median(widths) < 0.5  # an interval that reflects the noise, not the whole range
 
 
+def _naive_scaled_estimate(x, q, q_obs, lo, hi, degree, n=20001):
+    """Reference: np.polyfit per component, noise = RMS residual (n - degree - 1 dof), argmin of the
+    mean squared scaled deviation over a dense grid."""
+    fits = [np.polyfit(x, q[:, j], degree) for j in range(q.shape[1])]
+    res = np.stack([q[:, j] - np.polyval(f, x) for j, f in enumerate(fits)], axis=1)
+    scale = np.sqrt(np.sum(res ** 2, axis=0) / (x.size - degree - 1))
+    grid = np.linspace(lo, hi, n)
+    pred = np.stack([np.polyval(f, grid) for f in fits], axis=1)
+    return grid[np.argmin(np.mean(((pred - q_obs) / scale) ** 2, axis=1))], scale
+
+
+def test_scaled_estimate_weights_components_by_their_noise():
+    from compare.calibrate_surface import cross_validate, estimate, fit_response, residual_scale, scaled_distance
+
+    rng = np.random.default_rng(8)
+    xs = np.repeat(np.linspace(0.2, 1.0, 7), 3)
+    # a precise component (share-like, noise 0.002) and a vague one in other units (noise 0.2)
+    q = np.stack([0.9 + 0.1 * xs + 0.002 * rng.standard_normal(xs.size),
+                  3.0 - 1.0 * xs + 0.2 * rng.standard_normal(xs.size)], axis=1)
+    resp = fit_response(xs, q, 0.2, 1.0, degree=2)
+    scale = residual_scale(resp, xs, q)
+    best_ref, scale_ref = _naive_scaled_estimate(xs, q, np.array([0.95, 2.5]), 0.2, 1.0, 2)
+    assert scale == pytest.approx(scale_ref, rel=1e-9)
+    assert 0.001 < scale[0] < 0.004 and 0.1 < scale[1] < 0.4
+    best, d = estimate(resp, [0.95, 2.5], scale=scale)
+    assert best == pytest.approx(best_ref, abs=1e-4)
+    assert abs(best - 0.5) < 0.03  # the precise component decides; the vague one alone would say 0.5 too, loosely
+    assert d == pytest.approx(float(scaled_distance(resp.predict(best), [0.95, 2.5], scale)))
+    # unscaled (the quantile distance) is led by the component in the larger units
+    assert abs(estimate(resp, [0.95, 2.9])[0] - 0.2) < 0.05
+    assert abs(estimate(resp, [0.95, 2.9], scale=scale)[0] - 0.5) < 0.03
+    cv = cross_validate(xs, q, 0.2, 1.0, 2, scaled=True)
+    for i in (0, 10, 20):
+        keep = np.arange(xs.size) != i
+        assert cv[i] == pytest.approx(_naive_scaled_estimate(xs[keep], q[keep], q[i], 0.2, 1.0, 2)[0], abs=1e-4)
+    with pytest.raises(ValueError, match="scale"):
+        scaled_distance([1.0], [2.0], [0.0])
+    with pytest.raises(ValueError, match="degree of freedom"):
+        residual_scale(fit_response([0.2, 0.5, 1.0], np.zeros((3, 1)), 0.2, 1.0, 2), [0.2, 0.5, 1.0], np.zeros((3, 1)))
+
+
+def test_surface_result_widens_sigma_by_the_experiments_sampling_noise():
+    """A video with fewer impacts than the runs: sigma**2 = sigma_loo**2 + (se_obs**2 - se_run**2) / slope**2."""
+    from compare.calibrate import Param, _surface_result
+
+    rng = np.random.default_rng(5)
+    grid = np.linspace(0.2, 1.0, 9)
+    history = []
+    for g in grid:
+        seeds = [{"status": "ok", "wall": [0.85 + 0.12 * g + 0.002 * rng.standard_normal()], "wall_se": 0.002}
+                 for _ in range(4)]
+        history.append({"x": [float(g)], "mean": 0.0, "se": 0.0, "stage": "grid", "seeds": seeds})
+    param = Param(keys=("contact.ball_ball.e_t",), lo=0.2, hi=1.0)
+    obs = np.array([0.85 + 0.12 * 0.5])
+    same = _surface_result(history, param, obs, 3, "wall", obs_se=0.002)
+    more = _surface_result(history, param, obs, 3, "wall", obs_se=0.006)
+    en = more["experiment_noise"]
+    assert en["slope"] == pytest.approx(0.12, rel=0.05)
+    assert same["experiment_noise"]["sigma_sampling_extra"] == pytest.approx(0.0, abs=1e-8)
+    assert same["sigma"] == pytest.approx(en["sigma_loo"], rel=1e-6)
+    assert en["sigma_sampling_extra"] == pytest.approx(math.sqrt(0.006**2 - 0.002**2) / en["slope"], rel=1e-9)
+    assert more["sigma"] == pytest.approx(math.hypot(en["sigma_loo"], en["sigma_sampling_extra"]), rel=1e-12)
+    assert more["interval"] == pytest.approx([more["best"] - 2 * more["sigma"], more["best"] + 2 * more["sigma"]])
+    assert abs(more["best"] - 0.5) < 0.03
+
+
 def test_calibrate_refuses_bad_method_options_before_any_run(tmp_path):
     from compare.calibrate import calibrate
 
@@ -340,6 +410,14 @@ def test_calibrate_refuses_bad_method_options_before_any_run(tmp_path):
         calibrate(scene, tracks, tmp_path / "o", params=one, n_grid=3, degree=3)
     with pytest.raises(ValueError, match="p_range"):
         calibrate(scene, tracks, tmp_path / "o", params=one, p_range=(0.5, 0.2))
+    with pytest.raises(ValueError, match="--observable 'occupancy'"):
+        calibrate(scene, tracks, tmp_path / "o", params=one, observable="occupancy")
+    # a video without drum-wall impacts cannot be compared by them
+    still = tmp_path / "still.csv"
+    still.write_text("frame,t_s,particle,x_px,y_px\n" + "".join(f"{i},{0.004 * i},0,{1 + i},1\n" for i in range(5)))
+    with pytest.raises(ValueError, match="only 0 drum-wall impacts"):
+        calibrate(scene, still, tmp_path / "o", params=one, observable="wall",
+                  camera={"px_per_m": 1000.0, "centre_px": [0, 0]})
     # the scene records frames every 4 ms, the tracks were taken every 2 ms
     with pytest.raises(ValueError, match="frame_interval_s = 0.004 s.*every 0.002 s"):
         calibrate(scene, tracks, tmp_path / "o", params=one, camera={"px_per_m": 1000.0, "centre_px": [0, 0]})
@@ -431,11 +509,11 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 
     scene = tmp_path / "mill.toml"
-    scene.write_text(mill_scene_text())
+    scene.write_text(mill_scene_text(duration_s=5.0))
     truth = 0.5
     exp = synthetic_experiment(scene, tmp_path, truth, 1000)
     doc = calibrate(scene, exp["tracks"], tmp_path / "out", params=[f"{E_T_PARAM}=0.2:1.0"], video=exp["video"],
-                    replicates=4, n_grid=9, t_min_s=0.2, roi_radius_m=0.045, min_visible=0.9, n_workers=2,
+                    replicates=4, n_grid=9, t_min_s=0.2, min_visible=0.9, n_workers=2, observable="wall",
                     run_timeout_s=600.0, progress=False)
     r = doc["parameters"][E_T_PARAM]
     lo, hi = r["interval"]

@@ -55,11 +55,16 @@ def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float,
     geom = _mill_geometry(scene)
     seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, 0.0025,
                                 depth_m=geom.drum_length_m)
+    gap = doc.get("wall_min_gap_r")
+    if gap is not None:
+        from compare.calibrate_view import neighbour_gaps
+
+        seen["gap_r"] = neighbour_gaps(seen)
     seen = keep_well_visible(seen, min_visible)
     r = doc["parameters"][PARAM]
     x = np.array(r["leave_one_out"]["x"])
     if doc["observable"] == "wall":
-        w = _wall_stats(seen, cam, 0.0025, geom.drum_radius_m - 0.0025, t_min, t_max)
+        w = _wall_stats(seen, cam, 0.0025, geom.drum_radius_m - 0.0025, t_min, t_max, min_gap_r=gap)
         ws = np.array([s["wall"] for h in doc["evaluations"] for s in h["seeds"] if "wall" in s])
         resp = cs.fit_response(x, ws, *r["bounds"], r["degree"])
         return cs.estimate(resp, [w["tangential"]], scale=cs.residual_scale(resp, x, ws))[0], w

@@ -78,6 +78,13 @@ WALL_MIN_TANGENTIAL_MPS = 0.3
 WALL_MAX_JUMP_MPS = 3.0
 #: Winsorising limits of the per-impact tangential ratio (see :func:`compare.wall_impacts.kept_shares`).
 WALL_RATIO_LIMITS = (0.6, 1.2)
+#: Simulated drum-wall impacts count only when the ball's image has no other ball image nearer
+#: than this many image radii at both frames of the kink (:func:`compare.calibrate_view.neighbour_gaps`):
+#: the tracker finds few of the crowded ones, and they keep less of their tangential velocity
+#: (measured on a 5 s run at 600 rpm: share 0.935 below 1.5 radii, 0.934-0.944 above; the
+#: tracker's impacts 0.9397 +- 0.0021, the camera model's 0.9370 +- 0.0011 with every impact,
+#: 0.9383 +- 0.0014 with this cut).
+WALL_MIN_GAP_R = 1.5
 
 _KEY_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)+$")
 
@@ -287,14 +294,22 @@ def _speeds(tracks, camera, depth_m: float, t_min_s: float, t_max_s: float = mat
 
 def _wall_stats(tracks, camera, depth_m: float, contact_radius_m: float, t_min_s: float,
                 t_max_s: float = math.inf, min_tangential_mps: float = WALL_MIN_TANGENTIAL_MPS,
-                max_jump_mps: float = WALL_MAX_JUMP_MPS) -> dict:
+                max_jump_mps: float = WALL_MAX_JUMP_MPS, min_gap_r: float | None = None) -> dict:
     """Drum-wall impacts of tracks in a time window and the velocity shares they keep
-    (:func:`compare.wall_impacts.kept_shares`; positions unprojected at ``depth_m``)."""
+    (:func:`compare.wall_impacts.kept_shares`; positions unprojected at ``depth_m``). With
+    ``min_gap_r``, only impacts whose ``gap_r`` column (nearest other ball image, in image radii)
+    is at least that at both frames of the kink."""
     from compare.motion import to_drum_plane
     from compare.wall_impacts import drum_wall_impacts, kept_shares
 
     plane = to_drum_plane(tracks, camera, depth_m)
     imp = drum_wall_impacts(plane, contact_radius_m, t_min_s=t_min_s, t_max_s=t_max_s)
+    if min_gap_r is not None:
+        gap = tracks[["particle", "frame", "gap_r"]]
+        g0 = imp[["particle", "frame"]].merge(gap, on=["particle", "frame"], how="left")["gap_r"].to_numpy()
+        g1 = (imp[["particle", "frame"]].assign(frame=imp["frame"] + 1)
+              .merge(gap, on=["particle", "frame"], how="left")["gap_r"].to_numpy())
+        imp = imp[(g0 >= min_gap_r) & (g1 >= min_gap_r)]
     return kept_shares(imp, min_tangential_mps, max_jump_mps, WALL_RATIO_LIMITS)
 
 
@@ -335,7 +350,8 @@ def _execute_with_timeout(base: str, overrides: dict, runs_dir: str, key: str, t
 def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_speeds: np.ndarray,
                  camera: dict, t_min_s: float, t_max_s: float = math.inf, p=None,
                  roi_radius_m: float | None = None, min_visible: float = 0.0,
-                 run_timeout_s: float | None = None, wall: bool = False) -> dict:
+                 run_timeout_s: float | None = None, wall: bool = False,
+                 wall_min_gap_r: float | None = WALL_MIN_GAP_R) -> dict:
     """Run (or reuse) one simulation and return what the camera sees of it, against the video.
 
     Executed on a Dask worker. The simulated balls are observed through the camera model
@@ -343,7 +359,8 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
     ``min_visible`` unhidden dropped (:func:`compare.calibrate_view.keep_well_visible`), and their
     in-plane speeds taken like the tracked ones, in the same time window ``[t_min_s, t_max_s]``
     and region (``roi_radius_m``). With ``wall``, the drum-wall impacts of the seen balls in
-    that time window are found too (:mod:`compare.wall_impacts`, every radius).
+    that time window are found too (:mod:`compare.wall_impacts`, every radius), those of balls
+    with another ball image nearer than ``wall_min_gap_r`` image radii left out.
 
     Returns
     -------
@@ -377,6 +394,10 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         from compare.calibrate_view import keep_well_visible
 
         seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
+        if wall and wall_min_gap_r is not None:
+            from compare.calibrate_view import neighbour_gaps
+
+            seen["gap_r"] = neighbour_gaps(seen)  # among all seen balls, before the visibility cut
         seen = keep_well_visible(seen, float(min_visible))
         sim = _speeds(seen, cam, radius, t_min_s, t_max_s, roi_radius_m)
         if sim.size < 2:
@@ -388,7 +409,8 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
 
             out["quantiles"] = speed_quantiles(sim, p).tolist()
         if wall:
-            w = _wall_stats(seen, cam, radius, geom.drum_radius_m - radius, t_min_s, t_max_s)
+            w = _wall_stats(seen, cam, radius, geom.drum_radius_m - radius, t_min_s, t_max_s,
+                            min_gap_r=wall_min_gap_r)
             if not w["n_impacts"] >= 2:
                 raise ValueError(f"only {w['n_impacts']} drum-wall impacts seen between t = {t_min_s} and {t_max_s} s")
             out.update(wall=[w["tangential"]], wall_se=w["tangential_se"], wall_normal=w["normal"],
@@ -474,6 +496,7 @@ def calibrate(
     min_visible: float = 0.0,
     run_timeout_s: float | None = None,
     observable: str = "speeds",
+    wall_min_gap_r: float | None = WALL_MIN_GAP_R,
     scheduler: str | None = None,
     n_workers: int | None = None,
     force: bool = False,
@@ -530,6 +553,10 @@ def calibrate(
         the time window (:func:`compare.wall_impacts.kept_shares`, every radius); it is set
         by e_t directly and is nearly free of the tracker's position noise (the surface scales
         it by its seed noise, the search takes its absolute difference).
+    wall_min_gap_r : float or None
+        With ``observable="wall"``: simulated impacts count only when no other ball image is
+        nearer than this many image radii at both frames of the kink (crowded balls at the wall
+        are the ones a tracker misses, :data:`WALL_MIN_GAP_R`); None counts every impact.
     scheduler : str, optional
         Address of a running Dask scheduler; default a local cluster of ``n_workers`` processes.
     force : bool
@@ -561,6 +588,8 @@ def calibrate(
         raise ValueError(f"--replicates {replicates}: must be an integer >= 1")
     if observable not in OBSERVABLES:
         raise ValueError(f"--observable {observable!r}: allowed {', '.join(repr(o) for o in OBSERVABLES)}")
+    if wall_min_gap_r is not None and not (math.isfinite(wall_min_gap_r) and wall_min_gap_r >= 0):
+        raise ValueError(f"--wall-min-gap-r {wall_min_gap_r}: must be a distance >= 0 in image radii (or none)")
     if method not in ("auto", "surface", "search"):
         raise ValueError(f"--method {method!r}: allowed 'auto', 'surface' or 'search'")
     if method == "auto":
@@ -662,7 +691,7 @@ def calibrate(
                     futs.append(client.submit(run_distance, str(scene), ov, str(runs_dir), key, tracked_f,
                                               cam_d, float(t_min_s), float(t_max_s), p_grid,
                                               roi_radius_m, float(min_visible), run_timeout_s, use_wall,
-                                              key=f"ballmill-calib-{key}", pure=False))
+                                              wall_min_gap_r, key=f"ballmill-calib-{key}", pure=False))
             recs = []
             for f in futs:
                 recs.append(f.result())
@@ -742,6 +771,7 @@ def calibrate(
                  "evaluated point on each side",
             "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
             "roi_radius_m": roi_radius_m, "min_visible": float(min_visible),
+            "wall_min_gap_r": wall_min_gap_r if use_wall else None,
             "n_tracked_speeds": int(tracked.size), "p": p_grid.tolist(), "tracked_quantiles_mps": q_obs.tolist(),
             "tracked_wall": wall_obs,
             "parameters": results, "evaluations": history,

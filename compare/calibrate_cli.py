@@ -31,6 +31,9 @@ def register(subparsers) -> None:
     p.add_argument("--observable", choices=("speeds", "wall"), default="speeds",
                    help="compare runs and video by their in-plane speeds (default) or by the share of tangential "
                         "velocity kept at drum-wall impacts (set by e_t directly, nearly free of tracker noise)")
+    p.add_argument("--wall-min-gap-r", type=float, default=1.5,
+                   help="--observable wall: simulated impacts count only when no other ball image is nearer than "
+                        "this many image radii (crowded balls are the ones a tracker misses; default 1.5)")
     p.add_argument("--method", choices=("auto", "surface", "search"), default="auto",
                    help="surface (one parameter, the default then) or search (several parameters)")
     p.add_argument("--grid", type=int, default=9, help="grid points of the one parameter (default 9)")
@@ -58,7 +61,7 @@ def _handler(args) -> int:
                     replicates=args.replicates, first_seed=args.first_seed, t_min_s=args.t_min_s,
                     t_max_s=args.t_max_s, method=args.method, degree=args.degree, n_grid=args.grid,
                     roi_radius_m=args.roi_radius_m, min_visible=args.min_visible, run_timeout_s=args.run_timeout_s,
-                    observable=args.observable,
+                    observable=args.observable, wall_min_gap_r=args.wall_min_gap_r,
                     maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers, force=args.force, progress=False if args.no_progress else None)
     for name, r in doc["parameters"].items():
         lo, hi = r["interval"]

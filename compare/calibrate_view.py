@@ -7,6 +7,13 @@ half the time or more), and balls half hidden in a packed bed are mostly slow on
 them makes the simulated speeds slower than the tracked ones. :func:`visible_share` estimates
 the visible share of every seen ball from the disks of nearer balls, so that calibration can keep
 only balls a tracker would find.
+
+Crowding matters too, and most at the drum wall: on a rendered 600 rpm run (560 px, 1000 fps)
+the chamber tracker found 22 % of the well-visible balls within 4.5 mm of the wall whose nearest
+other ball image was less than 1.5 image radii away, 37 % at 1.5-2 radii, 51-68 % at 2-3 and
+74-94 % beyond (in the middle of the drum 65 % and 80-87 %). :func:`neighbour_gaps` gives that
+distance for every seen ball, so that a comparison can drop the crowded ones the tracker mostly
+misses.
 """
 
 from __future__ import annotations
@@ -14,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["lens_area", "visible_share", "keep_well_visible"]
+__all__ = ["lens_area", "visible_share", "keep_well_visible", "neighbour_gaps"]
 
 
 def lens_area(d, r1, r2) -> np.ndarray:
@@ -102,3 +109,41 @@ def keep_well_visible(seen: pd.DataFrame, min_visible: float) -> pd.DataFrame:
     for a, b in zip(np.r_[0, bounds], np.r_[bounds, len(df)]):
         share[a:b] = visible_share(px[a:b], r[a:b], x[a:b])
     return df[share >= min_visible].reset_index(drop=True)
+
+
+def neighbour_gaps(seen: pd.DataFrame) -> np.ndarray:
+    """Distance from every ball's image centre to the nearest other one of its frame, in image radii.
+
+    Parameters
+    ----------
+    seen : DataFrame
+        ``frame, x_px, y_px, r_px`` (e.g. :func:`compare.observe.observe_trajectories` output):
+        every ball seen at each frame, whether or not it is kept later.
+
+    Returns
+    -------
+    ndarray, shape (len(seen),)
+        ``min_j |c_i - c_j| / r_i`` over the other balls ``j`` of the same frame (``inf`` for a
+        ball alone in its frame), in the row order of ``seen``.
+    """
+    from scipy.spatial import cKDTree
+
+    missing = [c for c in ("frame", "x_px", "y_px", "r_px") if c not in seen.columns]
+    if missing:
+        raise ValueError(f"seen: missing columns {missing}; have {list(seen.columns)}")
+    out = np.full(len(seen), np.inf)
+    if len(seen) == 0:
+        return out
+    frames = seen["frame"].to_numpy()
+    order = np.argsort(frames, kind="stable")
+    f = frames[order]
+    px = seen[["x_px", "y_px"]].to_numpy(np.float64)[order]
+    r = seen["r_px"].to_numpy(np.float64)[order]
+    gap = np.full(len(seen), np.inf)
+    bounds = np.flatnonzero(np.diff(f)) + 1
+    for a, b in zip(np.r_[0, bounds], np.r_[bounds, len(f)]):
+        if b - a >= 2:
+            d, _ = cKDTree(px[a:b]).query(px[a:b], k=2)
+            gap[a:b] = d[:, 1] / r[a:b]
+    out[order] = gap
+    return out

@@ -473,6 +473,52 @@ def test_keep_well_visible_per_frame():
         keep_well_visible(seen, 1.5)
 
 
+def test_neighbour_gaps_against_all_pairs():
+    import pandas as pd
+
+    from compare.calibrate_view import neighbour_gaps
+
+    rng = np.random.default_rng(6)
+    n = 150
+    seen = pd.DataFrame({"frame": rng.integers(0, 6, n), "x_px": rng.uniform(0, 200, n),
+                         "y_px": rng.uniform(0, 200, n), "r_px": rng.uniform(8, 12, n)})
+    seen.loc[0, "frame"] = 99  # alone in its frame
+    got = neighbour_gaps(seen)
+    ref = np.full(n, np.inf)
+    f, x, y, r = (seen[c].to_numpy() for c in ("frame", "x_px", "y_px", "r_px"))
+    for i in range(n):
+        for j in range(n):
+            if i != j and f[i] == f[j]:
+                ref[i] = min(ref[i], math.hypot(x[i] - x[j], y[i] - y[j]) / r[i])
+    assert got[0] == np.inf
+    np.testing.assert_allclose(got, ref, rtol=1e-12)
+    with pytest.raises(ValueError, match="r_px"):
+        neighbour_gaps(seen.drop(columns="r_px"))
+
+
+def test_wall_stats_leave_out_crowded_simulated_impacts():
+    import pandas as pd
+
+    from compare.calibrate import _wall_stats
+    from compare.camera import ChamberCamera
+
+    cam = ChamberCamera(px_per_m=4000.0, cx_px=300.0, cy_px=300.0)
+    # two balls bounce off the wall at y = +-0.0625 (normal 1 -> 0.8 m/s, tangential 1 m/s -> 0.9 and
+    # -> 0.7); the second has a neighbour 1 radius away at the kink
+    rows = []
+    for pid, kt, side in ((0, 0.9, 1.0), (1, 0.7, -1.0)):
+        for f in range(8):
+            t = f * 1e-3 + 0.0005
+            y = side * (0.0625 - (1.0 * (0.004 - t) if t < 0.004 else 0.8 * (t - 0.004)))
+            z = side * (t - 0.004) * (1.0 if t < 0.004 else kt)
+            rows.append((f, t, pid, 300 + 4000 * y, 300 - 4000 * z, 10.0, 3.0 if pid == 0 else 1.0))
+    tr = pd.DataFrame(rows, columns=["frame", "t_s", "particle", "x_px", "y_px", "r_px", "gap_r"])
+    every = _wall_stats(tr, cam, 0.0, 0.0625, 0.0)
+    assert every["n_impacts"] == 2 and every["tangential"] == pytest.approx(0.8, abs=1e-9)
+    spaced = _wall_stats(tr, cam, 0.0, 0.0625, 0.0, min_gap_r=1.5)
+    assert spaced["n_impacts"] == 1 and spaced["tangential"] == pytest.approx(0.9, abs=1e-9)
+
+
 def test_speeds_region_and_window():
     import pandas as pd
 

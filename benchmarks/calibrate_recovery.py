@@ -123,8 +123,8 @@ def main() -> int:
                      "camera_model_wall": ideal_wall, "experiment_noise": r.get("experiment_noise"),
                      "load_avg_after": list(os.getloadavg()),
                      "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]],
-                     "runs": [{"x": h["x"][0], "seed": sd["seed"], "wall": sd.get("wall"), "n_impacts": sd.get("n_impacts")}
-                              for h in doc["evaluations"] for sd in h["seeds"]]})
+                     "runs": [{"x": h["x"][0], "seed": sd["seed"], "wall": sd.get("wall"),
+                               "n_impacts": sd.get("n_impacts")} for h in doc["evaluations"] for sd in h["seeds"]]})
         docs.append(doc)
         print(f"e_t {truth:.2f}: best {r['best']:.3f} [{lo:.3f}, {hi:.3f}] (error {r['best'] - truth:+.3f}, "
               f"sigma {r['sigma']:.3f}); camera model without tracker {ideal:.3f}; "

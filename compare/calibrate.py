@@ -16,8 +16,10 @@ What is compared (``observable``):
   :data:`WALL_MAX_JUMP_MPS` left out (a tracker loses most of those). The cylinder is seen
   edge-on, so normal and tangential velocity are both in the image, and the tangential share a
   rebound keeps is set by e_t directly; the pooled share is nearly free of the tracker's
-  position noise. Measured on simulated runs of that mill, observed through the camera model,
-  its e_t error per run is about 3.5 times smaller than that of the speeds. The surface
+  position noise. Measured on simulated 2 s runs of that mill observed through the camera model
+  (every impact counted), its leave-one-out e_t error per run is 0.025 against 0.093 for the
+  speeds within 45 mm. Simulated impacts of crowded balls (another ball image within
+  ``wall_min_gap_r`` radii) are left out, as the tracker misses most of them. The surface
   estimate's sigma also accounts for a video that shows fewer impacts than a run (a tracker
   follows only part of the balls at the wall): see :func:`_surface_result`.
 
@@ -73,7 +75,7 @@ OBSERVABLES = ("speeds", "wall")
 WALL_MIN_TANGENTIAL_MPS = 0.3
 #: Drum-wall impacts with a larger velocity jump are left out, m/s: a chamber tracker at 1000 fps
 #: loses most of them (measured on a rendered 600 rpm run: it follows about 20 % of the impacts
-#: the camera model sees up to a 3 m/s jump, 4-8 % above), and hard impacts keep less of their
+#: the camera model sees up to a 3 m/s jump, 3-8 % above), and hard impacts keep less of their
 #: tangential velocity, so counting them in the simulation only would bias the share.
 WALL_MAX_JUMP_MPS = 3.0
 #: Winsorising limits of the per-impact tangential ratio (see :func:`compare.wall_impacts.kept_shares`).
@@ -369,7 +371,8 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         probabilities ``p`` are given, ``quantiles`` (list, m/s, see
         :mod:`compare.calibrate_surface`); with ``wall`` also ``wall`` (the list
         ``[tangential share kept]``, see :func:`compare.wall_impacts.kept_shares`), its
-        standard error ``wall_se``, ``wall_normal`` (normal share) and ``n_impacts``. Never raises: a failed run comes back with ``status``
+        standard error ``wall_se``, ``wall_normal`` (normal share) and ``n_impacts``.
+        Never raises: a failed run comes back with ``status``
         "failed" and a NaN distance; with ``run_timeout_s`` the simulation runs in a child process
         and counts as failed when it does not finish in that time.
     """
@@ -837,7 +840,8 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
     curve_x = np.linspace(param.lo, param.hi, 161)
     grid_best, _, _ = noise_interval(history, 0)
     span = param.hi - param.lo
-    return {"best": best, "interval": iv["interval"], "bounds": [param.lo, param.hi], "observed": list(map(float, q_obs)),
+    return {"best": best, "interval": iv["interval"], "bounds": [param.lo, param.hi],
+            "observed": list(map(float, q_obs)),
             "sigma": iv["sigma"], "bias": iv["bias"], "n_runs_interval": iv["n_runs"], "x_used": iv["x_used"],
             "distance_at_best" + ("" if scaled else "_mps"): dist, "grid_best": grid_best,
             "statistic": stat, "noise_scale": None if scale is None else scale.tolist(),

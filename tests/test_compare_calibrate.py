@@ -541,16 +541,18 @@ def test_speeds_region_and_window():
 @pytest.mark.slow
 def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     """The issue's point, end to end (the first row of benchmarks/calibrate_recovery.py, same seeds):
-    a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 2 s, rendered at 1000 fps,
+    a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 5 s, rendered at 1000 fps,
     560 x 560 px, tracked in chamber mode, camera fitted on the video; calibrated over e_t in
-    [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers), speeds after 0.2 s of balls within
-    45 mm of the axis, simulated balls at least 90 % unhidden. With the engine of 672fb83 the
-    benchmark measured e_t = 0.529, interval [0.285, 0.774], with 32 of 36 runs finished (two stalled).
-    With blade pushes (ff8cd69) all 36 finish and this test FAILS: e_t = 0.291, interval [0.2, 0.455];
-    the same experiment seen through the camera model without the tracker gives 0.297, so the miss is
-    the single 2 s experiment's own scatter (leave-one-out sigma 0.08-0.12), not the tracker. One
-    experiment of this size cannot pin e_t to 0.05; a longer or larger one would be needed.
-    About 5 minutes on an idle 2-core machine."""
+    [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers) by the share of tangential velocity
+    kept at drum-wall impacts after 0.2 s (simulated balls at least 90 % unhidden, crowded ones
+    left out). The benchmark measured e_t = 0.535, interval [0.492, 0.577] (sigma 0.021: leave-one-
+    out 0.016 and the video's own sampling noise 0.014, 2667 tracked impacts); the camera model
+    without the tracker gives 0.518. e_t = 0.8 (seed 1001) gave 0.792 [0.736, 0.848].
+    History: the speed quantiles of balls within 45 mm of the axis, on a 2 s video, gave 0.291,
+    interval [0.2, 0.455] (leave-one-out sigma 0.08-0.12); the wall share without the crowding
+    cut gave 0.556 [0.511, 0.602] on this video. Passes; 970 s on the 2-core machine at load 3-4
+    (shared with two other agents' jobs); in the benchmark at load 5.5, rendering took 436 s,
+    tracking 119 s and the calibration with fresh runs 582 s."""
     from compare.calibrate import calibrate
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 

@@ -1,8 +1,10 @@
 """Drop-test mode: one ball (or a few) bouncing on a plate, searched only near where it will be.
 
-Per frame, each active track is predicted (free flight under the track's
-acceleration; a prediction that would go through the plate is reflected at
-it, as a bounce does) and the edge-blurred disk model is fitted starting at
+Per frame, each active track is predicted (free flight under the known
+acceleration: the parabola through the current flight's last detections, so
+that one fit's scatter does not carry into the next start; a prediction that
+would go through the plate is reflected at it, as a bounce does, and the flight
+starts anew after that frame) and the edge-blurred disk model is fitted starting at
 the prediction, on the frame's pixels around it only.  If that fit fails or
 lands too far from the prediction, the window around the prediction is
 searched with the cheap detector and the nearest candidate is fitted.  The
@@ -101,6 +103,15 @@ _BLUR_S_FRAC = 0.15
 #: warm-started from the one after it, as every later frame is.
 _REFIT_EARLY = 15
 
+#: The prediction is the free-flight parabola (the known acceleration, position and
+#: velocity fitted) through the last this many detections of the current flight:
+#: extrapolated from the last two alone it carries their scatter sqrt(5) times,
+#: and the robust weights taken at it hold the fit towards it.
+_PRED_POINTS = 8
+#: ... and a detection further than this [px] from the parabola of the ones before it
+#: starts a new flight (centre scatter is 0.01-0.1 px; a bounce moves it pixels).
+_FLIGHT_BREAK_PX = 0.5
+
 
 def _fit_shape(t, model_fix_r, speed):
     """(fix_radius, r_range, blurred) for a fit of track ``t`` moving ``speed`` px/frame."""
@@ -174,6 +185,8 @@ class DropTracker:
         self.scale = 1.0 / (2**bit_depth - 1)
         self._fixed_accel = accel
         self.accel = accel if accel is not None else (0.0, 0.0)
+        #: the acceleration is known (given, or estimated from the tracks once)
+        self._accel_known = accel is not None
         self.r_min = r_min_px
         self.r_max = r_max_px
         self.max_balls = max_balls
@@ -194,6 +207,8 @@ class DropTracker:
         self.n_scans = 0
         self.n_fallbacks = 0
         self.n_refits = 0
+        #: index into each track's detections where its current flight starts
+        self._flight: dict[int, int] = {}
         #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
 
@@ -356,6 +371,39 @@ class DropTracker:
             return None
         return out[0]
 
+    def _predict(self, t, i):
+        """Centre expected in frame ``i``: see ``_PRED_POINTS``; from the last two detections while
+        the flight has fewer than three."""
+        a0 = self._flight.get(t.pid, 0)
+        m = min(len(t.frames) - a0, _PRED_POINTS)
+        if m >= 4:
+            # a detection off the parabola of the ones before it starts a new flight (a bounce
+            # the prediction did not foresee, a kick by a neighbour)
+            f_last = t.frames[-1]
+            px, py = self._parabola(t, f_last, m - 1, skip_last=True)
+            if math.hypot(t.x[-1] - px, t.y[-1] - py) > _FLIGHT_BREAK_PX:
+                self._flight[t.pid] = len(t.frames) - 1
+                m = 1
+        if m < 3 or not self._accel_known:
+            return t.predict(i, self.accel)
+        return self._parabola(t, i, m)
+
+    def _parabola(self, t, i, m, skip_last=False):
+        """Least-squares free-flight position at frame ``i`` from ``m`` detections (the last ones,
+        or the ones before the last)."""
+        sl = slice(-m - 1, -1) if skip_last else slice(-m, None)
+        tt = [f - i for f in t.frames[sl]]
+        tm = sum(tt) / m
+        stt = sum((u - tm) * (u - tm) for u in tt)
+        out = []
+        for z, acc in ((t.x, self.accel[0]), (t.y, self.accel[1])):
+            # z - a t^2 / 2 is linear in t: its value at t = 0 (frame i) by least squares
+            zz = [v - 0.5 * acc * u * u for v, u in zip(z[sl], tt)]
+            zm = sum(zz) / m
+            slope = sum((u - tm) * (v - zm) for u, v in zip(tt, zz)) / stt
+            out.append(zm - slope * tm)
+        return out[0], out[1]
+
     def _refit_early(self, t):
         """Fit a shaded track's first frames again, backwards, as its later frames are fitted
         (see ``_REFIT_EARLY``); a frame whose refit fails or moves implausibly keeps its fit."""
@@ -389,13 +437,14 @@ class DropTracker:
             a = estimate_accel(self.active + self.finished[-4:])
             if a is not None:
                 self.accel = a
+                self._accel_known = True
         if self.active:
             preds = []
             bounced = []
             shapes = []
             speeds = []
             for t in self.active:
-                px, py = t.predict(i, self.accel)
+                px, py = self._predict(t, i)
                 pyb = _bounce(self.plate, px, py, t.radius)
                 bounced.append(pyb != py)
                 preds.append((px, pyb, t.radius, t.s))
@@ -442,6 +491,8 @@ class DropTracker:
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
                     t.uncertain = 2  # this frame and the next: the velocity changed
+                    # the new flight starts after this frame: its exposure may straddle the contact
+                    self._flight[t.pid] = len(t.frames) + 1
                 if not good or t.uncertain > 0:
                     alt = self._search_window(frame, t, p[0], p[1], i, sec)
                     # a new track's own fit is trusted unless clearly worse; after a

@@ -390,19 +390,29 @@ class DropTracker:
 
     def _parabola(self, t, i, m, skip_last=False):
         """Least-squares free-flight position at frame ``i`` from ``m`` detections (the last ones,
-        or the ones before the last)."""
-        sl = slice(-m - 1, -1) if skip_last else slice(-m, None)
-        tt = [f - i for f in t.frames[sl]]
-        tm = sum(tt) / m
-        stt = sum((u - tm) * (u - tm) for u in tt)
-        out = []
-        for z, acc in ((t.x, self.accel[0]), (t.y, self.accel[1])):
-            # z - a t^2 / 2 is linear in t: its value at t = 0 (frame i) by least squares
-            zz = [v - 0.5 * acc * u * u for v, u in zip(z[sl], tt)]
-            zm = sum(zz) / m
-            slope = sum((u - tm) * (v - zm) for u, v in zip(tt, zz)) / stt
-            out.append(zm - slope * tm)
-        return out[0], out[1]
+        or the ones before the last).
+
+        ``z - a tau^2 / 2`` is linear in ``tau = frame - i``: its value at ``tau = 0`` by least
+        squares, written out in sums (this runs twice per ball and frame).
+        """
+        end = len(t.frames) - 1 if skip_last else len(t.frames)
+        ax, ay = self.accel
+        st = stt = sx = sy = stx = sty = 0.0
+        fr, xs, ys = t.frames, t.x, t.y
+        for k in range(end - m, end):
+            u = fr[k] - i
+            h = 0.5 * u * u
+            zx = xs[k] - ax * h
+            zy = ys[k] - ay * h
+            st += u
+            stt += u * u
+            sx += zx
+            sy += zy
+            stx += u * zx
+            sty += u * zy
+        det = m * stt - st * st
+        # intercept of the line through (u, z): (stt sz - st stz) / det
+        return (stt * sx - st * stx) / det, (stt * sy - st * sty) / det
 
     def _refit_early(self, t):
         """Fit a shaded track's first frames again, backwards, as its later frames are fitted

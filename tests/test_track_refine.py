@@ -131,3 +131,41 @@ def test_failures_are_flagged_not_hidden():
     assert out[0, 9] != OK
     with pytest.raises(ValueError):
         fit_disks(img, np.zeros((2, 5)))
+
+
+def test_thinned_band_keeps_the_rim_whole_and_every_other_pixel_elsewhere(rng):
+    from tracking.refine import _ALL_SECTORS, _EMPTY_MASK, _NO_PLATE, _select
+
+    img = ball_image((64, 64), [(31.3, 32.6, 12.0)], noise_sigma=0.02, rng=rng)
+    cap = 64 * 64
+    bufs = [np.empty(cap) for _ in range(3)]
+    cx, cy, r, thin = 31.3, 32.6, 12.0, 2.0
+    cands = np.array([[cx, cy, r, 0.7]])
+    args = (img, 1 / 255, _EMPTY_MASK, False, cx, cy, r, 0.5, 3.7, cands, 0, False, _NO_PLATE, _ALL_SECTORS)
+    n_all = _select(*args, *bufs, cap, 0.0)
+    n = _select(*args, *bufs, cap, thin)
+    xs, ys = bufs[0][:n], bufs[1][:n]
+    d = np.hypot(xs - cx, ys - cy)
+    far = np.abs(d - r) > thin
+    assert np.all((xs[far] + ys[far]) % 2 == 0)  # away from the rim: one colour of the checkerboard
+    yy, xx = np.mgrid[0:64, 0:64]
+    dd = np.hypot(xx - cx, yy - cy)
+    band = (dd >= 0.5 * r) & (dd <= r + 3.7)
+    near = band & (np.abs(dd - r) <= thin)
+    assert (~far).sum() == near.sum()  # the rim: every pixel
+    assert far.sum() == (band & ~near & ((xx + yy) % 2 == 0)).sum()
+    assert n < 0.85 * n_all
+
+
+def test_thinned_fits_stay_on_the_centre(rng):
+    errs = []
+    for _ in range(25):
+        x, y = rng.uniform(30, 34, 2)
+        r = rng.uniform(8, 20)
+        img = ball_image((64, 64), [(x, y, r)], noise_sigma=0.02, rng=rng, gradient=(0.003, -0.002))
+        start = [[x + rng.uniform(-0.5, 0.5), y + rng.uniform(-0.5, 0.5), r]]
+        full = fit_disks(img, start, scale=1 / 255)
+        out = fit_disks(img, start, scale=1 / 255, thin_px=2.0)
+        assert out[0, 9] == OK and out[0, 7] < 0.9 * full[0, 7]
+        errs.append(np.hypot(out[0, 0] - x, out[0, 1] - y))
+    assert np.sqrt(np.mean(np.square(errs))) < 0.03

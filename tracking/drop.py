@@ -103,6 +103,17 @@ _BLUR_S_FRAC = 0.15
 #: warm-started from the one after it, as every later frame is.
 _REFIT_EARLY = 15
 
+#: A tracked ball's (warm-started) fit takes the pixels further than this [px] from
+#: its rim on a checkerboard only (:func:`tracking.refine.fit_disks`, ``thin_px``):
+#: 25 % fewer pixels per pass (661 -> 498 on a 12.5 px ball).  The rim, which sets
+#: the centre, keeps all its pixels and so weighs more against the shading and the
+#: background.  Tried on the project's own renders and the POV-Ray level, level
+#: mp4, tilted and backlit clips (not the 20 / 80 degree ones): 1.5, 2 and 3 px give
+#: own front-lit mp4 0.096 / 0.096 / 0.094 px (0.091 without), front-lit png 0.033 /
+#: 0.034 / 0.036 (0.038), backlit png 0.0055 / 0.0056 / 0.0071 (0.0088), POV-Ray
+#: level mp4 0.099 / 0.097 / 0.098 (0.097), backlit 0.029 / 0.039 / 0.047 (0.043).
+_THIN_PX = 2.0
+
 #: The prediction is the free-flight parabola (the known acceleration, position and
 #: velocity fitted) through the last this many detections of the current flight:
 #: extrapolated from the last two alone it carries their scatter sqrt(5) times,
@@ -223,7 +234,7 @@ class DropTracker:
         return edge_sectors(c, se, _SECTOR_FRAC, _SECTOR_RUN)
 
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
-             init=None, with_params=False, sectors=None):
+             init=None, with_params=False, sectors=None, thin=None):
         if not self.refine:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
@@ -232,7 +243,7 @@ class DropTracker:
         out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
                              fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
-                             settle=sectors is not None)
+                             settle=sectors is not None, thin_px=thin)
         return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
@@ -484,7 +495,8 @@ class DropTracker:
                         init = None
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                        r_range=r_range, fix_radius=fixed, init=init,
-                                       with_params=True, sectors=sec)
+                                       with_params=True, sectors=sec,
+                                       thin=_THIN_PX if init is not None else None)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,

@@ -73,7 +73,7 @@ _S_MAX_PX = 2.5
 
 @njit(cache=True)
 def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, self_idx, use_excl,
-            plate, sectors, xs, ys, vs, cap):
+            plate, sectors, xs, ys, vs, cap, thin):
     """Collect the pixels of the edge band around (cx, cy, r); return how many.
 
     ``sectors`` (m,) uint8: with m > 0, a pixel whose direction from the centre
@@ -111,6 +111,8 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
                 continue
             if plate[0] != 0.0 and y > plate[1] + plate[2] * x - 0.5:
                 continue
+            if thin > 0.0 and abs(d - r) > thin and (x + y) % 2 == 1:
+                continue  # away from the edge: every other pixel (a checkerboard)
             if n_sec > 0:
                 j = int((math.atan2(dy, dx) / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
                 if sectors[j] == 0:
@@ -415,7 +417,7 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, inner_frac, outer,
              max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-             has_init, tol, xs, ys, vs, wts, jm, rw, out, pout):
+             has_init, tol, thin, xs, ys, vs, wts, jm, rw, out, pout):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -449,7 +451,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
         by = p[1]
         # the pixel set follows the current estimate (a motion-blurred ball is longer than r)
         n = _select(img, scale, mask, use_mask, p[0], p[1], p[2], inner_frac, outer + p[3],
-                    cands, idx, use_excl, plate, sectors, xs, ys, vs, cap)
+                    cands, idx, use_excl, plate, sectors, xs, ys, vs, cap, thin)
         if n < 12:
             status = TOO_FEW_PIXELS
             break
@@ -518,7 +520,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, n_sweeps, out, pout, tol=2e-3):
+                     has_init, n_sweeps, out, pout, tol=2e-3, thin=0.0):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -550,7 +552,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors
                 work[i, 2] = cands[i, 2]
             _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, tol, xs, ys, vs, wts, jm, rw, out[i], pout[i])
+                     has_init, tol, thin, xs, ys, vs, wts, jm, rw, out[i], pout[i])
             if out[i, 9] == OK:
                 n_ok += 1
                 if use_excl:
@@ -589,6 +591,7 @@ def fit_disks(
     sectors: np.ndarray | None = None,
     settle: bool = False,
     tol_px: float = 2e-3,
+    thin_px: float | None = None,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -658,6 +661,11 @@ def fit_disks(
         this [px] ends a round.  1e-2 saves one pass in four on clean footage
         but loses a front-lit ball in 5 % sensor noise (a round ended before a
         slow slide was over), so the default stays at 2e-3.
+    thin_px : float, optional
+        Pixels further than this [px] from the current rim (inside: the shading;
+        outside: the background) are taken on a checkerboard only, every other
+        pixel; the rim itself, which sets the centre, is taken whole.  Fewer
+        pixels per pass for a fit that starts near its answer (a tracked ball).
 
     Returns
     -------
@@ -701,7 +709,8 @@ def fit_disks(
                      float(inner_frac), float(outer_px), int(max_iter), bool(robust),
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
                      0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
-                     has_init, int(sweeps), out, pout, float(tol_px))
+                     has_init, int(sweeps), out, pout, float(tol_px),
+                     0.0 if thin_px is None else float(thin_px))
     return (out, pout) if return_params else out
 
 

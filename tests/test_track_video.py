@@ -99,3 +99,24 @@ def test_avi_rate_above_1000_is_not_trusted(tmp_path):
     (tmp_path / "v.json").write_text(json.dumps({"fps": 5000.0}))
     with open_video(path) as rd:
         assert rd.info.fps == 5000.0 and rd.info.fps_source == "sidecar"
+
+
+def test_reused_buffer_gives_the_same_frames_in_one_array(tmp_path):
+    path = tmp_path / "v.mkv"
+    w = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*"FFV1"), 500.0, (32, 24),
+                        [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_8U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0])
+    frames = _frames(6)
+    for f in frames:
+        w.write(f)
+    w.release()
+    with open_video(path) as rd:
+        rd.reuse_buffer = True
+        got, ids = [], set()
+        for i, f in rd:
+            got.append(f.copy())
+            if i >= 2:
+                ids.add(f.__array_interface__["data"][0])
+    assert len(got) == 6 and all(np.array_equal(a, b) for a, b in zip(got, frames))
+    assert len(ids) == 1  # frames 2.. decoded into the array of frame 1
+    _, arr = read_frames(path)  # the default: every frame its own array
+    assert np.array_equal(arr, np.stack(frames))

@@ -172,6 +172,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                                  r_max_px=r_max_px, max_balls=max_balls or 4, refine=refine,
                                  downscale=downscale, plate_line=plate_line, window_scale=window_scale,
                                  inner_frac=inner_frac)
+                rd.reuse_buffer = True  # the drop tracker copies the frames it keeps
                 _stream(rd, tr, lambda: tr.active, writer, total, progress, "track drop", max_frames)
                 tracks = tr.tracks(min_length=min_length)
                 attrs["plate_line_px"] = None if tr.plate is None else list(tr.plate)

@@ -149,7 +149,15 @@ class VideoReader:
     down, columns = x right) of dtype ``info.dtype``.  A frame whose size differs
     from the first raises ``ValueError``.  Use as a context manager or call
     :meth:`close`.
+
+    With ``reuse_buffer = True`` (set it before iterating) a video file's frames
+    after the first are decoded into one array, overwritten by the next frame:
+    a consumer that keeps a frame must copy it.  That spares allocating and
+    first touching a frame-sized array per frame (640x800 mp4: about 0.01-0.05 ms
+    of 0.45-0.5 ms per frame).
     """
+
+    reuse_buffer: bool = False
 
     def __init__(self, path, fps: float | None = None):
         import cv2
@@ -277,10 +285,13 @@ class VideoReader:
                 yield i, self._check(i, img, f)
         else:
             i = 1
+            buf = None
             while self._cap is not None:
-                ok, img = self._cap.read()
+                ok, img = self._cap.read(buf) if buf is not None else self._cap.read()
                 if not ok or img is None:
                     break
+                if self.reuse_buffer:
+                    buf = img
                 yield i, self._check(i, img, self.info.path)
                 i += 1
 

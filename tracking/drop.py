@@ -113,6 +113,11 @@ _REFIT_EARLY = 15
 #: 0.034 / 0.036 (0.038), backlit png 0.0055 / 0.0056 / 0.0071 (0.0088), POV-Ray
 #: level mp4 0.099 / 0.097 / 0.098 (0.097), backlit 0.029 / 0.039 / 0.047 (0.043).
 _THIN_PX = 2.0
+#: ... while the ball's last fit left an rms below this fraction of its pixels'
+#: spread: in strong sensor noise (5 % of full scale: 0.42-0.49; the own renders and
+#: the POV-Ray clips 0.03-0.14) every pixel counts, and thinned fits there stray
+#: 1.6 px in a frame where whole ones stay within 1.05 px.
+_THIN_MAX_RMS_FRAC = 0.25
 
 #: The prediction is the free-flight parabola (the known acceleration, position and
 #: velocity fitted) through the last this many detections of the current flight:
@@ -220,6 +225,8 @@ class DropTracker:
         self.n_refits = 0
         #: index into each track's detections where its current flight starts
         self._flight: dict[int, int] = {}
+        #: each track's last fit: rms over the spread of its pixels
+        self._rms_frac: dict[int, float] = {}
         #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
 
@@ -491,12 +498,15 @@ class DropTracker:
                             init[0, 3] = max(init[0, 3], p[3])
                     sec = secs[k] = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
                     warm = init
+                    # thinned pixels only for a start near the answer: not at or just after a bounce
+                    steady = (not bounced[k] and t.uncertain == 0
+                              and self._rms_frac.get(t.pid, 1.0) < _THIN_MAX_RMS_FRAC)
                     if sec is not None and len(t.frames) < 5:
                         init = None
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                        r_range=r_range, fix_radius=fixed, init=init,
                                        with_params=True, sectors=sec,
-                                       thin=_THIN_PX if init is not None else None)
+                                       thin=_THIN_PX if init is not None and steady else None)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,
@@ -532,6 +542,7 @@ class DropTracker:
                     if self.refine:
                         t.s = float(row[3])
                         t.bg = float(row[4])
+                        self._rms_frac[t.pid] = float(row[6] / row[10]) if row[10] > 0 else 1.0
                     t.params = par
                 else:
                     t.params = None

@@ -111,7 +111,8 @@ _REFIT_EARLY = 15
 #: mp4, tilted and backlit clips (not the 20 / 80 degree ones): 1.5, 2 and 3 px give
 #: own front-lit mp4 0.096 / 0.096 / 0.094 px (0.091 without), front-lit png 0.033 /
 #: 0.034 / 0.036 (0.038), backlit png 0.0055 / 0.0056 / 0.0071 (0.0088), POV-Ray
-#: level mp4 0.099 / 0.097 / 0.098 (0.097), backlit 0.029 / 0.039 / 0.047 (0.043).
+#: level mp4 0.099 / 0.097 / 0.098 (0.097), backlit 0.029 / 0.039 / 0.047 (0.043);
+#: with the two conditions below (2 px) backlit png 0.0071 and POV-Ray backlit 0.031.
 _THIN_PX = 2.0
 #: ... while the ball's last fit left an rms below this fraction of its pixels'
 #: spread: in strong sensor noise (5 % of full scale: 0.42-0.49; the own renders and

@@ -1,8 +1,10 @@
 """Drop-test mode: one ball (or a few) bouncing on a plate, searched only near where it will be.
 
-Per frame, each active track is predicted (free flight under the track's
-acceleration; a prediction that would go through the plate is reflected at
-it, as a bounce does) and the edge-blurred disk model is fitted starting at
+Per frame, each active track is predicted (free flight under the known
+acceleration: the parabola through the current flight's last detections, so
+that one fit's scatter does not carry into the next start; a prediction that
+would go through the plate is reflected at it, as a bounce does, and the flight
+starts anew after that frame) and the edge-blurred disk model is fitted starting at
 the prediction, on the frame's pixels around it only.  If that fit fails or
 lands too far from the prediction, the window around the prediction is
 searched with the cheap detector and the nearest candidate is fitted.  The
@@ -101,6 +103,32 @@ _BLUR_S_FRAC = 0.15
 #: warm-started from the one after it, as every later frame is.
 _REFIT_EARLY = 15
 
+#: A tracked ball's (warm-started) fit takes the pixels further than this [px] from
+#: its rim on a checkerboard only (:func:`tracking.refine.fit_disks`, ``thin_px``):
+#: 25 % fewer pixels per pass (661 -> 498 on a 12.5 px ball).  The rim, which sets
+#: the centre, keeps all its pixels and so weighs more against the shading and the
+#: background.  Tried on the project's own renders and the POV-Ray level, level
+#: mp4, tilted and backlit clips (not the 20 / 80 degree ones): 1.5, 2 and 3 px give
+#: own front-lit mp4 0.096 / 0.096 / 0.094 px (0.091 without), front-lit png 0.033 /
+#: 0.034 / 0.036 (0.038), backlit png 0.0055 / 0.0056 / 0.0071 (0.0088), POV-Ray
+#: level mp4 0.099 / 0.097 / 0.098 (0.097), backlit 0.029 / 0.039 / 0.047 (0.043);
+#: with the two conditions below (2 px) backlit png 0.0071 and POV-Ray backlit 0.031.
+_THIN_PX = 2.0
+#: ... while the ball's last fit left an rms below this fraction of its pixels'
+#: spread: in strong sensor noise (5 % of full scale: 0.42-0.49; the own renders and
+#: the POV-Ray clips 0.03-0.14) every pixel counts, and thinned fits there stray
+#: 1.6 px in a frame where whole ones stay within 1.05 px.
+_THIN_MAX_RMS_FRAC = 0.25
+
+#: The prediction is the free-flight parabola (the known acceleration, position and
+#: velocity fitted) through the last this many detections of the current flight:
+#: extrapolated from the last two alone it carries their scatter sqrt(5) times,
+#: and the robust weights taken at it hold the fit towards it.
+_PRED_POINTS = 8
+#: ... and a detection further than this [px] from the parabola of the ones before it
+#: starts a new flight (centre scatter is 0.01-0.1 px; a bounce moves it pixels).
+_FLIGHT_BREAK_PX = 0.5
+
 
 def _fit_shape(t, model_fix_r, speed):
     """(fix_radius, r_range, blurred) for a fit of track ``t`` moving ``speed`` px/frame."""
@@ -174,6 +202,8 @@ class DropTracker:
         self.scale = 1.0 / (2**bit_depth - 1)
         self._fixed_accel = accel
         self.accel = accel if accel is not None else (0.0, 0.0)
+        #: the acceleration is known (given, or estimated from the tracks once)
+        self._accel_known = accel is not None
         self.r_min = r_min_px
         self.r_max = r_max_px
         self.max_balls = max_balls
@@ -194,6 +224,10 @@ class DropTracker:
         self.n_scans = 0
         self.n_fallbacks = 0
         self.n_refits = 0
+        #: index into each track's detections where its current flight starts
+        self._flight: dict[int, int] = {}
+        #: each track's last fit: rms over the spread of its pixels
+        self._rms_frac: dict[int, float] = {}
         #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
 
@@ -208,7 +242,7 @@ class DropTracker:
         return edge_sectors(c, se, _SECTOR_FRAC, _SECTOR_RUN)
 
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
-             init=None, with_params=False, sectors=None):
+             init=None, with_params=False, sectors=None, thin=None):
         if not self.refine:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
@@ -217,7 +251,7 @@ class DropTracker:
         out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
                              fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
-                             settle=sectors is not None)
+                             settle=sectors is not None, thin_px=thin)
         return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
@@ -356,6 +390,49 @@ class DropTracker:
             return None
         return out[0]
 
+    def _predict(self, t, i):
+        """Centre expected in frame ``i``: see ``_PRED_POINTS``; from the last two detections while
+        the flight has fewer than three."""
+        a0 = self._flight.get(t.pid, 0)
+        m = min(len(t.frames) - a0, _PRED_POINTS)
+        if m >= 4:
+            # a detection off the parabola of the ones before it starts a new flight (a bounce
+            # the prediction did not foresee, a kick by a neighbour)
+            f_last = t.frames[-1]
+            px, py = self._parabola(t, f_last, m - 1, skip_last=True)
+            if math.hypot(t.x[-1] - px, t.y[-1] - py) > _FLIGHT_BREAK_PX:
+                self._flight[t.pid] = len(t.frames) - 1
+                m = 1
+        if m < 3 or not self._accel_known:
+            return t.predict(i, self.accel)
+        return self._parabola(t, i, m)
+
+    def _parabola(self, t, i, m, skip_last=False):
+        """Least-squares free-flight position at frame ``i`` from ``m`` detections (the last ones,
+        or the ones before the last).
+
+        ``z - a tau^2 / 2`` is linear in ``tau = frame - i``: its value at ``tau = 0`` by least
+        squares, written out in sums (this runs twice per ball and frame).
+        """
+        end = len(t.frames) - 1 if skip_last else len(t.frames)
+        ax, ay = self.accel
+        st = stt = sx = sy = stx = sty = 0.0
+        fr, xs, ys = t.frames, t.x, t.y
+        for k in range(end - m, end):
+            u = fr[k] - i
+            h = 0.5 * u * u
+            zx = xs[k] - ax * h
+            zy = ys[k] - ay * h
+            st += u
+            stt += u * u
+            sx += zx
+            sy += zy
+            stx += u * zx
+            sty += u * zy
+        det = m * stt - st * st
+        # intercept of the line through (u, z): (stt sz - st stz) / det
+        return (stt * sx - st * stx) / det, (stt * sy - st * sty) / det
+
     def _refit_early(self, t):
         """Fit a shaded track's first frames again, backwards, as its later frames are fitted
         (see ``_REFIT_EARLY``); a frame whose refit fails or moves implausibly keeps its fit."""
@@ -389,13 +466,14 @@ class DropTracker:
             a = estimate_accel(self.active + self.finished[-4:])
             if a is not None:
                 self.accel = a
+                self._accel_known = True
         if self.active:
             preds = []
             bounced = []
             shapes = []
             speeds = []
             for t in self.active:
-                px, py = t.predict(i, self.accel)
+                px, py = self._predict(t, i)
                 pyb = _bounce(self.plate, px, py, t.radius)
                 bounced.append(pyb != py)
                 preds.append((px, pyb, t.radius, t.s))
@@ -421,11 +499,15 @@ class DropTracker:
                             init[0, 3] = max(init[0, 3], p[3])
                     sec = secs[k] = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
                     warm = init
+                    # thinned pixels only for a start near the answer: not at or just after a bounce
+                    steady = (not bounced[k] and t.uncertain == 0
+                              and self._rms_frac.get(t.pid, 1.0) < _THIN_MAX_RMS_FRAC)
                     if sec is not None and len(t.frames) < 5:
                         init = None
                     o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                        r_range=r_range, fix_radius=fixed, init=init,
-                                       with_params=True, sectors=sec)
+                                       with_params=True, sectors=sec,
+                                       thin=_THIN_PX if init is not None and steady else None)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,
@@ -442,6 +524,8 @@ class DropTracker:
                         and math.hypot(row[0] - p[0], row[1] - p[1]) < 0.5 * p[2] + 1.0)
                 if b:
                     t.uncertain = 2  # this frame and the next: the velocity changed
+                    # the new flight starts after this frame: its exposure may straddle the contact
+                    self._flight[t.pid] = len(t.frames) + 1
                 if not good or t.uncertain > 0:
                     alt = self._search_window(frame, t, p[0], p[1], i, sec)
                     # a new track's own fit is trusted unless clearly worse; after a
@@ -459,6 +543,7 @@ class DropTracker:
                     if self.refine:
                         t.s = float(row[3])
                         t.bg = float(row[4])
+                        self._rms_frac[t.pid] = float(row[6] / row[10]) if row[10] > 0 else 1.0
                     t.params = par
                 else:
                     t.params = None

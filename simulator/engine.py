@@ -177,9 +177,11 @@ class Sched(NamedTuple):
     stack: np.ndarray  #: (N,) int64 scratch (wake cascades)
     todo: np.ndarray  #: (N + 2,) int64 the balls the current event touched, to re-predict
     st_cell: np.ndarray  #: (27,) int64 scratch: cells of a stencil
-    st_shift: np.ndarray  #: (27, 3) scratch: periodic image shift of each stencil cell, m
+    st_shift: np.ndarray  #: (81,) scratch: periodic image shift of each stencil cell (x, y, z at 3 k + axis), m
     nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
+    nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
+    nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
 
 
 class Walls(NamedTuple):
@@ -475,9 +477,9 @@ def stencil(gr, s, c, pax, pdir):
                     if pax == 2 and oz != pdir:
                         continue
                     st_cell[k] = base + oz
-                    st_shift[k, 0] = 0.0
-                    st_shift[k, 1] = 0.0
-                    st_shift[k, 2] = 0.0
+                    st_shift[3 * k] = 0.0
+                    st_shift[3 * k + 1] = 0.0
+                    st_shift[3 * k + 2] = 0.0
                     k += 1
         return k
     for ox in range(-1, 2):
@@ -511,9 +513,9 @@ def stencil(gr, s, c, pax, pdir):
                     shz = -l2 if ncz < 0 else l2
                     ncz = ncz % n2
                 st_cell[k] = (ncx * n1 + ncy) * n2 + ncz
-                st_shift[k, 0] = shx
-                st_shift[k, 1] = shy
-                st_shift[k, 2] = shz
+                st_shift[3 * k] = shx
+                st_shift[3 * k + 1] = shy
+                st_shift[3 * k + 2] = shz
                 k += 1
     return k
 
@@ -537,9 +539,9 @@ def predict_resting(b, gr, s, walls, rec, i, t):
     zi = b.pos[i, 2]
     ncell = stencil(gr, s, gr.cell[i], -1, 0)
     for kc in range(ncell):
-        shx = s.st_shift[kc, 0]
-        shy = s.st_shift[kc, 1]
-        shz = s.st_shift[kc, 2]
+        shx = s.st_shift[3 * kc]
+        shy = s.st_shift[3 * kc + 1]
+        shz = s.st_shift[3 * kc + 2]
         j = gr.head[s.st_cell[kc]]
         while j >= 0:
             if j != i and not b.resting[j]:
@@ -589,7 +591,18 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     radius = rec.prm[P_RADIUS]
     sigma = 2.0 * radius
     sig2 = sigma * sigma
-    xi, yi, zi, vxi, vyi, vzi = state_at(b, g, i, t)
+    # ball i's flight from its row (as state_at; it is not resting here)
+    row = s.nb_row
+    u3 = np.uint64(3)
+    i8 = np.uint64(i) << u3
+    dti = t - row[i8 + np.uint64(6)]
+    vxi = row[i8 + np.uint64(3)]
+    vyi = row[i8 + np.uint64(4)]
+    vz0 = row[i8 + np.uint64(5)]
+    xi = row[i8] + vxi * dti
+    yi = row[i8 + np.uint64(1)] + vyi * dti
+    zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
+    vzi = vz0 - g * dti
     cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
     # next cell crossing
     best_cross = INF
@@ -644,11 +657,8 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         ncell = stencil(gr, s, gr.cell[i], -1, 0)
     # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
     pos = b.pos
-    vel = b.vel
-    bt = b.t
     resting = b.resting
     head = gr.head
-    nxt = gr.nxt
     st_cell = s.st_cell
     st_shift = s.st_shift
     nbj = s.nb_j
@@ -657,19 +667,23 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     # rest of the few cells that hold more than one ball
     m = 0
     for kc in range(ncell):
-        j = head[st_cell[kc]]
+        j = head[np.uint64(st_cell[kc])]
         nbj[m] = j
         nbk[m] = kc
         if j >= 0:
             m += 1
     m1 = m
+    # unsigned row indices (every listed ball is >= 0): no negative-index fix-up per access, and
+    # one C-contiguous block with a fixed 64-byte row, so an access is base + 64 j + constant
+    link = s.nb_link
+    u7 = np.uint64(7)
     for q in range(m1):
-        j = nxt[nbj[q]]
+        j = link[(np.uint64(nbj[q]) << u3) + u7]
         while j >= 0:
             nbj[m] = j
             nbk[m] = nbk[q]
             m += 1
-            j = nxt[j]
+            j = link[(np.uint64(j) << u3) + u7]
     # moving partners: pair_time written out, so that the loop makes no call; the resting
     # partners (quartic, a call) are set aside at the front of the list and searched after it
     hg = 0.5 * g
@@ -678,18 +692,21 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     for q in range(m):
         j = nbj[q]
         kc = nbk[q]
-        if rests and resting[j]:
+        ju = np.uint64(j)
+        if rests and resting[ju]:
             nbj[nrest] = j
             nbk[nrest] = kc
             nrest += 1
             continue
-        dtj = t - bt[j]
-        vxj = vel[j, 0]
-        vyj = vel[j, 1]
-        vzj = vel[j, 2]
-        dx = xi - (pos[j, 0] + vxj * dtj + st_shift[kc, 0])
-        dy = yi - (pos[j, 1] + vyj * dtj + st_shift[kc, 1])
-        dz = zi - (pos[j, 2] + (vzj - hg * dtj) * dtj + st_shift[kc, 2])
+        r8 = ju << u3
+        ku = np.uint64(3 * kc)
+        dtj = t - row[r8 + np.uint64(6)]
+        vxj = row[r8 + np.uint64(3)]
+        vyj = row[r8 + np.uint64(4)]
+        vzj = row[r8 + np.uint64(5)]
+        dx = xi - (row[r8] + vxj * dtj + st_shift[ku])
+        dy = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
+        dz = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
         dvx = vxi - vxj
         dvy = vyi - vyj
         dvz = vzi - (vzj - g * dtj)
@@ -715,9 +732,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             if hor == INF:
                 hor = 1e30
             tt = sphere_static_time(
-                xi - pos[j, 0] - st_shift[kc, 0],
-                yi - pos[j, 1] - st_shift[kc, 1],
-                zi - pos[j, 2] - st_shift[kc, 2],
+                xi - pos[j, 0] - st_shift[3 * kc],
+                yi - pos[j, 1] - st_shift[3 * kc + 1],
+                zi - pos[j, 2] - st_shift[3 * kc + 2],
                 vxi,
                 vyi,
                 vzi,
@@ -917,8 +934,8 @@ def wake(b, gr, s, rec, j, t):
         top += 1
         ncell = stencil(gr, s, gr.cell[k], -1, 0)
         for kc in range(ncell):
-            shx = s.st_shift[kc, 0]
-            shy = s.st_shift[kc, 1]
+            shx = s.st_shift[3 * kc]
+            shy = s.st_shift[3 * kc + 1]
             m = gr.head[s.st_cell[kc]]
             while m >= 0:
                 if b.resting[m] and b.pos[m, 2] > b.pos[k, 2]:

@@ -83,7 +83,8 @@ def _one_buffer(**tuples):
     Returns
     -------
     dict
-        The tuples by name, each rebuilt on views of the buffer.
+        The tuples by name, each rebuilt on views of the buffer, and under ``"_blocks"`` the
+        (rows, width) float64 block of each row group, in the order of ``_ROW_GROUPS``.
     """
     grouped = {key for _, grp in _ROW_GROUPS for key in grp}
     sizes = [-(-a.nbytes // 64) * 64 for name, t in tuples.items() for f, a in zip(t._fields, t)
@@ -95,8 +96,10 @@ def _one_buffer(**tuples):
     buf = np.zeros(size + 4096, dtype=np.uint8)
     off = -buf.ctypes.data % 4096
     views = {name: dict(zip(t._fields, t)) for name, t in tuples.items()}
+    blocks = []
     for (w, grp), r in zip(_ROW_GROUPS, rows):
         block = buf[off:off + 8 * r * w].view(np.float64).reshape(r, w)
+        blocks.append(block)
         off += -(-8 * r * w // 64) * 64
         col = 0
         for name, f in grp:
@@ -116,7 +119,9 @@ def _one_buffer(**tuples):
             v[...] = a
             views[name][f] = v
             off += -(-a.nbytes // 64) * 64
-    return {name: type(t)(**views[name]) for name, t in tuples.items()}
+    out = {name: type(t)(**views[name]) for name, t in tuples.items()}
+    out["_blocks"] = blocks
+    return out
 
 
 @dataclass
@@ -267,12 +272,21 @@ class System:
             stack=np.zeros(n, dtype=np.int64),
             todo=np.zeros(n + 2, dtype=np.int64),
             st_cell=np.zeros(27, dtype=np.int64),
-            st_shift=np.zeros((27, 3)),
+            st_shift=np.zeros(81),
             nb_j=np.zeros(n + 27, dtype=np.int64),
             nb_k=np.zeros(n + 27, dtype=np.int64),
+            nb_row=np.zeros(0),
+            nb_link=np.zeros(0, dtype=np.int64),
         )
         packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
         self.balls, self.grid, self.sched = packed["balls"], packed["grid"], packed["sched"]
+        # the neighbour rows (the first row group) also as one C-contiguous block: see engine.predict
+        row = packed["_blocks"][0]
+        assert row.flags.c_contiguous and row.shape == (n, 8)
+        base = row.ctypes.data
+        assert (self.balls.pos.ctypes.data, self.balls.vel.ctypes.data, self.balls.t.ctypes.data,
+                self.grid.nxt.ctypes.data) == (base, base + 24, base + 48, base + 56) or n == 0
+        self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int64).reshape(-1))
         walls = list(walls)
         rot_prm = np.zeros(5)
         rot_bl = np.zeros((6, 0))

@@ -169,3 +169,17 @@ def test_thinned_fits_stay_on_the_centre(rng):
         assert out[0, 9] == OK and out[0, 7] < 0.9 * full[0, 7]
         errs.append(np.hypot(out[0, 0] - x, out[0, 1] - y))
     assert np.sqrt(np.mean(np.square(errs))) < 0.03
+
+
+def test_warm_start_with_zero_edge_width_is_floored_not_a_division_by_zero(rng):
+    """An init vector whose edge width is 0 (e.g. written by hand) once raised ZeroDivisionError in the
+    kernel; the width is held to the same floor a cold start gets, and the fit lands on the ball."""
+    x, y, r = 31.3, 30.8, 10.0
+    img = ball_image((64, 64), [(x, y, r)], noise_sigma=0.01, rng=rng)
+    start = [[31.0, 31.0, 10.0]]
+    _, params = fit_disks(img, start, scale=1 / 255, return_params=True)
+    params[0, 3] = 0.0
+    out = fit_disks(img, start, scale=1 / 255, init=params, settle=True)
+    assert out[0, 9] == OK
+    assert np.hypot(out[0, 0] - x, out[0, 1] - y) < 0.05
+    assert out[0, 3] >= 0.2

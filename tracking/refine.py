@@ -432,6 +432,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
         # shading carry over, only the position comes from the candidate
         for k in range(3, _NP):
             p[k] = init[idx, k]
+        p[3] = max(p[3], _S_MIN)  # an edge width below the floor (e.g. 0) would divide by zero
     cap = xs.shape[0]
     # the radius may move by a limited factor: a bright highlight inside a
     # shaded ball is itself disk-like and must not capture the fit

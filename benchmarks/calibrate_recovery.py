@@ -163,23 +163,17 @@ def _plot(rows, path) -> None:
             ax.axhspan(tw["tangential"] - 2 * tw["tangential_se"], tw["tangential"] + 2 * tw["tangential_se"],
                        color="C3", alpha=0.15)
             ax.axhline(tw["tangential"], color="C3", label=f"tracked video ({tw['n_impacts']} impacts) +- 2 se")
-            ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
-            ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3f}")
-            ax.axvline(r["truth"], color="k", ls="--", label=f"truth {r['truth']:g}")
-            ax.set_xlabel("e_t (all contacts)")
             ax.set_ylabel("tangential share kept at drum-wall impacts")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7)
-            continue
-        g = r["grid"]
-        ax.errorbar([h["x"] for h in g], [h["mean"] for h in g], yerr=[h["se"] for h in g], fmt="o", ms=4,
-                    capsize=2, label="runs (mean over seeds +- se)")
-        ax.plot(r["curve"]["x"], r["curve"]["distance_mps"], "-", color="C2", label="response surface")
+        else:
+            g = r["grid"]
+            ax.errorbar([h["x"] for h in g], [h["mean"] for h in g], yerr=[h["se"] for h in g], fmt="o", ms=4,
+                        capsize=2, label="runs (mean over seeds +- se)")
+            ax.plot(r["curve"]["x"], r["curve"]["distance_mps"], "-", color="C2", label="response surface")
+            ax.set_ylabel("trimmed quantile distance, m/s")
         ax.axvspan(*r["interval"], color="C1", alpha=0.2, label="interval")
         ax.axvline(r["best"], color="C1", label=f"best {r['best']:.3f}")
         ax.axvline(r["truth"], color="k", ls="--", label=f"truth {r['truth']:g}")
         ax.set_xlabel("e_t (all contacts)")
-        ax.set_ylabel("trimmed quantile distance, m/s")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     fig.tight_layout()

@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from compare.impacts import track_kinks
+
 __all__ = ["IMPACT_COLUMNS", "drum_wall_impacts", "tangential_ratios", "ratio_quantiles", "kept_shares"]
 
 #: Columns of :func:`drum_wall_impacts` output.
@@ -90,34 +92,12 @@ def drum_wall_impacts(
         raise ValueError(f"min_normal_mps = {min_normal_mps!r}: must be a speed > 0 m/s")
     if len(pos_cols) != 2:
         raise ValueError(f"pos_cols = {pos_cols!r}: need the two in-plane position columns")
-    need = ["frame", "particle", time_col, *pos_cols]
-    missing = [c for c in need if c not in tracks.columns]
-    if missing:
-        raise ValueError(f"tracks: missing columns {missing}; have {list(tracks.columns)}")
     empty = pd.DataFrame({c: np.array([], dtype=np.int64 if c in ("particle", "frame") else np.float64)
                           for c in IMPACT_COLUMNS})
-    df = tracks[need].sort_values(["particle", "frame"], kind="stable")
-    f = df["frame"].to_numpy(np.int64)
-    p = df["particle"].to_numpy(np.int64)
-    t = df[time_col].to_numpy(np.float64)
-    x = df[list(pos_cols)].to_numpy(np.float64)
-    n = f.size
-    if n < 4:
+    kk = track_kinks(tracks, pos_cols, time_col)
+    p, f, t, x, u, k = kk.particle, kk.frame, kk.t_s, kk.pos, kk.u, kk.k
+    if k.size == 0:
         return empty
-    pair = (p[1:] == p[:-1]) & (f[1:] - f[:-1] == 1)
-    dt = t[1:] - t[:-1]
-    pair &= dt > 0
-    u = np.full((n - 1, 2), np.nan)
-    u[pair] = (x[1:] - x[:-1])[pair] / dt[pair, None]
-    both = np.zeros(n - 1, dtype=bool)
-    both[1:-1] = pair[:-2] & pair[1:-1] & pair[2:]
-    k = np.flatnonzero(both)
-    dv = np.full(n - 1, np.nan)
-    dv[k] = np.linalg.norm(u[k + 1] - u[k - 1], axis=1)
-    left = np.r_[np.nan, dv[:-1]]
-    right = np.r_[dv[1:], np.nan]
-    peak = both & ~(left > dv) & ~(right >= dv)
-    k = np.flatnonzero(peak)
     tm = 0.5 * (t[k] + t[k + 1])
     r = np.maximum(np.hypot(*x[k].T), np.hypot(*x[k + 1].T))
     e = _contact_direction(x[k], x[k + 1], u[k - 1], float(contact_radius_m))

@@ -110,8 +110,13 @@ def _timed(fn, repeats):
     return res, float(np.median(walls)), float(np.median(cpus))
 
 
+def _video(clip: Path) -> Path:
+    """The clip's video (frame folder or file), as its truth.json names it."""
+    return clip / json.loads((clip / "truth.json").read_text())["video"]
+
+
 def run_ballmill(clip: Path, n: int, repeats: int = 3):
-    video = clip / "frames"
+    video = _video(clip)
     track(video, mode="chamber", max_frames=3, progress=False)  # warm-up (compile)
     df, wall, cpu = _timed(lambda: track(video, mode="chamber", max_frames=n, progress=False), repeats)
     return df, n / wall, n / cpu
@@ -140,14 +145,14 @@ def run_trackpy(clip: Path, n: int, r_px: float, search_range: float, invert: bo
     tp.quiet()
     diameter = int(2 * np.ceil(r_px) + 1) | 1
     separation = 2 * r_px - 4
-    with open_video(clip / "frames") as rd, warnings.catch_warnings():
+    with open_video(_video(clip)) as rd, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         first = next(iter(rd))[1]
         minmass = _otsu_log_mass(tp.locate(first, diameter, minmass=0, separation=separation,
                                            invert=invert)["mass"].to_numpy())
 
     def run():
-        with open_video(clip / "frames") as rd, warnings.catch_warnings():
+        with open_video(_video(clip)) as rd, warnings.catch_warnings():
             warnings.simplefilter("ignore")
             frames = [f for i, f in rd if i < n]
             feats = tp.batch(frames, diameter, minmass=minmass, separation=separation, invert=invert,
@@ -159,6 +164,72 @@ def run_trackpy(clip: Path, n: int, r_px: float, search_range: float, invert: bo
                 f"search_range={search_range:.1f} memory=3")
     return (linked.rename(columns={"x": "x_px", "y": "y_px"})[["frame", "particle", "x_px", "y_px"]],
             n / wall, n / cpu, settings)
+
+
+#: The simulated mill run the POV-Ray clips show (scene as scenes/reference_mill.toml with fewer
+#: balls): recorded from ``t_start_s`` at ``fps`` once the rotor has flung the balls about.
+POV_RUN = {"balls": 150, "fps": 5000.0, "t_start_s": 0.15, "seed": 7}
+#: POV-Ray clips of that run (data_samples.povray_chamber): footage the tracker was not tuned on.
+POV_CLIPS = {"povray-frontlit": {"look": "frontlit"}, "povray-backlit": {"look": "backlit"}}
+
+
+def simulate_run(work: Path, n_frames: int) -> Path:
+    """The simulator run behind the POV-Ray clips (cached in ``work``)."""
+    from simulator.driver import simulate
+
+    out = work / f"mill_run_{POV_RUN['balls']}_{POV_RUN['seed']}_{n_frames}"
+    if (out / "trajectories.parquet").exists():
+        return out
+    fps, t0 = POV_RUN["fps"], POV_RUN["t_start_s"]
+    scene = {
+        "scene": {"type": "mill", "duration_s": t0 + (n_frames - 1) / fps + 1e-6, "seed": POV_RUN["seed"]},
+        "balls": {"count": POV_RUN["balls"], "radius_m": 0.0025, "density_kg_m3": 7800.0, "speed_mps": 1.0},
+        "drum": {"radius_m": 0.065, "length_m": 0.15},
+        "rotor": {"hub_radius_m": 0.015, "blades": 4, "thickness_m": 0.005, "tip_radius_m": 0.05,
+                  "axial_width_m": 0.025, "rpm": 1300.0},
+        "contact": {"ball_ball": {"e_n": 0.8}, "ball_rotor": {"e_n": 0.7}},
+        "collapse": {"tc_s": 1.5e-5, "v_rest_mps": 0.005},
+        "output": {"frame_times_s": [t0 + k / fps for k in range(n_frames)]},
+    }
+    simulate(scene, out, progress=False, force=True)
+    return out
+
+
+def render_pov(work: Path, name: str, run: Path, n_frames: int) -> Path:
+    """POV-Ray clip ``name`` of ``run`` (cached: re-rendered only if missing or of another length)."""
+    from data_samples.povray_chamber import render_povray_chamber
+
+    out = work / name
+    truth = out / "truth.json"
+    if truth.exists() and json.loads(truth.read_text())["frame_count"] == n_frames:
+        return out
+    t0 = time.time()
+    render_povray_chamber(out, run, n_frames=n_frames, seed=POV_RUN["seed"], force=True, progress=False,
+                          **POV_CLIPS[name])
+    print(f"rendered {name}: {n_frames} frames in {time.time() - t0:.0f} s (wall)", flush=True)
+    return out
+
+
+def compare_on(clip: Path, n: int, repeats: int) -> list:
+    """ballmill and trackpy (both polarities) on the first ``n`` frames of ``clip``: score rows."""
+    truth = pd.read_csv(clip / "truth_tracks.csv")
+    truth = truth[truth.frame < n]
+    r_px = float(truth["r_px"].median())
+    rows = []
+    df, fps, fps_cpu = run_ballmill(clip, n, repeats)
+    rows.append({"tool": "ballmill", "frames": n, "frames_per_s": fps, "frames_per_s_cpu": fps_cpu,
+                 **score(df, truth), "settings": "defaults"})
+    step = truth.sort_values(["particle", "frame"]).groupby("particle")[["x_px", "y_px"]].diff()
+    search_range = float(np.ceil(np.nanmax(np.hypot(step["x_px"], step["y_px"]))))
+    for invert in (False, True):
+        try:
+            dft, fpst, fpst_cpu, settings = run_trackpy(clip, n, r_px, search_range, invert)
+        except ImportError:
+            print("trackpy not installed: pip install trackpy (benchmark peer only)")
+            break
+        rows.append({"tool": "trackpy", "frames": n, "frames_per_s": fpst, "frames_per_s_cpu": fpst_cpu,
+                     **score(dft, truth), "settings": settings})
+    return rows
 
 
 #: Knobs of the chamber tracker for the run time against error curve (label, ChamberTracker options).
@@ -178,7 +249,7 @@ def run_knobs(clip: Path, n: int, truth: pd.DataFrame) -> list:
     from tracking.track import tracks_table
 
     def run(kw):
-        with open_video(clip / "frames") as rd:
+        with open_video(_video(clip)) as rd:
             tr = ChamberTracker(bit_depth=rd.info.bit_depth, **kw)
             for i, f in rd:
                 if i >= n:
@@ -206,6 +277,8 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of ballmill per clip (median)")
     ap.add_argument("--no-knobs", dest="knobs", action="store_false",
                     help="skip the run time against error curve of the tracker's knobs")
+    ap.add_argument("--pov-frames", type=int, default=40,
+                    help="frames of each POV-Ray clip of the simulated run (0: skip them)")
     ap.add_argument("--work", default=os.environ.get("BALLMILL_BENCH_WORK", "/tmp/ballmill_bench"))
     args = ap.parse_args(argv)
     import cv2
@@ -215,32 +288,42 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     clip = render(work, args.balls, args.frames, args.fps, args.seed)
     truth = pd.read_csv(clip / "truth_tracks.csv")
-    r_px = float(truth["r_px"].median())
-    rows = []
     load0 = os.getloadavg()[0]
-    for n in (args.frames, min(args.peer_frames, args.frames)):
-        df, fps, fps_cpu = run_ballmill(clip, n, args.repeats)
-        rows.append({"tool": "ballmill", "frames": n, "frames_per_s": fps, "frames_per_s_cpu": fps_cpu,
-                     **score(df, truth[truth.frame < n]), "settings": "defaults"})
-    # the peer on the full clip, the same frames as the first ballmill row
-    n = args.frames
-    step = truth.sort_values(["particle", "frame"]).groupby("particle")[["x_px", "y_px"]].diff()
-    search_range = float(np.ceil(np.nanmax(np.hypot(step["x_px"], step["y_px"]))))
-    for invert in (False, True):
-        try:
-            dft, fpst, fpst_cpu, settings = run_trackpy(clip, n, r_px, search_range, invert)
-        except ImportError:
-            print("trackpy not installed: pip install trackpy (benchmark peer only)")
-            break
-        rows.append({"tool": "trackpy", "frames": n, "frames_per_s": fpst, "frames_per_s_cpu": fpst_cpu,
-                     **score(dft, truth[truth.frame < n]), "settings": settings})
+    # the own render: ballmill on the full clip and its first --peer-frames, the peer on the full clip
+    rows = compare_on(clip, args.frames, args.repeats)
+    n = min(args.peer_frames, args.frames)
+    df, fps, fps_cpu = run_ballmill(clip, n, args.repeats)
+    rows.insert(1, {"tool": "ballmill", "frames": n, "frames_per_s": fps, "frames_per_s_cpu": fps_cpu,
+                    **score(df, truth[truth.frame < n]), "settings": "defaults"})
+    for r in rows:
+        r["clip"] = "own-frontlit"
     knobs = run_knobs(clip, min(args.peer_frames, args.frames), truth) if args.knobs else []
-    table = pd.DataFrame(rows)
+    unseen = []
+    if args.pov_frames > 0:
+        from data_samples.povray_drop import povray_available
+
+        if not povray_available():
+            print("povray is not on PATH: the POV-Ray clips are skipped")
+        else:
+            run = simulate_run(work, args.pov_frames)
+            for name in POV_CLIPS:
+                pov = render_pov(work, name, run, args.pov_frames)
+                for r in compare_on(pov, args.pov_frames, args.repeats):
+                    unseen.append({"clip": name, **r})
+    cols = ["clip", "tool", "frames", "frames_per_s", "frames_per_s_cpu", "recall", "precision", "rms_px",
+            "median_px", "id_switches_per_100", "id_switches_all_per_100", "tracks"]
     print(f"\nChamber mode, 800x800, {args.balls} balls (frames/s include reading the video)")
-    print(table.drop(columns=["settings"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(pd.DataFrame(rows)[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for r in rows:
         if r["tool"] == "trackpy":
             print("trackpy:", r["settings"])
+    if unseen:
+        print(f"\nPOV-Ray clips of a simulated run ({POV_RUN['balls']} balls, {POV_RUN['fps']:g} fps), "
+              "never used in tuning")
+        print(pd.DataFrame(unseen)[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        for r in unseen:
+            if r["tool"] == "trackpy":
+                print(f"trackpy {r['clip']}:", r["settings"])
     if knobs:
         print("\nRun time against error, chamber tracker knobs (same clip)")
         print(pd.DataFrame(knobs).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
@@ -249,7 +332,8 @@ def main(argv=None):
     load = os.getloadavg()[0]
     out.write_text(json.dumps({"balls": args.balls, "fps": args.fps, "seed": args.seed,
                                "load_avg_1min": load, "load_avg_1min_start": load0,
-                               "cores": os.cpu_count(), "results": rows, "knobs": knobs}, indent=1))
+                               "cores": os.cpu_count(), "results": rows, "knobs": knobs,
+                               "povray_run": POV_RUN, "povray_clips": POV_CLIPS, "unseen": unseen}, indent=1))
     print(f"\nwrote {out} (machine load average {load0:.1f} at the start, {load:.1f} at the end, "
           f"{os.cpu_count()} cores)")
 

@@ -104,24 +104,32 @@ def build_template(params: np.ndarray, *, shaded: bool = True, margin_px: float 
 
 
 @njit(cache=True, inline="always")
-def _lookup(tab, half, inv_step, dx, dy, res):
-    """Bilinear value and gradient of the table at offset (dx, dy); zero outside."""
-    fx = (dx + half) * inv_step
-    fy = (dy + half) * inv_step
+def _grid(half, inv_step, px, py):
+    """Table index of pixel (0, 0) and the bilinear weights, for a ball centred at (px, py).
+
+    Pixels sit at integer coordinates and the table has ``m = 1 / step`` (an
+    integer) samples per pixel, so every pixel of one ball has the same
+    fractional table position: pixel (x, y) reads the samples at
+    ``(iy0 + m y, ix0 + m x)`` and their neighbours with these weights.
+    """
+    fx = (half - px) * inv_step
+    fy = (half - py) * inv_step
+    ix0 = int(math.floor(fx))
+    iy0 = int(math.floor(fy))
+    ax = fx - ix0
+    ay = fy - iy0
+    return ix0, iy0, (1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay
+
+
+@njit(cache=True, inline="always")
+def _at(tab, ix, iy, w00, w01, w10, w11, res):
+    """Value and gradient of the table at sample (iy, ix) with the weights of :func:`_grid`; 0 outside."""
     n = tab.shape[0]
-    if fx < 0.0 or fy < 0.0 or fx >= n - 1 or fy >= n - 1:
+    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
         res[0] = 0.0
         res[1] = 0.0
         res[2] = 0.0
         return
-    ix = int(fx)
-    iy = int(fy)
-    ax = fx - ix
-    ay = fy - iy
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w01 = ax * (1.0 - ay)
-    w10 = (1.0 - ax) * ay
-    w11 = ax * ay
     res[0] = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
     res[1] = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
     res[2] = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
@@ -170,6 +178,9 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
 
     ``cnt`` counts the claims (see :func:`claim_map`); the ball's own claim, a
     disc of ``excl_r`` around (own_x, own_y), is discounted.  Returns how many.
+    Pixels are taken row by row, left to right; each row skips the run of
+    pixels that lie inside ``r_in`` by a margin of a pixel (they would fail the
+    distance test anyway), and the ``sub``-th pixel is picked by a countdown.
     """
     h, w = img.shape
     ri2 = r_in * r_in
@@ -177,7 +188,7 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
     e2 = excl_r * excl_r
     cap = xs.shape[0]
     n = 0
-    seen = 0
+    skip = 0  # accepted pixels still to pass over before the next one is taken
     y_lo = max(0, int(math.ceil(cy - r_out)))
     y_hi = min(h - 1, int(math.floor(cy + r_out)))
     for y in range(y_lo, y_hi + 1):
@@ -185,28 +196,48 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
         half = math.sqrt(max(ro2 - dy * dy, 0.0))
         x_lo = max(0, int(math.ceil(cx - half)))
         x_hi = min(w - 1, int(math.floor(cx + half)))
+        # pixels x_in_lo..x_in_hi are inside the inner circle for sure (|dx| < half_in - 1)
+        x_in_lo = x_hi + 1
+        x_in_hi = x_hi
+        if dy * dy < ri2:
+            half_in = math.sqrt(ri2 - dy * dy)
+            a = int(math.floor(cx - half_in)) + 2
+            b = int(math.ceil(cx + half_in)) - 2
+            if a <= b:
+                x_in_lo = a
+                x_in_hi = b
         oy = y - own_y
-        for x in range(x_lo, x_hi + 1):
+        x = x_lo
+        while x <= x_hi:
+            if x == x_in_lo:
+                x = x_in_hi + 1
+                continue
             dx = x - cx
             d2 = dx * dx + dy * dy
             if d2 > ro2 or d2 < ri2:
+                x += 1
                 continue
             c = cnt[y, x]
             if c == 255:
+                x += 1
                 continue
             ox = x - own_x
             if ox * ox + oy * oy < e2:
                 c -= 1
             if c > 0:
+                x += 1
                 continue
-            seen += 1
-            if (seen - 1) % sub != 0:
+            if skip > 0:
+                skip -= 1
+                x += 1
                 continue
+            skip = sub - 1
             if n < cap:
                 xs[n] = x
                 ys[n] = y
                 vs[n] = img[y, x] * scale
                 n += 1
+            x += 1
     return n
 
 
@@ -215,12 +246,42 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk,
     """Normal equations (a = J^T W J, b = J^T W res) at p; return the weighted sum of squares.
 
     The (unweighted) residuals go into ``rb`` (every ``stride``-th entry).
+    ``lk`` (3, >= n) is scratch: the table's value and gradient at each pixel,
+    looked up first, so that the sums (:func:`_accumulate`) run over plain
+    arrays.
+    """
+    m = int(round(inv_step))  # table samples per pixel (fit_balls checks it is an integer)
+    ix0, iy0, w00, w01, w10, w11 = _grid(half, inv_step, p[0], p[1])
+    nt = tab.shape[0]
+    q = 0
+    for t in range(0, n, stride):
+        ix = ix0 + m * int(xs[t])
+        iy = iy0 + m * int(ys[t])
+        if ix < 0 or iy < 0 or ix >= nt - 1 or iy >= nt - 1:
+            lk[0, q] = 0.0
+            lk[1, q] = 0.0
+            lk[2, q] = 0.0
+        else:
+            for c in range(3):
+                lk[c, q] = (w00 * tab[iy, ix, c] + w01 * tab[iy, ix + 1, c] + w10 * tab[iy + 1, ix, c]
+                            + w11 * tab[iy + 1, ix + 1, c])
+        q += 1
+    return _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb)
+
+
+@njit(cache=True, fastmath={"reassoc", "nsz", "contract"})
+def _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb):
+    """The sums of :func:`_normal` from the looked-up table values ``lk``.
 
     The Jacobian row is ``(-g Tx, -g Ty, 1, T, x - x0, y - y0)``; its 21
     distinct products are summed in scalars (a loop over a 6 x 6 triangle
-    costs several times more per pixel).  Every ``stride``-th pixel only.
+    costs several times more per pixel), in any order (the loop vectorises).
+    Every ``stride``-th pixel only.
     """
     g = p[3]
+    pb = p[2]
+    pbx = p[4]
+    pby = p[5]
     ss = 0.0
     s00 = s01 = s02 = s03 = s04 = s05 = 0.0
     s11 = s12 = s13 = s14 = s15 = 0.0
@@ -229,14 +290,14 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk,
     s44 = s45 = 0.0
     s55 = 0.0
     r0 = r1 = r2 = r3 = r4 = r5 = 0.0
-    for t in range(0, n, stride):
-        _lookup(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], lk)
-        tv = lk[0]
-        tx = lk[1]
-        ty = lk[2]
+    for q in range((n + stride - 1) // stride):
+        t = q * stride
+        tv = lk[0, q]
+        tx = lk[1, q]
+        ty = lk[2, q]
         ux = xs[t] - x0
         uy = ys[t] - y0
-        res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + g * tv)
+        res = vs[t] - (pb + pbx * ux + pby * uy + g * tv)
         rb[t] = res
         wq = wt[t]
         ss += wq * res * res
@@ -305,13 +366,12 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk,
 
 
 @njit(cache=True)
-def _solve6(a, b, lam, out):
-    """Solve (A + lam diag A) x = b by Gaussian elimination with row pivoting.
+def _solve6(a, b, lam, out, m):
+    """Solve (A + lam diag A) x = b by Gaussian elimination with row pivoting (``m``: 6 x 7 scratch).
 
     ``a`` is symmetric positive semi-definite; returns False when a pivot
     vanishes (a parameter the pixels do not determine).
     """
-    m = np.empty((_NPAR, _NPAR + 1))
     big = 0.0
     for i in range(_NPAR):
         for k in range(_NPAR):
@@ -347,19 +407,21 @@ def _solve6(a, b, lam, out):
 
 
 @njit(cache=True)
-def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol, res, rtmp):
+def _gn_work(cap):
+    """Scratch of :func:`_gn`: normal equations, trial, step, look-ups (3, cap) and elimination arrays."""
+    return (np.empty((_NPAR, _NPAR)), np.empty(_NPAR), np.empty((_NPAR, _NPAR)), np.empty(_NPAR),
+            np.empty(_NPAR), np.empty(_NPAR), np.empty((3, cap)), np.empty((_NPAR, _NPAR + 1)))
+
+
+@njit(cache=True)
+def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol, res, rtmp, work):
     """Damped Gauss-Newton on p in place; return (passes over the pixels, ok).
 
     ``res`` receives the residuals at the final ``p`` (every ``stride``-th
-    entry; with stride 1 no further pass is needed for them); ``rtmp`` is scratch.
+    entry; with stride 1 no further pass is needed for them); ``rtmp`` is scratch,
+    and so is ``work`` (:func:`_gn_work`: the small arrays, made once per frame).
     """
-    a = np.empty((_NPAR, _NPAR))
-    b = np.empty(_NPAR)
-    at = np.empty((_NPAR, _NPAR))
-    bt = np.empty(_NPAR)
-    step = np.empty(_NPAR)
-    trial = np.empty(_NPAR)
-    lk = np.empty(3)
+    a, b, at, bt, step, trial, lk, m = work
     lam = 1e-4
     rcur = res
     rtr = rtmp
@@ -368,7 +430,7 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
     it = 1
     ok = True
     while it < max_iter:
-        if not _solve6(a, b, lam, step):
+        if not _solve6(a, b, lam, step, m):
             lam *= 10.0
             if lam > 1e6:
                 ok = False
@@ -412,8 +474,10 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
 def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
     """Residuals of the model p at the gathered pixels (into ``res``); return their rms."""
     ss = 0.0
+    m = int(round(inv_step))
+    ix0, iy0, w00, w01, w10, w11 = _grid(half, inv_step, p[0], p[1])
     for t in range(n):
-        _lookup(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], lk)
+        _at(tab, ix0 + m * int(xs[t]), iy0 + m * int(ys[t]), w00, w01, w10, w11, lk)
         e = vs[t] - (p[2] + p[4] * (xs[t] - x0) + p[5] * (ys[t] - y0) + p[3] * lk[0])
         res[t] = e
         ss += e * e
@@ -454,6 +518,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         _paint(cnt, others[j, 0], others[j, 1], excl_r, 1)
     p = np.empty(_NPAR)
     lk = np.empty(3)
+    work = _gn_work(cap)
     n_ok = 0
     for i in range(nb):
         xi = starts[i, 0]
@@ -471,7 +536,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             for t in range(n):
                 wt[t] = 1.0
             it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05, res,
-                         rtmp)
+                         rtmp, work)
             total += it
             if not ok:
                 status = SINGULAR
@@ -491,7 +556,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             for t in range(n):
                 wt[t] = 1.0
             it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
-                         0.3 * r, tol, res, rtmp)
+                         0.3 * r, tol, res, rtmp, work)
             res_ok = True
             total += it
             if not ok:
@@ -522,7 +587,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
                     it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol, res,
-                                 rtmp)
+                                 rtmp, work)
                     total += it
                     if not ok:
                         status = SINGULAR
@@ -649,6 +714,9 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
         frame = frame.astype(np.float32)
     tab, half, step = template
+    if abs(1.0 / step - round(1.0 / step)) > 1e-9 or abs(half / step - round(half / step)) > 1e-6:
+        raise ValueError(f"template: step {step!r} px and half width {half!r} px; the step must be 1/m px "
+                         "(m an integer) and the half width a multiple of it, as build_template makes them")
     use_mask = mask is not None
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
     if scratch is None or scratch.shape != frame.shape:

@@ -59,9 +59,9 @@ def test_solve_matches_numpy(rng):
         a = m.T @ m
         b = rng.normal(size=6)
         out = np.zeros(6)
-        assert _solve6(a, b, 0.0, out)
+        assert _solve6(a, b, 0.0, out, np.empty((6, 7)))
         assert np.allclose(out, np.linalg.solve(a, b), rtol=1e-8, atol=1e-10)
-    assert not _solve6(np.zeros((6, 6)), np.ones(6), 0.0, np.zeros(6))
+    assert not _solve6(np.zeros((6, 6)), np.ones(6), 0.0, np.zeros(6), np.empty((6, 7)))
 
 
 def test_claim_map_counts_like_numpy(rng):

@@ -1,8 +1,14 @@
 """Chamber-mode tracking: frames per second (decoding included), recall, precision, centre
 error and identity switches against truth, side by side with trackpy (locate + link).
 
-Run: .venv/bin/python benchmarks/track_chamber.py [--balls N] [--frames N] [--work DIR]
-Writes benchmarks/results/track_chamber.json and prints a table.  Scores count balls at
+Run: .venv/bin/python benchmarks/track_chamber.py [--balls N] [--frames N] [--pov-frames N] [--work DIR]
+Writes benchmarks/results/track_chamber.json and prints a table.
+
+Clips: the own render (``ballmill render chamber`` has one look, shaded front-lit steel balls)
+as a PNG frame folder and as an mp4 file; and footage the tracker was never tuned on: POV-Ray
+renders (``data_samples.povray_chamber``, front-lit and backlit) of a simulated 150-ball mill
+run at 5000 fps (``POV_RUN``), 40 frames each (rendering both takes about 5 CPU minutes the first
+time; everything is cached in ``--work``).  Scores count balls at
 least 60 % visible; a detection matches a true ball within half a radius (optimal
 assignment per frame); an identity switch is a change of the matched track id along a
 true ball's life (between frames where it is at least 60 % visible; ``_all`` counts every
@@ -46,14 +52,16 @@ from tracking.track import track  # noqa: E402
 from tracking.video import open_video  # noqa: E402
 
 
-def render(work: Path, n_balls: int, n_frames: int, fps: float, seed: int) -> Path:
+def render(work: Path, n_balls: int, n_frames: int, fps: float, seed: int, video_format: str = "png") -> Path:
+    """The own render (``ballmill render chamber``'s one look, shaded front-lit steel), cached."""
     from data_samples.render import render_chamber
     from data_samples.synthetic import chamber_tracks
 
-    out = work / f"chamber_{n_balls}_{n_frames}_{seed}"
+    out = work / f"chamber_{n_balls}_{n_frames}_{seed}" if video_format == "png" else \
+        work / f"chamber_{n_balls}_{n_frames}_{seed}_{video_format}"
     if not (out / "truth.json").exists():
         tr = chamber_tracks(n_balls, n_frames, fps, seed=seed)
-        render_chamber(out, tr, fps=fps, force=True, seed=seed, progress=False)
+        render_chamber(out, tr, fps=fps, force=True, seed=seed, progress=False, video_format=video_format)
     return out
 
 
@@ -297,6 +305,9 @@ def main(argv=None):
                     **score(df, truth[truth.frame < n]), "settings": "defaults"})
     for r in rows:
         r["clip"] = "own-frontlit"
+    # the same clip as an mp4 file (lossy, decoded by a video codec): the peer on the same frames
+    mp4 = render(work, args.balls, args.frames, args.fps, args.seed, video_format="mp4")
+    rows += [{"clip": "own-frontlit-mp4", **r} for r in compare_on(mp4, args.frames, args.repeats)]
     knobs = run_knobs(clip, min(args.peer_frames, args.frames), truth) if args.knobs else []
     unseen = []
     if args.pov_frames > 0:

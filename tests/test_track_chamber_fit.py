@@ -130,3 +130,39 @@ def test_search_finds_only_the_unclaimed_ball(rng):
 def test_bad_starts_shape():
     with pytest.raises(ValueError, match="starts of shape"):
         fit_balls(np.zeros((10, 10), np.float32), np.zeros((3, 4)), build_template(PARAMS), r_px=R)
+
+
+def test_normal_equations_match_numpy(rng):
+    """The per-pass sums (look-ups with shared bilinear weights, then the sums) against numpy."""
+    from tracking.chamber_fit import _normal
+
+    tab, half, step = build_template(PARAMS, step_px=0.125)
+    n_tab = tab.shape[0]
+    p = np.array([40.37, 51.82, 0.3, 0.9, 0.002, -0.001])  # cx, cy, b, g, bx, by
+    ang, rad = rng.uniform(0, 2 * np.pi, 300), rng.uniform(0.5 * R, R + 6.0, 300)  # some beyond the table
+    xs = np.round(p[0] + rad * np.cos(ang))
+    ys = np.round(p[1] + rad * np.sin(ang))
+    vs = rng.uniform(0, 1, 300)
+    wt = rng.uniform(0.2, 1.0, 300)
+    x0, y0 = 40.0, 52.0
+    for stride in (1, 2):
+        a, b, lk, rb = np.empty((6, 6)), np.empty(6), np.empty((3, 300)), np.full(300, np.nan)
+        ss = _normal(p, xs, ys, vs, wt, 300, stride, x0, y0, tab, half, 1.0 / step, a, b, lk, rb)
+        # naive: bilinear look-up of each pixel's own table position
+        t = np.arange(0, 300, stride)
+        fx, fy = (xs[t] - p[0] + half) / step, (ys[t] - p[1] + half) / step
+        ix, iy = np.floor(fx).astype(int), np.floor(fy).astype(int)
+        inside = (fx >= 0) & (fy >= 0) & (ix < n_tab - 1) & (iy < n_tab - 1)
+        ixc, iyc = np.clip(ix, 0, n_tab - 2), np.clip(iy, 0, n_tab - 2)
+        ax, ay = (fx - ix)[:, None], (fy - iy)[:, None]
+        val = ((1 - ax) * (1 - ay) * tab[iyc, ixc] + ax * (1 - ay) * tab[iyc, ixc + 1]
+               + (1 - ax) * ay * tab[iyc + 1, ixc] + ax * ay * tab[iyc + 1, ixc + 1]) * inside[:, None]
+        ux, uy = xs[t] - x0, ys[t] - y0
+        res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + p[3] * val[:, 0])
+        jac = np.column_stack([-p[3] * val[:, 1], -p[3] * val[:, 2], np.ones(len(t)), val[:, 0], ux, uy])
+        w = wt[t]
+        assert not inside.all()  # the zero outside the table is exercised
+        assert ss == pytest.approx(np.sum(w * res**2), rel=1e-9)
+        assert np.allclose(rb[t], res, rtol=0, atol=1e-12)
+        assert np.allclose(a, jac.T @ (w[:, None] * jac), rtol=1e-9, atol=1e-12)
+        assert np.allclose(b, jac.T @ (w * res), rtol=1e-9, atol=1e-12)

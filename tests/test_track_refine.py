@@ -183,3 +183,31 @@ def test_warm_start_with_zero_edge_width_is_floored_not_a_division_by_zero(rng):
     assert out[0, 9] == OK
     assert np.hypot(out[0, 0] - x, out[0, 1] - y) < 0.05
     assert out[0, 3] >= 0.2
+
+
+
+@pytest.mark.parametrize("model", ["flat", "shaded"])
+def test_a_small_second_step_is_taken_without_a_pass_to_check_it(model):
+    """``take_px``: a warm fit whose second Gauss-Newton step is below it ends there, a pass
+    sooner, on the same centre; without it (the default) the fit is exactly the strict one."""
+    rng = np.random.default_rng(5)
+    n_strict, n_take, moved = 0, 0, []
+    for _ in range(12):
+        x, y = rng.uniform(30, 34, 2)
+        r = rng.uniform(9, 14)
+        img = ball_image((64, 64), [(x, y, r)], background=0.1, ball_level=0.7, highlight=0.3, rim_dark=0.4,
+                         noise_sigma=0.01, rng=rng, gradient=(0.002, 0.001))
+        kw = dict(scale=1 / 255, model=model, inner_frac=0.6)
+        _, par = fit_disks(img, [[x + 0.3, y - 0.2, r]], return_params=True, **kw)
+        start = [[x + rng.uniform(-0.15, 0.15), y + rng.uniform(-0.15, 0.15), r]]
+        warm = dict(kw, init=par, fix_radius=True, thin_px=2.0)
+        strict = fit_disks(img, start, **warm)
+        assert np.array_equal(strict, fit_disks(img, start, take_px=None, **warm))
+        taken = fit_disks(img, start, take_px=0.01, **warm)
+        assert taken[0, 9] == OK and taken[0, 8] <= strict[0, 8]
+        moved.append(np.hypot(taken[0, 0] - strict[0, 0], taken[0, 1] - strict[0, 1]))
+        n_strict += strict[0, 8]
+        n_take += taken[0, 8]
+    assert n_take <= 0.85 * n_strict
+    # the centres agree to a fraction of the step left out (fit errors here: 0.02-0.06 px)
+    assert max(moved) < 5e-3 and np.mean(moved) < 1.5e-3

@@ -80,6 +80,10 @@ _SECTOR_FRAC = 0.5
 _SECTOR_RUN = 4
 #: ... and only while the ball's rim is this far clear of the plate line [px].
 _SECTOR_PLATE_PX = 3.0
+#: A track whose whole rim showed an edge in this many frames in a row is measured
+#: again only every _SECTOR_EVERY frames (about 0.05 ms a frame on a 12.5 px ball).
+_SECTOR_QUIET = 10
+_SECTOR_EVERY = 8
 
 #: A ball moving faster than this fraction of its radius per frame is smeared
 #: along its path (motion blur over the exposure): a disk of the known radius
@@ -119,6 +123,20 @@ _THIN_PX = 2.0
 #: the POV-Ray clips 0.03-0.14) every pixel counts, and thinned fits there stray
 #: 1.6 px in a frame where whole ones stay within 1.05 px.
 _THIN_MAX_RMS_FRAC = 0.25
+#: ... and its second step is taken unchecked below this [px] (``fit_disks(take_px=...)``):
+#: 4.0 -> 2.8 passes per fit on the own front-lit mp4 (0.01 px: 3.3, 0.02: 3.0), rms
+#: 0.0959 -> 0.0956 px; own front-lit png, backlit mp4 and the POV-Ray clips within 0.0002 px.
+#: Not in strong noise (no thinning there either): every step is checked.
+_TAKE_PX = 0.03
+#: ... once the ball's last fit took at most this many passes (it started at its minimum):
+#: right after a bounce the carried shading is off and an unchecked step stops a fit that is
+#: still sliding (POV-Ray 80 degree light, every thinned fit: 0.2 px off for six frames).
+_TAKE_AFTER_PASSES = 4
+#: ... and fails (then a cold start and the window search follow) when its centre moves
+#: further than this fraction of the radius (+ 1 px) from the prediction, not 0.5: a thinned,
+#: warm fit started on the far side of an unforeseen bounce can slide 5 px into a wrong
+#: minimum and be kept (a ball before the plate's face, tests/test_track_unseen.py).
+_STEADY_SHIFT_FRAC = 0.25
 
 #: The prediction is the free-flight parabola (the known acceleration, position and
 #: velocity fitted) through the last this many detections of the current flight:
@@ -226,6 +244,10 @@ class DropTracker:
         self.n_refits = 0
         #: index into each track's detections where its current flight starts
         self._flight: dict[int, int] = {}
+        #: frames in a row in which each track's whole rim showed an edge (no sectors left out)
+        self._sec_quiet: dict[int, int] = {}
+        #: each track's last fit: passes over its pixels
+        self._passes: dict[int, int] = {}
         #: each track's last fit: rms over the spread of its pixels
         self._rms_frac: dict[int, float] = {}
         #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
@@ -241,8 +263,19 @@ class DropTracker:
         c, se = rim_contrast(frame, x, y, r, n_sectors=_N_SECTORS, scale=self.scale, plate_line=self.plate)
         return edge_sectors(c, se, _SECTOR_FRAC, _SECTOR_RUN)
 
+    def _track_sectors(self, frame, t, p, i):
+        """:meth:`_edge_sectors` for track ``t`` at its prediction ``p`` in frame ``i``; a track whose
+        whole rim has shown an edge in its last ``_SECTOR_QUIET`` frames is measured again only
+        every ``_SECTOR_EVERY`` frames (its lighting does not change from frame to frame)."""
+        quiet = self._sec_quiet.get(t.pid, 0)
+        if quiet >= _SECTOR_QUIET and i % _SECTOR_EVERY:
+            return None
+        sec = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
+        self._sec_quiet[t.pid] = quiet + 1 if sec is None else 0
+        return sec
+
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
-             init=None, with_params=False, sectors=None, thin=None):
+             init=None, with_params=False, sectors=None, thin=None, take=False):
         if not self.refine:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
@@ -251,7 +284,8 @@ class DropTracker:
         out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
                              fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
-                             settle=sectors is not None, thin_px=thin)
+                             settle=sectors is not None, thin_px=thin,
+                             take_px=_TAKE_PX if take else None)
         return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
@@ -497,17 +531,19 @@ class DropTracker:
                         p[3] = max(p[3], _BLUR_S_FRAC * speeds[k])
                         if init is not None:
                             init[0, 3] = max(init[0, 3], p[3])
-                    sec = secs[k] = self._edge_sectors(frame, p[0], p[1], p[2], t.model)
+                    sec = secs[k] = self._track_sectors(frame, t, p, i)
                     warm = init
                     # thinned pixels only for a start near the answer: not at or just after a bounce
                     steady = (not bounced[k] and t.uncertain == 0
                               and self._rms_frac.get(t.pid, 1.0) < _THIN_MAX_RMS_FRAC)
                     if sec is not None and len(t.frames) < 5:
                         init = None
-                    o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
-                                       r_range=r_range, fix_radius=fixed, init=init,
-                                       with_params=True, sectors=sec,
-                                       thin=_THIN_PX if init is not None and steady else None)
+                    thin = init is not None and steady
+                    shift = (_STEADY_SHIFT_FRAC if thin else 0.5) * p[2] + 1.0
+                    o, par = self._fit(frame, p[None, :], max_shift=shift, model=t.model, r_range=r_range,
+                                       fix_radius=fixed, init=init, with_params=True, sectors=sec,
+                                       thin=_THIN_PX if thin else None,
+                                       take=thin and self._passes.get(t.pid, 99) <= _TAKE_AFTER_PASSES)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,
@@ -544,6 +580,7 @@ class DropTracker:
                         t.s = float(row[3])
                         t.bg = float(row[4])
                         self._rms_frac[t.pid] = float(row[6] / row[10]) if row[10] > 0 else 1.0
+                        self._passes[t.pid] = int(row[8])
                     t.params = par
                 else:
                     t.params = None

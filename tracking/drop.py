@@ -105,6 +105,19 @@ _BLUR_S_FRAC = 0.15
 #: towards the light in the first 5-10 frames while the rest of the track is
 #: within 0.05-0.1 px.  The refit runs backwards from the 15th frame, each fit
 #: warm-started from the one after it, as every later frame is.
+#:
+#: The radius a shaded ball is held to is the median of its first 5 (cold, radius
+#: free) fits, and with the dark side's sectors left out the centre moves by about
+#: the radius error towards the lit arc: on the POV-Ray clips with the key light at
+#: 20 / 80 degrees the radius comes out 10.061 / 9.931 px (truth 10) and the centre
+#: 0.059 px off in x / 0.063 px in y, nearly all of their 0.067 / 0.069 px rms (held
+#: to the true radius: 0.027 px at 20 degrees).  Free-radius shaded fits are biased
+#: by -0.03 to +0.12 px depending on the light (cold starts at the truth: level -0.03,
+#: 20 degrees +0.10; warm-started: +0.003 / +0.12), as the radius trades with the
+#: shading and with the fading rim where the lit side turns dark, so neither more of
+#: them nor warm-started ones give a better anchor; a per-direction edge fit (logistic
+#: with a linear ramp inside) finds the lit rim 0.07 px inside on all POV-Ray lights but
+#: 0.3 px on the own renders' bright side (0.0 on their dark rim), so it cannot set it either.
 _REFIT_EARLY = 15
 
 #: A tracked ball's (warm-started) fit takes the pixels further than this [px] from

@@ -136,7 +136,7 @@ _THIN_PX = 2.0
 #: the POV-Ray clips 0.03-0.14) every pixel counts, and thinned fits there stray
 #: 1.6 px in a frame where whole ones stay within 1.05 px.
 _THIN_MAX_RMS_FRAC = 0.25
-#: ... and its second step is taken unchecked below this [px] (``fit_disks(take_px=...)``):
+#: ... and its first two steps are taken unchecked below this [px] (``fit_disks(take_px=...)``):
 #: 4.0 -> 2.8 passes per fit on the own front-lit mp4 (0.01 px: 3.3, 0.02: 3.0), rms
 #: 0.0959 -> 0.0956 px; own front-lit png, backlit mp4 and the POV-Ray clips within 0.0002 px.
 #: Not in strong noise (no thinning there either): every step is checked.

@@ -670,12 +670,12 @@ def fit_disks(
         pixel; the rim itself, which sets the centre, is taken whole.  Fewer
         pixels per pass for a fit that starts near its answer (a tracked ball).
     take_px : float, optional
-        A round's second step (the first after a checked pass) that moves the centre and
-        the radius by less than this [px] is taken without a pass to check it and ends the
-        round, as any step below ``tol_px`` is (default: ``tol_px``, nothing changes).  For a
-        warm start near its answer that step is a Gauss-Newton step close to the minimum:
-        0.01 px saves one pass in four on a tracked ball; later steps (a fit still sliding)
-        keep ``tol_px``.
+        A round's first or second step (computed from at most two passes) that moves the
+        centre and the radius by less than this [px] is taken without a pass to check it
+        and ends the round, as any step below ``tol_px`` is (default: ``tol_px``, nothing
+        changes).  For a warm start near its answer such a step is a Gauss-Newton step close
+        to the minimum: 0.03 px saves 1.2 passes of 4 on a tracked ball; later steps (a fit
+        still sliding) keep ``tol_px``.
 
     Returns
     -------

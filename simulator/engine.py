@@ -182,6 +182,8 @@ class Sched(NamedTuple):
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
     nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
+    nb_pair: np.ndarray  #: (7, N + 27) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
+    nb_mov: np.ndarray  #: (N + 27,) int64 scratch: the moving stencil balls, in list order
 
 
 class Walls(NamedTuple):
@@ -684,11 +686,17 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             nbk[m] = nbk[q]
             m += 1
             j = link[(np.uint64(j) << u3) + u7]
-    # moving partners: pair_time written out, so that the loop makes no call; the resting
-    # partners (quartic, a call) are set aside at the front of the list and searched after it
+    # moving partners, in three loops: (1) the separations and relative velocities of the listed
+    # balls into scratch columns (indexed loads; the resting partners, a quartic and a call, are
+    # set aside at the front of the list and searched after), (2) pair_time of every moving
+    # partner without a branch, over the columns (a loop the compiler turns into vector code),
+    # (3) the earliest of them, in list order (ties: the first listed, as a single loop would)
     hg = 0.5 * g
     nrest = 0
+    nmov = 0
     rests = g > 0.0  # without gravity no ball ever rests: its flag (another cache line) is not read
+    pr = s.nb_pair
+    movj = s.nb_mov
     for q in range(m):
         j = nbj[q]
         kc = nbk[q]
@@ -704,23 +712,36 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         vxj = row[r8 + np.uint64(3)]
         vyj = row[r8 + np.uint64(4)]
         vzj = row[r8 + np.uint64(5)]
-        dx = xi - (row[r8] + vxj * dtj + st_shift[ku])
-        dy = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
-        dz = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
-        dvx = vxi - vxj
-        dvy = vyi - vyj
-        dvz = vzi - (vzj - g * dtj)
+        mu = np.uint64(nmov)
+        pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
+        pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
+        pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
+        pr[3, mu] = vxi - vxj
+        pr[4, mu] = vyi - vyj
+        pr[5, mu] = vzi - (vzj - g * dtj)
+        movj[mu] = j
+        nmov += 1
+    for q in range(nmov):
+        dx = pr[0, q]
+        dy = pr[1, q]
+        dz = pr[2, q]
+        dvx = pr[3, q]
+        dvy = pr[4, q]
+        dvz = pr[5, q]
         bb = dx * dvx + dy * dvy + dz * dvz
-        if bb < 0.0:  # approaching (ball i itself has bb = 0)
-            cc = dx * dx + dy * dy + dz * dz - sig2
-            if cc <= 0.0:
-                tt = 0.0
-            else:
-                aa = dvx * dvx + dvy * dvy + dvz * dvz
-                disc = bb * bb - aa * cc
-                # cancellation-free root, as predict.pair_time
-                tt = cc / (-bb + np.sqrt(disc)) if disc >= 0.0 else INF
-            if tt < best and j != i:
+        cc = dx * dx + dy * dy + dz * dz - sig2
+        aa = dvx * dvx + dvy * dvy + dvz * dvz
+        disc = bb * bb - aa * cc
+        # cancellation-free root, as predict.pair_time; only approaching pairs (ball i itself has bb = 0)
+        root = np.divide(cc, -bb + np.sqrt(max(disc, 0.0)))  # ufunc division: no zero check (never selected)
+        tt = root if disc >= 0.0 else INF
+        tt = 0.0 if cc <= 0.0 else tt
+        pr[6, q] = tt if bb < 0.0 else INF
+    for q in range(nmov):
+        tt = pr[6, q]
+        if tt < best:
+            j = movj[q]
+            if j != i:
                 best = tt
                 kind = K_BALL
                 part = j

@@ -277,6 +277,8 @@ class System:
             nb_k=np.zeros(n + 27, dtype=np.int64),
             nb_row=np.zeros(0),
             nb_link=np.zeros(0, dtype=np.int64),
+            nb_pair=np.zeros((7, n + 27)),
+            nb_mov=np.zeros(n + 27, dtype=np.int64),
         )
         packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
         self.balls, self.grid, self.sched = packed["balls"], packed["grid"], packed["sched"]

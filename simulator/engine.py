@@ -184,6 +184,8 @@ class Sched(NamedTuple):
     nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
     nb_pair: np.ndarray  #: (7, N + 27) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
     nb_mov: np.ndarray  #: (N + 27,) int64 scratch: the moving stencil balls, in list order
+    tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
+    tree_link: np.ndarray  #: (4P,) int64 the same block as integers: node k's winner at 2 k + 1
 
 
 class Walls(NamedTuple):
@@ -430,10 +432,10 @@ def schedule(s, i):
     """Pick the earlier of candidate and crossing as ball ``i``'s event."""
     if s.cross_t[i] < s.cand_t[i]:
         s.ev_kind[i] = K_CELL
-        _queue.update(s.tree, s.tree_t, i, s.cross_t[i])
+        _queue.update_rows(s.tree_row, s.tree_link, i, s.cross_t[i])
     else:
         s.ev_kind[i] = s.cand_kind[i]
-        _queue.update(s.tree, s.tree_t, i, s.cand_t[i])
+        _queue.update_rows(s.tree_row, s.tree_link, i, s.cand_t[i])
 
 
 @njit(cache=True, inline="always")
@@ -1248,7 +1250,7 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
             advance(b, rec.prm[P_G], i, t)
             s.todo[0] = i
         else:
-            _queue.update(s.tree, s.tree_t, i, INF)
+            _queue.update_rows(s.tree_row, s.tree_link, i, INF)
             nt = 0
         # the balls the event touched are re-predicted here, at the loop's one call site of predict
         partial = pax >= 0 and rec.flg[F_PARTIAL] != 0

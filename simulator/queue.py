@@ -79,3 +79,36 @@ def update(tree, tree_t, i, t):
         tree[node] = w
         tree_t[node] = wt
         node >>= 1
+
+
+@njit(cache=True, inline="always")
+def update_rows(rows_t, rows_w, i, t):
+    """:func:`update` on the tree's 16-byte nodes as one flat block, without a branch per level.
+
+    ``rows_t`` (float64) and ``rows_w`` (int64) are the same memory: node ``k``'s time at
+    ``rows_t[2 k]``, its winner at ``rows_w[2 k + 1]``. Unsigned indices and a fixed row width
+    turn every access into base + 16 k (the strided views cost a multiply per level), and the
+    winner of each pair is picked by a select, not a jump (the comparison is a coin toss).
+    Same result as :func:`update` (ties to the left child).
+    """
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
+    node = np.uint64(rows_t.size // 4 + i)
+    rows_t[node << u1] = t
+    node >>= u1
+    while node >= u1:
+        a = node << u2  # the left child's row, 2 (2 node)
+        tl = rows_t[a]
+        tr = rows_t[a + u2]
+        wl = rows_w[a + u1]
+        wr = rows_w[a + np.uint64(3)]
+        left = tl <= tr
+        w = wl if left else wr
+        wt = tl if left else tr
+        b = node << u1
+        if rows_w[b + u1] == w and rows_t[b] == wt:
+            # the rest of the path is unchanged: every ancestor compares the same values
+            return
+        rows_w[b + u1] = w
+        rows_t[b] = wt
+        node >>= u1

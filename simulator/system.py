@@ -279,6 +279,8 @@ class System:
             nb_link=np.zeros(0, dtype=np.int64),
             nb_pair=np.zeros((7, n + 27)),
             nb_mov=np.zeros(n + 27, dtype=np.int64),
+            tree_row=np.zeros(0),
+            tree_link=np.zeros(0, dtype=np.int64),
         )
         packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
         self.balls, self.grid, self.sched = packed["balls"], packed["grid"], packed["sched"]
@@ -289,6 +291,11 @@ class System:
         assert (self.balls.pos.ctypes.data, self.balls.vel.ctypes.data, self.balls.t.ctypes.data,
                 self.grid.nxt.ctypes.data) == (base, base + 24, base + 48, base + 56) or n == 0
         self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int64).reshape(-1))
+        # the tree's nodes (the last row group) likewise: see queue.update_rows
+        nodes = packed["_blocks"][3]
+        assert nodes.flags.c_contiguous and nodes.shape == (self.sched.tree.size, 2)
+        assert (self.sched.tree_t.ctypes.data, self.sched.tree.ctypes.data) == (nodes.ctypes.data, nodes.ctypes.data + 8)
+        self.sched = self.sched._replace(tree_row=nodes.reshape(-1), tree_link=nodes.view(np.int64).reshape(-1))
         walls = list(walls)
         rot_prm = np.zeros(5)
         rot_bl = np.zeros((6, 0))

@@ -182,8 +182,8 @@ class Sched(NamedTuple):
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
     nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
-    nb_pair: np.ndarray  #: (7, N + 27) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
-    nb_mov: np.ndarray  #: (N + 27,) int64 scratch: the moving stencil balls, in list order
+    nb_pair: np.ndarray  #: (7, N + 30) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
+    nb_mov: np.ndarray  #: (N + 30,) int64 scratch: the moving stencil balls, in list order (padded)
     tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
     tree_link: np.ndarray  #: (4P,) int64 the same block as integers: node k's winner at 2 k + 1
 
@@ -723,6 +723,13 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         pr[5, mu] = vzi - (vzj - g * dtj)
         movj[mu] = j
         nmov += 1
+    # padded to whole vectors with ball i itself (bb = 0: no contact), so that no scalar remainder runs
+    for q in range(nmov, nmov + 3):
+        qu = np.uint64(q)
+        for k in range(6):
+            pr[k, qu] = 0.0
+        movj[qu] = i
+    nmov = (nmov + 3) & ~3
     for q in range(nmov):
         dx = pr[0, q]
         dy = pr[1, q]

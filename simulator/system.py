@@ -277,8 +277,8 @@ class System:
             nb_k=np.zeros(n + 27, dtype=np.int64),
             nb_row=np.zeros(0),
             nb_link=np.zeros(0, dtype=np.int64),
-            nb_pair=np.zeros((7, n + 27)),
-            nb_mov=np.zeros(n + 27, dtype=np.int64),
+            nb_pair=np.zeros((7, n + 30)),
+            nb_mov=np.zeros(n + 30, dtype=np.int64),
             tree_row=np.zeros(0),
             tree_link=np.zeros(0, dtype=np.int64),
         )

@@ -1,11 +1,16 @@
-"""Event queue: one event per ball, ordered by a complete binary tournament tree.
+"""Event queue: one event per ball, ordered by a complete 4-ary tournament tree.
 
 Contract: leaf ``P + i`` holds ball ``i``'s next event time (``P`` = a power
-of two >= N; leaves beyond N hold ``inf``); every inner node holds the
-earlier of its two children, as ball index (``tree``) and time (``tree_t``).
-The root (node 1) is the next event of the whole system. Changing one ball's
-time costs one walk to the root, O(log N), with no allocation; stale events
-are never removed but recognised by the engine's collision counters.
+of four >= N; leaves beyond N hold ``inf``); every inner node ``k`` holds the
+earliest of its four children ``4 k .. 4 k + 3``, as ball index (``tree``) and
+time (``tree_t``), ties to the lowest index. The root (node 1) is the next event
+of the whole system: the earliest time, and of equal times the lowest ball index
+(the order does not depend on the tree's shape). Level ``L`` of the tree holds
+nodes ``4^L .. 2 4^L - 1``; the other slots are never read. The four children of
+a node are one 64-byte line of the engine's node block (16 bytes per node), so a
+walk to the root touches ``log4 P`` lines instead of ``log2 P``. Changing one
+ball's time costs one walk to the root, O(log N), with no allocation; stale
+events are never removed but recognised by the engine's collision counters.
 """
 
 from __future__ import annotations
@@ -15,10 +20,10 @@ from numba import njit
 
 
 def tree_size(n):
-    """Number of leaves ``P`` (a power of two >= n, at least 2)."""
-    p = 2
+    """Number of leaves ``P`` (a power of four >= n, at least 4)."""
+    p = 4
     while p < n:
-        p *= 2
+        p *= 4
     return p
 
 
@@ -40,45 +45,59 @@ def new_tree(n):
     return tree, tree_t
 
 
+@njit(cache=True, inline="always")
+def _pick(t0, w0, t1, w1):
+    """The earlier of two (time, ball), ties to the first."""
+    if t0 <= t1:
+        return t0, w0
+    return t1, w1
+
+
+@njit(cache=True)
+def _node(tree, tree_t, node):
+    """The winner (time, ball) of ``node``'s four children."""
+    a = 4 * node
+    ta, wa = _pick(tree_t[a], tree[a], tree_t[a + 1], tree[a + 1])
+    tb, wb = _pick(tree_t[a + 2], tree[a + 2], tree_t[a + 3], tree[a + 3])
+    return _pick(ta, wa, tb, wb)
+
+
 @njit(cache=True)
 def build(tree, tree_t):
-    """Recompute every inner node from the leaves."""
+    """Recompute every inner node from the leaves, level by level from the bottom."""
     p = tree.size // 2
-    for node in range(p - 1, 0, -1):
-        lft = 2 * node
-        if tree_t[lft] <= tree_t[lft + 1]:
-            tree[node] = tree[lft]
-            tree_t[node] = tree_t[lft]
-        else:
-            tree[node] = tree[lft + 1]
-            tree_t[node] = tree_t[lft + 1]
+    lo = p // 4
+    while lo >= 1:
+        for node in range(lo, 2 * lo):
+            tree_t[node], tree[node] = _node(tree, tree_t, node)
+        lo //= 4
 
 
 @njit(cache=True)
 def update(tree, tree_t, i, t):
     """Set ball ``i``'s event time to ``t`` (s) and repair the path to the root.
 
-    Ties go to the left child, i.e. to the lower ball index, so the order of
-    simultaneous events is deterministic.
+    Ties go to the lower ball index, so the order of simultaneous events is
+    deterministic.
     """
     p = tree.size // 2
     node = p + i
     tree_t[node] = t
-    node >>= 1
+    node >>= 2
     while node >= 1:
-        lft = 2 * node
-        if tree_t[lft] <= tree_t[lft + 1]:
-            w = tree[lft]
-            wt = tree_t[lft]
-        else:
-            w = tree[lft + 1]
-            wt = tree_t[lft + 1]
+        wt, w = _node(tree, tree_t, node)
         if tree[node] == w and tree_t[node] == wt:
             # the rest of the path is unchanged: every ancestor compares the same values
             return
         tree[node] = w
         tree_t[node] = wt
-        node >>= 1
+        node >>= 2
+
+
+@njit(cache=True, inline="always")
+def _sel(left, a, b):
+    """``a`` if ``left`` else ``b``, written as a select."""
+    return a if left else b
 
 
 @njit(cache=True, inline="always")
@@ -87,28 +106,39 @@ def update_rows(rows_t, rows_w, i, t):
 
     ``rows_t`` (float64) and ``rows_w`` (int64) are the same memory: node ``k``'s time at
     ``rows_t[2 k]``, its winner at ``rows_w[2 k + 1]``. Unsigned indices and a fixed row width
-    turn every access into base + 16 k (the strided views cost a multiply per level), and the
-    winner of each pair is picked by a select, not a jump (the comparison is a coin toss).
-    Same result as :func:`update` (ties to the left child).
+    turn every access into base + 16 k (strided views cost a multiply per access), and the
+    winner of the four children is picked by selects, not jumps (each comparison is a coin
+    toss). Same result as :func:`update`.
     """
     u1 = np.uint64(1)
     u2 = np.uint64(2)
+    u3 = np.uint64(3)
     node = np.uint64(rows_t.size // 4 + i)
     rows_t[node << u1] = t
-    node >>= u1
+    node >>= u2
     while node >= u1:
-        a = node << u2  # the left child's row, 2 (2 node)
-        tl = rows_t[a]
-        tr = rows_t[a + u2]
-        wl = rows_w[a + u1]
-        wr = rows_w[a + np.uint64(3)]
-        left = tl <= tr
-        w = wl if left else wr
-        wt = tl if left else tr
+        a = node << u3  # the first child's row, 2 (4 node)
+        t0 = rows_t[a]
+        t1 = rows_t[a + u2]
+        t2 = rows_t[a + np.uint64(4)]
+        t3 = rows_t[a + np.uint64(6)]
+        w0 = rows_w[a + u1]
+        w1 = rows_w[a + u3]
+        w2 = rows_w[a + np.uint64(5)]
+        w3 = rows_w[a + np.uint64(7)]
+        l01 = t0 <= t1
+        ta = _sel(l01, t0, t1)
+        wa = _sel(l01, w0, w1)
+        l23 = t2 <= t3
+        tb = _sel(l23, t2, t3)
+        wb = _sel(l23, w2, w3)
+        lab = ta <= tb
+        wt = _sel(lab, ta, tb)
+        w = _sel(lab, wa, wb)
         b = node << u1
         if rows_w[b + u1] == w and rows_t[b] == wt:
             # the rest of the path is unchanged: every ancestor compares the same values
             return
         rows_w[b + u1] = w
         rows_t[b] = wt
-        node >>= u1
+        node >>= u2

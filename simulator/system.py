@@ -57,7 +57,7 @@ _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages fro
 #: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
 #: cache line) per group: what a prediction reads of a neighbour (its flight and the next ball of its
 #: cell), what the loop reads and writes of a ball's schedule, and its bookkeeping (rest flag,
-#: counter, cell list); per node of the tournament tree one row of 16 bytes, so that the two
+#: counter, cell list); per node of the tournament tree one row of 16 bytes, so that the four
 #: children a queue update compares share a line
 _ROW_GROUPS = (
     (8, (("balls", "pos"), ("balls", "vel"), ("balls", "t"), ("grid", "nxt"))),

@@ -439,12 +439,14 @@ def schedule(s, i):
 
 
 @njit(cache=True, inline="always")
-def stencil(gr, s, c, pax, pdir):
+def stencil(gr, s, c, pax, pdir, inner_shifts=True):
     """List the neighbour cells of cell ``c`` into ``s.st_cell`` / ``s.st_shift``.
 
     A ball in a listed cell is seen at its position plus the shift (periodic
     image). With ``pax >= 0`` only the layer ``offset[pax] == pdir`` is listed:
-    the cells that came into reach by a crossing along ``pax``.
+    the cells that came into reach by a crossing along ``pax``. With
+    ``inner_shifts=False`` the shifts of an inner cell's stencil (all zero, see
+    :func:`inner_cell`) are not written: the caller knows them.
 
     Returns
     -------
@@ -481,9 +483,10 @@ def stencil(gr, s, c, pax, pdir):
                     if pax == 2 and oz != pdir:
                         continue
                     st_cell[k] = base + oz
-                    st_shift[3 * k] = 0.0
-                    st_shift[3 * k + 1] = 0.0
-                    st_shift[3 * k + 2] = 0.0
+                    if inner_shifts:
+                        st_shift[3 * k] = 0.0
+                        st_shift[3 * k + 1] = 0.0
+                        st_shift[3 * k + 2] = 0.0
                     k += 1
         return k
     for ox in range(-1, 2):
@@ -655,10 +658,12 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         elif kind != K_NONE:
             best = s.cand_t[i] - t
             part = s.cand_p[i]
+    # an inner cell's stencil has no periodic shifts: they are neither written nor read
+    inner = 0 < cx < gr.n[0] - 1 and 0 < cy < gr.n[1] - 1 and 0 < cz < gr.n[2] - 1
     if partial:
-        ncell = stencil(gr, s, gr.cell[i], pax, pdir)
+        ncell = stencil(gr, s, gr.cell[i], pax, pdir, False)
     else:
-        ncell = stencil(gr, s, gr.cell[i], -1, 0)
+        ncell = stencil(gr, s, gr.cell[i], -1, 0, False)
     # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
     pos = b.pos
     resting = b.resting
@@ -709,15 +714,21 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             nrest += 1
             continue
         r8 = ju << u3
-        ku = np.uint64(3 * kc)
         dtj = t - row[r8 + np.uint64(6)]
         vxj = row[r8 + np.uint64(3)]
         vyj = row[r8 + np.uint64(4)]
         vzj = row[r8 + np.uint64(5)]
         mu = np.uint64(nmov)
-        pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
-        pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
-        pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
+        if inner:
+            # no shift (adding a zero shift changes no result: x + 0.0 == x but for the sign of a zero)
+            pr[0, mu] = xi - (row[r8] + vxj * dtj)
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj)
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj)
+        else:
+            ku = np.uint64(3 * kc)
+            pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
         pr[3, mu] = vxi - vxj
         pr[4, mu] = vyi - vyj
         pr[5, mu] = vzi - (vzj - g * dtj)
@@ -761,10 +772,13 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             hor = min(best, best_cross)
             if hor == INF:
                 hor = 1e30
+            shx = 0.0 if inner else st_shift[3 * kc]
+            shy = 0.0 if inner else st_shift[3 * kc + 1]
+            shz = 0.0 if inner else st_shift[3 * kc + 2]
             tt = sphere_static_time(
-                xi - pos[j, 0] - st_shift[3 * kc],
-                yi - pos[j, 1] - st_shift[3 * kc + 1],
-                zi - pos[j, 2] - st_shift[3 * kc + 2],
+                xi - pos[j, 0] - shx,
+                yi - pos[j, 1] - shy,
+                zi - pos[j, 2] - shz,
                 vxi,
                 vyi,
                 vzi,

@@ -182,6 +182,10 @@ class Sched(NamedTuple):
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
     nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
+    nb_pair: np.ndarray  #: (7, N + 30) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
+    nb_mov: np.ndarray  #: (N + 30,) int64 scratch: the moving stencil balls, in list order (padded)
+    tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
+    tree_link: np.ndarray  #: (4P,) int64 the same block as integers: node k's winner at 2 k + 1
 
 
 class Walls(NamedTuple):
@@ -428,19 +432,21 @@ def schedule(s, i):
     """Pick the earlier of candidate and crossing as ball ``i``'s event."""
     if s.cross_t[i] < s.cand_t[i]:
         s.ev_kind[i] = K_CELL
-        _queue.update(s.tree, s.tree_t, i, s.cross_t[i])
+        _queue.update_rows(s.tree_row, s.tree_link, i, s.cross_t[i])
     else:
         s.ev_kind[i] = s.cand_kind[i]
-        _queue.update(s.tree, s.tree_t, i, s.cand_t[i])
+        _queue.update_rows(s.tree_row, s.tree_link, i, s.cand_t[i])
 
 
 @njit(cache=True, inline="always")
-def stencil(gr, s, c, pax, pdir):
+def stencil(gr, s, c, pax, pdir, inner_shifts=True):
     """List the neighbour cells of cell ``c`` into ``s.st_cell`` / ``s.st_shift``.
 
     A ball in a listed cell is seen at its position plus the shift (periodic
     image). With ``pax >= 0`` only the layer ``offset[pax] == pdir`` is listed:
-    the cells that came into reach by a crossing along ``pax``.
+    the cells that came into reach by a crossing along ``pax``. With
+    ``inner_shifts=False`` the shifts of an inner cell's stencil (all zero, see
+    :func:`inner_cell`) are not written: the caller knows them.
 
     Returns
     -------
@@ -477,9 +483,10 @@ def stencil(gr, s, c, pax, pdir):
                     if pax == 2 and oz != pdir:
                         continue
                     st_cell[k] = base + oz
-                    st_shift[3 * k] = 0.0
-                    st_shift[3 * k + 1] = 0.0
-                    st_shift[3 * k + 2] = 0.0
+                    if inner_shifts:
+                        st_shift[3 * k] = 0.0
+                        st_shift[3 * k + 1] = 0.0
+                        st_shift[3 * k + 2] = 0.0
                     k += 1
         return k
     for ox in range(-1, 2):
@@ -651,10 +658,12 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         elif kind != K_NONE:
             best = s.cand_t[i] - t
             part = s.cand_p[i]
+    # an inner cell's stencil has no periodic shifts: they are neither written nor read
+    inner = 0 < cx < gr.n[0] - 1 and 0 < cy < gr.n[1] - 1 and 0 < cz < gr.n[2] - 1
     if partial:
-        ncell = stencil(gr, s, gr.cell[i], pax, pdir)
+        ncell = stencil(gr, s, gr.cell[i], pax, pdir, False)
     else:
-        ncell = stencil(gr, s, gr.cell[i], -1, 0)
+        ncell = stencil(gr, s, gr.cell[i], -1, 0, False)
     # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
     pos = b.pos
     resting = b.resting
@@ -684,11 +693,17 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             nbk[m] = nbk[q]
             m += 1
             j = link[(np.uint64(j) << u3) + u7]
-    # moving partners: pair_time written out, so that the loop makes no call; the resting
-    # partners (quartic, a call) are set aside at the front of the list and searched after it
+    # moving partners, in three loops: (1) the separations and relative velocities of the listed
+    # balls into scratch columns (indexed loads; the resting partners, a quartic and a call, are
+    # set aside at the front of the list and searched after), (2) pair_time of every moving
+    # partner without a branch, over the columns (a loop the compiler turns into vector code),
+    # (3) the earliest of them, in list order (ties: the first listed, as a single loop would)
     hg = 0.5 * g
     nrest = 0
+    nmov = 0
     rests = g > 0.0  # without gravity no ball ever rests: its flag (another cache line) is not read
+    pr = s.nb_pair
+    movj = s.nb_mov
     for q in range(m):
         j = nbj[q]
         kc = nbk[q]
@@ -699,28 +714,54 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             nrest += 1
             continue
         r8 = ju << u3
-        ku = np.uint64(3 * kc)
         dtj = t - row[r8 + np.uint64(6)]
         vxj = row[r8 + np.uint64(3)]
         vyj = row[r8 + np.uint64(4)]
         vzj = row[r8 + np.uint64(5)]
-        dx = xi - (row[r8] + vxj * dtj + st_shift[ku])
-        dy = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
-        dz = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
-        dvx = vxi - vxj
-        dvy = vyi - vyj
-        dvz = vzi - (vzj - g * dtj)
+        mu = np.uint64(nmov)
+        if inner:
+            # no shift (adding a zero shift changes no result: x + 0.0 == x but for the sign of a zero)
+            pr[0, mu] = xi - (row[r8] + vxj * dtj)
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj)
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj)
+        else:
+            ku = np.uint64(3 * kc)
+            pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
+        pr[3, mu] = vxi - vxj
+        pr[4, mu] = vyi - vyj
+        pr[5, mu] = vzi - (vzj - g * dtj)
+        movj[mu] = j
+        nmov += 1
+    # padded to whole vectors with ball i itself (bb = 0: no contact), so that no scalar remainder runs
+    for q in range(nmov, nmov + 3):
+        qu = np.uint64(q)
+        for k in range(6):
+            pr[k, qu] = 0.0
+        movj[qu] = i
+    nmov = (nmov + 3) & ~3
+    for q in range(nmov):
+        dx = pr[0, q]
+        dy = pr[1, q]
+        dz = pr[2, q]
+        dvx = pr[3, q]
+        dvy = pr[4, q]
+        dvz = pr[5, q]
         bb = dx * dvx + dy * dvy + dz * dvz
-        if bb < 0.0:  # approaching (ball i itself has bb = 0)
-            cc = dx * dx + dy * dy + dz * dz - sig2
-            if cc <= 0.0:
-                tt = 0.0
-            else:
-                aa = dvx * dvx + dvy * dvy + dvz * dvz
-                disc = bb * bb - aa * cc
-                # cancellation-free root, as predict.pair_time
-                tt = cc / (-bb + np.sqrt(disc)) if disc >= 0.0 else INF
-            if tt < best and j != i:
+        cc = dx * dx + dy * dy + dz * dz - sig2
+        aa = dvx * dvx + dvy * dvy + dvz * dvz
+        disc = bb * bb - aa * cc
+        # cancellation-free root, as predict.pair_time; only approaching pairs (ball i itself has bb = 0)
+        root = np.divide(cc, -bb + np.sqrt(max(disc, 0.0)))  # ufunc division: no zero check (never selected)
+        tt = root if disc >= 0.0 else INF
+        tt = 0.0 if cc <= 0.0 else tt
+        pr[6, q] = tt if bb < 0.0 else INF
+    for q in range(nmov):
+        tt = pr[6, q]
+        if tt < best:
+            j = movj[q]
+            if j != i:
                 best = tt
                 kind = K_BALL
                 part = j
@@ -731,10 +772,13 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
             hor = min(best, best_cross)
             if hor == INF:
                 hor = 1e30
+            shx = 0.0 if inner else st_shift[3 * kc]
+            shy = 0.0 if inner else st_shift[3 * kc + 1]
+            shz = 0.0 if inner else st_shift[3 * kc + 2]
             tt = sphere_static_time(
-                xi - pos[j, 0] - st_shift[3 * kc],
-                yi - pos[j, 1] - st_shift[3 * kc + 1],
-                zi - pos[j, 2] - st_shift[3 * kc + 2],
+                xi - pos[j, 0] - shx,
+                yi - pos[j, 1] - shy,
+                zi - pos[j, 2] - shz,
                 vxi,
                 vyi,
                 vzi,
@@ -1227,7 +1271,7 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
             advance(b, rec.prm[P_G], i, t)
             s.todo[0] = i
         else:
-            _queue.update(s.tree, s.tree_t, i, INF)
+            _queue.update_rows(s.tree_row, s.tree_link, i, INF)
             nt = 0
         # the balls the event touched are re-predicted here, at the loop's one call site of predict
         partial = pax >= 0 and rec.flg[F_PARTIAL] != 0

@@ -16,6 +16,10 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    (:mod:`tracking.chamber_search`: gradient votes for centres one radius
    away), and those candidates fitted the same way (the first frame takes every
    Hough circle instead);
+   a fit from such a rough start (a new candidate, a track seen once and so
+   without a velocity) that failed is tried once more from the start moved
+   onto the ball by correlation with the typical ball's image
+   (:mod:`tracking.chamber_snap`);
 3. fits that failed, explain the pixels poorly, have an implausible gain or
    too few pixels (a ball mostly hidden) are dropped, duplicates (two fits on
    one ball) merged, and the rest linked by :class:`tracking.link.Linker`
@@ -100,6 +104,13 @@ _GAIN_RANGE = (0.4, 2.5)
 #: weights): a ball mostly hidden behind others is not reported (its few pixels give a poor
 #: centre, and its detection is easily taken for the ball in front)
 _MIN_PIX_FRAC = 0.4
+#: A fit that failed from a rough start (a track seen once, without velocity; a new
+#: candidate) is tried again from the start moved onto the ball by correlation with the
+#: typical ball (:mod:`tracking.chamber_snap`), within this reach [radii] ...
+_SNAP_YOUNG = 0.7
+_SNAP_NEW = 0.45
+#: ... and only where the correlation peak is at least this high (a clear ball).
+_SNAP_MIN_SCORE = 0.7
 
 
 class ChamberTracker:
@@ -138,11 +149,15 @@ class ChamberTracker:
     robust : bool
         Fast path: Tukey-weighted refits where the residuals show something
         the model cannot explain (a ball hidden behind, a blade edge).
+    snap : bool
+        Fast path: a fit from a rough start (a new candidate, a track seen
+        once) that failed is tried again from the start moved onto the ball by
+        correlation with the typical ball (:mod:`tracking.chamber_snap`).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True):
+                 subsample=2, robust=True, snap=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -169,6 +184,8 @@ class ChamberTracker:
         self._outer = 2.5
         self._search_offset = np.zeros(2)
         self._band_pix = 0.0
+        self.snap = bool(snap)
+        self._timg = None
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -226,10 +243,10 @@ class ChamberTracker:
         rad = c[:, 2]
         votes = (np.abs(rad[:, None] - rad[None, :]) < 0.1 * rad[:, None]).sum(axis=1)
         r_mode = float(np.median(rad[np.abs(rad - rad[np.argmax(votes)]) < 0.1 * rad[np.argmax(votes)]]))
-        r0 = r_mode if self.r is None else float(self.r)
+        given = self.r is not None  # a radius given by the caller is kept
+        r0 = float(self.r) if given else r_mode
         c = c[np.abs(c[:, 2] - r0) < 0.2 * r0]
-        if self.r is None:
-            self.r = r0
+        self.r = r0
         if self.refine and len(c):
             # the circle transform's radii are coarse: fit the balls with a free radius
             # (edge width held to that of a sharp ball, so it cannot stand in for the
@@ -245,7 +262,7 @@ class ChamberTracker:
                                  return_params=True, s_max_px=1.2)
             ok = out[:, 9] == OK
             if ok.sum() >= 1:
-                if self.r == r0:
+                if not given:
                     self.r = float(np.median(out[ok, 2]))
                 self.typical = np.median(par[ok], axis=0)
                 self.typical[2] = self.r
@@ -258,6 +275,10 @@ class ChamberTracker:
             self._cold = np.array([self.typical[4], 1.0, 0.0, 0.0])
             self._outer = 1.5 + 2.0 * float(self.typical[3])  # beyond the blurred edge
             self._band_pix = math.pi * ((self.r + self._outer) ** 2 - (self.inner_frac * self.r) ** 2)
+            if self.snap:
+                from .chamber_snap import template_image
+
+                self._timg = template_image(self.template, self.r, self._outer)
         else:
             self.fast = False
 
@@ -378,8 +399,12 @@ class ChamberTracker:
             cold |= ~np.array(warm, bool)
             inside = self._inside_idx(starts, r)
             starts, cold = starts[inside], cold[inside]
+            young = motion[3][inside]
             out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
+            if self._timg is not None:
+                # seen once: the ball moved up to about half a radius from where it was
+                good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
         if self.fast_rms_lim is None:
@@ -394,6 +419,9 @@ class ChamberTracker:
             starts = np.column_stack([cand[:, :2], np.repeat(self._cold[None, :], len(cand), axis=0)])
             out = self._fit_fast(frame, starts, others=found[:, :2])
             good = self._good_fast(out)
+            if self._timg is not None:
+                good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
+                                   np.vstack([found[:, :2], out[good][:, :2]]))
             found = np.vstack([found, out[good][:, cols]])
             rms = np.concatenate([rms, out[good, COL["rms"]]])
         if self.fast_rms_lim is None and len(rms):
@@ -413,6 +441,35 @@ class ChamberTracker:
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+
+    def _retry(self, frame, starts, out, good, which, reach, others):
+        """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.
+
+        Only starts whose correlation peak shows a clear ball are tried; a retry
+        that succeeds replaces its row of ``out`` and its start in ``starts``
+        (both in place).  Returns the new ``good``.
+        """
+        from .chamber_snap import snap_starts
+
+        idx = np.nonzero(which & ~good)[0]
+        if len(idx) == 0:
+            return good
+        xy, score = snap_starts(frame, starts[idx, :2], self._timg, reach, mask=self.mask,
+                                min_score=_SNAP_MIN_SCORE)
+        sel = score >= _SNAP_MIN_SCORE
+        idx, xy = idx[sel], xy[sel]
+        if len(idx) == 0:
+            return good
+        st = starts[idx].copy()
+        st[:, :2] = xy
+        st[:, 2:] = self._cold
+        again = self._fit_fast(frame, st, others=others)
+        ok = self._good_fast(again)
+        out[idx[ok]] = again[ok]
+        starts[idx[ok]] = st[ok]
+        good = good.copy()
+        good[idx[ok]] = True
+        return good
 
     def _calibrate_search(self, frame8, centres):
         """Median offset [px] from the vote peaks to the fitted centres of the same balls.

@@ -78,3 +78,20 @@ def test_given_radius_is_kept():
     # 5.9 px is within the fitted radii's reach of the true 5.65 px: the fit must not replace it
     assert given.r == 5.9
     assert abs(free.r - 5.65) < 0.15
+
+
+def test_drum_found_through_the_dents_of_balls_at_its_rim(rng):
+    import cv2
+
+    from tracking.chamber import find_drum
+
+    img = np.zeros((340, 340), np.uint8)
+    cv2.circle(img, (16 * 170, 16 * 165), 16 * 150, 200, -1, cv2.LINE_AA, shift=4)
+    # dark balls at the rim (a backlit view): half of the outline dented by up to a diameter
+    for a in np.linspace(0, np.pi, 14):
+        cx, cy = 170 + 143 * np.cos(a), 165 + 143 * np.sin(a)
+        cv2.circle(img, (int(16 * cx), int(16 * cy)), 16 * 10, 20, -1, cv2.LINE_AA, shift=4)
+    img = np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    drum = find_drum(img)
+    assert drum is not None
+    assert abs(drum[0] - 170) < 0.7 and abs(drum[1] - 165) < 0.7 and abs(drum[2] - 150) < 0.7

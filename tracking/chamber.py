@@ -45,7 +45,8 @@ def find_drum(frame8: np.ndarray):
 
     The interior is the largest region brighter than Otsu's threshold (holes
     from the hub, blades and balls filled); its outline is fitted with a
-    least-squares circle.
+    least-squares circle, refitted on the outline's points not inside it
+    until they stay the same (balls at the rim dent the outline inwards).
     """
     import cv2
 
@@ -61,17 +62,35 @@ def find_drum(frame8: np.ndarray):
     pts = max(contours, key=len).reshape(-1, 2).astype(float)
     if len(pts) < 20:
         return None
-    # Kasa fit: x^2 + y^2 + D x + E y + F = 0
+    # balls at the rim (dark in a backlit view) dent the outline inwards, by up to a ball's
+    # diameter: fit, then refit on the points not inside the circle (the rim itself), a few times
+    keep = np.ones(len(pts), bool)
+    for _ in range(_DRUM_ROUNDS):
+        cx, cy, r = _kasa(pts[keep])
+        res = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r
+        new = res > -max(1.5, 0.005 * r)
+        if new.sum() < 20 or np.array_equal(new, keep):
+            break
+        keep = new
+    # keep the fit only if the rim is really round where it is not dented, and most of it is seen
+    if keep.mean() < _DRUM_MIN_RIM or np.median(np.abs(res[keep])) > 0.02 * r or r < 0.1 * min(frame8.shape):
+        return None
+    return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
+
+
+def _kasa(pts):
+    """Least-squares circle ``(cx, cy, r)`` through points ``(n, 2)``: x^2 + y^2 + D x + E y + F = 0."""
     A = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
     b = -(pts[:, 0] ** 2 + pts[:, 1] ** 2)
     (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
     cx, cy = -D / 2, -E / 2
-    r = math.sqrt(max(cx * cx + cy * cy - F, 0.0))
-    # keep the fit only if the outline is really round (balls at the rim dent it a little)
-    res = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
-    if np.median(res) > 0.02 * r or r < 0.1 * min(frame8.shape):
-        return None
-    return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
+    return cx, cy, math.sqrt(max(cx * cx + cy * cy - F, 0.0))
+
+
+#: Refits of the drum's outline on the points not inside the last circle.
+_DRUM_ROUNDS = 8
+#: The drum is taken only if at least this fraction of its outline is undented rim.
+_DRUM_MIN_RIM = 0.3
 
 
 def drum_mask(shape, drum) -> np.ndarray:

@@ -130,6 +130,11 @@ _SNAP_YOUNG = 0.7
 _SNAP_NEW = 0.45
 #: ... and only where the correlation peak is at least this high (a clear ball).
 _SNAP_MIN_SCORE = 0.7
+#: A new ball's fitted background may differ from the median of the other balls' by this
+#: many of their (normal-equivalent) median absolute deviations, and at least by this
+#: fraction of the typical ball's contrast (its largest departure from the background).
+_BG_MADS = 6.0
+_BG_TOL_FRAC = 0.4
 
 
 class ChamberTracker:
@@ -203,6 +208,7 @@ class ChamberTracker:
         self._outer = 2.5
         self._search_offset = np.zeros(2)
         self._band_pix = 0.0
+        self._contrast = 0.0
         self.snap = bool(snap)
         self._timg = None
 
@@ -293,6 +299,7 @@ class ChamberTracker:
             self.template = build_template(self.typical, shaded=self.model == "shaded")
             self._cold = np.array([self.typical[4], 1.0, 0.0, 0.0])
             self._outer = 1.5 + 2.0 * float(self.typical[3])  # beyond the blurred edge
+            self._contrast = float(np.abs(self.template[0][..., 0]).max())
             self._band_pix = math.pi * ((self.r + self._outer) ** 2 - (self.inner_frac * self.r) ** 2)
             if self.snap:
                 from .chamber_snap import template_image
@@ -441,6 +448,7 @@ class ChamberTracker:
             if self._timg is not None:
                 good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
                                    np.vstack([found[:, :2], out[good][:, :2]]))
+            good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
             found = np.vstack([found, out[good][:, cols]])
             rms = np.concatenate([rms, out[good, COL["rms"]]])
         if self.fast_rms_lim is None and len(rms):
@@ -460,6 +468,19 @@ class ChamberTracker:
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+
+    def _usual_background(self, bg, ref):
+        """New balls whose fitted background is like that of the balls found (the drum's far wall).
+
+        A fit on the edge of something large and dark (the hub) can explain
+        the edge as a ball's limb on a dark background; a ball's background is
+        the drum's wall like every other ball's.
+        """
+        if len(ref) < 8:
+            return np.ones(len(bg), bool)
+        med = float(np.median(ref))
+        tol = max(_BG_MADS * 1.4826 * float(np.median(np.abs(ref - med))), _BG_TOL_FRAC * self._contrast)
+        return np.abs(bg - med) <= tol
 
     def _retry(self, frame, starts, out, good, which, reach, others):
         """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.

@@ -73,7 +73,9 @@ def find_drum(frame8: np.ndarray):
             break
         keep = new
     # keep the fit only if the rim is really round where it is not dented, and most of it is seen
-    if keep.mean() < _DRUM_MIN_RIM or np.median(np.abs(res[keep])) > 0.02 * r or r < 0.1 * min(frame8.shape):
+    ang = np.arctan2(pts[keep, 1] - cy, pts[keep, 0] - cx)
+    seen = np.unique(((ang + math.pi) / (2 * math.pi) * _DRUM_SECTORS).astype(int) % _DRUM_SECTORS).size
+    if seen < _DRUM_MIN_RIM * _DRUM_SECTORS or np.median(np.abs(res[keep])) > 0.02 * r or r < 0.1 * min(frame8.shape):
         return None
     return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
 
@@ -89,8 +91,10 @@ def _kasa(pts):
 
 #: Refits of the drum's outline on the points not inside the last circle.
 _DRUM_ROUNDS = 8
-#: The drum is taken only if at least this fraction of its outline is undented rim.
-_DRUM_MIN_RIM = 0.3
+#: The drum is taken only if undented rim is seen in at least this fraction of
+#: ``_DRUM_SECTORS`` equal sectors round the centre.
+_DRUM_MIN_RIM = 0.5
+_DRUM_SECTORS = 72
 
 
 def drum_mask(shape, drum) -> np.ndarray:

@@ -16,10 +16,10 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    (:mod:`tracking.chamber_search`: gradient votes for centres one radius
    away), and those candidates fitted the same way (the first frame takes every
    Hough circle instead);
-   a fit from such a rough start (a new candidate, a track seen once and so
-   without a velocity) that failed is tried once more from the start moved
-   onto the ball by correlation with the typical ball's image
-   (:mod:`tracking.chamber_snap`);
+   the candidates' centres are first moved onto the ball by correlation with
+   the typical ball's image (:mod:`tracking.chamber_snap`), and a fit of a
+   candidate or of a track seen once (no velocity yet) that failed is tried
+   once more from its start moved the same way;
 3. fits that failed, explain the pixels poorly, have an implausible gain or
    too few pixels (a ball mostly hidden) are dropped, duplicates (two fits on
    one ball) merged, and the rest linked by :class:`tracking.link.Linker`
@@ -127,9 +127,9 @@ _GAIN_RANGE = (0.4, 2.5)
 #: weights): a ball mostly hidden behind others is not reported (its few pixels give a poor
 #: centre, and its detection is easily taken for the ball in front)
 _MIN_PIX_FRAC = 0.4
-#: A fit that failed from a rough start (a track seen once, without velocity; a new
-#: candidate) is tried again from the start moved onto the ball by correlation with the
-#: typical ball (:mod:`tracking.chamber_snap`), within this reach [radii] ...
+#: Rough starts are moved onto the ball by correlation with the typical ball
+#: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
+#: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
 _SNAP_YOUNG = 0.7
 _SNAP_NEW = 0.45
 #: ... and only where the correlation peak is at least this high (a clear ball).
@@ -178,9 +178,9 @@ class ChamberTracker:
         Fast path: Tukey-weighted refits where the residuals show something
         the model cannot explain (a ball hidden behind, a blade edge).
     snap : bool
-        Fast path: a fit from a rough start (a new candidate, a track seen
-        once) that failed is tried again from the start moved onto the ball by
-        correlation with the typical ball (:mod:`tracking.chamber_snap`).
+        Fast path: new candidates start where the typical ball's image
+        correlates best nearby (:mod:`tracking.chamber_snap`), and a failed
+        fit of one or of a track seen once is tried again from such a start.
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
@@ -447,9 +447,14 @@ class ChamberTracker:
             cand = cand[self._inside_idx(cand, r)]
         if len(cand):
             starts = np.column_stack([cand[:, :2], np.repeat(self._cold[None, :], len(cand), axis=0)])
+            if self._timg is not None:
+                # the circles' and the vote peaks' centres can be a third of a radius off
+                # (compressed frames): move them onto the ball first
+                starts[:, :2] = self._snap(frame, starts[:, :2], _SNAP_NEW * r)
             out = self._fit_fast(frame, starts, others=found[:, :2])
             good = self._good_fast(out)
             if self._timg is not None:
+                # failed: once more from where the correlation peaks near the fit's start
                 good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
                                    np.vstack([found[:, :2], out[good][:, :2]]))
             good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
@@ -485,6 +490,11 @@ class ChamberTracker:
         med = float(np.median(ref))
         tol = max(_BG_MADS * 1.4826 * float(np.median(np.abs(ref - med))), _BG_TOL_FRAC * self._contrast)
         return np.abs(bg - med) <= tol
+
+    def _snap(self, frame, xy, reach):
+        from .chamber_snap import snap_starts
+
+        return snap_starts(frame, xy, self._timg, reach, mask=self.mask, min_score=_SNAP_MIN_SCORE)[0]
 
     def _retry(self, frame, starts, out, good, which, reach, others):
         """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.

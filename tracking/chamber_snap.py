@@ -9,8 +9,8 @@ onto the background and end with a negative gain.  The normalised
 correlation of the tabulated ball (:func:`tracking.chamber_fit.build_template`,
 sampled at whole pixels) with the image, in a window of ``reach_px`` around
 each start, peaks on the ball whichever part of it the start was nearest;
-its maximum (to a tenth of a pixel by a parabola through the peak and its
-neighbours) is the new start.  A neighbour's centre is two radii from the
+its maximum (refined by a parabola through the peak and its neighbours; within
+a pixel of the centre, well inside the fit's reach) is the new start.  A neighbour's centre is two radii from the
 ball's, so outside the window when the start was within ``2 r - reach`` of
 the ball.
 """

@@ -16,6 +16,10 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    (:mod:`tracking.chamber_search`: gradient votes for centres one radius
    away), and those candidates fitted the same way (the first frame takes every
    Hough circle instead);
+   the candidates' centres are first moved onto the ball by correlation with
+   the typical ball's image (:mod:`tracking.chamber_snap`), and a fit of a
+   candidate or of a track seen once (no velocity yet) that failed is tried
+   once more from its start moved the same way;
 3. fits that failed, explain the pixels poorly, have an implausible gain or
    too few pixels (a ball mostly hidden) are dropped, duplicates (two fits on
    one ball) merged, and the rest linked by :class:`tracking.link.Linker`
@@ -41,7 +45,8 @@ def find_drum(frame8: np.ndarray):
 
     The interior is the largest region brighter than Otsu's threshold (holes
     from the hub, blades and balls filled); its outline is fitted with a
-    least-squares circle.
+    least-squares circle, refitted on the outline's points not inside it
+    until they stay the same (balls at the rim dent the outline inwards).
     """
     import cv2
 
@@ -57,17 +62,39 @@ def find_drum(frame8: np.ndarray):
     pts = max(contours, key=len).reshape(-1, 2).astype(float)
     if len(pts) < 20:
         return None
-    # Kasa fit: x^2 + y^2 + D x + E y + F = 0
+    # balls at the rim (dark in a backlit view) dent the outline inwards, by up to a ball's
+    # diameter: fit, then refit on the points not inside the circle (the rim itself), a few times
+    keep = np.ones(len(pts), bool)
+    for _ in range(_DRUM_ROUNDS):
+        cx, cy, r = _kasa(pts[keep])
+        res = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r
+        new = res > -max(1.5, 0.005 * r)
+        if new.sum() < 20 or np.array_equal(new, keep):
+            break
+        keep = new
+    # keep the fit only if the rim is really round where it is not dented, and most of it is seen
+    ang = np.arctan2(pts[keep, 1] - cy, pts[keep, 0] - cx)
+    seen = np.unique(((ang + math.pi) / (2 * math.pi) * _DRUM_SECTORS).astype(int) % _DRUM_SECTORS).size
+    if seen < _DRUM_MIN_RIM * _DRUM_SECTORS or np.median(np.abs(res[keep])) > 0.02 * r or r < 0.1 * min(frame8.shape):
+        return None
+    return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
+
+
+def _kasa(pts):
+    """Least-squares circle ``(cx, cy, r)`` through points ``(n, 2)``: x^2 + y^2 + D x + E y + F = 0."""
     A = np.column_stack([pts[:, 0], pts[:, 1], np.ones(len(pts))])
     b = -(pts[:, 0] ** 2 + pts[:, 1] ** 2)
     (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
     cx, cy = -D / 2, -E / 2
-    r = math.sqrt(max(cx * cx + cy * cy - F, 0.0))
-    # keep the fit only if the outline is really round (balls at the rim dent it a little)
-    res = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r)
-    if np.median(res) > 0.02 * r or r < 0.1 * min(frame8.shape):
-        return None
-    return float(cx), float(cy), float(r + 0.5)  # the contour runs through the outermost inside pixels
+    return cx, cy, math.sqrt(max(cx * cx + cy * cy - F, 0.0))
+
+
+#: Refits of the drum's outline on the points not inside the last circle.
+_DRUM_ROUNDS = 8
+#: The drum is taken only if undented rim is seen in at least this fraction of
+#: ``_DRUM_SECTORS`` equal sectors round the centre.
+_DRUM_MIN_RIM = 0.5
+_DRUM_SECTORS = 72
 
 
 def drum_mask(shape, drum) -> np.ndarray:
@@ -100,6 +127,18 @@ _GAIN_RANGE = (0.4, 2.5)
 #: weights): a ball mostly hidden behind others is not reported (its few pixels give a poor
 #: centre, and its detection is easily taken for the ball in front)
 _MIN_PIX_FRAC = 0.4
+#: Rough starts are moved onto the ball by correlation with the typical ball
+#: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
+#: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
+_SNAP_YOUNG = 0.7
+_SNAP_NEW = 0.45
+#: ... and only where the correlation peak is at least this high (a clear ball).
+_SNAP_MIN_SCORE = 0.7
+#: A new ball's fitted background may differ from the median of the other balls' by this
+#: many of their (normal-equivalent) median absolute deviations, and at least by this
+#: fraction of the typical ball's contrast (its largest departure from the background).
+_BG_MADS = 6.0
+_BG_TOL_FRAC = 0.4
 
 
 class ChamberTracker:
@@ -138,11 +177,15 @@ class ChamberTracker:
     robust : bool
         Fast path: Tukey-weighted refits where the residuals show something
         the model cannot explain (a ball hidden behind, a blade edge).
+    snap : bool
+        Fast path: new candidates start where the typical ball's image
+        correlates best nearby (:mod:`tracking.chamber_snap`), and a failed
+        fit of one or of a track seen once is tried again from such a start.
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True):
+                 subsample=2, robust=True, snap=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -169,6 +212,9 @@ class ChamberTracker:
         self._outer = 2.5
         self._search_offset = np.zeros(2)
         self._band_pix = 0.0
+        self._contrast = 0.0
+        self.snap = bool(snap)
+        self._timg = None
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -226,10 +272,10 @@ class ChamberTracker:
         rad = c[:, 2]
         votes = (np.abs(rad[:, None] - rad[None, :]) < 0.1 * rad[:, None]).sum(axis=1)
         r_mode = float(np.median(rad[np.abs(rad - rad[np.argmax(votes)]) < 0.1 * rad[np.argmax(votes)]]))
-        r0 = r_mode if self.r is None else float(self.r)
+        given = self.r is not None  # a radius given by the caller is kept
+        r0 = float(self.r) if given else r_mode
         c = c[np.abs(c[:, 2] - r0) < 0.2 * r0]
-        if self.r is None:
-            self.r = r0
+        self.r = r0
         if self.refine and len(c):
             # the circle transform's radii are coarse: fit the balls with a free radius
             # (edge width held to that of a sharp ball, so it cannot stand in for the
@@ -245,7 +291,7 @@ class ChamberTracker:
                                  return_params=True, s_max_px=1.2)
             ok = out[:, 9] == OK
             if ok.sum() >= 1:
-                if self.r == r0:
+                if not given:
                     self.r = float(np.median(out[ok, 2]))
                 self.typical = np.median(par[ok], axis=0)
                 self.typical[2] = self.r
@@ -257,7 +303,12 @@ class ChamberTracker:
             self.template = build_template(self.typical, shaded=self.model == "shaded")
             self._cold = np.array([self.typical[4], 1.0, 0.0, 0.0])
             self._outer = 1.5 + 2.0 * float(self.typical[3])  # beyond the blurred edge
+            self._contrast = float(np.abs(self.template[0][..., 0]).max())
             self._band_pix = math.pi * ((self.r + self._outer) ** 2 - (self.inner_frac * self.r) ** 2)
+            if self.snap:
+                from .chamber_snap import template_image
+
+                self._timg = template_image(self.template, self.r, self._outer)
         else:
             self.fast = False
 
@@ -378,8 +429,12 @@ class ChamberTracker:
             cold |= ~np.array(warm, bool)
             inside = self._inside_idx(starts, r)
             starts, cold = starts[inside], cold[inside]
+            young = motion[3][inside]
             out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
+            if self._timg is not None:
+                # seen once: the ball moved up to about half a radius from where it was
+                good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
         if self.fast_rms_lim is None:
@@ -392,8 +447,17 @@ class ChamberTracker:
             cand = cand[self._inside_idx(cand, r)]
         if len(cand):
             starts = np.column_stack([cand[:, :2], np.repeat(self._cold[None, :], len(cand), axis=0)])
+            if self._timg is not None:
+                # the circles' and the vote peaks' centres can be a third of a radius off
+                # (compressed frames): move them onto the ball first
+                starts[:, :2] = self._snap(frame, starts[:, :2], _SNAP_NEW * r)
             out = self._fit_fast(frame, starts, others=found[:, :2])
             good = self._good_fast(out)
+            if self._timg is not None:
+                # failed: once more from where the correlation peaks near the fit's start
+                good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
+                                   np.vstack([found[:, :2], out[good][:, :2]]))
+            good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
             found = np.vstack([found, out[good][:, cols]])
             rms = np.concatenate([rms, out[good, COL["rms"]]])
         if self.fast_rms_lim is None and len(rms):
@@ -413,6 +477,53 @@ class ChamberTracker:
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+
+    def _usual_background(self, bg, ref):
+        """New balls whose fitted background is like that of the balls found (the drum's far wall).
+
+        A fit on the edge of something large and dark (the hub) can explain
+        the edge as a ball's limb on a dark background; a ball's background is
+        the drum's wall like every other ball's.
+        """
+        if len(ref) < 8:
+            return np.ones(len(bg), bool)
+        med = float(np.median(ref))
+        tol = max(_BG_MADS * 1.4826 * float(np.median(np.abs(ref - med))), _BG_TOL_FRAC * self._contrast)
+        return np.abs(bg - med) <= tol
+
+    def _snap(self, frame, xy, reach):
+        from .chamber_snap import snap_starts
+
+        return snap_starts(frame, xy, self._timg, reach, mask=self.mask, min_score=_SNAP_MIN_SCORE)[0]
+
+    def _retry(self, frame, starts, out, good, which, reach, others):
+        """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.
+
+        Only starts whose correlation peak shows a clear ball are tried; a retry
+        that succeeds replaces its row of ``out`` and its start in ``starts``
+        (both in place).  Returns the new ``good``.
+        """
+        from .chamber_snap import snap_starts
+
+        idx = np.nonzero(which & ~good)[0]
+        if len(idx) == 0:
+            return good
+        xy, score = snap_starts(frame, starts[idx, :2], self._timg, reach, mask=self.mask,
+                                min_score=_SNAP_MIN_SCORE)
+        sel = score >= _SNAP_MIN_SCORE
+        idx, xy = idx[sel], xy[sel]
+        if len(idx) == 0:
+            return good
+        st = starts[idx].copy()
+        st[:, :2] = xy
+        st[:, 2:] = self._cold
+        again = self._fit_fast(frame, st, others=others)
+        ok = self._good_fast(again)
+        out[idx[ok]] = again[ok]
+        starts[idx[ok]] = st[ok]
+        good = good.copy()
+        good[idx[ok]] = True
+        return good
 
     def _calibrate_search(self, frame8, centres):
         """Median offset [px] from the vote peaks to the fitted centres of the same balls.

@@ -13,7 +13,9 @@ What is compared (``observable``):
 * ``wall``: the share of tangential velocity kept at the drum-wall impacts of the seen balls
   (:mod:`compare.wall_impacts`): pooled over the impacts in the time window, each impact's
   ratio winsorised to :data:`WALL_RATIO_LIMITS`, impacts with a velocity jump above
-  :data:`WALL_MAX_JUMP_MPS` left out (a tracker loses most of those). The cylinder is seen
+  :data:`WALL_MAX_JUMP_MPS` left out (a tracker loses most of those), and so are kinks whose
+  normal rebound ratio is outside :data:`WALL_NORMAL_RATIO_LIMITS` (not one clean impact: a
+  tracker's kink placed a frame late or early, or two balls swapped). The cylinder is seen
   edge-on, so normal and tangential velocity are both in the image, and the tangential share a
   rebound keeps is set by e_t directly; the pooled share is nearly free of the tracker's
   position noise. Measured on simulated 2 s runs of that mill observed through the camera model
@@ -80,6 +82,14 @@ WALL_MIN_TANGENTIAL_MPS = 0.3
 WALL_MAX_JUMP_MPS = 3.0
 #: Winsorising limits of the per-impact tangential ratio (see :func:`compare.wall_impacts.kept_shares`).
 WALL_RATIO_LIMITS = (0.6, 1.2)
+#: Range of the per-impact normal rebound ratio ``-vn_out / vn_in`` of a counted drum-wall impact
+#: (see :func:`compare.wall_impacts.kept_shares`): kinks outside it are not one clean impact, mostly
+#: a tracker's kink placed one frame late or early (its in- or outgoing velocity then holds part of
+#: the rebound) or two balls swapped. The camera model places every kink in its right frame, so
+#: without this cut the tracked share came out higher than the simulated one at low e_t (a rendered
+#: 5 s video at e_t 0.35: +0.0025, e_t +0.03); with it, within 0.0003 (8 % of the simulated impacts
+#: and 19 % of the tracked ones left out).
+WALL_NORMAL_RATIO_LIMITS = (0.4, 1.0)
 #: Simulated drum-wall impacts count only when the ball's image has no other ball image nearer
 #: than this many image radii at both frames of the kink (:func:`compare.calibrate_view.neighbour_gaps`):
 #: the tracker finds few of the crowded ones, and they keep less of their tangential velocity
@@ -312,7 +322,7 @@ def _wall_stats(tracks, camera, depth_m: float, contact_radius_m: float, t_min_s
         g1 = (imp[["particle", "frame"]].assign(frame=imp["frame"] + 1)
               .merge(gap, on=["particle", "frame"], how="left")["gap_r"].to_numpy())
         imp = imp[(g0 >= min_gap_r) & (g1 >= min_gap_r)]
-    return kept_shares(imp, min_tangential_mps, max_jump_mps, WALL_RATIO_LIMITS)
+    return kept_shares(imp, min_tangential_mps, max_jump_mps, WALL_RATIO_LIMITS, WALL_NORMAL_RATIO_LIMITS)
 
 
 def _mill_geometry(scene: dict):
@@ -749,7 +759,8 @@ def calibrate(
         if use_wall:
             metric = ("share of tangential velocity kept at drum-wall impacts, sum(vt_out sign vt_in) / sum |vt_in| "
                       f"(each ratio winsorised to {WALL_RATIO_LIMITS}) over impacts with |vt_in| >= "
-                      f"{WALL_MIN_TANGENTIAL_MPS:g} m/s and a velocity jump <= {WALL_MAX_JUMP_MPS:g} m/s, "
+                      f"{WALL_MIN_TANGENTIAL_MPS:g} m/s, a velocity jump <= {WALL_MAX_JUMP_MPS:g} m/s and a "
+                      f"normal rebound ratio -vn_out/vn_in in {list(WALL_NORMAL_RATIO_LIMITS)}, "
                       "observed simulated balls vs "
                       "tracked balls: " + ("squared difference in units of its seed noise (surface residuals)"
                                            if surface else "absolute difference, mean over seeds"))

@@ -218,3 +218,41 @@ def test_kept_shares_against_naive_sums_with_jump_cut_and_winsor():
         kept_shares(imp, 0.3, 3.0, (1.2, 0.6))
     with pytest.raises(ValueError, match="max_jump_mps"):
         kept_shares(imp, 0.3, 0.0)
+
+
+def test_kept_shares_normal_limits_against_naive_loop():
+    """Impacts whose own normal rebound ratio -vn_out/vn_in is outside the limits are left out of
+    both shares and the counts (a kink placed a frame late has a ratio above 1); the default keeps all."""
+    from compare.wall_impacts import kept_shares
+
+    rng = np.random.default_rng(9)
+    n = 500
+    imp = pd.DataFrame({"particle": np.arange(n), "frame": np.zeros(n, int), "t_s": np.zeros(n),
+                        "r_m": np.full(n, RC), "vn_in_mps": rng.uniform(0.3, 2.5, n),
+                        "vt_in_mps": rng.uniform(-2.0, 2.0, n)})
+    imp["vn_out_mps"] = -imp.vn_in_mps * rng.uniform(0.1, 1.6, n)
+    imp["vt_out_mps"] = imp.vt_in_mps * rng.normal(0.9, 0.2, n)
+    lim = (0.4, 1.0)
+    got = kept_shares(imp, 0.3, 3.0, (0.6, 1.2), lim)
+    a, b, vn_i, vn_o, n_all = [], [], [], [], 0
+    for r in imp.itertuples():
+        jump = np.hypot(r.vn_out_mps - r.vn_in_mps, r.vt_out_mps - r.vt_in_mps)
+        if jump > 3.0 or not lim[0] <= -r.vn_out_mps / r.vn_in_mps <= lim[1]:
+            continue
+        n_all += 1
+        vn_i.append(r.vn_in_mps)
+        vn_o.append(r.vn_out_mps)
+        if abs(r.vt_in_mps) < 0.3:
+            continue
+        a.append(min(max(r.vt_out_mps / r.vt_in_mps, 0.6), 1.2) * abs(r.vt_in_mps))
+        b.append(abs(r.vt_in_mps))
+    a, b = np.array(a), np.array(b)
+    assert got["n_all"] == n_all and got["n_impacts"] == a.size and 100 < a.size < 0.7 * n
+    assert got["tangential"] == pytest.approx(a.sum() / b.sum(), rel=1e-12)
+    assert got["normal"] == pytest.approx(-np.sum(vn_o) / np.sum(vn_i), rel=1e-12)
+    assert lim[0] <= got["normal"] <= lim[1]
+    every = kept_shares(imp, 0.3, 3.0, (0.6, 1.2))
+    assert every["n_all"] == int(np.sum(np.hypot(imp.vn_out_mps - imp.vn_in_mps, imp.vt_out_mps - imp.vt_in_mps)
+                                        <= 3.0)) > n_all
+    with pytest.raises(ValueError, match="normal_limits"):
+        kept_shares(imp, 0.3, 3.0, (0.6, 1.2), (1.0, 0.4))

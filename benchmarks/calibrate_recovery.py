@@ -16,8 +16,8 @@ As a diagnostic, the same surface also estimates e_t from the experiment observe
 camera model (no rendering, no tracking): the gap between the two is the tracker's share of the
 error. Prints a table; writes ``benchmarks/results/calibrate_recovery.json`` and ``.png``.
 
-Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--balls 300] [--rpm 600]
-       [--duration 5.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--width 560]
+Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--seeds 1000 1001] [--balls 300]
+       [--rpm 600] [--duration 5.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--check-runs 8] [--width 560]
        [--observable wall] [--roi 0.045] [--min-visible 0.9] [--keep DIR]
 """
 
@@ -67,7 +67,9 @@ def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float,
         w = _wall_stats(seen, cam, 0.0025, geom.drum_radius_m - 0.0025, t_min, t_max, min_gap_r=gap)
         ws = np.array([s["wall"] for h in doc["evaluations"] for s in h["seeds"] if "wall" in s])
         resp = cs.fit_response(x, ws, *r["bounds"], r["degree"])
-        return cs.estimate(resp, [w["tangential"]], scale=cs.residual_scale(resp, x, ws))[0], w
+        est = cs.estimate(resp, [w["tangential"]], scale=cs.residual_scale(resp, x, ws))[0]
+        bias = (r.get("check") or {}).get("bias", 0.0)  # the same correction as the tracked estimate
+        return est - bias, w
     q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max, roi), doc["p"])
     qs = np.array([s["quantiles"] for h in doc["evaluations"] for s in h["seeds"] if "quantiles" in s])
     resp = cs.fit_response(x, qs, *r["bounds"], r["degree"])
@@ -84,6 +86,8 @@ def main() -> int:
     ap.add_argument("--t-min", type=float, default=0.2, help="start-up transient left out, s")
     ap.add_argument("--grid", type=int, default=9)
     ap.add_argument("--replicates", type=int, default=4)
+    ap.add_argument("--check-runs", type=int, default=8, help="runs at the first estimate (bias and interval)")
+    ap.add_argument("--seeds", type=int, nargs="+", help="experiment seed of every truth (default 1000, 1001, ...)")
     ap.add_argument("--width", type=int, default=560, help="video frame size, px (square)")
     ap.add_argument("--fps", type=float, default=1000.0)
     ap.add_argument("--workers", type=int, default=2)
@@ -100,13 +104,16 @@ def main() -> int:
     scene = work / "mill.toml"
     scene.write_text(mill_scene_text(duration_s=a.duration, balls=a.balls, rpm=a.rpm, fps=a.fps))
     rows, docs = [], []
+    seeds = a.seeds or [1000 + k for k in range(len(a.truth))]
+    if len(seeds) != len(a.truth):
+        raise SystemExit(f"--seeds: give one seed per --truth ({len(a.truth)}), got {len(seeds)}")
     for k, truth in enumerate(a.truth):
-        exp = synthetic_experiment(scene, work, truth, 1000 + k, fps=a.fps, width_px=a.width)
+        exp = synthetic_experiment(scene, work, truth, seeds[k], fps=a.fps, width_px=a.width)
         t0, c0 = time.perf_counter(), time.process_time()
         doc = calibrate(scene, exp["tracks"], work / "calibration", params=[f"{PARAM}=0.2:1.0"],
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
                         roi_radius_m=a.roi, min_visible=a.min_visible, run_timeout_s=a.run_timeout,
-                        n_workers=a.workers, force=True, observable=a.observable,
+                        n_workers=a.workers, force=True, observable=a.observable, check_runs=a.check_runs,
                         progress=False)
         t_cal, cpu_cal = time.perf_counter() - t0, time.process_time() - c0
         shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")
@@ -121,6 +128,7 @@ def main() -> int:
                      "calibrate_s": t_cal, "calibrate_cpu_s_main": cpu_cal, "curve": r["curve"],
                      "observable": doc["observable"], "tracked_wall": doc.get("tracked_wall"),
                      "camera_model_wall": ideal_wall, "experiment_noise": r.get("experiment_noise"),
+                     "seed": seeds[k], "check": r.get("check"),
                      "load_avg_after": list(os.getloadavg()),
                      "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]],
                      "runs": [{"x": h["x"][0], "seed": sd["seed"], "wall": sd.get("wall"),

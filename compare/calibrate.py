@@ -34,7 +34,13 @@ Two methods:
   the parameter; the estimate minimises the trimmed quantile distance of the surface to the
   tracked quantiles (scipy ``minimize_scalar``, bounded). The interval is ``best +- 2 sigma``,
   sigma the RMS error of leave-one-out estimates in which each run near the estimate plays the
-  experiment, so it includes the chaos of one experiment, not only of the mean.
+  experiment, so it includes the chaos of one experiment, not only of the mean. Then
+  ``check_runs`` runs at that first estimate, with seeds the grid does not use, play the
+  experiment against the whole surface: their mean error is the estimator's bias there and is
+  taken off, their spread (or the leave-one-out sigma, the larger) sets sigma. Measured with the
+  wall observable on 16 runs outside the grid (camera model, e_t 0.25-0.8): the 4-seed surface's
+  estimates came out +0.015 high on average (sd 0.015), a bias the leave-one-out errors (mean
+  0.000, rms 0.014) do not show, since every grid run is part of the surface it is checked on.
 * ``search`` (several parameters): the distance of a point is the mean over seeds of the
   1-Wasserstein distance (m/s) of the speeds; a coarse grid then a bounded scalar search (one
   parameter) or bounded Nelder-Mead (several). The interval of a parameter is the range of
@@ -386,11 +392,7 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         "failed" and a NaN distance; with ``run_timeout_s`` the simulation runs in a child process
         and counts as failed when it does not finish in that time.
     """
-    import pandas as pd
-
-    from compare.camera import ChamberCamera
     from compare.metrics import wasserstein_1d
-    from compare.observe import observe_trajectories
     from simulator.sweep import execute_run
 
     rec = execute_run(base, overrides, runs_dir, key) if run_timeout_s is None else \
@@ -399,20 +401,18 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         return {"key": key, "status": "failed", "error": rec.get("error"), "distance": math.nan}
     run = Path(runs_dir) / key
     try:
-        scene = json.loads((run / "scene.json").read_text())
-        geom = _mill_geometry(scene)
-        radius = float(scene["balls"]["radius_m"])
-        cam = ChamberCamera.from_dict(camera)
-        traj = pd.read_parquet(run / "trajectories.parquet")
-        from compare.calibrate_view import keep_well_visible
-
-        seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
-        if wall and wall_min_gap_r is not None:
-            from compare.calibrate_view import neighbour_gaps
-
-            seen["gap_r"] = neighbour_gaps(seen)  # among all seen balls, before the visibility cut
-        seen = keep_well_visible(seen, float(min_visible))
-        sim = _speeds(seen, cam, radius, t_min_s, t_max_s, roi_radius_m)
+        # what the camera sees of a run does not depend on the video: kept beside the run, so a
+        # calibration that reuses runs (another video, check runs) reuses their observation too
+        obs_key = _observation_key(camera, t_min_s, t_max_s, roi_radius_m, min_visible, wall, wall_min_gap_r)
+        cache = run / f"observed_{obs_key}.npz"
+        if cache.is_file():
+            with np.load(cache) as z:
+                sim, w = z["speeds"], json.loads(str(z["wall"]))
+        else:
+            sim, w = _observe_run(run, camera, t_min_s, t_max_s, roi_radius_m, min_visible, wall, wall_min_gap_r)
+            part = cache.with_name(f".{cache.stem}.{uuid.uuid4().hex[:8]}.npz")
+            np.savez(part, speeds=sim, wall=json.dumps(w))
+            os.replace(part, cache)
         if sim.size < 2:
             raise ValueError(f"only {sim.size} simulated speeds seen between t = {t_min_s} and {t_max_s} s")
         out = {"key": key, "status": rec["status"], "distance": wasserstein_1d(sim, tracked_speeds),
@@ -422,8 +422,6 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
 
             out["quantiles"] = speed_quantiles(sim, p).tolist()
         if wall:
-            w = _wall_stats(seen, cam, radius, geom.drum_radius_m - radius, t_min_s, t_max_s,
-                            min_gap_r=wall_min_gap_r)
             if not w["n_impacts"] >= 2:
                 raise ValueError(f"only {w['n_impacts']} drum-wall impacts seen between t = {t_min_s} and {t_max_s} s")
             out.update(wall=[w["tangential"]], wall_se=w["tangential_se"], wall_normal=w["normal"],
@@ -431,6 +429,48 @@ def run_distance(base: str, overrides: dict, runs_dir: str, key: str, tracked_sp
         return out
     except Exception as exc:  # recorded, the search goes on
         return {"key": key, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "distance": math.nan}
+
+
+def _observation_key(camera: dict, t_min_s, t_max_s, roi_radius_m, min_visible, wall, wall_min_gap_r) -> str:
+    """Hash of everything that sets what :func:`_observe_run` returns for a run: the settings,
+    the cut constants and the source of the observation code."""
+    import hashlib
+
+    h = hashlib.sha256(json.dumps([camera, float(t_min_s), float(t_max_s), roi_radius_m, float(min_visible),
+                                   bool(wall), wall_min_gap_r, WALL_MIN_TANGENTIAL_MPS, WALL_MAX_JUMP_MPS,
+                                   WALL_RATIO_LIMITS, WALL_NORMAL_RATIO_LIMITS], sort_keys=True,
+                                  default=str).encode())
+    here = Path(__file__).resolve().parent
+    for name in ("calibrate.py", "observe.py", "calibrate_view.py", "wall_impacts.py", "impacts.py", "motion.py",
+                 "steady.py", "camera.py", "geometry.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _observe_run(run: Path, camera: dict, t_min_s, t_max_s, roi_radius_m, min_visible, wall, wall_min_gap_r):
+    """What the camera sees of one finished run: in-plane speeds (m/s) and, with ``wall``, the
+    drum-wall statistics of :func:`_wall_stats` (else None)."""
+    import pandas as pd
+
+    from compare.calibrate_view import keep_well_visible
+    from compare.camera import ChamberCamera
+    from compare.observe import observe_trajectories
+
+    scene = json.loads((run / "scene.json").read_text())
+    geom = _mill_geometry(scene)
+    radius = float(scene["balls"]["radius_m"])
+    cam = ChamberCamera.from_dict(camera)
+    seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, radius,
+                                depth_m=geom.drum_length_m)
+    if wall and wall_min_gap_r is not None:
+        from compare.calibrate_view import neighbour_gaps
+
+        seen["gap_r"] = neighbour_gaps(seen)  # among all seen balls, before the visibility cut
+    seen = keep_well_visible(seen, float(min_visible))
+    sim = _speeds(seen, cam, radius, t_min_s, t_max_s, roi_radius_m)
+    w = _wall_stats(seen, cam, radius, geom.drum_radius_m - radius, t_min_s, t_max_s,
+                    min_gap_r=wall_min_gap_r) if wall else None
+    return np.asarray(sim, float), w
 
 
 # ---------------------------------------------------------------- the driver
@@ -504,6 +544,7 @@ def calibrate(
     n_grid: int = 9,
     maxiter: int = 8,
     degree: int = 3,
+    check_runs: int = 8,
     p_range: tuple[float, float] = (0.02, 0.5),
     roi_radius_m: float | None = None,
     min_visible: float = 0.0,
@@ -547,6 +588,11 @@ def calibrate(
         As in :func:`search` (``n_grid`` is also the surface's grid).
     degree : int
         Polynomial degree of the surface.
+    check_runs : int
+        Method "surface": runs at the surface's first estimate, with seeds the grid does not use
+        (``first_seed + replicates ...``), each estimated like the experiment; their mean error
+        corrects the estimate and their spread sets the interval (see :func:`_surface_result`).
+        0: the leave-one-out interval alone.
     p_range : (float, float)
         Probabilities between which the surface compares quantiles (25 values).
     roi_radius_m : float, optional
@@ -605,6 +651,8 @@ def calibrate(
         raise ValueError(f"--wall-min-gap-r {wall_min_gap_r}: must be a distance >= 0 in image radii (or none)")
     if method not in ("auto", "surface", "search"):
         raise ValueError(f"--method {method!r}: allowed 'auto', 'surface' or 'search'")
+    if int(check_runs) != check_runs or check_runs < 0 or check_runs == 1:
+        raise ValueError(f"--check-runs {check_runs}: must be 0 (none) or an integer >= 2")
     if method == "auto":
         method = "surface" if len(params) == 1 else "search"
     if method == "surface":
@@ -652,6 +700,9 @@ def calibrate(
         progress = sys.stderr.isatty()
 
     seeds = [int(first_seed) + i for i in range(int(replicates))]
+    check_runs = int(check_runs) if method == "surface" else 0
+    check_seeds = [int(first_seed) + int(replicates) + i for i in range(check_runs)]
+    check_recs = None
     version = code_version()
     tmp = out_dir.with_name(f".{out_dir.name}.{uuid.uuid4().hex[:8]}.partial")
     runs_dir = tmp / "runs"
@@ -691,10 +742,11 @@ def calibrate(
         # passed with every task, not scattered: scattered data dies with a restarted worker
         tracked_f = tracked
 
-        def evaluate(points):
+        def evaluate(points, point_seeds=None):
+            point_seeds = seeds if point_seeds is None else point_seeds
             futs = []
             for pt in points:
-                for s in seeds:
+                for s in point_seeds:
                     ov = _overrides(params, pt)
                     ov["scene.seed"] = s
                     doc = json.loads(json.dumps(scene_doc))
@@ -711,7 +763,7 @@ def calibrate(
                 bar.update(1)
             out = []
             for i, pt in enumerate(points):
-                r = recs[i * len(seeds):(i + 1) * len(seeds)]
+                r = recs[i * len(point_seeds):(i + 1) * len(point_seeds)]
                 per_seed[tuple(float(v) for v in pt)] = r
                 d = np.array([seed_distance(x) for x in r], float)
                 if np.all(np.isfinite(d)):
@@ -725,6 +777,14 @@ def calibrate(
             grid = np.linspace(params[0].lo, params[0].hi, int(n_grid))
             history = [{"x": [float(g)], "mean": m, "se": se, "stage": "grid"}
                        for g, (m, se) in zip(grid, evaluate([[float(g)] for g in grid]))]
+            if check_runs and any(np.isfinite(h["mean"]) for h in history):
+                for h in history:
+                    h["seeds"] = [{"seed": sd, **r} for sd, r in zip(seeds, per_seed[tuple(h["x"])])]
+                first = _surface_result(history, params[0], obs_vec, int(degree),
+                                        "wall" if use_wall else "quantiles")
+                x_check = [float(first["best"])]
+                evaluate([x_check], check_seeds)
+                check_recs = per_seed.pop(tuple(x_check))
         else:
             history = search(evaluate, params, n_grid=n_grid, maxiter=maxiter)
     except BaseException:
@@ -746,9 +806,11 @@ def calibrate(
                           for s, r in zip(seeds, per_seed[tuple(h["x"])])]
         results = {}
         if method == "surface":
+            check = None if check_recs is None else {"x": x_check[0], "seeds": check_seeds, "runs": check_recs}
             results[params[0].name] = _surface_result(history, params[0], obs_vec, int(degree),
                                                       "wall" if use_wall else "quantiles",
-                                                      obs_se=wall_obs["tangential_se"] if use_wall else None)
+                                                      obs_se=wall_obs["tangential_se"] if use_wall else None,
+                                                      check=check)
         else:
             for j, p in enumerate(params):
                 best, lo, hi = noise_interval(history, j)
@@ -780,7 +842,10 @@ def calibrate(
             "interval_rule": ("best +- 2 sigma, sigma = RMS leave-one-out error of the runs at the two grid values "
                               "on each side of the estimate (each run playing the experiment)"
                               + (", widened by the video's extra sampling noise (fewer impacts than a run)"
-                                 if use_wall else "")) if surface
+                                 if use_wall else "")
+                              + (f"; with {check_runs} check runs at the first estimate (seeds {check_seeds[0]}.."
+                                 f"{check_seeds[-1]}): best corrected by their mean error, sigma^2 = "
+                                 "max(sd, sigma_loo)^2 + sd^2/n (+ the sampling term)" if check_runs else "")) if surface
             else "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the next "
                  "evaluated point on each side",
             "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
@@ -804,7 +869,7 @@ def calibrate(
 
 
 def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree: int,
-                    stat: str = "quantiles", obs_se: float | None = None) -> dict:
+                    stat: str = "quantiles", obs_se: float | None = None, check: dict | None = None) -> dict:
     """Fit the response surface to every finished run, estimate, and the leave-one-out interval.
 
     ``stat`` is the key of every run's statistic vector: "quantiles" (speed quantiles, compared
@@ -815,7 +880,17 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
     measures the scatter of a *run*, is widened by the experiment's extra sampling noise:
     ``sigma**2 = sigma_loo**2 + max(0, obs_se**2 - mean(run_se**2)) / slope**2``, ``slope`` the
     surface's derivative at the estimate and ``run_se`` the runs' own standard errors (key
-    ``stat + "_se"``)."""
+    ``stat + "_se"``).
+
+    With ``check`` (``x``: the surface's first estimate; ``seeds``, ``runs``: the records of runs
+    at ``x`` with seeds the grid does not use), every check run plays the experiment against the
+    full surface. Their errors ``e_j = estimate_j - x`` measure the estimator where it matters,
+    on runs the surface was not fitted to: their mean is the surface's bias there (the grid's own
+    seeds, or a lack of fit between grid values, can put the whole surface off by more than the
+    leave-one-out errors show), their spread a run's scatter. The estimate becomes
+    ``best - mean(e)`` and ``sigma**2 = max(sd(e), sigma_loo)**2 + sd(e)**2 / n + sigma_extra**2``
+    (the last term the video's extra sampling noise as above; ``sd(e)**2 / n`` the uncertainty of
+    the bias correction)."""
     from compare import calibrate_surface as cs
 
     xs, qs = [], []
@@ -834,6 +909,7 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
     best, dist = cs.estimate(resp, q_obs, scale=scale)
     x_cv = cs.cross_validate(x, q, param.lo, param.hi, degree, scaled=scaled)
     iv = cs.cv_interval(best, x, x_cv, param.lo, param.hi)
+    sigma_loo = float(iv["sigma"])
     extra = None
     if obs_se is not None and q.shape[1] == 1:
         run_se = np.array([r[stat + "_se"] for h in history for r in h["seeds"]
@@ -848,6 +924,23 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
         sigma = math.hypot(iv["sigma"], extra["sigma_sampling_extra"])
         iv = dict(iv, sigma=sigma, interval=[float(max(param.lo, best - 2 * sigma)),
                                              float(min(param.hi, best + 2 * sigma))])
+    check_doc = None
+    if check is not None:
+        runs = [r for r in check["runs"] if r.get("status") != "failed" and stat in r]
+        est = np.array([cs.estimate(resp, r[stat], scale=scale)[0] for r in runs], float)
+        check_doc = {"x": float(check["x"]), "seeds": [int(v) for v in check["seeds"]],
+                     "n_runs": int(est.size), "estimates": est.tolist(),
+                     "statistics": [r[stat] for r in runs], "best_surface": best}
+        if est.size >= 2:
+            e = est - float(check["x"])
+            bias, sd = float(e.mean()), float(e.std(ddof=1))
+            s_extra = extra["sigma_sampling_extra"] if extra is not None else 0.0
+            s_run = max(sd, sigma_loo)
+            sigma = math.sqrt(s_run ** 2 + sd ** 2 / e.size + s_extra ** 2)
+            best = float(min(max(best - bias, param.lo), param.hi))
+            check_doc.update(bias=bias, sd=sd, sigma_run=s_run)
+            iv = dict(iv, sigma=sigma, interval=[float(max(param.lo, best - 2 * sigma)),
+                                                 float(min(param.hi, best + 2 * sigma))])
     curve_x = np.linspace(param.lo, param.hi, 161)
     grid_best, _, _ = noise_interval(history, 0)
     span = param.hi - param.lo
@@ -856,7 +949,7 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
             "sigma": iv["sigma"], "bias": iv["bias"], "n_runs_interval": iv["n_runs"], "x_used": iv["x_used"],
             "distance_at_best" + ("" if scaled else "_mps"): dist, "grid_best": grid_best,
             "statistic": stat, "noise_scale": None if scale is None else scale.tolist(),
-            "experiment_noise": extra,
+            "experiment_noise": extra, "check": check_doc,
             "expected_at_best": resp.predict(best).tolist(),
             "at_bound": bool(min(best - param.lo, param.hi - best) < 1e-3 * span),
             "degree": degree, "n_runs": int(x.size),

@@ -38,6 +38,9 @@ def register(subparsers) -> None:
                    help="surface (one parameter, the default then) or search (several parameters)")
     p.add_argument("--grid", type=int, default=9, help="grid points of the one parameter (default 9)")
     p.add_argument("--degree", type=int, default=3, help="polynomial degree of the response surface (default 3)")
+    p.add_argument("--check-runs", type=int, default=8,
+                   help="surface: runs at the first estimate with new seeds, whose mean error corrects it and whose "
+                        "spread sets the interval (default 8; 0: leave-one-out interval only)")
     p.add_argument("--roi-radius-m", type=float,
                    help="compare only balls within this distance of the drum axis, m (default: all)")
     p.add_argument("--min-visible", type=float, default=0.0,
@@ -59,7 +62,8 @@ def _handler(args) -> int:
         raise ValueError("--video: give the tracked video (or --camera JSON) for the camera model")
     doc = calibrate(args.scene, args.tracks, args.out, params=args.param, video=args.video, camera=args.camera,
                     replicates=args.replicates, first_seed=args.first_seed, t_min_s=args.t_min_s,
-                    t_max_s=args.t_max_s, method=args.method, degree=args.degree, n_grid=args.grid,
+                    t_max_s=args.t_max_s, method=args.method, degree=args.degree, check_runs=args.check_runs,
+                    n_grid=args.grid,
                     roi_radius_m=args.roi_radius_m, min_visible=args.min_visible, run_timeout_s=args.run_timeout_s,
                     observable=args.observable, wall_min_gap_r=args.wall_min_gap_r,
                     maxiter=args.maxiter, scheduler=args.scheduler, n_workers=args.workers, force=args.force, progress=False if args.no_progress else None)

@@ -394,6 +394,52 @@ def test_surface_result_widens_sigma_by_the_experiments_sampling_noise():
     assert abs(more["best"] - 0.5) < 0.03
 
 
+def test_surface_result_check_runs_correct_the_estimate_and_set_sigma():
+    """Check runs at the first estimate: best - mean(e) and sigma**2 = max(sd(e), sigma_loo)**2 +
+    sd(e)**2 / n + sigma_extra**2, e the check runs' estimates (each against the whole surface)
+    minus their x. The check population sits 0.004 above the grid's surface (a surface put off by
+    its seeds): uncorrected, the estimate misses by ~0.033; corrected it is back near the truth."""
+    from compare import calibrate_surface as cs
+    from compare.calibrate import Param, _surface_result
+
+    rng = np.random.default_rng(8)
+    grid = np.linspace(0.2, 1.0, 9)
+    history = []
+    for g in grid:
+        seeds = [{"status": "ok", "wall": [0.85 + 0.12 * g + 0.001 * rng.standard_normal()], "wall_se": 0.002}
+                 for _ in range(4)]
+        history.append({"x": [float(g)], "mean": 0.0, "se": 0.0, "stage": "grid", "seeds": seeds})
+    param = Param(keys=("contact.ball_ball.e_t",), lo=0.2, hi=1.0)
+    truth = 0.45
+    obs = np.array([0.85 + 0.12 * truth + 0.004])  # the experiment is of the check runs' population
+    first = _surface_result(history, param, obs, 3, "wall", obs_se=0.003)
+    assert first["best"] - truth == pytest.approx(0.004 / 0.12, abs=0.01) and first["check"] is None
+    x0 = first["best"]
+    runs = [{"status": "ok", "wall": [0.85 + 0.12 * x0 + 0.004 + 0.002 * rng.standard_normal()], "wall_se": 0.002}
+            for _ in range(8)] + [{"status": "failed"}]
+    got = _surface_result(history, param, obs, 3, "wall", obs_se=0.003,
+                          check={"x": x0, "seeds": list(range(5, 14)), "runs": runs})
+    # naive: refit the surface, estimate every check run, correct and combine
+    x = np.repeat(grid, 4)
+    q = np.array([[r["wall"][0]] for h in history for r in h["seeds"]])
+    resp = cs.fit_response(x, q, 0.2, 1.0, 3)
+    scale = cs.residual_scale(resp, x, q)
+    e = np.array([_naive_scaled_estimate(x, q, np.array(r["wall"]), 0.2, 1.0, 3)[0] for r in runs[:8]]) - x0
+    c = got["check"]
+    assert c["n_runs"] == 8 and c["best_surface"] == pytest.approx(x0)
+    np.testing.assert_allclose(np.array(c["estimates"]) - x0, e, atol=1e-4)
+    assert c["bias"] == pytest.approx(e.mean(), abs=1e-4) and c["sd"] == pytest.approx(e.std(ddof=1), rel=1e-2)
+    assert got["best"] == pytest.approx(x0 - c["bias"], rel=1e-12)
+    assert abs(got["best"] - truth) < 0.012 < abs(x0 - truth)
+    s_loo = got["experiment_noise"]["sigma_loo"]
+    s_extra = got["experiment_noise"]["sigma_sampling_extra"]
+    assert c["sigma_run"] == pytest.approx(max(c["sd"], s_loo), rel=1e-12)
+    assert got["sigma"] == pytest.approx(math.sqrt(max(c["sd"], s_loo) ** 2 + c["sd"] ** 2 / 8 + s_extra ** 2),
+                                         rel=1e-12)
+    assert got["interval"] == pytest.approx([got["best"] - 2 * got["sigma"], got["best"] + 2 * got["sigma"]])
+    assert scale.shape == (1,)
+
+
 def test_calibrate_refuses_bad_method_options_before_any_run(tmp_path):
     from compare.calibrate import calibrate
 
@@ -567,3 +613,32 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     lo, hi = r["interval"]
     assert abs(r["best"] - truth) < 0.05
     assert lo <= truth <= hi
+
+
+def test_run_distance_keeps_what_the_camera_sees_beside_the_run(tmp_path):
+    """The observation of a run does not depend on the video: the second call reads it back (same
+    record, no trajectories needed) and a different observation setting gets its own file."""
+    from compare.calibrate import run_distance
+    from compare.camera import ChamberCamera
+
+    scene = tmp_path / "drum.toml"
+    scene.write_text(DRUM)
+    cam = ChamberCamera(px_per_m=5000.0, cx_px=200.0, cy_px=200.0, wall_x_m=0.01, width_px=400,
+                        height_px=400).to_dict()
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    p = np.linspace(0.02, 0.5, 5)
+    tracked = np.array([0.1, 0.2, 0.4])
+    first = run_distance(str(scene), {"scene.seed": 3}, str(runs), "k", tracked, cam, 0.05, math.inf, p)
+    assert first["status"] == "ok" and first["n_simulated"] > 10
+    files = sorted(f.name for f in (runs / "k").glob("observed_*.npz"))
+    assert len(files) == 1
+    (runs / "k" / "trajectories.parquet").rename(runs / "k" / "moved.parquet")  # must not be read again
+    again = run_distance(str(scene), {"scene.seed": 3}, str(runs), "k", tracked, cam, 0.05, math.inf, p)
+    assert again == dict(first, status="cached")
+    other = run_distance(str(scene), {"scene.seed": 3}, str(runs), "k", tracked, cam, 0.1, math.inf, p)
+    assert other["status"] == "failed" and "trajectories" in other["error"]  # a new key: observed afresh
+    (runs / "k" / "moved.parquet").rename(runs / "k" / "trajectories.parquet")
+    other = run_distance(str(scene), {"scene.seed": 3}, str(runs), "k", tracked, cam, 0.1, math.inf, p)
+    assert other["status"] == "cached" and other["n_simulated"] < first["n_simulated"]
+    assert len(list((runs / "k").glob("observed_*.npz"))) == 2

@@ -167,6 +167,10 @@ def _plot(rows, path) -> None:
                     label="runs (each seed)")
             ax.plot(r["curve"]["x"], np.asarray(r["curve"]["expected"])[:, 0], "-", color="C2",
                     label="response surface")
+            c = r.get("check")
+            if c and c.get("statistics"):
+                ax.plot([c["x"]] * len(c["statistics"]), [v[0] for v in c["statistics"]], "x", ms=4, color="C4",
+                        label=f"check runs (mean error {c.get('bias', float('nan')):+.3f})")
             tw = r["tracked_wall"]
             ax.axhspan(tw["tangential"] - 2 * tw["tangential_se"], tw["tangential"] + 2 * tw["tangential_se"],
                        color="C3", alpha=0.15)

@@ -586,19 +586,23 @@ def test_speeds_region_and_window():
 
 @pytest.mark.slow
 def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
-    """The issue's point, end to end (the first row of benchmarks/calibrate_recovery.py, same seeds):
+    """The issue's point, end to end (the e_t = 0.5 row of benchmarks/calibrate_recovery.py, same seeds):
     a 300-ball rotor mill at 600 rpm with e_t = 0.5 (seed 1000) for 5 s, rendered at 1000 fps,
     560 x 560 px, tracked in chamber mode, camera fitted on the video; calibrated over e_t in
-    [0.2, 1.0] on a 9-point grid x 4 seeds (2 local workers) by the share of tangential velocity
-    kept at drum-wall impacts after 0.2 s (simulated balls at least 90 % unhidden, crowded ones
-    left out). The benchmark measured e_t = 0.535, interval [0.492, 0.577] (sigma 0.021: leave-one-
-    out 0.016 and the video's own sampling noise 0.014, 2667 tracked impacts); the camera model
-    without the tracker gives 0.518. e_t = 0.8 (seed 1001) gave 0.792 [0.736, 0.848].
+    [0.2, 1.0] on a 9-point grid x 4 seeds plus 8 check runs at the first estimate (2 local
+    workers) by the share of tangential velocity kept at drum-wall impacts after 0.2 s (simulated
+    balls at least 90 % unhidden, crowded ones left out, kinks with a normal rebound ratio outside
+    (0.4, 1.0) left out on both sides). The benchmark measured e_t = 0.501, interval [0.459, 0.543]
+    (sigma 0.021: leave-one-out 0.016, the video's own sampling noise 0.012, 2145 tracked impacts;
+    the check runs' mean error -0.002, sd 0.014); the camera model without the tracker gives 0.523.
+    The same benchmark: e_t 0.35 -> 0.376 [0.328, 0.423], 0.65 -> 0.677 [0.651, 0.702] (misses the
+    truth by 0.001), 0.8 -> 0.813 [0.782, 0.844].
     History: the speed quantiles of balls within 45 mm of the axis, on a 2 s video, gave 0.291,
     interval [0.2, 0.455] (leave-one-out sigma 0.08-0.12); the wall share without the crowding
-    cut gave 0.556 [0.511, 0.602] on this video. Passes; 970 s on the 2-core machine at load 3-4
-    (shared with two other agents' jobs); in the benchmark at load 5.5, rendering took 436 s,
-    tracking 119 s and the calibration with fresh runs 582 s."""
+    cut gave 0.556 [0.511, 0.602] on this video, without the normal-ratio cut and the check runs
+    0.535 [0.492, 0.577]. Passed in that last form in 970 s on the 2-core machine at load 3-4; in
+    the benchmark at load 5.5, rendering took 436 s, tracking 119 s and the calibration with fresh
+    runs 582 s (now 8 more runs)."""
     from compare.calibrate import calibrate
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 

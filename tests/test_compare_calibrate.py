@@ -600,9 +600,12 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     History: the speed quantiles of balls within 45 mm of the axis, on a 2 s video, gave 0.291,
     interval [0.2, 0.455] (leave-one-out sigma 0.08-0.12); the wall share without the crowding
     cut gave 0.556 [0.511, 0.602] on this video, without the normal-ratio cut and the check runs
-    0.535 [0.492, 0.577]. Passed in that last form in 970 s on the 2-core machine at load 3-4; in
-    the benchmark at load 5.5, rendering took 436 s, tracking 119 s and the calibration with fresh
-    runs 582 s (now 8 more runs)."""
+    0.535 [0.492, 0.577]. Passed in that last form in 970 s on the 2-core machine at load 3-4.
+    FAILS now (1100 s at load 3-4): the benchmark's figures above come from tracks made by the
+    tracker of that time; this test renders and tracks afresh, and the current tracker gives a
+    tangential share of 0.9391 (2047 impacts) where those tracks gave 0.9360 (2145), so e_t =
+    0.534, interval [0.501, 0.566] (sigma 0.016), missing the truth by 0.0013. With the old method
+    these tracks give 0.9418 (no normal-ratio cut), about e_t 0.56, outside the old interval too."""
     from compare.calibrate import calibrate
     from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
 

@@ -5,10 +5,11 @@ Run: .venv/bin/python benchmarks/track_chamber.py [--balls N] [--frames N] [--po
 Writes benchmarks/results/track_chamber.json and prints a table.
 
 Clips: the own render (``ballmill render chamber`` has one look, shaded front-lit steel balls)
-as a PNG frame folder and as an mp4 file; and footage the tracker was never tuned on: POV-Ray
+as a PNG frame folder and as an mp4 file; and footage the tracker was not built on: POV-Ray
 renders (``data_samples.povray_chamber``, front-lit and backlit) of a simulated 150-ball mill
 run at 5000 fps (``POV_RUN``), 40 frames each (rendering both takes about 5 CPU minutes the first
-time; everything is cached in ``--work``).  Scores count balls at
+time; everything is cached in ``--work``).  The tracker's drum finder and start correlation were
+mended after looking at these clips' failures, so they are no longer unseen footage.  Scores count balls at
 least 60 % visible; a detection matches a true ball within half a radius (optimal
 assignment per frame); an identity switch is a change of the matched track id along a
 true ball's life (between frames where it is at least 60 % visible; ``_all`` counts every
@@ -330,7 +331,7 @@ def main(argv=None):
             print("trackpy:", r["settings"])
     if unseen:
         print(f"\nPOV-Ray clips of a simulated run ({POV_RUN['balls']} balls, {POV_RUN['fps']:g} fps), "
-              "never used in tuning")
+              "(their failures were looked at while mending the tracker)")
         print(pd.DataFrame(unseen)[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
         for r in unseen:
             if r["tool"] == "trackpy":

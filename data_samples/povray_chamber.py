@@ -46,17 +46,15 @@ POV-Ray's own image.  Outputs are those of :func:`data_samples.chamber.render_ch
 from __future__ import annotations
 
 import math
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import checks
 from .chamber import _frame_clock, _project, _render_instant, _Scene, _turned, load_tracks, options_from_run, rotor_blades
-from .looks import add_noise
-from .output import FrameSink, check_out_dir, check_video_options, quantize, staged_dir, write_truth
+from .output import FrameSink, check_out_dir, check_video_options, staged_dir, write_truth
 from .povray_drop import povray_available
+from .povray_run import povray_frames_to_sink
 from .result import RenderResult, progress_bar
 
 POV_CHAMBER_LOOKS = ("frontlit", "backlit", "flat")
@@ -308,32 +306,11 @@ def render_povray_chamber(out_dir, tracks, *, look: str = "frontlit", radius_m: 
     text = _scene_text(look, sc, starts, xyz, rad, turned, grey)
 
     rng = np.random.default_rng(seed)
-    with staged_dir(out) as tmp, tempfile.TemporaryDirectory(prefix="pov_") as work:
-        work = Path(work)
-        (work / "chamber.pov").write_text(text)
-        digits = len(str(nf - 1))
+    with staged_dir(out) as tmp:
         aa_opts = [f"+A{aa:.4f}", "+AM2", "+R3"] if aa < 1.0 else ["-A"]
-        cmd = ["povray", "+Ichamber.pov", "+Oimg.png", f"+W{W}", f"+H{H}", "-D", "+FN", "Display=off",
-               *aa_opts, f"+WT{nthr}", "+KFI0", f"+KFF{nf - 1}", "-GA", "+GF", "Verbose=off",
-               "File_Gamma=1.0"]
-        if nf == 1:
-            cmd = [c for c in cmd if not c.startswith("+KF")]
-        proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        _, err = proc.communicate()
-        if proc.returncode != 0:
-            raise OSError(f"povray failed (exit {proc.returncode}): {err.strip()[-600:]}")
-        import cv2
-
         sink = FrameSink(tmp, video_format, fps, (W, H), 8)
         bar = progress_bar(nf, progress, "povray chamber")
-        for k in range(nf):
-            name = "img.png" if nf == 1 else f"img{k:0{digits}d}.png"
-            im = cv2.imread(str(work / name), cv2.IMREAD_GRAYSCALE)
-            if im is None or im.shape != (H, W):
-                raise OSError(f"povray wrote no readable frame {k}")
-            frame = add_noise(im.astype(np.float64) / 255.0, rng, sigma, None)
-            sink.write(quantize(frame, 8))
-            bar.update(1)
+        povray_frames_to_sink(text, W, H, nf, [*aa_opts, f"+WT{nthr}"], sink, rng, sigma, bar)
         bar.close()
         sink.close()
         import pandas as pd

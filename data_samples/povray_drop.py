@@ -37,18 +37,14 @@ from __future__ import annotations
 
 import math
 import shutil
-import subprocess
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from . import checks
 from .drop_physics import drop_path
 from .laws import make_law
-from .looks import add_noise
-from .output import (FrameSink, check_out_dir, check_video_options, quantize, staged_dir,
-                     write_truth)
+from .output import FrameSink, check_out_dir, check_video_options, staged_dir, write_truth
+from .povray_run import povray_frames_to_sink
 from .result import RenderResult, progress_bar
 
 TRUTH_SCHEMA = "ballmill.truth/1"
@@ -220,27 +216,10 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
     text = _scene_text(look, R, X, Y, W, H, S, yc, tilt, light_d)
 
     rng = np.random.default_rng(seed)
-    with staged_dir(out) as tmp, tempfile.TemporaryDirectory(prefix="pov_") as work:
-        work = Path(work)
-        (work / "drop.pov").write_text(text)
-        bar = progress_bar(n_frames, progress, "povray drop")
-        digits = len(str(n_frames - 1))
-        cmd = ["povray", "+Idrop.pov", "+Oimg.png", f"+W{W}", f"+H{H}", "-D", "+FN", "Display=off",
-               f"+A{aa:g}", "+AM2", "+R3", "+KFI0", f"+KFF{n_frames - 1}", "-GA", "+GF", "Verbose=off", "File_Gamma=1.0"]
-        proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-        _, err = proc.communicate()
-        if proc.returncode != 0:
-            raise OSError(f"povray failed (exit {proc.returncode}): {err.strip()[-400:]}")
-        import cv2
-
+    with staged_dir(out) as tmp:
         sink = FrameSink(tmp, video_format, fps, (W, H), 8)
-        for k in range(n_frames):
-            img = cv2.imread(str(work / f"img{k:0{digits}d}.png"), cv2.IMREAD_GRAYSCALE)
-            if img is None or img.shape != (H, W):
-                raise OSError(f"povray wrote no readable frame {k}")
-            frame = add_noise(img.astype(np.float64) / 255.0, rng, sigma, None)
-            sink.write(quantize(frame, 8))
-            bar.update(1)
+        bar = progress_bar(n_frames, progress, "povray drop")
+        povray_frames_to_sink(text, W, H, n_frames, [f"+A{aa:g}", "+AM2", "+R3"], sink, rng, sigma, bar)
         bar.close()
         sink.close()
         import pandas as pd

@@ -369,17 +369,23 @@ def test_scaled_estimate_weights_components_by_their_noise():
         residual_scale(fit_response([0.2, 0.5, 1.0], np.zeros((3, 1)), 0.2, 1.0, 2), [0.2, 0.5, 1.0], np.zeros((3, 1)))
 
 
+def _linear_wall_history(rng, noise):
+    """A grid history of 9 e_t values in 0.2..1 x 4 seeds whose wall share is 0.85 + 0.12 e_t plus
+    Gaussian noise of sd ``noise`` (each seed's standard error 0.002)."""
+    history = []
+    for g in np.linspace(0.2, 1.0, 9):
+        seeds = [{"status": "ok", "wall": [0.85 + 0.12 * g + noise * rng.standard_normal()], "wall_se": 0.002}
+                 for _ in range(4)]
+        history.append({"x": [float(g)], "mean": 0.0, "se": 0.0, "stage": "grid", "seeds": seeds})
+    return history
+
+
 def test_surface_result_widens_sigma_by_the_experiments_sampling_noise():
     """A video with fewer impacts than the runs: sigma**2 = sigma_loo**2 + (se_obs**2 - se_run**2) / slope**2."""
     from compare.calibrate import Param, _surface_result
 
     rng = np.random.default_rng(5)
-    grid = np.linspace(0.2, 1.0, 9)
-    history = []
-    for g in grid:
-        seeds = [{"status": "ok", "wall": [0.85 + 0.12 * g + 0.002 * rng.standard_normal()], "wall_se": 0.002}
-                 for _ in range(4)]
-        history.append({"x": [float(g)], "mean": 0.0, "se": 0.0, "stage": "grid", "seeds": seeds})
+    history = _linear_wall_history(rng, 0.002)
     param = Param(keys=("contact.ball_ball.e_t",), lo=0.2, hi=1.0)
     obs = np.array([0.85 + 0.12 * 0.5])
     same = _surface_result(history, param, obs, 3, "wall", obs_se=0.002)
@@ -403,12 +409,7 @@ def test_surface_result_check_runs_correct_the_estimate_and_set_sigma():
     from compare.calibrate import Param, _surface_result
 
     rng = np.random.default_rng(8)
-    grid = np.linspace(0.2, 1.0, 9)
-    history = []
-    for g in grid:
-        seeds = [{"status": "ok", "wall": [0.85 + 0.12 * g + 0.001 * rng.standard_normal()], "wall_se": 0.002}
-                 for _ in range(4)]
-        history.append({"x": [float(g)], "mean": 0.0, "se": 0.0, "stage": "grid", "seeds": seeds})
+    history = _linear_wall_history(rng, 0.001)
     param = Param(keys=("contact.ball_ball.e_t",), lo=0.2, hi=1.0)
     truth = 0.45
     obs = np.array([0.85 + 0.12 * truth + 0.004])  # the experiment is of the check runs' population
@@ -420,7 +421,7 @@ def test_surface_result_check_runs_correct_the_estimate_and_set_sigma():
     got = _surface_result(history, param, obs, 3, "wall", obs_se=0.003,
                           check={"x": x0, "seeds": list(range(5, 14)), "runs": runs})
     # naive: refit the surface, estimate every check run, correct and combine
-    x = np.repeat(grid, 4)
+    x = np.array([h["x"][0] for h in history for _ in h["seeds"]])
     q = np.array([[r["wall"][0]] for h in history for r in h["seeds"]])
     resp = cs.fit_response(x, q, 0.2, 1.0, 3)
     scale = cs.residual_scale(resp, x, q)

@@ -39,6 +39,12 @@ CLIPS = {
     # the key light lower and higher than the default 50 degrees of elevation
     "frontlit-light20": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 20.0},
     "frontlit-light80": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 80.0},
+    # held out while the radius estimate for oblique light was made (rendered first, scored once
+    # at the end): other lights, the second one from the right, other seeds, drops and a sideways launch
+    "frontlit-light45-s11": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png", "light_deg": 45.0,
+                             "seed": 11, "drop_height_m": 0.04, "frames": 201},
+    "frontlit-light135-s12": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png",
+                              "light_deg": 135.0, "seed": 12, "vx_mps": 0.1, "frames": 201},
 }
 SCENE = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
          "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 3}
@@ -53,7 +59,9 @@ def render(cache: Path, name: str, duration_s: float):
         t = json.loads(truth.read_text())
         if abs(t["duration_s"] - duration_s) < 1e-9:
             return out, t
-    res = render_povray_drop(out, duration_s=duration_s, force=True, **SCENE, **CLIPS[name])
+    opts = {**SCENE, **CLIPS[name]}
+    opts.pop("frames", None)
+    res = render_povray_drop(out, duration_s=duration_s, force=True, **opts)
     return out, res.truth
 
 
@@ -107,7 +115,8 @@ def evaluate(folder: Path, truth: dict) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cache", type=Path, default=Path("/tmp/ballmill_unseen"), help="render folder")
-    ap.add_argument("--frames", type=int, default=301, help="frames per clip (at 1000 fps)")
+    ap.add_argument("--frames", type=int, default=301, help="frames per clip (at 1000 fps; "
+                    "the held-out clips at most 201)")
     ap.add_argument("--only", nargs="+", choices=sorted(CLIPS), help="clips to run")
     args = ap.parse_args(argv)
     rows = []
@@ -115,7 +124,8 @@ def main(argv=None):
            f"{'max px':>7} {'frames/s':>8} {'impacts':>8} {'|de_n|':>7} {'max':>7}")
     print(hdr)
     for name in args.only or CLIPS:
-        folder, truth = render(args.cache, name, (args.frames - 1) / SCENE["fps"])
+        frames = min(args.frames, CLIPS[name].get("frames", args.frames))
+        folder, truth = render(args.cache, name, (frames - 1) / SCENE["fps"])
         r = {"clip": name, **CLIPS[name], **evaluate(folder, truth)}
         rows.append(r)
 

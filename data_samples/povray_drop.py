@@ -158,7 +158,8 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
         Downward tilt of the camera (deg, 0..10): shows the plate's face and the
         mirror image in it.
     light_deg : float
-        Elevation of the key light seen from the ball (deg, 0..90), front-lit only.
+        Elevation of the key light seen from the ball (deg, 0..180), front-lit only: from the
+        camera's left at 0, overhead at 90, from the right past 90.
     antialias : float
         POV-Ray's adaptive anti-aliasing threshold (0 < a <= 1; smaller is finer).
     noise_sigma : float
@@ -182,7 +183,7 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
     dur = checks.positive("duration_s", duration_s, "s")
     checks.choice("look", look, POV_LOOKS)
     tilt_d = checks.number("tilt_deg", tilt_deg, lo=0.0, hi=10.0, unit="deg")
-    light_d = checks.number("light_deg", light_deg, lo=0.0, hi=90.0, unit="deg")
+    light_d = checks.number("light_deg", light_deg, lo=0.0, hi=180.0, unit="deg")
     aa = checks.number("antialias", antialias, lo=1e-4, hi=1.0)
     sigma = checks.number("noise_sigma", noise_sigma, lo=0.0, hi=1.0)
     check_video_options(video_format, 8)

@@ -39,6 +39,7 @@ import math
 import numpy as np
 
 from .detect import find_candidates, find_plate_line
+from .contact import contact_heights, radius_correction
 from .link import Track, estimate_accel
 from .refine import N_FIT, OK, fit_disks
 from .rim import edge_sectors, rim_contrast
@@ -119,6 +120,14 @@ _BLUR_S_FRAC = 0.15
 #: with a linear ramp inside) finds the lit rim 0.07 px inside on all POV-Ray lights but
 #: 0.3 px on the own renders' bright side (0.0 on their dark rim), so it cannot set it either.
 _REFIT_EARLY = 15
+
+#: A shaded ball's held radius is checked against its bounces (:mod:`tracking.contact`): the
+#: centres' shift per pixel of held radius is measured on up to this many of its first
+#: frames fitted with rim sectors (and at least _SENS_MIN of them), each fitted with the
+#: radius held this far [px] either side of the anchor.
+_SENS_FRAMES = 6
+_SENS_MIN = 3
+_SENS_DR = 0.1
 
 #: A tracked ball's (warm-started) fit takes the pixels further than this [px] from
 #: its rim on a checkerboard only (:func:`tracking.refine.fit_disks`, ``thin_px``):
@@ -255,6 +264,7 @@ class DropTracker:
         self.n_scans = 0
         self.n_fallbacks = 0
         self.n_refits = 0
+        self.n_contact_fixes = 0
         #: index into each track's detections where its current flight starts
         self._flight: dict[int, int] = {}
         #: frames in a row in which each track's whole rim showed an edge (no sectors left out)
@@ -265,6 +275,12 @@ class DropTracker:
         self._rms_frac: dict[int, float] = {}
         #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
+        #: per track, per detection: was the fit on part of the rim (sectors)?
+        self._sec_used: dict[int, list] = {}
+        #: per shaded track: shift of its centre per pixel of held radius (sx, sy), see _SENS_FRAMES
+        self._r_sens: dict[int, tuple[float, float]] = {}
+        #: tracks whose held radius was checked against their bounces already
+        self._contact_done: set[int] = set()
 
     # -- helpers -------------------------------------------------------------
     def _edge_sectors(self, frame, x, y, r, model):
@@ -385,6 +401,7 @@ class DropTracker:
             t = Track(self._next)
             self._next += 1
             t.add(i, row[0], row[1], row[2])
+            self._sec_used[t.pid] = [False]  # this frame is fitted again (_refit_early) if shaded
             t.s = row[3] if self.refine else 0.7
             t.bg = float(row[4]) if self.refine else None
             t.model = m
@@ -501,8 +518,66 @@ class DropTracker:
             if row[9] != OK or self._below_plate(row[0], row[1], r) or math.hypot(row[0] - x, row[1] - y) > 0.25 * r:
                 continue  # keep the first fit; the next (earlier) frame starts from the last good shading
             t.x[j], t.y[j], t.r[j] = float(row[0]), float(row[1]), float(row[2])
+            self._sec_used[t.pid][j] = sec is not None
             par = p2[0]
             self.n_refits += 1
+        self._measure_sensitivity(t, frames)
+
+    def _measure_sensitivity(self, t, frames):
+        """Shift of a shaded track's fitted centre per pixel of held radius (see ``_SENS_FRAMES``),
+        from its latest stored frames fitted on rim sectors; none if too few were."""
+        r = t.radius
+        par = t.params
+        if par is None:
+            return
+        ds = []
+        for j in range(len(t.frames) - 1, -1, -1):
+            fr = frames.get(t.frames[j])
+            if fr is None or not self._sec_used[t.pid][j]:
+                continue
+            x, y = t.x[j], t.y[j]
+            sec = self._edge_sectors(fr, x, y, r, t.model)
+            if sec is None:
+                continue
+            cs = []
+            for dr in (-_SENS_DR, _SENS_DR):
+                o = self._fit(fr, np.array([[x, y, r + dr, t.s]]), 0.5 * r + 1.0, model=t.model,
+                              r_range=_TRACKED_R_RANGE, fix_radius=True, init=par[None, :].copy(),
+                              sectors=sec)[0]
+                if o[9] != OK:
+                    break
+                cs.append(o[:2])
+            if len(cs) == 2:
+                ds.append((cs[1] - cs[0]) / (2.0 * _SENS_DR))
+            if len(ds) >= _SENS_FRAMES:
+                break
+        if len(ds) >= _SENS_MIN:
+            d = np.median(np.array(ds), axis=0)
+            self._r_sens[t.pid] = (float(d[0]), float(d[1]))
+
+    def _check_radius_by_contact(self, t):
+        """Hold a shaded track's radius to what its bounces say and move its centres with it
+        (:mod:`tracking.contact`): only the detections fitted on rim sectors move."""
+        if t.pid in self._contact_done:
+            return
+        self._contact_done.add(t.pid)
+        sens = self._r_sens.get(t.pid)
+        if sens is None or self.plate is None or not self._accel_known or len(t.r) < 5:
+            return
+        r = t.radius
+        heights = contact_heights(t.frames, t.x, t.y, self.plate, self.accel, r)
+        d = radius_correction(heights, r, sens, self.plate)
+        if d is None:
+            return
+        used = self._sec_used.get(t.pid, [])
+        for j in range(len(t.frames)):
+            if j < len(used) and used[j]:
+                t.x[j] += d * sens[0]
+                t.y[j] += d * sens[1]
+            if abs(t.r[j] - r) < 1e-9:
+                t.r[j] = r + d
+        t._r_anchor = r + d
+        self.n_contact_fixes += 1
 
     # -- main loop -----------------------------------------------------------
     def step(self, frame: np.ndarray, i: int) -> None:
@@ -589,6 +664,7 @@ class DropTracker:
                 if row is not None:
                     # a streak's fitted radius is not the ball's: keep the known one
                     t.add(i, row[0], row[1], t.radius if shape[2] and len(t.r) >= 5 else row[2])
+                    self._sec_used.setdefault(t.pid, []).append(sec is not None)
                     if self.refine:
                         t.s = float(row[3])
                         t.bg = float(row[4])
@@ -630,6 +706,9 @@ class DropTracker:
     def tracks(self, min_length: int = 5) -> list[Track]:
         """Tracks after removing short ones and mirror images."""
         all_t = [t for t in self.finished + self.active if len(t.frames) >= min_length]
+        for t in all_t:
+            if t.model == "shaded" and self.refine:
+                self._check_radius_by_contact(t)
         if self.plate is not None:
             all_t = [t for t in all_t
                      if np.median(np.asarray(t.y) - _plate_y(self.plate, np.asarray(t.x))) < 0]

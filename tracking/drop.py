@@ -24,6 +24,10 @@ the light; if that partial fit fails, the whole rim is fitted.  A shaded ball's
 first frames (until its radius is anchored) are fitted again, backwards, once
 the track has settled, so that they are fitted as every later frame is: with
 the known radius and the shading carried over from the neighbouring frame.
+Holding that radius, taken from the first fits, leaves a shaded ball with a
+dark side some hundredths of a pixel off in radius and in centre; once the
+track is complete its bounces set both (:mod:`tracking.contact`: at the
+impact the centre is one radius from the plate line).
 
 The plate line is found in the first frame (:func:`tracking.detect.find_plate_line`);
 pixels below it never enter a fit, so the ball's mirror image in a polished
@@ -116,9 +120,13 @@ _BLUR_S_FRAC = 0.15
 #: by -0.03 to +0.12 px depending on the light (cold starts at the truth: level -0.03,
 #: 20 degrees +0.10; warm-started: +0.003 / +0.12), as the radius trades with the
 #: shading and with the fading rim where the lit side turns dark, so neither more of
-#: them nor warm-started ones give a better anchor; a per-direction edge fit (logistic
+#: them nor warm-started ones give a better anchor (tracked with the radius free all
+#: along: 20 / 80 degrees 10.13 / 10.08 px; band from 0.75 or 0.85 r, or sectors cut at
+#: 0.7 of the strongest rim: 10.07-10.36 px); a per-direction edge fit (logistic
 #: with a linear ramp inside) finds the lit rim 0.07 px inside on all POV-Ray lights but
 #: 0.3 px on the own renders' bright side (0.0 on their dark rim), so it cannot set it either.
+#: The bounces do (``_SENS_FRAMES``, :mod:`tracking.contact`): 20 / 80 degrees 9.977 /
+#: 10.003 px, centres 0.035 / 0.035 px rms.
 _REFIT_EARLY = 15
 
 #: A shaded ball's held radius is checked against its bounces (:mod:`tracking.contact`): the

@@ -4,7 +4,9 @@ The clips are ray-traced by POV-Ray (``data_samples.povray_drop``): a polished
 steel ball with highlights and environment reflection, a plate that mirrors it,
 anti-aliased edges, for a level camera and one tilted down so the plate's top
 face and the mirror image show, and with the key light at 20, 50 (default) and
-80 degrees of elevation. The physics and the truth are those of the
+80 degrees of elevation, and two clips held out while the radius check by the bounces
+(tracking/contact.py) was made: the key light at 45 and at 135 degrees (from the
+right), other seeds, a lower drop and a sideways launch, 201 frames each. The physics and the truth are those of the
 project's own renderer, the image formation is not. Per clip it prints and
 writes to benchmarks/results/track_unseen.json:
 

@@ -103,6 +103,36 @@ def test_partly_hidden_ball_fitted_on_its_crescent(rng):
     assert np.hypot(*(blind[:, :2] - truth).T).max() > 3 * err.max()
 
 
+def test_front_ball_owns_the_overlap_the_hidden_one_does_not(rng):
+    # ball 1 in front of ball 0, centres 0.8 r apart: each fit leaves out the other's disc,
+    # but inside its own disc the front ball shows itself (its model predicts those pixels)
+    # while the hidden ball's edge there is covered
+    truth = np.array([(60.0, 60.0), (69.6, 60.0)])
+    img = _render_model((120, 130), truth, [1.0, 1.0], 0.45, rng, 0.005)
+    tpl = build_template(PARAMS)
+    starts = truth + 0.7
+    out = fit_balls(img, starts, tpl, r_px=R, noise=0.005, front_k=2.5)
+    yy, xx = np.mgrid[0:120, 0:130]
+    lens = []
+    for i in (0, 1):
+        d = np.hypot(xx - out[i, 0], yy - out[i, 1])
+        d_other = np.hypot(xx - starts[1 - i, 0], yy - starts[1 - i, 1])
+        lens.append(int(((d >= 0.6 * R) & (d <= R - 1.0) & (d_other < R + 1.0)).sum()))
+    assert min(lens) > 60
+    assert out[1, COL["n_front"]] > 0.85 * lens[1]  # the front ball
+    assert out[0, COL["n_front"]] < 0.15 * lens[0]  # the hidden one
+    # not asked for: no count
+    assert np.all(fit_balls(img, starts, tpl, r_px=R, noise=0.005)[:, COL["n_front"]] == 0)
+    # only pixels that balls found otherwise claim: the front ball against the hidden one
+    # given as found, but not against another start
+    alone = fit_balls(img, starts[1:], tpl, r_px=R, noise=0.005, front_k=2.5, others=starts[:1],
+                      front_only_others=True)
+    assert alone[0, COL["n_front"]] > 0.85 * lens[1]
+    both = fit_balls(img, starts, tpl, r_px=R, noise=0.005, front_k=2.5, others=np.zeros((0, 2)),
+                     front_only_others=True)
+    assert np.all(both[:, COL["n_front"]] == 0)
+
+
 def test_neighbour_claims_its_pixels(rng):
     # two touching flat balls: each fit must keep out of the other's disc
     balls = np.array([(50.2, 50.0, 12.0), (74.6, 50.3, 12.0)])

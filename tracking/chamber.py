@@ -127,6 +127,11 @@ _GAIN_RANGE = (0.4, 2.5)
 #: weights): a ball mostly hidden behind others is not reported (its few pixels give a poor
 #: centre, and its detection is easily taken for the ball in front)
 _MIN_PIX_FRAC = 0.4
+#: ... counting as its own the pixels a neighbour claims inside its disc (less this margin
+#: [px], its blurred edge) where the fit predicts them to within this many times the noise:
+#: a ball in front of another shows itself there (:func:`tracking.chamber_fit._front_pixels`)
+_FRONT_IN = 1.0
+_FRONT_K = 2.5
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -208,6 +213,7 @@ class ChamberTracker:
         self.fast_rms_lim = None
         self._cold = None  # linear parameters (bg, gain, bx, by) a new ball's fit starts from
         self._scratch = None
+        self._scratch2 = None
         self.noise = 0.0
         self._outer = 2.5
         self._search_offset = np.zeros(2)
@@ -385,15 +391,17 @@ class ChamberTracker:
                     t.params = self._last_par[j]
 
     # -- fast path ------------------------------------------------------------
-    def _fit_fast(self, frame, starts, others=None, cold=True):
+    def _fit_fast(self, frame, starts, others=None, cold=True, front=True):
         from .chamber_fit import fit_balls
 
         if self._scratch is None or self._scratch.shape != frame.shape:
             self._scratch = np.empty(frame.shape, np.uint8)
+            self._scratch2 = np.empty(frame.shape, np.uint8)
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
-                         subsample=self.subsample, robust=self.robust,
-                         scratch=self._scratch)
+                         subsample=self.subsample, robust=self.robust, front_k=_FRONT_K if front else 0.0,
+                         front_in_px=_FRONT_IN, front_only_others=others is not None, scratch=self._scratch,
+                         scratch2=self._scratch2)
 
     def _good_fast(self, out):
         """Fits that found a ball: converged, a plausible gain, most of the pixels' spread explained."""
@@ -402,7 +410,7 @@ class ChamberTracker:
         good = (out[:, COL["status"]] == FAST_OK) & (out[:, COL["gain"]] > _GAIN_RANGE[0]) \
             & (out[:, COL["gain"]] < _GAIN_RANGE[1]) \
             & (out[:, COL["rms"]] < _MAX_RMS_SPREAD * out[:, COL["spread"]]) \
-            & (out[:, COL["n_pix"]] > _MIN_PIX_FRAC * self._band_pix)
+            & (out[:, COL["n_pix"]] + out[:, COL["n_front"]] > _MIN_PIX_FRAC * self._band_pix)
         if self.fast_rms_lim is not None:
             good &= out[:, COL["rms"]] < self.fast_rms_lim
         return good

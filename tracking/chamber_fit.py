@@ -35,7 +35,7 @@ from numba import njit
 from .refine import _eval as _disk_model
 
 #: Columns of the array returned by :func:`fit_balls`.
-FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status")
+FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status", "n_front")
 N_FAST = len(FAST_COLUMNS)
 #: Index of each column.
 COL = {name: k for k, name in enumerate(FAST_COLUMNS)}
@@ -239,6 +239,68 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
                 n += 1
             x += 1
     return n
+
+
+@njit(cache=True)
+def _front_pixels(img, scale, cnt, cnt_o, only_o, p, r_in, r_front, own_x, own_y, excl_r, sub, x0, y0, tab, half,
+                  inv_step, thr):
+    """Pixels of the band inside ``r_front`` of the fitted centre that a neighbour claims but the fit explains.
+
+    A ball in front of a neighbour covers the part of the neighbour's disc
+    that lies inside its own: those pixels show this ball, and the fitted
+    model (``p``) predicts them to within ``thr``.  A ball behind the
+    neighbour is hidden there: its edge, which the model puts inside
+    ``r_front``, is not seen.  Every ``sub``-th such pixel is tested; returns
+    how many pass, in pixels of the whole band.  ``only_o``: only pixels that
+    no other fitted ball claims, only balls found otherwise (``cnt_o``, their
+    claim counts).
+    """
+    h, w = img.shape
+    ri2 = r_in * r_in
+    rf2 = r_front * r_front
+    e2 = excl_r * excl_r
+    m = int(round(inv_step))
+    ix0, iy0, w00, w01, w10, w11 = _grid(half, inv_step, p[0], p[1])
+    nt = tab.shape[0]
+    cx = p[0]
+    cy = p[1]
+    n = 0
+    k = 0
+    y_lo = max(0, int(math.ceil(cy - r_front)))
+    y_hi = min(h - 1, int(math.floor(cy + r_front)))
+    for y in range(y_lo, y_hi + 1):
+        dy = y - cy
+        half_w = math.sqrt(max(rf2 - dy * dy, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half_w)))
+        x_hi = min(w - 1, int(math.floor(cx + half_w)))
+        oy = y - own_y
+        for x in range(x_lo, x_hi + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 > rf2 or d2 < ri2:
+                continue
+            c = cnt[y, x]
+            if c == 255:
+                continue
+            ox = x - own_x
+            if ox * ox + oy * oy < e2:
+                c -= 1
+            if c <= 0:
+                continue  # the fit's own pixel, not a neighbour's
+            if only_o and c != cnt_o[y, x]:
+                continue  # another new ball claims it
+            k += 1
+            if (k - 1) % sub != 0:
+                continue
+            ix = ix0 + m * x
+            iy = iy0 + m * y
+            tv = 0.0
+            if ix >= 0 and iy >= 0 and ix < nt - 1 and iy < nt - 1:
+                tv = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
+            e = img[y, x] * scale - (p[2] + p[4] * (x - x0) + p[5] * (y - y0) + p[3] * tv)
+            if abs(e) < thr:
+                n += 1
+    return n * sub
 
 
 @njit(cache=True)
@@ -487,7 +549,7 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
                      excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
-                     cnt, out):
+                     front_k, front_in, front_only_others, cnt, cnt_o, out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
     ``sub``: every ``sub``-th pixel of the band is fitted.
@@ -516,6 +578,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     claim_map(img.shape[0], img.shape[1], cur, excl_r, mask, use_mask, cnt)
     for j in range(others.shape[0]):
         _paint(cnt, others[j, 0], others[j, 1], excl_r, 1)
+    if front_k > 0.0 and front_only_others:
+        cnt_o[:, :] = 0
+        for j in range(others.shape[0]):
+            _paint(cnt_o, others[j, 0], others[j, 1], excl_r, 1)
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)
@@ -624,6 +690,11 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         out[i, 8] = sw * sub  # in pixels of the whole band
         out[i, 9] = total
         out[i, 10] = status
+        out[i, 11] = 0.0
+        if status == OK and front_k > 0.0:
+            sig = noise if noise > 0.0 else out[i, 6]
+            out[i, 11] = _front_pixels(img, scale, cnt, cnt_o, front_only_others, p, r_in, r - front_in, cur[i, 0], cur[i, 1], excl_r, sub,
+                                       xi, yi, tab, half, inv_step, front_k * sig)
         if status == OK:
             n_ok += 1
             if math.hypot(p[0] - cur[i, 0], p[1] - cur[i, 1]) > 0.25:
@@ -642,8 +713,9 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
               tol_px: float = 0.02, robust: bool = True, noise: float = 0.0,
               reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
-              others: np.ndarray | None = None,
-              scratch: np.ndarray | None = None) -> np.ndarray:
+              others: np.ndarray | None = None, front_k: float = 0.0, front_in_px: float = 1.0,
+              front_only_others: bool = False, scratch: np.ndarray | None = None,
+              scratch2: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
     Parameters
@@ -690,8 +762,20 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     others : ndarray, shape (m, 2), optional
         Centres [px] of balls found otherwise: not fitted, but their pixels
         are left out like a neighbour's.
-    scratch : ndarray of uint8, shape (H, W), optional
-        Reused for the claim map (saves an allocation per frame).
+    front_k : float
+        If > 0, column ``n_front`` counts the pixels inside ``r - front_in_px``
+        of the fitted centre that a neighbour claims (so the fit left them out)
+        and that the fitted model predicts to within ``front_k`` times
+        ``noise`` (or the fit's rms): what the ball shows of itself where it
+        lies in front of the neighbour.  0: not counted (column 0).
+    front_in_px : float
+        See ``front_k`` [px]: keeps the ball's own blurred edge, which a
+        neighbour behind changes, out of the count.
+    front_only_others : bool
+        Count for ``n_front`` only the pixels that ``others`` alone claim (not
+        the other starts: new balls do not vouch for each other).
+    scratch, scratch2 : ndarray of uint8, shape (H, W), optional
+        Reused for the claim maps (saves an allocation per frame).
 
     Returns
     -------
@@ -700,7 +784,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         background level at the start (scaled units), ``bx, by`` its gradient
         [per px], ``rms`` and ``spread`` in scaled units (weighted like the
         fit), ``n_pix`` the pixels' summed weights, ``status`` as the module's
-        codes.
+        codes, ``n_front`` as ``front_k`` says.
     """
     st = np.asarray(starts, dtype=np.float64)
     if st.ndim != 2 or st.shape[1] not in (2, 6):
@@ -721,13 +805,19 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
     if scratch is None or scratch.shape != frame.shape:
         scratch = np.empty(frame.shape, np.uint8)
+    only_o = bool(front_only_others) and front_k > 0
+    if not only_o:
+        scratch2 = _NO_MASK
+    elif scratch2 is None or scratch2.shape != frame.shape:
+        scratch2 = np.empty(frame.shape, np.uint8)
     shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
     cold_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(cold, dtype=np.bool_), (len(st),)))
     fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
-                     float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), scratch, out)
+                     float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), float(front_k),
+                     float(front_in_px), only_o, scratch, scratch2, out)
     return out
 
 

@@ -132,6 +132,26 @@ _MIN_PIX_FRAC = 0.4
 #: a ball in front of another shows itself there (:func:`tracking.chamber_fit._front_pixels`)
 _FRONT_IN = 1.0
 _FRONT_K = 2.5
+#: Shadows: where the clearest balls' highlight signature (:mod:`tracking.chamber_highlight`)
+#: is at least this fraction of their fitted level's magnitude, the balls have a highlight ...
+_HL_ACTIVE = 0.3
+#: ... and a fit needs this fraction of their median signature (a shadow on the far wall is
+#: a dark disc like the ball, with nothing in its middle)
+_HL_FRAC = 0.4
+#: The learned table needs this many balls in the first frame, and is taken if this many times
+#: as many of its candidates pass with it as with the model's.
+_LEARN_MIN = 20
+_LEARN_GAIN = 1.25
+#: ... and tried only if the model's table passes fewer than this share of the balls learned from.
+_LEARN_SKIP = 0.7
+#: With the learned table a fit may leave up to this many times the learning balls' median
+#: share of the pixels' spread (and at least ``_MAX_RMS_SPREAD``).
+_RMS_SPREAD_K = 1.6
+#: Rounds of learning and fitting the learning balls with what was learned.
+_LEARN_ROUNDS = 2
+#: With the learned table, a fit's highlight must be within this distance [px] of where the
+#: learning balls have it from their centres.
+_HL_TOL_PX = 1.0
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -186,11 +206,15 @@ class ChamberTracker:
         Fast path: new candidates start where the typical ball's image
         correlates best nearby (:mod:`tracking.chamber_snap`), and a failed
         fit of one or of a track seen once is tried again from such a start.
+    learn : bool
+        Fast path: in the first frame, try the table measured on the balls
+        found (:mod:`tracking.chamber_learn`) and keep it if it fits clearly
+        more of them than the model's.
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True):
+                 subsample=2, robust=True, snap=True, learn=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -221,6 +245,12 @@ class ChamberTracker:
         self._contrast = 0.0
         self.snap = bool(snap)
         self._timg = None
+        self._rms_spread = _MAX_RMS_SPREAD  # a fast fit must leave less than this share of the spread
+        self._arc = None  # the side of the balls where shadows fall, left out of the fits
+        self.learn = bool(learn)
+        self.learned = None  # the learned profile, if the tracker uses it
+        self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
+        self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -297,6 +327,7 @@ class ChamberTracker:
                                  return_params=True, s_max_px=1.2)
             ok = out[:, 9] == OK
             if ok.sum() >= 1:
+                ok = self._learn_highlight(frame, out, ok, r0)
                 if not given:
                     self.r = float(np.median(out[ok, 2]))
                 self.typical = np.median(par[ok], axis=0)
@@ -317,6 +348,73 @@ class ChamberTracker:
                 self._timg = template_image(self.template, self.r, self._outer)
         else:
             self.fast = False
+
+    def _learn_highlight(self, frame, out, ok, r0):
+        """Whether the typical ball has a highlight (then fits without one are shadows): ``ok`` less those.
+
+        The clearest balls' median signature (:mod:`tracking.chamber_highlight`)
+        against the magnitude of their fitted level: if it is at least
+        ``_HL_ACTIVE`` of it, a fit needs ``_HL_FRAC`` of the median signature
+        from now on, and the typical ball is taken from those balls alone.
+        """
+        from .chamber_highlight import highlight_signature
+
+        z = highlight_signature(frame, out[ok, :2], r0, scale=self.scale)
+        ref = float(np.nanmedian(z)) if np.isfinite(z).any() else 0.0
+        level = abs(float(np.median(out[ok, 5])))
+        if not ref > _HL_ACTIVE * level:
+            return ok
+        self._hl_min = _HL_FRAC * ref
+        lit = ok.copy()
+        lit[np.nonzero(ok)[0]] = z >= self._hl_min
+        return lit if lit.any() else ok
+
+    def _highlight_agrees(self, frame, xy, good, starts=None, out=None, others=None):
+        """``good`` less the fits whose highlight is not where it is on a ball (a fit slid onto a shadow).
+
+        With ``starts`` and ``out`` (the fits, ``xy`` their centres), such a fit
+        is first tried again from where the highlight puts the centre; one that
+        then agrees replaces its row of ``out`` and its start (in place).
+        """
+        if self._hl_off is None or not good.any():
+            return good
+        from .chamber_highlight import highlight_centroid
+
+        good = good.copy()
+        idx = np.nonzero(good)[0]
+        hc = highlight_centroid(frame, xy[idx], self.r, scale=self.scale)
+        bad = ~(np.hypot(*(hc - xy[idx] - self._hl_off).T) <= _HL_TOL_PX)
+        good[idx[bad]] = False
+        if out is None or not bad.any():
+            return good
+        fine = np.isfinite(hc[bad]).all(axis=1)
+        idx, centre = idx[bad][fine], hc[bad][fine] - self._hl_off
+        if len(idx) == 0:
+            return good
+        st = starts[idx].copy()
+        st[:, :2] = centre
+        st[:, 2:] = self._cold
+        oth = out[good, :2] if others is None else np.vstack([others, out[good, :2]])
+        again = self._fit_fast(frame, st, others=oth)
+        ok = self._good_fast(again)
+        hc2 = highlight_centroid(frame, again[:, :2], self.r, scale=self.scale)
+        ok &= np.hypot(*(hc2 - again[:, :2] - self._hl_off).T) <= _HL_TOL_PX
+        out[idx[ok]] = again[ok]
+        starts[idx[ok]] = st[ok]
+        good[idx[ok]] = True
+        return good
+
+    def _lit(self, frame, xy, good, starts=None, out=None, others=None):
+        """``good`` less the fits without the typical ball's highlight (shadows), where it has one."""
+        if self._hl_min is None or not good.any():
+            return good
+        from .chamber_highlight import highlight_signature
+
+        good = good.copy()
+        idx = np.nonzero(good)[0]
+        z = highlight_signature(frame, xy[idx], self.r, scale=self.scale)
+        good[idx[~(z >= self._hl_min)]] = False
+        return self._highlight_agrees(frame, xy, good, starts, out, others)
 
     def _inside(self, c, r):
         if self.drum is None or len(c) == 0:
@@ -400,7 +498,9 @@ class ChamberTracker:
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
                          subsample=self.subsample, robust=self.robust, front_k=_FRONT_K if front else 0.0,
-                         front_in_px=_FRONT_IN, front_only_others=others is not None, scratch=self._scratch,
+                         front_in_px=_FRONT_IN, front_only_others=others is not None, shadow_arc=self._arc,
+                         shadow_local=True, shadow_thr=0.5 * self._contrast,
+                         scratch=self._scratch,
                          scratch2=self._scratch2)
 
     def _good_fast(self, out):
@@ -409,7 +509,7 @@ class ChamberTracker:
 
         good = (out[:, COL["status"]] == FAST_OK) & (out[:, COL["gain"]] > _GAIN_RANGE[0]) \
             & (out[:, COL["gain"]] < _GAIN_RANGE[1]) \
-            & (out[:, COL["rms"]] < _MAX_RMS_SPREAD * out[:, COL["spread"]]) \
+            & (out[:, COL["rms"]] < self._rms_spread * out[:, COL["spread"]]) \
             & (out[:, COL["n_pix"]] + out[:, COL["n_front"]] > _MIN_PIX_FRAC * self._band_pix)
         if self.fast_rms_lim is not None:
             good &= out[:, COL["rms"]] < self.fast_rms_lim
@@ -443,6 +543,7 @@ class ChamberTracker:
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
                 good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
+            good = self._lit(frame, out[:, :2], good, starts, out)
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
         if self.fast_rms_lim is None:
@@ -466,15 +567,21 @@ class ChamberTracker:
                 good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
                                    np.vstack([found[:, :2], out[good][:, :2]]))
             good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
+            good = self._lit(frame, out[:, :2], good, starts, out, found[:, :2])
             found = np.vstack([found, out[good][:, cols]])
             rms = np.concatenate([rms, out[good, COL["rms"]]])
+        if self.fast_rms_lim is None and len(cand) and self.learn and self._try_learned(frame, starts, out):
+            # the table measured on this frame's balls describes them better: their fits again
+            good = self._lit(frame, out[:, :2], self._good_fast(out))  # (out refitted in place)
+            found = out[good][:, cols]
+            rms = out[good, COL["rms"]]
         if self.fast_rms_lim is None and len(rms):
             # the typical residual of the first frame's balls is the noise (the model fits);
             # with it known, the robust weights of the first frame are set again
             self.noise = float(np.median(rms))
             self.fast_rms_lim = 3.0 * self.noise
             out = self._fit_fast(frame, starts)
-            good = self._good_fast(out)
+            good = self._lit(frame, out[:, :2], self._good_fast(out))
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
             self._search_offset = self._calibrate_search(frame8, found[:, :2])
@@ -485,6 +592,94 @@ class ChamberTracker:
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+
+    def _try_learned(self, frame, starts, out):
+        """First frame: switch to the table learned from the balls found (:mod:`tracking.chamber_learn`)?
+
+        The balls the model's table fits with a plausible gain and enough pixels
+        (and the highlight, where the balls have one), whatever their residual,
+        give the polar profile; its table (and the side where shadows fall, left
+        out of every fit) replaces the model's if it lets at least
+        ``_LEARN_GAIN`` times as many of this frame's candidates pass.  Then
+        ``out`` holds the candidates' fits with it (in place) and True is returned.
+        """
+        from .chamber_fit import COL, OK as FAST_OK
+        from .chamber_learn import learn_profile, table_from_profile
+
+        ok = (out[:, COL["status"]] == FAST_OK) & (out[:, COL["gain"]] > _GAIN_RANGE[0]) \
+            & (out[:, COL["gain"]] < _GAIN_RANGE[1]) & (out[:, COL["n_pix"]] > _MIN_PIX_FRAC * self._band_pix)
+        ok = self._lit(frame, out[:, :2], ok)
+        if ok.sum() < _LEARN_MIN:
+            return False
+        n_model = int(self._lit(frame, out[:, :2], self._good_fast(out)).sum())
+        if n_model >= _LEARN_SKIP * ok.sum():
+            return False  # the model's table already fits most balls that look like one
+        others = np.where((out[:, COL["status"]] == FAST_OK)[:, None], out[:, :2], starts[:, :2])[~ok]
+        saved = (self.template, self.r, self._arc, self._cold, self._band_pix, self._contrast, self._timg)
+        xy = out[ok, :2]
+        contrast = self._contrast
+        rounds = _LEARN_ROUNDS
+        if self._hl_min is not None:
+            # the highlight sits at one offset from every ball's centre: consistent centres
+            # whatever the fits were drawn to (a shadow beside the ball), learned once
+            from .chamber_highlight import highlight_centroid
+
+            hc = highlight_centroid(frame, xy, self.r, scale=self.scale)
+            fine = np.isfinite(hc).all(axis=1)
+            if fine.sum() >= _LEARN_MIN:
+                off = np.median(hc[fine] - xy[fine], axis=0)
+                xy = hc[fine] - off
+                rounds = 1
+        for _ in range(rounds):
+            # learn, fit the learning balls with what was learned, learn again from those centres
+            learned = learn_profile(frame, xy, self.r, scale=self.scale, others=others)
+            if learned is None:
+                (self.template, self.r, self._arc, self._cold, self._band_pix, self._contrast, self._timg) = saved
+                return False
+            self.template = table_from_profile(learned)
+            self.r = learned["r_px"]
+            self._arc = learned["shadow_arc"]
+            self._cold = np.array([learned["background"], 1.0, 0.0, 0.0])
+            share = 1.0 if self._arc is None else 1.0 - self._arc[2] / math.pi
+            self._band_pix = share * math.pi * ((self.r + self._outer) ** 2 - (self.inner_frac * self.r) ** 2)
+            if rounds > 1:
+                st = np.column_stack([xy, np.repeat(self._cold[None, :], len(xy), axis=0)])
+                fit = self._fit_fast(frame, st)
+                moved = fit[:, COL["status"]] == FAST_OK
+                xy = np.where(moved[:, None], fit[:, :2], xy)
+        # the ball's contrast in the band (the measured table also has the highlight in the middle)
+        tab, half, step = self.template
+        g = -half + step * np.arange(tab.shape[0])
+        dist = np.hypot(g[None, :], g[:, None])
+        self._contrast = float(np.abs(tab[..., 0][(dist >= self.inner_frac * self.r) & (dist <= self.r)]).max()) \
+            or contrast
+        if self.snap:
+            from .chamber_snap import template_image
+
+            self._timg = template_image(self.template, self.r, self._outer)
+        st = starts.copy()
+        st[:, 2:] = self._cold
+        # the measured table describes the balls as well as it does the clip's typical one, which
+        # may be less well than the model does its own balls: the residual allowed follows the
+        # learning balls' (how much of the pixels' spread they leave, median)
+        fit = self._fit_fast(frame, np.column_stack([xy, np.repeat(self._cold[None, :], len(xy), axis=0)]))
+        conv = fit[:, COL["status"]] == FAST_OK
+        if conv.sum() >= _LEARN_MIN:
+            ratio = float(np.median(fit[conv, COL["rms"]] / np.maximum(fit[conv, COL["spread"]], 1e-12)))
+            self._rms_spread = max(_MAX_RMS_SPREAD, _RMS_SPREAD_K * ratio)
+        again = self._fit_fast(frame, st)
+        n_learned = int(self._lit(frame, again[:, :2], self._good_fast(again)).sum())
+        if n_learned < _LEARN_GAIN * max(n_model, 1):
+            (self.template, self.r, self._arc, self._cold, self._band_pix, self._contrast, self._timg) = saved
+            self._rms_spread = _MAX_RMS_SPREAD
+            return False
+        out[:] = again
+        starts[:] = st
+        self.learned = learned
+        if rounds == 1:
+            # where the highlight is from the learned centre (the edge circle's)
+            self._hl_off = off - learned["offset_px"]
+        return True
 
     def _usual_background(self, bg, ref):
         """New balls whose fitted background is like that of the balls found (the drum's far wall).

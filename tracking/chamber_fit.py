@@ -173,7 +173,7 @@ def _paint(cnt, cx, cy, rad, delta):
 
 
 @njit(cache=True)
-def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs, ys, vs):
+def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs, ys, vs, arc):
     """Every ``sub``-th pixel of the band ``r_in..r_out`` around (cx, cy) that no other ball claims.
 
     ``cnt`` counts the claims (see :func:`claim_map`); the ball's own claim, a
@@ -181,7 +181,15 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
     Pixels are taken row by row, left to right; each row skips the run of
     pixels that lie inside ``r_in`` by a margin of a pixel (they would fail the
     distance test anyway), and the ``sub``-th pixel is picked by a countdown.
+    ``arc = (ux, uy, c)``: pixels whose direction from the centre is within
+    ``acos(c)`` of the unit vector (ux, uy) are left out (the side where the
+    shadow falls; ``c > 1``: none).
     """
+    ux = arc[0]
+    uy = arc[1]
+    ac = arc[2]
+    use_arc = ac <= 1.0
+    ac2 = ac * ac
     h, w = img.shape
     ri2 = r_in * r_in
     ro2 = r_out * r_out
@@ -221,6 +229,11 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
             if c == 255:
                 x += 1
                 continue
+            if use_arc:
+                dot = dx * ux + dy * uy
+                if dot > 0.0 and dot * dot > ac2 * d2:
+                    x += 1
+                    continue
             ox = x - own_x
             if ox * ox + oy * oy < e2:
                 c -= 1
@@ -242,8 +255,57 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
 
 
 @njit(cache=True)
+def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half_cos, arc):
+    """The side of a ball where its shadow falls, from the ring ``r + 1 .. r + 3.5`` around it.
+
+    Unclaimed ring pixels darker than ``bg`` by more than ``thr`` are the
+    shadow's; if they are at least a tenth of the ring, ``arc`` becomes their
+    mean direction with ``half_cos`` (see :func:`_gather`), else no arc.
+    """
+    h, w = img.shape
+    ri = r + 1.0
+    ro = r + 3.5
+    ri2 = ri * ri
+    ro2 = ro * ro
+    e2 = excl_r * excl_r
+    sx = 0.0
+    sy = 0.0
+    n = 0
+    k = 0
+    for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+        dy = y - cy
+        oy = y - own_y
+        for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 < ri2 or d2 > ro2:
+                continue
+            c = cnt[y, x]
+            if c == 255:
+                continue
+            ox = x - own_x
+            if ox * ox + oy * oy < e2:
+                c -= 1
+            if c > 0:
+                continue
+            n += 1
+            if bg - img[y, x] * scale > thr:
+                k += 1
+                dd = math.sqrt(d2)
+                sx += dx / dd
+                sy += dy / dd
+    nrm = math.hypot(sx, sy)
+    if k < 0.1 * n or nrm <= 0.0:
+        arc[2] = 2.0
+        return
+    arc[0] = sx / nrm
+    arc[1] = sy / nrm
+    arc[2] = half_cos
+
+
+@njit(cache=True)
 def _front_pixels(img, scale, cnt, cnt_o, only_o, p, r_in, r_front, own_x, own_y, excl_r, sub, x0, y0, tab, half,
-                  inv_step, thr):
+                  inv_step, thr, arc):
     """Pixels of the band inside ``r_front`` of the fitted centre that a neighbour claims but the fit explains.
 
     A ball in front of a neighbour covers the part of the neighbour's disc
@@ -282,6 +344,10 @@ def _front_pixels(img, scale, cnt, cnt_o, only_o, p, r_in, r_front, own_x, own_y
             c = cnt[y, x]
             if c == 255:
                 continue
+            if arc[2] <= 1.0:
+                dot = dx * arc[0] + dy * arc[1]
+                if dot > 0.0 and dot * dot > arc[2] * arc[2] * d2:
+                    continue
             ox = x - own_x
             if ox * ox + oy * oy < e2:
                 c -= 1
@@ -549,7 +615,7 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
                      excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
-                     front_k, front_in, front_only_others, cnt, cnt_o, out):
+                     front_k, front_in, front_only_others, arc_all, arc_local, arc_thr, cnt, cnt_o, out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
     ``sub``: every ``sub``-th pixel of the band is fitted.
@@ -585,6 +651,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)
+    arc = arc_all.copy()
     n_ok = 0
     for i in range(nb):
         xi = starts[i, 0]
@@ -594,8 +661,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         status = OK
         total = 0
         res_ok = False  # res holds the residuals of every pixel at p
+        if arc_local and arc_all[2] <= 1.0:
+            _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr, arc_all[2], arc)
         # coarse (cold starts only): every other pixel of the band, until the centre settles
-        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
+        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
         if n < _MIN_PIX:
             status = TOO_FEW_PIXELS
         elif cold[i]:
@@ -612,7 +681,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             status = NO_BALL
         if status == OK and math.hypot(p[0] - xi, p[1] - yi) > reselect:
             # the band was taken around a start that was off: take it again around the estimate
-            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
+            if arc_local and arc_all[2] <= 1.0:
+                _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr,
+                             arc_all[2], arc)
+            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
             if n < _MIN_PIX:
                 status = TOO_FEW_PIXELS
             for t in range(n):
@@ -694,7 +766,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         if status == OK and front_k > 0.0:
             sig = noise if noise > 0.0 else out[i, 6]
             out[i, 11] = _front_pixels(img, scale, cnt, cnt_o, front_only_others, p, r_in, r - front_in, cur[i, 0], cur[i, 1], excl_r, sub,
-                                       xi, yi, tab, half, inv_step, front_k * sig)
+                                       xi, yi, tab, half, inv_step, front_k * sig, arc)
         if status == OK:
             n_ok += 1
             if math.hypot(p[0] - cur[i, 0], p[1] - cur[i, 1]) > 0.25:
@@ -714,7 +786,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               tol_px: float = 0.02, robust: bool = True, noise: float = 0.0,
               reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
               others: np.ndarray | None = None, front_k: float = 0.0, front_in_px: float = 1.0,
-              front_only_others: bool = False, scratch: np.ndarray | None = None,
+              front_only_others: bool = False, shadow_arc=None, shadow_local: bool = False,
+              shadow_thr: float = 0.0, scratch: np.ndarray | None = None,
               scratch2: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
@@ -774,6 +847,18 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     front_only_others : bool
         Count for ``n_front`` only the pixels that ``others`` alone claim (not
         the other starts: new balls do not vouch for each other).
+    shadow_arc : (ux, uy, half_angle_rad), optional
+        Leave out the band's pixels whose direction from the centre is within
+        ``half_angle_rad`` (at most pi / 2) of the unit vector ``(ux, uy)``: the
+        side of each ball where its shadow on the far wall falls (what the table
+        cannot describe, since the shadow's distance varies from ball to ball).
+    shadow_local : bool
+        With ``shadow_arc``: each ball's shadow side is where the ring just
+        outside it is darker than its background by more than ``shadow_thr``
+        (scaled units; a tenth of the ring at least, else nothing is left out);
+        only the half angle of ``shadow_arc`` is used (a light near the view
+        throws each ball's shadow away from the light's foot, in a direction
+        of its own).
     scratch, scratch2 : ndarray of uint8, shape (H, W), optional
         Reused for the claim maps (saves an allocation per frame).
 
@@ -810,6 +895,15 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         scratch2 = _NO_MASK
     elif scratch2 is None or scratch2.shape != frame.shape:
         scratch2 = np.empty(frame.shape, np.uint8)
+    if shadow_arc is None:
+        arc = np.array([1.0, 0.0, 2.0])
+    else:
+        ux, uy, ha = (float(v) for v in shadow_arc)
+        nrm = math.hypot(ux, uy)
+        if not (nrm > 0 and 0.0 <= ha <= math.pi / 2):
+            raise ValueError(f"shadow_arc={shadow_arc!r}: need a direction (ux, uy) != 0 and a half angle in "
+                             "0 .. pi/2 rad")
+        arc = np.array([ux / nrm, uy / nrm, math.cos(ha)])
     shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
     cold_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(cold, dtype=np.bool_), (len(st),)))
@@ -817,7 +911,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
                      float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), float(front_k),
-                     float(front_in_px), only_o, scratch, scratch2, out)
+                     float(front_in_px), only_o, arc, bool(shadow_local), float(shadow_thr), scratch, scratch2, out)
     return out
 
 

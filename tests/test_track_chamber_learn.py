@@ -1,0 +1,118 @@
+"""Chamber mode on front-lit steel: highlight, learned ball table, shadow side left out of the fit."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tracking.chamber_fit import COL, OK, fit_balls
+from tracking.chamber_highlight import highlight_centroid, highlight_signature
+from tracking.chamber_learn import learn_profile, table_from_profile
+
+R = 12.0
+HL_OFF = np.array([-1.0, -1.5])  # highlight from the centre [px]
+LIGHT = np.array([20.0, 20.0])  # the light's foot: shadows fall away from it
+
+
+def _steel(shape, centres, shadow_len, rng, noise=0.004, ss=4):
+    """Dark balls with limb darkening and a highlight, each with its shadow (a dark disc) beside it.
+
+    Supersampled ``ss`` x ``ss`` per pixel; a ball's shadow is offset ``shadow_len`` px away
+    from ``LIGHT``; balls are drawn over every shadow.
+    """
+    h, w = shape
+    g = (np.arange(ss) + 0.5) / ss - 0.5
+    yy, xx = np.mgrid[0:h, 0:w]
+    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
+    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    img = np.full(X.shape, 0.5)
+    for (cx, cy), L in zip(centres, shadow_len):
+        u = np.array([cx, cy]) - LIGHT
+        u /= np.hypot(*u)
+        sx, sy = cx + L * u[0], cy + L * u[1]
+        img[(X - sx) ** 2 + (Y - sy) ** 2 < R * R] = 0.07
+    for cx, cy in centres:
+        d = np.hypot(X - cx, Y - cy)
+        inside = d < R
+        level = 0.1 + 0.12 * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1))
+        img = np.where(inside, level, img)
+        spot = np.hypot(X - cx - HL_OFF[0], Y - cy - HL_OFF[1]) < 1.6
+        img = np.where(spot, 0.9, img)
+    img = img.mean(axis=2) + rng.normal(0, noise, (h, w))
+    return np.clip(img, 0, 1).astype(np.float32)
+
+
+def _scene(rng, n=20, shape=(300, 300)):
+    pts = []
+    while len(pts) < n:
+        p = rng.uniform(R + 8, shape[0] - R - 8, 2)
+        if all(np.hypot(*(p - q)) > 2.9 * R for q in pts):
+            pts.append(p)
+    pts = np.array(pts)
+    lens = rng.uniform(4.0, 9.0, n)
+    return pts, lens, _steel(shape, pts, lens, rng)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return _scene(np.random.default_rng(7))
+
+
+def test_highlight_tells_balls_from_shadows(scene):
+    pts, lens, img = scene
+    u = pts - LIGHT
+    u /= np.hypot(u[:, 0], u[:, 1])[:, None]
+    shadows = pts + (lens[:, None] + 2 * R) * u  # centres of the shadows' visible parts (beyond the ball)
+    z_ball = highlight_signature(img, pts, R)
+    z_shadow = highlight_signature(img, shadows, R)
+    assert np.nanmin(z_ball) > 0.5
+    assert np.nanmax(z_shadow) < 0.1
+    hc = highlight_centroid(img, pts + 1.5, R)
+    assert np.max(np.hypot(*(hc - pts - HL_OFF).T)) < 0.2
+
+
+def test_learned_profile_finds_radius_centre_and_shadow_side(scene):
+    pts, lens, img = scene
+    rng = np.random.default_rng(3)
+    bias = np.array([0.6, -0.4])
+    got = learn_profile(img, pts + bias + rng.normal(0, 0.15, pts.shape), R + 0.5)
+    assert got is not None
+    assert abs(got["r_px"] - R) < 0.2
+    assert np.hypot(*(got["offset_px"] + bias)) < 0.15  # the common offset taken back out
+    ux, uy, half = got["shadow_arc"]
+    mean_dir = np.arctan2(*(pts - LIGHT).mean(axis=0)[::-1])
+    assert abs((math.atan2(uy, ux) - mean_dir + math.pi) % (2 * math.pi) - math.pi) < math.radians(40)
+    assert 0 < half <= math.pi / 2
+    # no shadow, no side left out
+    flat = _steel(img.shape, pts, np.zeros(len(pts)), np.random.default_rng(4))
+    assert learn_profile(flat, pts, R)["shadow_arc"] is None
+
+
+def test_fit_leaves_each_balls_shadow_side_out(scene):
+    pts, lens, img = scene
+    got = learn_profile(img, pts, R)
+    tpl = table_from_profile(got)
+    tab = tpl[0]
+    g = -tpl[1] + tpl[2] * np.arange(tab.shape[0])
+    contrast = float(np.abs(tab[..., 0][(np.hypot(g[None], g[:, None]) > 0.6 * R)
+                                         & (np.hypot(g[None], g[:, None]) < R)]).max())
+    rng = np.random.default_rng(5)
+    starts = np.column_stack([pts + rng.uniform(-1.0, 1.0, pts.shape), np.full(len(pts), got["background"]),
+                              np.ones(len(pts)), np.zeros((len(pts), 2))])
+    kw = dict(r_px=got["r_px"], noise=0.004, outer_px=2.5)
+    side = fit_balls(img, starts, tpl, shadow_arc=got["shadow_arc"], shadow_local=True,
+                     shadow_thr=0.5 * contrast, **kw)
+    plain = fit_balls(img, starts, tpl, **kw)
+    assert np.all(side[:, COL["status"]] == OK)
+    e_side = np.hypot(*(side[:, :2] - pts).T)
+    e_plain = np.hypot(*(plain[:, :2] - pts).T)
+    assert np.sqrt(np.mean(e_side**2)) < 0.15
+    assert np.sqrt(np.mean(e_plain**2)) > 1.6 * np.sqrt(np.mean(e_side**2))
+
+
+def test_bad_arguments():
+    img = np.zeros((40, 40), np.float32)
+    with pytest.raises(ValueError, match="inner_frac"):
+        highlight_signature(img, np.zeros((1, 2)), 5.0, inner_frac=0.8, ring_frac=0.5)
+    with pytest.raises(ValueError, match="n_sectors"):
+        learn_profile(img, np.full((1, 2), 20.0), 5.0, n_sectors=4)

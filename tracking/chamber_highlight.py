@@ -1,0 +1,167 @@
+"""Chamber mode: the specular highlight that tells a front-lit ball from its shadow.
+
+A front-lit steel ball mirrors the light near the camera in a bright spot near
+its centre; the ball's shadow on the far wall is a disc of the same size and
+darkness, with a sharp edge but nothing inside.  The fitted band of
+:mod:`tracking.chamber_fit` leaves the middle of the disc out (the highlight is
+what its model does not describe), so both fit alike; the middle tells them
+apart.  The *signature* of a fit is the brightest sample within ``inner_frac``
+radii of its centre less the median of the ring from there to ``ring_frac``
+radii.  A backlit ball has no highlight (its signature is that of the noise,
+and so is every fit's), so the test is used only where the typical ball has a
+highlight (see :class:`tracking.chamber.ChamberTracker`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _signature_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring):
+    h, w = img.shape
+    ri2 = (inner_frac * r) ** 2
+    ro = ring_frac * r
+    ro2 = ro * ro
+    for i in range(xy.shape[0]):
+        cx = xy[i, 0]
+        cy = xy[i, 1]
+        best = -np.inf
+        n = 0
+        for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+            dy = y - cy
+            for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+                dx = x - cx
+                d2 = dx * dx + dy * dy
+                if d2 >= ro2:
+                    continue
+                v = img[y, x] * scale
+                if d2 < ri2:
+                    if v > best:
+                        best = v
+                elif n < ring.shape[0]:
+                    ring[n] = v
+                    n += 1
+        if n == 0 or best == -np.inf:
+            out[i] = np.nan
+        else:
+            out[i] = best - np.median(ring[:n])
+
+
+@njit(cache=True)
+def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring):
+    h, w = img.shape
+    ri2 = (inner_frac * r) ** 2
+    ro = ring_frac * r
+    ro2 = ro * ro
+    for i in range(xy.shape[0]):
+        cx = xy[i, 0]
+        cy = xy[i, 1]
+        out[i, 0] = np.nan
+        out[i, 1] = np.nan
+        best = -np.inf
+        bx = 0
+        by = 0
+        n = 0
+        for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+            dy = y - cy
+            for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+                dx = x - cx
+                d2 = dx * dx + dy * dy
+                if d2 >= ro2:
+                    continue
+                v = img[y, x] * scale
+                if d2 < ri2:
+                    if v > best:
+                        best = v
+                        bx = x
+                        by = y
+                elif n < ring.shape[0]:
+                    ring[n] = v
+                    n += 1
+        if n == 0 or best == -np.inf:
+            continue
+        half = 0.5 * (best + np.median(ring[:n]))
+        sw = 0.0
+        sx = 0.0
+        sy = 0.0
+        for y in range(max(0, by - reach), min(h - 1, by + reach) + 1):
+            for x in range(max(0, bx - reach), min(w - 1, bx + reach) + 1):
+                q = img[y, x] * scale - half
+                if q > 0.0:
+                    sw += q
+                    sx += q * x
+                    sy += q * y
+        if sw > 0.0:
+            out[i, 0] = sx / sw
+            out[i, 1] = sy / sw
+
+
+def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                       inner_frac: float = 0.45, ring_frac: float = 0.75, reach_px: int = 2) -> np.ndarray:
+    """Where the highlight is: the centroid of the brightest spot near each centre.
+
+    The brightest sample within ``inner_frac * r_px`` of the start and its
+    neighbours within ``reach_px`` (a square), weighted by how far they are
+    above half-way from the ring's median (as :func:`highlight_signature`) to
+    that sample.  With one light and an orthographic view the highlight sits
+    at the same offset from every ball's centre, whatever lies beside the ball
+    (its shadow, a neighbour): consistent centres to learn the ball's image
+    from (:mod:`tracking.chamber_learn`).
+
+    Returns
+    -------
+    ndarray, shape (n, 2)
+        Centroids [px] (nan where the disc is outside the frame).
+    """
+    if not 0.0 < inner_frac < ring_frac:
+        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    out = np.empty_like(xy)
+    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
+    _centroid_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px), out,
+                     ring)
+    return out
+
+
+def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                        inner_frac: float = 0.45, ring_frac: float = 0.75) -> np.ndarray:
+    """Brightest sample near each centre less the median of the ring around it.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), uint8, uint16 or float32
+    xy : ndarray, shape (n, 2)
+        Ball centres [px].
+    r_px : float
+        Ball radius [px].
+    scale : float
+        Multiplies sample values.
+    inner_frac, ring_frac : float
+        The middle reaches ``inner_frac * r_px``, the ring from there to
+        ``ring_frac * r_px`` (0 < inner_frac < ring_frac).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Signature in scaled sample units (nan where the disc is outside the frame).
+    """
+    if not 0.0 < inner_frac < ring_frac:
+        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
+    if not r_px > 0:
+        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    out = np.empty(len(xy))
+    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
+    _signature_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring)
+    return out
+
+
+__all__ = ["highlight_signature", "highlight_centroid"]

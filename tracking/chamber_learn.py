@@ -1,0 +1,314 @@
+"""Chamber mode: the typical ball's table learned from the clip's own balls.
+
+The table of :mod:`tracking.chamber_fit` is normally the disk model of
+:mod:`tracking.refine` fitted to a few isolated balls.  Ray-traced steel (a dark
+ball with a pin-point highlight, limb darkening, its shadow on the far wall
+beside it) is not what that model describes: the fitted radius grows into the
+shadow and the centres follow it.  Here the table is measured instead:
+
+1. every pixel within ``r + margin`` of a ball found in the frame (and no
+   nearer than ``r + 1`` px to another) is a sample of the ball's image at
+   its offset from the centre; binned by direction (``n_sectors`` sectors)
+   and distance (``bin_px``), the median of each bin is the polar profile (a
+   shadow falls on some balls' sides only, and a median does not see it);
+2. in each sector the edge is where the profile crosses half-way from the
+   ring inside (``0.6 .. 0.9 r``) to the ring outside (``r + 2 .. r + 3.5``);
+   sectors without contrast there (the shadow's side) are left out; a circle
+   ``e = R + dx cos t + dy sin t`` fitted to the edges gives the radius and
+   the offset of the centres used from the edge circle's centre, by which
+   every centre is moved, and the profile is measured again
+   (:func:`learn_profile` does both, ``rounds`` times);
+3. the table is the profile less the median outside level, interpolated to
+   the fine grid, with its gradient by finite differences
+   (:func:`table_from_profile`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others):
+    """Median profile (n_sec, n_bins) (nan where a bin has fewer than 3 samples) and the counts."""
+    from .chamber_fit import claim_map
+
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    xy = np.ascontiguousarray(xy, dtype=np.float64)
+    pts = np.ascontiguousarray(np.vstack([xy, others]) if len(others) else xy, dtype=np.float64)
+    cnt = np.empty(frame.shape, np.uint8)
+    claim_map(frame.shape[0], frame.shape[1], pts, float(r + 1.0), np.ones((1, 1), np.uint8), False, cnt)
+    cap = int(len(xy) * (2 * reach + 2) ** 2) + 16
+    sec = np.empty(cap, np.int64)
+    dbin = np.empty(cap, np.int64)
+    val = np.empty(cap)
+    n = _samples(frame, float(scale), xy, float(reach), float(r + 1.0), cnt, int(n_sec), float(bin_px), sec, dbin,
+                 val)
+    nb = int(math.ceil(reach / bin_px))
+    key = sec[:n] * nb + np.minimum(dbin[:n], nb - 1)
+    v = val[:n]
+    order = np.lexsort((v, key))
+    prof = np.full(n_sec * nb, np.nan)
+    cnt_b = np.zeros(n_sec * nb, np.int64)
+    _segment_medians(key[order], v[order], prof, cnt_b)
+    return prof.reshape(n_sec, nb), cnt_b.reshape(n_sec, nb)
+
+
+@njit(cache=True)
+def _segment_medians(key, v, prof, cnt):
+    """Median of each run of equal ``key`` in ``v`` (sorted by key, then value) into ``prof[key]``."""
+    n = key.shape[0]
+    a = 0
+    while a < n:
+        b = a
+        while b < n and key[b] == key[a]:
+            b += 1
+        m = b - a
+        cnt[key[a]] = m
+        if m >= 3:
+            prof[key[a]] = v[a + m // 2] if m % 2 == 1 else 0.5 * (v[a + m // 2 - 1] + v[a + m // 2])
+        a = b
+
+
+@njit(cache=True)
+def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, sec, dbin, val):
+    """Samples (sector, distance bin, value) within ``reach`` of every centre of ``xy`` that no other
+    centre's disc of ``excl_r`` covers (``cnt``: the claim counts of all centres); returns how many."""
+    h, w = img.shape
+    e2 = excl_r * excl_r
+    n = 0
+    cap = val.shape[0]
+    for i in range(xy.shape[0]):
+        cx = xy[i, 0]
+        cy = xy[i, 1]
+        for y in range(max(0, int(math.ceil(cy - reach))), min(h - 1, int(math.floor(cy + reach))) + 1):
+            dy = y - cy
+            for x in range(max(0, int(math.ceil(cx - reach))), min(w - 1, int(math.floor(cx + reach))) + 1):
+                dx = x - cx
+                d2 = dx * dx + dy * dy
+                if d2 >= reach * reach:
+                    continue
+                c = int(cnt[y, x])
+                if d2 < e2:
+                    c -= 1
+                if c > 0:
+                    continue
+                if n >= cap:
+                    return n
+                t = math.atan2(dy, dx)
+                sec[n] = int((t / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
+                dbin[n] = int(math.sqrt(d2) / bin_px)
+                val[n] = img[y, x] * scale
+                n += 1
+    return n
+
+
+def _edges(prof, r, bin_px):
+    """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level."""
+    n_sec, nb = prof.shape
+    d = (np.arange(nb) + 0.5) * bin_px
+    inner = (d >= 0.6 * r) & (d <= 0.9 * r)
+    outer = (d >= r + 2.0) & (d <= r + 3.5)
+    edge = np.full(n_sec, np.nan)
+    con = np.full(n_sec, np.nan)
+    out_lv = np.full(n_sec, np.nan)
+    for s in range(n_sec):
+        p = prof[s]
+        if np.isnan(p[inner]).all() or np.isnan(p[outer]).all():
+            continue
+        a, b = np.nanmedian(p[inner]), np.nanmedian(p[outer])
+        con[s] = a - b
+        out_lv[s] = b
+        half = 0.5 * (a + b)
+        # the crossing nearest the radius, searched from 0.8 r out to r + 2
+        lo, hi = np.searchsorted(d, 0.8 * r), np.searchsorted(d, r + 2.0)
+        q = p[lo:hi] - half
+        ok = ~np.isnan(q)
+        idx = np.flatnonzero(ok[:-1] & ok[1:] & (np.sign(q[:-1]) != np.sign(q[1:])))
+        if len(idx) == 0:
+            continue
+        k = idx[np.argmin(np.abs(d[lo + idx] - r))]
+        t = q[k] / (q[k] - q[k + 1])
+        edge[s] = d[lo + k] + t * bin_px
+    return edge, con, out_lv
+
+
+#: A sector's outside level may differ from the median of the sectors' by this fraction of the
+#: contrast, ...
+_OUT_TOL = 0.15
+#: ... and its edge from the fitted circle by this much [px] (else the worst is left out, and
+#: the circle fitted again).
+_EDGE_TOL_PX = 0.15
+
+
+def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                  others: np.ndarray | None = None, margin_px: float = 4.0, n_sectors: int = 16,
+                  bin_px: float = 0.1, rounds: int = 5, min_contrast_frac: float = 0.5):
+    """Polar median profile of the balls at ``xy``, re-centred on their edge circle.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    xy : ndarray, shape (n, 2)
+        Centres [px] of balls found in ``frame`` (a few tenths of a pixel to a
+        pixel off is fine: the edge circle corrects a common offset).
+    r_px : float
+        Radius estimate [px].
+    scale : float
+        Multiplies sample values.
+    others : ndarray, shape (m, 2), optional
+        Further centres [px] whose discs are left out of the samples.
+    margin_px : float
+        The profile reaches ``r_px + margin_px``.
+    n_sectors : int
+        Directions of the profile (>= 8).
+    bin_px : float
+        Distance bins [px].
+    rounds : int
+        Re-centrings on the edge circle.
+    min_contrast_frac : float
+        A sector's edge counts if its contrast has the sign of the median
+        contrast and at least this fraction of its magnitude.
+
+    Returns
+    -------
+    dict or None
+        ``profile`` (n_sectors, n_bins) [scaled units], ``bin_px``, ``r_px``
+        (the edge circle's radius), ``offset_px`` (total shift applied to the
+        centres), ``background`` (median outside level), ``sectors_used``,
+        ``shadow_arc`` (``(ux, uy, half_angle_rad)`` of the sectors whose outside
+        is not the far wall's usual level, half a sector wider on each side, or
+        None: the argument of :func:`tracking.chamber_fit.fit_balls`);
+        None when fewer than half the sectors show an edge.
+    """
+    if n_sectors < 8:
+        raise ValueError(f"n_sectors={n_sectors}: need at least 8")
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    oth = np.zeros((0, 2)) if others is None else np.asarray(others, dtype=np.float64).reshape(-1, 2)
+    r = float(r_px)
+    shift = np.zeros(2)
+    theta = (np.arange(n_sectors) + 0.5) * 2 * math.pi / n_sectors
+    prof = None
+    used = None
+    for _ in range(max(1, int(rounds))):
+        reach = r + margin_px
+        prof, _ = _profile(frame, xy + shift, r, scale, reach, n_sectors, bin_px, oth)
+        edge, con, out_lv = _edges(prof, r, bin_px)
+        good = ~np.isnan(edge) & ~np.isnan(con)
+        if good.sum() < n_sectors // 2:
+            return None
+        med = np.median(con[good])
+        # a sector whose outside is not the far wall's usual level (a shadow there, on some
+        # balls at some distance) has no clean edge
+        bg_all = np.median(out_lv[good])
+        good &= (np.sign(con) == np.sign(med)) & (np.abs(con) >= min_contrast_frac * abs(med)) \
+            & (np.abs(out_lv - bg_all) <= _OUT_TOL * abs(med))
+        if good.sum() < n_sectors // 2:
+            return None
+        while True:
+            # the circle through the edges; the worst sector goes while it is off by more than
+            # the tolerance (next to a shadow the edge is the shadow's)
+            A = np.column_stack([np.ones(good.sum()), np.cos(theta[good]), np.sin(theta[good])])
+            (R, dx, dy), *_ = np.linalg.lstsq(A, edge[good], rcond=None)
+            res = np.where(good, np.abs(edge - (R + dx * np.cos(theta) + dy * np.sin(theta))), -1.0)
+            worst = int(np.argmax(res))
+            if res[worst] <= _EDGE_TOL_PX or good.sum() <= n_sectors // 2:
+                break
+            good[worst] = False
+        shift += (dx, dy)
+        r = float(R)
+        used = good
+        if math.hypot(dx, dy) < 0.02:
+            break
+    reach = r + margin_px
+    prof, _ = _profile(frame, xy + shift, r, scale, reach, n_sectors, bin_px, oth)
+    nb = prof.shape[1]
+    d = (np.arange(nb) + 0.5) * bin_px
+    outer = (d >= r + 2.0) & (d <= r + 3.5)
+    bg = float(np.nanmedian(prof[used][:, outer]))
+    _, con, out_lv = _edges(prof, r, bin_px)
+    med = np.nanmedian(con[used])
+    shadow = ~np.isnan(out_lv) & (np.abs(out_lv - np.median(out_lv[used])) > _OUT_TOL * abs(med))
+    return {"profile": prof, "bin_px": float(bin_px), "r_px": r, "offset_px": shift, "background": bg,
+            "sectors_used": used, "shadow_arc": _arc(shadow, theta)}
+
+
+def _arc(shadow, theta):
+    """The longest circular run of ``shadow`` sectors as ``(ux, uy, half_angle_rad)`` (None: no run,
+    or one longer than half the circle)."""
+    m = len(shadow)
+    if not shadow.any() or shadow.all():
+        return None
+    # start the scan just after a sector without shadow, so no run wraps
+    k0 = int(np.flatnonzero(~shadow)[0]) + 1
+    best, run = [], []
+    for j in range(m):
+        s = (k0 + j) % m
+        if shadow[s]:
+            run.append(s)
+            if len(run) > len(best):
+                best = list(run)
+        else:
+            run = []
+    if len(best) > m // 2:
+        return None
+    ux, uy = np.cos(theta[best]).sum(), np.sin(theta[best]).sum()
+    half = min((len(best) / 2 + 0.5) * 2 * math.pi / m, math.pi / 2)
+    return float(ux), float(uy), float(half)
+
+
+def table_from_profile(learned: dict, *, margin_px: float = 4.0, step_px: float = 0.125):
+    """The fine table of :func:`tracking.chamber_fit.build_template` from a learned profile.
+
+    The profile less its background, smoothed a little (a bin along the
+    distance, neighbouring sectors), interpolated linearly in distance and
+    (circularly) in direction; nan bins take the sector's nearest value, then
+    the other sectors' median.  The gradient is the central difference on the
+    fine grid.
+
+    Returns
+    -------
+    (table, half_px, step_px)
+        As :func:`tracking.chamber_fit.build_template`.
+    """
+    prof = np.array(learned["profile"], dtype=np.float64) - learned["background"]
+    n_sec, nb = prof.shape
+    bin_px = learned["bin_px"]
+    # fill gaps: the median over the sectors at that distance, then 0 (outside)
+    col = np.nanmedian(np.where(np.isnan(prof).all(axis=0, keepdims=True), 0.0, prof), axis=0)
+    prof = np.where(np.isnan(prof), col[None, :], prof)
+    prof = np.nan_to_num(prof)
+    # smooth: [1 2 1] / 4 along distance and along direction (circular)
+    pd_ = np.pad(prof, ((0, 0), (1, 1)), mode="edge")
+    prof = 0.25 * pd_[:, :-2] + 0.5 * pd_[:, 1:-1] + 0.25 * pd_[:, 2:]
+    prof = 0.25 * np.roll(prof, 1, axis=0) + 0.5 * prof + 0.25 * np.roll(prof, -1, axis=0)
+    r = learned["r_px"]
+    half = float(math.ceil((r + margin_px) / step_px) * step_px)
+    n = int(round(2 * half / step_px)) + 1
+    g = -half + np.arange(n) * step_px
+    u, v = np.meshgrid(g, g)  # first index y
+    d = np.hypot(u, v)
+    t = np.arctan2(v, u)
+    fs = (t / (2 * math.pi) * n_sec - 0.5) % n_sec  # sector centres at (s + 0.5) 2 pi / n_sec
+    s0 = np.floor(fs).astype(int) % n_sec
+    s1 = (s0 + 1) % n_sec
+    a = fs - np.floor(fs)
+    fd = np.clip(d / bin_px - 0.5, 0, nb - 1)
+    d0 = np.floor(fd).astype(int)
+    d1 = np.minimum(d0 + 1, nb - 1)
+    b = fd - d0
+    val = ((1 - a) * ((1 - b) * prof[s0, d0] + b * prof[s0, d1])
+           + a * ((1 - b) * prof[s1, d0] + b * prof[s1, d1]))
+    val[d > (nb - 0.5) * bin_px] = 0.0
+    gy, gx = np.gradient(val, step_px)
+    tab = np.empty((n, n, 3), np.float32)
+    tab[..., 0] = val
+    tab[..., 1] = gx
+    tab[..., 2] = gy
+    return tab, half, float(step_px)
+
+
+__all__ = ["learn_profile", "table_from_profile"]

@@ -21,9 +21,17 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    candidate or of a track seen once (no velocity yet) that failed is tried
    once more from its start moved the same way;
 3. fits that failed, explain the pixels poorly, have an implausible gain or
-   too few pixels (a ball mostly hidden) are dropped, duplicates (two fits on
-   one ball) merged, and the rest linked by :class:`tracking.link.Linker`
+   too few pixels (a ball mostly hidden; a ball counts as its own the pixels
+   of a neighbour's disc inside its own that it explains: it lies in front)
+   are dropped, and so are fits without the highlight where the balls have
+   one (:mod:`tracking.chamber_highlight`: shadows on the far wall);
+   duplicates (two fits on one ball) are merged, and the rest linked by :class:`tracking.link.Linker`
    (optimal assignment with gating, gaps bridged for a few frames).
+
+Where the model's table fits the first frame's balls poorly (ray-traced
+steel: dark, a pin-point highlight, its shadow beside it), a table measured
+on those balls replaces it (:mod:`tracking.chamber_learn`), with the side
+where each ball's shadow falls left out of its fit.
 
 ``fast=False`` keeps the earlier path: Hough circles in every frame and the
 full disk fit of every candidate (about ten times slower).

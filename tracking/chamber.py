@@ -25,8 +25,9 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    of a neighbour's disc inside its own that it explains: it lies in front)
    are dropped, and so are fits without the highlight where the balls have
    one (:mod:`tracking.chamber_highlight`: shadows on the far wall);
-   duplicates (two fits on one ball) are merged, and the rest linked by :class:`tracking.link.Linker`
-   (optimal assignment with gating, gaps bridged for a few frames).
+   duplicates (two fits on one ball) are merged, and the rest linked by
+   :class:`tracking.link.Linker` (optimal assignment with gating, gaps
+   bridged for a few frames).
 
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured

@@ -12,10 +12,8 @@ shadow and the centres follow it.  Here the table is measured instead:
    and distance (``bin_px``), the median of each bin is the polar profile (a
    shadow falls on some balls' sides only, and a median does not see it);
 2. in each sector the edge is where the profile crosses half-way from the
-   ring inside (``0.6 .. 0.9 r``) to the far wall's level (the median of the
-   rings outside, ``r + 2 .. r + 3.5``); sectors without contrast there, or
-   whose outside is not the wall's level (the shadow's side), are left out,
-   and so are sectors off the circle by more than ``_EDGE_TOL_PX``; a circle
+   ring inside (``0.6 .. 0.9 r``) to the ring outside (``r + 2 .. r + 3.5``);
+   sectors without contrast there (the shadow's side) are left out; a circle
    ``e = R + dx cos t + dy sin t`` fitted to the edges gives the radius and
    the offset of the centres used from the edge circle's centre, by which
    every centre is moved, and the profile is measured again
@@ -108,13 +106,8 @@ def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, sec, dbin, val):
     return n
 
 
-def _edges(prof, r, bin_px, bg=None):
-    """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level.
-
-    The edge is where the profile crosses half-way from the inside level to the
-    outside level, the sector's own or ``bg`` (one for all: a sector partly in
-    a shadow would put its half-way level lower, and its edge further out).
-    """
+def _edges(prof, r, bin_px):
+    """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level."""
     n_sec, nb = prof.shape
     d = (np.arange(nb) + 0.5) * bin_px
     inner = (d >= 0.6 * r) & (d <= 0.9 * r)
@@ -129,7 +122,7 @@ def _edges(prof, r, bin_px, bg=None):
         a, b = np.nanmedian(p[inner]), np.nanmedian(p[outer])
         con[s] = a - b
         out_lv[s] = b
-        half = 0.5 * (a + (b if bg is None else bg))
+        half = 0.5 * (a + b)
         # the crossing nearest the radius, searched from 0.8 r out to r + 2
         lo, hi = np.searchsorted(d, 0.8 * r), np.searchsorted(d, r + 2.0)
         q = p[lo:hi] - half
@@ -213,10 +206,6 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
         bg_all = np.median(out_lv[good])
         good &= (np.sign(con) == np.sign(med)) & (np.abs(con) >= min_contrast_frac * abs(med)) \
             & (np.abs(out_lv - bg_all) <= _OUT_TOL * abs(med))
-        if good.sum() < n_sectors // 2:
-            return None
-        edge = _edges(prof, r, bin_px, bg=float(np.median(out_lv[good])))[0]
-        good &= ~np.isnan(edge)
         if good.sum() < n_sectors // 2:
             return None
         while True:

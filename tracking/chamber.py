@@ -507,7 +507,8 @@ class ChamberTracker:
         return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
                          subsample=self.subsample, robust=self.robust, front_k=_FRONT_K if front else 0.0,
-                         front_in_px=_FRONT_IN, front_only_others=others is not None, shadow_arc=self._arc,
+                         front_in_px=_FRONT_IN, front_only_others=others is not None,
+                         front_need_px=_MIN_PIX_FRAC * self._band_pix, shadow_arc=self._arc,
                          shadow_local=True, shadow_thr=0.5 * self._contrast,
                          scratch=self._scratch,
                          scratch2=self._scratch2)

@@ -615,7 +615,8 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
                      excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
-                     front_k, front_in, front_only_others, arc_all, arc_local, arc_thr, cnt, cnt_o, out):
+                     front_k, front_in, front_only_others, front_need, arc_all, arc_local, arc_thr, cnt, cnt_o,
+                     out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
     ``sub``: every ``sub``-th pixel of the band is fitted.
@@ -763,7 +764,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         out[i, 9] = total
         out[i, 10] = status
         out[i, 11] = 0.0
-        if status == OK and front_k > 0.0:
+        if status == OK and front_k > 0.0 and sw * sub <= front_need:
             sig = noise if noise > 0.0 else out[i, 6]
             out[i, 11] = _front_pixels(img, scale, cnt, cnt_o, front_only_others, p, r_in, r - front_in, cur[i, 0], cur[i, 1], excl_r, sub,
                                        xi, yi, tab, half, inv_step, front_k * sig, arc)
@@ -786,7 +787,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               tol_px: float = 0.02, robust: bool = True, noise: float = 0.0,
               reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
               others: np.ndarray | None = None, front_k: float = 0.0, front_in_px: float = 1.0,
-              front_only_others: bool = False, shadow_arc=None, shadow_local: bool = False,
+              front_only_others: bool = False, front_need_px: float = np.inf, shadow_arc=None,
+              shadow_local: bool = False,
               shadow_thr: float = 0.0, scratch: np.ndarray | None = None,
               scratch2: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
@@ -844,6 +846,10 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     front_in_px : float
         See ``front_k`` [px]: keeps the ball's own blurred edge, which a
         neighbour behind changes, out of the count.
+    front_need_px : float
+        ``n_front`` is counted only for fits with fewer pixels than this of
+        their own (``n_pix``; others get 0): where it can matter to a test of
+        ``n_pix + n_front`` against this number.
     front_only_others : bool
         Count for ``n_front`` only the pixels that ``others`` alone claim (not
         the other starts: new balls do not vouch for each other).
@@ -911,7 +917,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
                      float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), float(front_k),
-                     float(front_in_px), only_o, arc, bool(shadow_local), float(shadow_thr), scratch, scratch2, out)
+                     float(front_in_px), only_o, float(front_need_px), arc, bool(shadow_local), float(shadow_thr), scratch, scratch2, out)
     return out
 
 

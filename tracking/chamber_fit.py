@@ -35,7 +35,7 @@ from numba import njit
 from .refine import _eval as _disk_model
 
 #: Columns of the array returned by :func:`fit_balls`.
-FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status")
+FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status", "n_front")
 N_FAST = len(FAST_COLUMNS)
 #: Index of each column.
 COL = {name: k for k, name in enumerate(FAST_COLUMNS)}
@@ -173,7 +173,7 @@ def _paint(cnt, cx, cy, rad, delta):
 
 
 @njit(cache=True)
-def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs, ys, vs):
+def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs, ys, vs, arc):
     """Every ``sub``-th pixel of the band ``r_in..r_out`` around (cx, cy) that no other ball claims.
 
     ``cnt`` counts the claims (see :func:`claim_map`); the ball's own claim, a
@@ -181,7 +181,15 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
     Pixels are taken row by row, left to right; each row skips the run of
     pixels that lie inside ``r_in`` by a margin of a pixel (they would fail the
     distance test anyway), and the ``sub``-th pixel is picked by a countdown.
+    ``arc = (ux, uy, c)``: pixels whose direction from the centre is within
+    ``acos(c)`` of the unit vector (ux, uy) are left out (the side where the
+    shadow falls; ``c > 1``: none).
     """
+    ux = arc[0]
+    uy = arc[1]
+    ac = arc[2]
+    use_arc = ac <= 1.0
+    ac2 = ac * ac
     h, w = img.shape
     ri2 = r_in * r_in
     ro2 = r_out * r_out
@@ -221,6 +229,11 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
             if c == 255:
                 x += 1
                 continue
+            if use_arc:
+                dot = dx * ux + dy * uy
+                if dot > 0.0 and dot * dot > ac2 * d2:
+                    x += 1
+                    continue
             ox = x - own_x
             if ox * ox + oy * oy < e2:
                 c -= 1
@@ -239,6 +252,121 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
                 n += 1
             x += 1
     return n
+
+
+@njit(cache=True)
+def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half_cos, arc):
+    """The side of a ball where its shadow falls, from the ring ``r + 1 .. r + 3.5`` around it.
+
+    Unclaimed ring pixels darker than ``bg`` by more than ``thr`` are the
+    shadow's; if they are at least a tenth of the ring, ``arc`` becomes their
+    mean direction with ``half_cos`` (see :func:`_gather`), else no arc.
+    """
+    h, w = img.shape
+    ri = r + 1.0
+    ro = r + 3.5
+    ri2 = ri * ri
+    ro2 = ro * ro
+    e2 = excl_r * excl_r
+    sx = 0.0
+    sy = 0.0
+    n = 0
+    k = 0
+    for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+        dy = y - cy
+        oy = y - own_y
+        for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 < ri2 or d2 > ro2:
+                continue
+            c = cnt[y, x]
+            if c == 255:
+                continue
+            ox = x - own_x
+            if ox * ox + oy * oy < e2:
+                c -= 1
+            if c > 0:
+                continue
+            n += 1
+            if bg - img[y, x] * scale > thr:
+                k += 1
+                dd = math.sqrt(d2)
+                sx += dx / dd
+                sy += dy / dd
+    nrm = math.hypot(sx, sy)
+    if k < 0.1 * n or nrm <= 0.0:
+        arc[2] = 2.0
+        return
+    arc[0] = sx / nrm
+    arc[1] = sy / nrm
+    arc[2] = half_cos
+
+
+@njit(cache=True)
+def _front_pixels(img, scale, cnt, cnt_o, only_o, p, r_in, r_front, own_x, own_y, excl_r, sub, x0, y0, tab, half,
+                  inv_step, thr, arc):
+    """Pixels of the band inside ``r_front`` of the fitted centre that a neighbour claims but the fit explains.
+
+    A ball in front of a neighbour covers the part of the neighbour's disc
+    that lies inside its own: those pixels show this ball, and the fitted
+    model (``p``) predicts them to within ``thr``.  A ball behind the
+    neighbour is hidden there: its edge, which the model puts inside
+    ``r_front``, is not seen.  Every ``sub``-th such pixel is tested; returns
+    how many pass, in pixels of the whole band.  ``only_o``: only pixels that
+    no other fitted ball claims, only balls found otherwise (``cnt_o``, their
+    claim counts).
+    """
+    h, w = img.shape
+    ri2 = r_in * r_in
+    rf2 = r_front * r_front
+    e2 = excl_r * excl_r
+    m = int(round(inv_step))
+    ix0, iy0, w00, w01, w10, w11 = _grid(half, inv_step, p[0], p[1])
+    nt = tab.shape[0]
+    cx = p[0]
+    cy = p[1]
+    n = 0
+    k = 0
+    y_lo = max(0, int(math.ceil(cy - r_front)))
+    y_hi = min(h - 1, int(math.floor(cy + r_front)))
+    for y in range(y_lo, y_hi + 1):
+        dy = y - cy
+        half_w = math.sqrt(max(rf2 - dy * dy, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half_w)))
+        x_hi = min(w - 1, int(math.floor(cx + half_w)))
+        oy = y - own_y
+        for x in range(x_lo, x_hi + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 > rf2 or d2 < ri2:
+                continue
+            c = cnt[y, x]
+            if c == 255:
+                continue
+            if arc[2] <= 1.0:
+                dot = dx * arc[0] + dy * arc[1]
+                if dot > 0.0 and dot * dot > arc[2] * arc[2] * d2:
+                    continue
+            ox = x - own_x
+            if ox * ox + oy * oy < e2:
+                c -= 1
+            if c <= 0:
+                continue  # the fit's own pixel, not a neighbour's
+            if only_o and c != cnt_o[y, x]:
+                continue  # another new ball claims it
+            k += 1
+            if (k - 1) % sub != 0:
+                continue
+            ix = ix0 + m * x
+            iy = iy0 + m * y
+            tv = 0.0
+            if ix >= 0 and iy >= 0 and ix < nt - 1 and iy < nt - 1:
+                tv = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
+            e = img[y, x] * scale - (p[2] + p[4] * (x - x0) + p[5] * (y - y0) + p[3] * tv)
+            if abs(e) < thr:
+                n += 1
+    return n * sub
 
 
 @njit(cache=True)
@@ -487,7 +615,8 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 @njit(cache=True)
 def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
                      excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
-                     cnt, out):
+                     front_k, front_in, front_only_others, front_need, arc_all, arc_local, arc_thr, cnt, cnt_o,
+                     out):
     """Fit every ball ``starts[i] = (x, y, b, g, bx, by)`` in ``img``; write rows of ``out``.
 
     ``sub``: every ``sub``-th pixel of the band is fitted.
@@ -516,9 +645,14 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     claim_map(img.shape[0], img.shape[1], cur, excl_r, mask, use_mask, cnt)
     for j in range(others.shape[0]):
         _paint(cnt, others[j, 0], others[j, 1], excl_r, 1)
+    if front_k > 0.0 and front_only_others:
+        cnt_o[:, :] = 0
+        for j in range(others.shape[0]):
+            _paint(cnt_o, others[j, 0], others[j, 1], excl_r, 1)
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)
+    arc = arc_all.copy()
     n_ok = 0
     for i in range(nb):
         xi = starts[i, 0]
@@ -528,8 +662,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         status = OK
         total = 0
         res_ok = False  # res holds the residuals of every pixel at p
+        if arc_local and arc_all[2] <= 1.0:
+            _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr, arc_all[2], arc)
         # coarse (cold starts only): every other pixel of the band, until the centre settles
-        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
+        n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
         if n < _MIN_PIX:
             status = TOO_FEW_PIXELS
         elif cold[i]:
@@ -546,7 +682,10 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             status = NO_BALL
         if status == OK and math.hypot(p[0] - xi, p[1] - yi) > reselect:
             # the band was taken around a start that was off: take it again around the estimate
-            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs)
+            if arc_local and arc_all[2] <= 1.0:
+                _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr,
+                             arc_all[2], arc)
+            n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
             if n < _MIN_PIX:
                 status = TOO_FEW_PIXELS
             for t in range(n):
@@ -624,6 +763,11 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         out[i, 8] = sw * sub  # in pixels of the whole band
         out[i, 9] = total
         out[i, 10] = status
+        out[i, 11] = 0.0
+        if status == OK and front_k > 0.0 and sw * sub <= front_need:
+            sig = noise if noise > 0.0 else out[i, 6]
+            out[i, 11] = _front_pixels(img, scale, cnt, cnt_o, front_only_others, p, r_in, r - front_in, cur[i, 0], cur[i, 1], excl_r, sub,
+                                       xi, yi, tab, half, inv_step, front_k * sig, arc)
         if status == OK:
             n_ok += 1
             if math.hypot(p[0] - cur[i, 0], p[1] - cur[i, 1]) > 0.25:
@@ -642,8 +786,11 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               excl_margin_px: float = 1.0, max_iter: int = 6, max_shift_px: float | None = None,
               tol_px: float = 0.02, robust: bool = True, noise: float = 0.0,
               reselect_px: float = 1.5, cold: np.ndarray | bool = True, subsample: int = 1,
-              others: np.ndarray | None = None,
-              scratch: np.ndarray | None = None) -> np.ndarray:
+              others: np.ndarray | None = None, front_k: float = 0.0, front_in_px: float = 1.0,
+              front_only_others: bool = False, front_need_px: float = np.inf, shadow_arc=None,
+              shadow_local: bool = False,
+              shadow_thr: float = 0.0, scratch: np.ndarray | None = None,
+              scratch2: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
     Parameters
@@ -690,8 +837,36 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     others : ndarray, shape (m, 2), optional
         Centres [px] of balls found otherwise: not fitted, but their pixels
         are left out like a neighbour's.
-    scratch : ndarray of uint8, shape (H, W), optional
-        Reused for the claim map (saves an allocation per frame).
+    front_k : float
+        If > 0, column ``n_front`` counts the pixels inside ``r - front_in_px``
+        of the fitted centre that a neighbour claims (so the fit left them out)
+        and that the fitted model predicts to within ``front_k`` times
+        ``noise`` (or the fit's rms): what the ball shows of itself where it
+        lies in front of the neighbour.  0: not counted (column 0).
+    front_in_px : float
+        See ``front_k`` [px]: keeps the ball's own blurred edge, which a
+        neighbour behind changes, out of the count.
+    front_need_px : float
+        ``n_front`` is counted only for fits with fewer pixels than this of
+        their own (``n_pix``; others get 0): where it can matter to a test of
+        ``n_pix + n_front`` against this number.
+    front_only_others : bool
+        Count for ``n_front`` only the pixels that ``others`` alone claim (not
+        the other starts: new balls do not vouch for each other).
+    shadow_arc : (ux, uy, half_angle_rad), optional
+        Leave out the band's pixels whose direction from the centre is within
+        ``half_angle_rad`` (at most pi / 2) of the unit vector ``(ux, uy)``: the
+        side of each ball where its shadow on the far wall falls (what the table
+        cannot describe, since the shadow's distance varies from ball to ball).
+    shadow_local : bool
+        With ``shadow_arc``: each ball's shadow side is where the ring just
+        outside it is darker than its background by more than ``shadow_thr``
+        (scaled units; a tenth of the ring at least, else nothing is left out);
+        only the half angle of ``shadow_arc`` is used (a light near the view
+        throws each ball's shadow away from the light's foot, in a direction
+        of its own).
+    scratch, scratch2 : ndarray of uint8, shape (H, W), optional
+        Reused for the claim maps (saves an allocation per frame).
 
     Returns
     -------
@@ -700,7 +875,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         background level at the start (scaled units), ``bx, by`` its gradient
         [per px], ``rms`` and ``spread`` in scaled units (weighted like the
         fit), ``n_pix`` the pixels' summed weights, ``status`` as the module's
-        codes.
+        codes, ``n_front`` as ``front_k`` says.
     """
     st = np.asarray(starts, dtype=np.float64)
     if st.ndim != 2 or st.shape[1] not in (2, 6):
@@ -721,13 +896,28 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
     if scratch is None or scratch.shape != frame.shape:
         scratch = np.empty(frame.shape, np.uint8)
+    only_o = bool(front_only_others) and front_k > 0
+    if not only_o:
+        scratch2 = _NO_MASK
+    elif scratch2 is None or scratch2.shape != frame.shape:
+        scratch2 = np.empty(frame.shape, np.uint8)
+    if shadow_arc is None:
+        arc = np.array([1.0, 0.0, 2.0])
+    else:
+        ux, uy, ha = (float(v) for v in shadow_arc)
+        nrm = math.hypot(ux, uy)
+        if not (nrm > 0 and 0.0 <= ha <= math.pi / 2):
+            raise ValueError(f"shadow_arc={shadow_arc!r}: need a direction (ux, uy) != 0 and a half angle in "
+                             "0 .. pi/2 rad")
+        arc = np.array([ux / nrm, uy / nrm, math.cos(ha)])
     shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
     cold_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(cold, dtype=np.bool_), (len(st),)))
     fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
-                     float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), scratch, out)
+                     float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), float(front_k),
+                     float(front_in_px), only_o, float(front_need_px), arc, bool(shadow_local), float(shadow_thr), scratch, scratch2, out)
     return out
 
 

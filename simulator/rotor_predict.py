@@ -31,8 +31,10 @@ derivative cascade (the quadratic second derivative splits the first derivative 
 roots are bracketed), and the first piece with a sign change is refined by bisection. No closed form.
 
 Blades: cheap rejection first (the axial window where the ball is within reach of the blade's x range
-is exact, because axial motion is linear; then the first time the ball comes within the radius of the
-blade's tip corners plus R, again a quartic). Inside that window, conservative advancement (physics.md
+is exact, because axial motion is linear; then an angular sector test: a ball whose polar angle is
+farther from the blade's than the blade's angular half-width plus what the ball and the blade can turn
+through before ``t_hi`` cannot touch it (:func:`_sector_miss`); then the first time the ball comes within
+the radius of the blade's tip corners plus R, again a quartic). Inside that window, conservative advancement (physics.md
 3.5 steps 1-3, 5): at each point the gap ``h`` and its exact rate ``h'`` are known. The distance to a
 convex box is a convex function of the ball's blade-frame position ``q``, so along the flight
 ``h(t + d) >= h + h' d - A2 d**2 / 2`` with ``A2`` any bound on ``|q''|`` over the window,
@@ -47,6 +49,10 @@ with ``h <= H_TOL_REL * R`` and ``h' < 0`` is the earliest contact (step 4 of 3.
 overshooting root, is not needed). A touch within round-off that is not approaching may sink by
 ``H_TOL_REL * R / 2`` before the next look, and a floor step moves the blade relative to the ball by at
 most ``FLOOR_REL * R``; after ``MAX_ITER`` steps the search returns ``RECHECK``.
+
+The kernels that take arrays are compiled without reference counting (``_nrt=False``; they allocate
+nothing and every array they see is the caller's for the whole call): the atomic counts on their array
+arguments, at each of the per-blade calls, were half the time of a prediction.
 
 Numba's on-disk cache does not notice changes in functions called from another module: after
 editing this file, callers compiled with ``cache=True`` elsewhere must have their cache cleared.
@@ -240,7 +246,7 @@ def quartic_first_root(c4, c3, c2, c1, c0, lo, hi, logical):
     return -1.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _radial_quartic(r0, v0, g, rc):
     """Coefficients of y(t)^2 + z(t)^2 - rc^2 for the ball's flight (t from its local time)."""
     y0 = r0[1]
@@ -254,7 +260,7 @@ def _radial_quartic(r0, v0, g, rc):
 
 # --- hub ----------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out):
     """Earliest approaching contact of the ball with the hub cylinder on [t0, t_hi].
 
@@ -283,8 +289,8 @@ def predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out):
         return STATUS_NONE
     # cheap rejection: the ball cannot come that close to the axis within the horizon
     rc = hub_radius + radius
-    if (math.hypot(r0[1], r0[2]) - math.hypot(v0[1], v0[2]) * tau_hi - 0.5 * g * tau_hi * tau_hi
-            > rc * (1.0 + _MARGIN_REL)):
+    if (math.sqrt(r0[1] * r0[1] + r0[2] * r0[2]) - math.sqrt(v0[1] * v0[1] + v0[2] * v0[2]) * tau_hi
+            - 0.5 * g * tau_hi * tau_hi > rc * (1.0 + _MARGIN_REL) + _MARGIN_REL * radius):
         return STATUS_NONE
     c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, rc)
     tau = quartic_first_root(c4, c3, c2, c1, c0, 0.0, tau_hi, True)
@@ -310,8 +316,45 @@ def predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out):
 
 # --- one blade ----------------------------------------------------------------------------------
 
-@njit(cache=True)
-def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi):
+@njit(cache=True, _nrt=False)
+def _sector_miss(r0, v0, hi, radius, g, half_thickness, s_lo, phase0, aw):
+    """Whether the ball stays out of the blade's angular sector over [0, hi] (a cheap, exact rejection).
+
+    A contact needs the centre within the blade box grown by R along each blade axis: ``s >= s_lo - R``
+    and ``|w| <= h_b + R``. With ``s_lo > R`` that means a relative angle ``delta`` between the
+    centre's polar angle and the blade of ``|delta| <= asin((h_b + R) / rho) < pi / 2``. Over the
+    window the centre moves along a path of length at most ``L = |v_p| hi + g hi**2 / 2`` in the y-z
+    plane, so it stays at ``rho >= rho_min = rho0 - L`` and its polar angle changes by at most
+    ``L / rho_min``; the blade turns by at most ``aw hi``. Any contact therefore needs
+    ``|delta0| <= D = asin((h_b + R) / rho_min) + L / rho_min + aw hi``, and as
+    ``sin D <= (h_b + R) / rho_min + L / rho_min + aw hi = thr``, a start with ``s0 <= 0`` or
+    ``|w0| > thr rho0`` (blade-frame coordinates at the start) has none. Returns False (no claim)
+    whenever the bound cannot be used (``s_lo <= R``, ``rho_min <= h_b + R`` or ``thr >= 1``).
+    """
+    margin = _MARGIN_REL * radius
+    if s_lo - radius - margin <= 0.0:
+        return False
+    y0 = r0[1]
+    z0 = r0[2]
+    rho0 = math.sqrt(y0 * y0 + z0 * z0)
+    vp = math.sqrt(v0[1] * v0[1] + v0[2] * v0[2])
+    path = vp * hi + 0.5 * g * hi * hi
+    rho_min = rho0 - path
+    wb = half_thickness + radius + margin
+    if rho_min <= wb:
+        return False
+    thr = ((wb + path) / rho_min + aw * hi) * (1.0 + _MARGIN_REL) + _MARGIN_REL
+    if thr >= 1.0:
+        return False
+    c = math.cos(phase0)
+    sn = math.sin(phase0)
+    s0 = y0 * c + z0 * sn
+    w0 = -y0 * sn + z0 * c
+    return s0 <= 0.0 or abs(w0) > thr * rho0
+
+
+@njit(cache=True, _nrt=False)
+def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi, s_lo, phase0, aw):
     """Cheap rejection: the part of [0, tau_hi] where the ball can reach the blade, or (-1, -1)."""
     margin = _MARGIN_REL * radius
     # axial range: exact, x is linear in time
@@ -334,9 +377,12 @@ def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x
             return -1.0, -1.0
     # radial range: the ball must come within the tip corners' radius plus R
     reach = math.hypot(tip_radius, half_thickness) + radius + margin
-    rho0 = math.hypot(r0[1], r0[2])
-    vp = math.hypot(v0[1], v0[2])
-    if rho0 - vp * hi - 0.5 * g * hi * hi > reach:
+    rho0 = math.sqrt(r0[1] * r0[1] + r0[2] * r0[2])
+    vp = math.sqrt(v0[1] * v0[1] + v0[2] * v0[2])
+    if rho0 - vp * hi - 0.5 * g * hi * hi > reach * (1.0 + 1e-9):
+        return -1.0, -1.0
+    # angular range: the blade must come within reach of the ball's polar angle
+    if _sector_miss(r0, v0, hi, radius, g, half_thickness, s_lo, phase0, aw):
         return -1.0, -1.0
     c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, reach)
     entry = quartic_first_root(c4, c3, c2, c1, c0, lo, hi, False)
@@ -345,7 +391,7 @@ def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x
     return entry, hi
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _blade_gap(r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi,
                alpha, t_ramp, t0):
     """Gap h, its rate h', distance d, feature, blade-frame normal and local kinematics at tau."""
@@ -433,7 +479,79 @@ def _face_step(h, hd, feat, xb, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel, ha
     return min(_safe_step(h, hd, a2), wf)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
+def _blade_search(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius,
+                  tip_radius, x_lo, x_hi, alpha, t_ramp):
+    """:func:`predict_blade` with its results returned instead of written (no output array).
+
+    Returns
+    -------
+    status, t, feature, nx, ny, nz, cx, cy, cz, iters, searched
+        The status; the event time (s) of a hit, recheck or overlap; on a hit the feature code,
+        the lab normal and the contact point (m); the advancement steps spent and 1 if the blade
+        survived the cheap rejection (else 0).
+    """
+    tau_hi = t_hi - t0
+    if tau_hi < 0.0:
+        return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
+    phase0 = theta0 + rotor_angle(omega, alpha, t_ramp, t0)
+    phase0 -= 2.0 * math.pi * math.floor(phase0 / (2.0 * math.pi))
+    s_lo = blade_root_s(half_thickness, root_radius)
+    aw = max(abs(omega), abs(omega - alpha * t_ramp))  # the largest speed, at one end of the ramp
+    tau, tau_end = _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi, s_lo,
+                                 phase0, aw)
+    if tau < 0.0:
+        return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
+    h_tol = H_TOL_REL * radius
+    step_prev = 0.0
+    for it in range(MAX_ITER):
+        h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz, sb, wb = _blade_gap(
+            r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi,
+            alpha, t_ramp, t0)
+        if h < -0.5 * radius:
+            return STATUS_OVERLAP, t0 + tau, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, it + 1, 1
+        if h <= h_tol and hd < 0.0 and hd < -HD_TOL_REL * (
+                abs(v0[0]) + abs(v0[1]) + abs(v0[2] - g * tau) + aw * (abs(sb) + abs(wb))):
+            ny = ns * c - nw * sn
+            nz = ns * sn + nw * c
+            return (STATUS_HIT, t0 + tau, feat, nx, ny, nz, px - radius * nx, py - radius * ny, pz - radius * nz,
+                    it + 1, 1)
+        rem = tau_end - tau
+        if rem <= 0.0:
+            return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, it + 1, 1
+        # Bounds over the window [tau, tau + win]. The distance to a convex box is a convex
+        # function of the blade-frame position q, so h(tau + t) >= h + h' t - a2 t^2 / 2 with a2 any
+        # bound on |q''| (the curvature of the distance only helps); |q''| <= g + 2 Omega |v_p| +
+        # Omega^2 rho (+ |alpha| rho on a ramp) in the turning frame. Also |h'| <= v1 (the distance
+        # is 1-Lipschitz).
+        aa = abs(alpha) if t0 + tau < t_ramp else 0.0
+        vz = v0[2] - g * tau
+        vp = math.hypot(v0[1], vz)
+        vv = math.hypot(v0[0], vp)
+        rho = math.hypot(py, pz)
+        vrel = vv + aw * rho
+        win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
+        v1 = _v1_bound(vv, vp, rho, g, aw, win)
+        a2 = g + 2.0 * aw * (vp + g * win) + (aw * aw + aa) * (rho + vp * win + 0.5 * g * win * win)
+        # Touching within round-off and not approaching: allow the gap to fall by half the contact
+        # tolerance below min(h, 0) before looking again (a tangential touch otherwise stalls).
+        h_eff = h if h > h_tol else max(h, 0.0) + 0.5 * h_tol
+        step = min(_safe_step(h_eff, hd, a2), win)
+        if h > 0.0:
+            step = max(step, min(h / v1, win))
+        step = max(step, _face_step(h_eff, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
+                                    half_thickness, s_lo, tip_radius, x_lo, x_hi, aa))
+        floor = FLOOR_REL * radius / v1
+        if step < floor:
+            step = floor
+        tau += step
+        step_prev = step
+        if tau >= tau_end:
+            return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, it + 1, 1
+    return STATUS_RECHECK, t0 + tau, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, MAX_ITER, 1
+
+
+@njit(cache=True, _nrt=False)
 def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius,
                   tip_radius, x_lo, x_hi, out, alpha=0.0, t_ramp=0.0):
     """Earliest approaching contact of the ball with one turning blade on [t0, t_hi].
@@ -463,83 +581,27 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     int
         A :class:`Status` value.
     """
-    tau_hi = t_hi - t0
-    if tau_hi < 0.0:
-        return STATUS_NONE
-    tau, tau_end = _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi)
-    if tau < 0.0:
-        return STATUS_NONE
-    out[OUT_SEARCHED] += 1.0
-    phase0 = theta0 + rotor_angle(omega, alpha, t_ramp, t0)
-    phase0 -= 2.0 * math.pi * math.floor(phase0 / (2.0 * math.pi))
-    s_lo = blade_root_s(half_thickness, root_radius)
-    aw = max(abs(omega), abs(omega - alpha * t_ramp))  # the largest speed, at one end of the ramp
-    h_tol = H_TOL_REL * radius
-    step_prev = 0.0
-    for it in range(MAX_ITER):
-        h, hd, d, feat, nx, ns, nw, c, sn, px, py, pz, sb, wb = _blade_gap(
-            r0, v0, tau, g, omega, phase0, radius, half_thickness, s_lo, tip_radius, x_lo, x_hi,
-            alpha, t_ramp, t0)
-        if h < -0.5 * radius:
-            out[OUT_T] = t0 + tau
-            out[OUT_ITER] += it + 1
-            return STATUS_OVERLAP
-        if h <= h_tol and hd < 0.0 and hd < -HD_TOL_REL * (
-                abs(v0[0]) + abs(v0[1]) + abs(v0[2] - g * tau) + aw * (abs(sb) + abs(wb))):
-            ny = ns * c - nw * sn
-            nz = ns * sn + nw * c
-            out[OUT_T] = t0 + tau
-            out[OUT_FEATURE] = feat
-            out[OUT_N] = nx
-            out[OUT_N + 1] = ny
-            out[OUT_N + 2] = nz
-            out[OUT_C] = px - radius * nx
-            out[OUT_C + 1] = py - radius * ny
-            out[OUT_C + 2] = pz - radius * nz
-            out[OUT_ITER] += it + 1
-            return STATUS_HIT
-        rem = tau_end - tau
-        if rem <= 0.0:
-            out[OUT_ITER] += it + 1
-            return STATUS_NONE
-        # Bounds over the window [tau, tau + win]. The distance to a convex box is a convex
-        # function of the blade-frame position q, so h(tau + t) >= h + h' t - a2 t^2 / 2 with a2 any
-        # bound on |q''| (the curvature of the distance only helps); |q''| <= g + 2 Omega |v_p| +
-        # Omega^2 rho (+ |alpha| rho on a ramp) in the turning frame. Also |h'| <= v1 (the distance
-        # is 1-Lipschitz).
-        aa = abs(alpha) if t0 + tau < t_ramp else 0.0
-        vz = v0[2] - g * tau
-        vp = math.hypot(v0[1], vz)
-        vv = math.hypot(v0[0], vp)
-        rho = math.hypot(py, pz)
-        vrel = vv + aw * rho
-        win = min(rem, max(2.0 * step_prev, 2.0 * max(h, h_tol) / vrel))
-        v1 = _v1_bound(vv, vp, rho, g, aw, win)
-        a2 = g + 2.0 * aw * (vp + g * win) + (aw * aw + aa) * (rho + vp * win + 0.5 * g * win * win)
-        # Touching within round-off and not approaching: allow the gap to fall by half the contact
-        # tolerance below min(h, 0) before looking again (a tangential touch otherwise stalls).
-        h_eff = h if h > h_tol else max(h, 0.0) + 0.5 * h_tol
-        step = min(_safe_step(h_eff, hd, a2), win)
-        if h > 0.0:
-            step = max(step, min(h / v1, win))
-        step = max(step, _face_step(h_eff, hd, feat, px, sb, wb, c, sn, vv, vp, rho, g, aw, rem, vrel,
-                                    half_thickness, s_lo, tip_radius, x_lo, x_hi, aa))
-        floor = FLOOR_REL * radius / v1
-        if step < floor:
-            step = floor
-        tau += step
-        step_prev = step
-        if tau >= tau_end:
-            out[OUT_ITER] += it + 1
-            return STATUS_NONE
-    out[OUT_T] = t0 + tau
-    out[OUT_ITER] += MAX_ITER
-    return STATUS_RECHECK
+    st, t, feat, nx, ny, nz, cx, cy, cz, iters, searched = _blade_search(
+        r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi,
+        alpha, t_ramp)
+    out[OUT_ITER] += iters
+    out[OUT_SEARCHED] += searched
+    if st != STATUS_NONE:
+        out[OUT_T] = t
+    if st == STATUS_HIT:
+        out[OUT_FEATURE] = feat
+        out[OUT_N] = nx
+        out[OUT_N + 1] = ny
+        out[OUT_N + 2] = nz
+        out[OUT_C] = cx
+        out[OUT_C + 1] = cy
+        out[OUT_C + 2] = cz
+    return st
 
 
 # --- the whole rotor ----------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_thickness,
                   root_radius, tip_radius, x_lo, x_hi, out, alpha=0.0, t_ramp=0.0):
     """Earliest approaching contact of the ball with the hub or any blade on [t0, t_hi].
@@ -554,9 +616,8 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
         Ball radius (m), gravity (m/s^2, along -z), rotor speed about +x (rad/s), hub radius (m).
     theta0, half_thickness, root_radius, tip_radius, x_lo, x_hi : ndarray, (N,)
         The blades, as in :class:`~simulator.rotor_geometry.Rotor` (rad, m).
-    out : ndarray, (OUT_SIZE,) or (2 OUT_SIZE,)
+    out : ndarray, (OUT_SIZE,) or longer
         Result (see module docstring); ``out[OUT_ITER]`` and ``out[OUT_SEARCHED]`` are reset here.
-        With ``2 OUT_SIZE`` entries the second half is the per-blade scratch (no allocation).
     alpha, t_ramp : float
         Start-up ramp (rad/s^2, s), as in :func:`predict_blade`; ``omega`` is then the final speed.
 
@@ -580,30 +641,30 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
         return STATUS_NONE
     status = predict_hub(r0, v0, t0, t_hi, radius, g, hub_radius, out)
     t_best = out[OUT_T] if status == STATUS_HIT else t_hi
-    # per-blade scratch: the second half of ``out`` when the caller gave one (the engine does),
-    # so that the engine's prediction allocates nothing
-    if out.shape[0] >= 2 * OUT_SIZE:
-        tmp = out[OUT_SIZE:2 * OUT_SIZE]
-    else:
-        tmp = np.empty(OUT_SIZE)
     for k in range(theta0.shape[0]):
-        tmp[OUT_ITER] = 0.0
-        tmp[OUT_SEARCHED] = 0.0
-        st = predict_blade(r0, v0, t0, t_best, radius, g, omega, theta0[k], half_thickness[k],
-                           root_radius[k], tip_radius[k], x_lo[k], x_hi[k], tmp, alpha, t_ramp)
-        out[OUT_ITER] += tmp[OUT_ITER]
-        out[OUT_SEARCHED] += tmp[OUT_SEARCHED]
+        st, tk, feat, nx, ny, nz, cx, cy, cz, iters, searched = _blade_search(
+            r0, v0, t0, t_best, radius, g, omega, theta0[k], half_thickness[k], root_radius[k], tip_radius[k],
+            x_lo[k], x_hi[k], alpha, t_ramp)
+        out[OUT_ITER] += iters
+        out[OUT_SEARCHED] += searched
         if st == STATUS_NONE:
             continue
         if st == STATUS_OVERLAP:
-            out[OUT_T] = tmp[OUT_T]
+            out[OUT_T] = tk
             out[OUT_BLADE] = k
             return STATUS_OVERLAP
-        if tmp[OUT_T] < t_best or status == STATUS_NONE:
-            for j in range(OUT_ITER):
-                out[j] = tmp[j]
+        if tk < t_best or status == STATUS_NONE:
+            out[OUT_T] = tk
             out[OUT_BLADE] = k
-            t_best = tmp[OUT_T]
+            if st == STATUS_HIT:
+                out[OUT_FEATURE] = feat
+                out[OUT_N] = nx
+                out[OUT_N + 1] = ny
+                out[OUT_N + 2] = nz
+                out[OUT_C] = cx
+                out[OUT_C + 1] = cy
+                out[OUT_C + 2] = cz
+            t_best = tk
             status = st
     return status
 

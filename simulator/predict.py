@@ -287,6 +287,14 @@ def drum_time(y0, z0, vy, vz, g, rc, t_hi):
     c2 = -(vy * vy + vz * vz - g * z0)
     c3 = g * vz
     c4 = -0.25 * g * g
+    # second cheap rejection (a ball near the drum that does not fly outwards, most of a mill's bed):
+    # on [0, t_hi] the cubic and quartic terms are >= -(|c3| t_hi + |c4| t_hi^2) t^2, so the gap is
+    # at least the concave c0 + c1 t + m t^2, positive on the whole range when it is at both ends
+    if t_hi < INF:
+        m = min(c2, 0.0) - abs(c3) * t_hi - abs(c4) * t_hi * t_hi
+        floor = 2e-9 * rc * rc
+        if c0 > floor and c0 + (c1 + m * t_hi) * t_hi > floor:
+            return INF
     # a contact always exists before the centre could have fallen (or flown) across the drum
     if g > 0.0:
         t_max = (abs(vz) + np.sqrt(vz * vz + 4.0 * g * rc)) / g

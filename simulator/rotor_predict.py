@@ -353,36 +353,41 @@ def _sector_miss(r0, v0, hi, radius, g, half_thickness, s_lo, phase0, aw):
     return s0 <= 0.0 or abs(w0) > thr * rho0
 
 
-@njit(cache=True, _nrt=False)
-def _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi, s_lo, phase0, aw):
-    """Cheap rejection: the part of [0, tau_hi] where the ball can reach the blade, or (-1, -1)."""
+@njit(cache=True)
+def _axial_window(x0, vx, tau_hi, radius, x_lo, x_hi):
+    """Exact axial rejection: the part of [0, tau_hi] where the centre is within R of the blade's x range.
+
+    Returns (lo, hi); ``hi < lo`` when there is none.
+    """
     margin = _MARGIN_REL * radius
-    # axial range: exact, x is linear in time
-    x0 = r0[0]
-    vx = v0[0]
     a = x_lo - radius - margin
     b = x_hi + radius + margin
     if vx == 0.0:
         if x0 < a or x0 > b:
-            return -1.0, -1.0
-        lo, hi = 0.0, tau_hi
-    else:
-        t1 = (a - x0) / vx
-        t2 = (b - x0) / vx
-        if t1 > t2:
-            t1, t2 = t2, t1
-        lo = max(0.0, t1)
-        hi = min(tau_hi, t2)
-        if hi < lo:
-            return -1.0, -1.0
-    # radial range: the ball must come within the tip corners' radius plus R
-    reach = math.hypot(tip_radius, half_thickness) + radius + margin
+            return 0.0, -1.0
+        return 0.0, tau_hi
+    t1 = (a - x0) / vx
+    t2 = (b - x0) / vx
+    if t1 > t2:
+        t1, t2 = t2, t1
+    return max(0.0, t1), min(tau_hi, t2)
+
+
+@njit(cache=True, _nrt=False)
+def _blade_window(r0, v0, lo, hi, radius, g, half_thickness, tip_radius, s_lo, phase0, aw):
+    """Cheap rejection inside the axial window [lo, hi]: the part where the ball can reach the blade, or (-1, -1)."""
+    margin = _MARGIN_REL * radius
+    # radial range: the ball must come within the tip corners' radius plus R (first against the
+    # cheaper, larger tip + h_b)
     rho0 = math.sqrt(r0[1] * r0[1] + r0[2] * r0[2])
     vp = math.sqrt(v0[1] * v0[1] + v0[2] * v0[2])
-    if rho0 - vp * hi - 0.5 * g * hi * hi > reach * (1.0 + 1e-9):
+    if rho0 - vp * hi - 0.5 * g * hi * hi > (tip_radius + half_thickness + radius + margin) * (1.0 + 1e-9):
         return -1.0, -1.0
     # angular range: the blade must come within reach of the ball's polar angle
     if _sector_miss(r0, v0, hi, radius, g, half_thickness, s_lo, phase0, aw):
+        return -1.0, -1.0
+    reach = math.hypot(tip_radius, half_thickness) + radius + margin
+    if rho0 - vp * hi - 0.5 * g * hi * hi > reach * (1.0 + 1e-9):
         return -1.0, -1.0
     c4, c3, c2, c1, c0 = _radial_quartic(r0, v0, g, reach)
     entry = quartic_first_root(c4, c3, c2, c1, c0, lo, hi, False)
@@ -494,12 +499,15 @@ def _blade_search(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     tau_hi = t_hi - t0
     if tau_hi < 0.0:
         return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
+    # the exact axial rejection first: most blades of a staggered rotor are at another x
+    lo, hi = _axial_window(r0[0], v0[0], tau_hi, radius, x_lo, x_hi)
+    if hi < lo:
+        return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
     phase0 = theta0 + rotor_angle(omega, alpha, t_ramp, t0)
     phase0 -= 2.0 * math.pi * math.floor(phase0 / (2.0 * math.pi))
     s_lo = blade_root_s(half_thickness, root_radius)
     aw = max(abs(omega), abs(omega - alpha * t_ramp))  # the largest speed, at one end of the ramp
-    tau, tau_end = _blade_window(r0, v0, tau_hi, radius, g, half_thickness, tip_radius, x_lo, x_hi, s_lo,
-                                 phase0, aw)
+    tau, tau_end = _blade_window(r0, v0, lo, hi, radius, g, half_thickness, tip_radius, s_lo, phase0, aw)
     if tau < 0.0:
         return STATUS_NONE, 0.0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0
     h_tol = H_TOL_REL * radius

@@ -5,9 +5,15 @@ directions, rotor turning from t = 0) and is timed in ten equal slices of the si
 duration: collisions per wall second, events per wall second, wall seconds per simulated
 second and the share of ball-rotor collisions; at the end, the share of a full
 re-prediction's time spent searching the rotor. Collisions are also counted per CPU second of the process (a shared machine's load
-slows the wall clock more than the CPU clock). Writes benchmarks/results/sim_mill.json.
+slows the wall clock more than the CPU clock). Writes benchmarks/results/sim_mill.json (or ``--out``).
 
-    .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000]
+Two rates are reported per speed, labelled: ``collisions_per_cpu_s`` over the whole run (the figure a
+user sees for a run of that length from the shipped start) and ``collisions_per_cpu_s_second_half``
+over the second half of the simulated time only. The start is a transient (balls in free flight from
+equal speeds: more events per collision), so for a run of a second or more, the usual length of a
+study (``--duration 1``), the two agree more closely.
+
+    .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000] [--out sim_mill]
 """
 
 from __future__ import annotations
@@ -33,7 +39,7 @@ def run_one(rpm, balls, duration):
     rows = []
     step = duration / 10
     print(f"rpm {rpm:g}, {balls} balls")
-    print(f"{'t_s':>6} {'coll/s':>10} {'events/s':>10} {'wall s/sim s':>12} {'rotor %':>8}")
+    print(f"{'t_s':>6} {'coll/s':>10} {'coll/cpu s':>10} {'events/s':>10} {'wall s/sim s':>12} {'rotor %':>8}")
     for k in range(1, 11):
         c0 = int(cnt[:N_CONTACT].sum())
         r0 = int(cnt[int(Contact.BALL_ROTOR)])
@@ -48,9 +54,10 @@ def run_one(rpm, balls, duration):
         rot = int(cnt[int(Contact.BALL_ROTOR)]) - r0
         r = {"t_s": k * step, "collisions": c, "events": e, "rotor_collisions": rot, "wall_s": wall, "cpu_s": cpu,
              "collisions_per_s": c / wall if wall else None, "events_per_s": e / wall if wall else None,
+             "collisions_per_cpu_s": c / cpu if cpu else None,
              "wall_s_per_sim_s": wall / step}
         rows.append(r)
-        print(f"{r['t_s']:>6.3f} {c / max(wall, 1e-9):>10.3g} {e / max(wall, 1e-9):>10.3g} {wall / step:>12.3g} "
+        print(f"{r['t_s']:>6.3f} {c / max(wall, 1e-9):>10.3g} {c / max(cpu, 1e-9):>10.3g} {e / max(wall, 1e-9):>10.3g} {wall / step:>12.3g} "
               f"{100.0 * rot / max(c, 1):>8.1f}", flush=True)
     total_wall = sum(r["wall_s"] for r in rows)
     total_cpu = sum(r["cpu_s"] for r in rows)
@@ -62,6 +69,8 @@ def run_one(rpm, balls, duration):
         "collisions_per_s": int(cnt[:N_CONTACT].sum()) / total_wall, "events_per_s": int(cnt[N_EVENTS]) / total_wall,
         "wall_s_per_sim_s": total_wall / duration,
         "max_overlap_m": float(system.rec.led[N_CONTACT + 3]),
+        "collisions_per_cpu_s_second_half": sum(r["collisions"] for r in rows[5:]) / sum(r["cpu_s"] for r in rows[5:]),
+        "events_per_collision": int(cnt[N_EVENTS]) / max(int(cnt[:N_CONTACT].sum()), 1),
     }
     total["rotor_prediction_share"] = rotor_share(system)
     print("total:", json.dumps(total), flush=True)
@@ -97,12 +106,13 @@ def main(argv=None):
     ap.add_argument("--rpm", type=float, nargs="+", default=[1300.0], help="rotor speeds, rpm")
     ap.add_argument("--balls", type=int, default=5000)
     ap.add_argument("--duration", type=float, default=0.2, help="simulated seconds per speed")
+    ap.add_argument("--out", default="sim_mill", help="name of the results file (benchmarks/results/<out>.json)")
     args = ap.parse_args(argv)
     from simulator.driver import warm_up
 
     warm_up()
     runs = [run_one(rpm, args.balls, args.duration) for rpm in args.rpm]
-    write_result("sim_mill", {"balls": args.balls, "duration_s": args.duration, "runs": runs})
+    write_result(args.out, {"balls": args.balls, "duration_s": args.duration, "runs": runs})
 
 
 if __name__ == "__main__":

@@ -49,6 +49,7 @@ from .result import RenderResult, progress_bar
 
 TRUTH_SCHEMA = "ballmill.truth/1"
 POV_LOOKS = ("frontlit", "backlit", "flat")
+FILL_SIDES = ("right", "left")
 
 
 def povray_available() -> bool:
@@ -57,7 +58,8 @@ def povray_available() -> bool:
 
 
 def _scene_text(look: str, R: float, xs: np.ndarray, ys: np.ndarray, W: int, H: int, S: float,
-                yc: float, tilt: float, light_deg: float) -> str:
+                yc: float, tilt: float, light_deg: float, fill_side: str = "right",
+                plate_reflected: bool = True) -> str:
     """POV-Ray scene for the whole clip; frame ``k`` puts the ball at ``(xs[k], ys[k], 0)`` m."""
     ca, sa = math.cos(tilt), math.sin(tilt)
     # camera: looks along (0, -sin, cos) at the point (0, yc, 0); up (0, cos, sin)
@@ -95,13 +97,13 @@ plane {{ z, 0.12 pigment {{ rgb 1 }} finish {{ ambient 1 diffuse 0 }} }}
     if look == "frontlit":
         world = f"""
 light_source {{ <{-0.6 * lx:.4f}, {0.6 * ly:.4f}, -0.8> color rgb <1.0, 0.98, 0.95> * 2.2 }}
-light_source {{ <0.5, 0.3, -0.9> color rgb 0.25 shadowless }}
+light_source {{ <{0.5 if fill_side == "right" else -0.5}, 0.3, -0.9> color rgb 0.25 shadowless }}
 // dark lab behind: a matt wall with a faint vertical gradient
 plane {{ z, 0.12 pigment {{ gradient y color_map {{ [0 rgb 0.05] [1 rgb 0.12] }} scale 0.5 translate -0.1 * y }}
         finish {{ ambient 0.6 diffuse 0.2 }} }}
 // polished steel plate, its top face at y = 0
 box {{ <-1, -0.03, -0.1>, <1, 0, 0.12>
-       pigment {{ rgb 0.35 }} finish {{ ambient 0.15 diffuse 0.4 specular 0.3 reflection 0.35 }} }}
+       pigment {{ rgb 0.35 }} finish {{ ambient 0.15 diffuse 0.4 specular 0.3 reflection 0.35 }}{"" if plate_reflected else " no_reflection"} }}
 // something bright for the ball to mirror: a window above and behind the camera
 box {{ <-0.3, 0.25, -1.5>, <0.3, 0.6, -1.45> pigment {{ rgb 1 }} finish {{ ambient 1.5 diffuse 0 }} }}
 """
@@ -122,6 +124,7 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
                        drop_height_m: float = 0.05, vx_mps: float = 0.0, law="constant",
                        e_n: float = 0.8, g_mps2: float = 9.81, duration_s: float = 0.3,
                        look: str = "frontlit", tilt_deg: float = 1.5, light_deg: float = 50.0,
+                       fill_side: str = "right", plate_reflected: bool = True,
                        antialias: float = 0.05, noise_sigma: float = 0.006,
                        video_format: str = "png", seed: int = 0, force: bool = False,
                        progress: bool | None = None) -> RenderResult:
@@ -160,6 +163,14 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
     light_deg : float
         Elevation of the key light seen from the ball (deg, 0..180), front-lit only: from the
         camera's left at 0, overhead at 90, from the right past 90.
+    fill_side : {"right", "left"}
+        Side of the weak fill light (a tenth of the key's strength, shadowless), front-lit
+        only.  "right" (the default) is opposite a key light below 90 degrees and on the
+        same side as one past 90; "left" mirrors it.
+    plate_reflected : bool
+        Whether the ball mirrors the plate (front-lit only; the plate is always seen directly
+        and mirrors the ball).  False takes the plate out of the ball's reflections: the lower
+        limb then mirrors the wall only, whatever the ball's height above the plate.
     antialias : float
         POV-Ray's adaptive anti-aliasing threshold (0 < a <= 1; smaller is finer).
     noise_sigma : float
@@ -182,6 +193,7 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
         drop_height_m=drop_height_m, vx_mps=vx_mps, e_n=e_n, g_mps2=g_mps2, max_px=4096)
     dur = checks.positive("duration_s", duration_s, "s")
     checks.choice("look", look, POV_LOOKS)
+    checks.choice("fill_side", fill_side, FILL_SIDES)
     tilt_d = checks.number("tilt_deg", tilt_deg, lo=0.0, hi=10.0, unit="deg")
     light_d = checks.number("light_deg", light_deg, lo=0.0, hi=180.0, unit="deg")
     aa = checks.number("antialias", antialias, lo=1e-4, hi=1.0)
@@ -214,7 +226,7 @@ def render_povray_drop(out_dir, *, radius_m: float = 0.0025, px_per_m: float = 4
     y_px = plate_y_px - Y * sv
     # the view's centre row maps to this height in the ball's plane (see the module notes)
     yc = (plate_y_px - (H - 1) / 2.0) / sv
-    text = _scene_text(look, R, X, Y, W, H, S, yc, tilt, light_d)
+    text = _scene_text(look, R, X, Y, W, H, S, yc, tilt, light_d, fill_side, bool(plate_reflected))
 
     rng = np.random.default_rng(seed)
     with staged_dir(out) as tmp:

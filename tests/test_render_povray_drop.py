@@ -54,8 +54,25 @@ def test_flat_disc_lands_on_the_truth(tmp_path, tilt_deg):
     ("tilt_deg", 30.0, "tilt_deg"),
     ("antialias", 0.0, "antialias"),
     ("radius_m", -1.0, "radius_m"),
+    ("fill_side", "top", "fill_side"),
 ])
 def test_bad_options_are_named(tmp_path, opt, value, needle):
     with pytest.raises(ValueError, match=needle):
         render_povray_drop(tmp_path / "r", **{opt: value})
     assert not (tmp_path / "r").exists()
+
+
+def test_fill_side_and_plate_reflection_change_only_their_object():
+    """``fill_side="left"`` mirrors the fill light and ``plate_reflected=False`` hides the plate
+    from reflections, nothing else; the default scene is unchanged."""
+    from data_samples.povray_drop import _scene_text
+
+    xs, ys = np.array([0.0, 0.001]), np.array([0.05, 0.049])
+    args = ("frontlit", 0.0025, xs, ys, 320, 640, 4000.0, 0.06, 0.0, 135.0)
+    right, left = _scene_text(*args), _scene_text(*args, fill_side="left")
+    assert "light_source { <0.5, 0.3, -0.9> color rgb 0.25 shadowless }" in right
+    assert _scene_text(*args, fill_side="right") == right
+    assert left == right.replace("<0.5, 0.3, -0.9>", "<-0.5, 0.3, -0.9>") != right
+    plate = "reflection 0.35 }"
+    assert right.count(plate) == 1
+    assert _scene_text(*args, plate_reflected=False) == right.replace(plate, plate + " no_reflection")

@@ -82,12 +82,14 @@ from restitution.curves import curve_value
 from restitution.models import ModelId
 from simulator import cells as _cells
 from simulator import queue as _queue
+from simulator.prefetch import prefetch_event
 from simulator.kinds import (
     C_BALL_BALL,
     F_HAS_SPIN,
     F_HIST,
     F_LOG,
     F_PARTIAL,
+    F_PREFETCH,
     K_BALL,
     K_CELL,
     K_NONE,
@@ -1253,6 +1255,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
         done += 1
         rec.cnt[N_EVENTS] += 1
         kind = s.ev_kind[i]
+        if rec.flg[F_PREFETCH]:
+            prefetch_event(b, gr, s, rec.flg[F_PREFETCH], rec.flg[F_PARTIAL] != 0, i, kind)
         nt = 1
         pax = -1
         pdir = 0

@@ -88,7 +88,8 @@ F_HAS_SPIN = 0
 F_HIST = 1  #: impact-velocity histograms on
 F_LOG = 2  #: event log on
 F_PARTIAL = 3  #: partial re-prediction after a cell crossing allowed (no gravity)
-N_FLG = 4
+F_PREFETCH = 4  #: bits: 1 = prefetch the next event's rows, 2 = this event's coming misses (``simulator.prefetch``)
+N_FLG = 5
 
 # ---- float ledger ``led``: dissipated per contact type first, then:
 L_REST = N_CONTACT  #: kinetic energy removed when balls are put to rest, J

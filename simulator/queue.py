@@ -142,3 +142,53 @@ def update_rows(rows_t, rows_w, i, t):
         rows_w[b + u1] = w
         rows_t[b] = wt
         node >>= u2
+
+
+
+@njit(cache=True, inline="always")
+def _path_best(rows_t, rows_w, node, w, j, t2, w2, stop):
+    """Down ``w``'s path from ``node`` to the nodes below ``stop``: the best sibling winner that is
+    not ``j``, and the node where ``j``'s path leaves (0: not met). See :func:`runner_up_rows`."""
+    u1 = np.uint64(1)
+    u2 = np.uint64(2)
+    u3 = np.uint64(3)
+    jnode = np.uint64(0)
+    while node < stop:
+        a = node << u3  # the first child's row
+        first = node << u2
+        nxt = first
+        for c in range(4):
+            cu = np.uint64(c)
+            wc = rows_w[a + (cu << u1) + u1]
+            tc = rows_t[a + (cu << u1)]
+            mine = wc == w
+            nxt = _sel(mine, first + cu, nxt)
+            other = wc == j
+            jnode = _sel(other, first + cu, jnode)
+            better = (not mine) and (not other) and tc < t2
+            t2 = _sel(better, tc, t2)
+            w2 = _sel(better, wc, w2)
+        node = nxt
+    return t2, w2, jnode
+
+
+@njit(cache=True, inline="always")
+def runner_up_rows(rows_t, rows_w, j, levels):
+    """The earliest event of every ball but the root's winner and ball ``j``: (time, ball).
+
+    On the tree's flat node block (see :func:`update_rows`). The runner-up of a collision is
+    mostly its partner, whose event is replaced at once, so ``j`` (the partner, or -1) is left
+    out: the best sibling along the winner's path, and where ``j`` is such a sibling, along
+    ``j``'s path below it. ``(inf, -1)`` if no other ball has a finite time. Only the top
+    ``levels`` levels below the root are searched (the whole tree if ``levels >= log4 P``):
+    they are the few lines that stay cached, and the runner-up lies deeper, in the winner's own
+    subtree of that level, only with probability about ``4**-levels``; then a later event is
+    returned. Writes nothing; a hint for a prefetch, nothing depends on it.
+    """
+    p = np.uint64(rows_t.size // 4)
+    stop = min(np.uint64(1) << np.uint64(2 * levels), p)  # the first node whose children are not read
+    w = rows_w[np.uint64(3)]  # the root's winner (node 1's winner at 2 * 1 + 1)
+    t2, w2, jnode = _path_best(rows_t, rows_w, np.uint64(1), w, j, np.inf, np.int64(-1), stop)
+    if jnode > 0:
+        t2, w2, _ = _path_best(rows_t, rows_w, jnode, j, -2, t2, w2, stop)
+    return t2, w2

@@ -26,6 +26,7 @@ from simulator.kinds import (
     F_HIST,
     F_LOG,
     F_PARTIAL,
+    F_PREFETCH,
     N_CNT,
     N_CONTACT,
     N_FLG,
@@ -52,6 +53,13 @@ from simulator.kinds import (
 
 
 _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages from this size on
+#: systems of at least this many balls prefetch the lines of the events to come
+#: (``kinds.F_PREFETCH``, ``simulator.prefetch.prefetch_event``): their per-ball rows (some 250
+#: bytes a ball) outgrow the shared L3 cache and the event loop waits on memory. Box at packing
+#: 0.3 and 0.1, same state A/B: N = 1e5 +25 % / +40 % collisions per CPU s, N = 1e4 -10 to -20 %
+#: (all in cache: the prefetches only cost), N = 3e4 about even
+PREFETCH_MIN_BALLS = 50_000
+_PREFETCH_MODE = 3  # both kinds of ``prefetch_event``
 
 
 #: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
@@ -332,6 +340,7 @@ class System:
         flg = np.zeros(N_FLG, dtype=np.int64)
         flg[F_HAS_SPIN] = int(has_spin)
         flg[F_PARTIAL] = int(g == 0.0)
+        flg[F_PREFETCH] = _PREFETCH_MODE if n >= PREFETCH_MIN_BALLS else 0
         if hist_edges_log10 is not None:
             lo, hi, nb = hist_edges_log10
             prm[P_HIST_LOG_LO] = lo

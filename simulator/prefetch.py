@@ -47,17 +47,16 @@ def prefetch(typingctx, a, k):
 
 
 @njit(cache=True, inline="always")
-def _heads_box(gr, x0, x1, y0, y1, z0, z1):
+def _heads_box(head, n, x0, x1, y0, y1, z0, z1):
     """Prefetch the cell heads of the cells ``[x0, x1] x [y0, y1] x [z0, z1]`` (coordinates).
 
     A run of cells along z is prefetched at its first and last head (a run of at most three
     cells spans at most two lines). Nothing if the box leaves the grid (wrapped cells: rare).
     """
-    n1 = gr.n[1]
-    n2 = gr.n[2]
-    if x0 < 0 or y0 < 0 or z0 < 0 or x1 >= gr.n[0] or y1 >= n1 or z1 >= n2:
+    n1 = n[1]
+    n2 = n[2]
+    if x0 < 0 or y0 < 0 or z0 < 0 or x1 >= n[0] or y1 >= n1 or z1 >= n2:
         return
-    head = gr.head
     for x in range(x0, x1 + 1):
         for y in range(y0, y1 + 1):
             base = (x * n1 + y) * n2
@@ -66,23 +65,23 @@ def _heads_box(gr, x0, x1, y0, y1, z0, z1):
 
 
 @njit(cache=True, inline="always")
-def _leaf(s, w):
+def _leaf(tree_row, w):
     """Prefetch the tree leaf of ball ``w`` and its parent node (where its update starts)."""
-    p = s.tree_row.size >> 2
-    prefetch(s.tree_row, (p + w) << 1)
-    prefetch(s.tree_row, ((p + w) >> 2) << 1)
+    p = tree_row.size >> 2
+    prefetch(tree_row, (p + w) << 1)
+    prefetch(tree_row, ((p + w) >> 2) << 1)
 
 
 @njit(cache=True, inline="always")
-def _stencil(gr, c):
+def _stencil(head, n, c):
     """Prefetch the cell heads of the 27-cell stencil of cell ``c``."""
-    n1 = gr.n[1]
-    n2 = gr.n[2]
+    n1 = n[1]
+    n2 = n[2]
     cz = c % n2
     r = c // n2
     cx = r // n1
     cy = r % n1
-    _heads_box(gr, cx - 1, cx + 1, cy - 1, cy + 1, cz - 1, cz + 1)
+    _heads_box(head, n, cx - 1, cx + 1, cy - 1, cy + 1, cz - 1, cz + 1)
 
 
 @njit(cache=True, inline="always")
@@ -96,34 +95,47 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     are asked for at once instead of one after another: for a collision the partner's rows, the
     cell heads of both balls' stencils and both tree leaves; for a cell crossing the heads of
     the cells that come into reach (``partial``: the new layer only, else the new stencil).
+
+    Inlined, this only passes the dozen arrays it reads to :func:`_prefetch_event`, which is
+    not: inlined whole, the event loop's code grew and a system that does not prefetch ran a few
+    per cent slower; a call with the state tuples (hundreds of flattened arguments) cost most
+    of the gain.
     """
+    _prefetch_event(s.tree_row, s.tree_link, s.nb_row, s.ev_kind, s.cand_p, s.cross_ax, s.cross_dir,
+                    b.count, gr.cell, gr.head, gr.n, mode, partial, i, kind)
+
+
+@njit(cache=True, _nrt=False)
+def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, count, cell, head, n,
+                    mode, partial, i, kind):
+    """:func:`prefetch_event` on the arrays it reads (no reference counts: nothing is kept)."""
     if mode & 1:
-        t2, w2 = _queue.runner_up_rows(s.tree_row, s.tree_link, s.cand_p[i] if kind == K_BALL else -1, 4)
+        t2, w2 = _queue.runner_up_rows(tree_row, tree_link, cand_p[i] if kind == K_BALL else -1, 4)
         if w2 >= 0:
-            prefetch(s.nb_row, w2 << 3)
-            prefetch(s.ev_kind, w2)
-            prefetch(b.count, w2)
-            prefetch(s.tree_row, (s.tree_row.size >> 1) + (w2 << 1))
+            prefetch(nb_row, w2 << 3)
+            prefetch(ev_kind, w2)
+            prefetch(count, w2)
+            prefetch(tree_row, (tree_row.size >> 1) + (w2 << 1))
     if not mode & 2:
         return
     if kind == K_BALL:
-        jp = s.cand_p[i]
-        prefetch(s.nb_row, jp << 3)
-        prefetch(b.count, jp)
-        _stencil(gr, gr.cell[i])
-        _stencil(gr, gr.cell[jp])
-        _leaf(s, i)
-        _leaf(s, jp)
+        jp = cand_p[i]
+        prefetch(nb_row, jp << 3)
+        prefetch(count, jp)
+        _stencil(head, n, cell[i])
+        _stencil(head, n, cell[jp])
+        _leaf(tree_row, i)
+        _leaf(tree_row, jp)
     elif kind == K_CELL:
-        c = gr.cell[i]
-        n1 = gr.n[1]
-        n2 = gr.n[2]
+        c = cell[i]
+        n1 = n[1]
+        n2 = n[2]
         cz = c % n2
         r = c // n2
         cx = r // n1
         cy = r % n1
-        ax = s.cross_ax[i]
-        d = s.cross_dir[i]
+        ax = cross_ax[i]
+        d = cross_dir[i]
         k = 2 * d if partial else d  # the new layer, or the new cell
         x0 = cx - 1 + (k if ax == 0 else 0)
         y0 = cy - 1 + (k if ax == 1 else 0)
@@ -141,5 +153,5 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
             else:
                 z0 += 1
                 z1 -= 1
-        _heads_box(gr, x0, x1, y0, y1, z0, z1)
-        _leaf(s, i)
+        _heads_box(head, n, x0, x1, y0, y1, z0, z1)
+        _leaf(tree_row, i)

@@ -55,9 +55,10 @@ from simulator.kinds import (
 _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages from this size on
 #: systems of at least this many balls prefetch the lines of the events to come
 #: (``kinds.F_PREFETCH``, ``simulator.prefetch.prefetch_event``): their per-ball rows (some 250
-#: bytes a ball) outgrow the shared L3 cache and the event loop waits on memory. Box at packing
-#: 0.3 and 0.1, same state A/B: N = 1e5 +25 % / +40 % collisions per CPU s, N = 1e4 -10 to -20 %
-#: (all in cache: the prefetches only cost), N = 3e4 about even
+#: bytes a ball) outgrow the shared L3 cache and the event loop waits on memory. Box, same-state
+#: A/B against no prefetch (load 5-6): N = 1e5 +11 % / +22 % collisions per CPU s at packing
+#: 0.3 / 0.1; switched on at N = 1e4 it cost 10-20 % (all in cache: the prefetches only cost),
+#: at N = 3e4 about even (load 8)
 PREFETCH_MIN_BALLS = 50_000
 _PREFETCH_MODE = 3  # both kinds of ``prefetch_event``
 

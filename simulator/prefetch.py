@@ -73,14 +73,17 @@ def _leaf(tree_row, w):
 
 
 @njit(cache=True, inline="always")
+def _cell_xyz(n, c):
+    """Cell indices (x, y, z) of flat cell ``c`` (z fastest) in a grid of ``n`` cells per axis."""
+    n2 = n[2]
+    r = c // n2
+    return r // n[1], r % n[1], c % n2
+
+
+@njit(cache=True, inline="always")
 def _stencil(head, n, c):
     """Prefetch the cell heads of the 27-cell stencil of cell ``c``."""
-    n1 = n[1]
-    n2 = n[2]
-    cz = c % n2
-    r = c // n2
-    cx = r // n1
-    cy = r % n1
+    cx, cy, cz = _cell_xyz(n, c)
     _heads_box(head, n, cx - 1, cx + 1, cy - 1, cy + 1, cz - 1, cz + 1)
 
 
@@ -127,13 +130,7 @@ def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cros
         _leaf(tree_row, i)
         _leaf(tree_row, jp)
     elif kind == K_CELL:
-        c = cell[i]
-        n1 = n[1]
-        n2 = n[2]
-        cz = c % n2
-        r = c // n2
-        cx = r // n1
-        cy = r % n1
+        cx, cy, cz = _cell_xyz(n, cell[i])
         ax = cross_ax[i]
         d = cross_dir[i]
         k = 2 * d if partial else d  # the new layer, or the new cell

@@ -560,6 +560,18 @@ def _blade_search(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
 
 
 @njit(cache=True, _nrt=False)
+def _write_hit(out, feat, nx, ny, nz, cx, cy, cz):
+    """Store a blade hit's feature, contact normal and contact point in ``out``."""
+    out[OUT_FEATURE] = feat
+    out[OUT_N] = nx
+    out[OUT_N + 1] = ny
+    out[OUT_N + 2] = nz
+    out[OUT_C] = cx
+    out[OUT_C + 1] = cy
+    out[OUT_C + 2] = cz
+
+
+@njit(cache=True, _nrt=False)
 def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, root_radius,
                   tip_radius, x_lo, x_hi, out, alpha=0.0, t_ramp=0.0):
     """Earliest approaching contact of the ball with one turning blade on [t0, t_hi].
@@ -597,13 +609,7 @@ def predict_blade(r0, v0, t0, t_hi, radius, g, omega, theta0, half_thickness, ro
     if st != STATUS_NONE:
         out[OUT_T] = t
     if st == STATUS_HIT:
-        out[OUT_FEATURE] = feat
-        out[OUT_N] = nx
-        out[OUT_N + 1] = ny
-        out[OUT_N + 2] = nz
-        out[OUT_C] = cx
-        out[OUT_C + 1] = cy
-        out[OUT_C + 2] = cz
+        _write_hit(out, feat, nx, ny, nz, cx, cy, cz)
     return st
 
 
@@ -665,13 +671,7 @@ def predict_rotor(r0, v0, t0, t_hi, radius, g, omega, hub_radius, theta0, half_t
             out[OUT_T] = tk
             out[OUT_BLADE] = k
             if st == STATUS_HIT:
-                out[OUT_FEATURE] = feat
-                out[OUT_N] = nx
-                out[OUT_N + 1] = ny
-                out[OUT_N + 2] = nz
-                out[OUT_C] = cx
-                out[OUT_C + 1] = cy
-                out[OUT_C + 2] = cz
+                _write_hit(out, feat, nx, ny, nz, cx, cy, cz)
             t_best = tk
             status = st
     return status

@@ -20,31 +20,44 @@ import numpy as np
 from numba import njit
 
 
+@njit(cache=True, inline="always")
+def _brightest(img, scale, cx, cy, ri2, ro, ring):
+    """Brightest sample within ``sqrt(ri2)`` of (cx, cy), its pixel, and the ring out to ``ro``.
+
+    Returns ``(best, bx, by, n)``: the ring's ``n`` samples are left in ``ring[:n]``;
+    ``best`` is -inf where no sample of the middle lies in the frame.
+    """
+    h, w = img.shape
+    ro2 = ro * ro
+    best = -np.inf
+    bx = 0
+    by = 0
+    n = 0
+    for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+        dy = y - cy
+        for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+            dx = x - cx
+            d2 = dx * dx + dy * dy
+            if d2 >= ro2:
+                continue
+            v = img[y, x] * scale
+            if d2 < ri2:
+                if v > best:
+                    best = v
+                    bx = x
+                    by = y
+            elif n < ring.shape[0]:
+                ring[n] = v
+                n += 1
+    return best, bx, by, n
+
+
 @njit(cache=True)
 def _signature_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring):
-    h, w = img.shape
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
-    ro2 = ro * ro
     for i in range(xy.shape[0]):
-        cx = xy[i, 0]
-        cy = xy[i, 1]
-        best = -np.inf
-        n = 0
-        for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
-            dy = y - cy
-            for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
-                dx = x - cx
-                d2 = dx * dx + dy * dy
-                if d2 >= ro2:
-                    continue
-                v = img[y, x] * scale
-                if d2 < ri2:
-                    if v > best:
-                        best = v
-                elif n < ring.shape[0]:
-                    ring[n] = v
-                    n += 1
+        best, _, _, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring)
         if n == 0 or best == -np.inf:
             out[i] = np.nan
         else:
@@ -56,32 +69,10 @@ def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring)
     h, w = img.shape
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
-    ro2 = ro * ro
     for i in range(xy.shape[0]):
-        cx = xy[i, 0]
-        cy = xy[i, 1]
         out[i, 0] = np.nan
         out[i, 1] = np.nan
-        best = -np.inf
-        bx = 0
-        by = 0
-        n = 0
-        for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
-            dy = y - cy
-            for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
-                dx = x - cx
-                d2 = dx * dx + dy * dy
-                if d2 >= ro2:
-                    continue
-                v = img[y, x] * scale
-                if d2 < ri2:
-                    if v > best:
-                        best = v
-                        bx = x
-                        by = y
-                elif n < ring.shape[0]:
-                    ring[n] = v
-                    n += 1
+        best, bx, by, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring)
         if n == 0 or best == -np.inf:
             continue
         half = 0.5 * (best + np.median(ring[:n]))

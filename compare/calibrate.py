@@ -452,16 +452,22 @@ def _observe_run(run: Path, camera: dict, t_min_s, t_max_s, roi_radius_m, min_vi
     drum-wall statistics of :func:`_wall_stats` (else None)."""
     import pandas as pd
 
+    scene = json.loads((run / "scene.json").read_text())
+    return _observe_table(pd.read_parquet(run / "trajectories.parquet"), scene, camera, t_min_s, t_max_s,
+                          roi_radius_m, min_visible, wall, wall_min_gap_r)
+
+
+def _observe_table(traj, scene: dict, camera: dict, t_min_s, t_max_s, roi_radius_m, min_visible, wall,
+                   wall_min_gap_r):
+    """:func:`_observe_run` on a trajectory table (``scene``: the run's resolved scene)."""
     from compare.calibrate_view import keep_well_visible
     from compare.camera import ChamberCamera
     from compare.observe import observe_trajectories
 
-    scene = json.loads((run / "scene.json").read_text())
     geom = _mill_geometry(scene)
     radius = float(scene["balls"]["radius_m"])
     cam = ChamberCamera.from_dict(camera)
-    seen = observe_trajectories(pd.read_parquet(run / "trajectories.parquet"), cam, geom, radius,
-                                depth_m=geom.drum_length_m)
+    seen = observe_trajectories(traj, cam, geom, radius, depth_m=geom.drum_length_m)
     if wall and wall_min_gap_r is not None:
         from compare.calibrate_view import neighbour_gaps
 
@@ -545,6 +551,9 @@ def calibrate(
     maxiter: int = 8,
     degree: int = 3,
     check_runs: int = 8,
+    tracker_check=None,
+    tracker_clips: int = 4,
+    tracker_clip_s: float = 1.0,
     p_range: tuple[float, float] = (0.02, 0.5),
     roi_radius_m: float | None = None,
     min_visible: float = 0.0,
@@ -593,6 +602,19 @@ def calibrate(
         (``first_seed + replicates ...``), each estimated like the experiment; their mean error
         corrects the estimate and their spread sets the interval (see :func:`_surface_result`).
         0: the leave-one-out interval alone.
+    tracker_check : callable, optional
+        With ``observable="wall"`` and check runs: the clip pipeline of
+        :mod:`compare.tracker_check`, ``tracker_check(run_dir, out_dir, f0, f1) -> tracks``
+        (render frames ``f0 .. f1`` of a run like the experiment's video and track them with the
+        same tracker; picklable, e.g. a :func:`functools.partial` of
+        :func:`compare.calibrate_synthetic.render_and_track_clip`). The first ``tracker_clips``
+        check runs are rendered over ``t_min_s .. t_min_s + tracker_clip_s`` and tracked; the
+        tracker's bias on the wall share (tracked minus camera model, same run) is taken off the
+        observed share and its noise enters sigma (see :func:`_surface_result`).
+    tracker_clips : int
+        Clips of the tracker check (>= 2).
+    tracker_clip_s : float
+        Length of every clip after ``t_min_s``, s (> 0).
     p_range : (float, float)
         Probabilities between which the surface compares quantiles (25 values).
     roi_radius_m : float, optional
@@ -655,6 +677,16 @@ def calibrate(
         raise ValueError(f"--check-runs {check_runs}: must be 0 (none) or an integer >= 2")
     if method == "auto":
         method = "surface" if len(params) == 1 else "search"
+    if tracker_check is not None:
+        if not callable(tracker_check):
+            raise ValueError(f"tracker_check = {tracker_check!r}: must be a callable (run_dir, out_dir, f0, f1) -> tracks")
+        if observable != "wall" or method != "surface" or not check_runs:
+            raise ValueError("tracker_check: needs observable 'wall', method 'surface' and check runs (>= 2), got "
+                             f"observable {observable!r}, method {method!r}, check_runs {check_runs}")
+        if int(tracker_clips) != tracker_clips or not 2 <= tracker_clips <= check_runs:
+            raise ValueError(f"tracker_clips = {tracker_clips}: must be an integer from 2 to check_runs ({check_runs})")
+        if not (math.isfinite(tracker_clip_s) and tracker_clip_s > 0):
+            raise ValueError(f"tracker_clip_s = {tracker_clip_s}: must be a clip length > 0 s")
     if method == "surface":
         if len(params) != 1:
             raise ValueError(f"--method surface: calibrates one --param, got {len(params)}; use --method search")
@@ -703,6 +735,7 @@ def calibrate(
     check_runs = int(check_runs) if method == "surface" else 0
     check_seeds = [int(first_seed) + int(replicates) + i for i in range(check_runs)]
     check_recs = None
+    clip_recs = None
     version = code_version()
     tmp = out_dir.with_name(f".{out_dir.name}.{uuid.uuid4().hex[:8]}.partial")
     runs_dir = tmp / "runs"
@@ -785,6 +818,15 @@ def calibrate(
                 x_check = [float(first["best"])]
                 evaluate([x_check], check_seeds)
                 check_recs = per_seed.pop(tuple(x_check))
+                if tracker_check is not None:
+                    from compare.tracker_check import clip_record
+
+                    done = [r for r in check_recs if r.get("status") != "failed"][:int(tracker_clips)]
+                    futs = [client.submit(clip_record, tracker_check, str(runs_dir / r["key"]),
+                                          str(tmp / "tracker_check" / r["key"]), cam_d, float(t_min_s),
+                                          float(tracker_clip_s), 0.05, float(min_visible), wall_min_gap_r,
+                                          key=f"ballmill-clip-{r['key']}", pure=False) for r in done]
+                    clip_recs = [f.result() for f in futs]
         else:
             history = search(evaluate, params, n_grid=n_grid, maxiter=maxiter)
     except BaseException:
@@ -807,10 +849,20 @@ def calibrate(
         results = {}
         if method == "surface":
             check = None if check_recs is None else {"x": x_check[0], "seeds": check_seeds, "runs": check_recs}
+            tracker = None
+            if clip_recs is not None:
+                from compare.tracker_check import summarise
+
+                try:
+                    tracker = summarise(clip_recs, wall_obs["n_impacts"])
+                except ValueError as exc:
+                    errs = sorted({c.get("error") for c in clip_recs if c.get("error")})
+                    raise ValueError(f"{exc}; clip errors: {errs}") from None
+                tracker["clips"] = clip_recs
             results[params[0].name] = _surface_result(history, params[0], obs_vec, int(degree),
                                                       "wall" if use_wall else "quantiles",
                                                       obs_se=wall_obs["tangential_se"] if use_wall else None,
-                                                      check=check)
+                                                      check=check, tracker=tracker)
         else:
             for j, p in enumerate(params):
                 best, lo, hi = noise_interval(history, j)
@@ -845,7 +897,11 @@ def calibrate(
                                  if use_wall else "")
                               + (f"; with {check_runs} check runs at the first estimate (seeds {check_seeds[0]}.."
                                  f"{check_seeds[-1]}): best corrected by their mean error, sigma^2 = "
-                                 "max(sd, sigma_loo)^2 + sd^2/n (+ the sampling term)" if check_runs else "")) if surface
+                                 "max(sd, sigma_loo)^2 + sd^2/n (+ the sampling term)" if check_runs else "")
+                              + (f"; tracker check on {tracker_clips} clips of {tracker_clip_s:g} s rendered from check "
+                                 "runs and tracked: the observed share corrected by the tracker's bias (tracked minus "
+                                 "camera model), the sampling term at least its measured noise on this video plus the "
+                                 "bias's uncertainty" if tracker_check is not None else "")) if surface
             else "evaluated points within 2*sqrt(se_i^2+se_best^2) of the minimum, widened to the next "
                  "evaluated point on each side",
             "seeds": seeds, "t_min_s": float(t_min_s), "t_max_s": float(t_max_s), "camera": cam_d,
@@ -869,7 +925,8 @@ def calibrate(
 
 
 def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree: int,
-                    stat: str = "quantiles", obs_se: float | None = None, check: dict | None = None) -> dict:
+                    stat: str = "quantiles", obs_se: float | None = None, check: dict | None = None,
+                    tracker: dict | None = None) -> dict:
     """Fit the response surface to every finished run, estimate, and the leave-one-out interval.
 
     ``stat`` is the key of every run's statistic vector: "quantiles" (speed quantiles, compared
@@ -890,7 +947,15 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
     leave-one-out errors show), their spread a run's scatter. The estimate becomes
     ``best - mean(e)`` and ``sigma**2 = max(sd(e), sigma_loo)**2 + sd(e)**2 / n + sigma_extra**2``
     (the last term the video's extra sampling noise as above; ``sd(e)**2 / n`` the uncertainty of
-    the bias correction)."""
+    the bias correction).
+
+    With ``tracker`` (:func:`compare.tracker_check.summarise` of clips rendered from check runs
+    and tracked like the experiment; needs ``obs_se`` and a one-component statistic), the
+    tracker's measured bias on the statistic is taken off the observation before estimating,
+    and the video's extra noise becomes
+    ``sigma_extra**2 = (max(obs_se**2 - mean(run_se**2), se_experiment**2) + se_bias**2) / slope**2``:
+    the tracker's error on this video (measured on the clips, scaled to the video's impacts; at
+    least the sampling term above) and the uncertainty of the bias taken off."""
     from compare import calibrate_surface as cs
 
     xs, qs = [], []
@@ -900,6 +965,11 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
                 xs.append(h["x"][0])
                 qs.append(r[stat])
     x, q = np.array(xs, float), np.array(qs, float)
+    q_obs_tracked = np.asarray(q_obs, float)
+    if tracker is not None:
+        if obs_se is None or q.shape[1] != 1:
+            raise ValueError("tracker: the tracker correction needs a one-component statistic with obs_se")
+        q_obs = q_obs_tracked - float(tracker["bias"])
     if np.unique(x).size <= degree:
         raise ValueError(f"only {np.unique(x).size} grid values have runs that finished; the degree-{degree} "
                          f"surface needs more than {degree}")
@@ -918,8 +988,12 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
         slope = float((resp.predict(min(best + h, param.hi))[0] - resp.predict(max(best - h, param.lo))[0])
                       / (min(best + h, param.hi) - max(best - h, param.lo)))
         var_extra = max(0.0, float(obs_se) ** 2 - float(np.mean(run_se ** 2))) if run_se.size else 0.0
+        var_sampling = var_extra
+        if tracker is not None:
+            var_extra = max(var_extra, float(tracker["se_experiment"]) ** 2) + float(tracker["se_bias"]) ** 2
         extra = {"observed_se": float(obs_se), "run_se_rms": float(np.sqrt(np.mean(run_se ** 2))) if run_se.size
                  else None, "slope": slope, "sigma_loo": iv["sigma"],
+                 "sigma_sampling": float(math.sqrt(var_sampling) / abs(slope)) if slope else math.inf,
                  "sigma_sampling_extra": float(math.sqrt(var_extra) / abs(slope)) if slope else math.inf}
         sigma = math.hypot(iv["sigma"], extra["sigma_sampling_extra"])
         iv = dict(iv, sigma=sigma, interval=[float(max(param.lo, best - 2 * sigma)),
@@ -950,6 +1024,8 @@ def _surface_result(history: list[dict], param: Param, q_obs: np.ndarray, degree
             "distance_at_best" + ("" if scaled else "_mps"): dist, "grid_best": grid_best,
             "statistic": stat, "noise_scale": None if scale is None else scale.tolist(),
             "experiment_noise": extra, "check": check_doc,
+            "tracker": None if tracker is None else dict(tracker, observed_tracked=q_obs_tracked.tolist(),
+                                                         observed_corrected=list(map(float, q_obs))),
             "expected_at_best": resp.predict(best).tolist(),
             "at_bound": bool(min(best - param.lo, param.hi - best) < 1e-3 * span),
             "degree": degree, "n_runs": int(x.size),

@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-__all__ = ["E_T_PARAM", "mill_scene_text", "synthetic_experiment"]
+__all__ = ["E_T_PARAM", "mill_scene_text", "synthetic_experiment", "render_and_track_clip"]
 
 #: The calibrated keys: e_t of ball-ball, ball-wall and ball-rotor contacts, set to one value.
 E_T_PARAM = "contact.ball_ball.e_t,contact.ball_wall.e_t,contact.ball_rotor.e_t"
@@ -121,3 +121,60 @@ def synthetic_experiment(scene, work, truth: float, seed: int, *, fps: float = 1
     t3 = time.perf_counter()
     return {"run": run, "video": frames, "tracks": tracks_path, "camera_truth": truth_doc["camera"],
             "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
+
+
+def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 1000.0, width_px: int = 560):
+    """Frames ``f0 .. f1`` of a run rendered and tracked like :func:`synthetic_experiment`.
+
+    The clip pipeline of :func:`compare.tracker_check.clip_record` (bind ``fps`` and
+    ``width_px`` with :func:`functools.partial`). The frames are deleted once tracked; the
+    tracks are kept as ``out_dir/tracks.csv`` and reused.
+
+    Parameters
+    ----------
+    run_dir : path
+        Simulator run folder (``trajectories.parquet``, ``scene.json``; frames at ``1 / fps``).
+    out_dir : path
+        Folder of the clip.
+    f0, f1 : int
+        First and last frame of the run to render (0 <= f0 < f1).
+    fps : float
+        Frame rate, 1/s.
+    width_px : int
+        Frame size, px (square).
+
+    Returns
+    -------
+    DataFrame
+        Tracks (``frame, t_s, particle, x_px, y_px, r_px``) in the run's frame numbers and clock.
+    """
+    import shutil
+
+    import pandas as pd
+
+    from data_samples.chamber import options_from_run
+    from data_samples.render import render_chamber
+    from tracking.track import track
+
+    if not 0 <= int(f0) < int(f1):
+        raise ValueError(f"f0 = {f0}, f1 = {f1}: need 0 <= f0 < f1 (frames of the run)")
+    run, out = Path(run_dir), Path(out_dir)
+    cached = out / "tracks.csv"
+    if cached.is_file():
+        return pd.read_csv(cached)
+    traj = pd.read_parquet(run / "trajectories.parquet")
+    traj = traj[(traj["frame"] >= int(f0)) & (traj["frame"] <= int(f1))].copy()
+    traj["frame"] -= int(f0)  # the renderer draws frames 0 .. max; t_s keeps the rotor's clock
+    opts = options_from_run(run)
+    video = out / "video"
+    render_chamber(video, traj, fps=fps, width_px=width_px, height_px=width_px, supersample=2, progress=False,
+                   force=True, **opts)
+    doc = json.loads((video / "truth.json").read_text())
+    tr = track(video / doc.get("video", "frames"), fps=fps, mode="chamber", progress=False,
+               ball_radius_px=float(opts["radius_m"]) * doc["camera"]["px_per_m"])
+    tr["frame"] = tr["frame"].astype(int) + int(f0)
+    tr["t_s"] = tr["frame"] / float(fps)
+    out.mkdir(parents=True, exist_ok=True)
+    tr.to_csv(cached, index=False)
+    shutil.rmtree(video)
+    return tr

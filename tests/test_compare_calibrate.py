@@ -6,6 +6,7 @@ The end-to-end run on a tiny drum (a run with known e_t as the experiment) is ma
 from __future__ import annotations
 
 import argparse
+import json
 import math
 
 import numpy as np
@@ -607,8 +608,10 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     tangential share of 0.9391 (2047 impacts) where those tracks gave 0.9360 (2145), so e_t =
     0.534, interval [0.501, 0.566] (sigma 0.016), missing the truth by 0.0013. With the old method
     these tracks give 0.9418 (no normal-ratio cut), about e_t 0.56, outside the old interval too."""
+    import functools
+
     from compare.calibrate import calibrate
-    from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, synthetic_experiment
+    from compare.calibrate_synthetic import E_T_PARAM, mill_scene_text, render_and_track_clip, synthetic_experiment
 
     scene = tmp_path / "mill.toml"
     scene.write_text(mill_scene_text(duration_s=5.0))
@@ -616,7 +619,13 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     exp = synthetic_experiment(scene, tmp_path, truth, 1000)
     doc = calibrate(scene, exp["tracks"], tmp_path / "out", params=[f"{E_T_PARAM}=0.2:1.0"], video=exp["video"],
                     replicates=4, n_grid=9, t_min_s=0.2, min_visible=0.9, n_workers=2, observable="wall",
-                    run_timeout_s=600.0, progress=False)
+                    run_timeout_s=600.0, progress=False,
+                    tracker_check=functools.partial(render_and_track_clip, fps=1000.0, width_px=560),
+                    tracker_clips=6, tracker_clip_s=1.0)
+    print(json.dumps({k: v for k, v in doc["parameters"][E_T_PARAM].items()
+                      if k in ("best", "interval", "sigma", "experiment_noise")}, default=str))
+    print(json.dumps({k: v for k, v in (doc["parameters"][E_T_PARAM]["tracker"] or {}).items() if k != "clips"}),
+          doc["tracked_wall"])
     r = doc["parameters"][E_T_PARAM]
     lo, hi = r["interval"]
     assert abs(r["best"] - truth) < 0.05

@@ -9,7 +9,11 @@ For every true value of e_t (all three contact types together; e_n = 0.8 known):
 3. ``compare.calibrate.calibrate`` over e_t in [0.2, 1.0]: a grid of runs with replicate seeds
    (2 local Dask workers, 1 thread each), the response surface of the observable after the
    start-up transient (``--observable wall``, the default: the share of tangential velocity kept
-   at drum-wall impacts; ``speeds``: the trimmed speed quantiles), and its leave-one-out interval.
+   at drum-wall impacts; ``speeds``: the trimmed speed quantiles), and its leave-one-out interval;
+   with ``--tracker-clips N`` (wall only; default 6) the first N check runs at the estimate are
+   rendered over ``--clip-s`` after the transient and tracked like the experiment, and the
+   tracker's bias and noise on the share measured there correct the estimate and widen sigma
+   (:mod:`compare.tracker_check`).
 
 The calibration runs do not depend on the true value, so the second calibration reuses them.
 As a diagnostic, the same surface also estimates e_t from the experiment observed through the
@@ -18,10 +22,11 @@ error. Prints a table; writes ``benchmarks/results/calibrate_recovery.json`` and
 
 Usage: python benchmarks/calibrate_recovery.py [--truth 0.5 0.8] [--seeds 1000 1001] [--balls 300]
        [--rpm 600] [--duration 5.0] [--t-min 0.2] [--grid 9] [--replicates 4] [--check-runs 8] [--width 560]
-       [--observable wall] [--roi 0.045] [--min-visible 0.9] [--keep DIR]
+       [--observable wall] [--roi 0.045] [--min-visible 0.9] [--tracker-clips 6] [--clip-s 1.0] [--keep DIR]
 """
 
 import argparse
+import functools
 import json
 import os
 import shutil
@@ -36,7 +41,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from _results import RESULTS, write_result  # noqa: E402
 
 from compare.calibrate_synthetic import E_T_PARAM as PARAM  # noqa: E402
-from compare.calibrate_synthetic import mill_scene_text, synthetic_experiment  # noqa: E402
+from compare.calibrate_synthetic import mill_scene_text, render_and_track_clip, synthetic_experiment  # noqa: E402
 
 
 def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float, min_visible: float) -> tuple:
@@ -93,8 +98,13 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--roi", type=float, default=0.045, help="compared region: radius about the axis, m")
     ap.add_argument("--min-visible", type=float, default=0.9, help="least unhidden share of a simulated ball")
+    ap.add_argument("--tracker-clips", type=int, default=6,
+                    help="check runs rendered and tracked to measure the tracker's error (wall only; 0: none)")
+    ap.add_argument("--clip-s", type=float, default=1.0, help="length of every tracker-check clip after --t-min, s")
     ap.add_argument("--run-timeout", type=float, default=150.0, help="abandon a calibration run after this, s")
     ap.add_argument("--keep", help="work folder to keep (default: a temporary one)")
+    ap.add_argument("--merge", action="store_true",
+                    help="keep the other truths' rows of the existing results file (a run of some truths only)")
     a = ap.parse_args()
 
     from compare.calibrate import calibrate
@@ -114,7 +124,9 @@ def main() -> int:
                         video=exp["video"], replicates=a.replicates, n_grid=a.grid, t_min_s=a.t_min,
                         roi_radius_m=a.roi, min_visible=a.min_visible, run_timeout_s=a.run_timeout,
                         n_workers=a.workers, force=True, observable=a.observable, check_runs=a.check_runs,
-                        progress=False)
+                        progress=False, tracker_clips=max(a.tracker_clips, 2), tracker_clip_s=a.clip_s,
+                        tracker_check=(functools.partial(render_and_track_clip, fps=a.fps, width_px=a.width)
+                                       if a.tracker_clips and a.observable == "wall" else None))
         t_cal, cpu_cal = time.perf_counter() - t0, time.process_time() - c0
         shutil.copy(work / "calibration" / "calibration.json", work / f"calibration_et{truth:g}.json")
         r = doc["parameters"][PARAM]
@@ -128,14 +140,18 @@ def main() -> int:
                      "calibrate_s": t_cal, "calibrate_cpu_s_main": cpu_cal, "curve": r["curve"],
                      "observable": doc["observable"], "tracked_wall": doc.get("tracked_wall"),
                      "camera_model_wall": ideal_wall, "experiment_noise": r.get("experiment_noise"),
-                     "seed": seeds[k], "check": r.get("check"),
+                     "seed": seeds[k], "check": r.get("check"), "tracker": r.get("tracker"),
                      "load_avg_after": list(os.getloadavg()),
                      "grid": [{"x": h["x"][0], "mean": h["mean"], "se": h["se"]} for h in doc["evaluations"]],
                      "runs": [{"x": h["x"][0], "seed": sd["seed"], "wall": sd.get("wall"),
                                "n_impacts": sd.get("n_impacts")} for h in doc["evaluations"] for sd in h["seeds"]]})
         docs.append(doc)
+        _write(a, scene, rows)  # after every truth, so a stopped run keeps what it measured
+        tk = r.get("tracker") or {}
+        tk_txt = (f"tracker bias {tk['bias']:+.4f} +- {tk['se_bias']:.4f} (clips {', '.join(f'{v:+.4f}' for v in tk['d'])}); "
+                  if tk else "")
         print(f"e_t {truth:.2f}: best {r['best']:.3f} [{lo:.3f}, {hi:.3f}] (error {r['best'] - truth:+.3f}, "
-              f"sigma {r['sigma']:.3f}); camera model without tracker {ideal:.3f}; "
+              f"sigma {r['sigma']:.3f}); {tk_txt}camera model without tracker {ideal:.3f}; "
               f"render {exp['render_s']:.0f} s, track {exp['track_s']:.0f} s, calibrate {t_cal:.0f} s; "
               f"load {os.getloadavg()[0]:.1f}", flush=True)
 
@@ -144,13 +160,24 @@ def main() -> int:
     for r in rows:
         print(f"{r['truth']:8.2f} {r['best']:7.3f} [{r['interval'][0]:6.3f}, {r['interval'][1]:6.3f}] "
               f"{r['width']:6.3f} {r['error']:+7.3f} {str(r['covered']):>8} {r['estimate_camera_model']:10.3f}")
-    _plot(rows, os.path.join(RESULTS, "calibrate_recovery.png"))
+    _plot(_write(a, scene, rows), os.path.join(RESULTS, "calibrate_recovery.png"))
+    return 0
+
+
+def _write(a, scene, rows) -> list:
+    """Write the results file (with ``--merge``, beside the earlier rows of other truths); return its rows."""
+    path = Path(RESULTS) / "calibrate_recovery.json"
+    out = list(rows)
+    if a.merge and path.is_file():
+        old = json.loads(path.read_text()).get("results", [])
+        mine = {r["truth"] for r in rows}
+        out = sorted([r for r in old if r["truth"] not in mine] + out, key=lambda r: r["truth"])
     write_result("calibrate_recovery", {
         "settings": vars(a) | {"param": PARAM, "scene": scene.read_text()},
         "goal": "|best - truth| <= 0.05, truth inside the interval, width <= 0.2",
-        "results": rows,
+        "results": out,
     })
-    return 0
+    return out
 
 
 def _plot(rows, path) -> None:

@@ -123,11 +123,12 @@ def synthetic_experiment(scene, work, truth: float, seed: int, *, fps: float = 1
             "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
 
 
-def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 1000.0, width_px: int = 560):
+def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 1000.0, width_px: int = 560,
+                          height_px: int | None = None):
     """Frames ``f0 .. f1`` of a run rendered and tracked like :func:`synthetic_experiment`.
 
     The clip pipeline of :func:`compare.tracker_check.clip_record` (bind ``fps`` and
-    ``width_px`` with :func:`functools.partial`). The frames are deleted once tracked; the
+    the frame size with :func:`functools.partial`). The frames are deleted once tracked; the
     tracks are kept as ``out_dir/tracks.csv`` and reused.
 
     Parameters
@@ -140,8 +141,8 @@ def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 10
         First and last frame of the run to render (0 <= f0 < f1).
     fps : float
         Frame rate, 1/s.
-    width_px : int
-        Frame size, px (square).
+    width_px, height_px : int
+        Frame size, px (``height_px`` defaults to ``width_px``).
 
     Returns
     -------
@@ -167,7 +168,8 @@ def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 10
     traj["frame"] -= int(f0)  # the renderer draws frames 0 .. max; t_s keeps the rotor's clock
     opts = options_from_run(run)
     video = out / "video"
-    render_chamber(video, traj, fps=fps, width_px=width_px, height_px=width_px, supersample=2, progress=False,
+    render_chamber(video, traj, fps=fps, width_px=width_px, height_px=height_px or width_px, supersample=2,
+                   progress=False,
                    force=True, **opts)
     doc = json.loads((video / "truth.json").read_text())
     tr = track(video / doc.get("video", "frames"), fps=fps, mode="chamber", progress=False,

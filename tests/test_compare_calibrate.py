@@ -187,10 +187,10 @@ def test_cli_registers_calibrate():
     args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--video", "v", "--param", "a.b=0:1",
                               "--param", "c.d=1:2", "--out", "o", "--replicates", "4"])
     assert args.param == ["a.b=0:1", "c.d=1:2"] and args.replicates == 4 and callable(args.func)
-    assert args.observable == "speeds"
+    assert args.observable == "wall" and args.tracker_clips == 0  # the observable that pins e_t; no clips
     args = parser.parse_args(["calibrate", "s.toml", "t.csv", "--camera", "c.json", "--param", "a.b=0:1",
-                              "--out", "o", "--observable", "wall"])
-    assert args.observable == "wall"
+                              "--out", "o", "--observable", "speeds", "--tracker-clips", "4", "--clip-s", "0.5"])
+    assert args.observable == "speeds" and args.tracker_clips == 4 and args.clip_s == 0.5
 
 
 @pytest.mark.slow

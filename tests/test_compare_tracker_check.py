@@ -137,3 +137,25 @@ def test_calibrate_refuses_a_tracker_check_it_cannot_use(tmp_path):
         calibrate(scene, tracks, tmp_path / "o", tracker_check=print, observable="wall", tracker_clips=1, **kw)
     with pytest.raises(ValueError, match="callable"):
         calibrate(scene, tracks, tmp_path / "o", tracker_check="render", observable="wall", **kw)
+
+
+def test_cli_clip_pipeline_renders_at_the_videos_size_and_rate(tmp_path):
+    import argparse
+
+    import cv2
+
+    from compare.calibrate_cli import _clip_pipeline
+    from compare.calibrate_synthetic import render_and_track_clip
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    cv2.imwrite(str(frames / "frame_000000.png"), np.zeros((30, 40), np.uint8))
+    tracks = tmp_path / "t.csv"
+    tracks.write_text("frame,t_s,particle,x_px,y_px\n0,0,0,1,1\n1,0.002,0,1,1\n2,0.004,0,1,1\n")
+    p = _clip_pipeline(argparse.Namespace(video=str(frames), tracks=str(tracks)))
+    assert p.func is render_and_track_clip
+    assert p.keywords == {"fps": pytest.approx(500.0), "width_px": 40, "height_px": 30}
+    with pytest.raises(ValueError, match="--video"):
+        _clip_pipeline(argparse.Namespace(video=None, tracks=str(tracks)))
+    with pytest.raises(ValueError, match="f0"):
+        render_and_track_clip(tmp_path, tmp_path / "c", 5, 5)

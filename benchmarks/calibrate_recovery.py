@@ -73,7 +73,7 @@ def ideal_estimate(doc: dict, run: Path, t_min: float, t_max: float, roi: float,
         ws = np.array([s["wall"] for h in doc["evaluations"] for s in h["seeds"] if "wall" in s])
         resp = cs.fit_response(x, ws, *r["bounds"], r["degree"])
         est = cs.estimate(resp, [w["tangential"]], scale=cs.residual_scale(resp, x, ws))[0]
-        bias = (r.get("check") or {}).get("bias", 0.0)  # the same correction as the tracked estimate
+        bias = (r.get("check") or {}).get("bias", 0.0)  # the check runs' correction (the tracker's is not for this)
         return est - bias, w
     q = cs.speed_quantiles(_speeds(seen, cam, 0.0025, t_min, t_max, roi), doc["p"])
     qs = np.array([s["quantiles"] for h in doc["evaluations"] for s in h["seeds"] if "quantiles" in s])

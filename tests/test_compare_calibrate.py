@@ -594,20 +594,23 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     [0.2, 1.0] on a 9-point grid x 4 seeds plus 8 check runs at the first estimate (2 local
     workers) by the share of tangential velocity kept at drum-wall impacts after 0.2 s (simulated
     balls at least 90 % unhidden, crowded ones left out, kinks with a normal rebound ratio outside
-    (0.4, 1.0) left out on both sides). The benchmark measured e_t = 0.501, interval [0.459, 0.543]
-    (sigma 0.021: leave-one-out 0.016, the video's own sampling noise 0.012, 2145 tracked impacts;
-    the check runs' mean error -0.002, sd 0.014); the camera model without the tracker gives 0.523.
-    The same benchmark: e_t 0.35 -> 0.376 [0.328, 0.423], 0.65 -> 0.677 [0.651, 0.702] (misses the
-    truth by 0.001), 0.8 -> 0.813 [0.782, 0.844].
+    (0.4, 1.0) left out on both sides), with the tracker check: 6 of the check runs rendered over
+    0.15-1.2 s and tracked like the video, their tracked share against the camera model's of the
+    same run over 0.2-1.2 s.
+    Measured (05:10 UTC, 3593 s at load 4-8 on the 2-core machine): e_t = 0.542, interval
+    [0.493, 0.590], sigma 0.024 (run scatter 0.015 from the check runs, leave-one-out 0.010; the
+    video's tracker term 0.018: the tracker's noise on 2637 tracked impacts, share se 0.0013, and
+    the uncertainty of its bias, 0.0012). The clips' tracked minus camera-model shares were
+    +0.0013, -0.0018, +0.0023, +0.0017, +0.0015, -0.0023 (about 530 impacts each): bias +0.0004,
+    taken off the tracked share 0.9403; their scatter is below the sampling model's, which then
+    sets the noise. The camera model of this experiment (no tracker) reads 0.9381, about e_t 0.52.
     History: the speed quantiles of balls within 45 mm of the axis, on a 2 s video, gave 0.291,
     interval [0.2, 0.455] (leave-one-out sigma 0.08-0.12); the wall share without the crowding
-    cut gave 0.556 [0.511, 0.602] on this video, without the normal-ratio cut and the check runs
-    0.535 [0.492, 0.577]. Passed in that last form in 970 s on the 2-core machine at load 3-4.
-    FAILS now (1100 s at load 3-4): the benchmark's figures above come from tracks made by the
-    tracker of that time; this test renders and tracks afresh, and the current tracker gives a
-    tangential share of 0.9391 (2047 impacts) where those tracks gave 0.9360 (2145), so e_t =
-    0.534, interval [0.501, 0.566] (sigma 0.016), missing the truth by 0.0013. With the old method
-    these tracks give 0.9418 (no normal-ratio cut), about e_t 0.56, outside the old interval too."""
+    cut 0.556 [0.511, 0.602]; without the normal-ratio cut and the check runs 0.535 [0.492, 0.577].
+    Without the tracker check it fails on fresh tracks: 0.534 [0.501, 0.566] with the tracker of
+    1cb1bfe (share 0.9391, 2047 impacts); with this tracker the same runs give 0.546 [0.511, 0.580]
+    (sigma 0.017, recomputed from this test's runs): its share is 0.0022 above the camera model's
+    (e_t +0.024), and the interval had no term for the tracker."""
     import functools
 
     from compare.calibrate import calibrate

@@ -41,6 +41,14 @@ Two methods:
   wall observable on 16 runs outside the grid (camera model, e_t 0.25-0.8): the 4-seed surface's
   estimates came out +0.015 high on average (sd 0.015), a bias the leave-one-out errors (mean
   0.000, rms 0.014) do not show, since every grid run is part of the surface it is checked on.
+  With ``tracker_check`` (the wall observable; :mod:`compare.tracker_check`), clips of the first
+  check runs are rendered and tracked like the video: the tracker's own error on the share
+  (tracked minus camera model of the same run) is taken off the observed share, and its noise
+  on a video of this many impacts, with the uncertainty of that correction, enters sigma. On
+  the four 5 s benchmark videos (e_t 0.35-0.8) the current chamber tracker's share differed from
+  the camera model's of the same runs by -0.0028 .. +0.0022 (e_t -0.03 .. +0.024), while the
+  run-to-run chaos the check runs measure is about 0.0015 (e_t 0.016): without the tracker
+  check the interval ignores the larger error.
 * ``search`` (several parameters): the distance of a point is the mean over seeds of the
   1-Wasserstein distance (m/s) of the speeds; a coarse grid then a bounded scalar search (one
   parameter) or bounded Nelder-Mead (several). The interval of a parameter is the range of

@@ -604,6 +604,8 @@ def test_calibrate_recovers_e_t_of_rendered_and_tracked_rotor_mill(tmp_path):
     +0.0013, -0.0018, +0.0023, +0.0017, +0.0015, -0.0023 (about 530 impacts each): bias +0.0004,
     taken off the tracked share 0.9403; their scatter is below the sampling model's, which then
     sets the noise. The camera model of this experiment (no tracker) reads 0.9381, about e_t 0.52.
+    The benchmark with 4 clips (load 2-6): e_t 0.35 -> 0.343 [0.249, 0.438], 0.65 -> 0.609
+    [0.560, 0.659]; 0.8 not rerun.
     History: the speed quantiles of balls within 45 mm of the axis, on a 2 s video, gave 0.291,
     interval [0.2, 0.455] (leave-one-out sigma 0.08-0.12); the wall share without the crowding
     cut 0.556 [0.511, 0.602]; without the normal-ratio cut and the check runs 0.535 [0.492, 0.577].

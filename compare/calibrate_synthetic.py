@@ -65,6 +65,22 @@ def mill_scene_text(*, duration_s: float = 2.0, balls: int = 300, rpm: float = 6
     return _SCENE.format(duration=float(duration_s), balls=int(balls), rpm=float(rpm), frame_s=1.0 / float(fps))
 
 
+def _render(video, source, opts, fps, width_px, height_px):
+    """Render ``source`` (a run folder or its trajectory table) as the experiment's chamber video."""
+    from data_samples.render import render_chamber
+
+    render_chamber(video, source, fps=fps, width_px=width_px, height_px=height_px, supersample=2, progress=False,
+                   force=True, **opts)
+
+
+def _track(video, truth_doc, opts, fps):
+    """Track a video made by :func:`_render` in chamber mode with the ball's radius in pixels given."""
+    from tracking.track import track
+
+    return track(video / truth_doc.get("video", "frames"), fps=fps, mode="chamber", progress=False,
+                 ball_radius_px=float(opts["radius_m"]) * truth_doc["camera"]["px_per_m"])
+
+
 def synthetic_experiment(scene, work, truth: float, seed: int, *, fps: float = 1000.0, width_px: int = 560) -> dict:
     """Simulate the mill with e_t = ``truth``, render it as a chamber video and track it.
 
@@ -94,9 +110,7 @@ def synthetic_experiment(scene, work, truth: float, seed: int, *, fps: float = 1
     import time
 
     from data_samples.chamber import options_from_run
-    from data_samples.render import render_chamber
     from simulator import simulate
-    from tracking.track import track
 
     work = Path(work)
     tag = f"et{truth:g}_seed{seed}"
@@ -107,17 +121,15 @@ def synthetic_experiment(scene, work, truth: float, seed: int, *, fps: float = 1
                  progress=False)
     t1 = time.perf_counter()
     video = work / f"video_{tag}"
+    opts = options_from_run(run)
     if not (video / "truth.json").is_file():
-        render_chamber(video, run, fps=fps, width_px=width_px, height_px=width_px, supersample=2, progress=False,
-                       force=True, **options_from_run(run))
+        _render(video, run, opts, fps, width_px, width_px)
     t2 = time.perf_counter()
     truth_doc = json.loads((video / "truth.json").read_text())
     frames = video / truth_doc.get("video", "frames")
     tracks_path = work / f"tracks_{tag}.csv"
     if not tracks_path.is_file():
-        tr = track(frames, fps=fps, mode="chamber", progress=False,
-                   ball_radius_px=0.0025 * truth_doc["camera"]["px_per_m"])
-        tr.to_csv(tracks_path, index=False)
+        _track(video, truth_doc, opts, fps).to_csv(tracks_path, index=False)
     t3 = time.perf_counter()
     return {"run": run, "video": frames, "tracks": tracks_path, "camera_truth": truth_doc["camera"],
             "sim_s": t1 - t0, "render_s": t2 - t1, "track_s": t3 - t2}
@@ -154,8 +166,6 @@ def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 10
     import pandas as pd
 
     from data_samples.chamber import options_from_run
-    from data_samples.render import render_chamber
-    from tracking.track import track
 
     if not 0 <= int(f0) < int(f1):
         raise ValueError(f"f0 = {f0}, f1 = {f1}: need 0 <= f0 < f1 (frames of the run)")
@@ -168,12 +178,8 @@ def render_and_track_clip(run_dir, out_dir, f0: int, f1: int, *, fps: float = 10
     traj["frame"] -= int(f0)  # the renderer draws frames 0 .. max; t_s keeps the rotor's clock
     opts = options_from_run(run)
     video = out / "video"
-    render_chamber(video, traj, fps=fps, width_px=width_px, height_px=height_px or width_px, supersample=2,
-                   progress=False,
-                   force=True, **opts)
-    doc = json.loads((video / "truth.json").read_text())
-    tr = track(video / doc.get("video", "frames"), fps=fps, mode="chamber", progress=False,
-               ball_radius_px=float(opts["radius_m"]) * doc["camera"]["px_per_m"])
+    _render(video, traj, opts, fps, width_px, height_px or width_px)
+    tr = _track(video, json.loads((video / "truth.json").read_text()), opts, fps)
     tr["frame"] = tr["frame"].astype(int) + int(f0)
     tr["t_s"] = tr["frame"] / float(fps)
     out.mkdir(parents=True, exist_ok=True)

@@ -260,6 +260,7 @@ class ChamberTracker:
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
+        self._front = None  # highlight and ring levels of the clip's balls (chamber_front), False: none
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -595,6 +596,8 @@ class ChamberTracker:
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
             self._search_offset = self._calibrate_search(frame8, found[:, :2])
+        if self._hl_off is not None and self.fast_rms_lim is not None:
+            found, rms = self._front_balls(frame, frame8, found, rms)
         # two fits that ended on one ball: the better one keeps it
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
@@ -602,6 +605,31 @@ class ChamberTracker:
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+
+    def _front_balls(self, frame, frame8, found, rms):
+        """``found`` and ``rms`` with the balls whose highlight alone shows them (:mod:`tracking.chamber_front`).
+
+        Each one's centre is its band fit's where that passes and agrees with
+        the highlight, else the highlight's; ``rms`` of the latter is the
+        largest a fit may have (a merged duplicate keeps the fit).
+        """
+        from .chamber_front import front_centres, learn_levels
+
+        if self._front is None:
+            self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
+                                       wall=float(self._cold[0])) or False
+        if not self._front:
+            return found, rms
+        xy, levels, fit_rms = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
+                                       scale=self.scale, min_signature=self._hl_min, mask=self.mask,
+                                       fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
+                                       good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX)
+        if len(xy) == 0:
+            return found, rms
+        inside = self._inside_idx(xy, self.r)
+        new = np.column_stack([xy, levels])[inside]
+        r2 = np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]
+        return np.vstack([found, new]), np.concatenate([rms, r2])
 
     def _try_learned(self, frame, starts, out):
         """First frame: switch to the table learned from the balls found (:mod:`tracking.chamber_learn`)?

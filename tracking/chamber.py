@@ -161,6 +161,9 @@ _LEARN_ROUNDS = 2
 #: With the learned table, a fit's highlight must be within this distance [px] of where the
 #: learning balls have it from their centres.
 _HL_TOL_PX = 1.0
+#: Front-lit balls found by their highlight (:mod:`tracking.chamber_front`): the offsets of the
+#: highlight and of the band fit from the outline's centre are pooled over this many isolated balls.
+_FRONT_POOL = 150
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -560,6 +563,8 @@ class ChamberTracker:
         if self.fast_rms_lim is None:
             # the first frame: every circle is a candidate
             cand = hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r)
+        elif self._front:
+            cand = np.zeros((0, 3))  # the highlights show the new balls (_front_balls)
         else:
             cand = search_unclaimed(frame8, r, found[:, :2], mask=self.mask)
             cand[:, :2] += self._search_offset
@@ -613,23 +618,30 @@ class ChamberTracker:
         the highlight, else the highlight's; ``rms`` of the latter is the
         largest a fit may have (a merged duplicate keeps the fit).
         """
-        from .chamber_front import front_centres, learn_levels
+        from .chamber_front import combine_centres, front_centres, learn_levels, offsets_from, outline_samples
 
         if self._front is None:
             self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
                                        wall=float(self._cold[0])) or False
+            self._front_pool = (np.zeros((0, 2)),) * 3
         if not self._front:
             return found, rms
+        if len(self._front_pool[0]) < _FRONT_POOL:
+            # the offsets from the outlines of the isolated balls, pooled over the first frames
+            new = outline_samples(frame, found[:, :2], self.r, scale=self.scale, contrast=self._contrast,
+                                  shadow_arc=self._arc)
+            self._front_pool = tuple(np.vstack([a, b]) for a, b in zip(self._front_pool, new))
+            self._front = offsets_from(self._front, *self._front_pool)
         xy, levels, fit_rms = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
-                                       scale=self.scale, min_signature=self._hl_min, mask=self.mask,
-                                       fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
-                                       good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX)
-        if len(xy) == 0:
-            return found, rms
+                                            scale=self.scale, min_signature=self._hl_min, mask=self.mask,
+                                            fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
+                                            good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX)
         inside = self._inside_idx(xy, self.r)
-        new = np.column_stack([xy, levels])[inside]
-        r2 = np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]
-        return np.vstack([found, new]), np.concatenate([rms, r2])
+        found = np.vstack([found, np.column_stack([xy, levels])[inside]])
+        fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
+        rms = np.concatenate([rms, np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]])
+        found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale)
+        return found, rms
 
     def _try_learned(self, frame, starts, out):
         """First frame: switch to the table learned from the balls found (:mod:`tracking.chamber_learn`)?

@@ -91,6 +91,77 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     return out
 
 
+@njit(cache=True)
+def _peak_kernel(sm, level, half, mask, use_mask, out):
+    """Pixels of ``sm`` at least ``level`` and not below any sample of their square of half width ``half``."""
+    h, w = sm.shape
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            v = sm[y, x]
+            if v < level or (use_mask and mask[y, x] == 0):
+                continue
+            top = True
+            for yy in range(max(0, y - half), min(h, y + half + 1)):
+                for xx in range(max(0, x - half), min(w, x + half + 1)):
+                    if sm[yy, xx] > v:
+                        top = False
+                        break
+                if not top:
+                    break
+            if top and n < out.shape[0]:
+                out[n, 0] = x
+                out[n, 1] = y
+                n += 1
+    return n
+
+
+@njit(cache=True)
+def _unclaimed_kernel(xy, claims, lim2, keep):
+    """``keep[i]``: no claim within ``sqrt(lim2)`` of ``xy[i]``."""
+    for i in range(xy.shape[0]):
+        keep[i] = True
+        for j in range(claims.shape[0]):
+            dx = xy[i, 0] - claims[j, 0]
+            dy = xy[i, 1] - claims[j, 1]
+            if dx * dx + dy * dy <= lim2:
+                keep[i] = False
+                break
+
+
+@njit(cache=True)
+def _greedy_kernel(xy, order, lim2, keep):
+    """``keep``: in ``order``, the points with no point kept before them within ``sqrt(lim2)``."""
+    for i in range(xy.shape[0]):
+        keep[i] = False
+    for a in range(order.shape[0]):
+        i = order[a]
+        ok = True
+        for b in range(a):
+            j = order[b]
+            if keep[j]:
+                dx = xy[i, 0] - xy[j, 0]
+                dy = xy[i, 1] - xy[j, 1]
+                if dx * dx + dy * dy <= lim2:
+                    ok = False
+                    break
+        keep[i] = ok
+
+
+_NO_MASK = np.ones((1, 1), np.uint8)
+#: At most this many highlight peaks per frame (the brightest first would need a sort; the
+#: frame's balls give far fewer).
+_MAX_PEAKS = 20000
+
+
+def _tophat(frame8, r_px, size_frac):
+    import cv2
+
+    k = max(3, int(round(size_frac * r_px)) | 1)
+    th = cv2.morphologyEx(frame8, cv2.MORPH_TOPHAT, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
+    return cv2.blur(th, (3, 3)), k
+
+
 def highlight_peaks(frame8: np.ndarray, r_px: float, *, min_level: float, mask: np.ndarray | None = None,
                     size_frac: float = 0.45) -> np.ndarray:
     """Pixels ``(n, 2)`` (x, y) where a small bright spot peaks.
@@ -98,36 +169,171 @@ def highlight_peaks(frame8: np.ndarray, r_px: float, *, min_level: float, mask: 
     The white top-hat with a disc of about ``size_frac * r_px`` (odd, at least
     3 px) keeps what is brighter than its surroundings and smaller than that
     disc (a ball's highlight; not the wall, a blade's face or a ball's lit
-    side); smoothed over 3 x 3 pixels, its local maxima over a
-    ``size_frac * r_px`` square of at least ``min_level`` grey levels are
-    returned (inside ``mask`` where given).
+    side); smoothed over 3 x 3 pixels, its local maxima over a square of that
+    size of at least ``min_level`` grey levels are returned (inside ``mask``
+    where given).
     """
-    import cv2
-
     if frame8.dtype != np.uint8 or frame8.ndim != 2:
         raise ValueError(f"frame8 of dtype {frame8.dtype} and shape {frame8.shape}: need a 2-d uint8 frame")
-    k = max(3, int(round(size_frac * r_px)) | 1)
-    th = cv2.morphologyEx(frame8, cv2.MORPH_TOPHAT, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k)))
-    sm = cv2.blur(th, (3, 3))
-    peak = (sm == cv2.dilate(sm, np.ones((k, k), np.uint8))) & (sm >= max(1.0, float(min_level)))
-    if mask is not None:
-        peak &= mask.astype(bool)
-    ys, xs = np.nonzero(peak)
-    return np.column_stack([xs, ys]).astype(np.float64)
+    sm, k = _tophat(frame8, r_px, size_frac)
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
+    out = np.empty((_MAX_PEAKS, 2))
+    n = _peak_kernel(sm, max(1.0, float(min_level)), k // 2, m, use_mask, out)
+    return out[:n].copy()
+
+
+@njit(cache=True, inline="always")
+def _bil(img, scale, x, y):
+    h, w = img.shape
+    if not (0.0 <= x < w - 1 and 0.0 <= y < h - 1):
+        return np.nan
+    ix = int(x)
+    iy = int(y)
+    fx = x - ix
+    fy = y - iy
+    return scale * ((img[iy, ix] * (1 - fx) + img[iy, ix + 1] * fx) * (1 - fy)
+                    + (img[iy + 1, ix] * (1 - fx) + img[iy + 1, ix + 1] * fx) * fy)
+
+
+@njit(cache=True)
+def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used):
+    step = 0.2
+    th = np.empty(n_rays)
+    e = np.empty(n_rays)
+    res = np.empty(n_rays)
+    use = np.empty(n_rays, np.bool_)
+    for i in range(xy.shape[0]):
+        cx, cy, rr = xy[i, 0], xy[i, 1], r0
+        m = 0
+        for _ in range(rounds):
+            m = 0
+            for k in range(n_rays):
+                t = 2.0 * math.pi * k / n_rays
+                c = math.cos(t)
+                s = math.sin(t)
+                if c * arc[0] + s * arc[1] > arc[2]:
+                    continue  # the side where the ball's shadow falls
+                lo = _bil(img, scale, cx + 0.9 * rr * c, cy + 0.9 * rr * s)
+                hi = _bil(img, scale, cx + (rr + 2.5) * c, cy + (rr + 2.5) * s)
+                if not (hi - lo >= min_step):
+                    continue  # no step from the ball to the wall here (a shadow, a neighbour)
+                lv = 0.5 * (lo + hi)
+                d = 0.85 * rr
+                prev = _bil(img, scale, cx + d * c, cy + d * s)
+                while d < rr + 2.5:
+                    v = _bil(img, scale, cx + (d + step) * c, cy + (d + step) * s)
+                    if prev < lv <= v:
+                        th[m] = t
+                        e[m] = d + step * (lv - prev) / (v - prev)
+                        m += 1
+                        break
+                    prev = v
+                    d += step
+            if m < 8:
+                break
+            # the circle edge = R + dx cos + dy sin, the worst edges left out (Tukey-like trimming)
+            for k in range(m):
+                use[k] = True
+            dx = dy = 0.0
+            R = rr
+            for _it in range(4):
+                a = np.zeros((3, 3))
+                bvec = np.zeros(3)
+                nu = 0
+                for k in range(m):
+                    if use[k]:
+                        row = (1.0, math.cos(th[k]), math.sin(th[k]))
+                        for p in range(3):
+                            bvec[p] += row[p] * e[k]
+                            for q in range(3):
+                                a[p, q] += row[p] * row[q]
+                        nu += 1
+                if nu < 8 or np.linalg.det(a) < 1e-3 * nu ** 3:
+                    m = 0
+                    break
+                sol = np.linalg.solve(a, bvec)
+                R, dx, dy = sol[0], sol[1], sol[2]
+                for k in range(m):
+                    res[k] = abs(e[k] - R - dx * math.cos(th[k]) - dy * math.sin(th[k]))
+                lim = max(0.3, 3.0 * np.median(res[:m]))
+                for k in range(m):
+                    use[k] = res[k] <= lim
+            if m == 0:
+                break
+            cx += dx
+            cy += dy
+            rr = R
+            nu = 0
+            for k in range(m):
+                if use[k]:
+                    nu += 1
+            m = nu
+        out[i, 0] = cx
+        out[i, 1] = cy
+        out[i, 2] = rr
+        n_used[i] = m
+
+
+def edge_circles(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0, min_step: float,
+                 n_rays: int = 48, rounds: int = 3, shadow_arc=None) -> tuple[np.ndarray, np.ndarray]:
+    """Circles through each ball's outline where it meets the wall.
+
+    Along ``n_rays`` rays from the centre, where the sample at ``r + 2.5`` px
+    exceeds the one at ``0.9 r`` by at least ``min_step`` (scaled units: a dark
+    ball on a bright wall; rays into a shadow or a neighbour have no such
+    step), the edge is where the profile first crosses half-way between those
+    two from ``0.85 r`` out.  Rays within ``shadow_arc`` (``(ux, uy,
+    half_angle_rad)``, as :func:`tracking.chamber_fit.fit_balls` takes it) are
+    not cast: a shadow just beside the ball has a step of its own.  A circle (centre and radius free) is fitted to
+    the edges, the worst left out while off by more than 3 median residuals
+    (0.3 px at least), and the rays cast again from its centre (``rounds``).
+
+    Returns
+    -------
+    circles : ndarray, shape (n, 3)
+        ``x_px, y_px, r_px``.
+    n_used : ndarray of int, shape (n,)
+        Edges the last circle rests on (0: fewer than 8 rays had an edge).
+    """
+    if not r_px > 0 or n_rays < 8:
+        raise ValueError(f"r_px={r_px!r}, n_rays={n_rays!r}: need a radius > 0 px and at least 8 rays")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    if shadow_arc is None:
+        arc = np.array([1.0, 0.0, 2.0])
+    else:
+        ux, uy, ha = (float(v) for v in shadow_arc)
+        nrm = math.hypot(ux, uy)
+        if not (nrm > 0 and 0.0 <= ha <= math.pi):
+            raise ValueError(f"shadow_arc={shadow_arc!r}: need a direction (ux, uy) != 0 and a half angle in 0 .. pi")
+        arc = np.array([ux / nrm, uy / nrm, math.cos(ha)])
+    out = np.empty((len(xy), 3))
+    n_used = np.zeros(len(xy), np.int64)
+    _edge_kernel(frame, float(scale), xy, float(r_px), float(min_step), int(n_rays), int(rounds), arc, out, n_used)
+    return out, n_used
+
+
+#: Balls whose outline sets the highlight's offset: no other ball found within this many radii, ...
+_ISOLATED = 2.5
+#: ... and an edge on at least this share of the rays, the circle's radius within this of the ball's [px].
+_EDGE_SHARE = 0.6
+_EDGE_R_TOL = 1.0
 
 
 def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: float, hl_off: np.ndarray, *,
                  scale: float, wall: float, size_frac: float = 0.45) -> dict | None:
-    """What a confident ball's highlight and ring look like in this clip.
+    """What a confident ball's highlight, ring and outline look like in this clip.
 
     Parameters
     ----------
     frame, frame8 : ndarray, shape (H, W)
         The frame (its own depth, and as uint8).
     xy : ndarray, shape (n, 2)
-        Centres [px] of balls the tracker accepted (at least 8).
+        Centres [px] of balls the tracker accepted (band fits; at least 8).
     hl_off : ndarray, shape (2,)
-        Highlight offset from the centre [px].
+        Highlight offset from the fits' centres [px] (what the tracker learned).
     wall : float
         The far wall's level (scaled units).
 
@@ -136,18 +342,16 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     dict or None
         ``peak_level`` (top-hat level, grey levels, a third of the balls'
         median: what :func:`highlight_peaks` needs), ``ring_max`` (scaled:
-        the largest ring median of a ball: the balls' median plus six of their
+        the largest ring level of a ball: the balls' median plus six of their
         median absolute deviations, at most a quarter of the way to the
-        wall), or None with fewer than 8 balls.
+        wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
+        from the outlines of isolated balls), ``fit_off`` (0) and ``w_hl``
+        (0: the fit's centre alone); None with fewer than 8 balls.
     """
-    import cv2
-
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) < 8:
         return None
-    k = max(3, int(round(size_frac * r_px)) | 1)
-    th = cv2.blur(cv2.morphologyEx(frame8, cv2.MORPH_TOPHAT, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (k, k))),
-                  (3, 3))
+    th, _ = _tophat(frame8, r_px, size_frac)
     h, w = th.shape
     lev = []
     for x, y in xy + np.asarray(hl_off, float):
@@ -162,7 +366,73 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     mad = 1.4826 * float(np.median(np.abs(ring - med)))
     ring_max = med + max(6.0 * mad, 0.0)
     ring_max = min(ring_max, med + 0.25 * (wall - med)) if wall > med else ring_max
-    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max}
+    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max,
+            "hl_off": np.asarray(hl_off, float).copy(), "fit_off": np.zeros(2), "w_hl": 0.0, "n_outline": 0}
+
+
+def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float, contrast: float,
+                    shadow_arc=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Offsets of the highlight and of the band fit from the outline's centre, per isolated ball.
+
+    ``xy`` (n, 2): band fits' centres of one frame.  The balls with no other
+    within ``_ISOLATED`` radii whose outline (:func:`edge_circles`, steps of
+    half the ball's ``contrast``) rests on at least ``_EDGE_SHARE`` of the rays
+    cast and has about the ball's radius give a row each.
+
+    Returns
+    -------
+    d_hl, d_fit : ndarray, shape (m, 2)
+        Highlight centroid less the outline's centre, and the fit's centre less it [px].
+    d_all : ndarray, shape (k, 2)
+        Highlight centroid less the fit's centre, of every ball of ``xy`` (isolated or not)
+        whose highlight is found [px].
+    """
+    from .chamber_highlight import highlight_centroid
+
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    if len(xy) < 2:
+        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
+    hc_all = highlight_centroid(frame, xy, r_px, scale=scale)
+    d_all = (hc_all - xy)[np.isfinite(hc_all).all(axis=1)]
+    none = (np.zeros((0, 2)), np.zeros((0, 2)), d_all)
+    d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
+    np.fill_diagonal(d2, np.inf)
+    iso = np.nonzero(d2.min(axis=1) > (_ISOLATED * r_px) ** 2)[0]
+    if len(iso) == 0:
+        return none
+    n_rays = 48
+    circ, n_used = edge_circles(frame, xy[iso], r_px, scale=scale, min_step=0.5 * abs(contrast), n_rays=n_rays,
+                                shadow_arc=shadow_arc)
+    cast = n_rays
+    if shadow_arc is not None:
+        cast = int(round(n_rays * (1.0 - float(shadow_arc[2]) / math.pi)))
+    hc = hc_all[iso]
+    ok = (n_used >= _EDGE_SHARE * cast) & (np.abs(circ[:, 2] - r_px) < _EDGE_R_TOL) & np.isfinite(hc).all(axis=1)
+    return hc[ok] - circ[ok, :2], xy[iso][ok] - circ[ok, :2], d_all
+
+
+def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.ndarray, min_balls: int = 8) -> dict:
+    """``levels`` with ``hl_off``, ``fit_off``, ``w_hl`` and ``n_outline`` from the pooled samples.
+
+    The offsets are the medians of :func:`outline_samples`' ``d_hl`` and
+    ``d_fit``.  The weight of the highlight's centre against the fit's is
+    inverse to their variances: the highlight's scatter ``s_h`` (median
+    distance from its offset, isolated balls: it does not depend on the
+    neighbours) and the fit's, which does (a ball in a heap is fitted worse),
+    from the scatter ``D`` of the two centres' disagreement over all balls
+    (``d_all``): ``s_f^2 = D^2 - s_h^2``, ``w_hl = s_f^2 / D^2``.  With fewer
+    than ``min_balls`` samples ``levels`` is returned unchanged.
+    """
+    if len(d_hl) < min_balls or len(d_all) < min_balls:
+        return levels
+    out = dict(levels)
+    out["hl_off"] = np.median(d_hl, axis=0)
+    out["fit_off"] = np.median(d_fit, axis=0)
+    sh2 = float(np.median(np.hypot(*(d_hl - out["hl_off"]).T))) ** 2
+    dd2 = float(np.median(np.hypot(*(d_all - (out["hl_off"] - out["fit_off"])).T))) ** 2
+    out["w_hl"] = max(dd2 - sh2, 0.0) / max(dd2, 1e-12)
+    out["n_outline"] = len(d_hl)
+    return out
 
 
 def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r_px: float, hl_off: np.ndarray,
@@ -180,37 +450,32 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     from .chamber_highlight import highlight_centroid, highlight_signature
 
     pk = highlight_peaks(frame8, r_px, min_level=levels["peak_level"], mask=mask)
-    if len(pk) == 0:
-        return np.zeros((0, 2))
-    claims = np.asarray(claims, np.float64).reshape(-1, 2)
+    claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
     lim2 = (claim_frac * r_px) ** 2
-    if len(claims):
-        d2 = ((pk[:, None, :] - claims[None, :, :]) ** 2).sum(-1).min(axis=1)
-        pk = pk[d2 > lim2]
+    keep = np.empty(len(pk), np.bool_)
+    _unclaimed_kernel(pk, claims, lim2, keep)
+    pk = pk[keep]
     if len(pk) == 0:
         return np.zeros((0, 2))
     # the centroid of the spot: the brightest sample near the peak and its neighbours
-    hc = highlight_centroid(frame, pk, 0.2 * r_px / 0.45 if r_px > 0 else 1.0, scale=scale)
-    fine = np.isfinite(hc).all(axis=1)
-    c = hc[fine] - np.asarray(hl_off, float)
+    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
+    c = hc[np.isfinite(hc).all(axis=1)] - np.asarray(hl_off, float)
     if len(c) == 0:
         return c
+    keep = np.empty(len(c), np.bool_)
+    _unclaimed_kernel(c, claims, lim2, keep)
+    c = c[keep]
     z = highlight_signature(frame, c, r_px, scale=scale)
     ring = ring_level(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= min_signature) & (ring <= levels["ring_max"])
-    c, z = c[ok], z[ok]
-    kept = []
-    for j in np.argsort(-z):
-        p = c[j]
-        if len(claims) and (((claims - p) ** 2).sum(1) <= lim2).any():
-            continue
-        if kept and (((np.array(kept) - p) ** 2).sum(1) <= lim2).any():
-            continue
-        kept.append(p)
-    return np.array(kept).reshape(-1, 2)
+    c, z = np.ascontiguousarray(c[ok]), z[ok]
+    keep = np.empty(len(c), np.bool_)
+    _greedy_kernel(c, np.argsort(-z), lim2, keep)
+    return c[keep]
 
 
-
+#: The highlight's centroid is sought within this many radii of its peak.
+_SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
@@ -226,6 +491,8 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         ``good(rows) -> bool (n,)``: the fits that found a ball.
     cold : ndarray, shape (4,)
         Levels ``bg, gain, bx, by`` a new ball's fit starts from.
+    hl_off : ndarray, shape (2,)
+        The highlight's offset from a band fit's centre [px].
     agree_px : float
         A passing fit is taken if its highlight (centroid less ``hl_off``) is
         within this distance [px] of its centre.
@@ -242,8 +509,8 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     from .chamber_fit import COL
     from .chamber_highlight import highlight_centroid
 
-    c = highlight_balls(frame, frame8, claims, r_px, hl_off, levels, scale=scale, min_signature=min_signature,
-                        mask=mask)
+    c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
+                        min_signature=min_signature, mask=mask)
     if len(c) == 0:
         return c, np.zeros((0, 4)), np.zeros(0)
     cold = np.asarray(cold, float)
@@ -255,4 +522,29 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
     return xy, lev, np.where(ok, out[:, COL["rms"]], np.nan)
 
-__all__ = ["highlight_peaks", "ring_level", "learn_levels", "highlight_balls", "front_centres"]
+
+def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
+                    scale: float) -> np.ndarray:
+    """Each ball's centre from its band fit and its highlight, weighted as :func:`learn_levels` found.
+
+    ``xy`` (n, 2): the band fits' centres where ``fitted``, else already the
+    highlight's.  A fit's centre less ``levels["fit_off"]`` and its
+    highlight's centroid less ``levels["hl_off"]`` (both offsets from the
+    outline's centre) are averaged with weight ``levels["w_hl"]`` on the
+    latter; rows whose highlight is not found keep the fit.  Returns the new
+    centres (n, 2) [px].
+    """
+    from .chamber_highlight import highlight_centroid
+
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    fitted = np.asarray(fitted, bool)
+    if len(xy) == 0:
+        return xy.copy()
+    hc = highlight_centroid(frame, xy, r_px, scale=scale) - levels["hl_off"]
+    w = float(levels["w_hl"])
+    fit_c = xy - levels["fit_off"]
+    both = np.where(np.isfinite(hc), w * hc + (1.0 - w) * fit_c, fit_c)
+    return np.where(fitted[:, None], both, np.where(np.isfinite(hc), hc, xy))
+
+__all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "offsets_from", "highlight_balls", "front_centres",
+           "combine_centres"]

@@ -161,6 +161,9 @@ _LEARN_ROUNDS = 2
 #: With the learned table, a fit's highlight must be within this distance [px] of where the
 #: learning balls have it from their centres.
 _HL_TOL_PX = 1.0
+#: A moving ball may be lost (behind another) for as long as it takes to travel this many
+#: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
+_PASS_DIAMETERS = 2.0
 #: Front-lit balls found by their highlight (:mod:`tracking.chamber_front`): the offsets of the
 #: highlight and of the band fit from the outline's centre are pooled over this many isolated balls.
 _FRONT_POOL = 150
@@ -201,6 +204,9 @@ class ChamberTracker:
         Brightness model of the fit.
     max_gap : int
         Frames a track may be lost (occlusion) and keep its id.
+    pass_gap : bool
+        Also keep a moving track while it could be passing behind another ball
+        (a diameter at its speed; :class:`tracking.link.Linker`'s ``pass_px``).
     fast : bool
         After the first frame, fit the tabulated typical ball
         (:mod:`tracking.chamber_fit`) started at each track's prediction and
@@ -226,7 +232,7 @@ class ChamberTracker:
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True, learn=True):
+                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -260,6 +266,7 @@ class ChamberTracker:
         self._rms_spread = _MAX_RMS_SPREAD  # a fast fit must leave less than this share of the spread
         self._arc = None  # the side of the balls where shadows fall, left out of the fits
         self.learn = bool(learn)
+        self.pass_gap = bool(pass_gap)
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
@@ -346,7 +353,8 @@ class ChamberTracker:
                 self.typical = np.median(par[ok], axis=0)
                 self.typical[2] = self.r
                 self.rms_lim = 3.0 * float(np.median(out[ok, 6]))
-        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=0.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r)
+        self.linker = Linker(gate_px=0.6 * self.r, gate_speed=0.5, max_gap=self.max_gap, gate_new_px=1.2 * self.r,
+                             pass_px=_PASS_DIAMETERS * 2.0 * self.r if self.pass_gap else None)
         if self.fast and self.typical is not None:
             from .chamber_fit import build_template
 

@@ -16,6 +16,7 @@ again near its predicted position.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -165,14 +166,25 @@ class Linker:
     gate_new_px : float, optional
         Gate [px per frame of gap] of a track seen only once (its speed is
         unknown); default ``gate_px``.
+    pass_px : float, optional
+        A moving track may also go undetected for as many frames as it takes
+        to travel this far [px] at its last speed (a ball passing behind
+        another: about a diameter), up to ``max_gap_long`` frames; None: only
+        ``max_gap``.
+    max_gap_long : int
+        See ``pass_px``.
     """
 
     def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None,
-                 gate_new_px: float | None = None):
+                 gate_new_px: float | None = None, pass_px: float | None = None, max_gap_long: int = 30):
         self.gate_px = float(gate_px)
         self.gate_new_px = float(gate_new_px) if gate_new_px is not None else float(gate_px)
         self.gate_speed = float(gate_speed)
         self.max_gap = int(max_gap)
+        if pass_px is not None and not pass_px > 0:
+            raise ValueError(f"pass_px={pass_px!r}: need a distance > 0 px, or None")
+        self.pass_px = None if pass_px is None else float(pass_px)
+        self.max_gap_long = max(int(max_gap_long), self.max_gap)
         self._fixed_accel = accel
         self.accel = accel if accel is not None else (0.0, 0.0)
         self.active: list[Track] = []
@@ -254,7 +266,8 @@ class Linker:
         for t in self.active:
             if t.frames[-1] != frame:
                 t.misses += 1
-            if t.misses > self.max_gap:
+            if t.misses > self.max_gap and not (self.pass_px is not None and t.misses <= self.max_gap_long
+                                                and t.misses * math.hypot(*t.velocity(self.accel)) <= self.pass_px):
                 self.finished.append(t)
             else:
                 still.append(t)

@@ -169,8 +169,8 @@ class Linker:
     pass_px : float, optional
         A moving track may also go undetected for as many frames as it takes
         to travel this far [px] at its last speed (a ball passing behind
-        another: about a diameter), up to ``max_gap_long`` frames; None: only
-        ``max_gap``.
+        another), up to ``max_gap_long`` frames (not a track seen once: its
+        speed is not known); None: only ``max_gap``.
     max_gap_long : int
         See ``pass_px``.
     """
@@ -191,6 +191,22 @@ class Linker:
         self.finished: list[Track] = []
         self._next_id = 0
         self._frames_seen = 0
+        # the active tracks' last two detections (rows as self.active; see _state)
+        self._last = np.zeros((0, 7))
+
+    def _state(self) -> np.ndarray:
+        """Rows ``f1, x1, y1, f0, x0, y0, young`` of the active tracks' last two detections.
+
+        Kept up to date by :meth:`step`; built again from the tracks if they
+        were changed otherwise (another length).
+        """
+        if len(self._last) != len(self.active):
+            self._last = np.array([(t.frames[-1], t.x[-1], t.y[-1],
+                                    t.frames[-2] if len(t.frames) > 1 else t.frames[-1] - 1,
+                                    t.x[-2] if len(t.frames) > 1 else t.x[-1],
+                                    t.y[-2] if len(t.frames) > 1 else t.y[-1], len(t.frames) < 2)
+                                   for t in self.active], dtype=np.float64).reshape(len(self.active), 7)
+        return self._last
 
     def new_track(self) -> Track:
         t = Track(self._next_id)
@@ -213,12 +229,7 @@ class Linker:
         """
         m = len(self.active)
         ax, ay = self.accel
-        # one pass over the tracks to gather their last two detections, the arithmetic on arrays
-        last = np.array([(t.frames[-1], t.x[-1], t.y[-1],
-                          t.frames[-2] if len(t.frames) > 1 else t.frames[-1] - 1,
-                          t.x[-2] if len(t.frames) > 1 else t.x[-1],
-                          t.y[-2] if len(t.frames) > 1 else t.y[-1], len(t.frames) < 2)
-                         for t in self.active], dtype=np.float64).reshape(m, 7)
+        last = self._state()
         f1, x1, y1, f0, x0, y0 = (last[:, k] for k in range(6))
         young = last[:, 6] != 0.0
         k = frame - f1
@@ -253,30 +264,54 @@ class Linker:
         m = len(self.active)
         taken = np.zeros(len(det), bool)
         pairs = []
+        last = self._state()
         if m and len(det):
             pred, speed, gaps, young = self.motion(frame) if motion is None else motion
             gate = self.gate_px + self.gate_speed * speed * gaps
             # a track seen once has no velocity yet: allow the largest plausible step
             gate[young] = np.maximum(gate[young], self.gate_new_px * gaps[young])
-            for i, j in assign(pred, det[:, :2], gate):
+            matched = assign(pred, det[:, :2], gate)
+            if matched:
+                ii, jj = np.array(matched).T
+                # the last two detections move on by one (a track seen once has a velocity now)
+                last[ii, 3:6] = last[ii, 0:3]
+                last[ii, 0] = frame
+                last[ii, 1] = det[jj, 0]
+                last[ii, 2] = det[jj, 1]
+                last[ii, 6] = 0.0
+            for i, j in matched:
                 self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])
                 taken[j] = True
                 pairs.append((self.active[i], int(j)))
-        still = []
-        for t in self.active:
+        keep = np.ones(m, bool)
+        for k, t in enumerate(self.active):
             if t.frames[-1] != frame:
                 t.misses += 1
             if t.misses > self.max_gap and not (self.pass_px is not None and t.misses <= self.max_gap_long
+                                                and len(t.frames) > 1
                                                 and t.misses * math.hypot(*t.velocity(self.accel)) <= self.pass_px):
                 self.finished.append(t)
-            else:
-                still.append(t)
-        self.active = still
-        for j in np.nonzero(~taken)[0]:
+                keep[k] = False
+        if not keep.all():
+            self.active = [t for t, k in zip(self.active, keep) if k]
+            last = last[keep]
+        new = np.nonzero(~taken)[0]
+        if len(new):
+            rows = np.empty((len(new), 7))
+            rows[:, 0] = frame
+            rows[:, 1] = det[new, 0]
+            rows[:, 2] = det[new, 1]
+            rows[:, 3] = frame - 1
+            rows[:, 4] = det[new, 0]
+            rows[:, 5] = det[new, 1]
+            rows[:, 6] = 1.0
+            last = np.vstack([last, rows])
+        for j in new:
             t = self.new_track()
             t.add(frame, det[j, 0], det[j, 1], det[j, 2])
             self.active.append(t)
             pairs.append((t, int(j)))
+        self._last = last
         return pairs
 
     def tracks(self) -> list[Track]:

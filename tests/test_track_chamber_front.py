@@ -1,0 +1,176 @@
+"""Chamber mode, front-lit balls found by their highlight (tracking.chamber_front), and the
+linker's bridge for a ball passing behind another (tracking.link.Linker's pass_px)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tracking.chamber_front import (combine_centres, edge_circles, highlight_balls, highlight_peaks,
+                                    offsets_from, ring_level)
+from tracking.link import Linker
+
+R = 12.0
+HL = np.array([-0.8, -1.1])  # highlight from the centre [px]
+WALL, BALL, SHADOW = 0.5, 0.1, 0.08
+
+
+def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, seed=0):
+    """Supersampled frame: wall, shadows (dark discs), balls in the order given (later in front),
+    each ball with a bright rim just inside its edge and a highlight; extra bright ``spots`` on
+    the wall.  Returns float32 in 0..1."""
+    h, w = shape
+    g = (np.arange(ss) + 0.5) / ss - 0.5
+    yy, xx = np.mgrid[0:h, 0:w]
+    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
+    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    img = np.full(X.shape, WALL)
+    for sx, sy in shadows:
+        img[(X - sx) ** 2 + (Y - sy) ** 2 < R * R] = SHADOW
+    for cx, cy in balls:
+        d = np.hypot(X - cx, Y - cy)
+        img = np.where(d < R, BALL + 0.05 * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1)), img)
+        if rims:
+            img = np.where((d < R) & (d > R - 1.0), 0.35, img)  # grazing reflection at the limb
+        img = np.where(np.hypot(X - cx - HL[0], Y - cy - HL[1]) < 1.8, 0.9, img)
+    for sx, sy in spots:
+        img = np.where(np.hypot(X - sx, Y - sy) < 1.8, 0.95, img)
+    img = img.mean(axis=2) + np.random.default_rng(seed).normal(0, noise, (h, w))
+    return np.clip(img, 0, 1).astype(np.float32)
+
+
+def _u8(img):
+    return np.round(img * 255).astype(np.uint8)
+
+
+LEVELS = {"peak_level": 40.0, "ring_max": 0.2, "hl_off": HL, "fit_off": np.zeros(2), "w_hl": 0.0}
+
+
+def test_highlight_peaks_at_the_highlights_not_on_the_limbs():
+    balls = np.array([[40.3, 40.6], [100.7, 45.2], [70.1, 100.4]])
+    img = _render((150, 150), balls)
+    pk = highlight_peaks(_u8(img), R, min_level=40.0)
+    want = balls + HL
+    d = np.hypot(pk[:, None, 0] - want[None, :, 0], pk[:, None, 1] - want[None, :, 1])
+    assert (d.min(axis=0) < 1.5).all()  # every highlight
+    # the bright limbs are too faint and too long for the top-hat at this level
+    assert (d.min(axis=1) < 2.5).all()
+
+
+def test_highlight_balls_in_a_heap_skip_claims_shadows_and_wall_spots():
+    # a heap: b1 in front of b0 (centres 1.1 radii apart), b2 touching b1; b3 alone, claimed
+    balls = np.array([[60.2, 60.7], [73.3, 63.4], [87.0, 78.1], [30.4, 120.3]])
+    shadows = [(110.0, 40.0), (118.0, 110.0)]  # dark discs with nothing in the middle
+    spots = [(40.0, 30.0)]  # a bright speck on the wall
+    img = _render((150, 150), balls[[0, 1, 2, 3]], shadows=shadows, spots=spots)
+    got = highlight_balls(img, _u8(img), balls[3:4], R, HL, LEVELS, scale=1.0, min_signature=0.3)
+    want = balls[:3]
+    assert len(got) == 3
+    d = np.hypot(got[:, None, 0] - want[None, :, 0], got[:, None, 1] - want[None, :, 1])
+    assert d.min(axis=1).max() < 0.35  # each at one of the heap's balls (none at the claim, shadow or speck)
+    assert sorted(d.argmin(axis=1).tolist()) == [0, 1, 2]
+
+
+def test_ring_level_quantile_sees_the_wall_on_one_side():
+    # a spot on a ball's limb: its ring is half ball, half wall; the ball's own highlight is dark all round
+    img = _render((100, 100), [(50.0, 50.0)], rims=False)
+    ball = ring_level(img, [(50.0, 50.0)], R, q=0.9)[0]
+    limb = ring_level(img, [(50.0 + R, 50.0)], R, q=0.9)[0]
+    assert ball < BALL + 0.1 < limb
+    with pytest.raises(ValueError, match="q="):
+        ring_level(img, [(50.0, 50.0)], R, q=1.5)
+
+
+@pytest.mark.parametrize("centre", [(50.3, 49.6), (47.8, 52.45)])
+def test_edge_circles_recover_the_outline_and_leave_the_shadow_side_out(centre):
+    cx, cy = centre
+    # the shadow touches the ball on its lower right: its edge is a step too, further out
+    img = _render((100, 100), [centre], shadows=[(cx + 4.0, cy + 4.0)], rims=False)
+    start = np.array([[cx + 0.6, cy - 0.5]])
+    arc = (1.0, 1.0, math.radians(85))  # the shadow shows beyond the ball within 76 degrees of (1, 1)
+    circ, n_used = edge_circles(img, start, R + 0.4, min_step=0.2, shadow_arc=arc)
+    assert n_used[0] >= 24
+    assert np.hypot(circ[0, 0] - cx, circ[0, 1] - cy) < 0.15  # half the rays: the pixel grid's errors add up
+    assert abs(circ[0, 2] - R) < 0.15
+    # without leaving the shadow's side out, its step pulls the circle towards it
+    circ2, _ = edge_circles(img, start, R + 0.4, min_step=0.2)
+    assert np.hypot(circ2[0, 0] - cx, circ2[0, 1] - cy) > np.hypot(circ[0, 0] - cx, circ[0, 1] - cy)
+
+
+def test_offsets_and_weights_from_pooled_samples():
+    rng = np.random.default_rng(3)
+    n = 4000
+    off_h, off_f = np.array([-0.2, -0.1]), np.array([0.1, 0.15])
+    s_h, s_f_iso, s_f_all = 0.15, 0.1, 0.3
+    d_hl = off_h + rng.normal(0, s_h, (n, 2))
+    d_fit = off_f + rng.normal(0, s_f_iso, (n, 2))
+    # over all balls (in heaps too) the fit scatters more; the highlight as much as before
+    d_all = (off_h - off_f) + rng.normal(0, math.hypot(s_h, s_f_all), (n, 2))
+    out = offsets_from(dict(LEVELS), d_hl, d_fit, d_all)
+    assert np.allclose(out["hl_off"], off_h, atol=0.02)
+    assert np.allclose(out["fit_off"], off_f, atol=0.02)
+    want = s_f_all**2 / (s_f_all**2 + s_h**2)
+    assert abs(out["w_hl"] - want) < 0.05
+    assert out["n_outline"] == n
+    # too few samples: unchanged
+    assert offsets_from(LEVELS, d_hl[:3], d_fit[:3], d_all[:3]) is LEVELS
+
+
+def test_combine_centres_weights_fit_and_highlight():
+    balls = np.array([[40.0, 40.0], [100.0, 60.0]])
+    img = _render((150, 150), balls, rims=False)
+    lev = dict(LEVELS, fit_off=np.array([0.3, -0.2]), w_hl=0.25)
+    fits = balls + np.array([[0.3 + 0.8, -0.2], [0.3, -0.2 + 0.8]])  # fits off by 0.8 px (after fit_off)
+    out = combine_centres(img, fits, np.array([True, False]), R, lev, scale=1.0)
+    # fitted: 3/4 fit (less its offset) and 1/4 highlight (less its offset, at the centre)
+    assert np.allclose(out[0], balls[0] + 0.75 * np.array([0.8, 0.0]), atol=0.08)
+    # not fitted: the highlight's centre alone
+    from tracking.chamber_highlight import highlight_centroid
+
+    assert np.allclose(out[1], highlight_centroid(img, fits[1:], R)[0] - HL, atol=1e-9)
+    assert np.allclose(out[1], balls[1], atol=0.3)
+
+
+def _linker_run(speed, hidden, pass_px):
+    lk = Linker(gate_px=3.0, gate_speed=0.5, max_gap=6, pass_px=pass_px, max_gap_long=30, gate_new_px=6.0)
+    for f in range(60):
+        det = [(10.0 + speed * f, 50.0, 5.0), (300.0, 10.0 + 0.5 * f, 5.0)]
+        if hidden[0] <= f < hidden[1]:
+            det = det[1:]
+        lk.step(f, np.array(det))
+    return [t for t in lk.tracks() if abs(t.y[0] - 50.0) < 1]
+
+
+def test_linker_bridges_a_ball_passing_behind_another():
+    # 1 px/frame, hidden 15 frames (> max_gap): travels 15 px, within pass_px = 2 diameters of 12 px balls
+    assert len(_linker_run(1.0, (20, 35), pass_px=24.0)) == 1
+    assert len(_linker_run(1.0, (20, 35), pass_px=None)) == 2
+    # 4 px/frame hidden as long: 60 px, further than pass_px: a new track
+    assert len(_linker_run(4.0, (20, 35), pass_px=24.0)) == 2
+    # a track seen once has no speed: it gets max_gap alone
+    lk = Linker(gate_px=3.0, max_gap=6, pass_px=24.0)
+    lk.step(0, np.array([[10.0, 10.0, 5.0]]))
+    for f in range(1, 9):
+        lk.step(f, np.zeros((0, 3)))
+    assert not lk.active and len(lk.finished) == 1
+    with pytest.raises(ValueError, match="pass_px"):
+        Linker(gate_px=3.0, pass_px=-1.0)
+
+
+def test_linker_motion_state_matches_the_tracks(rng):
+    lk = Linker(gate_px=4.0, gate_speed=1.0, max_gap=2, pass_px=10.0)
+    pos = rng.uniform(0, 400, (30, 2))
+    vel = rng.normal(0, 1.5, (30, 2))
+    for f in range(40):
+        pos += vel
+        seen = rng.random(30) > 0.2
+        det = np.column_stack([pos[seen], np.full(seen.sum(), 5.0)])
+        if f % 7 == 3:  # spurious detections start tracks of their own
+            det = np.vstack([det, [rng.uniform(0, 400), rng.uniform(0, 400), 5.0]])
+        lk.step(f, det)
+        if lk.active:
+            pred, speed, gaps, young = lk.motion(f + 1)
+            want = np.array([t.predict(f + 1, lk.accel) for t in lk.active])
+            assert np.allclose(pred, want)
+            assert np.array_equal(gaps, [f + 1 - t.frames[-1] for t in lk.active])
+            assert np.array_equal(young, [len(t.frames) < 2 for t in lk.active])

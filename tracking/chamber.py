@@ -32,7 +32,13 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured
 on those balls replaces it (:mod:`tracking.chamber_learn`), with the side
-where each ball's shadow falls left out of its fit.
+where each ball's shadow falls left out of its fit.  With that table and a
+highlight, the balls in heaps (their band lies on neighbours and shadows, so
+the band fit fails and the vote search does not see them) are found by their
+highlight instead (:mod:`tracking.chamber_front`), which then replaces the vote
+search, and every centre is a weighted mean of the band fit's and the
+highlight's.  A moving track is kept while it could be passing behind another
+ball (two diameters at its speed).
 
 ``fast=False`` keeps the earlier path: Hough circles in every frame and the
 full disk fit of every candidate (about ten times slower).

@@ -47,6 +47,12 @@ CLIPS = {
                              "seed": 11, "drop_height_m": 0.04, "frames": 201},
     "frontlit-light135-s12": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png",
                               "light_deg": 135.0, "seed": 12, "vx_mps": 0.1, "frames": 201},
+    # held out while the plate's reflection in the ball's lower half was dealt with (tracking/mirror.py;
+    # rendered first, scored once at the end): key light from the right at 110 degrees, another
+    # seed, a lower drop, a launch to the left
+    "frontlit-light110-s13": {"look": "frontlit", "tilt_deg": 0.0, "video_format": "png",
+                              "light_deg": 110.0, "seed": 13, "drop_height_m": 0.035, "vx_mps": -0.08,
+                              "frames": 151},
 }
 SCENE = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
          "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 3}

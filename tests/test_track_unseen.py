@@ -117,3 +117,30 @@ def test_ray_traced_front_lit_ball_is_on_target_from_its_first_frame(tmp_path):
     err = np.hypot(m.x_px - m.x_px_t, m.y_px - m.y_px_t)
     assert df["particle"].nunique() == 1 and len(m) == len(tt)
     assert err.max() < 0.2, err.to_numpy().round(3)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("povray") is None, reason="povray is not on PATH")
+def test_ray_traced_ball_mirroring_the_plate_is_not_read_high(tmp_path):
+    """A ray-traced ball high above a polished plate, lit from the upper right, shows the plate in
+    its lower half; fitted on the whole band there the centres came out 0.059 px high on average
+    (rms 0.068 px) over these 30 frames, with that band left out (tracking/mirror.py) 0.023 px
+    (rms 0.040). Reference: the exact centres of the render."""
+    import json
+
+    import pandas as pd
+
+    from data_samples.povray_drop import render_povray_drop
+    from tracking.track import track
+
+    scene = {"radius_m": 0.0025, "px_per_m": 4000.0, "fps": 1000.0, "width_px": 320, "height_px": 640,
+             "drop_height_m": 0.05, "e_n": 0.8, "noise_sigma": 0.006, "seed": 12}
+    res = render_povray_drop(tmp_path / "clip", duration_s=0.029, look="frontlit", tilt_deg=0.0,
+                             light_deg=135.0, vx_mps=0.1, video_format="png", progress=False, **scene)
+    truth = json.loads(open(res.truth_path).read())
+    df = track(tmp_path / "clip" / truth["video"], px_per_m=scene["px_per_m"], progress=False)
+    m = df.merge(pd.read_csv(res.truth_tracks_path), on="frame", suffixes=("", "_t"))
+    dx, dy = m.x_px - m.x_px_t, m.y_px - m.y_px_t
+    assert df["particle"].nunique() == 1 and len(m) == 30
+    assert abs(dy.mean()) < 0.035, dy.to_numpy().round(3)
+    assert np.sqrt(np.mean(dx**2 + dy**2)) < 0.05, np.hypot(dx, dy).to_numpy().round(3)

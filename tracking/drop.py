@@ -33,7 +33,10 @@ The plate line is found in the first frame (:func:`tracking.detect.find_plate_li
 pixels below it never enter a fit, so the ball's mirror image in a polished
 plate neither pulls the fit nor starts a track.  Without a visible plate line,
 mirror tracks are recognised afterwards: a track that stays below another,
-at the same x, moving the opposite way vertically.
+at the same x, moving the opposite way vertically.  A shiny front-lit ball in
+turn mirrors the plate in its lower half, brighter than the shading model
+describes: such a ball (:mod:`tracking.mirror` judges its first fits) is fitted
+there on its rim only.
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ import numpy as np
 from .detect import find_candidates, find_plate_line
 from .contact import contact_heights, radius_correction
 from .link import Track, estimate_accel
+from .mirror import plate_side_residual
 from .refine import N_FIT, OK, fit_disks
 from .rim import edge_sectors, rim_contrast
 
@@ -177,6 +181,41 @@ _PRED_POINTS = 8
 #: starts a new flight (centre scatter is 0.01-0.1 px; a bounce moves it pixels).
 _FLIGHT_BREAK_PX = 0.5
 
+#: A front-lit shaded ball held at its known radius is fitted, on the plate's side of the line
+#: through its centre parallel to the plate, on its rim only: the pixels more than this [px]
+#: inside the rim stay out (``fit_disks(lower_rim_px=...)``).  A polished plate is mirrored in
+#: the ball's lower half, a band brighter than the shading model (a function of the light
+#: direction alone) describes, whose reach in from the limb depends on the height above the
+#: plate (just inside the lower limb the grazing reflections pass over the plate's far edge to
+#: the wall when the ball is high); the fit tilted the shading to take it in and read the
+#: centre high.  Fitted warm, frame after frame, with the radius held at the truth, on the
+#: front-lit POV-Ray clips (data_samples.povray_drop): y bias without / with (1.5, 2 px)
+#: level -0.030 / +0.021 / +0.016 px, tilted -0.029 / +0.021 / +0.014, key light 20 degrees
+#: -0.011 / +0.025 / +0.018, 45: -0.025 / +0.021 / +0.013, 80: +0.016 / +0.020 / +0.020,
+#: 135: -0.037 / +0.012 / +0.001, and 135 with the plate kept out of the ball's reflections
+#: +0.008 / +0.019 / +0.015: with the band left out every clip shows about the plate-free
+#: offset (the bounces' radius check takes that in), and the dependence on the height above
+#: the plate falls from up to 0.05 px (level: +0.004 / -0.015 / -0.045 px for gaps of 0-40 /
+#: 40-80 / > 80 px) to 0.01-0.03.  Tracked (all frames, centre rms): 1 / 1.5 / 2 / 2.5 / 3 px
+#: give level 0.040 / 0.027 / 0.031 / 0.035 / 0.037 px (0.043 without), tilted 0.054 / 0.030
+#: / 0.033 / 0.037 / 0.040 (0.048), key light 20 degrees 0.054 / 0.042 / 0.037 / 0.034 / 0.033
+#: (0.035), 135 degrees 0.040 / 0.038 / 0.039 / 0.043 / 0.047 (0.053); 2 px is the one that
+#: leaves no clip worse by more than 0.002 px.  Silhouettes (darker on average than the background,
+#: :func:`_front_lit`) keep the whole band: they mirror nothing bright, and the fewer pixels only
+#: add scatter (POV-Ray backlit 0.032 -> 0.037 px).
+_LOWER_RIM_PX = 2.0
+#: ... as long as the ball shows the plate there: its first this many fits with the band left out
+#: are judged (:func:`tracking.mirror.plate_side_residual`), and a ball whose left-out band
+#: differs from the model by less than _MIRROR_RATIO times the fit's rms (median over them)
+#: is fitted on its whole band from then on (and its first frames refitted so, ``_REFIT_EARLY``).
+#: Radius at the truth, band left out, every tenth frame: the front-lit POV-Ray clips 2.1 (key
+#: light 20 degrees) to 3.5 (level), the 135 degree clip with the plate kept out of the ball's
+#: reflections 0.8, the project's own front-lit renders (shading of the model's kind, no
+#: reflection) 0.2-0.5: fitted on the whole band they are 0.033 / 0.095 px (png / mp4), with
+#: it left out 0.045 / 0.103.
+_MIRROR_FRAMES = 7
+_MIRROR_RATIO = 1.5
+
 
 def _fit_shape(t, model_fix_r, speed):
     """(fix_radius, r_range, blurred) for a fit of track ``t`` moving ``speed`` px/frame."""
@@ -189,6 +228,20 @@ def _fit_shape(t, model_fix_r, speed):
         # shaded fit shrink onto the lit part of the ball
         return False, (_BLUR_R_MIN, _TRACKED_R_RANGE[1] + _BLUR_R_GROWTH * speed / r), True
     return known, _TRACKED_R_RANGE, False
+
+
+def _front_lit(frame, x, y, r, bg, scale):
+    """Is the ball at ``(x, y, r)`` [px] brighter on average inside 0.8 r than its fitted background
+    ``bg`` (scaled units): a front-lit ball that mirrors its surroundings, not a silhouette?"""
+    h, w = frame.shape
+    ri = 0.8 * r
+    x0, x1 = max(0, int(math.ceil(x - ri))), min(w - 1, int(math.floor(x + ri)))
+    y0, y1 = max(0, int(math.ceil(y - ri))), min(h - 1, int(math.floor(y + ri)))
+    if x1 < x0 or y1 < y0:
+        return False
+    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+    inside = (xx - x) ** 2 + (yy - y) ** 2 <= ri * ri
+    return bool(inside.any() and frame[y0:y1 + 1, x0:x1 + 1][inside].mean() * scale > bg)
 
 
 def _plate_y(plate, x):
@@ -289,6 +342,12 @@ class DropTracker:
         self._r_sens: dict[int, tuple[float, float]] = {}
         #: tracks whose held radius was checked against their bounces already
         self._contact_done: set[int] = set()
+        #: per shaded track: is it front-lit (:func:`_front_lit`, judged in its first frame)?
+        self._lit: dict[int, bool] = {}
+        #: per front-lit track: does it mirror the plate (``_MIRROR_FRAMES``), once judged ...
+        self._mirror: dict[int, bool] = {}
+        #: ... from these residual ratios of its first fits with the lower band left out
+        self._mirror_seen: dict[int, list] = {}
 
     # -- helpers -------------------------------------------------------------
     def _edge_sectors(self, frame, x, y, r, model):
@@ -299,6 +358,26 @@ class DropTracker:
             return None  # the rim cut by the plate line: its lower sectors are no evidence
         c, se = rim_contrast(frame, x, y, r, n_sectors=_N_SECTORS, scale=self.scale, plate_line=self.plate)
         return edge_sectors(c, se, _SECTOR_FRAC, _SECTOR_RUN)
+
+    def _rim_only_below(self, t):
+        """Fit track ``t`` (held at its radius) on its plate side on the rim only
+        (``_LOWER_RIM_PX``)?  A front-lit shaded ball, until its first fits show that it does not
+        mirror the plate (``_MIRROR_FRAMES``)."""
+        return (_LOWER_RIM_PX is not None and self.plate is not None and self._lit.get(t.pid, False)
+                and self._mirror.get(t.pid, True))
+
+    def _judge_mirror(self, frame, t, row, par, sec):
+        """Add a fit that left track ``t``'s lower band out to the judgement whether it mirrors
+        the plate (:mod:`tracking.mirror`, ``_MIRROR_FRAMES``)."""
+        inner = self.inner_frac if self.inner_frac is not None else 0.6
+        res = plate_side_residual(frame, par, scale=self.scale, plate_line=self.plate, inner_frac=inner,
+                                  lower_rim_px=_LOWER_RIM_PX, sectors=sec)
+        if not (math.isfinite(res) and row[6] > 0):
+            return
+        seen = self._mirror_seen.setdefault(t.pid, [])
+        seen.append(abs(res) / row[6])
+        if len(seen) >= _MIRROR_FRAMES:
+            self._mirror[t.pid] = bool(np.median(seen) > _MIRROR_RATIO)
 
     def _track_sectors(self, frame, t, p, i):
         """:meth:`_edge_sectors` for track ``t`` at its prediction ``p`` in frame ``i``; a track whose
@@ -312,7 +391,9 @@ class DropTracker:
         return sec
 
     def _fit(self, frame, cands, max_shift, model="flat", r_range=(0.7, 1.4), fix_radius=False,
-             init=None, with_params=False, sectors=None, thin=None, take=False):
+             init=None, with_params=False, sectors=None, thin=None, take=False, lower_rim=False):
+        """One :func:`fit_disks` call with the tracker's settings; ``lower_rim``: a shaded ball held
+        at its radius is fitted on its plate side on the rim only (``_LOWER_RIM_PX``)."""
         if not self.refine:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
@@ -322,7 +403,8 @@ class DropTracker:
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
                              fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
                              settle=sectors is not None, thin_px=thin,
-                             take_px=_TAKE_PX if take else None)
+                             take_px=_TAKE_PX if take else None,
+                             lower_rim_px=_LOWER_RIM_PX if lower_rim and model == "shaded" and fix_radius else None)
         return (out, par) if with_params else out
 
     def _best_of_starts(self, frame, cands, max_shift, model):
@@ -417,6 +499,7 @@ class DropTracker:
             self.active.append(t)
             if m == "shaded" and self.refine:
                 self._early[t.pid] = {i: frame.copy()}
+                self._lit[t.pid] = _front_lit(frame, row[0], row[1], row[2], t.bg, self.scale)
 
     def _search_window(self, frame, t, px, py, i, sectors=None):
         """Fallback: cheap detection in a window around the prediction."""
@@ -457,7 +540,7 @@ class DropTracker:
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
         fixed, r_range, _ = _fit_shape(t, True, math.hypot(vx, vy))
         out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
-                        r_range=r_range, fix_radius=fixed, sectors=sectors)
+                        r_range=r_range, fix_radius=fixed, sectors=sectors, lower_rim=self._rim_only_below(t))
         if out[0, 9] != OK:
             return None
         return out[0]
@@ -521,7 +604,7 @@ class DropTracker:
             sec = self._edge_sectors(fr, x, y, r, t.model)
             o, p2 = self._fit(fr, np.array([[x, y, r, t.s]]), 0.5 * r + 1.0, model=t.model,
                               r_range=_TRACKED_R_RANGE, fix_radius=True, init=par[None, :].copy(),
-                              with_params=True, sectors=sec)
+                              with_params=True, sectors=sec, lower_rim=self._rim_only_below(t))
             row = o[0]
             if row[9] != OK or self._below_plate(row[0], row[1], r) or math.hypot(row[0] - x, row[1] - y) > 0.25 * r:
                 continue  # keep the first fit; the next (earlier) frame starts from the last good shading
@@ -551,7 +634,7 @@ class DropTracker:
             for dr in (-_SENS_DR, _SENS_DR):
                 o = self._fit(fr, np.array([[x, y, r + dr, t.s]]), 0.5 * r + 1.0, model=t.model,
                               r_range=_TRACKED_R_RANGE, fix_radius=True, init=par[None, :].copy(),
-                              sectors=sec)[0]
+                              sectors=sec, lower_rim=self._rim_only_below(t))[0]
                 if o[9] != OK:
                     break
                 cs.append(o[:2])
@@ -636,18 +719,23 @@ class DropTracker:
                         init = None
                     thin = init is not None and steady
                     shift = (_STEADY_SHIFT_FRAC if thin else 0.5) * p[2] + 1.0
+                    lower = self._rim_only_below(t)
                     o, par = self._fit(frame, p[None, :], max_shift=shift, model=t.model, r_range=r_range,
                                        fix_radius=fixed, init=init, with_params=True, sectors=sec,
                                        thin=_THIN_PX if thin else None,
-                                       take=thin and self._passes.get(t.pid, 99) <= _TAKE_AFTER_PASSES)
+                                       take=thin and self._passes.get(t.pid, 99) <= _TAKE_AFTER_PASSES,
+                                       lower_rim=lower)
                     if o[0, 9] != OK and init is not None:  # the warm start misled it: cold start
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
                                            r_range=r_range, fix_radius=fixed, with_params=True,
-                                           sectors=sec)
+                                           sectors=sec, lower_rim=lower)
                     if o[0, 9] != OK and sec is not None:  # the part of the rim was not enough: all of it
                         sec = secs[k] = None
                         o, par = self._fit(frame, p[None, :], max_shift=0.5 * p[2] + 1.0, model=t.model,
-                                           r_range=r_range, fix_radius=fixed, init=warm, with_params=True)
+                                           r_range=r_range, fix_radius=fixed, init=warm, with_params=True,
+                                           lower_rim=lower)
+                    if lower and fixed and o[0, 9] == OK and t.pid not in self._mirror:
+                        self._judge_mirror(frame, t, o[0], par[0], sec)
                     out[k] = o[0]
                     params[k] = par[0]
             for t, p, row, b, par, shape, sec in zip(self.active, preds, out, bounced, params, shapes, secs):

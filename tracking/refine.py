@@ -73,7 +73,7 @@ _S_MAX_PX = 2.5
 
 @njit(cache=True)
 def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, self_idx, use_excl,
-            plate, sectors, xs, ys, vs, cap, thin):
+            plate, sectors, xs, ys, vs, cap, thin, lower_in=0.0):
     """Collect the pixels of the edge band around (cx, cy, r); return how many.
 
     ``sectors`` (m,) uint8: with m > 0, a pixel whose direction from the centre
@@ -111,6 +111,8 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
                 continue
             if plate[0] != 0.0 and y > plate[1] + plate[2] * x - 0.5:
                 continue
+            if lower_in > 0.0 and d < r - lower_in and dy - plate[2] * dx > 0.0:
+                continue  # inside the limb on the plate's side of the ball (it mirrors the plate)
             if thin > 0.0 and abs(d - r) > thin and (x + y) % 2 == 1:
                 continue  # away from the edge: every other pixel (a checkerboard)
             if n_sec > 0:
@@ -418,7 +420,7 @@ def _start_levels(p, xs, ys, vs, n, shaded):
 @njit(cache=True)
 def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, inner_frac, outer,
              max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-             has_init, tol, thin, xs, ys, vs, wts, jm, rw, out, pout, take):
+             has_init, tol, thin, xs, ys, vs, wts, jm, rw, out, pout, take, lower_in):
     cx0 = cands[idx, 0]
     cy0 = cands[idx, 1]
     r0 = cands[idx, 2]
@@ -453,7 +455,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
         by = p[1]
         # the pixel set follows the current estimate (a motion-blurred ball is longer than r)
         n = _select(img, scale, mask, use_mask, p[0], p[1], p[2], inner_frac, outer + p[3],
-                    cands, idx, use_excl, plate, sectors, xs, ys, vs, cap, thin)
+                    cands, idx, use_excl, plate, sectors, xs, ys, vs, cap, thin, lower_in)
         if n < 12:
             status = TOO_FEW_PIXELS
             break
@@ -522,7 +524,7 @@ def _fit_one(img, scale, mask, use_mask, cands, idx, use_excl, plate, sectors, i
 @njit(cache=True)
 def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, n_sweeps, out, pout, tol=2e-3, thin=0.0, take=0.0):
+                     has_init, n_sweeps, out, pout, tol=2e-3, thin=0.0, take=0.0, lower_in=0.0):
     """Fit every candidate ``cands[i] = (x, y, r, s)`` in ``img``; write rows of ``out``.
 
     Returns the number of fits with status OK.
@@ -554,7 +556,7 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors
                 work[i, 2] = cands[i, 2]
             _fit_one(img, scale, mask, use_mask, work, i, use_excl, plate, sectors, inner_frac, outer,
                      max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
-                     has_init, tol, thin, xs, ys, vs, wts, jm, rw, out[i], pout[i], max(take, tol))
+                     has_init, tol, thin, xs, ys, vs, wts, jm, rw, out[i], pout[i], max(take, tol), lower_in)
             if out[i, 9] == OK:
                 n_ok += 1
                 if use_excl:
@@ -595,6 +597,7 @@ def fit_disks(
     tol_px: float = 2e-3,
     thin_px: float | None = None,
     take_px: float | None = None,
+    lower_rim_px: float | None = None,
 ):
     """Refine ball candidates to sub-pixel centres and radii.
 
@@ -720,7 +723,8 @@ def fit_disks(
                      float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
                      0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
                      has_init, int(sweeps), out, pout, float(tol_px),
-                     0.0 if thin_px is None else float(thin_px), 0.0 if take_px is None else float(take_px))
+                     0.0 if thin_px is None else float(thin_px), 0.0 if take_px is None else float(take_px),
+                     0.0 if lower_rim_px is None or plate_line is None else float(lower_rim_px))
     return (out, pout) if return_params else out
 
 

@@ -219,11 +219,14 @@ class ChamberTracker:
         Fast path: in the first frame, try the table measured on the balls
         found (:mod:`tracking.chamber_learn`) and keep it if it fits clearly
         more of them than the model's.
+    pairs : bool
+        Fast path, silhouettes (backlit balls) only: overlapping pairs are
+        fitted as the union of two discs (:mod:`tracking.chamber_silhouette`).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True, learn=True):
+                 subsample=2, robust=True, snap=True, learn=True, pairs=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -260,6 +263,9 @@ class ChamberTracker:
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
+        self.pairs = bool(pairs)
+        self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
+        self.pair_log = None  # a list: each pair tried is appended (diagnostics)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -598,6 +604,18 @@ class ChamberTracker:
         # two fits that ended on one ball: the better one keeps it
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
+        if self._pairs is None:
+            from .chamber_silhouette import silhouette_look
+
+            self._pairs = bool(self.pairs) and silhouette_look(self.template, self.r)
+        if self._pairs:
+            # silhouettes: overlapping pairs fitted as the union of two discs
+            from .chamber_silhouette import split_pairs
+
+            found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
+                                     r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
+                                     gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
+                                     outer_px=self._outer, log=self.pair_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):

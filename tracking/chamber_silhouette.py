@@ -1,0 +1,669 @@
+"""Chamber mode, silhouettes (backlit balls): overlapping pairs fitted as the union of two discs.
+
+In a backlit view every ball is a dark disc on the bright light, whatever its
+depth: where two balls overlap the image is the *union* of their two discs,
+and which one is in front cannot be told, nor does it matter for the image.
+The single-ball fits of :mod:`tracking.chamber_fit` leave a neighbour's disc
+out of each fit; in a dense cluster at the wall a ball in front of one just
+behind it (centres a fraction of a radius apart) then keeps too few pixels of
+its own, or one fit sits between the two centres.  Here such a pair is fitted
+jointly, both centres free, on the pixels of both discs' bands:
+
+    I(x) = b + bx (x - x0) + by (y - y0) + G [1 - (1 - U_A(x)) (1 - U_B(x))],
+
+``U = T / T_c`` the tabulated ball (:func:`tracking.chamber_fit.build_template`)
+over its level in the middle (0 outside, 1 inside: the share of the light it
+blocks), ``G`` the ball's level above the background (negative: dark).  The
+product is the light both discs let through.
+
+Pairs are tried where (a) a fitted ball has dark pixels just outside its disc
+that no other ball accounts for (a second ball sticking out beside it), or (b)
+a track whose fit failed this frame is predicted to overlap a fitted ball or
+another such track.  A pair fit is kept if it converged, the two centres are
+at least ``_MIN_SEP_PX`` apart (closer, one ball hides the other and one
+centre is all there is), the residual is as small as a single ball's, and
+neither centre duplicates another ball.
+
+:func:`silhouette_look` tells from the tabulated ball whether the balls are
+silhouettes (a flat dark middle); only then is any of this done.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: A pair's centres closer than this [px] are one ball as far as the image tells.
+_MIN_SEP_PX = 1.0
+#: Gauss-Newton passes of a pair fit (two rounds: the pixels are taken again around the result).
+_PAIR_ITER = 8
+#: Ring radii beyond a fitted ball's radius [px] where dark pixels flag a second ball beside it,
+#: and the directions sampled on each.
+_RING_PX = (1.0, 2.0, 3.5, 5.0)
+_RING_N = 32
+#: A ball is flagged when at least this many ring samples are dark (below half its level).
+_RING_MIN = 3
+#: The tabulated ball is a silhouette when its middle (within this fraction of the radius) varies
+#: by less than this fraction of its level there, and is darker than the background.
+_FLAT_IN = 0.5
+_FLAT_TOL = 0.1
+
+_NP = 8  # Ax, Ay, Bx, By, b, G, bx, by
+
+
+def silhouette_look(template, r_px: float) -> bool:
+    """Whether the tabulated ball is a silhouette: dark and flat in its middle.
+
+    Parameters
+    ----------
+    template : tuple
+        ``(table, half_px, step_px)`` of :func:`tracking.chamber_fit.build_template`.
+    r_px : float
+        Ball radius [px].
+    """
+    tab, half, step = template
+    g = -half + step * np.arange(tab.shape[0])
+    d = np.hypot(g[None, :], g[:, None])
+    mid = tab[..., 0][d <= _FLAT_IN * r_px]
+    if mid.size == 0:
+        return False
+    level = float(np.median(mid))
+    return level < 0.0 and float(mid.max() - mid.min()) < _FLAT_TOL * abs(level)
+
+
+@njit(cache=True, inline="always")
+def _look(tab, half, inv_step, dx, dy, res):
+    """Table value and gradient at offset (dx, dy) [px] from a ball's centre (bilinear; 0 outside)."""
+    fx = (dx + half) * inv_step
+    fy = (dy + half) * inv_step
+    ix = int(math.floor(fx))
+    iy = int(math.floor(fy))
+    n = tab.shape[0]
+    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
+        res[0] = 0.0
+        res[1] = 0.0
+        res[2] = 0.0
+        return
+    ax = fx - ix
+    ay = fy - iy
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    for c in range(3):
+        res[c] = w00 * tab[iy, ix, c] + w01 * tab[iy, ix + 1, c] + w10 * tab[iy + 1, ix, c] + w11 * tab[iy + 1, ix + 1, c]
+
+
+@njit(cache=True)
+def _gather_pair(img, scale, mask, use_mask, ax, ay, bx, by, r_in, r_out, others, excl_r, xs, ys, vs):
+    """Pixels within ``r_out`` of A or B, not within ``r_in`` of either, unclaimed by ``others``."""
+    h, w = img.shape
+    x_lo = max(0, int(math.ceil(min(ax, bx) - r_out)))
+    x_hi = min(w - 1, int(math.floor(max(ax, bx) + r_out)))
+    y_lo = max(0, int(math.ceil(min(ay, by) - r_out)))
+    y_hi = min(h - 1, int(math.floor(max(ay, by) + r_out)))
+    ro2 = r_out * r_out
+    ri2 = r_in * r_in
+    e2 = excl_r * excl_r
+    cap = xs.shape[0]
+    n = 0
+    for y in range(y_lo, y_hi + 1):
+        for x in range(x_lo, x_hi + 1):
+            da = (x - ax) ** 2 + (y - ay) ** 2
+            db = (x - bx) ** 2 + (y - by) ** 2
+            if (da > ro2 and db > ro2) or da < ri2 or db < ri2:
+                continue
+            if use_mask and mask[y, x] == 0:
+                continue
+            claimed = False
+            for j in range(others.shape[0]):
+                if (x - others[j, 0]) ** 2 + (y - others[j, 1]) ** 2 < e2:
+                    claimed = True
+                    break
+            if claimed or n >= cap:
+                continue
+            xs[n] = x
+            ys[n] = y
+            vs[n] = img[y, x] * scale
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb):
+    """Normal equations of the union model at ``p``; returns the sum of squares.
+
+    ``pair`` False: B is absent (a single ball; its rows are left at zero).
+    ``wt``: each pixel's weight; the residuals go into ``rb``.
+    """
+    for i in range(_NP):
+        b[i] = 0.0
+        for k in range(_NP):
+            a[i, k] = 0.0
+    la = np.empty(3)
+    lb = np.empty(3)
+    j = np.zeros(_NP)
+    ss = 0.0
+    g = p[5]
+    for t in range(n):
+        _look(tab, half, inv_step, xs[t] - p[0], ys[t] - p[1], la)
+        ua = la[0] / tc
+        if pair:
+            _look(tab, half, inv_step, xs[t] - p[2], ys[t] - p[3], lb)
+            ub = lb[0] / tc
+        else:
+            lb[0] = lb[1] = lb[2] = 0.0
+            ub = 0.0
+        s = 1.0 - (1.0 - ua) * (1.0 - ub)
+        ux = xs[t] - x0
+        uy = ys[t] - y0
+        res = vs[t] - (p[4] + p[6] * ux + p[7] * uy + g * s)
+        rb[t] = res
+        wq = wt[t]
+        ss += wq * res * res
+        # d/dA: the table's derivative by the pixel offset, with the sign of a centre shift
+        j[0] = -g * (1.0 - ub) * la[1] / tc
+        j[1] = -g * (1.0 - ub) * la[2] / tc
+        j[2] = -g * (1.0 - ua) * lb[1] / tc if pair else 0.0
+        j[3] = -g * (1.0 - ua) * lb[2] / tc if pair else 0.0
+        j[4] = 1.0
+        j[5] = s
+        j[6] = ux
+        j[7] = uy
+        for i in range(_NP):
+            b[i] += wq * j[i] * res
+            for k in range(i, _NP):
+                a[i, k] += wq * j[i] * j[k]
+    for i in range(_NP):
+        for k in range(i):
+            a[i, k] = a[k, i]
+    return ss
+
+
+@njit(cache=True)
+def _solve(a, b, lam, out, pair):
+    """(A + lam diag A) x = b by Gaussian elimination with pivoting; B's rows fixed at 0 unless ``pair``."""
+    m = np.zeros((_NP, _NP + 1))
+    big = 0.0
+    for i in range(_NP):
+        for k in range(_NP):
+            m[i, k] = a[i, k]
+        m[i, i] += lam * a[i, i]
+        m[i, _NP] = b[i]
+        big = max(big, abs(a[i, i]))
+    if not pair:
+        # B's centre held: its rows and columns out, its step 0
+        for i in (2, 3):
+            for k in range(_NP + 1):
+                m[i, k] = 0.0
+            for k in range(_NP):
+                m[k, i] = 0.0
+            m[i, i] = 1.0
+    tiny = 1e-13 * big + 1e-300
+    for col in range(_NP):
+        piv = col
+        for row in range(col + 1, _NP):
+            if abs(m[row, col]) > abs(m[piv, col]):
+                piv = row
+        if abs(m[piv, col]) <= tiny:
+            return False
+        if piv != col:
+            for k in range(_NP + 1):
+                tmp = m[col, k]
+                m[col, k] = m[piv, k]
+                m[piv, k] = tmp
+        inv = 1.0 / m[col, col]
+        for row in range(col + 1, _NP):
+            f = m[row, col] * inv
+            if f != 0.0:
+                for k in range(col, _NP + 1):
+                    m[row, k] -= f * m[col, k]
+    for row in range(_NP - 1, -1, -1):
+        acc = m[row, _NP]
+        for k in range(row + 1, _NP):
+            acc -= m[row, k] * out[k]
+        out[row] = acc / m[row, row]
+    return True
+
+
+@njit(cache=True)
+def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step, res):
+    """Levenberg-Marquardt on ``p`` in place; returns (sum of squares, ok)."""
+    a = np.empty((_NP, _NP))
+    b = np.empty(_NP)
+    at = np.empty((_NP, _NP))
+    bt = np.empty(_NP)
+    step = np.empty(_NP)
+    trial = np.empty(_NP)
+    rt = np.empty(n)
+    lam = 1e-3
+    ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res)
+    it = 0
+    while it < max_iter:
+        if not _solve(a, b, lam, step, pair):
+            lam *= 10.0
+            if lam > 1e6:
+                return ss, False
+            continue
+        sh = max(abs(step[0]), abs(step[1]), abs(step[2]), abs(step[3]))
+        f = max_step / sh if sh > max_step else 1.0
+        for i in range(_NP):
+            trial[i] = p[i] + f * step[i]
+        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt)
+        it += 1
+        if ss_t <= ss:
+            for t in range(n):
+                res[t] = rt[t]
+            for i in range(_NP):
+                p[i] = trial[i]
+                b[i] = bt[i]
+                for k in range(_NP):
+                    a[i, k] = at[i, k]
+            ss = ss_t
+            lam = max(lam * 0.3, 1e-7)
+            if f * sh < 0.01:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return ss, True
+
+
+@njit(cache=True)
+def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_frac, outer, excl_margin,
+                     noise, starts, others_all, out):
+    """Fit each pair ``starts[i] = (Ax, Ay, Bx, By, b, G)``; rows of ``out`` (see :func:`fit_pairs`).
+
+    ``others_all`` (m, 2): centres of the other balls (their discs are left
+    out; a pair's own A and B are skipped where they coincide with one).
+    ``noise`` > 0: a last round with Tukey weights (cut 4.7 ``noise``, after
+    one at three times that) where residuals stand out (a third ball, a blade).
+    """
+    inv_step = 1.0 / step
+    r_in = inner_frac * r
+    r_out = r + outer
+    excl_r = r + excl_margin
+    cap = int(2.0 * (2.0 * r_out + 2.0) * (2.0 * r_out + 2.0)) + 16
+    xs = np.empty(cap)
+    ys = np.empty(cap)
+    vs = np.empty(cap)
+    wt = np.empty(cap)
+    res = np.empty(cap)
+    p = np.empty(_NP)
+    q = np.empty(_NP)
+    near = np.empty((others_all.shape[0], 2))
+    for i in range(starts.shape[0]):
+        for k in range(4):
+            p[k] = starts[i, k]
+        p[4] = starts[i, 4]
+        p[5] = starts[i, 5]
+        p[6] = 0.0
+        p[7] = 0.0
+        x0 = 0.5 * (p[0] + p[2])
+        y0 = 0.5 * (p[1] + p[3])
+        ok = True
+        n = 0
+        ss = 0.0
+        for rnd in range(2):
+            # the other balls near the pair, less A and B themselves
+            m = 0
+            reach = 2.0 * excl_r + abs(p[0] - p[2]) + abs(p[1] - p[3]) + 2.0
+            for j in range(others_all.shape[0]):
+                ox = others_all[j, 0]
+                oy = others_all[j, 1]
+                if abs(ox - x0) > reach or abs(oy - y0) > reach:
+                    continue
+                if (ox - starts[i, 0]) ** 2 + (oy - starts[i, 1]) ** 2 < 0.25 or \
+                        (ox - starts[i, 2]) ** 2 + (oy - starts[i, 3]) ** 2 < 0.25:
+                    continue
+                near[m, 0] = ox
+                near[m, 1] = oy
+                m += 1
+            n = _gather_pair(img, scale, mask, use_mask, p[0], p[1], p[2], p[3], r_in, r_out, near[:m],
+                             excl_r, xs, ys, vs)
+            if n < 2 * _NP + 20:
+                ok = False
+                break
+            for t in range(n):
+                wt[t] = 1.0
+            ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, _PAIR_ITER, 0.3 * r, res)
+            if not ok:
+                break
+        sw = float(n)
+        if ok and noise > 0.0:
+            c1 = 4.685 * noise
+            n_out = 0
+            for t in range(n):
+                if abs(res[t]) > c1:
+                    n_out += 1
+            if n_out > 0.02 * n:
+                for stage in range(2):
+                    c = c1 * (3.0, 1.0)[stage]
+                    for t in range(n):
+                        u = res[t] / c
+                        wt[t] = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
+                    ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, 3, 0.3 * r, res)
+                    if not ok:
+                        break
+                sw = 0.0
+                ss = 0.0
+                for t in range(n):
+                    u = res[t] / c1
+                    wq = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
+                    sw += wq
+                    ss += wq * res[t] * res[t]
+        out[i, 0] = p[0]
+        out[i, 1] = p[1]
+        out[i, 2] = p[2]
+        out[i, 3] = p[3]
+        out[i, 4] = p[4] + p[6] * (0.5 * (p[0] + p[2]) - x0) + p[7] * (0.5 * (p[1] + p[3]) - y0)
+        out[i, 5] = p[5]
+        out[i, 6] = math.sqrt(ss / sw) if ok and sw > 0 else np.nan
+        out[i, 7] = sw
+        out[i, 8] = 1.0 if ok else 0.0
+        # the same pixels and weights, one ball at A only (B absent): what the pair improves on
+        single = np.nan
+        if ok and sw > 0:
+            for k in range(_NP):
+                q[k] = p[k]
+            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, _PAIR_ITER, 0.3 * r, res)
+            if ok1:
+                single = math.sqrt(ss1 / sw)
+        out[i, 9] = single
+        out[i, 10] = p[6]
+        out[i, 11] = p[7]
+        # each ball's own pixels (its edge band outside the other's disc): how many, and what
+        # share of them the fit explains (weight); a second ball on something else explains few
+        for c in range(2):
+            cx = p[2 * c]
+            cy = p[2 * c + 1]
+            ox = p[2 - 2 * c]
+            oy = p[3 - 2 * c]
+            k = 0
+            wsum = 0.0
+            for t in range(n):
+                if (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2 < (r - 0.5) ** 2 and \
+                        (xs[t] - ox) ** 2 + (ys[t] - oy) ** 2 > (r + 0.5) ** 2:
+                    k += 1
+                    wsum += wt[t]
+            out[i, 12 + 2 * c] = k
+            out[i, 13 + 2 * c] = wsum / k if k > 0 else np.nan
+            # ... and its outline: the background just outside it (not in the other's disc)
+            k = 0
+            wsum = 0.0
+            for t in range(n):
+                d2 = (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2
+                if d2 > (r + 0.5) ** 2 and d2 < r_out * r_out and \
+                        (xs[t] - ox) ** 2 + (ys[t] - oy) ** 2 > (r + 0.5) ** 2:
+                    k += 1
+                    wsum += wt[t]
+            out[i, 17 + 2 * c] = k
+            out[i, 18 + 2 * c] = wsum / k if k > 0 else np.nan
+        out[i, 16] = sw / n if n > 0 else np.nan
+
+
+#: Columns of :func:`fit_pairs`' result.
+PAIR_COLUMNS = ("ax_px", "ay_px", "bx_px", "by_px", "bg", "level", "rms", "n_pix", "ok", "rms_single",
+                "grad_x", "grad_y", "n_own_a", "share_a", "n_own_b", "share_b", "share", "n_out_a", "share_out_a",
+                "n_out_b", "share_out_b")
+
+
+def fit_pairs(frame, starts, template, *, r_px, scale=1.0, mask=None, others=None, inner_frac=0.6,
+              outer_px=2.5, excl_margin_px=1.0, noise=0.0):
+    """Fit overlapping pairs of silhouettes as the union of two discs.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    starts : ndarray, shape (n, 6)
+        ``Ax, Ay, Bx, By`` [px] (the two centres to start from), ``bg`` (the
+        background, scaled units) and ``level``: the ball's level above the
+        background in its middle (scaled units, negative for a dark ball).
+    template : tuple
+        :func:`tracking.chamber_fit.build_template`'s table of the ball.
+    r_px : float
+        Ball radius [px].
+    scale : float
+        Multiplies sample values.
+    mask : ndarray of uint8, shape (H, W), optional
+        Pixels where it is 0 are left out.
+    others : ndarray, shape (m, 2), optional
+        Centres of the other balls; pixels within ``r_px + excl_margin_px`` of
+        one are left out (a start's own A or B, if listed, is skipped).
+    inner_frac, outer_px : float
+        Pixels within ``inner_frac * r_px`` of either centre (a silhouette's
+        flat middle) and beyond ``r_px + outer_px`` of both are left out.
+    noise : float
+        Noise of the samples (scaled units); > 0: Tukey-weighted refits where
+        residuals stand out of it (rms and pixels are then the weighted ones).
+
+    Returns
+    -------
+    ndarray, shape (n, 12)
+        Columns :data:`PAIR_COLUMNS`: both centres, background at the pair's
+        middle, level, rms of the pair fit and of a fit of one ball at A on
+        the same pixels (scaled units), pixels used, ok (1.0 converged) and
+        the background's gradient [per px].
+    """
+    st = np.ascontiguousarray(np.asarray(starts, np.float64).reshape(-1, 6))
+    out = np.full((len(st), len(PAIR_COLUMNS)), np.nan)
+    if len(st) == 0:
+        return out
+    tab, half, step = template
+    tc = float(_centre_level(template))
+    if not tc < 0.0:
+        raise ValueError(f"template: level {tc!r} in the middle; fit_pairs needs a dark silhouette (level < 0)")
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
+    oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
+    fit_pairs_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), tc, float(r_px),
+                     float(inner_frac), float(outer_px), float(excl_margin_px), float(noise), st, oth, out)
+    return out
+
+
+def _centre_level(template) -> float:
+    tab, half, step = template
+    k = int(round(half / step))
+    return float(tab[k, k, 0])
+
+
+def ring_flags(frame, xy, bg, level, r_px, *, scale=1.0, mask=None):
+    """Balls with dark pixels just outside their disc that no other ball of ``xy`` covers.
+
+    Returns ``(flag, direction)``: bool (n,) and the mean unit vector (n, 2)
+    towards those samples, and the farthest ring radius beyond ``r_px`` with
+    one of them (n,) [px].
+    """
+    xy = np.asarray(xy, float)
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0, bool), np.zeros((0, 2)), np.zeros(0)
+    h, w = frame.shape
+    ang = 2 * np.pi * (np.arange(_RING_N) + 0.5) / _RING_N
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+    rho = np.asarray(_RING_PX)
+    # samples (n, rings, dirs)
+    sx = xy[:, None, None, 0] + (r_px + rho)[None, :, None] * u[None, None, :, 0]
+    sy = xy[:, None, None, 1] + (r_px + rho)[None, :, None] * u[None, None, :, 1]
+    ix = np.clip(np.rint(sx).astype(int), 0, w - 1)
+    iy = np.clip(np.rint(sy).astype(int), 0, h - 1)
+    v = frame[iy, ix].astype(np.float64) * scale
+    dark = v < (np.asarray(bg, float) + 0.5 * np.asarray(level, float))[:, None, None]
+    if mask is not None:
+        dark &= mask[iy, ix] != 0
+    # not inside another ball's disc
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(xy)
+    pts = np.column_stack([sx.ravel(), sy.ravel()])
+    own = np.repeat(np.arange(n), len(rho) * _RING_N)
+    d2, j2 = tree.query(pts, k=min(2, n))
+    if n > 1:
+        other_d = np.where(j2[:, 0] == own, d2[:, 1], d2[:, 0])
+    else:
+        other_d = np.full(len(pts), np.inf)
+    dark &= (other_d >= r_px + 0.5).reshape(dark.shape)
+    cnt = dark.sum(axis=(1, 2))
+    flag = cnt >= _RING_MIN
+    vec = (dark[..., None] * u[None, None]).sum(axis=(1, 2))
+    nv = np.hypot(vec[:, 0], vec[:, 1])
+    dirn = np.where(nv[:, None] > 0, vec / np.maximum(nv, 1e-12)[:, None], 0.0)
+    reach = np.where(dark.any(axis=2), rho[None, :], 0.0).max(axis=1)
+    return flag, dirn, reach
+
+
+#: A pair fit is kept if its rms is below the tracker's limit and below this fraction of the
+#: rms of one ball on the same pixels, ...
+_GAIN_BETTER = 0.5
+#: ... if it explains (robust weight) this share of its pixels and of each ball's own band, ...
+_SHARE = 0.8
+#: ... and this share of the pixels just outside each ball's disc (its outline against the
+#: light; at least ``_OUTLINE_MIN`` of them for the second ball).
+_OUTLINE = 0.6
+_OUTLINE_MIN = 10
+#: Reach of a pair's start [radii]: A may move this far from its start, B twice as far.
+_PAIR_SHIFT = 0.6
+
+
+def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
+                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
+    """Detections with overlapping pairs of silhouettes fitted as two balls.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    found : ndarray, shape (n, 6)
+        The frame's detections: ``x_px, y_px, bg, gain, bx, by`` (the fast fits' levels).
+    rms : ndarray, shape (n,)
+        Their fits' rms (scaled units).
+    predicted : ndarray, shape (m, 2)
+        Where the active tracks are expected [px]; those with no detection
+        within half a radius are tried as the second ball of a pair.
+    template : tuple
+        The tabulated ball (:func:`tracking.chamber_fit.build_template`), a silhouette.
+    r_px, scale, mask
+        As for :func:`fit_pairs`.
+    rms_lim : float
+        Largest rms of a kept pair fit (scaled units).
+    noise : float
+        Noise of the samples (scaled units) for the pair fits' robust weights.
+    gain_range : (float, float)
+        Gains a kept pair's level may have (relative to the table's).
+    log : list, optional
+        Appended with each tried pair's row of :func:`fit_pairs` and its kind
+        (``"ring"`` or ``"track"``) and whether it was kept (diagnostics).
+
+    Returns
+    -------
+    (found, rms)
+        New arrays: a pair's first ball replaces the detection it started
+        from (if any), its second is appended.
+    """
+    found = np.asarray(found, float)
+    rms = np.asarray(rms, float)
+    n = len(found)
+    r = float(r_px)
+    tc = _centre_level(template)
+    starts, src, kind = [], [], []
+    if n:
+        level = found[:, 3] * tc
+        flag, dirn, reach = ring_flags(frame, found[:, :2], found[:, 2], level, r, scale=scale, mask=mask)
+        for i in np.nonzero(flag)[0]:
+            b = found[i, :2] + dirn[i] * (reach[i] + 1.0)
+            starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], level[i]])
+            src.append((i, -1))
+            kind.append(0)
+    pred = np.asarray(predicted, float).reshape(-1, 2)
+    if len(pred):
+        if n:
+            d = np.hypot(pred[:, None, 0] - found[None, :, 0], pred[:, None, 1] - found[None, :, 1])
+            lost = d.min(axis=1) > 0.5 * r
+        else:
+            d = np.zeros((len(pred), 0))
+            lost = np.ones(len(pred), bool)
+        bg0 = float(np.median(found[:, 2])) if n else None
+        lv0 = float(np.median(found[:, 3])) * tc if n else None
+        li = np.nonzero(lost)[0]
+        for k in li:
+            if n and d[k].min() < 2.0 * r + 1.0:
+                i = int(np.argmin(d[k]))
+                starts.append([found[i, 0], found[i, 1], pred[k, 0], pred[k, 1], found[i, 2], found[i, 3] * tc])
+                src.append((i, -1))
+                kind.append(1)
+            elif bg0 is not None:
+                # two lost tracks overlapping each other
+                dl = np.hypot(pred[li, 0] - pred[k, 0], pred[li, 1] - pred[k, 1])
+                for k2 in li[(dl < 2.0 * r + 1.0) & (li > k)]:
+                    starts.append([pred[k, 0], pred[k, 1], pred[k2, 0], pred[k2, 1], bg0, lv0])
+                    src.append((-1, -1))
+                    kind.append(1)
+    if not starts:
+        return found, rms
+    starts = np.array(starts)
+    res = fit_pairs(frame, starts, template, r_px=r, scale=scale, mask=mask, others=found[:, :2],
+                    inner_frac=inner_frac, outer_px=outer_px, noise=noise)
+    sep = np.hypot(res[:, 0] - res[:, 2], res[:, 1] - res[:, 3])
+    gain = res[:, 5] / tc
+    with np.errstate(invalid="ignore"):
+        keep = (res[:, 8] == 1.0) & (sep >= _MIN_SEP_PX) & (res[:, 6] < rms_lim) \
+            & (gain > gain_range[0]) & (gain < gain_range[1]) \
+            & (np.hypot(res[:, 0] - starts[:, 0], res[:, 1] - starts[:, 1]) < _PAIR_SHIFT * r) \
+            & (np.hypot(res[:, 2] - starts[:, 2], res[:, 3] - starts[:, 3]) < 2 * _PAIR_SHIFT * r)
+        keep &= res[:, 6] < _GAIN_BETTER * res[:, 9]
+        # most pixels explained, each ball's own band and outline too (a disc laid inside a dark
+        # cluster of other balls explains its middle but not an outline: there is none)
+        keep &= (res[:, 16] >= _SHARE) & (res[:, 13] >= _SHARE) & (res[:, 15] >= _SHARE)
+        keep &= (res[:, 18] >= _OUTLINE) & (res[:, 20] >= _OUTLINE) & (res[:, 19] >= _OUTLINE_MIN)
+    if mask is not None:
+        for c in (0, 2):
+            ix = np.clip(np.rint(res[:, c]).astype(int), 0, frame.shape[1] - 1)
+            iy = np.clip(np.rint(res[:, c + 1]).astype(int), 0, frame.shape[0] - 1)
+            keep &= np.where(np.isfinite(res[:, c]), mask[iy, ix] != 0, False)
+    order = np.argsort(np.where(keep, res[:, 6] / np.maximum(res[:, 9], 1e-12), np.inf))
+    used = np.zeros(n, bool)
+    rows = list(found)
+    rr = list(rms)
+    placed = [tuple(f[:2]) for f in found]
+    kept = np.zeros(len(res), bool)
+    for j in order:
+        if not keep[j]:
+            break
+        i = src[j][0]
+        if i >= 0 and used[i]:
+            continue
+        a, b = res[j, 0:2], res[j, 2:4]
+        clash = False
+        for q, (px, py) in enumerate(placed):
+            if q == i:
+                continue
+            if math.hypot(px - a[0], py - a[1]) < 0.5 * r or math.hypot(px - b[0], py - b[1]) < 0.5 * r:
+                clash = True
+                break
+        if clash:
+            continue
+        lv = [res[j, 4], gain[j], res[j, 10], res[j, 11]]
+        if i >= 0:
+            used[i] = True
+            rows[i] = np.array([a[0], a[1], *lv])
+            rr[i] = res[j, 6]
+            placed[i] = (a[0], a[1])
+        else:
+            rows.append(np.array([a[0], a[1], *lv]))
+            rr.append(res[j, 6])
+            placed.append((a[0], a[1]))
+        rows.append(np.array([b[0], b[1], *lv]))
+        rr.append(res[j, 6])
+        placed.append((b[0], b[1]))
+        kept[j] = True
+    if log is not None:
+        for j in range(len(res)):
+            log.append((res[j].copy(), kind[j], bool(kept[j]), starts[j].copy()))
+    return np.array(rows).reshape(-1, found.shape[1] if n else 6), np.array(rr)
+
+
+__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "ring_flags", "split_pairs", "PAIR_COLUMNS"]

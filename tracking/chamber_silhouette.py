@@ -38,13 +38,15 @@ from numba import njit
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
 #: Gauss-Newton passes of a pair fit (two rounds: the pixels are taken again around the result).
-_PAIR_ITER = 8
+_PAIR_ITER = 5
 #: Ring radii beyond a fitted ball's radius [px] where dark pixels flag a second ball beside it,
 #: and the directions sampled on each.
 _RING_PX = (1.0, 2.0, 3.5, 5.0)
 _RING_N = 32
 #: A ball is flagged when at least this many ring samples are dark (below half its level).
 _RING_MIN = 3
+#: ... and at least this far [px] inside the drum's circle (its rim is dark, and blurred).
+_RIM_PX = 2.0
 #: The tabulated ball is a silhouette when its middle (within this fraction of the radius) varies
 #: by less than this fraction of its level there, and is darker than the background.
 _FLAT_IN = 0.5
@@ -98,7 +100,10 @@ def _look(tab, half, inv_step, dx, dy, res):
 
 @njit(cache=True)
 def _gather_pair(img, scale, mask, use_mask, ax, ay, bx, by, r_in, r_out, others, excl_r, xs, ys, vs):
-    """Pixels within ``r_out`` of A or B, not within ``r_in`` of either, unclaimed by ``others``."""
+    """Pixels within ``r_out`` of A or B, not within ``r_in`` of either, unclaimed by ``others``.
+
+    Every other pixel only, in a checkerboard (the fit needs a few hundred).
+    """
     h, w = img.shape
     x_lo = max(0, int(math.ceil(min(ax, bx) - r_out)))
     x_hi = min(w - 1, int(math.floor(max(ax, bx) + r_out)))
@@ -110,7 +115,7 @@ def _gather_pair(img, scale, mask, use_mask, ax, ay, bx, by, r_in, r_out, others
     cap = xs.shape[0]
     n = 0
     for y in range(y_lo, y_hi + 1):
-        for x in range(x_lo, x_hi + 1):
+        for x in range(x_lo + ((x_lo + y) & 1), x_hi + 1, 2):
             da = (x - ax) ** 2 + (y - ay) ** 2
             db = (x - bx) ** 2 + (y - by) ** 2
             if (da > ro2 and db > ro2) or da < ri2 or db < ri2:
@@ -132,7 +137,7 @@ def _gather_pair(img, scale, mask, use_mask, ax, ay, bx, by, r_in, r_out, others
 
 
 @njit(cache=True)
-def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb):
+def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, scr):
     """Normal equations of the union model at ``p``; returns the sum of squares.
 
     ``pair`` False: B is absent (a single ball; its rows are left at zero).
@@ -142,9 +147,9 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         b[i] = 0.0
         for k in range(_NP):
             a[i, k] = 0.0
-    la = np.empty(3)
-    lb = np.empty(3)
-    j = np.zeros(_NP)
+    la = scr[0]
+    lb = scr[1]
+    j = scr[2]
     ss = 0.0
     g = p[5]
     for t in range(n):
@@ -238,8 +243,9 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
     step = np.empty(_NP)
     trial = np.empty(_NP)
     rt = np.empty(n)
+    scr = np.zeros((3, _NP))
     lam = 1e-3
-    ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res)
+    ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, scr)
     it = 0
     while it < max_iter:
         if not _solve(a, b, lam, step, pair):
@@ -251,7 +257,7 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         f = max_step / sh if sh > max_step else 1.0
         for i in range(_NP):
             trial[i] = p[i] + f * step[i]
-        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt)
+        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, scr)
         it += 1
         if ss_t <= ss:
             for t in range(n):
@@ -263,7 +269,7 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
                     a[i, k] = at[i, k]
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)
-            if f * sh < 0.01:
+            if f * sh < 0.02:
                 break
         else:
             lam *= 10.0
@@ -292,6 +298,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
     vs = np.empty(cap)
     wt = np.empty(cap)
     res = np.empty(cap)
+    res1 = np.empty(cap)
     p = np.empty(_NP)
     q = np.empty(_NP)
     near = np.empty((others_all.shape[0], 2))
@@ -345,7 +352,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
                     for t in range(n):
                         u = res[t] / c
                         wt[t] = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
-                    ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, 3, 0.3 * r, res)
+                    ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, 2, 0.3 * r, res)
                     if not ok:
                         break
                 sw = 0.0
@@ -369,7 +376,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
         if ok and sw > 0:
             for k in range(_NP):
                 q[k] = p[k]
-            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, _PAIR_ITER, 0.3 * r, res)
+            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, 3, 0.3 * r, res1)
             if ok1:
                 single = math.sqrt(ss1 / sw)
         out[i, 9] = single
@@ -384,13 +391,17 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
             oy = p[3 - 2 * c]
             k = 0
             wsum = 0.0
+            rsum = 0.0
             for t in range(n):
                 if (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2 < (r - 0.5) ** 2 and \
                         (xs[t] - ox) ** 2 + (ys[t] - oy) ** 2 > (r + 0.5) ** 2:
                     k += 1
                     wsum += wt[t]
+                    rsum += res[t]
             out[i, 12 + 2 * c] = k
             out[i, 13 + 2 * c] = wsum / k if k > 0 else np.nan
+            # the mean residual there, in units of the level (a blade is lighter than a ball)
+            out[i, 21 + c] = rsum / k / abs(p[5]) if k > 0 and p[5] != 0.0 else np.nan
             # ... and its outline: the background just outside it (not in the other's disc)
             k = 0
             wsum = 0.0
@@ -408,7 +419,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
 #: Columns of :func:`fit_pairs`' result.
 PAIR_COLUMNS = ("ax_px", "ay_px", "bx_px", "by_px", "bg", "level", "rms", "n_pix", "ok", "rms_single",
                 "grad_x", "grad_y", "n_own_a", "share_a", "n_own_b", "share_b", "share", "n_out_a", "share_out_a",
-                "n_out_b", "share_out_b")
+                "n_out_b", "share_out_b", "excess_a", "excess_b")
 
 
 def fit_pairs(frame, starts, template, *, r_px, scale=1.0, mask=None, others=None, inner_frac=0.6,
@@ -472,49 +483,141 @@ def _centre_level(template) -> float:
     return float(tab[k, k, 0])
 
 
-def ring_flags(frame, xy, bg, level, r_px, *, scale=1.0, mask=None):
+@njit(cache=True)
+def _ring_kernel(img, scale, mask, use_mask, xy, thr, r, rho, n_dir, nbr, flag_min, drum, flag, dirn, reach):
+    """Per ball: dark ring samples (below ``thr[i]``) not inside a neighbour's disc (``nbr[i]``, -1 padded)."""
+    h, w = img.shape
+    lim2 = (r + 0.5) ** 2
+    for i in range(xy.shape[0]):
+        cnt = 0
+        sx = 0.0
+        sy = 0.0
+        far = 0.0
+        for k in range(rho.shape[0]):
+            rr = r + rho[k]
+            for q in range(n_dir):
+                ang = 2.0 * math.pi * (q + 0.5) / n_dir
+                ux = math.cos(ang)
+                uy = math.sin(ang)
+                px = xy[i, 0] + rr * ux
+                py = xy[i, 1] + rr * uy
+                ix = int(math.floor(px + 0.5))
+                iy = int(math.floor(py + 0.5))
+                if ix < 0 or iy < 0 or ix >= w or iy >= h:
+                    continue
+                if use_mask and mask[iy, ix] == 0:
+                    continue
+                if drum[2] > 0.0 and (px - drum[0]) ** 2 + (py - drum[1]) ** 2 > drum[2] ** 2:
+                    continue
+                if img[iy, ix] * scale >= thr[i]:
+                    continue
+                covered = False
+                for j in range(nbr.shape[1]):
+                    o = nbr[i, j]
+                    if o < 0:
+                        break
+                    if (px - xy[o, 0]) ** 2 + (py - xy[o, 1]) ** 2 < lim2:
+                        covered = True
+                        break
+                if covered:
+                    continue
+                cnt += 1
+                sx += ux
+                sy += uy
+                far = max(far, rho[k])
+        flag[i] = cnt >= flag_min
+        nv = math.hypot(sx, sy)
+        dirn[i, 0] = sx / nv if nv > 0.0 else 0.0
+        dirn[i, 1] = sy / nv if nv > 0.0 else 0.0
+        reach[i] = far
+
+
+def ring_flags(frame, xy, bg, level, r_px, *, scale=1.0, mask=None, drum=None):
     """Balls with dark pixels just outside their disc that no other ball of ``xy`` covers.
 
-    Returns ``(flag, direction)``: bool (n,) and the mean unit vector (n, 2)
-    towards those samples, and the farthest ring radius beyond ``r_px`` with
-    one of them (n,) [px].
-    """
-    xy = np.asarray(xy, float)
-    n = len(xy)
-    if n == 0:
-        return np.zeros(0, bool), np.zeros((0, 2)), np.zeros(0)
-    h, w = frame.shape
-    ang = 2 * np.pi * (np.arange(_RING_N) + 0.5) / _RING_N
-    u = np.column_stack([np.cos(ang), np.sin(ang)])
-    rho = np.asarray(_RING_PX)
-    # samples (n, rings, dirs)
-    sx = xy[:, None, None, 0] + (r_px + rho)[None, :, None] * u[None, None, :, 0]
-    sy = xy[:, None, None, 1] + (r_px + rho)[None, :, None] * u[None, None, :, 1]
-    ix = np.clip(np.rint(sx).astype(int), 0, w - 1)
-    iy = np.clip(np.rint(sy).astype(int), 0, h - 1)
-    v = frame[iy, ix].astype(np.float64) * scale
-    dark = v < (np.asarray(bg, float) + 0.5 * np.asarray(level, float))[:, None, None]
-    if mask is not None:
-        dark &= mask[iy, ix] != 0
-    # not inside another ball's disc
-    from scipy.spatial import cKDTree
+    Ring samples at ``r_px + _RING_PX`` in ``_RING_N`` directions darker than
+    half-way from ``bg`` to ``bg + level`` (each ball's own, scaled units),
+    inside ``mask`` and ``_RIM_PX`` inside the circle ``drum = (x_px, y_px, r_px)``
+    (the drum's dark rim), and not within ``r_px + 0.5`` of another ball's centre.
 
-    tree = cKDTree(xy)
-    pts = np.column_stack([sx.ravel(), sy.ravel()])
-    own = np.repeat(np.arange(n), len(rho) * _RING_N)
-    d2, j2 = tree.query(pts, k=min(2, n))
-    if n > 1:
-        other_d = np.where(j2[:, 0] == own, d2[:, 1], d2[:, 0])
-    else:
-        other_d = np.full(len(pts), np.inf)
-    dark &= (other_d >= r_px + 0.5).reshape(dark.shape)
-    cnt = dark.sum(axis=(1, 2))
-    flag = cnt >= _RING_MIN
-    vec = (dark[..., None] * u[None, None]).sum(axis=(1, 2))
-    nv = np.hypot(vec[:, 0], vec[:, 1])
-    dirn = np.where(nv[:, None] > 0, vec / np.maximum(nv, 1e-12)[:, None], 0.0)
-    reach = np.where(dark.any(axis=2), rho[None, :], 0.0).max(axis=1)
+    Returns
+    -------
+    (flag, direction, reach)
+        bool (n,): at least ``_RING_MIN`` such samples; the mean unit vector
+        (n, 2) towards them; the farthest ring radius beyond ``r_px`` with one
+        of them (n,) [px].
+    """
+    xy = np.ascontiguousarray(np.asarray(xy, float).reshape(-1, 2))
+    n = len(xy)
+    flag = np.zeros(n, np.bool_)
+    dirn = np.zeros((n, 2))
+    reach = np.zeros(n)
+    if n == 0:
+        return flag, dirn, reach
+    r = float(r_px)
+    rho = np.asarray(_RING_PX, float)
+    # neighbours whose disc can cover a ring sample
+    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    np.fill_diagonal(d, np.inf)
+    close = d < 2 * r + rho.max() + 0.5
+    k = max(int(close.sum(axis=1).max()), 1)
+    order = np.argsort(np.where(close, d, np.inf), axis=1)[:, :k]
+    nbr = np.where(np.take_along_axis(close, order, axis=1), order, -1).astype(np.int64)
+    thr = np.asarray(bg, float) + 0.5 * np.asarray(level, float)
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
+    dr = np.zeros(3) if drum is None else np.array([drum[0], drum[1], max(drum[2] - _RIM_PX, 0.0)], float)
+    _ring_kernel(frame, float(scale), m, use_mask, xy, np.ascontiguousarray(thr), r, rho, _RING_N,
+                 np.ascontiguousarray(nbr), _RING_MIN, dr, flag, dirn, reach)
     return flag, dirn, reach
+
+
+#: Dark patches tried as pairs: area between these multiples of a ball's disc, and at most this
+#: long [radii] along their major axis.
+_BLOB_AREA = (0.3, 2.6)
+_BLOB_LONG = 4.5
+
+
+def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
+    """Starts ``(A, B)`` of pair fits on dark patches (below ``thr``) no ball of ``xy`` covers.
+
+    A patch (8-connected, inside ``mask``, outside every disc of radius
+    ``r_px + 0.5`` around ``xy``) of one or two balls' area and at most
+    ``_BLOB_LONG`` radii long gets two starts on its major axis, a radius in
+    from either end (or half a pixel either side of its centroid if shorter).
+    """
+    import cv2
+
+    r = float(r_px)
+    dark = (frame.astype(np.float32) * np.float32(scale) < thr).astype(np.uint8)
+    if mask is not None:
+        dark &= mask
+    for x, y in np.asarray(xy, float).reshape(-1, 2):
+        cv2.circle(dark, (int(round(x * 16)), int(round(y * 16))), int(round((r + 0.5) * 16)), 0, -1,
+                   lineType=cv2.LINE_8, shift=4)
+    n, labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    disc = math.pi * r * r
+    out = []
+    for k in range(1, n):
+        area = stats[k, cv2.CC_STAT_AREA]
+        if not (_BLOB_AREA[0] * disc <= area <= _BLOB_AREA[1] * disc):
+            continue
+        x0, y0 = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
+        w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
+        if max(w, h) > _BLOB_LONG * r:
+            continue
+        yy, xx = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == k)
+        pts = np.column_stack([xx + x0, yy + y0]).astype(float)
+        c = pts.mean(axis=0)
+        cov = np.cov((pts - c).T)
+        val, vec = np.linalg.eigh(cov)
+        u = vec[:, 1]
+        t = (pts - c) @ u
+        half = max(float(t.max() - t.min()) / 2 - r, 0.5)
+        out.append((c - half * u, c + half * u))
+    return out
 
 
 #: A pair fit is kept if its rms is below the tracker's limit and below this fraction of the
@@ -526,12 +629,15 @@ _SHARE = 0.8
 #: light; at least ``_OUTLINE_MIN`` of them for the second ball).
 _OUTLINE = 0.6
 _OUTLINE_MIN = 10
+#: ... and where each ball's own band is, its mean residual is less than this fraction of the
+#: ball's level (a disc laid on a blade, lighter than a ball, has it well above).
+_EXCESS = 0.05
 #: Reach of a pair's start [radii]: A may move this far from its start, B twice as far.
 _PAIR_SHIFT = 0.6
 
 
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
-                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
+                noise=0.0, drum=None, inner_frac=0.6, outer_px=2.5, log=None):
     """Detections with overlapping pairs of silhouettes fitted as two balls.
 
     Parameters
@@ -552,6 +658,8 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         Largest rms of a kept pair fit (scaled units).
     noise : float
         Noise of the samples (scaled units) for the pair fits' robust weights.
+    drum : (x_px, y_px, r_px), optional
+        The drum's interior circle (see :func:`ring_flags`).
     gain_range : (float, float)
         Gains a kept pair's level may have (relative to the table's).
     log : list, optional
@@ -564,15 +672,16 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         New arrays: a pair's first ball replaces the detection it started
         from (if any), its second is appended.
     """
-    found = np.asarray(found, float)
-    rms = np.asarray(rms, float)
+    found = np.array(found, float)  # copies: rows are replaced
+    rms = np.array(rms, float)
     n = len(found)
     r = float(r_px)
     tc = _centre_level(template)
     starts, src, kind = [], [], []
     if n:
         level = found[:, 3] * tc
-        flag, dirn, reach = ring_flags(frame, found[:, :2], found[:, 2], level, r, scale=scale, mask=mask)
+        flag, dirn, reach = ring_flags(frame, found[:, :2], found[:, 2], level, r, scale=scale, mask=mask,
+                                       drum=drum)
         for i in np.nonzero(flag)[0]:
             b = found[i, :2] + dirn[i] * (reach[i] + 1.0)
             starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], level[i]])
@@ -602,6 +711,15 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
                     starts.append([pred[k, 0], pred[k, 1], pred[k2, 0], pred[k2, 1], bg0, lv0])
                     src.append((-1, -1))
                     kind.append(1)
+    if n >= 8:
+        # dark patches no detection covers, of one or two balls' size: an overlapping pair the
+        # search did not take for a ball (the union of two discs is no circle)
+        bg0 = float(np.median(found[:, 2]))
+        lv0 = float(np.median(found[:, 3])) * tc
+        for a, b in blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask):
+            starts.append([a[0], a[1], b[0], b[1], bg0, lv0])
+            src.append((-1, -1))
+            kind.append(2)
     if not starts:
         return found, rms
     starts = np.array(starts)
@@ -610,60 +728,86 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     sep = np.hypot(res[:, 0] - res[:, 2], res[:, 1] - res[:, 3])
     gain = res[:, 5] / tc
     with np.errstate(invalid="ignore"):
-        keep = (res[:, 8] == 1.0) & (sep >= _MIN_SEP_PX) & (res[:, 6] < rms_lim) \
+        base = (res[:, 8] == 1.0) & (sep >= _MIN_SEP_PX) & (res[:, 6] < rms_lim) \
             & (gain > gain_range[0]) & (gain < gain_range[1]) \
             & (np.hypot(res[:, 0] - starts[:, 0], res[:, 1] - starts[:, 1]) < _PAIR_SHIFT * r) \
             & (np.hypot(res[:, 2] - starts[:, 2], res[:, 3] - starts[:, 3]) < 2 * _PAIR_SHIFT * r)
-        keep &= res[:, 6] < _GAIN_BETTER * res[:, 9]
-        # most pixels explained, each ball's own band and outline too (a disc laid inside a dark
-        # cluster of other balls explains its middle but not an outline: there is none)
-        keep &= (res[:, 16] >= _SHARE) & (res[:, 13] >= _SHARE) & (res[:, 15] >= _SHARE)
-        keep &= (res[:, 18] >= _OUTLINE) & (res[:, 20] >= _OUTLINE) & (res[:, 19] >= _OUTLINE_MIN)
+        base &= res[:, 6] < _GAIN_BETTER * res[:, 9]
+        # most pixels explained, and the first ball's own band and outline, at the ball's level
+        # (a blade is lighter): its centre is the pair fit's
+        a_ok = base & (res[:, 16] >= _SHARE) & (res[:, 13] >= _SHARE) & (res[:, 18] >= _OUTLINE) \
+            & (np.abs(res[:, 21]) < _EXCESS)
+        # ... the second ball's too (a disc laid inside a dark cluster of other balls explains
+        # its middle but not an outline: there is none): both balls are the pair fit's
+        keep = a_ok & (res[:, 15] >= _SHARE) & (res[:, 20] >= _OUTLINE) & (res[:, 19] >= _OUTLINE_MIN) \
+            & (np.abs(res[:, 22]) < _EXCESS)
     if mask is not None:
         for c in (0, 2):
             ix = np.clip(np.rint(res[:, c]).astype(int), 0, frame.shape[1] - 1)
             iy = np.clip(np.rint(res[:, c + 1]).astype(int), 0, frame.shape[0] - 1)
-            keep &= np.where(np.isfinite(res[:, c]), mask[iy, ix] != 0, False)
-    order = np.argsort(np.where(keep, res[:, 6] / np.maximum(res[:, 9], 1e-12), np.inf))
+            inside = np.where(np.isfinite(res[:, c]), mask[iy, ix] != 0, False)
+            keep &= inside
+            if c == 0:
+                a_ok &= inside
+    # a first ball alone is taken from a pair only where it is a detection of this frame
+    a_ok &= np.array([q[0] >= 0 for q in src]) & ~keep
+    # pairs first (best improvement first), then first balls alone
+    rank = res[:, 6] / np.maximum(res[:, 9], 1e-12)
+    order = np.lexsort((rank, ~keep, ~(keep | a_ok)))
     used = np.zeros(n, bool)
-    rows = list(found)
-    rr = list(rms)
-    placed = [tuple(f[:2]) for f in found]
+    placed = np.full((n + 2 * len(res), 2), np.inf)
+    placed[:n] = found[:, :2]
+    rows = [found] if n else []
+    rr = [rms] if n else []
+    new_rows, new_rms = [], []
+    n_placed = n
     kept = np.zeros(len(res), bool)
+    lim2 = (0.5 * r) ** 2
     for j in order:
-        if not keep[j]:
+        if not (keep[j] or a_ok[j]):
             break
         i = src[j][0]
         if i >= 0 and used[i]:
             continue
-        a, b = res[j, 0:2], res[j, 2:4]
-        clash = False
-        for q, (px, py) in enumerate(placed):
-            if q == i:
+        ab = res[j, 0:4].reshape(2, 2)
+        d2 = ((placed[:n_placed, None, :] - ab[None]) ** 2).sum(axis=2)
+        if i >= 0:
+            d2[i] = np.inf
+        if not keep[j]:
+            # the first ball alone, moved by the pair fit
+            if (d2[:, 0] < lim2).any():
                 continue
-            if math.hypot(px - a[0], py - a[1]) < 0.5 * r or math.hypot(px - b[0], py - b[1]) < 0.5 * r:
-                clash = True
-                break
-        if clash:
+            used[i] = True
+            found[i, :2] = ab[0]
+            placed[i] = ab[0]
             continue
+        if (d2 < lim2).any():
+            continue  # a centre on another ball
         lv = [res[j, 4], gain[j], res[j, 10], res[j, 11]]
         if i >= 0:
             used[i] = True
-            rows[i] = np.array([a[0], a[1], *lv])
-            rr[i] = res[j, 6]
-            placed[i] = (a[0], a[1])
+            found[i] = [ab[0, 0], ab[0, 1], *lv]
+            rms[i] = res[j, 6]
+            placed[i] = ab[0]
         else:
-            rows.append(np.array([a[0], a[1], *lv]))
-            rr.append(res[j, 6])
-            placed.append((a[0], a[1]))
-        rows.append(np.array([b[0], b[1], *lv]))
-        rr.append(res[j, 6])
-        placed.append((b[0], b[1]))
+            new_rows.append([ab[0, 0], ab[0, 1], *lv])
+            new_rms.append(res[j, 6])
+            placed[n_placed] = ab[0]
+            n_placed += 1
+        new_rows.append([ab[1, 0], ab[1, 1], *lv])
+        new_rms.append(res[j, 6])
+        placed[n_placed] = ab[1]
+        n_placed += 1
         kept[j] = True
     if log is not None:
         for j in range(len(res)):
             log.append((res[j].copy(), kind[j], bool(kept[j]), starts[j].copy()))
-    return np.array(rows).reshape(-1, found.shape[1] if n else 6), np.array(rr)
+    if new_rows:
+        rows.append(np.array(new_rows))
+        rr.append(np.array(new_rms))
+    if not rows:
+        return np.zeros((0, 6)), np.zeros(0)
+    return np.vstack(rows), np.concatenate(rr)
 
 
 __all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "ring_flags", "split_pairs", "PAIR_COLUMNS"]

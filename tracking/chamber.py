@@ -614,7 +614,7 @@ class ChamberTracker:
 
             found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
                                      r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
-                                     gain_range=_GAIN_RANGE, noise=self.noise, drum=self.drum, inner_frac=self.inner_frac,
+                                     gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
                                      outer_px=self._outer, log=self.pair_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track

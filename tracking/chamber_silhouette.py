@@ -16,13 +16,21 @@ over its level in the middle (0 outside, 1 inside: the share of the light it
 blocks), ``G`` the ball's level above the background (negative: dark).  The
 product is the light both discs let through.
 
-Pairs are tried where (a) a fitted ball has dark pixels just outside its disc
-that no other ball accounts for (a second ball sticking out beside it), or (b)
-a track whose fit failed this frame is predicted to overlap a fitted ball or
-another such track.  A pair fit is kept if it converged, the two centres are
-at least ``_MIN_SEP_PX`` apart (closer, one ball hides the other and one
-centre is all there is), the residual is as small as a single ball's, and
-neither centre duplicates another ball.
+Pairs are tried (:func:`split_pairs`, after the frame's single fits and the
+duplicate merge) where (a) a dark patch that no detection's disc covers
+touches a detection (a second ball sticking out beside it), (b) such a patch
+touches none but is of one or two balls' size (a pair the search did not take
+for a ball: the union of two discs is no circle), or (c) a track whose fit
+failed this frame is predicted to overlap a detection or another such track.
+A pair fit (Tukey-weighted where something else is in its pixels) is kept if
+it converged, the two centres are at least ``_MIN_SEP_PX`` apart (closer, one
+ball hides the other and one centre is all there is), its residual is well
+below that of one ball on the same pixels and below the tracker's limit, it
+explains most of its pixels, each ball's own band at the ball's level (a disc
+laid on a blade is lighter) and each ball's outline against the light (a disc
+laid inside a dark cluster of other balls has none), and neither centre is on
+another detection.  Where only the first ball passes (a detection's pair), its
+centre alone is moved to the pair fit's.
 
 :func:`silhouette_look` tells from the tabulated ball whether the balls are
 silhouettes (a flat dark middle); only then is any of this done.
@@ -39,14 +47,6 @@ from numba import njit
 _MIN_SEP_PX = 1.0
 #: Gauss-Newton passes of a pair fit (two rounds: the pixels are taken again around the result).
 _PAIR_ITER = 5
-#: Ring radii beyond a fitted ball's radius [px] where dark pixels flag a second ball beside it,
-#: and the directions sampled on each.
-_RING_PX = (1.0, 2.0, 3.5, 5.0)
-_RING_N = 32
-#: A ball is flagged when at least this many ring samples are dark (below half its level).
-_RING_MIN = 3
-#: ... and at least this far [px] inside the drum's circle (its rim is dark, and blurred).
-_RIM_PX = 2.0
 #: The tabulated ball is a silhouette when its middle (within this fraction of the radius) varies
 #: by less than this fraction of its level there, and is darker than the background.
 _FLAT_IN = 0.5
@@ -483,141 +483,77 @@ def _centre_level(template) -> float:
     return float(tab[k, k, 0])
 
 
-@njit(cache=True)
-def _ring_kernel(img, scale, mask, use_mask, xy, thr, r, rho, n_dir, nbr, flag_min, drum, flag, dirn, reach):
-    """Per ball: dark ring samples (below ``thr[i]``) not inside a neighbour's disc (``nbr[i]``, -1 padded)."""
-    h, w = img.shape
-    lim2 = (r + 0.5) ** 2
-    for i in range(xy.shape[0]):
-        cnt = 0
-        sx = 0.0
-        sy = 0.0
-        far = 0.0
-        for k in range(rho.shape[0]):
-            rr = r + rho[k]
-            for q in range(n_dir):
-                ang = 2.0 * math.pi * (q + 0.5) / n_dir
-                ux = math.cos(ang)
-                uy = math.sin(ang)
-                px = xy[i, 0] + rr * ux
-                py = xy[i, 1] + rr * uy
-                ix = int(math.floor(px + 0.5))
-                iy = int(math.floor(py + 0.5))
-                if ix < 0 or iy < 0 or ix >= w or iy >= h:
-                    continue
-                if use_mask and mask[iy, ix] == 0:
-                    continue
-                if drum[2] > 0.0 and (px - drum[0]) ** 2 + (py - drum[1]) ** 2 > drum[2] ** 2:
-                    continue
-                if img[iy, ix] * scale >= thr[i]:
-                    continue
-                covered = False
-                for j in range(nbr.shape[1]):
-                    o = nbr[i, j]
-                    if o < 0:
-                        break
-                    if (px - xy[o, 0]) ** 2 + (py - xy[o, 1]) ** 2 < lim2:
-                        covered = True
-                        break
-                if covered:
-                    continue
-                cnt += 1
-                sx += ux
-                sy += uy
-                far = max(far, rho[k])
-        flag[i] = cnt >= flag_min
-        nv = math.hypot(sx, sy)
-        dirn[i, 0] = sx / nv if nv > 0.0 else 0.0
-        dirn[i, 1] = sy / nv if nv > 0.0 else 0.0
-        reach[i] = far
-
-
-def ring_flags(frame, xy, bg, level, r_px, *, scale=1.0, mask=None, drum=None):
-    """Balls with dark pixels just outside their disc that no other ball of ``xy`` covers.
-
-    Ring samples at ``r_px + _RING_PX`` in ``_RING_N`` directions darker than
-    half-way from ``bg`` to ``bg + level`` (each ball's own, scaled units),
-    inside ``mask`` and ``_RIM_PX`` inside the circle ``drum = (x_px, y_px, r_px)``
-    (the drum's dark rim), and not within ``r_px + 0.5`` of another ball's centre.
-
-    Returns
-    -------
-    (flag, direction, reach)
-        bool (n,): at least ``_RING_MIN`` such samples; the mean unit vector
-        (n, 2) towards them; the farthest ring radius beyond ``r_px`` with one
-        of them (n,) [px].
-    """
-    xy = np.ascontiguousarray(np.asarray(xy, float).reshape(-1, 2))
-    n = len(xy)
-    flag = np.zeros(n, np.bool_)
-    dirn = np.zeros((n, 2))
-    reach = np.zeros(n)
-    if n == 0:
-        return flag, dirn, reach
-    r = float(r_px)
-    rho = np.asarray(_RING_PX, float)
-    # neighbours whose disc can cover a ring sample
-    d = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
-    np.fill_diagonal(d, np.inf)
-    close = d < 2 * r + rho.max() + 0.5
-    k = max(int(close.sum(axis=1).max()), 1)
-    order = np.argsort(np.where(close, d, np.inf), axis=1)[:, :k]
-    nbr = np.where(np.take_along_axis(close, order, axis=1), order, -1).astype(np.int64)
-    thr = np.asarray(bg, float) + 0.5 * np.asarray(level, float)
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
-        frame = frame.astype(np.float32)
-    use_mask = mask is not None
-    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
-    dr = np.zeros(3) if drum is None else np.array([drum[0], drum[1], max(drum[2] - _RIM_PX, 0.0)], float)
-    _ring_kernel(frame, float(scale), m, use_mask, xy, np.ascontiguousarray(thr), r, rho, _RING_N,
-                 np.ascontiguousarray(nbr), _RING_MIN, dr, flag, dirn, reach)
-    return flag, dirn, reach
-
-
 #: Dark patches tried as pairs: area between these multiples of a ball's disc, and at most this
 #: long [radii] along their major axis.
 _BLOB_AREA = (0.3, 2.6)
 _BLOB_LONG = 4.5
+#: A dark patch beside a ball has at least this many pixels.
+_CRESCENT_PX = 20
+#: Lost tracks are tried as the second ball of a pair.
+_LOST = True
 
 
 def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
-    """Starts ``(A, B)`` of pair fits on dark patches (below ``thr``) no ball of ``xy`` covers.
+    """Starts of pair fits on dark patches (below ``thr``) that no ball of ``xy`` covers.
 
-    A patch (8-connected, inside ``mask``, outside every disc of radius
-    ``r_px + 0.5`` around ``xy``) of one or two balls' area and at most
-    ``_BLOB_LONG`` radii long gets two starts on its major axis, a radius in
-    from either end (or half a pixel either side of its centroid if shorter).
+    Patches are 8-connected, inside ``mask`` and outside every disc of radius
+    ``r_px + 0.5`` around ``xy``.  A patch of at least ``_CRESCENT_PX`` pixels
+    touching a ball's disc (within ``r_px + 1.5`` of its centre), and of at
+    most ``_BLOB_AREA[1]`` discs, is a second ball sticking out beside it:
+    ``(i, B)``, B the ball's centre moved towards the patch by how far the
+    patch reaches beyond its radius.  A patch of one or two balls' area
+    (``_BLOB_AREA`` discs; touching a ball or not) gets two starts ``(A, B)``
+    on its major axis, a radius in from either end (or half a pixel either
+    side of its centroid if shorter).  Patches longer than ``_BLOB_LONG``
+    radii (blades, the hub) are left alone.
+
+    Returns
+    -------
+    (beside, free)
+        Lists of ``(i, B)`` and ``(A, B)`` (points as arrays of 2) [px].
     """
     import cv2
 
     r = float(r_px)
-    dark = (frame.astype(np.float32) * np.float32(scale) < thr).astype(np.uint8)
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    if frame.dtype == np.uint8 or frame.dtype == np.uint16:
+        dark = (frame < math.ceil(thr / scale)).view(np.uint8)  # integer samples: one pass, no copy
+    else:
+        dark = (frame * np.float32(scale) < thr).view(np.uint8)
     if mask is not None:
         dark &= mask
-    for x, y in np.asarray(xy, float).reshape(-1, 2):
+    for x, y in xy:
         cv2.circle(dark, (int(round(x * 16)), int(round(y * 16))), int(round((r + 0.5) * 16)), 0, -1,
                    lineType=cv2.LINE_8, shift=4)
     n, labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
     disc = math.pi * r * r
-    out = []
-    for k in range(1, n):
-        area = stats[k, cv2.CC_STAT_AREA]
-        if not (_BLOB_AREA[0] * disc <= area <= _BLOB_AREA[1] * disc):
-            continue
+    beside, free = [], []
+    area_all = stats[:, cv2.CC_STAT_AREA]
+    size = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    cand = np.nonzero((area_all >= _CRESCENT_PX) & (area_all <= _BLOB_AREA[1] * disc) & (size <= _BLOB_LONG * r))[0]
+    for k in cand[cand > 0]:
+        area = area_all[k]
         x0, y0 = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
         w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
-        if max(w, h) > _BLOB_LONG * r:
-            continue
         yy, xx = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == k)
         pts = np.column_stack([xx + x0, yy + y0]).astype(float)
         c = pts.mean(axis=0)
+        near = np.nonzero(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) < 3.0 * r + 2.0)[0]
+        for i in near:
+            d = np.hypot(pts[:, 0] - xy[i, 0], pts[:, 1] - xy[i, 1])
+            if d.min() < r + 1.5:
+                u = c - xy[i]
+                u = u / max(float(np.hypot(*u)), 1e-9)
+                beside.append((int(i), xy[i] + u * max(float(d.max()) - r, 1.0)))
+        if area < _BLOB_AREA[0] * disc:
+            continue
         cov = np.cov((pts - c).T)
         val, vec = np.linalg.eigh(cov)
         u = vec[:, 1]
         t = (pts - c) @ u
         half = max(float(t.max() - t.min()) / 2 - r, 0.5)
-        out.append((c - half * u, c + half * u))
-    return out
+        free.append((c - half * u, c + half * u))
+    return beside, free
 
 
 #: A pair fit is kept if its rms is below the tracker's limit and below this fraction of the
@@ -637,7 +573,7 @@ _PAIR_SHIFT = 0.6
 
 
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
-                noise=0.0, drum=None, inner_frac=0.6, outer_px=2.5, log=None):
+                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
     """Detections with overlapping pairs of silhouettes fitted as two balls.
 
     Parameters
@@ -654,17 +590,17 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         The tabulated ball (:func:`tracking.chamber_fit.build_template`), a silhouette.
     r_px, scale, mask
         As for :func:`fit_pairs`.
-    rms_lim : float
-        Largest rms of a kept pair fit (scaled units).
+    rms_lim : float or None
+        Largest rms of a kept pair fit (scaled units; None: no limit).
     noise : float
         Noise of the samples (scaled units) for the pair fits' robust weights.
-    drum : (x_px, y_px, r_px), optional
-        The drum's interior circle (see :func:`ring_flags`).
     gain_range : (float, float)
         Gains a kept pair's level may have (relative to the table's).
     log : list, optional
-        Appended with each tried pair's row of :func:`fit_pairs` and its kind
-        (``"ring"`` or ``"track"``) and whether it was kept (diagnostics).
+        Appended with ``(row, kind, kept, start)`` for each pair tried: its
+        row of :func:`fit_pairs`, how it was found (0 a patch beside a
+        detection, 1 a lost track, 2 a patch on its own), whether both balls
+        were kept, and its start (diagnostics).
 
     Returns
     -------
@@ -674,21 +610,13 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     """
     found = np.array(found, float)  # copies: rows are replaced
     rms = np.array(rms, float)
+    rms_lim = np.inf if rms_lim is None else float(rms_lim)
     n = len(found)
     r = float(r_px)
     tc = _centre_level(template)
     starts, src, kind = [], [], []
-    if n:
-        level = found[:, 3] * tc
-        flag, dirn, reach = ring_flags(frame, found[:, :2], found[:, 2], level, r, scale=scale, mask=mask,
-                                       drum=drum)
-        for i in np.nonzero(flag)[0]:
-            b = found[i, :2] + dirn[i] * (reach[i] + 1.0)
-            starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], level[i]])
-            src.append((i, -1))
-            kind.append(0)
     pred = np.asarray(predicted, float).reshape(-1, 2)
-    if len(pred):
+    if len(pred) and _LOST:
         if n:
             d = np.hypot(pred[:, None, 0] - found[None, :, 0], pred[:, None, 1] - found[None, :, 1])
             lost = d.min(axis=1) > 0.5 * r
@@ -716,13 +644,19 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         # search did not take for a ball (the union of two discs is no circle)
         bg0 = float(np.median(found[:, 2]))
         lv0 = float(np.median(found[:, 3])) * tc
-        for a, b in blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask):
+        beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask)
+        for i, b in beside:
+            starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], found[i, 3] * tc])
+            src.append((i, -1))
+            kind.append(0)
+        for a, b in free:
             starts.append([a[0], a[1], b[0], b[1], bg0, lv0])
             src.append((-1, -1))
             kind.append(2)
-    if not starts:
+    starts = np.array(starts).reshape(-1, 6)
+    kind = np.array(kind, int)
+    if not len(starts):
         return found, rms
-    starts = np.array(starts)
     res = fit_pairs(frame, starts, template, r_px=r, scale=scale, mask=mask, others=found[:, :2],
                     inner_frac=inner_frac, outer_px=outer_px, noise=noise)
     sep = np.hypot(res[:, 0] - res[:, 2], res[:, 1] - res[:, 3])
@@ -810,4 +744,4 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     return np.vstack(rows), np.concatenate(rr)
 
 
-__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "ring_flags", "split_pairs", "PAIR_COLUMNS"]
+__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "PAIR_COLUMNS"]

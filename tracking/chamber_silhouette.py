@@ -487,7 +487,9 @@ def _centre_level(template) -> float:
 #: long [radii] along their major axis.
 _BLOB_AREA = (0.3, 2.6)
 _BLOB_LONG = 4.5
-#: A dark patch beside a ball has at least this many pixels.
+#: The patches are found on a copy of the frame reduced by this factor.
+_PATCH_DOWN = 2
+#: A dark patch beside a ball has at least this many pixels (of the frame).
 _CRESCENT_PX = 20
 #: Lost tracks are tried as the second ball of a pair.
 _LOST = True
@@ -514,34 +516,45 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     """
     import cv2
 
+    f = _PATCH_DOWN
     r = float(r_px)
     xy = np.asarray(xy, float).reshape(-1, 2)
-    if frame.dtype == np.uint8 or frame.dtype == np.uint16:
-        dark = (frame < math.ceil(thr / scale)).view(np.uint8)  # integer samples: one pass, no copy
+    img = frame
+    if f > 1:
+        # the patches on a reduced copy (a quarter of the pixels to label); points are mapped back
+        size = (frame.shape[1] // f, frame.shape[0] // f)
+        img = cv2.resize(frame if frame.dtype != np.float32 else frame, size, interpolation=cv2.INTER_AREA)
+        if mask is not None:
+            mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+    if img.dtype == np.uint8 or img.dtype == np.uint16:
+        dark = (img < math.ceil(thr / scale)).view(np.uint8)  # integer samples: one pass, no copy
     else:
-        dark = (frame * np.float32(scale) < thr).view(np.uint8)
+        dark = (img * np.float32(scale) < thr).view(np.uint8)
     if mask is not None:
         dark &= mask
-    for x, y in xy:
-        cv2.circle(dark, (int(round(x * 16)), int(round(y * 16))), int(round((r + 0.5) * 16)), 0, -1,
+    xs = (xy + 0.5) / f - 0.5  # centres on the reduced copy
+    for x, y in xs:
+        cv2.circle(dark, (int(round(x * 16)), int(round(y * 16))), int(round((r + 0.5) / f * 16)), 0, -1,
                    lineType=cv2.LINE_8, shift=4)
     n, labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    stats = stats.copy()
+    stats[:, cv2.CC_STAT_AREA] *= f * f
     disc = math.pi * r * r
     beside, free = [], []
     area_all = stats[:, cv2.CC_STAT_AREA]
-    size = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT])
+    size = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * f
     cand = np.nonzero((area_all >= _CRESCENT_PX) & (area_all <= _BLOB_AREA[1] * disc) & (size <= _BLOB_LONG * r))[0]
     for k in cand[cand > 0]:
         area = area_all[k]
         x0, y0 = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
         w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
         yy, xx = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == k)
-        pts = np.column_stack([xx + x0, yy + y0]).astype(float)
+        pts = (np.column_stack([xx + x0, yy + y0]).astype(float) + 0.5) * f - 0.5
         c = pts.mean(axis=0)
         near = np.nonzero(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) < 3.0 * r + 2.0)[0]
         for i in near:
             d = np.hypot(pts[:, 0] - xy[i, 0], pts[:, 1] - xy[i, 1])
-            if d.min() < r + 1.5:
+            if d.min() < r + 0.5 + f:
                 u = c - xy[i]
                 u = u / max(float(np.hypot(*u)), 1e-9)
                 beside.append((int(i), xy[i] + u * max(float(d.max()) - r, 1.0)))

@@ -1,0 +1,149 @@
+"""Chamber mode, backlit silhouettes: overlapping pairs fitted as the union of two discs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tracking.chamber_fit import build_template
+from tracking.chamber_silhouette import PAIR_COLUMNS, fit_pairs, silhouette_look, split_pairs
+
+R = 12.0
+BG = 0.85
+LEVEL = -0.8  # a dark ball on the bright light
+# the full fit's parameters: cx, cy, r, s, bg, gx, gy, a, lx, ly, q, k
+FLAT = np.array([0.0, 0.0, R, 0.3, 0.0, 0.0, 0.0, LEVEL, 0.0, 0.0, 0.0, 0.0])
+SHADED = np.array([0.0, 0.0, R, 0.5, 0.0, 0.0, 0.0, -0.35, -0.2, -0.25, 0.5, 0.5])
+C = {name: k for k, name in enumerate(PAIR_COLUMNS)}
+
+
+def _silhouettes(shape, centres, rng, noise=0.01, sub=6, bars=()):
+    """Naive: dark discs (hard edges, ``sub`` x ``sub`` samples a pixel), their union; gray bars.
+
+    ``bars``: ``(x0, y0, x1, y1, darkness)`` rectangles (a blade, lighter than a ball).
+    """
+    h, w = shape
+    o = (np.arange(sub) + 0.5) / sub - 0.5
+    ys = np.arange(h)[:, None, None, None] + o[None, None, :, None]
+    xs = np.arange(w)[None, :, None, None] + o[None, None, None, :]
+    inside = np.zeros((h, w, sub, sub), bool)
+    for cx, cy in centres:
+        inside |= (xs - cx) ** 2 + (ys - cy) ** 2 < R * R
+    cover = inside.mean(axis=(2, 3))
+    img = BG + LEVEL * cover
+    for x0, y0, x1, y1, dk in bars:
+        part = (xs >= x0) & (xs < x1) & (ys >= y0) & (ys < y1)
+        img = np.minimum(img, BG + LEVEL * dk * part.mean(axis=(2, 3)) + (1 - part.mean(axis=(2, 3))) * 10)
+    return np.clip(img + rng.normal(0, noise, shape), 0, 1).astype(np.float32)
+
+
+def test_silhouette_look_tells_a_backlit_ball_from_a_shaded_one():
+    assert silhouette_look(build_template(FLAT, shaded=False), R)
+    assert not silhouette_look(build_template(SHADED, shaded=True), R)
+    # a bright flat disc (a lit ball on a dark wall) is no silhouette either
+    bright = FLAT.copy()
+    bright[7] = 0.6
+    assert not silhouette_look(build_template(bright, shaded=False), R)
+
+
+@pytest.mark.parametrize("offset_r, angle", [(0.3, 0.4), (0.55, 2.0), (0.9, -1.2)])
+def test_pair_fit_finds_both_centres_of_an_overlapping_pair(rng, offset_r, angle):
+    a = np.array([40.3, 41.6])
+    b = a + offset_r * R * np.array([math.cos(angle), math.sin(angle)])
+    img = _silhouettes((84, 84), [a, b], rng)
+    tab = build_template(FLAT, shaded=False)
+    # rough starts: A nearer the middle of the two (where one disc's fit lands), B off
+    start = np.array([[*(a + 0.3 * (b - a)), *(b + np.array([1.2, -0.9])), BG, LEVEL]])
+    out = fit_pairs(img, start, tab, r_px=R, noise=0.02)[0]
+    assert out[C["ok"]] == 1.0
+    assert np.hypot(*(out[0:2] - a)) < 0.1
+    assert np.hypot(*(out[2:4] - b)) < 0.1
+    assert abs(out[C["bg"]] - BG) < 0.02 and abs(out[C["level"]] / LEVEL - 1) < 0.05
+    # one disc cannot explain the union: its rms on the same pixels is several times the pair's
+    assert out[C["rms_single"]] > 3 * out[C["rms"]]
+    # both balls' own bands and outlines are explained
+    for k in ("share", "share_a", "share_b", "share_out_a", "share_out_b"):
+        assert out[C[k]] > 0.9, k
+
+
+def test_pair_fit_of_one_ball_puts_the_second_on_it(rng):
+    """A single silhouette: the pair fit cannot separate two centres (the tracker's minimum separation)."""
+    a = np.array([40.5, 39.8])
+    img = _silhouettes((84, 84), [a], rng)
+    tab = build_template(FLAT, shaded=False)
+    out = fit_pairs(img, np.array([[a[0] - 0.5, a[1], a[0] + 1.5, a[1] + 0.5, BG, LEVEL]]), tab, r_px=R,
+                    noise=0.02)[0]
+    assert np.hypot(*(out[0:2] - out[2:4])) < 1.0 or out[C["rms_single"]] < 1.5 * out[C["rms"]]
+
+
+def _scene(rng, bars=()):
+    """Ten isolated balls and a pair (the second 0.5 r behind the first), 200 x 200."""
+    iso = [np.array([25.0 + 50 * (k % 4), 25.0 + 50 * (k // 4)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    a = np.array([125.4, 130.2])
+    b = a + 0.5 * R * np.array([0.8, 0.6])
+    return iso, a, b, _silhouettes((200, 200), iso + [a, b], rng, bars=bars)
+
+
+def test_split_pairs_adds_the_ball_behind_and_moves_the_one_in_front(rng):
+    iso, a, b, img = _scene(rng)
+    tab = build_template(FLAT, shaded=False)
+    # the frame's detections: the isolated balls, and one fit between the pair's two centres
+    between = a + 0.3 * (b - a)
+    xy = np.vstack(iso + [between])
+    found = np.column_stack([xy, np.full(len(xy), BG), np.ones(len(xy)), np.zeros((len(xy), 2))])
+    rms = np.full(len(xy), 0.01)
+    log = []
+    out, out_rms = split_pairs(img, found, rms, np.zeros((0, 2)), tab, r_px=R, scale=1.0, mask=None,
+                               rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
+    assert len(out) == len(found) + 1 and len(out_rms) == len(out)
+    np.testing.assert_array_equal(out[:10], found[:10])  # the isolated balls are left alone
+    for c in (a, b):
+        assert np.hypot(out[:, 0] - c[0], out[:, 1] - c[1]).min() < 0.15
+    assert any(kept for _, _, kept, _ in log)
+
+
+def test_split_pairs_takes_no_ball_on_a_blade_or_on_a_lost_tracks_empty_place(rng):
+    """A gray bar (a blade, lighter than a ball) beside a ball, and a lost track where there is only light."""
+    iso = [np.array([25.0 + 50 * (k % 4), 25.0 + 50 * (k // 4)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    a = np.array([125.4, 130.2])
+    img = _silhouettes((200, 200), iso + [a], rng, bars=[(a[0] + 6, a[1] - 40, a[0] + 30, a[1] + 40, 0.8)])
+    tab = build_template(FLAT, shaded=False)
+    xy = np.vstack(iso + [a])
+    found = np.column_stack([xy, np.full(len(xy), BG), np.ones(len(xy)), np.zeros((len(xy), 2))])
+    lost = np.array([[a[0] - 14.0, a[1] - 8.0]])
+    log = []
+    out, _ = split_pairs(img, found, np.full(len(xy), 0.01), lost, tab, r_px=R, scale=1.0, mask=None,
+                         rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
+    assert len(out) == len(found)
+    assert np.hypot(*(out[-1, :2] - a)) < 0.15
+    assert len(log) > 0  # the blade's patch and the lost track were tried, and turned down
+
+
+def test_tracker_follows_an_overlapping_pair_in_a_backlit_clip(rng):
+    """A clip of silhouettes: with the pair fits the tracker reports both balls of a pair, without them not."""
+    from tracking.chamber import ChamberTracker
+
+    iso = [np.array([30.0 + 45 * (k % 5), 30.0 + 45 * (k // 5)]) for k in range(15)]
+    a0 = np.array([120.0, 160.0])
+    off = 0.45 * R * np.array([0.6, 0.8])
+    found = {True: [], False: []}
+    frames = []
+    for i in range(8):
+        a = a0 + np.array([0.7 * i, 0.2 * i])
+        img = _silhouettes((200, 260), [c + 0.3 * i for c in iso] + [a, a + off], rng, sub=4)
+        frames.append((np.round(img * 255).astype(np.uint8), a))
+    for pairs in (True, False):
+        tr = ChamberTracker(bit_depth=8, drum=None, pairs=pairs, r_px=R)
+        for i, (img, a) in enumerate(frames):
+            tr.step(img, i)
+        ok = 0
+        for i, (img, a) in enumerate(frames):
+            pts = [(t.x[t.frames.index(i)], t.y[t.frames.index(i)]) for t in tr.linker.tracks() if i in t.frames]
+            pts = np.array(pts).reshape(-1, 2)
+            hit_a = np.hypot(pts[:, 0] - a[0], pts[:, 1] - a[1]).min() < 0.2 * R
+            hit_b = np.hypot(pts[:, 0] - a[0] - off[0], pts[:, 1] - a[1] - off[1]).min() < 0.2 * R
+            ok += hit_a and hit_b
+        found[pairs].append(ok)
+        assert tr._pairs is pairs
+    assert found[True][0] >= 7
+    assert found[False][0] <= 2

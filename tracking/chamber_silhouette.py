@@ -638,6 +638,12 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
             lost = np.ones(len(pred), bool)
         bg0 = float(np.median(found[:, 2])) if n else None
         lv0 = float(np.median(found[:, 3])) * tc if n else None
+        if bg0 is not None:
+            # a ball is dark at its centre, wherever it is: a lost track predicted on the light
+            # has no ball there (it left, or never was one)
+            ix = np.clip(np.rint(pred[:, 0]).astype(int), 0, frame.shape[1] - 1)
+            iy = np.clip(np.rint(pred[:, 1]).astype(int), 0, frame.shape[0] - 1)
+            lost &= frame[iy, ix] * scale < bg0 + 0.5 * lv0
         li = np.nonzero(lost)[0]
         for k in li:
             if n and d[k].min() < 2.0 * r + 1.0:

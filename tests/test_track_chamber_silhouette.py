@@ -102,21 +102,23 @@ def test_split_pairs_adds_the_ball_behind_and_moves_the_one_in_front(rng):
     assert any(kept for _, _, kept, _ in log)
 
 
-def test_split_pairs_takes_no_ball_on_a_blade_or_on_a_lost_tracks_empty_place(rng):
-    """A gray bar (a blade, lighter than a ball) beside a ball, and a lost track where there is only light."""
+def test_split_pairs_takes_no_ball_on_a_blade_or_at_a_lost_tracks_empty_place(rng):
+    """A short gray bar (a blade's end, lighter than a ball) beside a ball; a lost track on the light."""
     iso = [np.array([25.0 + 50 * (k % 4), 25.0 + 50 * (k // 4)]) + rng.uniform(-2, 2, 2) for k in range(10)]
     a = np.array([125.4, 130.2])
-    img = _silhouettes((200, 200), iso + [a], rng, bars=[(a[0] + 6, a[1] - 40, a[0] + 30, a[1] + 40, 0.8)])
+    img = _silhouettes((200, 200), iso + [a], rng, bars=[(a[0] + 8, a[1] - 15, a[0] + 30, a[1] + 15, 0.8)])
     tab = build_template(FLAT, shaded=False)
     xy = np.vstack(iso + [a])
     found = np.column_stack([xy, np.full(len(xy), BG), np.ones(len(xy)), np.zeros((len(xy), 2))])
-    lost = np.array([[a[0] - 14.0, a[1] - 8.0]])
+    lost = np.array([[a[0] - 20.0, a[1] - 14.0]])
     log = []
     out, _ = split_pairs(img, found, np.full(len(xy), 0.01), lost, tab, r_px=R, scale=1.0, mask=None,
                          rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
     assert len(out) == len(found)
     assert np.hypot(*(out[-1, :2] - a)) < 0.15
-    assert len(log) > 0  # the blade's patch and the lost track were tried, and turned down
+    kinds = [k for _, k, _, _ in log]
+    assert 0 in kinds  # the bar's patch beside the ball was tried, and turned down
+    assert 1 not in kinds  # the lost track is on the light: no ball there to pair
 
 
 def test_tracker_follows_an_overlapping_pair_in_a_backlit_clip(rng):

@@ -9,8 +9,9 @@ as a PNG frame folder and as an mp4 file; and footage the tracker was not built 
 renders (``data_samples.povray_chamber``, front-lit and backlit) of a simulated 150-ball mill
 run at 5000 fps (``POV_RUN``), 40 frames each (rendering both takes about 5 CPU minutes the first
 time; everything is cached in ``--work``).  The tracker's drum finder and start correlation, its
-pixel share of overlapping balls, the highlight test against shadows and the learned ball table
-were mended or added after looking at these clips' failures, so they are no longer unseen footage.  Scores count balls at
+pixel share of overlapping balls, the highlight test against shadows, the learned ball table
+and the backlit clip's pair fits of overlapping silhouettes were mended or added after looking at
+these clips' failures, so they are no longer unseen footage.  Scores count balls at
 least 60 % visible; a detection matches a true ball within half a radius (optimal
 assignment per frame); an identity switch is a change of the matched track id along a
 true ball's life (between frames where it is at least 60 % visible; ``_all`` counts every

@@ -27,7 +27,9 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    one (:mod:`tracking.chamber_highlight`: shadows on the far wall);
    duplicates (two fits on one ball) are merged, and the rest linked by
    :class:`tracking.link.Linker` (optimal assignment with gating, gaps
-   bridged for a few frames).
+   bridged for a few frames); before linking, where the balls are
+   silhouettes (backlit), overlapping pairs are fitted as the union of two
+   discs (:mod:`tracking.chamber_silhouette`).
 
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured
@@ -613,9 +615,9 @@ class ChamberTracker:
             from .chamber_silhouette import split_pairs
 
             found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
-                                     r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
-                                     gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
-                                     outer_px=self._outer, log=self.pair_log)
+                                   r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
+                                   gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
+                                   outer_px=self._outer, log=self.pair_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):

@@ -82,14 +82,13 @@ from restitution.curves import curve_value
 from restitution.models import ModelId
 from simulator import cells as _cells
 from simulator import queue as _queue
-from simulator.prefetch import prefetch_event
+from simulator.prefetch import prefetch, prefetch_event
 from simulator.kinds import (
     C_BALL_BALL,
     F_HAS_SPIN,
     F_HIST,
     F_LOG,
     F_PARTIAL,
-    F_PREFETCH,
     K_BALL,
     K_CELL,
     K_NONE,
@@ -583,7 +582,7 @@ def predict_resting(b, gr, s, walls, rec, i, t):
 
 
 @njit(cache=True, inline="always")
-def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
+def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     """Re-predict ball ``i`` at time ``t`` (s): candidate, crossing, schedule.
 
     Parameters
@@ -592,6 +591,13 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
         After a cell crossing without gravity: keep a still valid ball
         candidate and search only the cells that just came into the stencil
         (``pax`` axis, ``pdir`` direction), plus every wall.
+    defer_pc : bool
+        Leave ``s.cand_pc[i]`` (the partner's counter) to the caller, which must
+        set it (:func:`fill_partner_counts`) before any counter changes; the
+        partner's counter line is only asked for here. The counter is the one
+        value of the partner not in its flight row (which the search has just
+        read): reading it at once waited on a miss (2 % of the time of the box
+        at N = 1e4, 10 % at 1e5), asked for early it has arrived when it is read.
     """
     if b.resting[i]:
         predict_resting(b, gr, s, walls, rec, i, t)
@@ -815,8 +821,22 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir):
     s.cand_t[i] = t + best
     s.cand_kind[i] = kind
     s.cand_p[i] = part
-    s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
+    if not defer_pc:
+        s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
+    elif kind == K_BALL:
+        prefetch(b.count, part)
     schedule(s, i)
+
+
+@njit(cache=True, inline="always")
+def fill_partner_counts(b, s, nt):
+    """Set ``s.cand_pc`` of the balls ``s.todo[:nt]``, predicted with ``defer_pc``: their partners' counters.
+
+    Exact as long as no counter has changed since those predictions (call it before the next event).
+    """
+    for k in range(nt):
+        p = s.todo[k]
+        s.cand_pc[p] = b.count[s.cand_p[p]] if s.cand_kind[p] == K_BALL else 0
 
 
 # --------------------------------------------------------------------- event actions
@@ -1227,8 +1247,15 @@ def predict_all(b, gr, s, walls, rec, t):
 
 
 @njit(cache=True, _nrt=False)
-def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
+def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
     """Process events with times <= ``t_stop`` (s), at most ``max_events`` of them.
+
+    ``pf_mode``: None (the default), or the mode of :func:`simulator.prefetch.prefetch_event`
+    (``Record.flg[F_PREFETCH]``, non-zero), asked for at the start of every event. The two are
+    two compiled versions of this function: the test ``pf_mode is not None`` is decided when
+    it is compiled (numba prunes a branch on a ``None`` argument), so the version without
+    prefetch holds no prefetch code at all (when it did, behind a run-time flag, the box at
+    N = 1e4 ran 3-4 % slower).
 
     Returns
     -------
@@ -1238,7 +1265,10 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
     log_cap = rec.log_t.size
     t_last = -INF
     done = 0
+    nt = 0
     while True:
+        # the partner counters of the balls the last event re-predicted, asked for at their prediction
+        fill_partner_counts(b, s, nt)
         i = s.tree[1]
         t = s.tree_t[1]
         if t != t:
@@ -1255,8 +1285,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
         done += 1
         rec.cnt[N_EVENTS] += 1
         kind = s.ev_kind[i]
-        if rec.flg[F_PREFETCH]:
-            prefetch_event(b, gr, s, rec.flg[F_PREFETCH], rec.flg[F_PARTIAL] != 0, i, kind)
+        if pf_mode is not None:
+            prefetch_event(b, gr, s, pf_mode, rec.flg[F_PARTIAL] != 0, i, kind)
         nt = 1
         pax = -1
         pdir = 0
@@ -1280,4 +1310,4 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events):
         # the balls the event touched are re-predicted here, at the loop's one call site of predict
         partial = pax >= 0 and rec.flg[F_PARTIAL] != 0
         for k in range(nt):
-            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir)
+            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir, True)

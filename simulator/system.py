@@ -388,8 +388,9 @@ class System:
         start = int(self.rec.cnt[N_EVENTS])
         while True:
             left = max_events - (int(self.rec.cnt[N_EVENTS]) - start)
+            mode = int(self.rec.flg[F_PREFETCH])  # 0: the version compiled without prefetch
             status = run_until(self.balls, self.grid, self.sched, self.walls, self.laws, self.rec,
-                               float(t_stop), left)
+                               float(t_stop), left, mode if mode else None)
             if status & S_LOG_FULL:
                 self._flush_log()
                 continue

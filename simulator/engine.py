@@ -765,14 +765,17 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         tt = root if disc >= 0.0 else INF
         tt = 0.0 if cc <= 0.0 else tt
         pr[6, q] = tt if bb < 0.0 else INF
+    # the earliest by selects, not jumps (whether a pair beats the best so far is a coin toss); ball i
+    # itself (listed in its own cell, and as padding) has no contact time (bb = 0 exactly: dv = 0)
+    bq = -1
     for q in range(nmov):
         tt = pr[6, q]
-        if tt < best:
-            j = movj[q]
-            if j != i:
-                best = tt
-                kind = K_BALL
-                part = j
+        take = tt < best
+        best = tt if take else best
+        bq = q if take else bq
+    if bq >= 0:
+        kind = K_BALL
+        part = movj[bq]
     for q in range(nrest):
         j = nbj[q]
         kc = nbk[q]

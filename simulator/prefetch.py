@@ -99,19 +99,20 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     cell heads of both balls' stencils and both tree leaves; for a cell crossing the heads of
     the cells that come into reach (``partial``: the new layer only, else the new stencil).
 
-    Inlined, this only passes the dozen arrays it reads to :func:`_prefetch_event`, which is
-    not: inlined whole, the event loop's code grew and a system that does not prefetch ran a few
-    per cent slower; a call with the state tuples (hundreds of flattened arguments) cost most
-    of the gain.
+    Inlined whole: the event loop is compiled in two versions, and only the one that prefetches
+    holds this code (``engine.run_until``, ``pf_mode``). (Before, when one version held it behind
+    a run-time flag, it was a call of :func:`_prefetch_event` on the dozen arrays it reads, some
+    80 flattened arguments per event: inlined, the loop's code grew and a system that did not
+    prefetch ran a few per cent slower; a call with the state tuples cost most of the gain.)
     """
     _prefetch_event(s.tree_row, s.tree_link, s.nb_row, s.ev_kind, s.cand_p, s.cross_ax, s.cross_dir,
                     b.count, gr.cell, gr.head, gr.n, mode, partial, i, kind)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, inline="always")
 def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, count, cell, head, n,
                     mode, partial, i, kind):
-    """:func:`prefetch_event` on the arrays it reads (no reference counts: nothing is kept)."""
+    """:func:`prefetch_event` on the arrays it reads."""
     if mode & 1:
         t2, w2 = _queue.runner_up_rows(tree_row, tree_link, cand_p[i] if kind == K_BALL else -1, 4)
         if w2 >= 0:

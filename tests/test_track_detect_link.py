@@ -6,7 +6,7 @@ import numpy as np
 
 from tracking.chamber import drum_mask, find_drum
 from tracking.detect import find_candidates, find_plate_line, split_blob
-from tracking.link import Linker, assign
+from tracking.link import Linker, Track, assign, estimate_accel
 from tracking.synth import ball_image
 
 
@@ -126,3 +126,35 @@ def test_plate_line_on_a_narrow_noisy_frame():
     # pure noise of the same strength: no plate
     noise = np.clip(70 + rng.normal(0, 12.75, (h, w)), 0, 255).astype(np.uint8)
     assert find_plate_line(noise) is None
+
+
+def test_estimate_accel_is_the_median_second_difference_of_runs_without_gaps():
+    # tracks under a known acceleration, with gaps (a second difference across a gap is not
+    # one), tracks too short to count and one long track (only its last 60 detections count)
+    rng = np.random.default_rng(3)
+    acc = (0.07, -0.4)
+    tracks = []
+    for k in range(40):
+        t = Track(k)
+        f = int(rng.integers(0, 20))
+        x0, y0, vx, vy = rng.uniform(50, 500), rng.uniform(50, 500), rng.normal(0, 3), rng.normal(0, 3)
+        for _ in range(int(rng.integers(1, 8)) if k % 5 == 0 else 200 if k == 7 else int(rng.integers(3, 70))):
+            f += 1 if rng.random() > 0.15 else 3
+            t.add(f, x0 + vx * f + 0.5 * acc[0] * f * f, y0 + vy * f + 0.5 * acc[1] * f * f, 8.0)
+        tracks.append(t)
+    # the last 60 detections of track 7 are clean; before them it jumps (would spoil a mean)
+    tracks[7].x[:140] = [v + 1e3 * (i % 2) for i, v in enumerate(tracks[7].x[:140])]
+    ax, ay = estimate_accel(tracks)
+    assert abs(ax - acc[0]) < 1e-6 and abs(ay - acc[1]) < 1e-6
+    # the same as the differences taken track by track
+    ref_x, ref_y = [], []
+    for t in tracks:
+        f, x, y = (np.asarray(v[-60:], float) for v in (t.frames, t.x, t.y))
+        for j in range(len(f) - 2):
+            if f[j + 1] - f[j] == 1 and f[j + 2] - f[j + 1] == 1:
+                ref_x.append(x[j + 2] - 2 * x[j + 1] + x[j])
+                ref_y.append(y[j + 2] - 2 * y[j + 1] + y[j])
+    assert (ax, ay) == (float(np.median(ref_x)), float(np.median(ref_y)))
+    # too few points, or only short tracks: no estimate
+    assert estimate_accel(tracks[:1], min_points=10 ** 6) is None
+    assert estimate_accel([t for t in tracks if len(t.frames) < 3]) is None

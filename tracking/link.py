@@ -17,6 +17,7 @@ again near its predicted position.
 from __future__ import annotations
 
 import math
+from itertools import chain
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -86,16 +87,20 @@ def estimate_accel(tracks, min_points: int = 6) -> tuple[float, float] | None:
     Second differences across a bounce are outliers; the median ignores them.
     Returns None when there are too few.
     """
-    ax, ay = [], []
-    for t in tracks:
-        f = np.asarray(t.frames[-60:])
-        if len(f) < 3:
-            continue
-        x = np.asarray(t.x[-60:])
-        y = np.asarray(t.y[-60:])
-        ok = (np.diff(f)[1:] == 1) & (np.diff(f)[:-1] == 1)
-        ax.extend((x[2:] - 2 * x[1:-1] + x[:-2])[ok])
-        ay.extend((y[2:] - 2 * y[1:-1] + y[:-2])[ok])
+    # every track's last 60 detections end to end, in one array per column (one pass of
+    # numpy over all tracks instead of several per track; the same differences)
+    tails = [t for t in tracks if len(t.frames) >= 3]
+    if not tails:
+        return None
+    lens = np.fromiter((min(len(t.frames), 60) for t in tails), np.int64, len(tails))
+    tot = int(lens.sum())
+    f = np.fromiter(chain.from_iterable(t.frames[-60:] for t in tails), np.float64, tot)
+    x = np.fromiter(chain.from_iterable(t.x[-60:] for t in tails), np.float64, tot)
+    y = np.fromiter(chain.from_iterable(t.y[-60:] for t in tails), np.float64, tot)
+    tid = np.repeat(np.arange(len(tails)), lens)
+    ok = (f[2:] - f[1:-1] == 1) & (f[1:-1] - f[:-2] == 1) & (tid[2:] == tid[:-2])
+    ax = (x[2:] - 2 * x[1:-1] + x[:-2])[ok]
+    ay = (y[2:] - 2 * y[1:-1] + y[:-2])[ok]
     if len(ax) < min_points:
         return None
     return float(np.median(ax)), float(np.median(ay))

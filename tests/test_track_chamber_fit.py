@@ -1,5 +1,7 @@
 """Chamber mode's fast per-ball fit and unclaimed-pixel search, against naive references."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -196,3 +198,39 @@ def test_normal_equations_match_numpy(rng):
         assert np.allclose(rb[t], res, rtol=0, atol=1e-12)
         assert np.allclose(a, jac.T @ (w[:, None] * jac), rtol=1e-9, atol=1e-12)
         assert np.allclose(b, jac.T @ (w * res), rtol=1e-9, atol=1e-12)
+
+
+def _shadowed_ball(half_deg, direction_deg, r=10.0, size=61):
+    """A dark ball on a bright wall with a shadow crescent of ``half_deg`` round ``direction_deg``."""
+    yy, xx = np.mgrid[:size, :size].astype(float)
+    c = (size - 1) / 2.0
+    d = np.hypot(xx - c, yy - c)
+    ang = np.degrees(np.arctan2(yy - c, xx - c))
+    off = np.abs((ang - direction_deg + 180.0) % 360.0 - 180.0)
+    img = np.full((size, size), 0.8, np.float32)
+    img[(d > r) & (d < r + 6.0) & (off <= half_deg)] = 0.3
+    img[d <= r] = 0.1
+    return img, np.array([[c, c]])
+
+
+def test_shadow_side_widens_to_the_share_of_the_ring_in_shadow():
+    from tracking.chamber_fit import shadow_sides
+
+    given = math.radians(30.0)
+    # a wide shadow (75 degrees either side of 40 degrees): the side left out is about as wide
+    img, xy = _shadowed_ball(75.0, 40.0)
+    ux, uy, ch = shadow_sides(img, xy, 10.0, wall=0.8, thr=0.2, half_angle=given)[0]
+    assert abs(math.degrees(math.atan2(uy, ux)) - 40.0) < 3.0
+    assert 68.0 < math.degrees(math.acos(ch)) < 82.0
+    # a narrow one (20 degrees): the clip's half angle stays
+    img, xy = _shadowed_ball(20.0, -120.0)
+    ux, uy, ch = shadow_sides(img, xy, 10.0, wall=0.8, thr=0.2, half_angle=given)[0]
+    assert abs(math.degrees(math.atan2(uy, ux)) + 120.0) < 3.0
+    assert ch == pytest.approx(math.cos(given))
+    # none: no side
+    img, xy = _shadowed_ball(0.0, 0.0)
+    img[img == 0.3] = 0.8
+    assert shadow_sides(img, xy, 10.0, wall=0.8, thr=0.2, half_angle=given)[0, 2] == 2.0
+    with pytest.raises(ValueError, match="half_angle"):
+        shadow_sides(img, xy, 10.0, wall=0.8, thr=0.2, half_angle=2.0)
+

@@ -173,6 +173,10 @@ _PASS_DIAMETERS = 2.0
 #: Front-lit balls found by their highlight (:mod:`tracking.chamber_front`): the offsets of the
 #: highlight and of the band fit from the outline's centre are pooled over this many isolated balls.
 _FRONT_POOL = 150
+#: ... taken from every this many-th frame only: in consecutive frames they are the same few
+#: balls (each with its own highlight scatter), so the pool would hold a few tens of balls,
+#: whose median offset is off by several hundredths of a pixel (which every centre inherits).
+_FRONT_POOL_EVERY = 5
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -638,9 +642,11 @@ class ChamberTracker:
             self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
                                        wall=float(self._cold[0])) or False
             self._front_pool = (np.zeros((0, 2)),) * 3
+            self._front_calls = 0
         if not self._front:
             return found, rms
-        if len(self._front_pool[0]) < _FRONT_POOL:
+        self._front_calls += 1
+        if len(self._front_pool[0]) < _FRONT_POOL and (self._front_calls - 1) % _FRONT_POOL_EVERY == 0:
             # the offsets from the outlines of the isolated balls, pooled over the first frames
             new = outline_samples(frame, found[:, :2], self.r, scale=self.scale, contrast=self._contrast,
                                   shadow_arc=self._arc)

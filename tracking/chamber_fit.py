@@ -254,13 +254,23 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
     return n
 
 
+#: A ball's shadow side is widened to the share of its ring in shadow only where at least
+#: this share of the ring is free of neighbours (in a heap the dark gaps between the balls
+#: are no shadow side).
+_WIDE_ARC_RING = 0.5
+
+
 @njit(cache=True)
 def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half_cos, arc):
     """The side of a ball where its shadow falls, from the ring ``r + 1 .. r + 3.5`` around it.
 
     Unclaimed ring pixels darker than ``bg`` by more than ``thr`` are the
     shadow's; if they are at least a tenth of the ring, ``arc`` becomes their
-    mean direction with ``half_cos`` (see :func:`_gather`), else no arc.
+    mean direction with the wider of ``half_cos`` and the half angle of an
+    arc holding that share of the ring (``pi k / n``, at most pi / 2: the
+    shadow of a ball far from the wall is wider than the clip's median one,
+    and the part of it left in the band pulls the fit towards it; only where
+    at least ``_WIDE_ARC_RING`` of the ring is unclaimed), else no arc.
     """
     h, w = img.shape
     ri = r + 1.0
@@ -271,6 +281,7 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
     sx = 0.0
     sy = 0.0
     n = 0
+    n_all = 0
     k = 0
     for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
         dy = y - cy
@@ -280,6 +291,7 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
             d2 = dx * dx + dy * dy
             if d2 < ri2 or d2 > ro2:
                 continue
+            n_all += 1
             c = cnt[y, x]
             if c == 255:
                 continue
@@ -301,6 +313,51 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
     arc[0] = sx / nrm
     arc[1] = sy / nrm
     arc[2] = half_cos
+    if n >= _WIDE_ARC_RING * n_all:
+        arc[2] = min(half_cos, math.cos(min(math.pi * k / n, 0.5 * math.pi)))
+
+
+@njit(cache=True)
+def _shadow_sides_kernel(img, scale, xy, r, wall, thr, half_cos, cnt, out):
+    arc = np.empty(3)
+    for i in range(xy.shape[0]):
+        _shadow_side(img, scale, cnt, xy[i, 0], xy[i, 1], r, -1e9, -1e9, 1.0, wall, thr, half_cos, arc)
+        out[i, 0] = arc[0]
+        out[i, 1] = arc[1]
+        out[i, 2] = arc[2]
+
+
+def shadow_sides(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0, wall: float,
+                 thr: float, half_angle: float) -> np.ndarray:
+    """Each ball's shadow side as the band fit's ``shadow_local`` finds it, neighbours not left out.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    xy : ndarray, shape (n, 2)
+        Centres [px] (of balls with no neighbour near: the ring round each is taken whole).
+    r_px : float
+        Ball radius [px].
+    wall, thr : float
+        The far wall's level and how much darker a shadow's pixel is (scaled units).
+    half_angle : float
+        The clip's half angle of the shadow side [rad] (0 .. pi / 2).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        ``(ux, uy, cos_half)`` rows as :func:`fit_balls` uses them (``cos_half`` 2: no shadow side).
+    """
+    if not 0.0 <= half_angle <= math.pi / 2:
+        raise ValueError(f"half_angle={half_angle!r}: need 0 .. pi/2 rad")
+    xy = np.ascontiguousarray(np.asarray(xy, np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    out = np.empty((len(xy), 3))
+    cnt = np.zeros((1, 1), np.uint8) if len(xy) == 0 else np.zeros(frame.shape, np.uint8)
+    _shadow_sides_kernel(frame, float(scale), xy, float(r_px), float(wall), float(thr), math.cos(half_angle), cnt,
+                         out)
+    return out
 
 
 @njit(cache=True)
@@ -921,4 +978,4 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     return out
 
 
-__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]
+__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "shadow_sides", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]

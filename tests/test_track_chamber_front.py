@@ -112,6 +112,13 @@ def test_offsets_and_weights_from_pooled_samples():
     want = s_f_all**2 / (s_f_all**2 + s_h**2)
     assert abs(out["w_hl"] - want) < 0.05
     assert out["n_outline"] == n
+    # in a heap the highlight sits 0.12 px further along x than on the isolated balls: the
+    # offset follows all balls (through their fits); the weight stays as it was
+    shift = np.array([0.12, 0.0])
+    out2 = offsets_from(dict(LEVELS), d_hl, d_fit, d_all + shift)
+    assert np.allclose(out2["hl_off"], off_h + shift, atol=0.02)
+    assert np.allclose(out2["fit_off"], off_f, atol=0.02)
+    assert abs(out2["w_hl"] - want) < 0.05
     # too few samples: unchanged
     assert offsets_from(LEVELS, d_hl[:3], d_fit[:3], d_all[:3]) is LEVELS
 

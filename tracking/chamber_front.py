@@ -414,8 +414,9 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
 def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.ndarray, min_balls: int = 8) -> dict:
     """``levels`` with ``hl_off``, ``fit_off``, ``w_hl`` and ``n_outline`` from the pooled samples.
 
-    The offsets are the medians of :func:`outline_samples`' ``d_hl`` and
-    ``d_fit``.  The weight of the highlight's centre against the fit's is
+    ``fit_off`` is the median of :func:`outline_samples`' ``d_fit``,
+    ``hl_off`` that of ``d_all`` plus ``fit_off`` (the highlight's offset
+    over all balls, not only the isolated ones).  The weight of the highlight's centre against the fit's is
     inverse to their variances: the highlight's scatter ``s_h`` (median
     distance from its offset, isolated balls: it does not depend on the
     neighbours) and the fit's, which does (a ball in a heap is fitted worse),
@@ -426,9 +427,13 @@ def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.nd
     if len(d_hl) < min_balls or len(d_all) < min_balls:
         return levels
     out = dict(levels)
-    out["hl_off"] = np.median(d_hl, axis=0)
     out["fit_off"] = np.median(d_fit, axis=0)
-    sh2 = float(np.median(np.hypot(*(d_hl - out["hl_off"]).T))) ** 2
+    sh2 = float(np.median(np.hypot(*(d_hl - np.median(d_hl, axis=0)).T))) ** 2
+    # the highlight's offset over all balls (through their fits, whose offset the isolated ones
+    # give): in a heap the highlight sits elsewhere on the ball than on an isolated one (the
+    # neighbours' mirror images beside it), and most balls, and nearly all that only their
+    # highlight shows, are in the heap
+    out["hl_off"] = np.median(d_all, axis=0) + out["fit_off"]
     dd2 = float(np.median(np.hypot(*(d_all - (out["hl_off"] - out["fit_off"])).T))) ** 2
     out["w_hl"] = max(dd2 - sh2, 0.0) / max(dd2, 1e-12)
     out["n_outline"] = len(d_hl)

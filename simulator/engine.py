@@ -135,7 +135,8 @@ from simulator.rotor_geometry import (
     rotor_angle,
     rotor_speed,
 )
-from simulator.rotor_predict import OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERLAP, predict_rotor
+from simulator.rotor_predict import OUT_SIZE, OUT_T, STATUS_HIT, STATUS_NONE, STATUS_OVERLAP, predict_rotor
+from simulator.rotor_reject import TRIG_STRIDE, rotor_miss
 from simulator.predict import (
     boundary_time,
     drum_time,
@@ -202,7 +203,8 @@ class Walls(NamedTuple):
     rot_prm: np.ndarray  #: (5,) final rotor speed about +x (rad/s), hub radius (m), index of the rotor wall,
     #: start-up ramp: angular acceleration (rad/s^2) and its end (s), see ``rotor_geometry.rotor_angle``
     rot_bl: np.ndarray  #: (6, NB) per blade: theta0 (rad), half thickness, root, tip radius, x_lo, x_hi (m)
-    rot_out: np.ndarray  #: (2 OUT_SIZE,) scratch of the rotor prediction (result, per-blade scratch)
+    rot_out: np.ndarray  #: (2 OUT_SIZE + 3 NB,) scratch of the rotor prediction (result, per-blade scratch),
+    #: then the blade angle cache of ``rotor_reject.rotor_miss`` (without it, no cheap rejection is made)
     rot_r: np.ndarray  #: (3,) scratch: ball centre, m
     rot_v: np.ndarray  #: (3,) scratch: ball velocity, m/s
     rot_push: np.ndarray  #: (N,) start of the blade push each ball is in, s (-inf: none); (0,) without a rotor
@@ -321,6 +323,15 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     kind : int
         ``K_WALL`` (contact), ``K_RECHECK`` (search must resume at ``t + dt``) or ``K_NONE``.
     """
+    bl = walls.rot_bl
+    out = walls.rot_out
+    p = walls.rot_prm
+    # most balls of a mill cannot reach the rotor before their next event: rejected on scalars,
+    # without the search's call (rotor_reject); the horizon as the search computes it
+    off = 2 * OUT_SIZE
+    if out.size >= off + TRIG_STRIDE * bl.shape[1] and rotor_miss(
+            x, y, z, vx, vy, vz, (t + hor) - t, radius, g, p[0], p[3], p[4], t, p[1], bl, out, off):
+        return INF, K_NONE
     r = walls.rot_r
     v = walls.rot_v
     r[0] = x
@@ -329,8 +340,6 @@ def rotor_time(walls, radius, g, x, y, z, vx, vy, vz, t, hor):
     v[0] = vx
     v[1] = vy
     v[2] = vz
-    bl = walls.rot_bl
-    out = walls.rot_out
     st = predict_rotor(r, v, t, t + hor, radius, g, walls.rot_prm[0], walls.rot_prm[1], bl[0], bl[1],
                        bl[2], bl[3], bl[4], bl[5], out, walls.rot_prm[3], walls.rot_prm[4])
     if st == STATUS_NONE:

@@ -320,7 +320,7 @@ class System:
             par=np.array([list(w[2]) + [0.0] * (4 - len(w[2])) for w in walls], dtype=np.float64).reshape(-1, 4),
             rot_prm=rot_prm,
             rot_bl=rot_bl,
-            rot_out=np.zeros(2 * OUT_SIZE),  # result and per-blade scratch
+            rot_out=np.zeros(2 * OUT_SIZE + 3 * rot_bl.shape[1]),  # result, per-blade scratch, blade angle cache
             rot_r=np.zeros(3),
             rot_v=np.zeros(3),
             rot_push=np.full(n if rotor is not None else 0, -np.inf),

@@ -333,6 +333,13 @@ def sphere_static_time(dx, dy, dz, vx, vy, vz, g, sigma2, t_hi):
     c2 = vx * vx + vy * vy + vz * vz + dz * az
     c3 = vz * az
     c4 = 0.25 * az * az
+    # cheap rejection (most neighbours of a moving ball in a bed, most moving neighbours of a resting
+    # one): on [0, t_hi] the quartic term is >= 0 and the cubic one >= -|c3| t_hi t^2, so the gap is at
+    # least the concave c0 + c1 t + m t^2, positive on the whole range when it is at both ends
+    m = min(c2, 0.0) - abs(c3) * t_hi
+    floor = 2e-9 * sigma2
+    if c0 > floor and c0 + (c1 + m * t_hi) * t_hi > floor:
+        return INF
     return first_contact_poly4(c0, c1, c2, c3, c4, t_hi)
 
 

@@ -11,7 +11,9 @@ Two rates are reported per speed, labelled: ``collisions_per_cpu_s`` over the wh
 user sees for a run of that length from the shipped start) and ``collisions_per_cpu_s_second_half``
 over the second half of the simulated time only. The start is a transient (balls in free flight from
 equal speeds: more events per collision), so for a run of a second or more, the usual length of a
-study (``--duration 1``), the two agree more closely.
+study (``--duration 1``), the two agree more closely. The rotor share is measured on a re-prediction
+compiled as the event loop is (without reference counting); ``rotor_prediction_share_refcounted`` is
+that of ``engine.predict_all``, the figure of earlier runs.
 
     .venv/bin/python benchmarks/sim_mill.py [--rpm 1300 ...] [--duration 0.2] [--balls 5000] [--out sim_mill]
 """
@@ -19,6 +21,7 @@ study (``--duration 1``), the two agree more closely.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import time
@@ -73,29 +76,59 @@ def run_one(rpm, balls, duration):
         "events_per_collision": int(cnt[N_EVENTS]) / max(int(cnt[:N_CONTACT].sum()), 1),
     }
     total["rotor_prediction_share"] = rotor_share(system)
+    total["rotor_prediction_share_refcounted"] = rotor_share(system, as_run_until=False)
     print("total:", json.dumps(total), flush=True)
     return {"rpm": rpm, "rows": rows, "total": total}
 
 
-def rotor_share(system, repeats=5):
+@functools.lru_cache(maxsize=None)
+def _predict_all_as_run_until():
+    """``engine.predict_all`` compiled as ``engine.run_until`` is, without reference counting.
+
+    ``predict_all`` itself keeps numba's reference counts, which the inlined prediction pays on
+    every array it fetches from the state tuples (the rotor search's more than the rest), so its
+    time overstates the rotor's share of the event loop's predictions.
+    """
+    from numba import njit
+
+    from simulator import engine
+
+    @njit(_nrt=False)
+    def run(b, gr, s, walls, rec, t):
+        for i in range(b.pos.shape[0]):
+            if not b.resting[i]:
+                engine.predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+        for i in range(b.pos.shape[0]):
+            if b.resting[i]:
+                engine.predict_resting(b, gr, s, walls, rec, i, t)
+
+    return run
+
+
+def rotor_share(system, repeats=5, as_run_until=True):
     """Share of a full re-prediction's time (at the final state) spent on the rotor search.
 
-    Times ``predict_all`` on the state as it is and on a copy of the walls without blades
+    Times a full re-prediction on the state as it is and on a copy of the walls without blades
     or hub (same numba types, no recompilation); the schedule is rebuilt with the rotor last.
+    ``as_run_until``: compiled without reference counting, as in the event loop
+    (:func:`_predict_all_as_run_until`); else ``engine.predict_all`` (the figure of earlier runs).
     """
     import numpy as np
 
     from simulator.engine import predict_all
 
+    pa = _predict_all_as_run_until() if as_run_until else predict_all
+
     def best(walls):
         ts = []
         for _ in range(repeats):
             w0 = time.process_time()  # CPU time: wall time on a loaded machine made the share noise
-            predict_all(system.balls, system.grid, system.sched, walls, system.rec, system.time)
+            pa(system.balls, system.grid, system.sched, walls, system.rec, system.time)
             ts.append(time.process_time() - w0)
         return min(ts)
 
     bare = system.walls._replace(rot_bl=np.zeros((6, 0)))
+    best(system.walls)  # compiled outside the timing
     t_bare = best(bare)
     t_rot = best(system.walls)
     return 1.0 - t_bare / t_rot if t_rot > 0 else None

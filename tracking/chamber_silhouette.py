@@ -137,8 +137,10 @@ def _look3(tab, half, inv_step, dx, dy):
 
 
 @njit(cache=True)
-def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, scr):
+def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, scr, want_ab=True):
     """Normal equations of the union model at ``p``; returns the sum of squares.
+
+    ``want_ab`` False: the sum of squares and residuals only (``a``, ``b`` untouched).
 
     ``pair`` False: B is absent (a single ball; its rows are left at zero).
     ``wt``: each pixel's weight; the residuals go into ``rb``.  The sums are
@@ -189,6 +191,8 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         j5 = s
         j6 = ux
         j7 = uy
+        if not want_ab:
+            continue
         w0 = wq * j0
         b0 += w0 * res
         a00 += w0 * j0
@@ -241,6 +245,8 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         w7 = wq * j7
         b7 += w7 * res
         a77 += w7 * j7
+    if not want_ab:
+        return ss
     b[0] = b0
     a[0, 0] = a[0, 0] = a00
     a[0, 1] = a[1, 0] = a01
@@ -358,7 +364,9 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         f = max_step / sh if sh > max_step else 1.0
         for i in range(_NP):
             trial[i] = p[i] + f * step[i]
-        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, scr)
+        # the last pass's normal equations would not be used: its sum of squares only
+        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, scr,
+                            it + 1 < max_iter)
         it += 1
         if ss_t <= ss:
             for t in range(n):

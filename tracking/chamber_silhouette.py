@@ -642,9 +642,10 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     if mask is not None:
         dark &= mask
     xs = (xy + 0.5) / f - 0.5  # centres on the reduced copy
-    for x, y in xs:
-        cv2.circle(dark, (int(round(x * 16)), int(round(y * 16))), int(round((r + 0.5) / f * 16)), 0, -1,
-                   lineType=cv2.LINE_8, shift=4)
+    rad = int(round((r + 0.5) / f * 16))
+    # the centres rounded at once (np.rint rounds halves to even, as round does)
+    for x, y in np.rint(xs * 16).astype(np.int64).tolist():
+        cv2.circle(dark, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
     n, labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
     stats = stats.copy()
     stats[:, cv2.CC_STAT_AREA] *= f * f

@@ -113,7 +113,7 @@ def _gather_pair(img, scale, mask, use_mask, ax, ay, bx, by, r_in, r_out, others
     return n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=True)
 def _look3(tab, half, inv_step, dx, dy):
     """Table value and gradient ``(v, d/dx, d/dy)`` at offset (dx, dy) [px] from a ball's centre
     (bilinear; 0 outside), as scalars."""
@@ -136,7 +136,7 @@ def _look3(tab, half, inv_step, dx, dy):
     return v0, v1, v2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=True)
 def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, scr, want_ab=True):
     """Normal equations of the union model at ``p``; returns the sum of squares.
 

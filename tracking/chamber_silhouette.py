@@ -662,12 +662,16 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
         pts = (np.column_stack([xx + x0, yy + y0]).astype(float) + 0.5) * f - 0.5
         c = pts.mean(axis=0)
         near = np.nonzero(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) < 3.0 * r + 2.0)[0]
-        for i in near:
-            d = np.hypot(pts[:, 0] - xy[i, 0], pts[:, 1] - xy[i, 1])
-            if d.min() < r + 0.5 + f:
-                u = c - xy[i]
-                u = u / max(float(np.hypot(*u)), 1e-9)
-                beside.append((int(i), xy[i] + u * max(float(d.max()) - r, 1.0)))
+        if len(near):
+            # the patch's pixels' distances from each ball near it at once: (pixels, balls)
+            d = np.hypot(pts[:, 0, None] - xy[None, near, 0], pts[:, 1, None] - xy[None, near, 1])
+            d_lo = d.min(axis=0)
+            d_hi = d.max(axis=0)
+            for i, lo, hi in zip(near.tolist(), d_lo.tolist(), d_hi.tolist()):
+                if lo < r + 0.5 + f:
+                    u = c - xy[i]
+                    u = u / max(float(np.hypot(*u)), 1e-9)
+                    beside.append((i, xy[i] + u * max(hi - r, 1.0)))
         if area < _BLOB_AREA[0] * disc:
             continue
         cov = np.cov((pts - c).T)

@@ -389,13 +389,16 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
 
 @njit(cache=True)
 def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_frac, outer, excl_margin,
-                     noise, starts, others_all, out):
+                     noise, starts, others_all, out, lazy=False):
     """Fit each pair ``starts[i] = (Ax, Ay, Bx, By, b, G)``; rows of ``out`` (see :func:`fit_pairs`).
 
     ``others_all`` (m, 2): centres of the other balls (their discs are left
     out; a pair's own A and B are skipped where they coincide with one).
     ``noise`` > 0: a last round with Tukey weights (cut 4.7 ``noise``, after
     one at three times that) where residuals stand out (a third ball, a blade).
+    ``lazy``: ``rms_single`` is left NaN where the first ball's share, own band
+    or outline fails :func:`split_pairs`' thresholds (that pair is not kept
+    whatever the single fit gives).
     """
     inv_step = 1.0 / step
     r_in = inner_frac * r
@@ -480,15 +483,6 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
         out[i, 6] = math.sqrt(ss / sw) if ok and sw > 0 else np.nan
         out[i, 7] = sw
         out[i, 8] = 1.0 if ok else 0.0
-        # the same pixels and weights, one ball at A only (B absent): what the pair improves on
-        single = np.nan
-        if ok and sw > 0:
-            for k in range(_NP):
-                q[k] = p[k]
-            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, 3, 0.3 * r, res1)
-            if ok1:
-                single = math.sqrt(ss1 / sw)
-        out[i, 9] = single
         out[i, 10] = p[6]
         out[i, 11] = p[7]
         # each ball's own pixels (its edge band outside the other's disc): how many, and what
@@ -523,6 +517,18 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
             out[i, 17 + 2 * c] = k
             out[i, 18 + 2 * c] = wsum / k if k > 0 else np.nan
         out[i, 16] = sw / n if n > 0 else np.nan
+        # the same pixels and weights, one ball at A only (B absent): what the pair improves on
+        # (``lazy``: not where the first ball's own band or outline already fails split_pairs' tests)
+        single = np.nan
+        hopeless = lazy and not (out[i, 16] >= _SHARE and out[i, 13] >= _SHARE and out[i, 18] >= _OUTLINE
+                                 and abs(out[i, 21]) < _EXCESS)
+        if ok and sw > 0 and not hopeless:
+            for k in range(_NP):
+                q[k] = p[k]
+            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, 3, 0.3 * r, res1)
+            if ok1:
+                single = math.sqrt(ss1 / sw)
+        out[i, 9] = single
 
 
 #: Columns of :func:`fit_pairs`' result.
@@ -532,7 +538,7 @@ PAIR_COLUMNS = ("ax_px", "ay_px", "bx_px", "by_px", "bg", "level", "rms", "n_pix
 
 
 def fit_pairs(frame, starts, template, *, r_px, scale=1.0, mask=None, others=None, inner_frac=0.6,
-              outer_px=2.5, excl_margin_px=1.0, noise=0.0):
+              outer_px=2.5, excl_margin_px=1.0, noise=0.0, lazy=False):
     """Fit overlapping pairs of silhouettes as the union of two discs.
 
     Parameters
@@ -559,6 +565,9 @@ def fit_pairs(frame, starts, template, *, r_px, scale=1.0, mask=None, others=Non
     noise : float
         Noise of the samples (scaled units); > 0: Tukey-weighted refits where
         residuals stand out of it (rms and pixels are then the weighted ones).
+    lazy : bool
+        Skip the fit of one ball (``rms_single`` NaN) where the first ball's
+        share, own band or outline already fails :func:`split_pairs`' tests.
 
     Returns
     -------
@@ -582,7 +591,8 @@ def fit_pairs(frame, starts, template, *, r_px, scale=1.0, mask=None, others=Non
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
     fit_pairs_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), tc, float(r_px),
-                     float(inner_frac), float(outer_px), float(excl_margin_px), float(noise), st, oth, out)
+                     float(inner_frac), float(outer_px), float(excl_margin_px), float(noise), st, oth, out,
+                     bool(lazy))
     return out
 
 
@@ -793,7 +803,7 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     if not len(starts):
         return found, rms
     res = fit_pairs(frame, starts, template, r_px=r, scale=scale, mask=mask, others=found[:, :2],
-                    inner_frac=inner_frac, outer_px=outer_px, noise=noise)
+                    inner_frac=inner_frac, outer_px=outer_px, noise=noise, lazy=True)
     sep = np.hypot(res[:, 0] - res[:, 2], res[:, 1] - res[:, 3])
     gain = res[:, 5] / tc
     with np.errstate(invalid="ignore"):

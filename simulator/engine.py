@@ -187,6 +187,10 @@ class Sched(NamedTuple):
     nb_mov: np.ndarray  #: (N + 30,) int64 scratch: the moving stencil balls, in list order (padded)
     tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
     tree_link: np.ndarray  #: (4P,) int64 the same block as integers: node k's winner at 2 k + 1
+    ev_row: np.ndarray  #: (8 N,) float64 the schedule fields above, flat: ball i's cand_t at 8 i, cross_t at 8 i + 4
+    ev_link: np.ndarray  #: (8 N,) int64 the same rows as integers: cand_kind, cand_p, cand_pc at 8 i + 1-3, cross_ax,
+    #: cross_dir, ev_kind at 8 i + 5-7
+    bk_link: np.ndarray  #: (8 N,) int64 the bookkeeping rows, flat: ball i's resting at 8 i, count at 8 i + 1, cell at 8 i + 3
 
 
 class Walls(NamedTuple):
@@ -430,13 +434,20 @@ def rotor_contact(walls, x, y, z, vx, vy, vz, t, tol):
 
 @njit(cache=True, inline="always")
 def schedule(s, i):
-    """Pick the earlier of candidate and crossing as ball ``i``'s event."""
-    if s.cross_t[i] < s.cand_t[i]:
-        s.ev_kind[i] = K_CELL
-        _queue.update_rows(s.tree_row, s.tree_link, i, s.cross_t[i])
+    """Pick the earlier of candidate and crossing as ball ``i``'s event.
+
+    On the flat schedule rows (``s.ev_row`` / ``s.ev_link``), with an unsigned index: the strided
+    field views cost a negative-index fix-up and a multiply per access.
+    """
+    i8 = np.uint64(i) << np.uint64(3)
+    cross = s.ev_row[i8 + np.uint64(4)]
+    cand = s.ev_row[i8]
+    if cross < cand:
+        s.ev_link[i8 + np.uint64(7)] = K_CELL
+        _queue.update_rows(s.tree_row, s.tree_link, i, cross)
     else:
-        s.ev_kind[i] = s.cand_kind[i]
-        _queue.update_rows(s.tree_row, s.tree_link, i, s.cand_t[i])
+        s.ev_link[i8 + np.uint64(7)] = s.ev_link[i8 + np.uint64(1)]
+        _queue.update_rows(s.tree_row, s.tree_link, i, cand)
 
 
 @njit(cache=True, inline="always")
@@ -599,7 +610,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         read): reading it at once waited on a miss (2 % of the time of the box
         at N = 1e4, 10 % at 1e5), asked for early it has arrived when it is read.
     """
-    if b.resting[i]:
+    u3 = np.uint64(3)
+    i8 = np.uint64(i) << u3
+    if s.bk_link[i8]:  # resting
         predict_resting(b, gr, s, walls, rec, i, t)
         return
     g = rec.prm[P_G]
@@ -608,8 +621,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     sig2 = sigma * sigma
     # ball i's flight from its row (as state_at; it is not resting here)
     row = s.nb_row
-    u3 = np.uint64(3)
-    i8 = np.uint64(i) << u3
+    ci = s.bk_link[i8 + u3]  # its cell
     dti = t - row[i8 + np.uint64(6)]
     vxi = row[i8 + np.uint64(3)]
     vyi = row[i8 + np.uint64(4)]
@@ -618,7 +630,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     yi = row[i8 + np.uint64(1)] + vyi * dti
     zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
     vzi = vz0 - g * dti
-    cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
+    cx, cy, cz = _cells.coords(gr.n, ci)
     # next cell crossing
     best_cross = INF
     cax = -1
@@ -649,9 +661,11 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             best_cross = tt
             cax = ax
             cdir = d
-    s.cross_t[i] = t + best_cross
-    s.cross_ax[i] = cax
-    s.cross_dir[i] = cdir
+    ev = s.ev_row
+    evl = s.ev_link
+    ev[i8 + np.uint64(4)] = t + best_cross
+    evl[i8 + np.uint64(5)] = cax
+    evl[i8 + np.uint64(6)] = cdir
     # collision candidates
     best = INF
     kind = K_NONE
@@ -659,19 +673,22 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     if partial:
         # the old candidate stays the earliest collision with the old neighbours only
         # if it is still valid; a stale one forgets who else was near, so search all
-        kind = s.cand_kind[i]
-        if kind == K_BALL and b.count[s.cand_p[i]] != s.cand_pc[i]:
+        kind = evl[i8 + np.uint64(1)]
+        part = evl[i8 + np.uint64(2)]
+        if kind == K_BALL and s.bk_link[(np.uint64(part) << u3) + np.uint64(1)] != evl[i8 + np.uint64(3)]:
             partial = False
             kind = K_NONE
+            part = -1
         elif kind != K_NONE:
-            best = s.cand_t[i] - t
-            part = s.cand_p[i]
+            best = ev[i8] - t
+        else:
+            part = -1
     # an inner cell's stencil has no periodic shifts: they are neither written nor read
     inner = 0 < cx < gr.n[0] - 1 and 0 < cy < gr.n[1] - 1 and 0 < cz < gr.n[2] - 1
     if partial:
-        ncell = stencil(gr, s, gr.cell[i], pax, pdir, False)
+        ncell = stencil(gr, s, ci, pax, pdir, False)
     else:
-        ncell = stencil(gr, s, gr.cell[i], -1, 0, False)
+        ncell = stencil(gr, s, ci, -1, 0, False)
     # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
     pos = b.pos
     resting = b.resting
@@ -821,9 +838,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             best = tt
             kind = kk
             part = int(walls.rot_prm[2])
-    s.cand_t[i] = t + best
-    s.cand_kind[i] = kind
-    s.cand_p[i] = part
+    ev[i8] = t + best
+    evl[i8 + np.uint64(1)] = kind
+    evl[i8 + np.uint64(2)] = part
     if not defer_pc:
         s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
     elif kind == K_BALL:
@@ -837,9 +854,15 @@ def fill_partner_counts(b, s, nt):
 
     Exact as long as no counter has changed since those predictions (call it before the next event).
     """
+    u3 = np.uint64(3)
+    u1 = np.uint64(1)
+    evl = s.ev_link
     for k in range(nt):
-        p = s.todo[k]
-        s.cand_pc[p] = b.count[s.cand_p[p]] if s.cand_kind[p] == K_BALL else 0
+        p8 = np.uint64(s.todo[k]) << u3
+        c = 0
+        if evl[p8 + u1] == K_BALL:
+            c = s.bk_link[(np.uint64(evl[p8 + np.uint64(2)]) << u3) + u1]
+        evl[p8 + u3] = c
 
 
 # --------------------------------------------------------------------- event actions
@@ -1287,7 +1310,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         t_last = t
         done += 1
         rec.cnt[N_EVENTS] += 1
-        kind = s.ev_kind[i]
+        i8 = np.uint64(i) << np.uint64(3)
+        kind = s.ev_link[i8 + np.uint64(7)]
         if pf_mode is not None:
             prefetch_event(b, gr, s, pf_mode, rec.flg[F_PARTIAL] != 0, i, kind)
         nt = 1
@@ -1296,8 +1320,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         if kind == K_CELL:
             pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
-            j = s.cand_p[i]
-            if b.count[j] != s.cand_pc[i]:
+            j = s.ev_link[i8 + np.uint64(2)]
+            if s.bk_link[(np.uint64(j) << np.uint64(3)) + np.uint64(1)] != s.ev_link[i8 + np.uint64(3)]:
                 rec.cnt[N_STALE] += 1
                 s.todo[0] = i
             else:

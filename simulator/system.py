@@ -290,6 +290,9 @@ class System:
             nb_mov=np.zeros(n + 30, dtype=np.int64),
             tree_row=np.zeros(0),
             tree_link=np.zeros(0, dtype=np.int64),
+            ev_row=np.zeros(0),
+            ev_link=np.zeros(0, dtype=np.int64),
+            bk_link=np.zeros(0, dtype=np.int64),
         )
         packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
         self.balls, self.grid, self.sched = packed["balls"], packed["grid"], packed["sched"]
@@ -300,6 +303,15 @@ class System:
         assert (self.balls.pos.ctypes.data, self.balls.vel.ctypes.data, self.balls.t.ctypes.data,
                 self.grid.nxt.ctypes.data) == (base, base + 24, base + 48, base + 56) or n == 0
         self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int64).reshape(-1))
+        # the schedule and bookkeeping rows (second and third groups) likewise: see engine.schedule
+        ev = packed["_blocks"][1]
+        bk = packed["_blocks"][2]
+        assert ev.flags.c_contiguous and ev.shape == (n, 8) and bk.flags.c_contiguous and bk.shape == (n, 8)
+        assert (self.sched.cand_t.ctypes.data, self.sched.ev_kind.ctypes.data) == (ev.ctypes.data, ev.ctypes.data + 56) or n == 0
+        assert (self.balls.resting.ctypes.data, self.balls.count.ctypes.data, self.grid.cell.ctypes.data) == (
+            bk.ctypes.data, bk.ctypes.data + 8, bk.ctypes.data + 24) or n == 0
+        self.sched = self.sched._replace(ev_row=ev.reshape(-1), ev_link=ev.view(np.int64).reshape(-1),
+                                         bk_link=bk.view(np.int64).reshape(-1))
         # the tree's nodes (the last row group) likewise: see queue.update_rows
         nodes = packed["_blocks"][3]
         assert nodes.flags.c_contiguous and nodes.shape == (self.sched.tree.size, 2)

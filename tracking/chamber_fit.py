@@ -32,6 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .linsolve import eliminate
 from .refine import _eval as _disk_model
 
 #: Columns of the array returned by :func:`fit_balls`.
@@ -565,30 +566,7 @@ def _solve6(a, b, lam, out, m):
         m[i, _NPAR] = b[i]
         big = max(big, abs(a[i, i]))
     tiny = 1e-13 * big + 1e-300
-    for col in range(_NPAR):
-        piv = col
-        for row in range(col + 1, _NPAR):
-            if abs(m[row, col]) > abs(m[piv, col]):
-                piv = row
-        if abs(m[piv, col]) <= tiny:
-            return False
-        if piv != col:
-            for k in range(_NPAR + 1):
-                tmp = m[col, k]
-                m[col, k] = m[piv, k]
-                m[piv, k] = tmp
-        inv = 1.0 / m[col, col]
-        for row in range(col + 1, _NPAR):
-            f = m[row, col] * inv
-            if f != 0.0:
-                for k in range(col, _NPAR + 1):
-                    m[row, k] -= f * m[col, k]
-    for row in range(_NPAR - 1, -1, -1):
-        acc = m[row, _NPAR]
-        for k in range(row + 1, _NPAR):
-            acc -= m[row, k] * out[k]
-        out[row] = acc / m[row, row]
-    return True
+    return eliminate(m, _NPAR, tiny, out)
 
 
 @njit(cache=True)

@@ -43,6 +43,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .linsolve import eliminate
+
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
 #: Gauss-Newton passes of a pair fit (two rounds: the pixels are taken again around the result).
@@ -314,30 +316,7 @@ def _solve(a, b, lam, out, pair):
                 m[k, i] = 0.0
             m[i, i] = 1.0
     tiny = 1e-13 * big + 1e-300
-    for col in range(_NP):
-        piv = col
-        for row in range(col + 1, _NP):
-            if abs(m[row, col]) > abs(m[piv, col]):
-                piv = row
-        if abs(m[piv, col]) <= tiny:
-            return False
-        if piv != col:
-            for k in range(_NP + 1):
-                tmp = m[col, k]
-                m[col, k] = m[piv, k]
-                m[piv, k] = tmp
-        inv = 1.0 / m[col, col]
-        for row in range(col + 1, _NP):
-            f = m[row, col] * inv
-            if f != 0.0:
-                for k in range(col, _NP + 1):
-                    m[row, k] -= f * m[col, k]
-    for row in range(_NP - 1, -1, -1):
-        acc = m[row, _NP]
-        for k in range(row + 1, _NP):
-            acc -= m[row, k] * out[k]
-        out[row] = acc / m[row, row]
-    return True
+    return eliminate(m, _NP, tiny, out)
 
 
 @njit(cache=True)

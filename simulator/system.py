@@ -53,6 +53,7 @@ from simulator.kinds import (
 
 
 _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages from this size on
+_HUGE_PAGE = 2 << 20  # x86-64 transparent huge page
 #: systems of at least this many balls prefetch the lines of the events to come
 #: (``kinds.F_PREFETCH``, ``simulator.prefetch.prefetch_event``): their per-ball rows (some 250
 #: bytes a ball) outgrow the shared L3 cache and the event loop waits on memory. Box, same-state
@@ -61,6 +62,11 @@ _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages fro
 #: at N = 3e4 about even (load 8)
 PREFETCH_MIN_BALLS = 50_000
 _PREFETCH_MODE = 3  # both kinds of ``prefetch_event``
+#: systems of at least this many balls are re-labelled in cell order (``simulator.resort``) every
+#: ``RESORT_EVENTS_PER_BALL * N`` events: their rows outgrow the caches too, and the cell order
+#: the balls were labelled in at the start is lost as they diffuse
+RESORT_MIN_BALLS = 50_000
+RESORT_EVENTS_PER_BALL = 10
 
 
 #: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
@@ -101,9 +107,12 @@ def _one_buffer(**tuples):
     rows = [getattr(tuples[grp[0][0]], grp[0][1]).shape[0] for _, grp in _ROW_GROUPS]
     widths = [w for w, _ in _ROW_GROUPS]
     total = sum(sizes) + sum(-(-8 * r * w // 64) * 64 for r, w in zip(rows, widths))
-    size = max(total, _HUGE_PAGE_MIN) if total >= 1 << 20 else total
-    buf = np.zeros(size + 4096, dtype=np.uint8)
-    off = -buf.ctypes.data % 4096
+    align = 4096
+    if total >= 1 << 20:
+        align = _HUGE_PAGE
+        total = max(-(-total // _HUGE_PAGE) * _HUGE_PAGE, _HUGE_PAGE_MIN)
+    buf = np.zeros(total + align, dtype=np.uint8)
+    off = -buf.ctypes.data % align
     views = {name: dict(zip(t._fields, t)) for name, t in tuples.items()}
     blocks = []
     for (w, grp), r in zip(_ROW_GROUPS, rows):
@@ -235,11 +244,22 @@ class System:
         ``(lo, hi, bins)`` of the impact-speed histogram in log10(m/s); None = off.
     log_capacity : int
         Event-log buffer size (0 = no log).
+    resort_events : int, optional
+        Re-label the balls in cell order every this many events (``simulator.resort``; 0 = never).
+        Default: ``RESORT_EVENTS_PER_BALL * N`` from ``RESORT_MIN_BALLS`` balls on, else never.
+        Every output (:meth:`snapshot`, :meth:`event_log`) stays in the caller's ball order;
+        the engine's arrays (``balls``, ``grid``, ``sched``, ``walls.rot_push``) are in the
+        internal labels: internal ball ``k`` is the caller's ball ``ids[k]``.
+
+    Attributes
+    ----------
+    ids : ndarray, shape (N,), int64
+        The caller's ball index of each internal label (``arange(N)`` until a re-sort).
     """
 
     def __init__(self, pos, vel, radius, mass, grid_lo, grid_hi, periodic, walls, laws, g=0.0,
                  spin=None, q=0.4, tc_s=0.0, v_rest_mps=0.0, v_wake_mps=0.0, cos_support=0.5,
-                 hist_edges_log10=None, log_capacity=0, rotor=None):
+                 hist_edges_log10=None, log_capacity=0, rotor=None, resort_events=None):
         pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
         vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
         n = pos.shape[0]
@@ -378,6 +398,14 @@ class System:
         )
         self.time = 0.0
         self._log_chunks = []
+        if resort_events is None:
+            resort_events = RESORT_EVENTS_PER_BALL * n if n >= RESORT_MIN_BALLS else 0
+        if int(resort_events) < 0:
+            raise ValueError(f"resort_events = {resort_events}: must be >= 0 (0 = never re-sort)")
+        self.resort_events = int(resort_events)
+        self._since_resort = 0
+        self.ids = np.arange(n, dtype=np.int64)
+        self._sorted = False  # whether ids is not the identity
         predict_all(self.balls, self.grid, self.sched, self.walls, self.rec, 0.0)
 
     # ---- running
@@ -400,9 +428,17 @@ class System:
         start = int(self.rec.cnt[N_EVENTS])
         while True:
             left = max_events - (int(self.rec.cnt[N_EVENTS]) - start)
+            budget = left
+            if self.resort_events:
+                budget = min(left, max(self.resort_events - self._since_resort, 0))
             mode = int(self.rec.flg[F_PREFETCH])  # 0: the version compiled without prefetch
+            e0 = int(self.rec.cnt[N_EVENTS])
             status = run_until(self.balls, self.grid, self.sched, self.walls, self.laws, self.rec,
-                               float(t_stop), left, mode if mode else None)
+                               float(t_stop), budget, mode if mode else None)
+            self._since_resort += int(self.rec.cnt[N_EVENTS]) - e0
+            if status & S_MAX_EVENTS and budget < left:
+                self.resort()  # the re-sort budget ran out, not the caller's
+                continue
             if status & S_LOG_FULL:
                 self._flush_log()
                 continue
@@ -419,13 +455,28 @@ class System:
         self.time = float(t_stop)
         return int(self.rec.cnt[N_EVENTS]) - start
 
+    def resort(self):
+        """Re-label the balls in cell order now (``simulator.resort``); no result changes."""
+        from simulator import resort as _resort
+
+        self._flush_log()  # logged labels are mapped to the caller's ids with the map they were made in
+        order = _resort.cell_order(self.grid.cell, self.grid.head.size)
+        _resort.permute(self.balls, self.grid, self.sched, self.walls, order)
+        self.ids = self.ids[order]
+        self._sorted = True
+        self._since_resort = 0
+
     def _flush_log(self):
         k = int(self.rec.cnt[N_LOGGED])
         if k:
             r = self.rec
-            self._log_chunks.append(
-                (r.log_t[:k].copy(), r.log_c[:k].copy(), r.log_i[:k].copy(), r.log_j[:k].copy(), r.log_v[:k].copy())
-            )
+            li = r.log_i[:k].copy()
+            lj = r.log_j[:k].copy()
+            if self._sorted:
+                li = self.ids[li]
+                ball = r.log_c[:k] == int(Contact.BALL_BALL)  # the other contact types log a wall as j
+                lj[ball] = self.ids[lj[ball]]
+            self._log_chunks.append((r.log_t[:k].copy(), r.log_c[:k].copy(), li, lj, r.log_v[:k].copy()))
         self.rec.cnt[N_LOGGED] = 0
 
     def event_log(self):
@@ -451,6 +502,12 @@ class System:
         pos = np.empty((self.n, 3))
         vel = np.empty((self.n, 3))
         _snapshot(self.balls, self.g, t, pos, vel)
+        if self._sorted:
+            pu = np.empty_like(pos)
+            vu = np.empty_like(vel)
+            pu[self.ids] = pos
+            vu[self.ids] = vel
+            pos, vel = pu, vu
         if wrap:
             gr = self.grid
             for ax in range(3):

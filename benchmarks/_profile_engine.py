@@ -30,6 +30,12 @@ def _full(b, gr, s, walls, rec, t, reps):
 
 
 @njit(cache=True, _nrt=False)
+def _full_of(b, gr, s, walls, rec, t, idx):
+    for i in idx:
+        engine.predict(b, gr, s, walls, rec, i, t, False, 0, 0)
+
+
+@njit(cache=True, _nrt=False)
 def _partial(b, gr, s, walls, rec, t, reps):
     for _ in range(reps):
         for i in range(b.pos.shape[0]):
@@ -96,6 +102,12 @@ def main(argv=None):
     t0 = time.process_time()
     _partial(b, gr, s, w, rec, sy.time, args.reps)
     part = (time.process_time() - t0) / (args.reps * n)
+    # the same in random order, as events come: each ball's and its neighbours' rows are misses
+    shuffled = np.random.default_rng(1).permutation(np.repeat(np.arange(n), args.reps))
+    _full_of(b, gr, s, w, rec, sy.time, shuffled[:10])
+    t0 = time.process_time()
+    _full_of(b, gr, s, w, rec, sy.time, shuffled)
+    full_rand = (time.process_time() - t0) / shuffled.size
     _full(b, gr, s, w, rec, sy.time, 1)
     rng = np.random.default_rng(0)
     m = 1_000_000
@@ -124,12 +136,15 @@ def main(argv=None):
     print(f"pair tests per full prediction      {pair_tests(sy):8.1f}")
     print(f"full prediction of one ball        {full * 1e9:8.0f} ns")
     print(f"partial prediction (after crossing) {part * 1e9:8.0f} ns")
+    print(f"full prediction, balls in random order {full_rand * 1e9:5.0f} ns")
     print(f"queue update (random ball)          {qu * 1e9:8.0f} ns")
     print(f"ball-ball response (smooth)         {resp * 1e9:8.0f} ns")
     print(f"loop: {wall / c * 1e9:.0f} ns per collision; per collision {e / c:.2f} events, "
           f"{x / c:.2f} crossings, {st / c:.2f} stale")
     est = (2 + st / c) * full + x / c * part
     print(f"predictions account for about {est / (wall / c) * 100:.0f} % of the loop")
+    est = (2 + st / c) * full_rand + x / c * part * full_rand / full
+    print(f"  in random order (partial scaled alike): about {est / (wall / c) * 100:.0f} %")
 
 
 if __name__ == "__main__":

@@ -12,9 +12,10 @@ order). The caller keeps the map from internal labels to the user's ball ids
 
 Why: balls are labelled in cell order when a scene is generated (``simulator.driver``), so the
 rows a prediction reads (its neighbours') lie near each other in memory; as the balls diffuse
-that order is lost. Box N = 1e5, packing 0.3, one system (same memory) alternating chunks of
-5e5 collisions in the labels of t = 0 and freshly re-sorted: the re-sorted chunks +1.5 % after
-5-10 collisions per ball, +5-7 % after 80-100 (load 4).
+that order is lost. Box N = 1e5, one system (same memory) alternating chunks of 5e5
+collisions in the labels of t = 0 and freshly re-sorted (load 4-5): packing 0.3 +1.5-4.5 %
+after 5-20 collisions per ball, +3-7 % after 80-100; packing 0.1 +1-3 %. A re-sort costs 11 ms
+(0.3) / 21 ms (0.1, more cells). At N = 1e4 (rows in the caches) no gain beyond the noise.
 """
 
 from __future__ import annotations

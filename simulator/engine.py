@@ -158,7 +158,7 @@ class Balls(NamedTuple):
     vel: np.ndarray  #: (N, 3) velocity, m/s
     spin: np.ndarray  #: (N, 3) angular velocity, rad/s; (0, 3) when no spin is kept
     t: np.ndarray  #: (N,) local time, s
-    count: np.ndarray  #: (N,) int64 collision counter
+    count: np.ndarray  #: (N,) int32 collision counter (only ever compared for equality: a wrap is harmless)
     resting: np.ndarray  #: (N,) int64 1 = at rest (fixed sphere, no gravity)
     last_t: np.ndarray  #: (N,) time of the last collision, s (TC model)
 
@@ -183,7 +183,8 @@ class Sched(NamedTuple):
     nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
-    nb_link: np.ndarray  #: (8 N,) int64 the same rows as integers (``Grid.nxt`` of ball j at 8 j + 7)
+    nb_link: np.ndarray  #: (16 N,) int32 the same rows as 4-byte integers: ``Grid.nxt`` of ball j at 16 j + 14,
+    #: ``Balls.count`` at 16 j + 15
     nb_pair: np.ndarray  #: (7, N + 30) scratch: per moving stencil ball dx, dy, dz (m), dvx, dvy, dvz (m/s), contact time (s)
     nb_mov: np.ndarray  #: (N + 30,) int64 scratch: the moving stencil balls, in list order (padded)
     tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
@@ -191,7 +192,7 @@ class Sched(NamedTuple):
     ev_row: np.ndarray  #: (8 N,) float64 the schedule fields above, flat: ball i's cand_t at 8 i, cross_t at 8 i + 4
     ev_link: np.ndarray  #: (8 N,) int64 the same rows as integers: cand_kind, cand_p, cand_pc at 8 i + 1-3, cross_ax,
     #: cross_dir, ev_kind at 8 i + 5-7
-    bk_link: np.ndarray  #: (8 N,) int64 the bookkeeping rows, flat: ball i's resting at 8 i, count at 8 i + 1, cell at 8 i + 3
+    bk_link: np.ndarray  #: (8 N,) int64 the bookkeeping rows, flat: ball i's resting at 8 i, cell at 8 i + 2
 
 
 class Walls(NamedTuple):
@@ -613,11 +614,10 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         (``pax`` axis, ``pdir`` direction), plus every wall.
     defer_pc : bool
         Leave ``s.cand_pc[i]`` (the partner's counter) to the caller, which must
-        set it (:func:`fill_partner_counts`) before any counter changes; the
-        partner's counter line is only asked for here. The counter is the one
-        value of the partner not in its flight row (which the search has just
-        read): reading it at once waited on a miss (2 % of the time of the box
-        at N = 1e4, 10 % at 1e5), asked for early it has arrived when it is read.
+        set it (:func:`fill_partner_counts`) before any counter changes. (When the
+        counter was not in the flight row that the search has just read, reading
+        it at once waited on a miss: 2 % of the time of the box at N = 1e4, 10 %
+        at 1e5. It is in that row now, and the loop sets it just the same.)
     """
     u3 = np.uint64(3)
     i8 = np.uint64(i) << u3
@@ -630,7 +630,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     sig2 = sigma * sigma
     # ball i's flight from its row (as state_at; it is not resting here)
     row = s.nb_row
-    ci = s.bk_link[i8 + u3]  # its cell
+    ci = s.bk_link[i8 + np.uint64(2)]  # its cell
     dti = t - row[i8 + np.uint64(6)]
     vxi = row[i8 + np.uint64(3)]
     vyi = row[i8 + np.uint64(4)]
@@ -684,7 +684,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         # if it is still valid; a stale one forgets who else was near, so search all
         kind = evl[i8 + np.uint64(1)]
         part = evl[i8 + np.uint64(2)]
-        if kind == K_BALL and s.bk_link[(np.uint64(part) << u3) + np.uint64(1)] != evl[i8 + np.uint64(3)]:
+        if kind == K_BALL and s.nb_link[(np.uint64(part) << np.uint64(4)) + np.uint64(15)] != evl[i8 + np.uint64(3)]:
             partial = False
             kind = K_NONE
             part = -1
@@ -719,14 +719,15 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     # unsigned row indices (every listed ball is >= 0): no negative-index fix-up per access, and
     # one C-contiguous block with a fixed 64-byte row, so an access is base + 64 j + constant
     link = s.nb_link
-    u7 = np.uint64(7)
+    u4 = np.uint64(4)
+    u14 = np.uint64(14)
     for q in range(m1):
-        j = link[(np.uint64(nbj[q]) << u3) + u7]
+        j = link[(np.uint64(nbj[q]) << u4) + u14]
         while j >= 0:
             nbj[m] = j
             nbk[m] = nbk[q]
             m += 1
-            j = link[(np.uint64(j) << u3) + u7]
+            j = link[(np.uint64(j) << u4) + u14]
     # moving partners, in three loops: (1) the separations and relative velocities of the listed
     # balls into scratch columns (indexed loads; the resting partners, a quartic and a call, are
     # set aside at the front of the list and searched after), (2) pair_time of every moving
@@ -852,8 +853,6 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     evl[i8 + np.uint64(2)] = part
     if not defer_pc:
         s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
-    elif kind == K_BALL:
-        prefetch(b.count, part)
     schedule(s, i)
 
 
@@ -868,9 +867,9 @@ def fill_partner_counts(b, s, nt):
     evl = s.ev_link
     for k in range(nt):
         p8 = np.uint64(s.todo[k]) << u3
-        c = 0
+        c = np.int64(0)
         if evl[p8 + u1] == K_BALL:
-            c = s.bk_link[(np.uint64(evl[p8 + np.uint64(2)]) << u3) + u1]
+            c = np.int64(s.nb_link[(np.uint64(evl[p8 + np.uint64(2)]) << np.uint64(4)) + np.uint64(15)])
         evl[p8 + u3] = c
 
 
@@ -1330,7 +1329,7 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
             pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
             j = s.ev_link[i8 + np.uint64(2)]
-            if s.bk_link[(np.uint64(j) << np.uint64(3)) + np.uint64(1)] != s.ev_link[i8 + np.uint64(3)]:
+            if s.nb_link[(np.uint64(j) << np.uint64(4)) + np.uint64(15)] != s.ev_link[i8 + np.uint64(3)]:
                 rec.cnt[N_STALE] += 1
                 s.todo[0] = i
             else:

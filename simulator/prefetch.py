@@ -106,26 +106,26 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     prefetch ran a few per cent slower; a call with the state tuples cost most of the gain.)
     """
     _prefetch_event(s.tree_row, s.tree_link, s.nb_row, s.ev_kind, s.cand_p, s.cross_ax, s.cross_dir,
-                    b.count, gr.cell, gr.head, gr.n, mode, partial, i, kind)
+                    b.resting, gr.cell, gr.head, gr.n, mode, partial, i, kind)
 
 
 @njit(cache=True, inline="always")
-def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, count, cell, head, n,
+def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, resting, cell, head, n,
                     mode, partial, i, kind):
     """:func:`prefetch_event` on the arrays it reads."""
     if mode & 1:
         t2, w2 = _queue.runner_up_rows(tree_row, tree_link, cand_p[i] if kind == K_BALL else -1, 4)
         if w2 >= 0:
-            prefetch(nb_row, w2 << 3)
+            prefetch(nb_row, w2 << 3)  # its flight and counter
             prefetch(ev_kind, w2)
-            prefetch(count, w2)
+            prefetch(resting, w2)  # its bookkeeping row (rest flag, cell)
             prefetch(tree_row, (tree_row.size >> 1) + (w2 << 1))
     if not mode & 2:
         return
     if kind == K_BALL:
         jp = cand_p[i]
         prefetch(nb_row, jp << 3)
-        prefetch(count, jp)
+        prefetch(resting, jp)
         _stencil(head, n, cell[i])
         _stencil(head, n, cell[jp])
         _leaf(tree_row, i)

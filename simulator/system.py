@@ -70,15 +70,18 @@ RESORT_EVENTS_PER_BALL = 10
 
 
 #: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
-#: cache line) per group: what a prediction reads of a neighbour (its flight and the next ball of its
-#: cell), what the loop reads and writes of a ball's schedule, and its bookkeeping (rest flag,
-#: counter, cell list); per node of the tournament tree one row of 16 bytes, so that the four
-#: children a queue update compares share a line
+#: cache line) per group: what a prediction reads of a neighbour (its flight, the next ball of its
+#: cell and its collision counter, the two as 4-byte integers), what the loop reads and writes of a
+#: ball's schedule, and its bookkeeping (rest flag, time of the last collision, cell list); per node
+#: of the tournament tree one row of 16 bytes, so that the four children a queue update compares
+#: share a line. The counter in the flight row: a ball's new candidate partner is one whose row the
+#: search has just read, so its counter (``Sched.cand_pc``) and the stale test of an event are
+#: no miss of their own (in the bookkeeping row they were one line more per event at N = 1e5)
 _ROW_GROUPS = (
-    (8, (("balls", "pos"), ("balls", "vel"), ("balls", "t"), ("grid", "nxt"))),
+    (8, (("balls", "pos"), ("balls", "vel"), ("balls", "t"), ("grid", "nxt"), ("balls", "count"))),
     (8, (("sched", "cand_t"), ("sched", "cand_kind"), ("sched", "cand_p"), ("sched", "cand_pc"),
          ("sched", "cross_t"), ("sched", "cross_ax"), ("sched", "cross_dir"), ("sched", "ev_kind"))),
-    (8, (("balls", "resting"), ("balls", "count"), ("balls", "last_t"), ("grid", "cell"), ("grid", "prv"))),
+    (8, (("balls", "resting"), ("balls", "last_t"), ("grid", "cell"), ("grid", "prv"))),
     (2, (("sched", "tree_t"), ("sched", "tree"))),
 )
 
@@ -86,8 +89,8 @@ _ROW_GROUPS = (
 def _one_buffer(**tuples):
     """The arrays of ``tuples`` (named tuples of arrays, by name) copied into one aligned buffer.
 
-    The arrays listed in ``_ROW_GROUPS`` are interleaved: ball ``i``'s values of one group share
-    one 64-byte row, so a prediction that visits a neighbour touches one cache line (its flight
+    The arrays listed in ``_ROW_GROUPS`` are interleaved (each field at the next multiple of its
+    item size): ball ``i``'s values of one group share one 64-byte row, so a prediction that visits a neighbour touches one cache line (its flight
     and its cell-list link) instead of five, and a tree node's time and ball share 16 bytes. At
     N = 1e4 the per-ball arrays are larger than the L2 cache, so every visit to a neighbour is a
     miss (box at packing 0.3: +2-5 % collisions per CPU second at N = 1e4, +37 % at 1e5). The grouped
@@ -119,16 +122,19 @@ def _one_buffer(**tuples):
         block = buf[off:off + 8 * r * w].view(np.float64).reshape(r, w)
         blocks.append(block)
         off += -(-8 * r * w // 64) * 64
-        col = 0
+        col = 0  # bytes
         for name, f in grp:
             a = views[name][f]
-            assert a.shape[0] == r and a.dtype.itemsize == 8, (name, f, a.shape, a.dtype)
+            sz = a.dtype.itemsize
+            assert a.shape[0] == r and sz in (4, 8), (name, f, a.shape, a.dtype)
+            col = -(-col // sz) * sz
             k = 1 if a.ndim == 1 else a.shape[1]
-            v = block.view(a.dtype)[:, col] if a.ndim == 1 else block.view(a.dtype)[:, col:col + k]
+            c = col // sz
+            v = block.view(a.dtype)[:, c] if a.ndim == 1 else block.view(a.dtype)[:, c:c + k]
             v[...] = a
             views[name][f] = v
-            col += k
-        assert col <= w
+            col += k * sz
+        assert col <= 8 * w
     for name, t in tuples.items():
         for f, a in zip(t._fields, t):
             if (name, f) in grouped:
@@ -279,13 +285,14 @@ class System:
             vel=vel,
             spin=sp,
             t=np.zeros(n),
-            count=np.zeros(n, dtype=np.int64),
+            count=np.zeros(n, dtype=np.int32),
             resting=np.zeros(n, dtype=np.int64),
             last_t=np.full(n, -np.inf),
         )
         self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n)
         gr = self.grid
         _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
+        self.grid = gr = gr._replace(nxt=gr.nxt.astype(np.int32))  # 4 bytes in the flight row
         tree, tree_t = _queue.new_tree(n)
         self.sched = Sched(
             cand_t=np.full(n, np.inf),
@@ -305,7 +312,7 @@ class System:
             nb_j=np.zeros(n + 27, dtype=np.int64),
             nb_k=np.zeros(n + 27, dtype=np.int64),
             nb_row=np.zeros(0),
-            nb_link=np.zeros(0, dtype=np.int64),
+            nb_link=np.zeros(0, dtype=np.int32),
             nb_pair=np.zeros((7, n + 30)),
             nb_mov=np.zeros(n + 30, dtype=np.int64),
             tree_row=np.zeros(0),
@@ -321,15 +328,15 @@ class System:
         assert row.flags.c_contiguous and row.shape == (n, 8)
         base = row.ctypes.data
         assert (self.balls.pos.ctypes.data, self.balls.vel.ctypes.data, self.balls.t.ctypes.data,
-                self.grid.nxt.ctypes.data) == (base, base + 24, base + 48, base + 56) or n == 0
-        self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int64).reshape(-1))
+                self.grid.nxt.ctypes.data, self.balls.count.ctypes.data) == (
+                    base, base + 24, base + 48, base + 56, base + 60) or n == 0
+        self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int32).reshape(-1))
         # the schedule and bookkeeping rows (second and third groups) likewise: see engine.schedule
         ev = packed["_blocks"][1]
         bk = packed["_blocks"][2]
         assert ev.flags.c_contiguous and ev.shape == (n, 8) and bk.flags.c_contiguous and bk.shape == (n, 8)
         assert (self.sched.cand_t.ctypes.data, self.sched.ev_kind.ctypes.data) == (ev.ctypes.data, ev.ctypes.data + 56) or n == 0
-        assert (self.balls.resting.ctypes.data, self.balls.count.ctypes.data, self.grid.cell.ctypes.data) == (
-            bk.ctypes.data, bk.ctypes.data + 8, bk.ctypes.data + 24) or n == 0
+        assert (self.balls.resting.ctypes.data, self.grid.cell.ctypes.data) == (bk.ctypes.data, bk.ctypes.data + 16) or n == 0
         self.sched = self.sched._replace(ev_row=ev.reshape(-1), ev_link=ev.view(np.int64).reshape(-1),
                                          bk_link=bk.view(np.int64).reshape(-1))
         # the tree's nodes (the last row group) likewise: see queue.update_rows

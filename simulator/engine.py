@@ -159,7 +159,7 @@ class Balls(NamedTuple):
     spin: np.ndarray  #: (N, 3) angular velocity, rad/s; (0, 3) when no spin is kept
     t: np.ndarray  #: (N,) local time, s
     count: np.ndarray  #: (N,) int32 collision counter (only ever compared for equality: a wrap is harmless)
-    resting: np.ndarray  #: (N,) int64 1 = at rest (fixed sphere, no gravity)
+    resting: np.ndarray  #: (N,) int32 1 = at rest (fixed sphere, no gravity)
     last_t: np.ndarray  #: (N,) time of the last collision, s (TC model)
 
 
@@ -167,13 +167,13 @@ class Sched(NamedTuple):
     """Per-ball next event and the tournament tree over them."""
 
     cand_t: np.ndarray  #: (N,) best collision candidate, absolute s
-    cand_kind: np.ndarray  #: (N,) int64 K_BALL / K_WALL / K_NONE
-    cand_p: np.ndarray  #: (N,) int64 partner ball or wall index
-    cand_pc: np.ndarray  #: (N,) int64 partner's counter at prediction
+    cand_kind: np.ndarray  #: (N,) int32 K_BALL / K_WALL / K_NONE
+    cand_p: np.ndarray  #: (N,) int32 partner ball or wall index
+    cand_pc: np.ndarray  #: (N,) int32 partner's counter at prediction
     cross_t: np.ndarray  #: (N,) next cell crossing, absolute s
-    cross_ax: np.ndarray  #: (N,) int64 axis of that crossing
-    cross_dir: np.ndarray  #: (N,) int64 +1 / -1
-    ev_kind: np.ndarray  #: (N,) int64 kind of the scheduled event
+    cross_ax: np.ndarray  #: (N,) int32 axis of that crossing
+    cross_dir: np.ndarray  #: (N,) int32 +1 / -1
+    ev_kind: np.ndarray  #: (N,) int32 kind of the scheduled event
     tree: np.ndarray  #: (2P,) int64
     tree_t: np.ndarray  #: (2P,) float64
     stack: np.ndarray  #: (N,) int64 scratch (wake cascades)
@@ -189,10 +189,11 @@ class Sched(NamedTuple):
     nb_mov: np.ndarray  #: (N + 30,) int64 scratch: the moving stencil balls, in list order (padded)
     tree_row: np.ndarray  #: (4P,) float64 the tree's nodes as one flat block: node k's time at 2 k
     tree_link: np.ndarray  #: (4P,) int64 the same block as integers: node k's winner at 2 k + 1
-    ev_row: np.ndarray  #: (8 N,) float64 the schedule fields above, flat: ball i's cand_t at 8 i, cross_t at 8 i + 4
-    ev_link: np.ndarray  #: (8 N,) int64 the same rows as integers: cand_kind, cand_p, cand_pc at 8 i + 1-3, cross_ax,
-    #: cross_dir, ev_kind at 8 i + 5-7
-    bk_link: np.ndarray  #: (8 N,) int64 the bookkeeping rows, flat: ball i's resting at 8 i, cell at 8 i + 2
+    ev_row: np.ndarray  #: (8 N,) float64 the event rows, flat: ball i's cand_t at 8 i, cross_t at 8 i + 4,
+    #: ``Balls.last_t`` at 8 i + 7
+    ev_link: np.ndarray  #: (16 N,) int32 the same rows as 4-byte integers: cand_kind, ev_kind, cand_p, cand_pc at
+    #: 16 i + 2-5, ``Balls.resting`` and ``Grid.prv`` at 16 i + 6-7, cross_ax, cross_dir at 16 i + 10-11
+    bk_link: np.ndarray  #: (8 N,) int64 the same rows as 8-byte integers: ``Grid.cell`` at 8 i + 6
 
 
 class Walls(NamedTuple):
@@ -450,13 +451,14 @@ def schedule(s, i):
     field views cost a negative-index fix-up and a multiply per access.
     """
     i8 = np.uint64(i) << np.uint64(3)
+    i16 = i8 << np.uint64(1)
     cross = s.ev_row[i8 + np.uint64(4)]
     cand = s.ev_row[i8]
     if cross < cand:
-        s.ev_link[i8 + np.uint64(7)] = K_CELL
+        s.ev_link[i16 + np.uint64(3)] = K_CELL
         _queue.update_rows(s.tree_row, s.tree_link, i, cross)
     else:
-        s.ev_link[i8 + np.uint64(7)] = s.ev_link[i8 + np.uint64(1)]
+        s.ev_link[i16 + np.uint64(3)] = s.ev_link[i16 + np.uint64(2)]
         _queue.update_rows(s.tree_row, s.tree_link, i, cand)
 
 
@@ -621,7 +623,8 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     """
     u3 = np.uint64(3)
     i8 = np.uint64(i) << u3
-    if s.bk_link[i8]:  # resting
+    i16 = i8 << np.uint64(1)
+    if s.ev_link[i16 + np.uint64(6)]:  # resting
         predict_resting(b, gr, s, walls, rec, i, t)
         return
     g = rec.prm[P_G]
@@ -630,7 +633,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     sig2 = sigma * sigma
     # ball i's flight from its row (as state_at; it is not resting here)
     row = s.nb_row
-    ci = s.bk_link[i8 + np.uint64(2)]  # its cell
+    ci = s.bk_link[i8 + np.uint64(6)]  # its cell
     dti = t - row[i8 + np.uint64(6)]
     vxi = row[i8 + np.uint64(3)]
     vyi = row[i8 + np.uint64(4)]
@@ -673,8 +676,8 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     ev = s.ev_row
     evl = s.ev_link
     ev[i8 + np.uint64(4)] = t + best_cross
-    evl[i8 + np.uint64(5)] = cax
-    evl[i8 + np.uint64(6)] = cdir
+    evl[i16 + np.uint64(10)] = cax
+    evl[i16 + np.uint64(11)] = cdir
     # collision candidates
     best = INF
     kind = K_NONE
@@ -682,9 +685,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     if partial:
         # the old candidate stays the earliest collision with the old neighbours only
         # if it is still valid; a stale one forgets who else was near, so search all
-        kind = evl[i8 + np.uint64(1)]
-        part = evl[i8 + np.uint64(2)]
-        if kind == K_BALL and s.nb_link[(np.uint64(part) << np.uint64(4)) + np.uint64(15)] != evl[i8 + np.uint64(3)]:
+        kind = np.int64(evl[i16 + np.uint64(2)])
+        part = np.int64(evl[i16 + np.uint64(4)])
+        if kind == K_BALL and s.nb_link[(np.uint64(part) << np.uint64(4)) + np.uint64(15)] != evl[i16 + np.uint64(5)]:
             partial = False
             kind = K_NONE
             part = -1
@@ -849,8 +852,8 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             kind = kk
             part = int(walls.rot_prm[2])
     ev[i8] = t + best
-    evl[i8 + np.uint64(1)] = kind
-    evl[i8 + np.uint64(2)] = part
+    evl[i16 + np.uint64(2)] = kind
+    evl[i16 + np.uint64(4)] = part
     if not defer_pc:
         s.cand_pc[i] = b.count[part] if kind == K_BALL else 0
     schedule(s, i)
@@ -862,15 +865,14 @@ def fill_partner_counts(b, s, nt):
 
     Exact as long as no counter has changed since those predictions (call it before the next event).
     """
-    u3 = np.uint64(3)
-    u1 = np.uint64(1)
+    u4 = np.uint64(4)
     evl = s.ev_link
     for k in range(nt):
-        p8 = np.uint64(s.todo[k]) << u3
-        c = np.int64(0)
-        if evl[p8 + u1] == K_BALL:
-            c = np.int64(s.nb_link[(np.uint64(evl[p8 + np.uint64(2)]) << np.uint64(4)) + np.uint64(15)])
-        evl[p8 + u3] = c
+        p16 = np.uint64(s.todo[k]) << u4
+        c = np.int32(0)
+        if evl[p16 + np.uint64(2)] == K_BALL:
+            c = s.nb_link[(np.uint64(evl[p16 + np.uint64(4)]) << u4) + np.uint64(15)]
+        evl[p16 + np.uint64(5)] = c
 
 
 # --------------------------------------------------------------------- event actions
@@ -1318,8 +1320,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         t_last = t
         done += 1
         rec.cnt[N_EVENTS] += 1
-        i8 = np.uint64(i) << np.uint64(3)
-        kind = s.ev_link[i8 + np.uint64(7)]
+        i16 = np.uint64(i) << np.uint64(4)
+        kind = s.ev_link[i16 + np.uint64(3)]
         if pf_mode is not None:
             prefetch_event(b, gr, s, pf_mode, rec.flg[F_PARTIAL] != 0, i, kind)
         nt = 1
@@ -1328,8 +1330,8 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         if kind == K_CELL:
             pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
-            j = s.ev_link[i8 + np.uint64(2)]
-            if s.nb_link[(np.uint64(j) << np.uint64(4)) + np.uint64(15)] != s.ev_link[i8 + np.uint64(3)]:
+            j = np.int64(s.ev_link[i16 + np.uint64(4)])
+            if s.nb_link[(np.uint64(j) << np.uint64(4)) + np.uint64(15)] != s.ev_link[i16 + np.uint64(5)]:
                 rec.cnt[N_STALE] += 1
                 s.todo[0] = i
             else:

@@ -92,8 +92,8 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     """At the start of ball ``i``'s event (``kind``): ask for the lines the next misses will need.
 
     ``mode & 1``: the next event is almost always the tree's runner-up (but for a collision's
-    partner, whose event is replaced now): the four lines of that ball (flight row, schedule row,
-    bookkeeping row, tree leaf) are asked for now and arrive while this event is processed.
+    partner, whose event is replaced now): the three lines of that ball (flight row, event row,
+    tree leaf) are asked for now and arrive while this event is processed.
     ``mode & 2``: this event's own lines (asked for one event ago) name the misses to come, which
     are asked for at once instead of one after another: for a collision the partner's rows, the
     cell heads of both balls' stencils and both tree leaves; for a cell crossing the heads of
@@ -106,26 +106,25 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     prefetch ran a few per cent slower; a call with the state tuples cost most of the gain.)
     """
     _prefetch_event(s.tree_row, s.tree_link, s.nb_row, s.ev_kind, s.cand_p, s.cross_ax, s.cross_dir,
-                    b.resting, gr.cell, gr.head, gr.n, mode, partial, i, kind)
+                    gr.cell, gr.head, gr.n, mode, partial, i, kind)
 
 
 @njit(cache=True, inline="always")
-def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, resting, cell, head, n,
+def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, cell, head, n,
                     mode, partial, i, kind):
     """:func:`prefetch_event` on the arrays it reads."""
     if mode & 1:
         t2, w2 = _queue.runner_up_rows(tree_row, tree_link, cand_p[i] if kind == K_BALL else -1, 4)
         if w2 >= 0:
             prefetch(nb_row, w2 << 3)  # its flight and counter
-            prefetch(ev_kind, w2)
-            prefetch(resting, w2)  # its bookkeeping row (rest flag, cell)
+            prefetch(ev_kind, w2)  # its event row (schedule, rest flag, cell)
             prefetch(tree_row, (tree_row.size >> 1) + (w2 << 1))
     if not mode & 2:
         return
     if kind == K_BALL:
         jp = cand_p[i]
         prefetch(nb_row, jp << 3)
-        prefetch(resting, jp)
+        prefetch(ev_kind, jp)
         _stencil(head, n, cell[i])
         _stencil(head, n, cell[jp])
         _leaf(tree_row, i)

@@ -101,14 +101,14 @@ def permute(balls, grid, sched, walls, order):
     Parameters
     ----------
     balls, grid, sched, walls : engine.Balls, cells.Grid, engine.Sched, engine.Walls
-        The state of a :class:`simulator.system.System` (its row blocks ``nb_row``, ``ev_link``,
-        ``bk_link`` hold every per-ball field but spin and blade pushes; written in place).
+        The state of a :class:`simulator.system.System` (its row blocks ``nb_row`` and ``bk_link``
+        hold every per-ball field but spin and blade pushes; written in place).
     order : ndarray, shape (N,), int64
         A permutation of ``0 .. N-1``.
     """
     n = order.size
     scratch = np.empty(8 * n, dtype=np.int64)
-    for link in (sched.nb_row.view(np.int64), sched.ev_link, sched.bk_link):
+    for link in (sched.nb_row.view(np.int64), sched.bk_link):
         assert link.size == 8 * n, (link.size, n)
         _permute_rows(link, 8, order, scratch)
     if balls.spin.shape[0] == n:

@@ -71,17 +71,18 @@ RESORT_EVENTS_PER_BALL = 10
 
 #: arrays kept side by side, as (row width in 8-byte slots, fields): per ball one row of 64 bytes (one
 #: cache line) per group: what a prediction reads of a neighbour (its flight, the next ball of its
-#: cell and its collision counter, the two as 4-byte integers), what the loop reads and writes of a
-#: ball's schedule, and its bookkeeping (rest flag, time of the last collision, cell list); per node
-#: of the tournament tree one row of 16 bytes, so that the four children a queue update compares
-#: share a line. The counter in the flight row: a ball's new candidate partner is one whose row the
-#: search has just read, so its counter (``Sched.cand_pc``) and the stale test of an event are
-#: no miss of their own (in the bookkeeping row they were one line more per event at N = 1e5)
+#: cell and its collision counter, the two as 4-byte integers), and what the loop reads and writes of
+#: a ball's own event (schedule, rest flag, cell list, time of the last collision; small integers in
+#: 4 bytes); per node of the tournament tree one row of 16 bytes, so that the four children a queue
+#: update compares share a line. The counter in the flight row: a ball's new candidate partner is one
+#: whose row the search has just read, so its counter (``Sched.cand_pc``) and the stale test of an
+#: event are no miss of their own. Two rows a ball, not three (the bookkeeping had a row of its own):
+#: an event touches a line less per ball, and the rows of N = 1e4 are 1.3 MB, not 1.9
 _ROW_GROUPS = (
     (8, (("balls", "pos"), ("balls", "vel"), ("balls", "t"), ("grid", "nxt"), ("balls", "count"))),
-    (8, (("sched", "cand_t"), ("sched", "cand_kind"), ("sched", "cand_p"), ("sched", "cand_pc"),
-         ("sched", "cross_t"), ("sched", "cross_ax"), ("sched", "cross_dir"), ("sched", "ev_kind"))),
-    (8, (("balls", "resting"), ("balls", "last_t"), ("grid", "cell"), ("grid", "prv"))),
+    (8, (("sched", "cand_t"), ("sched", "cand_kind"), ("sched", "ev_kind"), ("sched", "cand_p"), ("sched", "cand_pc"),
+         ("balls", "resting"), ("grid", "prv"), ("sched", "cross_t"), ("sched", "cross_ax"), ("sched", "cross_dir"),
+         ("grid", "cell"), ("balls", "last_t"))),
     (2, (("sched", "tree_t"), ("sched", "tree"))),
 )
 
@@ -286,23 +287,23 @@ class System:
             spin=sp,
             t=np.zeros(n),
             count=np.zeros(n, dtype=np.int32),
-            resting=np.zeros(n, dtype=np.int64),
+            resting=np.zeros(n, dtype=np.int32),
             last_t=np.full(n, -np.inf),
         )
         self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n)
         gr = self.grid
         _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
-        self.grid = gr = gr._replace(nxt=gr.nxt.astype(np.int32))  # 4 bytes in the flight row
+        self.grid = gr = gr._replace(nxt=gr.nxt.astype(np.int32), prv=gr.prv.astype(np.int32))  # 4 bytes in the rows
         tree, tree_t = _queue.new_tree(n)
         self.sched = Sched(
             cand_t=np.full(n, np.inf),
-            cand_kind=np.zeros(n, dtype=np.int64),
-            cand_p=np.full(n, -1, dtype=np.int64),
-            cand_pc=np.zeros(n, dtype=np.int64),
+            cand_kind=np.zeros(n, dtype=np.int32),
+            cand_p=np.full(n, -1, dtype=np.int32),
+            cand_pc=np.zeros(n, dtype=np.int32),
             cross_t=np.full(n, np.inf),
-            cross_ax=np.zeros(n, dtype=np.int64),
-            cross_dir=np.zeros(n, dtype=np.int64),
-            ev_kind=np.zeros(n, dtype=np.int64),
+            cross_ax=np.zeros(n, dtype=np.int32),
+            cross_dir=np.zeros(n, dtype=np.int32),
+            ev_kind=np.zeros(n, dtype=np.int32),
             tree=tree,
             tree_t=tree_t,
             stack=np.zeros(n, dtype=np.int64),
@@ -318,7 +319,7 @@ class System:
             tree_row=np.zeros(0),
             tree_link=np.zeros(0, dtype=np.int64),
             ev_row=np.zeros(0),
-            ev_link=np.zeros(0, dtype=np.int64),
+            ev_link=np.zeros(0, dtype=np.int32),
             bk_link=np.zeros(0, dtype=np.int64),
         )
         packed = _one_buffer(balls=self.balls, grid=self.grid, sched=self.sched)
@@ -331,16 +332,19 @@ class System:
                 self.grid.nxt.ctypes.data, self.balls.count.ctypes.data) == (
                     base, base + 24, base + 48, base + 56, base + 60) or n == 0
         self.sched = self.sched._replace(nb_row=row.reshape(-1), nb_link=row.view(np.int32).reshape(-1))
-        # the schedule and bookkeeping rows (second and third groups) likewise: see engine.schedule
+        # the event rows (the second group) likewise: see engine.schedule
         ev = packed["_blocks"][1]
-        bk = packed["_blocks"][2]
-        assert ev.flags.c_contiguous and ev.shape == (n, 8) and bk.flags.c_contiguous and bk.shape == (n, 8)
-        assert (self.sched.cand_t.ctypes.data, self.sched.ev_kind.ctypes.data) == (ev.ctypes.data, ev.ctypes.data + 56) or n == 0
-        assert (self.balls.resting.ctypes.data, self.grid.cell.ctypes.data) == (bk.ctypes.data, bk.ctypes.data + 16) or n == 0
-        self.sched = self.sched._replace(ev_row=ev.reshape(-1), ev_link=ev.view(np.int64).reshape(-1),
-                                         bk_link=bk.view(np.int64).reshape(-1))
+        assert ev.flags.c_contiguous and ev.shape == (n, 8)
+        e0 = ev.ctypes.data
+        sc = self.sched
+        assert (sc.cand_t.ctypes.data, sc.cand_kind.ctypes.data, sc.ev_kind.ctypes.data, sc.cand_p.ctypes.data,
+                sc.cand_pc.ctypes.data, self.balls.resting.ctypes.data, self.grid.prv.ctypes.data,
+                sc.cross_t.ctypes.data, sc.cross_ax.ctypes.data, sc.cross_dir.ctypes.data, self.grid.cell.ctypes.data,
+                self.balls.last_t.ctypes.data) == tuple(e0 + k for k in (0, 8, 12, 16, 20, 24, 28, 32, 40, 44, 48, 56)) or n == 0
+        self.sched = self.sched._replace(ev_row=ev.reshape(-1), ev_link=ev.view(np.int32).reshape(-1),
+                                         bk_link=ev.view(np.int64).reshape(-1))
         # the tree's nodes (the last row group) likewise: see queue.update_rows
-        nodes = packed["_blocks"][3]
+        nodes = packed["_blocks"][2]
         assert nodes.flags.c_contiguous and nodes.shape == (self.sched.tree.size, 2)
         assert (self.sched.tree_t.ctypes.data, self.sched.tree.ctypes.data) == (nodes.ctypes.data, nodes.ctypes.data + 8)
         self.sched = self.sched._replace(tree_row=nodes.reshape(-1), tree_link=nodes.view(np.int64).reshape(-1))

@@ -28,9 +28,9 @@ class Grid(NamedTuple):
     n: np.ndarray  #: (3,) int64 cells per axis
     periodic: np.ndarray  #: (3,) int64, 1 = periodic axis
     length: np.ndarray  #: (3,) span n * width, m (the period along periodic axes)
-    head: np.ndarray  #: (n0 n1 n2,) int64 first ball per cell
-    nxt: np.ndarray  #: (N,) int64 next ball in the same cell
-    prv: np.ndarray  #: (N,) int64 previous ball in the same cell
+    head: np.ndarray  #: (n0 n1 n2,) int32 first ball per cell (4 bytes: half the lines of 8, see make_grid)
+    nxt: np.ndarray  #: (N,) int32 next ball in the same cell
+    prv: np.ndarray  #: (N,) int32 previous ball in the same cell
     cell: np.ndarray  #: (N,) int64 cell of each ball
 
 
@@ -74,9 +74,12 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000):
         n=n,
         periodic=per,
         length=width * n,
-        head=np.full(int(np.prod(n)), -1, dtype=np.int64),
-        nxt=np.full(n_balls, -1, dtype=np.int64),
-        prv=np.full(n_balls, -1, dtype=np.int64),
+        # ball labels in 4 bytes: the heads of a sparse box are a large array read at random
+        # (N = 1e5 at packing 0.1: 5.2e5 cells, 2 MB instead of 4), and three cells of a stencil
+        # row share one line more often
+        head=np.full(int(np.prod(n)), -1, dtype=np.int32),
+        nxt=np.full(n_balls, -1, dtype=np.int32),
+        prv=np.full(n_balls, -1, dtype=np.int32),
         cell=np.full(n_balls, -1, dtype=np.int64),
     )
 

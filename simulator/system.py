@@ -293,7 +293,6 @@ class System:
         self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n)
         gr = self.grid
         _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
-        self.grid = gr = gr._replace(nxt=gr.nxt.astype(np.int32), prv=gr.prv.astype(np.int32))  # 4 bytes in the rows
         tree, tree_t = _queue.new_tree(n)
         self.sched = Sched(
             cand_t=np.full(n, np.inf),

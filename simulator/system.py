@@ -55,11 +55,11 @@ from simulator.kinds import (
 _HUGE_PAGE_MIN = 4 << 20  # numpy asks the kernel for transparent huge pages from this size on
 _HUGE_PAGE = 2 << 20  # x86-64 transparent huge page
 #: systems of at least this many balls prefetch the lines of the events to come
-#: (``kinds.F_PREFETCH``, ``simulator.prefetch.prefetch_event``): their per-ball rows (some 250
-#: bytes a ball) outgrow the shared L3 cache and the event loop waits on memory. Box, same-state
-#: A/B against no prefetch (load 5-6): N = 1e5 +11 % / +22 % collisions per CPU s at packing
-#: 0.3 / 0.1; switched on at N = 1e4 it cost 10-20 % (all in cache: the prefetches only cost),
-#: at N = 3e4 about even (load 8)
+#: (``kinds.F_PREFETCH``, ``simulator.prefetch.prefetch_event``): their per-ball data (two 64-byte
+#: rows, a tree leaf, cell heads: 150-180 bytes a ball) outgrow the shared L3 cache and the event
+#: loop waits on memory. Box, same-state A/B against no prefetch, measured with three rows a ball
+#: (load 5-6): N = 1e5 +11 % / +22 % collisions per CPU s at packing 0.3 / 0.1; switched on at
+#: N = 1e4 it cost 10-20 % (all in cache: the prefetches only cost), at N = 3e4 about even (load 8)
 PREFETCH_MIN_BALLS = 50_000
 _PREFETCH_MODE = 3  # both kinds of ``prefetch_event``
 #: systems of at least this many balls are re-labelled in cell order (``simulator.resort``) every

@@ -77,6 +77,35 @@ _ROW_GROUPS = (
 )
 
 
+def _register_row_layout():
+    """Type the interleaved fields of ``_ROW_GROUPS`` as strided (numba ``A``) arrays, whatever numpy says.
+
+    A system of one ball (a drop test) has one-row views, which numpy flags as contiguous, and numba
+    would compile the whole event loop a second time for them (minutes in a fresh checkout). With
+    this, every system passes the kernels the same types; unboxing a contiguous array as ``A`` is
+    exact.
+    """
+    from numba import typeof, types
+    from numba.core.typing.typeof import Purpose, typeof_impl
+
+    from simulator.cells import Grid
+
+    for cls, name in ((Balls, "balls"), (Grid, "grid"), (Sched, "sched")):
+        strided = {f for _, grp in _ROW_GROUPS for owner, f in grp if owner == name}
+
+        def _typeof(val, c, strided=strided):
+            fields = []
+            for f, v in zip(val._fields, val):
+                t = typeof(v, Purpose.argument)
+                fields.append(t.copy(layout="A") if f in strided and isinstance(t, types.Array) else t)
+            return types.NamedTuple(fields, type(val))
+
+        typeof_impl.register(cls)(_typeof)
+
+
+_register_row_layout()
+
+
 def _one_buffer(**tuples):
     """The arrays of ``tuples`` (named tuples of arrays, by name) copied into one aligned buffer.
 

@@ -68,7 +68,7 @@ def test_every_collision_is_the_earliest_of_the_system(periodic, rng):
         booked = int(cnt[:N_CONTACT].sum())
         while int(cnt[:N_CONTACT].sum()) == booked:
             t_ev = float(s.sched.tree_t[1])
-            assert run_until(*args, np.inf, 1) == S_MAX_EVENTS  # one event, none in the past, no NaN
+            assert run_until(*args, np.inf, 1, None) == S_MAX_EVENTS  # one event, none in the past, no NaN
         assert t_ev == pytest.approx(t_prev + dt, rel=1e-9, abs=1e-15), checked
         k = int(cnt[N_LOGGED]) - 1
         if j_ref >= 0:

@@ -1,6 +1,7 @@
 """The event loop's prefetch: the runner-up search is right, and prefetching changes no result."""
 
 import numpy as np
+import pytest
 from numba import njit
 
 from simulator import queue
@@ -62,6 +63,9 @@ def _box(n, seed):
     return System(pos, vel, radius, 1e-5, [0, 0, 0], [side] * 3, [True] * 3, [], laws)
 
 
+# Slow: it compiles the event loop's prefetch version (run only from 50,000 balls on), minutes in a
+# fresh checkout; the runner-up search above is its fast check.
+@pytest.mark.slow
 def test_prefetch_changes_no_trajectory_and_no_count():
     runs = []
     for mode in (0, 1, 2, 3):

@@ -29,7 +29,9 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    :class:`tracking.link.Linker` (optimal assignment with gating, gaps
    bridged for a few frames); before linking, where the balls are
    silhouettes (backlit), overlapping pairs are fitted as the union of two
-   discs (:mod:`tracking.chamber_silhouette`).
+   discs (:mod:`tracking.chamber_silhouette`), and the balls of heaps of three
+   or more that no detection covers are added by fitting each heap as the
+   union of its discs (:mod:`tracking.chamber_cluster`).
 
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured
@@ -243,11 +245,17 @@ class ChamberTracker:
     pairs : bool
         Fast path, silhouettes (backlit balls) only: overlapping pairs are
         fitted as the union of two discs (:mod:`tracking.chamber_silhouette`).
+    clusters : bool
+        Fast path, silhouettes only, after the pairs: the dark patches no
+        detection covers seed further balls, fitted jointly with the
+        detections they overlap as the union of their discs
+        (:mod:`tracking.chamber_cluster`: heaps of three or more balls).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True):
+                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
+                 clusters=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -289,6 +297,8 @@ class ChamberTracker:
         self.pairs = bool(pairs)
         self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
+        self.clusters = bool(clusters)
+        self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -640,10 +650,18 @@ class ChamberTracker:
             # silhouettes: overlapping pairs fitted as the union of two discs
             from .chamber_silhouette import split_pairs
 
-            found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
-                                   r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
-                                   gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
-                                   outer_px=self._outer, log=self.pair_log)
+            found, rms_p = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)),
+                                       self.template, r_px=self.r, scale=self.scale, mask=self.mask,
+                                       rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE, noise=self.noise,
+                                       inner_frac=self.inner_frac, outer_px=self._outer, log=self.pair_log)
+            if self.clusters:
+                # clusters of three or more overlapping silhouettes: the balls the pairs leave out
+                from .chamber_cluster import add_cluster_balls
+
+                found, _ = add_cluster_balls(frame, found, rms_p, self.template, r_px=self.r, scale=self.scale,
+                                             mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
+                                             noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
+                                             log=self.cluster_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):

@@ -1,0 +1,87 @@
+"""Chamber mode, backlit silhouettes: balls in clusters of three or more overlapping discs."""
+
+import math
+
+import numpy as np
+
+from tracking.chamber_cluster import add_cluster_balls, fit_cluster, seed_centre
+from tracking.chamber_fit import build_template
+
+from test_track_chamber_silhouette import BG, FLAT, LEVEL, R, _silhouettes
+
+
+def _cluster(rng, n_missing):
+    """Ten isolated balls and a cluster of four overlapping discs (a heap at the wall), 200 x 200."""
+    iso = [np.array([25.0 + 50 * (k % 4), 25.0 + 50 * (k // 4)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    c0 = np.array([122.3, 131.7])
+    heap = [c0, c0 + R * np.array([1.1, 0.35]), c0 + R * np.array([0.35, 1.15]), c0 + R * np.array([1.3, 1.45])]
+    img = _silhouettes((200, 200), iso + heap, rng)
+    return iso, heap, img
+
+
+def _found(xy):
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    return np.column_stack([xy, np.full(len(xy), BG), np.ones(len(xy)), np.zeros((len(xy), 2))])
+
+
+def test_cluster_fit_finds_four_overlapping_balls_from_rough_starts(rng):
+    _, heap, img = _cluster(rng, 0)
+    tab = build_template(FLAT, shaded=False)
+    starts = np.array(heap) + rng.uniform(-2.0, 2.0, (4, 2))
+    res = fit_cluster(img, starts, tab, r_px=R, bg=BG, level=LEVEL, noise=0.02)
+    assert res is not None
+    assert np.hypot(*(res["xy"] - np.array(heap)).T).max() < 0.15
+    assert abs(res["bg"] - BG) < 0.02 and abs(res["level"] / LEVEL - 1) < 0.05
+    # every ball is needed: without any one of them the rms is several times larger
+    assert (res["rms_without"] > 3 * res["rms"]).all()
+    assert (res["share_out"] > 0.9).all() and (res["share_own"] > 0.9).all()
+
+
+def test_seed_centre_puts_a_disc_on_the_uncovered_part_inside_the_dark():
+    dark = np.zeros((60, 60), np.uint8)
+    yy, xx = np.mgrid[0:60, 0:60]
+    a, b = (22.0, 30.0), (36.0, 30.0)
+    dark[((xx - a[0]) ** 2 + (yy - a[1]) ** 2 < R * R) | ((xx - b[0]) ** 2 + (yy - b[1]) ** 2 < R * R)] = 1
+    free = (dark.astype(bool) & ((xx - a[0]) ** 2 + (yy - a[1]) ** 2 > (R + 0.5) ** 2)).astype(np.uint8)
+    x, y, cov = seed_centre(dark, free, R)
+    # the disc must lie in the dark (a disc centred on the crescent itself would stick out into the light)
+    assert np.hypot(x - b[0], y - b[1]) <= 2.5
+    assert cov > 0.8 * free.sum()
+
+
+def test_add_cluster_balls_adds_the_missing_balls_of_a_heap(rng):
+    iso, heap, img = _cluster(rng, 2)
+    tab = build_template(FLAT, shaded=False)
+    # the single and pair fits found the isolated balls and two of the heap's four
+    found = _found(iso + heap[:2])
+    log = []
+    out, out_rms = add_cluster_balls(img, found, np.full(len(found), 0.01), tab, r_px=R, scale=1.0, mask=None,
+                                     rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
+    assert len(out) == len(found) + 2 and len(out_rms) == len(out)
+    np.testing.assert_array_equal(out[:len(found)], found)  # the detections are left where they were
+    for c in heap[2:]:
+        assert np.hypot(out[len(found):, 0] - c[0], out[len(found):, 1] - c[1]).min() < 0.3
+    assert log
+
+
+def test_add_cluster_balls_adds_nothing_where_every_ball_is_found(rng):
+    iso, heap, img = _cluster(rng, 0)
+    tab = build_template(FLAT, shaded=False)
+    found = _found(iso + heap)
+    out, _ = add_cluster_balls(img, found, np.full(len(found), 0.01), tab, r_px=R, scale=1.0, mask=None,
+                               rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02)
+    np.testing.assert_array_equal(out, found)
+
+
+def test_add_cluster_balls_takes_no_ball_on_a_blade(rng):
+    """A gray bar (a blade, lighter than a ball) across the edge of a found ball: no ball is added."""
+    iso = [np.array([25.0 + 50 * (k % 4), 25.0 + 50 * (k // 4)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    a = np.array([125.4, 130.2])
+    img = _silhouettes((200, 200), iso + [a], rng, bars=[(a[0] + 5, a[1] - 14, a[0] + 32, a[1] + 14, 0.8)])
+    tab = build_template(FLAT, shaded=False)
+    found = _found(iso + [a])
+    log = []
+    out, _ = add_cluster_balls(img, found, np.full(len(found), 0.01), tab, r_px=R, scale=1.0, mask=None,
+                               rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
+    assert len(out) == len(found)
+    assert log  # the bar's patch was tried, and turned down

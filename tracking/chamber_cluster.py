@@ -1,0 +1,654 @@
+"""Chamber mode, silhouettes (backlit balls): balls in clusters of three or more overlapping discs.
+
+Balls pressed against the drum's wall pile up along the viewing axis: their
+silhouettes form dark clusters of three to six overlapping discs.  The
+single-ball fits (:mod:`tracking.chamber_fit`) see too little of any one
+ball's band there, and the pair model (:mod:`tracking.chamber_silhouette`)
+explains two discs, not more: a cluster keeps one or two detections, and a
+ball whose outline shows plainly beside them (an arc of the cluster's edge no
+detection's disc explains) is missed.
+
+Here, after the frame's single and pair fits, the dark pixels no detection's
+disc covers are grouped into patches (:func:`uncovered_patches`).  A patch
+of at least ``_SEED_AREA`` pixels gets a new ball where a disc of the ball's
+radius covers most of it while lying inside the dark (:func:`seed_centre`:
+the distance to the light at least ``r - _SEED_SLACK``; outside the drum counts
+as dark, a ball at the rim has no light beyond it).  Then the new ball and the
+detections overlapping it are fitted jointly as the union of their discs,
+
+    I(x) = b + bx (x - x0) + by (y - y0) + G [1 - prod_k (1 - U_k(x))],
+
+every centre free and the farther detections whose discs reach the pixels held
+(:func:`fit_cluster`; ``U`` as in :mod:`tracking.chamber_silhouette`, with
+Tukey weights where something else is in the pixels: a blade).  The new ball
+is kept if the fit converged with a residual below the tracker's limit and
+well below that of the same fit without it, its own band (inside its disc,
+outside every other) and its outline against the light (just outside its
+disc, outside every other) are explained, its band is at the ball's level (a
+disc laid on a blade is lighter), and its centre is inside the drum and on no
+other detection.  A patch is seeded again while enough of it is left.
+
+Nothing is learned or set per clip: the level and background come from the
+frame's detections, the residual limit and noise from the tracker.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .linsolve import eliminate
+
+#: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
+#: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
+_SEED_AREA = 40
+#: A seed's disc lies in the dark: its centre at least ``r - _SEED_SLACK`` [px] from the light.
+_SEED_SLACK = 2.0
+#: Patches larger than this many discs, or longer than this many radii, are blades or the hub.
+_PATCH_MAX_AREA = 2.6
+_PATCH_MAX_LONG = 4.5
+#: Detections within this many radii of a seed are fitted with it (free); those within
+#: ``_HOLD_RADII`` are held (their discs are in the model, their centres fixed).
+_FREE_RADII = 2.0
+_HOLD_RADII = 4.0
+#: At most this many free balls in one cluster fit.
+_MAX_FREE = 7
+#: Seeds per patch (a patch may hold two or three missing balls; they are fitted together).
+_PER_PATCH = 3
+#: Gauss-Newton iterations of a cluster fit, per round (two rounds: pixels taken again).
+_ITER = 6
+#: The fit with the new ball must leave less than this fraction of the rms without it.
+_BETTER = 0.5
+#: Own band and outline tests (as the pair fits').
+_SHARE = 0.8
+_OUTLINE = 0.6
+_OUTLINE_MIN = 10
+_EXCESS = 0.05
+#: A new ball may move this far [radii] from its seed; a free detection half as far.
+_SHIFT = 0.6
+
+_MAXK = 8  # free balls a kernel call handles
+
+
+@njit(cache=True, inline="always")
+def _look3(tab, half, inv_step, dx, dy):
+    """Bilinear table value and gradient at offset (dx, dy) [px] (0 outside)."""
+    fx = (dx + half) * inv_step
+    fy = (dy + half) * inv_step
+    ix = int(math.floor(fx))
+    iy = int(math.floor(fy))
+    n = tab.shape[0]
+    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
+        return 0.0, 0.0, 0.0
+    ax = fx - ix
+    ay = fy - iy
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    v0 = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
+    v1 = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
+    v2 = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
+    return v0, v1, v2
+
+
+@njit(cache=True)
+def _gather(img, scale, mask, use_mask, p, k, fixed, r_in, r_out, xs, ys, vs, hold):
+    """Pixels within ``r_out`` of a free centre, not within ``r_in`` of any centre (checkerboard);
+    ``hold[t]``: the light the held balls let through at each pixel."""
+    h, w = img.shape
+    x_lo = 1e30
+    x_hi = -1e30
+    y_lo = 1e30
+    y_hi = -1e30
+    for j in range(k):
+        x_lo = min(x_lo, p[2 * j])
+        x_hi = max(x_hi, p[2 * j])
+        y_lo = min(y_lo, p[2 * j + 1])
+        y_hi = max(y_hi, p[2 * j + 1])
+    xa = max(0, int(math.ceil(x_lo - r_out)))
+    xb = min(w - 1, int(math.floor(x_hi + r_out)))
+    ya = max(0, int(math.ceil(y_lo - r_out)))
+    yb = min(h - 1, int(math.floor(y_hi + r_out)))
+    ro2 = r_out * r_out
+    ri2 = r_in * r_in
+    cap = xs.shape[0]
+    n = 0
+    for y in range(ya, yb + 1):
+        for x in range(xa + ((xa + y) & 1), xb + 1, 2):
+            near = False
+            inner = False
+            for j in range(k):
+                d2 = (x - p[2 * j]) ** 2 + (y - p[2 * j + 1]) ** 2
+                if d2 < ri2:
+                    inner = True
+                    break
+                if d2 <= ro2:
+                    near = True
+            if inner or not near:
+                continue
+            for j in range(fixed.shape[0]):
+                if (x - fixed[j, 0]) ** 2 + (y - fixed[j, 1]) ** 2 < ri2:
+                    inner = True
+                    break
+            if inner:
+                continue
+            if use_mask and mask[y, x] == 0:
+                continue
+            if n >= cap:
+                return n
+            xs[n] = x
+            ys[n] = y
+            vs[n] = img[y, x] * scale
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
+    for t in range(n):
+        f = 1.0
+        for j in range(fixed.shape[0]):
+            u = _look3(tab, half, inv_step, xs[t] - fixed[j, 0], ys[t] - fixed[j, 1])[0] / tc
+            f *= 1.0 - u
+        hold[t] = f
+
+
+@njit(cache=True)
+def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want):
+    """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares."""
+    npar = 2 * k + 4
+    if want:
+        for i in range(npar):
+            b[i] = 0.0
+            for j in range(npar):
+                a[i, j] = 0.0
+    g = p[2 * k + 1]
+    u = np.empty(_MAXK)
+    gx = np.empty(_MAXK)
+    gy = np.empty(_MAXK)
+    jac = np.empty(2 * _MAXK + 4)
+    ss = 0.0
+    for t in range(n):
+        xt = xs[t]
+        yt = ys[t]
+        prod = hold[t]
+        for j in range(k):
+            if j == drop:
+                u[j] = 0.0
+                gx[j] = 0.0
+                gy[j] = 0.0
+                continue
+            v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
+            u[j] = v0 / tc
+            gx[j] = v1 / tc
+            gy[j] = v2 / tc
+            prod *= 1.0 - u[j]
+        s = 1.0 - prod
+        ux = xt - x0
+        uy = yt - y0
+        r = vs[t] - (p[2 * k] + p[2 * k + 2] * ux + p[2 * k + 3] * uy + g * s)
+        res[t] = r
+        wq = wt[t]
+        ss += wq * r * r
+        if not want:
+            continue
+        for j in range(k):
+            # the light the others let through at this pixel: prod over the rest
+            rest = hold[t]
+            for q in range(k):
+                if q != j:
+                    rest *= 1.0 - u[q]
+            jac[2 * j] = -g * rest * gx[j]
+            jac[2 * j + 1] = -g * rest * gy[j]
+        jac[2 * k] = 1.0
+        jac[2 * k + 1] = s
+        jac[2 * k + 2] = ux
+        jac[2 * k + 3] = uy
+        for i in range(npar):
+            wi = wq * jac[i]
+            if wi == 0.0:
+                continue
+            b[i] += wi * r
+            for j in range(i, npar):
+                a[i, j] += wi * jac[j]
+    if want:
+        for i in range(npar):
+            for j in range(i):
+                a[i, j] = a[j, i]
+    return ss
+
+
+@njit(cache=True)
+def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter, max_step, res):
+    npar = 2 * k + 4
+    a = np.empty((npar, npar))
+    b = np.empty(npar)
+    at = np.empty((npar, npar))
+    bt = np.empty(npar)
+    m = np.empty((npar, npar + 1))
+    step = np.empty(npar)
+    trial = np.empty(npar)
+    rt = np.empty(n)
+    lam = 1e-3
+    ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True)
+    it = 0
+    while it < max_iter:
+        big = 0.0
+        for i in range(npar):
+            for j in range(npar):
+                m[i, j] = a[i, j]
+            m[i, i] += lam * a[i, i]
+            m[i, npar] = b[i]
+            big = max(big, abs(a[i, i]))
+        if not eliminate(m, npar, 1e-13 * big + 1e-300, step):
+            lam *= 10.0
+            if lam > 1e6:
+                return ss, False
+            continue
+        sh = 0.0
+        for i in range(2 * k):
+            sh = max(sh, abs(step[i]))
+        f = max_step / sh if sh > max_step else 1.0
+        for i in range(npar):
+            trial[i] = p[i] + f * step[i]
+        ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,
+                       it + 1 < max_iter)
+        it += 1
+        if ss_t <= ss:
+            for t in range(n):
+                res[t] = rt[t]
+            for i in range(npar):
+                p[i] = trial[i]
+                b[i] = bt[i]
+                for j in range(npar):
+                    a[i, j] = at[i, j]
+            ss = ss_t
+            lam = max(lam * 0.3, 1e-7)
+            if f * sh < 0.02:
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return ss, True
+
+
+@njit(cache=True)
+def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_frac, outer, noise,
+                       free, fixed, bg, level, p, stats):
+    """Fit ``free`` (k, 2) centres jointly with ``fixed`` (m, 2) held; see :func:`fit_cluster`.
+
+    ``p`` (2k + 4) receives the parameters (centres, b, G, bx, by); ``stats``
+    (k, 6): per free ball own pixels, their explained share, outline pixels,
+    their explained share, mean residual in the own band over |G|, and the
+    rms of the same fit without that ball (held parameters).  Returns
+    ``(ok, rms, n_weighted)``.
+    """
+    k = free.shape[0]
+    inv_step = 1.0 / step
+    r_in = inner_frac * r
+    r_out = r + outer
+    cap = int(k * 2.0 * (r_out + 1.0) * (r_out + 1.0) * 2.0) + 64
+    xs = np.empty(cap)
+    ys = np.empty(cap)
+    vs = np.empty(cap)
+    wt = np.empty(cap)
+    hold = np.empty(cap)
+    res = np.empty(cap)
+    for j in range(k):
+        p[2 * j] = free[j, 0]
+        p[2 * j + 1] = free[j, 1]
+    p[2 * k] = bg
+    p[2 * k + 1] = level
+    p[2 * k + 2] = 0.0
+    p[2 * k + 3] = 0.0
+    x0 = 0.0
+    y0 = 0.0
+    for j in range(k):
+        x0 += free[j, 0] / k
+        y0 += free[j, 1] / k
+    ok = True
+    n = 0
+    ss = 0.0
+    for rnd in range(2):
+        n = _gather(img, scale, mask, use_mask, p, k, fixed, r_in, r_out, xs, ys, vs, hold)
+        if n < 8 * k + 20:
+            return False, np.nan, 0.0
+        _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold)
+        for t in range(n):
+            wt[t] = 1.0
+        ss, ok = _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, _ITER, 0.3 * r, res)
+        if not ok:
+            return False, np.nan, 0.0
+    sw = float(n)
+    if noise > 0.0:
+        c1 = 4.685 * noise
+        n_out = 0
+        for t in range(n):
+            if abs(res[t]) > c1:
+                n_out += 1
+        if n_out > 0.02 * n:
+            for stage in range(2):
+                c = c1 * (3.0, 1.0)[stage]
+                for t in range(n):
+                    u = res[t] / c
+                    wt[t] = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
+                ss, ok = _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, 2, 0.3 * r, res)
+                if not ok:
+                    return False, np.nan, 0.0
+            sw = 0.0
+            ss = 0.0
+            for t in range(n):
+                u = res[t] / c1
+                wq = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
+                wt[t] = wq
+                sw += wq
+                ss += wq * res[t] * res[t]
+    if sw <= 0.0:
+        return False, np.nan, 0.0
+    lo2 = (r - 0.5) ** 2
+    hi2 = (r + 0.5) ** 2
+    dummy_a = np.empty((1, 1))
+    dummy_b = np.empty(1)
+    rt = np.empty(n)
+    for j in range(k):
+        cx = p[2 * j]
+        cy = p[2 * j + 1]
+        n_own = 0
+        w_own = 0.0
+        r_own = 0.0
+        n_ol = 0
+        w_ol = 0.0
+        for t in range(n):
+            d2 = (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2
+            if d2 > r_out * r_out:
+                continue
+            alone = True
+            for q in range(k):
+                if q != j and (xs[t] - p[2 * q]) ** 2 + (ys[t] - p[2 * q + 1]) ** 2 <= hi2:
+                    alone = False
+                    break
+            if alone:
+                for q in range(fixed.shape[0]):
+                    if (xs[t] - fixed[q, 0]) ** 2 + (ys[t] - fixed[q, 1]) ** 2 <= hi2:
+                        alone = False
+                        break
+            if not alone:
+                continue
+            if d2 < lo2:
+                n_own += 1
+                w_own += wt[t]
+                r_own += res[t]
+            elif d2 > hi2:
+                n_ol += 1
+                w_ol += wt[t]
+        stats[j, 0] = n_own
+        stats[j, 1] = w_own / n_own if n_own > 0 else np.nan
+        stats[j, 2] = n_ol
+        stats[j, 3] = w_ol / n_ol if n_ol > 0 else np.nan
+        stats[j, 4] = r_own / n_own / abs(p[2 * k + 1]) if n_own > 0 and p[2 * k + 1] != 0.0 else np.nan
+        # the same pixels and weights without this ball (the rest as fitted)
+        ss0 = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, dummy_a, dummy_b, rt, j,
+                      False)
+        stats[j, 5] = math.sqrt(ss0 / sw)
+    # the background at the cluster's middle
+    p[2 * k] += 0.0
+    return ok, math.sqrt(ss / sw), sw
+
+
+def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None, bg=0.0, level=-1.0,
+                inner_frac=0.6, outer_px=2.5, noise=0.0):
+    """Fit ``free`` balls jointly as the union of their silhouettes, ``fixed`` ones held.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    free : ndarray, shape (k, 2)
+        Start centres [px] of the balls fitted (1 <= k <= 8).
+    template : tuple
+        :func:`tracking.chamber_fit.build_template`'s table of the ball (a dark silhouette).
+    r_px : float
+        Ball radius [px].
+    scale : float
+        Multiplies sample values.
+    mask : ndarray of uint8, shape (H, W), optional
+        Pixels where it is 0 are left out.
+    fixed : ndarray, shape (m, 2), optional
+        Centres [px] of balls held where they are (their discs block light in the model).
+    bg, level : float
+        Start background and the ball's level above it in its middle (scaled units).
+    inner_frac, outer_px : float
+        Pixels within ``inner_frac * r_px`` of a centre, and farther than
+        ``r_px + outer_px`` from every free centre, are left out.
+    noise : float
+        Noise of the samples (scaled units); > 0: Tukey-weighted refits where residuals stand out.
+
+    Returns
+    -------
+    dict or None
+        None if the fit failed; else ``xy`` (k, 2) [px], ``bg``, ``level``,
+        ``rms`` (scaled units), ``n`` (weighted pixels) and per ball ``n_own``,
+        ``share_own``, ``n_out``, ``share_out``, ``excess`` and ``rms_without``.
+    """
+    tab, half, step = template
+    tc = float(tab[int(round(half / step)), int(round(half / step)), 0])
+    if not tc < 0.0:
+        raise ValueError(f"template: level {tc!r} in the middle; fit_cluster needs a dark silhouette (level < 0)")
+    fr = np.ascontiguousarray(np.asarray(free, np.float64).reshape(-1, 2))
+    k = len(fr)
+    if not 1 <= k <= _MAXK:
+        raise ValueError(f"free: {k} balls; fit_cluster fits 1 to {_MAXK}")
+    fx = np.zeros((0, 2)) if fixed is None else np.ascontiguousarray(np.asarray(fixed, np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    use_mask = mask is not None
+    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
+    p = np.empty(2 * k + 4)
+    stats = np.full((k, 6), np.nan)
+    ok, rms, sw = fit_cluster_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), tc, float(r_px),
+                                     float(inner_frac), float(outer_px), float(noise), fr, fx, float(bg),
+                                     float(level), p, stats)
+    if not ok:
+        return None
+    return {"xy": p[:2 * k].reshape(k, 2).copy(), "bg": float(p[2 * k]), "level": float(p[2 * k + 1]),
+            "grad": (float(p[2 * k + 2]), float(p[2 * k + 3])), "rms": float(rms), "n": float(sw),
+            "n_own": stats[:, 0].copy(), "share_own": stats[:, 1].copy(), "n_out": stats[:, 2].copy(),
+            "share_out": stats[:, 3].copy(), "excess": stats[:, 4].copy(), "rms_without": stats[:, 5].copy()}
+
+
+def uncovered_patches(dark, xy, r_px, mask=None):
+    """Labelled patches of ``dark`` (uint8 0/1) outside every disc of radius ``r_px + 0.5`` round ``xy``.
+
+    The dark pixels are eroded by one pixel first (the slivers along a detection's
+    blurred edge go).  Returns ``(n, labels, stats)`` of OpenCV's connected components.
+    """
+    import cv2
+
+    d = dark.copy()
+    if mask is not None:
+        d &= mask
+    rad = int(round((r_px + 0.5) * 16))
+    for x, y in np.rint(np.asarray(xy, float).reshape(-1, 2) * 16).astype(np.int64).tolist():
+        cv2.circle(d, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
+    d = cv2.erode(d, np.ones((3, 3), np.uint8))
+    return cv2.connectedComponentsWithStats(d, connectivity=8)
+
+
+def _disc_kernel(r_px):
+    k = int(math.ceil(r_px))
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    return ((xx * xx + yy * yy) <= r_px * r_px).astype(np.float32)
+
+
+def seed_centre(dark_roi, free_roi, r_px, kernel=None):
+    """Where in an image window a ball's disc covers most of ``free_roi`` and lies in ``dark_roi``.
+
+    Parameters
+    ----------
+    dark_roi : ndarray of uint8, shape (h, w)
+        1 where a ball's silhouette may be (dark, or outside the drum).
+    free_roi : ndarray of uint8, shape (h, w)
+        1 at the dark pixels no detection covers.
+    r_px : float
+        Ball radius [px].
+
+    Returns
+    -------
+    (x, y, covered)
+        The centre in window pixels and how many ``free_roi`` pixels its disc covers
+        (0 where no disc fits in the dark).
+    """
+    import cv2
+
+    if kernel is None:
+        kernel = _disc_kernel(r_px)
+    # the distance to the light; the window's border counts as dark (the window reaches past the patch)
+    pad = cv2.copyMakeBorder(dark_roi, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    dt = cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
+    cover = cv2.filter2D(free_roi.astype(np.float32), -1, kernel, borderType=cv2.BORDER_CONSTANT)
+    cover[dt < r_px - _SEED_SLACK] = 0.0
+    j = int(np.argmax(cover))
+    y, x = divmod(j, cover.shape[1])
+    return float(x), float(y), float(cover[y, x])
+
+
+def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim, gain_range, noise=0.0,
+                      inner_frac=0.6, outer_px=2.5, move=False, log=None):
+    """Detections with the balls of clusters (three or more overlapping silhouettes) added.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W)
+    found : ndarray, shape (n, 6)
+        The frame's detections ``x_px, y_px, bg, gain, bx, by``.
+    rms : ndarray, shape (n,)
+        Their fits' rms (scaled units).
+    template : tuple
+        The tabulated ball, a silhouette.
+    r_px, scale, mask, noise, inner_frac, outer_px
+        As for :func:`fit_cluster`.
+    rms_lim : float or None
+        Largest rms of a kept cluster fit (scaled units).
+    gain_range : (float, float)
+        Gains a kept cluster's level may have (relative to the table's).
+    move : bool
+        Also move the cluster's detections to the joint fit's centres.
+    log : list, optional
+        Appended with ``(seed_xy, result_or_None, kept)`` for each seed tried.
+
+    Returns
+    -------
+    (found, rms)
+        New arrays, the added balls appended.
+    """
+    import cv2
+
+    found = np.array(found, float)
+    rms = np.array(rms, float)
+    n0 = len(found)
+    if n0 < 8:
+        return found, rms
+    r = float(r_px)
+    rms_lim = np.inf if rms_lim is None else float(rms_lim)
+    tab, half, step = template
+    tc = float(tab[int(round(half / step)), int(round(half / step)), 0])
+    bg0 = float(np.median(found[:, 2]))
+    lv0 = float(np.median(found[:, 3])) * tc
+    thr = bg0 + 0.5 * lv0
+    if frame.dtype == np.uint8 or frame.dtype == np.uint16:
+        dark = (frame < math.ceil(thr / scale)).view(np.uint8)
+    else:
+        dark = (frame * np.float32(scale) < thr).view(np.uint8)
+    sil = dark.copy()  # where a silhouette may be: dark, or outside the drum
+    if mask is not None:
+        sil |= (mask == 0).view(np.uint8)
+    n, labels, stats, _ = uncovered_patches(dark, found[:, :2], r, mask)
+    disc = math.pi * r * r
+    kernel = _disc_kernel(r)
+    pad = int(math.ceil(2 * r + 2))
+    h, w = frame.shape
+    new_rows, new_rms = [], []
+    for lab in range(1, n):
+        x0, y0, bw, bh, area = stats[lab]
+        if area < _SEED_AREA or area > _PATCH_MAX_AREA * disc or max(bw, bh) > _PATCH_MAX_LONG * r:
+            continue
+        xa, ya = max(0, x0 - pad), max(0, y0 - pad)
+        xb, yb = min(w, x0 + bw + pad), min(h, y0 + bh + pad)
+        free_roi = (labels[ya:yb, xa:xb] == lab).view(np.uint8).copy()
+        # the patch's missing balls, greedily: each seed where a disc covers most of what is left
+        seeds = []
+        for _ in range(_PER_PATCH):
+            if int(free_roi.sum()) < _SEED_AREA:
+                break
+            sx, sy, cov = seed_centre(sil[ya:yb, xa:xb], free_roi, r, kernel)
+            if cov < _SEED_AREA:
+                break
+            seeds.append([sx + xa, sy + ya])
+            cv2.circle(free_roi, (int(round(sx * 16)), int(round(sy * 16))), int(round((r + 0.5) * 16)), 0, -1,
+                       lineType=cv2.LINE_8, shift=4)
+        if not seeds:
+            continue
+        seeds = np.array(seeds)
+        allxy = np.vstack([found[:, :2]] + ([np.array(new_rows)[:, :2]] if new_rows else []))
+        d = np.min(np.hypot(allxy[:, None, 0] - seeds[None, :, 0], allxy[:, None, 1] - seeds[None, :, 1]), axis=1)
+        fr_idx = np.nonzero(d < _FREE_RADII * r + 1.0)[0]
+        fr_idx = fr_idx[np.argsort(d[fr_idx])][:_MAX_FREE - len(seeds)]
+        hold = np.setdiff1d(np.nonzero(d < _HOLD_RADII * r + outer_px)[0], fr_idx)
+        free = np.vstack([allxy[fr_idx], seeds])
+        res = fit_cluster(frame, free, template, r_px=r, scale=scale, mask=mask, fixed=allxy[hold], bg=bg0,
+                          level=lv0, inner_frac=inner_frac, outer_px=outer_px, noise=noise)
+        kept = np.zeros(len(seeds), bool) if res is None else \
+            _accept(res, free, len(fr_idx), allxy, r, rms_lim, gain_range, tc, mask)
+        if log is not None:
+            log.append((seeds.copy(), res, kept, len(fr_idx)))
+        if not kept.any():
+            continue
+        lv = [res["bg"], res["level"] / tc, res["grad"][0], res["grad"][1]]
+        for q in np.nonzero(kept)[0]:
+            c = res["xy"][len(fr_idx) + q]
+            new_rows.append([c[0], c[1], *lv])
+            new_rms.append(res["rms"])
+        if move:
+            for q, j in enumerate(fr_idx):
+                if j < n0:
+                    found[j, :2] = res["xy"][q]
+    if new_rows:
+        found = np.vstack([found, np.array(new_rows)])
+        rms = np.concatenate([rms, np.array(new_rms)])
+    return found, rms
+
+
+def _accept(res, free, n_old, allxy, r, rms_lim, gain_range, tc, mask):
+    """Which of a cluster fit's new balls (rows ``n_old..`` of ``free``) it shows."""
+    xy = res["xy"]
+    gain = res["level"] / tc
+    k = len(xy)
+    ok = np.zeros(k - n_old, bool)
+    if not (res["rms"] < rms_lim and gain_range[0] < gain < gain_range[1]):
+        return ok
+    if np.any(np.hypot(xy[:n_old, 0] - free[:n_old, 0], xy[:n_old, 1] - free[:n_old, 1]) > 0.5 * _SHIFT * r):
+        return ok
+    for q, j in enumerate(range(n_old, k)):
+        if not res["rms"] < _BETTER * res["rms_without"][j]:
+            continue
+        if not (res["share_own"][j] >= _SHARE and res["share_out"][j] >= _OUTLINE
+                and res["n_out"][j] >= _OUTLINE_MIN and abs(res["excess"][j]) < _EXCESS):
+            continue
+        if np.hypot(*(xy[j] - free[j])) > _SHIFT * r:
+            continue
+        if mask is not None:
+            ix, iy = int(round(xy[j, 0])), int(round(xy[j, 1]))
+            if not (0 <= iy < mask.shape[0] and 0 <= ix < mask.shape[1]) or mask[iy, ix] == 0:
+                continue
+        # on no other detection (the free ones where the fit put them) nor another new ball
+        others = np.vstack([allxy, xy[:j], xy[j + 1:]])
+        if np.any(np.hypot(others[:, 0] - xy[j, 0], others[:, 1] - xy[j, 1]) < 0.5 * r):
+            continue
+        ok[q] = True
+    return ok
+
+
+__all__ = ["fit_cluster", "fit_cluster_kernel", "uncovered_patches", "seed_centre", "add_cluster_balls"]

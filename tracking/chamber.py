@@ -250,12 +250,16 @@ class ChamberTracker:
         detection covers seed further balls, fitted jointly with the
         detections they overlap as the union of their discs
         (:mod:`tracking.chamber_cluster`: heaps of three or more balls).
+    blades : bool
+        Fast path, silhouettes only: a tracked ball's fit that fails only
+        because a blade lies behind part of its band is kept where its middle
+        is as dark as a ball's (:mod:`tracking.chamber_blade`).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
                  subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
-                 clusters=True):
+                 clusters=True, blades=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -299,6 +303,7 @@ class ChamberTracker:
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
         self.clusters = bool(clusters)
         self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
+        self.blades = bool(blades)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -590,6 +595,14 @@ class ChamberTracker:
             young = motion[3][inside]
             out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
+            if self._pairs and self.blades:
+                # silhouettes: a tracked ball in front of a blade (its band half on the blade)
+                from .chamber_blade import on_blade
+
+                good |= on_blade(out, starts, centre_level=self._centre_level, background=float(self._cold[0]),
+                                 rms_lim=self.fast_rms_lim, band_pix=self._band_pix, r_px=r,
+                                 gain_max=_GAIN_RANGE[1], noise=self.noise) \
+                    & ~motion[3][inside]
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
                 good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
@@ -646,6 +659,8 @@ class ChamberTracker:
             from .chamber_silhouette import silhouette_look
 
             self._pairs = bool(self.pairs) and silhouette_look(self.template, self.r)
+            tab, half, step = self.template
+            self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:
             # silhouettes: overlapping pairs fitted as the union of two discs
             from .chamber_silhouette import split_pairs

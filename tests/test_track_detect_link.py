@@ -60,6 +60,24 @@ def test_drum_rim_found():
     assert drum_mask((h, w), drum)[150, 150] == 1 and drum_mask((h, w), drum)[5, 5] == 0
 
 
+def test_drum_found_with_half_its_rim_in_shadow(rng):
+    """Front-lit: a blade in front and its shadow darken a wedge holding more than half of the rim."""
+    import cv2
+
+    h = w = 400
+    img = np.full((h, w), 10, np.uint8)
+    cv2.circle(img, (16 * 201, 16 * 198), 16 * 180, 150, -1, cv2.LINE_AA, shift=4)
+    cv2.circle(img, (201, 198), 30, 20, -1)  # hub
+    # the dark wedge: from the hub out past the rim, over 190 degrees
+    a = np.linspace(np.radians(-60), np.radians(130), 60)
+    poly = np.vstack([[201, 198], np.column_stack([201 + 260 * np.cos(a), 198 + 260 * np.sin(a)])])
+    cv2.fillPoly(img, [np.round(poly).astype(np.int32)], 25)
+    img = np.clip(img + rng.normal(0, 3, img.shape), 0, 255).astype(np.uint8)
+    drum = find_drum(img)
+    assert drum is not None
+    assert abs(drum[0] - 201) < 0.7 and abs(drum[1] - 198) < 0.7 and abs(drum[2] - 180) < 0.7
+
+
 def _naive_assign(pred, det, gate):
     """Best matching by brute force: most pairs first, then least total squared distance."""
     m, n = len(pred), len(det)

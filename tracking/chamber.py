@@ -111,8 +111,10 @@ def _kasa(pts):
 #: Refits of the drum's outline on the points not inside the last circle.
 _DRUM_ROUNDS = 8
 #: The drum is taken only if undented rim is seen in at least this fraction of
-#: ``_DRUM_SECTORS`` equal sectors round the centre.
-_DRUM_MIN_RIM = 0.5
+#: ``_DRUM_SECTORS`` equal sectors round the centre (a third: a blade in front and its
+#: shadow can darken half of the rim in a front-lit view; a third of the rim's arc, round
+#: to a pixel, still fixes the circle to a fraction of a pixel).
+_DRUM_MIN_RIM = 1.0 / 3.0
 _DRUM_SECTORS = 72
 
 

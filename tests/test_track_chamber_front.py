@@ -71,6 +71,27 @@ def test_highlight_balls_in_a_heap_skip_claims_shadows_and_wall_spots():
     assert sorted(d.argmin(axis=1).tolist()) == [0, 1, 2]
 
 
+def test_highlight_balls_take_a_lighter_ball_on_the_wall_but_no_lighter_patch():
+    """A ball lighter than the clip's first balls (the wall mirrored in it) is still darker than the
+    wall round it; a grey patch as light as that ball, on a patch of its own grey, is no ball."""
+    lit = np.array([50.3, 49.2])
+    img = _render((150, 150), [lit, (110.0, 110.0)], rims=False)
+    yy, xx = np.mgrid[0:150, 0:150]
+    d = np.hypot(xx - lit[0], yy - lit[1])
+    img = np.where((d < R - 1.0) & (img < 0.8), img + 0.15, img).astype(np.float32)  # ring ~0.29 > ring_max
+    # a blade-like grey patch with a bright speck on it, as grey as the lighter ball all round
+    grey = (np.abs(xx - 110.0) < 30) & (np.abs(yy - 40.0) < 25)
+    img = np.where(grey, 0.3 + 0.05 * np.sqrt(np.clip(1 - (np.hypot(xx - 110, yy - 40) / R) ** 2, 0, 1)), img)
+    img = np.where(np.hypot(xx - 110.0 - HL[0], yy - 40.0 - HL[1]) < 1.8, 0.9, img).astype(np.float32)
+    got = highlight_balls(img, _u8(img), np.array([[110.0, 110.0]]), R, HL, LEVELS, scale=1.0, min_signature=0.3)
+    assert len(got) == 1
+    assert np.hypot(*(got[0] - lit)) < 0.5
+    # both highlights pass the signature test: a rule blind to the level round them takes both
+    blind = dict(LEVELS, ring_max=1.0)
+    assert len(highlight_balls(img, _u8(img), np.array([[110.0, 110.0]]), R, HL, blind, scale=1.0,
+                               min_signature=0.3)) == 2
+
+
 def test_ring_level_quantile_sees_the_wall_on_one_side():
     # a spot on a ball's limb: its ring is half ball, half wall; the ball's own highlight is dark all round
     img = _render((100, 100), [(50.0, 50.0)], rims=False)

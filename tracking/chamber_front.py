@@ -13,7 +13,9 @@ if
 
 * it is as bright against its ring as the clip's clear balls' highlights are
   (``min_signature``), and the ring round it is as dark as their rings are
-  (not a bright spot on the wall, a blade or the hub), and
+  (not a bright spot on the wall, a blade or the hub) or, on a ball lighter
+  than those (the wall mirrored in it), at most half way from their median
+  ring to the level just outside the ball, and
 * the centre is not one of a ball already found.
 
 The centre is then refined by the band fit where that succeeds and agrees
@@ -344,7 +346,7 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         median: what :func:`highlight_peaks` needs), ``ring_max`` (scaled:
         the largest ring level of a ball: the balls' median plus six of their
         median absolute deviations, at most a quarter of the way to the
-        wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
+        wall), ``ring_med`` (scaled: the balls' median ring level), ``hl_off`` (the given one until :func:`offsets_from` sets it
         from the outlines of isolated balls), ``fit_off`` (0) and ``w_hl``
         (0: the fit's centre alone); None with fewer than 8 balls.
     """
@@ -366,7 +368,7 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     mad = 1.4826 * float(np.median(np.abs(ring - med)))
     ring_max = med + max(6.0 * mad, 0.0)
     ring_max = min(ring_max, med + 0.25 * (wall - med)) if wall > med else ring_max
-    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max,
+    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max, "ring_med": med,
             "hl_off": np.asarray(hl_off, float).copy(), "fit_off": np.zeros(2), "w_hl": 0.0, "n_outline": 0}
 
 
@@ -473,10 +475,26 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     z = highlight_signature(frame, c, r_px, scale=scale)
     ring = ring_level(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= min_signature) & (ring <= levels["ring_max"])
+    lighter = (z >= min_signature) & ~ok
+    if lighter.any():
+        # a ball lighter than the clip's first balls (the wall mirrored in it) is still darker
+        # than the wall round it; a bright spot on the wall or a blade has that round it
+        ring_med = levels.get("ring_med", levels["ring_max"])
+        out = ring_level(frame, c[lighter], r_px, scale=scale, inner_frac=1.0 + _OUT_IN_PX / r_px,
+                         ring_frac=1.0 + _OUT_OUT_PX / r_px, q=0.5)
+        ok[lighter] = ring[lighter] <= ring_med + _LIGHTER * (out - ring_med)
     c, z = np.ascontiguousarray(c[ok]), z[ok]
     keep = np.empty(len(c), np.bool_)
     _greedy_kernel(c, np.argsort(-z), lim2, keep)
     return c[keep]
+
+
+#: A ball's ring may be lighter than ``ring_max`` where it is at most this fraction of the way
+#: from the clip's median ring to the level just outside the ball (``_OUT_IN_PX .. _OUT_OUT_PX``
+#: beyond its radius).
+_LIGHTER = 0.5
+_OUT_IN_PX = 2.0
+_OUT_OUT_PX = 5.0
 
 
 #: The highlight's centroid is sought within this many radii of its peak.

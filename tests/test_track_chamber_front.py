@@ -202,3 +202,37 @@ def test_linker_motion_state_matches_the_tracks(rng):
             assert np.allclose(pred, want)
             assert np.array_equal(gaps, [f + 1 - t.frames[-1] for t in lk.active])
             assert np.array_equal(young, [len(t.frames) < 2 for t in lk.active])
+
+
+def test_front_centres_take_no_gap_of_wall_between_dark_discs_for_a_highlight():
+    """Four dark discs round a small gap of lit wall (a bright spot on a dark ring, as bright as the
+    wall): no band fit passes there, and it is no ball; a ball whose band fit fails is kept."""
+    from tracking.chamber_front import front_centres
+
+    g = 0.82 * R
+    balls = [(40.0 - g, 40.0 - g), (40.0 + g, 40.0 + g), (110.3, 60.2)]
+    shadows = [(40.0 + g, 40.0 - g), (40.0 - g, 40.0 + g)]
+    img = _render((120, 150), balls, shadows=shadows, rims=False)
+    gap = np.array([40.0, 40.0]) - HL
+    levels = dict(LEVELS, ring_med=BALL + 0.04, spot_min=WALL + 0.05 * (0.9 - WALL),
+                  inner_max=BALL + 0.04 + 0.25 * (WALL - BALL - 0.04))
+    claims = np.array(balls[:2])
+
+    def fail(starts, others):  # no band fit passes anywhere
+        from tracking.chamber_fit import N_FAST
+
+        return np.full((len(starts), N_FAST), np.nan)
+
+    def no(rows):
+        return np.zeros(len(rows), bool)
+
+    # the gap passes the highlight tests on its own ...
+    blind = {k: v for k, v in levels.items() if k not in ("spot_min", "inner_max")}
+    xy0, _, _ = front_centres(img, _u8(img), claims, R, HL, blind, scale=1.0, min_signature=0.2, mask=None,
+                              fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
+    assert np.hypot(xy0[:, 0] - gap[0], xy0[:, 1] - gap[1]).min() < 3.0
+    # ... but is turned down by its brightness and the lit wall round it; the lone ball is kept
+    xy, lev, rms = front_centres(img, _u8(img), claims, R, HL, levels, scale=1.0, min_signature=0.2, mask=None,
+                                 fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
+    assert len(xy) == 1 and len(lev) == 1 and np.isnan(rms).all()
+    assert np.hypot(*(xy[0] - balls[2])) < 0.5

@@ -15,7 +15,10 @@ if
   (``min_signature``), and the ring round it is as dark as their rings are
   (not a bright spot on the wall, a blade or the hub) or, on a ball lighter
   than those (the wall mirrored in it), at most half way from their median
-  ring to the level just outside the ball, and
+  ring to the level just outside the ball, and, where no band fit passes,
+  its brightest sample above the wall's level and the ball's surface round it
+  dark (a gap of lit wall between dark balls and shadows is a bright spot on
+  a dark ring too), and
 * the centre is not one of a ball already found.
 
 The centre is then refined by the band fit where that succeeds and agrees
@@ -346,7 +349,11 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         median: what :func:`highlight_peaks` needs), ``ring_max`` (scaled:
         the largest ring level of a ball: the balls' median plus six of their
         median absolute deviations, at most a quarter of the way to the
-        wall), ``ring_med`` (scaled: the balls' median ring level), ``hl_off`` (the given one until :func:`offsets_from` sets it
+        wall), ``ring_med`` (scaled: the balls' median ring level), ``spot_min``
+        (scaled: ``_SPOT_SHARE`` of the way from the wall to the balls' median
+        highlight's brightest sample; None if that is not above the wall),
+        ``inner_max`` (scaled: ``_INNER_SHARE`` of the way from ``ring_med`` to
+        the wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
         from the outlines of isolated balls), ``fit_off`` (0) and ``w_hl``
         (0: the fit's centre alone); None with fewer than 8 balls.
     """
@@ -360,6 +367,8 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         xi, yi = int(round(x)), int(round(y))
         if 2 <= xi < w - 2 and 2 <= yi < h - 2:
             lev.append(float(th[yi - 2:yi + 3, xi - 2:xi + 3].max()))
+    spot = spot_level(frame, xy + np.asarray(hl_off, float), scale=scale)
+    spot = spot[np.isfinite(spot)]
     ring = ring_level(frame, xy, r_px, scale=scale, q=_RING_Q)
     ring = ring[np.isfinite(ring)]
     if len(lev) < 8 or len(ring) < 8:
@@ -368,7 +377,11 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     mad = 1.4826 * float(np.median(np.abs(ring - med)))
     ring_max = med + max(6.0 * mad, 0.0)
     ring_max = min(ring_max, med + 0.25 * (wall - med)) if wall > med else ring_max
-    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max, "ring_med": med,
+    spot_med = float(np.median(spot)) if len(spot) >= 8 else None
+    spot_min = wall + _SPOT_SHARE * (spot_med - wall) if spot_med is not None and spot_med > wall else None
+    inner_max = med + _INNER_SHARE * (wall - med) if wall > med else None
+    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max, "ring_med": med, "spot_min": spot_min,
+            "inner_max": inner_max,
             "hl_off": np.asarray(hl_off, float).copy(), "fit_off": np.zeros(2), "w_hl": 0.0, "n_outline": 0}
 
 
@@ -439,6 +452,30 @@ def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.nd
     dd2 = float(np.median(np.hypot(*(d_all - (out["hl_off"] - out["fit_off"])).T))) ** 2
     out["w_hl"] = max(dd2 - sh2, 0.0) / max(dd2, 1e-12)
     out["n_outline"] = len(d_hl)
+    return out
+
+
+#: A ball shown by its highlight alone (no band fit passes) needs its highlight's brightest sample
+#: at least this share of the way from the wall's level to the clip's balls' (median) ...
+_SPOT_SHARE = 0.05
+#: ... and the brightest of its ring from ``_INNER_PX`` out to the highlight ring's inner edge at
+#: most this share of the way from the balls' median ring to the wall (a ball's own surface, where
+#: a gap of wall has dark balls and lit wall).
+_INNER_SHARE = 0.25
+_INNER_PX = 3.0
+
+
+def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
+    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    h, w = frame.shape
+    out = np.full(len(xy), np.nan)
+    for k, (x, y) in enumerate(xy.tolist()):
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        xi, yi = int(round(x)), int(round(y))
+        if reach_px <= xi < w - reach_px and reach_px <= yi < h - reach_px:
+            out[k] = float(frame[yi - reach_px:yi + reach_px + 1, xi - reach_px:xi + reach_px + 1].max()) * scale
     return out
 
 
@@ -543,7 +580,17 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     ok &= np.hypot(*(hc - out[:, :2] - np.asarray(hl_off, float)).T) <= agree_px
     xy = np.where(ok[:, None], out[:, :2], c)
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
-    return xy, lev, np.where(ok, out[:, COL["rms"]], np.nan)
+    keep = np.ones(len(c), bool)
+    if levels.get("spot_min") is not None and not ok.all():
+        # a ball shown by its highlight alone: the highlight mirrors the light, brighter than the
+        # wall (a gap of lit wall between dark balls and shadows is a bright spot on a dark ring
+        # too, but only as bright as the wall, and no band fit passes there)
+        idx = np.nonzero(~ok)[0]
+        keep[idx] = spot_level(frame, c[idx] + np.asarray(levels["hl_off"], float), scale=scale) >= levels["spot_min"]
+        if levels.get("inner_max") is not None:
+            inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
+            keep[idx] &= inner <= levels["inner_max"]
+    return xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep]
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,

@@ -587,8 +587,9 @@ _BLOB_AREA = (0.3, 2.6)
 _BLOB_LONG = 4.5
 #: The patches are found on a copy of the frame reduced by this factor.
 _PATCH_DOWN = 2
-#: A dark patch beside a ball has at least this many pixels (of the frame).
-_CRESCENT_PX = 20
+#: A dark patch beside a ball has at least this many pixels (of the frame; 10: the thin crescent
+#: of a ball 3-5 px behind a detection, as in the heaps at the drum wall).
+_CRESCENT_PX = 10
 #: Lost tracks are tried as the second ball of a pair.
 _LOST = True
 

@@ -46,6 +46,8 @@ from .linsolve import eliminate
 _SEED_AREA = 40
 #: A seed's disc lies in the dark: its centre at least ``r - _SEED_SLACK`` [px] from the light.
 _SEED_SLACK = 2.0
+#: The patches are found on a copy of the frame reduced by this factor.
+_PATCH_DOWN = 2
 #: Patches larger than this many discs, or longer than this many radii, are blades or the hub.
 _PATCH_MAX_AREA = 2.6
 _PATCH_MAX_LONG = 4.5
@@ -459,22 +461,46 @@ def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None
             "share_out": stats[:, 3].copy(), "excess": stats[:, 4].copy(), "rms_without": stats[:, 5].copy()}
 
 
-def uncovered_patches(dark, xy, r_px, mask=None):
-    """Labelled patches of ``dark`` (uint8 0/1) outside every disc of radius ``r_px + 0.5`` round ``xy``.
+def _dark(img, thr, scale):
+    """uint8 0/1: samples darker than ``thr`` (scaled units)."""
+    if img.dtype == np.uint8 or img.dtype == np.uint16:
+        return (img < math.ceil(thr / scale)).view(np.uint8)
+    return (img * np.float32(scale) < thr).view(np.uint8)
 
-    The dark pixels are eroded by one pixel first (the slivers along a detection's
-    blurred edge go).  Returns ``(n, labels, stats)`` of OpenCV's connected components.
+
+def _paint(img, xy, r_px, f=1, x0=0, y0=0):
+    """Zero the discs of radius ``r_px + 0.5`` round ``xy`` [frame px] in ``img`` (a copy reduced by
+    ``f``, or a window from ``(x0, y0)``)."""
+    import cv2
+
+    rad = int(round((r_px + 0.5) / f * 16))
+    pts = (np.asarray(xy, float).reshape(-1, 2) - (x0, y0) + 0.5) / f - 0.5
+    for x, y in np.rint(pts * 16).astype(np.int64).tolist():
+        cv2.circle(img, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
+
+
+def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None):
+    """Patches of dark samples (below ``thr``) outside every disc of radius ``r_px + 0.5`` round ``xy``.
+
+    Found on a copy of the frame reduced by ``_PATCH_DOWN`` (a quarter of the
+    pixels to label).  Returns ``(n, labels, stats)`` of OpenCV's connected
+    components, ``labels`` on the reduced copy, ``stats`` (left, top, width,
+    height, area) in frame pixels.
     """
     import cv2
 
-    d = dark.copy()
+    f = _PATCH_DOWN
+    size = (frame.shape[1] // f, frame.shape[0] // f)
+    img = cv2.resize(frame, size, interpolation=cv2.INTER_AREA) if f > 1 else frame
+    dark = _dark(img, thr, scale)
     if mask is not None:
-        d &= mask
-    rad = int(round((r_px + 0.5) * 16))
-    for x, y in np.rint(np.asarray(xy, float).reshape(-1, 2) * 16).astype(np.int64).tolist():
-        cv2.circle(d, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
-    d = cv2.erode(d, np.ones((3, 3), np.uint8))
-    return cv2.connectedComponentsWithStats(d, connectivity=8)
+        dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
+    _paint(dark, xy, r_px, f)
+    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(dark, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    stats = stats.copy()
+    stats[:, :4] *= f
+    stats[:, 4] *= f * f
+    return n, labels, stats
 
 
 def _disc_kernel(r_px):
@@ -558,18 +584,13 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     bg0 = float(np.median(found[:, 2]))
     lv0 = float(np.median(found[:, 3])) * tc
     thr = bg0 + 0.5 * lv0
-    if frame.dtype == np.uint8 or frame.dtype == np.uint16:
-        dark = (frame < math.ceil(thr / scale)).view(np.uint8)
-    else:
-        dark = (frame * np.float32(scale) < thr).view(np.uint8)
-    sil = dark.copy()  # where a silhouette may be: dark, or outside the drum
-    if mask is not None:
-        sil |= (mask == 0).view(np.uint8)
-    n, labels, stats, _ = uncovered_patches(dark, found[:, :2], r, mask)
+    n, labels, stats = uncovered_patches(frame, thr, found[:, :2], r, scale=scale, mask=mask)
     disc = math.pi * r * r
     kernel = _disc_kernel(r)
     pad = int(math.ceil(2 * r + 2))
     h, w = frame.shape
+    f = _PATCH_DOWN
+    grow = np.ones((3, 3), np.uint8)
     new_rows, new_rms = [], []
     for lab in range(1, n):
         x0, y0, bw, bh, area = stats[lab]
@@ -577,13 +598,30 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
             continue
         xa, ya = max(0, x0 - pad), max(0, y0 - pad)
         xb, yb = min(w, x0 + bw + pad), min(h, y0 + bh + pad)
-        free_roi = (labels[ya:yb, xa:xb] == lab).view(np.uint8).copy()
+        # the window at full size: where a silhouette may be (dark, or outside the drum), and the
+        # dark pixels no detection covers (eroded: the slivers along a blurred edge go), in this patch
+        dark_roi = _dark(frame[ya:yb, xa:xb], thr, scale).copy()
+        sil_roi = dark_roi.copy()
+        if mask is not None:
+            m_roi = mask[ya:yb, xa:xb]
+            dark_roi &= m_roi
+            sil_roi |= (m_roi == 0).view(np.uint8)
+        allxy = np.vstack([found[:, :2]] + ([np.array(new_rows)[:, :2]] if new_rows else []))
+        near = (allxy[:, 0] > xa - r - 2) & (allxy[:, 0] < xb + r + 2) & (allxy[:, 1] > ya - r - 2) \
+            & (allxy[:, 1] < yb + r + 2)
+        _paint(dark_roi, allxy[near], r, 1, xa, ya)
+        free_roi = cv2.erode(dark_roi, grow)
+        blk = (labels[ya // f:(yb - 1) // f + 1, xa // f:(xb - 1) // f + 1] == lab).view(np.uint8)
+        up = np.repeat(np.repeat(blk, f, axis=0), f, axis=1)[ya - (ya // f) * f:, xa - (xa // f) * f:]
+        patch = np.zeros_like(free_roi)  # (the reduced copy may miss the frame's last odd row or column)
+        patch[:up.shape[0], :up.shape[1]] = up[:yb - ya, :xb - xa]
+        free_roi &= cv2.dilate(patch, grow)
         # the patch's missing balls, greedily: each seed where a disc covers most of what is left
         seeds = []
         for _ in range(_PER_PATCH):
             if int(free_roi.sum()) < _SEED_AREA:
                 break
-            sx, sy, cov = seed_centre(sil[ya:yb, xa:xb], free_roi, r, kernel)
+            sx, sy, cov = seed_centre(sil_roi, free_roi, r, kernel)
             if cov < _SEED_AREA:
                 break
             seeds.append([sx + xa, sy + ya])
@@ -592,7 +630,6 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         if not seeds:
             continue
         seeds = np.array(seeds)
-        allxy = np.vstack([found[:, :2]] + ([np.array(new_rows)[:, :2]] if new_rows else []))
         d = np.min(np.hypot(allxy[:, None, 0] - seeds[None, :, 0], allxy[:, None, 1] - seeds[None, :, 1]), axis=1)
         fr_idx = np.nonzero(d < _FREE_RADII * r + 1.0)[0]
         fr_idx = fr_idx[np.argsort(d[fr_idx])][:_MAX_FREE - len(seeds)]

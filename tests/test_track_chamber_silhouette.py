@@ -149,3 +149,14 @@ def test_tracker_follows_an_overlapping_pair_in_a_backlit_clip(rng):
         assert tr._pairs is pairs
     assert found[True][0] >= 7
     assert found[False][0] <= 2
+
+
+def test_second_outline_a_lost_tracks_ball_may_have_its_outline_hidden():
+    from tracking.chamber_silhouette import second_outline_ok
+
+    share = np.array([np.nan, 0.2, 0.6, 1.0, 0.7, 0.5])
+    n = np.array([0, 4, 4, 4, 12, 30])
+    # a lost track's ball: no outline pixels, or a few mostly explained, will do; a few mostly not will not
+    assert second_outline_ok(share, n, np.ones(6, bool)).tolist() == [True, False, True, True, True, True]
+    # a new ball needs enough outline pixels, most of them explained
+    assert second_outline_ok(share, n, np.zeros(6, bool)).tolist() == [False, False, False, False, True, False]

@@ -684,11 +684,30 @@ _SHARE = 0.8
 #: light; at least ``_OUTLINE_MIN`` of them for the second ball).
 _OUTLINE = 0.6
 _OUTLINE_MIN = 10
+#: ... a lost track's second ball needs no outline pixels, and of those it has this share
+#: (:func:`second_outline_ok`)
+_OUTLINE_LOST = 0.5
 #: ... and where each ball's own band is, its mean residual is less than this fraction of the
 #: ball's level (a disc laid on a blade, lighter than a ball, has it well above).
 _EXCESS = 0.05
 #: Reach of a pair's start [radii]: A may move this far from its start, B twice as far.
 _PAIR_SHIFT = 0.6
+
+
+def second_outline_ok(share, n, lost):
+    """Whether a pair's second ball shows enough outline against the light.
+
+    ``share`` and ``n``: the explained share and count of its outline pixels
+    (arrays); ``lost``: the second ball is a lost track's.  A ball needs
+    ``_OUTLINE_MIN`` outline pixels, ``_OUTLINE`` of them explained; a lost
+    track's ball was seen, and where its outline is hidden (the drum wall,
+    neighbours all round) its own band, which the pair needs anyway, is enough:
+    of the outline pixels it has (if any), ``_OUTLINE_LOST`` must be explained.
+    """
+    share = np.asarray(share, float)
+    n = np.asarray(n, float)
+    with np.errstate(invalid="ignore"):
+        return ((share >= _OUTLINE) & (n >= _OUTLINE_MIN)) | (np.asarray(lost, bool) & ~(share < _OUTLINE_LOST))
 
 
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
@@ -798,7 +817,7 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
             & (np.abs(res[:, 21]) < _EXCESS)
         # ... the second ball's too (a disc laid inside a dark cluster of other balls explains
         # its middle but not an outline: there is none): both balls are the pair fit's
-        keep = a_ok & (res[:, 15] >= _SHARE) & (res[:, 20] >= _OUTLINE) & (res[:, 19] >= _OUTLINE_MIN) \
+        keep = a_ok & (res[:, 15] >= _SHARE) & second_outline_ok(res[:, 20], res[:, 19], kind == 1) \
             & (np.abs(res[:, 22]) < _EXCESS)
     if mask is not None:
         for c in (0, 2):
@@ -869,4 +888,5 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     return np.vstack(rows), np.concatenate(rr)
 
 
-__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "PAIR_COLUMNS"]
+__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "second_outline_ok",
+           "PAIR_COLUMNS"]

@@ -172,6 +172,7 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
     gx = np.empty(_MAXK)
     gy = np.empty(_MAXK)
     jac = np.empty(2 * _MAXK + 4)
+    act = np.empty(2 * _MAXK + 4, np.int64)
     ss = 0.0
     for t in range(n):
         xt = xs[t]
@@ -195,27 +196,39 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
         res[t] = r
         wq = wt[t]
         ss += wq * r * r
-        if not want:
+        if not want or wq == 0.0:
             continue
+        # the parameters this pixel depends on: the centres of the balls whose table reaches it
+        # (most pixels see two or three of the cluster's balls), and the four levels
+        m = 0
         for j in range(k):
+            if gx[j] == 0.0 and gy[j] == 0.0:
+                continue
             # the light the others let through at this pixel: prod over the rest
             rest = hold[t]
             for q in range(k):
                 if q != j:
                     rest *= 1.0 - u[q]
-            jac[2 * j] = -g * rest * gx[j]
-            jac[2 * j + 1] = -g * rest * gy[j]
-        jac[2 * k] = 1.0
-        jac[2 * k + 1] = s
-        jac[2 * k + 2] = ux
-        jac[2 * k + 3] = uy
-        for i in range(npar):
-            wi = wq * jac[i]
-            if wi == 0.0:
-                continue
+            act[m] = 2 * j
+            jac[m] = -g * rest * gx[j]
+            act[m + 1] = 2 * j + 1
+            jac[m + 1] = -g * rest * gy[j]
+            m += 2
+        act[m] = 2 * k
+        jac[m] = 1.0
+        act[m + 1] = 2 * k + 1
+        jac[m + 1] = s
+        act[m + 2] = 2 * k + 2
+        jac[m + 2] = ux
+        act[m + 3] = 2 * k + 3
+        jac[m + 3] = uy
+        m += 4
+        for ii in range(m):
+            i = act[ii]
+            wi = wq * jac[ii]
             b[i] += wi * r
-            for j in range(i, npar):
-                a[i, j] += wi * jac[j]
+            for jj in range(ii, m):
+                a[i, act[jj]] += wi * jac[jj]
     if want:
         for i in range(npar):
             for j in range(i):
@@ -280,13 +293,14 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
 
 @njit(cache=True)
 def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_frac, outer, noise,
-                       free, fixed, bg, level, p, stats):
+                       free, fixed, bg, level, p, stats, first=0):
     """Fit ``free`` (k, 2) centres jointly with ``fixed`` (m, 2) held; see :func:`fit_cluster`.
 
     ``p`` (2k + 4) receives the parameters (centres, b, G, bx, by); ``stats``
-    (k, 6): per free ball own pixels, their explained share, outline pixels,
-    their explained share, mean residual in the own band over |G|, and the
-    rms of the same fit without that ball (held parameters).  Returns
+    (k, 6): per free ball from ``first`` on (the rows before are left as they
+    are) own pixels, their explained share, outline pixels, their explained
+    share, mean residual in the own band over |G|, and the rms of the same fit
+    without that ball (held parameters).  Returns
     ``(ok, rms, n_weighted)``.
     """
     k = free.shape[0]
@@ -356,7 +370,7 @@ def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner
     dummy_a = np.empty((1, 1))
     dummy_b = np.empty(1)
     rt = np.empty(n)
-    for j in range(k):
+    for j in range(first, k):
         cx = p[2 * j]
         cy = p[2 * j + 1]
         n_own = 0
@@ -402,7 +416,7 @@ def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner
 
 
 def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None, bg=0.0, level=-1.0,
-                inner_frac=0.6, outer_px=2.5, noise=0.0):
+                inner_frac=0.6, outer_px=2.5, noise=0.0, first=0):
     """Fit ``free`` balls jointly as the union of their silhouettes, ``fixed`` ones held.
 
     Parameters
@@ -427,6 +441,8 @@ def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None
         ``r_px + outer_px`` from every free centre, are left out.
     noise : float
         Noise of the samples (scaled units); > 0: Tukey-weighted refits where residuals stand out.
+    first : int
+        The per-ball figures are computed for balls ``first..`` only (NaN before).
 
     Returns
     -------
@@ -452,7 +468,7 @@ def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None
     stats = np.full((k, 6), np.nan)
     ok, rms, sw = fit_cluster_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), tc, float(r_px),
                                      float(inner_frac), float(outer_px), float(noise), fr, fx, float(bg),
-                                     float(level), p, stats)
+                                     float(level), p, stats, int(first))
     if not ok:
         return None
     return {"xy": p[:2 * k].reshape(k, 2).copy(), "bg": float(p[2 * k]), "level": float(p[2 * k + 1]),
@@ -636,7 +652,7 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         hold = np.setdiff1d(np.nonzero(d < _HOLD_RADII * r + outer_px)[0], fr_idx)
         free = np.vstack([allxy[fr_idx], seeds])
         res = fit_cluster(frame, free, template, r_px=r, scale=scale, mask=mask, fixed=allxy[hold], bg=bg0,
-                          level=lv0, inner_frac=inner_frac, outer_px=outer_px, noise=noise)
+                          level=lv0, inner_frac=inner_frac, outer_px=outer_px, noise=noise, first=len(fr_idx))
         kept = np.zeros(len(seeds), bool) if res is None else \
             _accept(res, free, len(fr_idx), allxy, r, rms_lim, gain_range, tc, mask)
         if log is not None:

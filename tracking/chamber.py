@@ -29,7 +29,9 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    :class:`tracking.link.Linker` (optimal assignment with gating, gaps
    bridged for a few frames); before linking, where the balls are
    silhouettes (backlit), overlapping pairs are fitted as the union of two
-   discs (:mod:`tracking.chamber_silhouette`).
+   discs (:mod:`tracking.chamber_silhouette`), and the balls of heaps of three
+   or more that no detection covers are added by fitting each heap as the
+   union of its discs (:mod:`tracking.chamber_cluster`).
 
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured
@@ -109,8 +111,10 @@ def _kasa(pts):
 #: Refits of the drum's outline on the points not inside the last circle.
 _DRUM_ROUNDS = 8
 #: The drum is taken only if undented rim is seen in at least this fraction of
-#: ``_DRUM_SECTORS`` equal sectors round the centre.
-_DRUM_MIN_RIM = 0.5
+#: ``_DRUM_SECTORS`` equal sectors round the centre (a third: a blade in front and its
+#: shadow can darken half of the rim in a front-lit view; a third of the rim's arc, round
+#: to a pixel, still fixes the circle to a fraction of a pixel).
+_DRUM_MIN_RIM = 1.0 / 3.0
 _DRUM_SECTORS = 72
 
 
@@ -243,11 +247,21 @@ class ChamberTracker:
     pairs : bool
         Fast path, silhouettes (backlit balls) only: overlapping pairs are
         fitted as the union of two discs (:mod:`tracking.chamber_silhouette`).
+    clusters : bool
+        Fast path, silhouettes only, after the pairs: the dark patches no
+        detection covers seed further balls, fitted jointly with the
+        detections they overlap as the union of their discs
+        (:mod:`tracking.chamber_cluster`: heaps of three or more balls).
+    blades : bool
+        Fast path, silhouettes only: a tracked ball's fit that fails only
+        because a blade lies behind part of its band is kept where its middle
+        is as dark as a ball's (:mod:`tracking.chamber_blade`).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True):
+                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
+                 clusters=True, blades=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -289,6 +303,9 @@ class ChamberTracker:
         self.pairs = bool(pairs)
         self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
+        self.clusters = bool(clusters)
+        self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
+        self.blades = bool(blades)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -580,6 +597,14 @@ class ChamberTracker:
             young = motion[3][inside]
             out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
+            if self._pairs and self.blades:
+                # silhouettes: a tracked ball in front of a blade (its band half on the blade)
+                from .chamber_blade import on_blade
+
+                good |= on_blade(out, starts, centre_level=self._centre_level, background=float(self._cold[0]),
+                                 rms_lim=self.fast_rms_lim, band_pix=self._band_pix, r_px=r,
+                                 gain_max=_GAIN_RANGE[1], noise=self.noise) \
+                    & ~motion[3][inside]
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
                 good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
@@ -636,14 +661,24 @@ class ChamberTracker:
             from .chamber_silhouette import silhouette_look
 
             self._pairs = bool(self.pairs) and silhouette_look(self.template, self.r)
+            tab, half, step = self.template
+            self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:
             # silhouettes: overlapping pairs fitted as the union of two discs
             from .chamber_silhouette import split_pairs
 
-            found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
-                                   r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
-                                   gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
-                                   outer_px=self._outer, log=self.pair_log)
+            found, rms_p = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)),
+                                       self.template, r_px=self.r, scale=self.scale, mask=self.mask,
+                                       rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE, noise=self.noise,
+                                       inner_frac=self.inner_frac, outer_px=self._outer, log=self.pair_log)
+            if self.clusters:
+                # clusters of three or more overlapping silhouettes: the balls the pairs leave out
+                from .chamber_cluster import add_cluster_balls
+
+                found, _ = add_cluster_balls(frame, found, rms_p, self.template, r_px=self.r, scale=self.scale,
+                                             mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
+                                             noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
+                                             log=self.cluster_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):

@@ -116,3 +116,26 @@ def test_bad_arguments():
         highlight_signature(img, np.zeros((1, 2)), 5.0, inner_frac=0.8, ring_frac=0.5)
     with pytest.raises(ValueError, match="n_sectors"):
         learn_profile(img, np.full((1, 2), 20.0), 5.0, n_sectors=4)
+
+
+def test_bin_medians_match_a_sort_by_bin_and_value():
+    """The profile's per-bin medians (a counting sort by bin) equal those of sorting all samples."""
+    from tracking.chamber_learn import _bin_medians
+
+    rng = np.random.default_rng(3)
+    n_sec, nb = 16, 40
+    for n in (0, 7, 5000):
+        sec = rng.integers(0, n_sec, n)
+        dbin = rng.integers(0, nb + 5, n)  # beyond the last bin: counted in the last
+        v = rng.integers(0, 256, n) / 255.0
+        key = sec * nb + np.minimum(dbin, nb - 1)
+        prof = np.full(n_sec * nb, np.nan)
+        cnt = np.zeros(n_sec * nb, np.int64)
+        _bin_medians(sec, dbin, v, nb, prof, cnt)
+        assert np.array_equal(cnt, np.bincount(key, minlength=n_sec * nb))
+        for k in range(n_sec * nb):
+            s = v[key == k]
+            if len(s) >= 3:
+                assert prof[k] == np.median(s)
+            else:
+                assert np.isnan(prof[k])

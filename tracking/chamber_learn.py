@@ -48,29 +48,41 @@ def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others):
     n = _samples(frame, float(scale), xy, float(reach), float(r + 1.0), cnt, int(n_sec), float(bin_px), sec, dbin,
                  val)
     nb = int(math.ceil(reach / bin_px))
-    key = sec[:n] * nb + np.minimum(dbin[:n], nb - 1)
-    v = val[:n]
-    order = np.lexsort((v, key))
     prof = np.full(n_sec * nb, np.nan)
     cnt_b = np.zeros(n_sec * nb, np.int64)
-    _segment_medians(key[order], v[order], prof, cnt_b)
+    _bin_medians(sec[:n], dbin[:n], val[:n], nb, prof, cnt_b)
     return prof.reshape(n_sec, nb), cnt_b.reshape(n_sec, nb)
 
 
 @njit(cache=True)
-def _segment_medians(key, v, prof, cnt):
-    """Median of each run of equal ``key`` in ``v`` (sorted by key, then value) into ``prof[key]``."""
-    n = key.shape[0]
-    a = 0
-    while a < n:
-        b = a
-        while b < n and key[b] == key[a]:
-            b += 1
-        m = b - a
-        cnt[key[a]] = m
+def _bin_medians(sec, dbin, v, nb, prof, cnt):
+    """Median of the samples of each bin ``sec * nb + min(dbin, nb - 1)`` into ``prof`` (3 samples at
+    least), their number into ``cnt``.
+
+    The samples are first bucketed by bin (a counting sort), then each bin's few
+    are sorted alone: the same medians as sorting all samples by bin and value, in a fraction of the time (a lexsort of some 10^5
+    samples costs about 20 ms, once per learning round).
+    """
+    n = v.shape[0]
+    nk = prof.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = sec[i] * nb + min(dbin[i], nb - 1)
+        cnt[key[i]] += 1
+    start = np.empty(nk + 1, np.int64)
+    start[0] = 0
+    for k in range(nk):
+        start[k + 1] = start[k] + cnt[k]
+    pos = start[:nk].copy()
+    buf = np.empty(n)
+    for i in range(n):
+        buf[pos[key[i]]] = v[i]
+        pos[key[i]] += 1
+    for k in range(nk):
+        m = cnt[k]
         if m >= 3:
-            prof[key[a]] = v[a + m // 2] if m % 2 == 1 else 0.5 * (v[a + m // 2 - 1] + v[a + m // 2])
-        a = b
+            s = np.sort(buf[start[k]:start[k] + m])
+            prof[k] = s[m // 2] if m % 2 == 1 else 0.5 * (s[m // 2 - 1] + s[m // 2])
 
 
 @njit(cache=True)

@@ -60,8 +60,9 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
     least), their number into ``cnt``.
 
     The samples are first bucketed by bin (a counting sort), then each bin's few
-    are sorted alone: the same medians as sorting all samples by bin and value, in a fraction of the time (a lexsort of some 10^5
-    samples costs about 20 ms, once per learning round).
+    are sorted alone: the same medians as sorting all samples by bin and value,
+    in a fraction of the time (a lexsort of some 10^5 samples costs about 20 ms,
+    once per learning round).
     """
     n = v.shape[0]
     nk = prof.shape[0]

@@ -165,12 +165,16 @@ def _paint(cnt, cx, cy, rad, delta):
         half = math.sqrt(max(r2 - dy * dy, 0.0))
         x_lo = max(0, int(math.ceil(cx - half)))
         x_hi = min(w - 1, int(math.floor(cx + half)))
+        # the ends of the run may fail the exact test (rounding of the square root); the
+        # distance grows with |x - cx|, so once both ends pass so does every pixel between
+        while x_lo <= x_hi and not ((x_lo - cx) * (x_lo - cx) + dy * dy < r2):
+            x_lo += 1
+        while x_hi >= x_lo and not ((x_hi - cx) * (x_hi - cx) + dy * dy < r2):
+            x_hi -= 1
+        row = cnt[y]
         for x in range(x_lo, x_hi + 1):
-            dx = x - cx
-            if dx * dx + dy * dy < r2:
-                c = cnt[y, x]
-                if c != 255:
-                    cnt[y, x] = c + delta
+            c = row[x]
+            row[x] = c if c == 255 else c + delta
 
 
 @njit(cache=True)

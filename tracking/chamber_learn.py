@@ -82,8 +82,21 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
     for k in range(nk):
         m = cnt[k]
         if m >= 3:
-            s = np.sort(buf[start[k]:start[k] + m])
+            s = buf[start[k]:start[k] + m]
+            _insertion_sort(s)
             prof[k] = s[m // 2] if m % 2 == 1 else 0.5 * (s[m // 2 - 1] + s[m // 2])
+
+
+@njit(cache=True)
+def _insertion_sort(a):
+    """Sort ``a`` in place (a bin's few tens of samples: no allocation, few moves)."""
+    for i in range(1, a.shape[0]):
+        v = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > v:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = v
 
 
 @njit(cache=True)

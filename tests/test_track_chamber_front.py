@@ -181,3 +181,25 @@ def test_linker_motion_state_matches_the_tracks(rng):
             assert np.allclose(pred, want)
             assert np.array_equal(gaps, [f + 1 - t.frames[-1] for t in lk.active])
             assert np.array_equal(young, [len(t.frames) < 2 for t in lk.active])
+
+
+def test_ring_statistics_of_uint8_frames_by_grey_level_counts_match_the_sorted_ones():
+    """uint8 frames take the ring's median / quantile from grey-level counts: the same values as
+    the float path (the samples sorted), for the signature, the centroid and the ring level."""
+    from tracking.chamber_front import ring_level
+    from tracking.chamber_highlight import highlight_centroid, highlight_signature
+
+    rng = np.random.default_rng(11)
+    for top in (3, 40, 256):  # many ties, some, few
+        img = rng.integers(0, top, (90, 110)).astype(np.uint8)
+        xy = np.column_stack([rng.uniform(-5, 115, 60), rng.uniform(-5, 95, 60)])  # some off the frame
+        f32 = img.astype(np.float32)
+        s = 1.0 / 255.0
+        for r in (4.0, 9.5):
+            a, b = highlight_signature(img, xy, r, scale=s), highlight_signature(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True) and np.isfinite(a).sum() > 30
+            a, b = highlight_centroid(img, xy, r, scale=s), highlight_centroid(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True)
+            for q in (0.0, 0.5, 0.9, 1.0):
+                a, b = ring_level(img, xy, r, scale=s, q=q), ring_level(f32, xy, r, scale=s, q=q)
+                assert np.array_equal(a, b, equal_nan=True)

@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .chamber_highlight import _hist_clear, _hist_select, _ring_hist
+
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
 #: surface is dark all round its highlight, a bright spot on a ball's limb has the wall
@@ -38,11 +40,17 @@ _RING_Q = 0.9
 
 
 @njit(cache=True)
-def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
-    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none)."""
+def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
+    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none).
+
+    With a ``hist`` of 256 bins (uint8 frames) the samples are counted by grey
+    level and the quantile taken from the counts (:func:`_hist_quantile`: the
+    value of ``np.quantile``, without its copies and partial sort).
+    """
     h, w = img.shape
     ri2 = r_in * r_in
     ro2 = r_out * r_out
+    use_hist = hist.shape[0] == 256
     for i in range(xy.shape[0]):
         cx, cy = xy[i, 0], xy[i, 1]
         n = 0
@@ -52,9 +60,38 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
                 dx = x - cx
                 d2 = dx * dx + dy * dy
                 if ri2 <= d2 < ro2 and n < ring.shape[0]:
-                    ring[n] = img[y, x] * scale
+                    if use_hist:
+                        hist[int(img[y, x])] += 1
+                    else:
+                        ring[n] = img[y, x] * scale
                     n += 1
-        out[i] = np.quantile(ring[:n], q) if n > 0 else np.nan
+        if n == 0:
+            out[i] = np.nan
+        elif use_hist:
+            out[i] = _hist_quantile(hist, n, q, scale)
+            _hist_clear(hist)
+        else:
+            out[i] = np.quantile(ring[:n], q)
+
+
+@njit(cache=True)
+def _hist_quantile(hist, n, q, scale):
+    """``np.quantile`` (numba's: linear between the closest ranks) of ``n`` samples counted in ``hist``."""
+    if n == 1:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    percentile = q * 100.0
+    if percentile == 100.0:
+        a, _ = _hist_select(hist, n - 1)
+        return a * scale
+    if percentile == 0.0:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    rank = 1 + (n - 1) * (percentile / 100.0)
+    f = math.floor(rank)
+    m = rank - f
+    lo, hi = _hist_select(hist, int(f - 1))
+    return (lo * scale) * (1 - m) + (hi * scale) * m
 
 
 def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -87,7 +124,8 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     if not 0.0 <= q <= 1.0:
         raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring)
+    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring,
+                 _ring_hist(frame))
     return out
 
 

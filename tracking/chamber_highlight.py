@@ -21,14 +21,17 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
-def _brightest(img, scale, cx, cy, ri2, ro, ring):
+def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     """Brightest sample within ``sqrt(ri2)`` of (cx, cy), its pixel, and the ring out to ``ro``.
 
-    Returns ``(best, bx, by, n)``: the ring's ``n`` samples are left in ``ring[:n]``;
-    ``best`` is -inf where no sample of the middle lies in the frame.
+    Returns ``(best, bx, by, n)``: the ring's ``n`` samples are left in ``ring[:n]``,
+    or, with a ``hist`` of 256 bins (uint8 frames), counted by grey level in it
+    instead (see :func:`_hist_select`); ``best`` is -inf where no sample of the
+    middle lies in the frame.
     """
     h, w = img.shape
     ro2 = ro * ro
+    use_hist = hist.shape[0] == 256
     best = -np.inf
     bx = 0
     by = 0
@@ -47,35 +50,85 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring):
                     bx = x
                     by = y
             elif n < ring.shape[0]:
-                ring[n] = v
+                if use_hist:
+                    hist[int(img[y, x])] += 1
+                else:
+                    ring[n] = v
                 n += 1
     return best, bx, by, n
 
 
+@njit(cache=True, inline="always")
+def _hist_select(hist, k):
+    """The grey levels of rank ``k`` and ``k + 1`` (0-based, ascending) of the samples counted in ``hist``."""
+    c = 0
+    lo = -1
+    for level in range(hist.shape[0]):
+        c += hist[level]
+        if lo < 0 and c > k:
+            lo = level
+        if c > k + 1:
+            return lo, level
+    return lo, lo
+
+
+@njit(cache=True, inline="always")
+def _hist_clear(hist):
+    for level in range(hist.shape[0]):
+        hist[level] = 0
+
+
+@njit(cache=True, inline="always")
+def _ring_median(ring, hist, n, scale):
+    """``np.median`` of the ring's ``n`` samples (from ``hist`` where it is used; then cleared).
+
+    Counting by grey level spares the copy and partial sort of ``np.median``;
+    the value is the same (the middle sample, or the mean of the middle two).
+    """
+    if hist.shape[0] != 256:
+        return np.median(ring[:n])
+    half = n >> 1
+    if n & 1 == 0:
+        a, b = _hist_select(hist, half - 1)
+        m = (a * scale + b * scale) / 2
+    else:
+        a, _ = _hist_select(hist, half)
+        m = a * scale
+    _hist_clear(hist)
+    return m
+
+
+def _ring_hist(frame):
+    """The grey-level histogram the kernels count ring samples in (uint8 frames), else an empty one."""
+    return np.zeros(256 if frame.dtype == np.uint8 else 0, np.int64)
+
+
 @njit(cache=True)
-def _signature_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring):
+def _signature_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring, hist):
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
     for i in range(xy.shape[0]):
-        best, _, _, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring)
+        best, _, _, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
         if n == 0 or best == -np.inf:
             out[i] = np.nan
+            _hist_clear(hist)
         else:
-            out[i] = best - np.median(ring[:n])
+            out[i] = best - _ring_median(ring, hist, n, scale)
 
 
 @njit(cache=True)
-def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring):
+def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring, hist):
     h, w = img.shape
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
     for i in range(xy.shape[0]):
         out[i, 0] = np.nan
         out[i, 1] = np.nan
-        best, bx, by, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring)
+        best, bx, by, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
         if n == 0 or best == -np.inf:
+            _hist_clear(hist)
             continue
-        half = 0.5 * (best + np.median(ring[:n]))
+        half = 0.5 * (best + _ring_median(ring, hist, n, scale))
         sw = 0.0
         sx = 0.0
         sy = 0.0
@@ -116,7 +169,7 @@ def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale:
     out = np.empty_like(xy)
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
     _centroid_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px), out,
-                     ring)
+                     ring, _ring_hist(frame))
     return out
 
 
@@ -151,7 +204,8 @@ def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale
         frame = frame.astype(np.float32)
     out = np.empty(len(xy))
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _signature_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring)
+    _signature_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring,
+                      _ring_hist(frame))
     return out
 
 

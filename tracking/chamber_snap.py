@@ -89,12 +89,35 @@ def _ncc(img, mask, use_mask, tmpl, h, x0, y0, sub):
 _COARSE_SLACK = 0.2
 
 
+@njit(cache=True, inline="always")
+def _ncc_at(img, mask, use_mask, tmpl, h, ix, iy, dx, dy, sub, memo, seen, stamp, off):
+    """:func:`_ncc` at offset (dx, dy) from pixel (ix, iy), remembered for this start (``stamp``).
+
+    The coarse grid, the climb's overlapping 3 x 3 neighbourhoods and the last
+    one ask for many offsets more than once; each is computed once per start.
+    """
+    s = 0 if sub == 2 else 1
+    a = dy + off
+    b = dx + off
+    if seen[s, a, b] == stamp:
+        return memo[s, a, b]
+    c = _ncc(img, mask, use_mask, tmpl, h, ix + dx, iy + dy, sub)
+    memo[s, a, b] = c
+    seen[s, a, b] = stamp
+    return c
+
+
 @njit(cache=True)
 def _snap_kernel(img, mask, use_mask, tmpl, xy, reach, min_score, out, score):
     h = tmpl.shape[0] // 2
     k = int(math.ceil(reach))
     cs = np.empty((3, 3))
+    # offsets reach k (coarse grid) plus the climb (4 + 3 steps) and its last neighbourhood
+    off = k + 9
+    memo = np.empty((2, 2 * off + 1, 2 * off + 1))
+    seen = np.zeros((2, 2 * off + 1, 2 * off + 1), np.int64)
     for i in range(xy.shape[0]):
+        stamp = i + 1
         x = xy[i, 0]
         y = xy[i, 1]
         out[i, 0] = x
@@ -109,7 +132,7 @@ def _snap_kernel(img, mask, use_mask, tmpl, xy, reach, min_score, out, score):
             for dx in range(-k, k + 1, 3):
                 if (ix + dx - x) ** 2 + (iy + dy - y) ** 2 > reach * reach:
                     continue
-                c = _ncc(img, mask, use_mask, tmpl, h, ix + dx, iy + dy, 2)
+                c = _ncc_at(img, mask, use_mask, tmpl, h, ix, iy, dx, dy, 2, memo, seen, stamp, off)
                 if c > best:
                     best = c
                     bx = dx
@@ -123,7 +146,8 @@ def _snap_kernel(img, mask, use_mask, tmpl, xy, reach, min_score, out, score):
             for _ in range(4 if sub == 2 else 3):
                 for a in range(3):
                     for b in range(3):
-                        cs[a, b] = _ncc(img, mask, use_mask, tmpl, h, ix + bx + b - 1, iy + by + a - 1, sub)
+                        cs[a, b] = _ncc_at(img, mask, use_mask, tmpl, h, ix, iy, bx + b - 1, by + a - 1, sub, memo,
+                                           seen, stamp, off)
                 j = np.argmax(cs)
                 a, b = j // 3, j % 3
                 if a == 1 and b == 1:
@@ -132,7 +156,8 @@ def _snap_kernel(img, mask, use_mask, tmpl, xy, reach, min_score, out, score):
                 by += a - 1
         for a in range(3):
             for b in range(3):
-                cs[a, b] = _ncc(img, mask, use_mask, tmpl, h, ix + bx + b - 1, iy + by + a - 1, 1)
+                cs[a, b] = _ncc_at(img, mask, use_mask, tmpl, h, ix, iy, bx + b - 1, by + a - 1, 1, memo, seen,
+                                   stamp, off)
         best = cs[1, 1]
         score[i] = cs.max()
         if best < min_score:

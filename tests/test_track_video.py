@@ -120,19 +120,3 @@ def test_reused_buffer_gives_the_same_frames_in_one_array(tmp_path):
     assert len(ids) == 1  # frames 2.. decoded into the array of frame 1
     _, arr = read_frames(path)  # the default: every frame its own array
     assert np.array_equal(arr, np.stack(frames))
-
-
-@pytest.mark.parametrize("dtype, top", [(np.uint8, 200), (np.uint16, 4000)])
-def test_reused_buffer_of_a_frame_folder(tmp_path, dtype, top):
-    frames = _frames(5, dtype=dtype, top=top)
-    _write_folder(tmp_path / "f", frames)
-    (tmp_path / "f" / "video.json").write_text(json.dumps({"fps": 100.0}))
-    with open_video(tmp_path / "f") as rd:
-        rd.reuse_buffer = True
-        got, ids = [], set()
-        for i, f in rd:
-            got.append(f.copy())
-            if i >= 1:
-                ids.add(f.__array_interface__["data"][0])
-    assert len(got) == 5 and all(np.array_equal(a, b) and a.dtype == dtype for a, b in zip(got, frames))
-    assert len(ids) == 1  # frames 1.. decoded into one array

@@ -183,7 +183,6 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
                 tr = ChamberTracker(bit_depth=info.bit_depth, r_min_px=r_min_px, r_max_px=r_max_px,
                                     refine=refine, downscale=downscale, drum=drum, r_px=ball_radius_px,
                                     inner_frac=0.6 if inner_frac is None else inner_frac)
-                rd.reuse_buffer = True  # the chamber tracker keeps no frame
                 _stream(rd, tr, lambda: tr.linker.active, writer, total, progress, "track chamber",
                         max_frames)
                 tracks = tr.tracks(min_length=min_length)

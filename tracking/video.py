@@ -150,12 +150,11 @@ class VideoReader:
     from the first raises ``ValueError``.  Use as a context manager or call
     :meth:`close`.
 
-    With ``reuse_buffer = True`` (set it before iterating) the frames after the
-    first (of a video file or a frame folder) are decoded into one array,
-    overwritten by the next frame: a consumer that keeps a frame must copy it.
-    That spares allocating and first touching a frame-sized array per frame
-    (640x800 mp4: about 0.01-0.05 ms of 0.45-0.5 ms per frame; 800x800 8-bit
-    PNG: about 0.5 ms of 6.5 ms).
+    With ``reuse_buffer = True`` (set it before iterating) a video file's frames
+    after the first are decoded into one array, overwritten by the next frame:
+    a consumer that keeps a frame must copy it.  That spares allocating and
+    first touching a frame-sized array per frame (640x800 mp4: about 0.01-0.05 ms
+    of 0.45-0.5 ms per frame).
     """
 
     reuse_buffer: bool = False
@@ -279,14 +278,10 @@ class VideoReader:
         cv2 = self._cv2
         yield 0, self._first
         if self._files is not None:
-            buf = None
             for i, f in enumerate(self._files[1:], start=1):
-                img = cv2.imread(str(f), buf, cv2.IMREAD_UNCHANGED) if buf is not None else \
-                    cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+                img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
                 if img is None:
                     raise ValueError(f"video {f}: frame {i} cannot be read as an image")
-                if self.reuse_buffer:
-                    buf = img
                 yield i, self._check(i, img, f)
         else:
             i = 1

@@ -139,3 +139,15 @@ def test_bin_medians_match_a_sort_by_bin_and_value():
                 assert prof[k] == np.median(s)
             else:
                 assert np.isnan(prof[k])
+
+
+def test_nanmedian_of_short_rows_is_numpys():
+    from tracking.chamber_learn import _nanmedian
+
+    rng = np.random.default_rng(5)
+    for n in range(1, 40):
+        x = rng.integers(0, 50, n) / 49.0
+        x[rng.random(n) < 0.3] = np.nan
+        if np.isnan(x).all():
+            x[0] = 0.5
+        assert _nanmedian(x) == np.nanmedian(x)

@@ -132,6 +132,14 @@ def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, sec, dbin, val):
     return n
 
 
+def _nanmedian(x):
+    """``np.nanmedian`` of a short 1-d array with a number in it: the same value, without its
+    per-call checks (a sort of the numbers and the middle one, or the mean of the middle two)."""
+    v = np.sort(x[~np.isnan(x)])
+    m = len(v)
+    return v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2
+
+
 def _edges(prof, r, bin_px):
     """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level."""
     n_sec, nb = prof.shape
@@ -145,7 +153,7 @@ def _edges(prof, r, bin_px):
         p = prof[s]
         if np.isnan(p[inner]).all() or np.isnan(p[outer]).all():
             continue
-        a, b = np.nanmedian(p[inner]), np.nanmedian(p[outer])
+        a, b = _nanmedian(p[inner]), _nanmedian(p[outer])
         con[s] = a - b
         out_lv[s] = b
         half = 0.5 * (a + b)

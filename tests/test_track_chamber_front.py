@@ -203,3 +203,23 @@ def test_ring_statistics_of_uint8_frames_by_grey_level_counts_match_the_sorted_o
             for q in (0.0, 0.5, 0.9, 1.0):
                 a, b = ring_level(img, xy, r, scale=s, q=q), ring_level(f32, xy, r, scale=s, q=q)
                 assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkeypatch):
+    """The tracker's centroids equal highlight_centroid's, each centre computed once per frame."""
+    import tracking.chamber_highlight as chl
+    from tracking.chamber import ChamberTracker
+
+    rng = np.random.default_rng(2)
+    frame = rng.integers(0, 256, (80, 90)).astype(np.uint8)
+    tr = ChamberTracker(bit_depth=8)
+    tr.r, tr._hc_memo = 6.0, {}
+    xy = np.column_stack([rng.uniform(5, 85, 12), rng.uniform(5, 75, 12)])
+    want = chl.highlight_centroid(frame, xy, 6.0, scale=tr.scale)
+    asked = []
+    real = chl.highlight_centroid
+    monkeypatch.setattr(chl, "highlight_centroid", lambda f, c, r, **k: asked.append(len(c)) or real(f, c, r, **k))
+    a = tr._centroids(frame, xy[:8])
+    b = tr._centroids(frame, xy)  # 8 remembered, 4 new
+    assert np.array_equal(a, want[:8], equal_nan=True) and np.array_equal(b, want, equal_nan=True)
+    assert asked == [8, 4]

@@ -289,6 +289,7 @@ class ChamberTracker:
         self.pairs = bool(pairs)
         self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
+        self._hc_memo = {}
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -417,11 +418,9 @@ class ChamberTracker:
         """
         if self._hl_off is None or not good.any():
             return good
-        from .chamber_highlight import highlight_centroid
-
         good = good.copy()
         idx = np.nonzero(good)[0]
-        hc = highlight_centroid(frame, xy[idx], self.r, scale=self.scale)
+        hc = self._centroids(frame, xy[idx])
         bad = ~(np.hypot(*(hc - xy[idx] - self._hl_off).T) <= _HL_TOL_PX)
         good[idx[bad]] = False
         if out is None or not bad.any():
@@ -436,12 +435,31 @@ class ChamberTracker:
         oth = out[good, :2] if others is None else np.vstack([others, out[good, :2]])
         again = self._fit_fast(frame, st, others=oth)
         ok = self._good_fast(again)
-        hc2 = highlight_centroid(frame, again[:, :2], self.r, scale=self.scale)
+        hc2 = self._centroids(frame, again[:, :2])
         ok &= np.hypot(*(hc2 - again[:, :2] - self._hl_off).T) <= _HL_TOL_PX
         out[idx[ok]] = again[ok]
         starts[idx[ok]] = st[ok]
         good[idx[ok]] = True
         return good
+
+    def _centroids(self, frame, xy):
+        """:func:`tracking.chamber_highlight.highlight_centroid` of the centres ``xy`` (n, 2) in this frame.
+
+        A frame asks for the centroid at the same centre several times (the
+        highlight test of a fit, the pooled offsets, the combined centres):
+        each centre's is computed once per frame (``_hc_memo``, emptied by
+        :meth:`step`) and looked up after.
+        """
+        from .chamber_highlight import highlight_centroid
+
+        xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        memo = self._hc_memo
+        keys = [(x, y, self.r) for x, y in xy.tolist()]
+        todo = [k for k, key in enumerate(keys) if key not in memo]
+        if todo:
+            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
+            memo.update(zip([keys[k] for k in todo], hc.tolist()))
+        return np.array([memo[key] for key in keys], np.float64).reshape(-1, 2)
 
     def _lit(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits without the typical ball's highlight (shadows), where it has one."""
@@ -508,6 +526,7 @@ class ChamberTracker:
     def step(self, frame: np.ndarray, i: int) -> None:
         """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
         frame8 = to_uint8(frame, self.bits)
+        self._hc_memo = {}  # highlight centroids of this frame (_centroids)
         if self.linker is None:
             self._setup(frame, frame8)
         lk = self.linker
@@ -669,18 +688,20 @@ class ChamberTracker:
         if len(self._front_pool[0]) < _FRONT_POOL and (self._front_calls - 1) % _FRONT_POOL_EVERY == 0:
             # the offsets from the outlines of the isolated balls, pooled over the first frames
             new = outline_samples(frame, found[:, :2], self.r, scale=self.scale, contrast=self._contrast,
-                                  shadow_arc=self._arc)
+                                  shadow_arc=self._arc, centroid=lambda c: self._centroids(frame, c))
             self._front_pool = tuple(np.vstack([a, b]) for a, b in zip(self._front_pool, new))
             self._front = offsets_from(self._front, *self._front_pool)
         xy, levels, fit_rms = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
                                             scale=self.scale, min_signature=self._hl_min, mask=self.mask,
                                             fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
-                                            good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX)
+                                            good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
+                                            centroid=lambda c: self._centroids(frame, c))
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
         rms = np.concatenate([rms, np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]])
-        found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale)
+        found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
+                                       centroid=lambda c: self._centroids(frame, c))
         return found, rms
 
     def _try_learned(self, frame, starts, out):

@@ -409,13 +409,14 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
 
 
 def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float, contrast: float,
-                    shadow_arc=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    shadow_arc=None, centroid=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets of the highlight and of the band fit from the outline's centre, per isolated ball.
 
     ``xy`` (n, 2): band fits' centres of one frame.  The balls with no other
     within ``_ISOLATED`` radii whose outline (:func:`edge_circles`, steps of
     half the ball's ``contrast``) rests on at least ``_EDGE_SHARE`` of the rays
-    cast and has about the ball's radius give a row each.
+    cast and has about the ball's radius give a row each.  ``centroid``: as
+    for :func:`front_centres`.
 
     Returns
     -------
@@ -430,7 +431,7 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) < 2:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
-    hc_all = highlight_centroid(frame, xy, r_px, scale=scale)
+    hc_all = highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)
     d_all = (hc_all - xy)[np.isfinite(hc_all).all(axis=1)]
     none = (np.zeros((0, 2)), np.zeros((0, 2)), d_all)
     d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
@@ -522,7 +523,7 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0):
+                  agree_px=1.0, centroid=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -539,6 +540,10 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     agree_px : float
         A passing fit is taken if its highlight (centroid less ``hl_off``) is
         within this distance [px] of its centre.
+    centroid : callable, optional
+        ``centroid(xy (n, 2)) -> (n, 2)``: the highlight centroids at radius
+        ``r_px`` (:func:`tracking.chamber_highlight.highlight_centroid`, default;
+        the tracker passes one that remembers those of the frame).
 
     Returns
     -------
@@ -559,7 +564,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     cold = np.asarray(cold, float)
     out = fit(np.column_stack([c, np.repeat(cold[None, :], len(c), axis=0)]), np.asarray(claims).reshape(-1, 2))
     ok = good(out)
-    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale)
+    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale) if centroid is None else centroid(out[:, :2])
     ok &= np.hypot(*(hc - out[:, :2] - np.asarray(hl_off, float)).T) <= agree_px
     xy = np.where(ok[:, None], out[:, :2], c)
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
@@ -567,7 +572,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
-                    scale: float) -> np.ndarray:
+                    scale: float, centroid=None) -> np.ndarray:
     """Each ball's centre from its band fit and its highlight, weighted as :func:`learn_levels` found.
 
     ``xy`` (n, 2): the band fits' centres where ``fitted``, else already the
@@ -575,7 +580,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     highlight's centroid less ``levels["hl_off"]`` (both offsets from the
     outline's centre) are averaged with weight ``levels["w_hl"]`` on the
     latter; rows whose highlight is not found keep the fit.  Returns the new
-    centres (n, 2) [px].
+    centres (n, 2) [px].  ``centroid``: as for :func:`front_centres`.
     """
     from .chamber_highlight import highlight_centroid
 
@@ -583,7 +588,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     fitted = np.asarray(fitted, bool)
     if len(xy) == 0:
         return xy.copy()
-    hc = highlight_centroid(frame, xy, r_px, scale=scale) - levels["hl_off"]
+    hc = (highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)) - levels["hl_off"]
     w = float(levels["w_hl"])
     fit_c = xy - levels["fit_off"]
     both = np.where(np.isfinite(hc), w * hc + (1.0 - w) * fit_c, fit_c)

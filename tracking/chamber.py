@@ -289,7 +289,6 @@ class ChamberTracker:
         self.pairs = bool(pairs)
         self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
-        self._hc_memo = {}
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):

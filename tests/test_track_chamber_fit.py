@@ -234,3 +234,35 @@ def test_shadow_side_widens_to_the_share_of_the_ring_in_shadow():
     with pytest.raises(ValueError, match="half_angle"):
         shadow_sides(img, xy, 10.0, wall=0.8, thr=0.2, half_angle=2.0)
 
+
+
+def test_gauss_newton_reuses_the_last_passes_look_ups_when_only_the_weights_change(rng):
+    """A weighted refit at the same centre sums the last pass's table look-ups again: the same
+    steps, parameters and residuals as looking them up anew, and it says when they are stale."""
+    from tracking.chamber_fit import _gn, _gn_work
+
+    tab, half, step = build_template(PARAMS, step_px=0.125)
+    img = _render_model((80, 80), [(40.3, 39.6)], [1.0], 0.6, rng, 0.01)
+    yy, xx = np.mgrid[:80, :80]
+    band = (np.hypot(xx - 40.3, yy - 39.6) > 0.6 * R) & (np.hypot(xx - 40.3, yy - 39.6) < R + 2.5)
+    xs, ys = xx[band].astype(float), yy[band].astype(float)
+    vs = img[band].astype(float)
+    n = len(xs)
+    runs = []
+    for reuse in (False, True):
+        p = np.array([40.9, 39.2, 0.6, 1.0, 0.0, 0.0])
+        wt, res, rtmp = np.ones(n), np.empty(n), np.empty(n)
+        work = _gn_work(n)
+        _, ok, looked_up = _gn(p, xs, ys, vs, wt, n, 1, 40.0, 40.0, tab, half, 8.0, 2, 3.0, 1e-9, res, rtmp, work)
+        assert ok and looked_up  # one step from 0.7 px off, checked and taken: the look-ups are at p
+        wt = np.exp(-(res / 0.02) ** 2)  # new weights, same p
+        it, ok, _ = _gn(p, xs, ys, vs, wt, n, 1, 40.0, 40.0, tab, half, 8.0, 2, 3.0, 1e-9, res, rtmp, work,
+                        reuse)
+        runs.append((p.copy(), res.copy(), it))
+    assert np.array_equal(runs[0][0], runs[1][0]) and np.array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2] == 2
+    # a step taken unchecked leaves the look-ups behind
+    p = np.array([40.3, 39.6, 0.6, 1.0, 0.0, 0.0])
+    _, _, looked_up = _gn(p, xs, ys, vs, np.ones(n), n, 1, 40.0, 40.0, tab, half, 8.0, 6, 3.0, 10.0, res, rtmp,
+                          _gn_work(n))
+    assert not looked_up

@@ -581,19 +581,28 @@ def _gn_work(cap):
 
 
 @njit(cache=True)
-def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol, res, rtmp, work):
-    """Damped Gauss-Newton on p in place; return (passes over the pixels, ok).
+def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max_step, tol, res, rtmp, work,
+        looked_up=False):
+    """Damped Gauss-Newton on p in place; return (passes over the pixels, ok, looked_up).
 
     ``res`` receives the residuals at the final ``p`` (every ``stride``-th
     entry; with stride 1 no further pass is needed for them); ``rtmp`` is scratch,
     and so is ``work`` (:func:`_gn_work`: the small arrays, made once per frame).
+    ``looked_up``: the table look-ups of ``work`` are those at this ``p`` (the
+    last pass of the previous call was at it, same pixels and stride; only the
+    weights changed): the first pass sums them again without looking up.  The
+    returned ``looked_up`` says the same of the final ``p``.
     """
     a, b, at, bt, step, trial, lk, m = work
     lam = 1e-4
     rcur = res
     rtr = rtmp
     swapped = False
-    ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rcur)
+    if looked_up:
+        ss = _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rcur)
+    else:
+        ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rcur)
+    looked_up = True
     it = 1
     ok = True
     while it < max_iter:
@@ -610,11 +619,13 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
             # minimum the Gauss-Newton step is good); the residuals stay those before it
             for i in range(_NPAR):
                 p[i] += step[i]
+            looked_up = False
             break
         for i in range(_NPAR):
             trial[i] = p[i] + f * step[i]
         ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk, rtr)
         it += 1
+        looked_up = ss_t <= ss  # the look-ups are the trial's: those at p if it is taken
         if ss_t <= ss:
             rcur, rtr = rtr, rcur
             swapped = not swapped
@@ -634,7 +645,7 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
     if swapped:
         for t in range(0, n, stride):
             res[t] = rcur[t]
-    return it, ok
+    return it, ok, looked_up
 
 
 @njit(cache=True)
@@ -701,6 +712,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         status = OK
         total = 0
         res_ok = False  # res holds the residuals of every pixel at p
+        looked_up = False  # work's table look-ups are those of the fine pixels at p
         if arc_local and arc_all[2] <= 1.0:
             _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr, arc_all[2], arc)
         # coarse (cold starts only): every other pixel of the band, until the centre settles
@@ -710,8 +722,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
         elif cold[i]:
             for t in range(n):
                 wt[t] = 1.0
-            it, ok = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05, res,
-                         rtmp, work)
+            it, ok, _ = _gn(p, xs, ys, vs, wt, n, 2, xi, yi, tab, half, inv_step, max_iter, 0.3 * r, 0.05, res,
+                            rtmp, work)
             total += it
             if not ok:
                 status = SINGULAR
@@ -733,8 +745,8 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             # fine: all pixels
             for t in range(n):
                 wt[t] = 1.0
-            it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 3 if cold[i] else max_iter,
-                         0.3 * r, tol, res, rtmp, work)
+            it, ok, looked_up = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step,
+                                    3 if cold[i] else max_iter, 0.3 * r, tol, res, rtmp, work)
             res_ok = True
             total += it
             if not ok:
@@ -764,8 +776,9 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                     for t in range(n):
                         q = res[t] / c
                         wt[t] = (1.0 - q * q) ** 2 if abs(q) < 1.0 else 0.0
-                    it, ok = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol, res,
-                                 rtmp, work)
+                    # the weights change, p does not: the last pass's table look-ups serve again
+                    it, ok, looked_up = _gn(p, xs, ys, vs, wt, n, 1, xi, yi, tab, half, inv_step, 2, 0.3 * r, tol,
+                                            res, rtmp, work, looked_up)
                     total += it
                     if not ok:
                         status = SINGULAR

@@ -236,3 +236,45 @@ def test_front_centres_take_no_gap_of_wall_between_dark_discs_for_a_highlight():
                                  fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
     assert len(xy) == 1 and len(lev) == 1 and np.isnan(rms).all()
     assert np.hypot(*(xy[0] - balls[2])) < 0.5
+
+
+def test_ring_statistics_of_uint8_frames_by_grey_level_counts_match_the_sorted_ones():
+    """uint8 frames take the ring's median / quantile from grey-level counts: the same values as
+    the float path (the samples sorted), for the signature, the centroid and the ring level."""
+    from tracking.chamber_front import ring_level
+    from tracking.chamber_highlight import highlight_centroid, highlight_signature
+
+    rng = np.random.default_rng(11)
+    for top in (3, 40, 256):  # many ties, some, few
+        img = rng.integers(0, top, (90, 110)).astype(np.uint8)
+        xy = np.column_stack([rng.uniform(-5, 115, 60), rng.uniform(-5, 95, 60)])  # some off the frame
+        f32 = img.astype(np.float32)
+        s = 1.0 / 255.0
+        for r in (4.0, 9.5):
+            a, b = highlight_signature(img, xy, r, scale=s), highlight_signature(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True) and np.isfinite(a).sum() > 30
+            a, b = highlight_centroid(img, xy, r, scale=s), highlight_centroid(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True)
+            for q in (0.0, 0.5, 0.9, 1.0):
+                a, b = ring_level(img, xy, r, scale=s, q=q), ring_level(f32, xy, r, scale=s, q=q)
+                assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkeypatch):
+    """The tracker's centroids equal highlight_centroid's, each centre computed once per frame."""
+    import tracking.chamber_highlight as chl
+    from tracking.chamber import ChamberTracker
+
+    rng = np.random.default_rng(2)
+    frame = rng.integers(0, 256, (80, 90)).astype(np.uint8)
+    tr = ChamberTracker(bit_depth=8)
+    tr.r, tr._hc_memo = 6.0, {}
+    xy = np.column_stack([rng.uniform(5, 85, 12), rng.uniform(5, 75, 12)])
+    want = chl.highlight_centroid(frame, xy, 6.0, scale=tr.scale)
+    asked = []
+    real = chl.highlight_centroid
+    monkeypatch.setattr(chl, "highlight_centroid", lambda f, c, r, **k: asked.append(len(c)) or real(f, c, r, **k))
+    a = tr._centroids(frame, xy[:8])
+    b = tr._centroids(frame, xy)  # 8 remembered, 4 new
+    assert np.array_equal(a, want[:8], equal_nan=True) and np.array_equal(b, want, equal_nan=True)
+    assert asked == [8, 4]

@@ -35,6 +35,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .chamber_highlight import _hist_clear, _hist_select, _ring_hist
+
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
 #: surface is dark all round its highlight, a bright spot on a ball's limb has the wall
@@ -43,11 +45,17 @@ _RING_Q = 0.9
 
 
 @njit(cache=True)
-def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
-    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none)."""
+def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
+    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none).
+
+    With a ``hist`` of 256 bins (uint8 frames) the samples are counted by grey
+    level and the quantile taken from the counts (:func:`_hist_quantile`: the
+    value of ``np.quantile``, without its copies and partial sort).
+    """
     h, w = img.shape
     ri2 = r_in * r_in
     ro2 = r_out * r_out
+    use_hist = hist.shape[0] == 256
     for i in range(xy.shape[0]):
         cx, cy = xy[i, 0], xy[i, 1]
         n = 0
@@ -57,9 +65,38 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
                 dx = x - cx
                 d2 = dx * dx + dy * dy
                 if ri2 <= d2 < ro2 and n < ring.shape[0]:
-                    ring[n] = img[y, x] * scale
+                    if use_hist:
+                        hist[int(img[y, x])] += 1
+                    else:
+                        ring[n] = img[y, x] * scale
                     n += 1
-        out[i] = np.quantile(ring[:n], q) if n > 0 else np.nan
+        if n == 0:
+            out[i] = np.nan
+        elif use_hist:
+            out[i] = _hist_quantile(hist, n, q, scale)
+            _hist_clear(hist)
+        else:
+            out[i] = np.quantile(ring[:n], q)
+
+
+@njit(cache=True)
+def _hist_quantile(hist, n, q, scale):
+    """``np.quantile`` (numba's: linear between the closest ranks) of ``n`` samples counted in ``hist``."""
+    if n == 1:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    percentile = q * 100.0
+    if percentile == 100.0:
+        a, _ = _hist_select(hist, n - 1)
+        return a * scale
+    if percentile == 0.0:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    rank = 1 + (n - 1) * (percentile / 100.0)
+    f = math.floor(rank)
+    m = rank - f
+    lo, hi = _hist_select(hist, int(f - 1))
+    return (lo * scale) * (1 - m) + (hi * scale) * m
 
 
 def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -92,7 +129,8 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     if not 0.0 <= q <= 1.0:
         raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring)
+    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring,
+                 _ring_hist(frame))
     return out
 
 
@@ -386,13 +424,14 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
 
 
 def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float, contrast: float,
-                    shadow_arc=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    shadow_arc=None, centroid=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets of the highlight and of the band fit from the outline's centre, per isolated ball.
 
     ``xy`` (n, 2): band fits' centres of one frame.  The balls with no other
     within ``_ISOLATED`` radii whose outline (:func:`edge_circles`, steps of
     half the ball's ``contrast``) rests on at least ``_EDGE_SHARE`` of the rays
-    cast and has about the ball's radius give a row each.
+    cast and has about the ball's radius give a row each.  ``centroid``: as
+    for :func:`front_centres`.
 
     Returns
     -------
@@ -407,7 +446,7 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) < 2:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
-    hc_all = highlight_centroid(frame, xy, r_px, scale=scale)
+    hc_all = highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)
     d_all = (hc_all - xy)[np.isfinite(hc_all).all(axis=1)]
     none = (np.zeros((0, 2)), np.zeros((0, 2)), d_all)
     d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
@@ -539,7 +578,7 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0):
+                  agree_px=1.0, centroid=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -556,6 +595,10 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     agree_px : float
         A passing fit is taken if its highlight (centroid less ``hl_off``) is
         within this distance [px] of its centre.
+    centroid : callable, optional
+        ``centroid(xy (n, 2)) -> (n, 2)``: the highlight centroids at radius
+        ``r_px`` (:func:`tracking.chamber_highlight.highlight_centroid`, default;
+        the tracker passes one that remembers those of the frame).
 
     Returns
     -------
@@ -576,7 +619,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     cold = np.asarray(cold, float)
     out = fit(np.column_stack([c, np.repeat(cold[None, :], len(c), axis=0)]), np.asarray(claims).reshape(-1, 2))
     ok = good(out)
-    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale)
+    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale) if centroid is None else centroid(out[:, :2])
     ok &= np.hypot(*(hc - out[:, :2] - np.asarray(hl_off, float)).T) <= agree_px
     xy = np.where(ok[:, None], out[:, :2], c)
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
@@ -594,7 +637,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
-                    scale: float) -> np.ndarray:
+                    scale: float, centroid=None) -> np.ndarray:
     """Each ball's centre from its band fit and its highlight, weighted as :func:`learn_levels` found.
 
     ``xy`` (n, 2): the band fits' centres where ``fitted``, else already the
@@ -602,7 +645,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     highlight's centroid less ``levels["hl_off"]`` (both offsets from the
     outline's centre) are averaged with weight ``levels["w_hl"]`` on the
     latter; rows whose highlight is not found keep the fit.  Returns the new
-    centres (n, 2) [px].
+    centres (n, 2) [px].  ``centroid``: as for :func:`front_centres`.
     """
     from .chamber_highlight import highlight_centroid
 
@@ -610,7 +653,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     fitted = np.asarray(fitted, bool)
     if len(xy) == 0:
         return xy.copy()
-    hc = highlight_centroid(frame, xy, r_px, scale=scale) - levels["hl_off"]
+    hc = (highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)) - levels["hl_off"]
     w = float(levels["w_hl"])
     fit_c = xy - levels["fit_off"]
     both = np.where(np.isfinite(hc), w * hc + (1.0 - w) * fit_c, fit_c)

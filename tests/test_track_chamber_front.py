@@ -71,6 +71,27 @@ def test_highlight_balls_in_a_heap_skip_claims_shadows_and_wall_spots():
     assert sorted(d.argmin(axis=1).tolist()) == [0, 1, 2]
 
 
+def test_highlight_balls_take_a_lighter_ball_on_the_wall_but_no_lighter_patch():
+    """A ball lighter than the clip's first balls (the wall mirrored in it) is still darker than the
+    wall round it; a grey patch as light as that ball, on a patch of its own grey, is no ball."""
+    lit = np.array([50.3, 49.2])
+    img = _render((150, 150), [lit, (110.0, 110.0)], rims=False)
+    yy, xx = np.mgrid[0:150, 0:150]
+    d = np.hypot(xx - lit[0], yy - lit[1])
+    img = np.where((d < R - 1.0) & (img < 0.8), img + 0.15, img).astype(np.float32)  # ring ~0.29 > ring_max
+    # a blade-like grey patch with a bright speck on it, as grey as the lighter ball all round
+    grey = (np.abs(xx - 110.0) < 30) & (np.abs(yy - 40.0) < 25)
+    img = np.where(grey, 0.3 + 0.05 * np.sqrt(np.clip(1 - (np.hypot(xx - 110, yy - 40) / R) ** 2, 0, 1)), img)
+    img = np.where(np.hypot(xx - 110.0 - HL[0], yy - 40.0 - HL[1]) < 1.8, 0.9, img).astype(np.float32)
+    got = highlight_balls(img, _u8(img), np.array([[110.0, 110.0]]), R, HL, LEVELS, scale=1.0, min_signature=0.3)
+    assert len(got) == 1
+    assert np.hypot(*(got[0] - lit)) < 0.5
+    # both highlights pass the signature test: a rule blind to the level round them takes both
+    blind = dict(LEVELS, ring_max=1.0)
+    assert len(highlight_balls(img, _u8(img), np.array([[110.0, 110.0]]), R, HL, blind, scale=1.0,
+                               min_signature=0.3)) == 2
+
+
 def test_ring_level_quantile_sees_the_wall_on_one_side():
     # a spot on a ball's limb: its ring is half ball, half wall; the ball's own highlight is dark all round
     img = _render((100, 100), [(50.0, 50.0)], rims=False)
@@ -181,3 +202,79 @@ def test_linker_motion_state_matches_the_tracks(rng):
             assert np.allclose(pred, want)
             assert np.array_equal(gaps, [f + 1 - t.frames[-1] for t in lk.active])
             assert np.array_equal(young, [len(t.frames) < 2 for t in lk.active])
+
+
+def test_front_centres_take_no_gap_of_wall_between_dark_discs_for_a_highlight():
+    """Four dark discs round a small gap of lit wall (a bright spot on a dark ring, as bright as the
+    wall): no band fit passes there, and it is no ball; a ball whose band fit fails is kept."""
+    from tracking.chamber_front import front_centres
+
+    g = 0.82 * R
+    balls = [(40.0 - g, 40.0 - g), (40.0 + g, 40.0 + g), (110.3, 60.2)]
+    shadows = [(40.0 + g, 40.0 - g), (40.0 - g, 40.0 + g)]
+    img = _render((120, 150), balls, shadows=shadows, rims=False)
+    gap = np.array([40.0, 40.0]) - HL
+    levels = dict(LEVELS, ring_med=BALL + 0.04, spot_min=WALL + 0.05 * (0.9 - WALL),
+                  inner_max=BALL + 0.04 + 0.25 * (WALL - BALL - 0.04))
+    claims = np.array(balls[:2])
+
+    def fail(starts, others):  # no band fit passes anywhere
+        from tracking.chamber_fit import N_FAST
+
+        return np.full((len(starts), N_FAST), np.nan)
+
+    def no(rows):
+        return np.zeros(len(rows), bool)
+
+    # the gap passes the highlight tests on its own ...
+    blind = {k: v for k, v in levels.items() if k not in ("spot_min", "inner_max")}
+    xy0, _, _ = front_centres(img, _u8(img), claims, R, HL, blind, scale=1.0, min_signature=0.2, mask=None,
+                              fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
+    assert np.hypot(xy0[:, 0] - gap[0], xy0[:, 1] - gap[1]).min() < 3.0
+    # ... but is turned down by its brightness and the lit wall round it; the lone ball is kept
+    xy, lev, rms = front_centres(img, _u8(img), claims, R, HL, levels, scale=1.0, min_signature=0.2, mask=None,
+                                 fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
+    assert len(xy) == 1 and len(lev) == 1 and np.isnan(rms).all()
+    assert np.hypot(*(xy[0] - balls[2])) < 0.5
+
+
+def test_ring_statistics_of_uint8_frames_by_grey_level_counts_match_the_sorted_ones():
+    """uint8 frames take the ring's median / quantile from grey-level counts: the same values as
+    the float path (the samples sorted), for the signature, the centroid and the ring level."""
+    from tracking.chamber_front import ring_level
+    from tracking.chamber_highlight import highlight_centroid, highlight_signature
+
+    rng = np.random.default_rng(11)
+    for top in (3, 40, 256):  # many ties, some, few
+        img = rng.integers(0, top, (90, 110)).astype(np.uint8)
+        xy = np.column_stack([rng.uniform(-5, 115, 60), rng.uniform(-5, 95, 60)])  # some off the frame
+        f32 = img.astype(np.float32)
+        s = 1.0 / 255.0
+        for r in (4.0, 9.5):
+            a, b = highlight_signature(img, xy, r, scale=s), highlight_signature(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True) and np.isfinite(a).sum() > 30
+            a, b = highlight_centroid(img, xy, r, scale=s), highlight_centroid(f32, xy, r, scale=s)
+            assert np.array_equal(a, b, equal_nan=True)
+            for q in (0.0, 0.5, 0.9, 1.0):
+                a, b = ring_level(img, xy, r, scale=s, q=q), ring_level(f32, xy, r, scale=s, q=q)
+                assert np.array_equal(a, b, equal_nan=True)
+
+
+def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkeypatch):
+    """The tracker's centroids equal highlight_centroid's, each centre computed once per frame."""
+    import tracking.chamber_highlight as chl
+    from tracking.chamber import ChamberTracker
+
+    rng = np.random.default_rng(2)
+    frame = rng.integers(0, 256, (80, 90)).astype(np.uint8)
+    tr = ChamberTracker(bit_depth=8)
+    tr.r, tr._hc_memo = 6.0, {}
+    xy = np.column_stack([rng.uniform(5, 85, 12), rng.uniform(5, 75, 12)])
+    want = chl.highlight_centroid(frame, xy, 6.0, scale=tr.scale)
+    asked = []
+    real = chl.highlight_centroid
+    monkeypatch.setattr(chl, "highlight_centroid", lambda f, c, r, **k: asked.append(len(c)) or real(f, c, r, **k))
+    a = tr._centroids(frame, xy[:8])
+    b = tr._centroids(frame, xy)  # 8 remembered, 4 new
+    assert np.array_equal(a, want[:8], equal_nan=True) and np.array_equal(b, want, equal_nan=True)
+    assert asked == [8, 4]

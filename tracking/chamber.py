@@ -29,7 +29,9 @@ shading, limb darkening) fitted to a few isolated balls, tabulated by
    :class:`tracking.link.Linker` (optimal assignment with gating, gaps
    bridged for a few frames); before linking, where the balls are
    silhouettes (backlit), overlapping pairs are fitted as the union of two
-   discs (:mod:`tracking.chamber_silhouette`).
+   discs (:mod:`tracking.chamber_silhouette`), and the balls of heaps of three
+   or more that no detection covers are added by fitting each heap as the
+   union of its discs (:mod:`tracking.chamber_cluster`).
 
 Where the model's table fits the first frame's balls poorly (ray-traced
 steel: dark, a pin-point highlight, its shadow beside it), a table measured
@@ -109,8 +111,10 @@ def _kasa(pts):
 #: Refits of the drum's outline on the points not inside the last circle.
 _DRUM_ROUNDS = 8
 #: The drum is taken only if undented rim is seen in at least this fraction of
-#: ``_DRUM_SECTORS`` equal sectors round the centre.
-_DRUM_MIN_RIM = 0.5
+#: ``_DRUM_SECTORS`` equal sectors round the centre (a third: a blade in front and its
+#: shadow can darken half of the rim in a front-lit view; a third of the rim's arc, round
+#: to a pixel, still fixes the circle to a fraction of a pixel).
+_DRUM_MIN_RIM = 1.0 / 3.0
 _DRUM_SECTORS = 72
 
 
@@ -243,11 +247,21 @@ class ChamberTracker:
     pairs : bool
         Fast path, silhouettes (backlit balls) only: overlapping pairs are
         fitted as the union of two discs (:mod:`tracking.chamber_silhouette`).
+    clusters : bool
+        Fast path, silhouettes only, after the pairs: the dark patches no
+        detection covers seed further balls, fitted jointly with the
+        detections they overlap as the union of their discs
+        (:mod:`tracking.chamber_cluster`: heaps of three or more balls).
+    blades : bool
+        Fast path, silhouettes only: a tracked ball's fit that fails only
+        because a blade lies behind part of its band is kept where its middle
+        is as dark as a ball's (:mod:`tracking.chamber_blade`).
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
-                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True):
+                 subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
+                 clusters=True, blades=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -289,6 +303,9 @@ class ChamberTracker:
         self.pairs = bool(pairs)
         self._pairs = None  # silhouettes: overlapping pairs fitted jointly (decided in the first frame)
         self.pair_log = None  # a list: each pair tried is appended (diagnostics)
+        self.clusters = bool(clusters)
+        self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
+        self.blades = bool(blades)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -417,11 +434,9 @@ class ChamberTracker:
         """
         if self._hl_off is None or not good.any():
             return good
-        from .chamber_highlight import highlight_centroid
-
         good = good.copy()
         idx = np.nonzero(good)[0]
-        hc = highlight_centroid(frame, xy[idx], self.r, scale=self.scale)
+        hc = self._centroids(frame, xy[idx])
         bad = ~(np.hypot(*(hc - xy[idx] - self._hl_off).T) <= _HL_TOL_PX)
         good[idx[bad]] = False
         if out is None or not bad.any():
@@ -436,12 +451,31 @@ class ChamberTracker:
         oth = out[good, :2] if others is None else np.vstack([others, out[good, :2]])
         again = self._fit_fast(frame, st, others=oth)
         ok = self._good_fast(again)
-        hc2 = highlight_centroid(frame, again[:, :2], self.r, scale=self.scale)
+        hc2 = self._centroids(frame, again[:, :2])
         ok &= np.hypot(*(hc2 - again[:, :2] - self._hl_off).T) <= _HL_TOL_PX
         out[idx[ok]] = again[ok]
         starts[idx[ok]] = st[ok]
         good[idx[ok]] = True
         return good
+
+    def _centroids(self, frame, xy):
+        """:func:`tracking.chamber_highlight.highlight_centroid` of the centres ``xy`` (n, 2) in this frame.
+
+        A frame asks for the centroid at the same centre several times (the
+        highlight test of a fit, the pooled offsets, the combined centres):
+        each centre's is computed once per frame (``_hc_memo``, emptied by
+        :meth:`step`) and looked up after.
+        """
+        from .chamber_highlight import highlight_centroid
+
+        xy = np.asarray(xy, np.float64).reshape(-1, 2)
+        memo = self._hc_memo
+        keys = [(x, y, self.r) for x, y in xy.tolist()]
+        todo = [k for k, key in enumerate(keys) if key not in memo]
+        if todo:
+            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
+            memo.update(zip([keys[k] for k in todo], hc.tolist()))
+        return np.array([memo[key] for key in keys], np.float64).reshape(-1, 2)
 
     def _lit(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits without the typical ball's highlight (shadows), where it has one."""
@@ -508,6 +542,7 @@ class ChamberTracker:
     def step(self, frame: np.ndarray, i: int) -> None:
         """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
         frame8 = to_uint8(frame, self.bits)
+        self._hc_memo = {}  # highlight centroids of this frame (_centroids)
         if self.linker is None:
             self._setup(frame, frame8)
         lk = self.linker
@@ -580,6 +615,14 @@ class ChamberTracker:
             young = motion[3][inside]
             out = self._fit_fast(frame, starts, cold=cold)
             good = self._good_fast(out)
+            if self._pairs and self.blades:
+                # silhouettes: a tracked ball in front of a blade (its band half on the blade)
+                from .chamber_blade import on_blade
+
+                good |= on_blade(out, starts, centre_level=self._centre_level, background=float(self._cold[0]),
+                                 rms_lim=self.fast_rms_lim, band_pix=self._band_pix, r_px=r,
+                                 gain_max=_GAIN_RANGE[1], noise=self.noise) \
+                    & ~motion[3][inside]
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
                 good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
@@ -636,14 +679,24 @@ class ChamberTracker:
             from .chamber_silhouette import silhouette_look
 
             self._pairs = bool(self.pairs) and silhouette_look(self.template, self.r)
+            tab, half, step = self.template
+            self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:
             # silhouettes: overlapping pairs fitted as the union of two discs
             from .chamber_silhouette import split_pairs
 
-            found, _ = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)), self.template,
-                                   r_px=self.r, scale=self.scale, mask=self.mask, rms_lim=self.fast_rms_lim,
-                                   gain_range=_GAIN_RANGE, noise=self.noise, inner_frac=self.inner_frac,
-                                   outer_px=self._outer, log=self.pair_log)
+            found, rms_p = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)),
+                                       self.template, r_px=self.r, scale=self.scale, mask=self.mask,
+                                       rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE, noise=self.noise,
+                                       inner_frac=self.inner_frac, outer_px=self._outer, log=self.pair_log)
+            if self.clusters:
+                # clusters of three or more overlapping silhouettes: the balls the pairs leave out
+                from .chamber_cluster import add_cluster_balls
+
+                found, _ = add_cluster_balls(frame, found, rms_p, self.template, r_px=self.r, scale=self.scale,
+                                             mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
+                                             noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
+                                             log=self.cluster_log)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
@@ -669,18 +722,20 @@ class ChamberTracker:
         if len(self._front_pool[0]) < _FRONT_POOL and (self._front_calls - 1) % _FRONT_POOL_EVERY == 0:
             # the offsets from the outlines of the isolated balls, pooled over the first frames
             new = outline_samples(frame, found[:, :2], self.r, scale=self.scale, contrast=self._contrast,
-                                  shadow_arc=self._arc)
+                                  shadow_arc=self._arc, centroid=lambda c: self._centroids(frame, c))
             self._front_pool = tuple(np.vstack([a, b]) for a, b in zip(self._front_pool, new))
             self._front = offsets_from(self._front, *self._front_pool)
         xy, levels, fit_rms = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
                                             scale=self.scale, min_signature=self._hl_min, mask=self.mask,
                                             fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
-                                            good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX)
+                                            good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
+                                            centroid=lambda c: self._centroids(frame, c))
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
         rms = np.concatenate([rms, np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]])
-        found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale)
+        found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
+                                       centroid=lambda c: self._centroids(frame, c))
         return found, rms
 
     def _try_learned(self, frame, starts, out):

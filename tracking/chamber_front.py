@@ -13,7 +13,12 @@ if
 
 * it is as bright against its ring as the clip's clear balls' highlights are
   (``min_signature``), and the ring round it is as dark as their rings are
-  (not a bright spot on the wall, a blade or the hub), and
+  (not a bright spot on the wall, a blade or the hub) or, on a ball lighter
+  than those (the wall mirrored in it), at most half way from their median
+  ring to the level just outside the ball, and, where no band fit passes,
+  its brightest sample above the wall's level and the ball's surface round it
+  dark (a gap of lit wall between dark balls and shadows is a bright spot on
+  a dark ring too), and
 * the centre is not one of a ball already found.
 
 The centre is then refined by the band fit where that succeeds and agrees
@@ -30,6 +35,8 @@ import math
 import numpy as np
 from numba import njit
 
+from .chamber_highlight import _hist_clear, _hist_select, _ring_hist
+
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
 #: surface is dark all round its highlight, a bright spot on a ball's limb has the wall
@@ -38,11 +45,17 @@ _RING_Q = 0.9
 
 
 @njit(cache=True)
-def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
-    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none)."""
+def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
+    """The ``q`` quantile of the samples between ``r_in`` and ``r_out`` of each centre (nan: none).
+
+    With a ``hist`` of 256 bins (uint8 frames) the samples are counted by grey
+    level and the quantile taken from the counts (:func:`_hist_quantile`: the
+    value of ``np.quantile``, without its copies and partial sort).
+    """
     h, w = img.shape
     ri2 = r_in * r_in
     ro2 = r_out * r_out
+    use_hist = hist.shape[0] == 256
     for i in range(xy.shape[0]):
         cx, cy = xy[i, 0], xy[i, 1]
         n = 0
@@ -52,9 +65,38 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring):
                 dx = x - cx
                 d2 = dx * dx + dy * dy
                 if ri2 <= d2 < ro2 and n < ring.shape[0]:
-                    ring[n] = img[y, x] * scale
+                    if use_hist:
+                        hist[int(img[y, x])] += 1
+                    else:
+                        ring[n] = img[y, x] * scale
                     n += 1
-        out[i] = np.quantile(ring[:n], q) if n > 0 else np.nan
+        if n == 0:
+            out[i] = np.nan
+        elif use_hist:
+            out[i] = _hist_quantile(hist, n, q, scale)
+            _hist_clear(hist)
+        else:
+            out[i] = np.quantile(ring[:n], q)
+
+
+@njit(cache=True)
+def _hist_quantile(hist, n, q, scale):
+    """``np.quantile`` (numba's: linear between the closest ranks) of ``n`` samples counted in ``hist``."""
+    if n == 1:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    percentile = q * 100.0
+    if percentile == 100.0:
+        a, _ = _hist_select(hist, n - 1)
+        return a * scale
+    if percentile == 0.0:
+        a, _ = _hist_select(hist, 0)
+        return a * scale
+    rank = 1 + (n - 1) * (percentile / 100.0)
+    f = math.floor(rank)
+    m = rank - f
+    lo, hi = _hist_select(hist, int(f - 1))
+    return (lo * scale) * (1 - m) + (hi * scale) * m
 
 
 def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -87,7 +129,8 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     if not 0.0 <= q <= 1.0:
         raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring)
+    _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring,
+                 _ring_hist(frame))
     return out
 
 
@@ -344,7 +387,11 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         median: what :func:`highlight_peaks` needs), ``ring_max`` (scaled:
         the largest ring level of a ball: the balls' median plus six of their
         median absolute deviations, at most a quarter of the way to the
-        wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
+        wall), ``ring_med`` (scaled: the balls' median ring level), ``spot_min``
+        (scaled: ``_SPOT_SHARE`` of the way from the wall to the balls' median
+        highlight's brightest sample; None if that is not above the wall),
+        ``inner_max`` (scaled: ``_INNER_SHARE`` of the way from ``ring_med`` to
+        the wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
         from the outlines of isolated balls), ``fit_off`` (0) and ``w_hl``
         (0: the fit's centre alone); None with fewer than 8 balls.
     """
@@ -358,6 +405,8 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         xi, yi = int(round(x)), int(round(y))
         if 2 <= xi < w - 2 and 2 <= yi < h - 2:
             lev.append(float(th[yi - 2:yi + 3, xi - 2:xi + 3].max()))
+    spot = spot_level(frame, xy + np.asarray(hl_off, float), scale=scale)
+    spot = spot[np.isfinite(spot)]
     ring = ring_level(frame, xy, r_px, scale=scale, q=_RING_Q)
     ring = ring[np.isfinite(ring)]
     if len(lev) < 8 or len(ring) < 8:
@@ -366,18 +415,23 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     mad = 1.4826 * float(np.median(np.abs(ring - med)))
     ring_max = med + max(6.0 * mad, 0.0)
     ring_max = min(ring_max, med + 0.25 * (wall - med)) if wall > med else ring_max
-    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max,
+    spot_med = float(np.median(spot)) if len(spot) >= 8 else None
+    spot_min = wall + _SPOT_SHARE * (spot_med - wall) if spot_med is not None and spot_med > wall else None
+    inner_max = med + _INNER_SHARE * (wall - med) if wall > med else None
+    return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max, "ring_med": med, "spot_min": spot_min,
+            "inner_max": inner_max,
             "hl_off": np.asarray(hl_off, float).copy(), "fit_off": np.zeros(2), "w_hl": 0.0, "n_outline": 0}
 
 
 def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float, contrast: float,
-                    shadow_arc=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    shadow_arc=None, centroid=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Offsets of the highlight and of the band fit from the outline's centre, per isolated ball.
 
     ``xy`` (n, 2): band fits' centres of one frame.  The balls with no other
     within ``_ISOLATED`` radii whose outline (:func:`edge_circles`, steps of
     half the ball's ``contrast``) rests on at least ``_EDGE_SHARE`` of the rays
-    cast and has about the ball's radius give a row each.
+    cast and has about the ball's radius give a row each.  ``centroid``: as
+    for :func:`front_centres`.
 
     Returns
     -------
@@ -392,7 +446,7 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) < 2:
         return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
-    hc_all = highlight_centroid(frame, xy, r_px, scale=scale)
+    hc_all = highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)
     d_all = (hc_all - xy)[np.isfinite(hc_all).all(axis=1)]
     none = (np.zeros((0, 2)), np.zeros((0, 2)), d_all)
     d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
@@ -440,6 +494,30 @@ def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.nd
     return out
 
 
+#: A ball shown by its highlight alone (no band fit passes) needs its highlight's brightest sample
+#: at least this share of the way from the wall's level to the clip's balls' (median) ...
+_SPOT_SHARE = 0.05
+#: ... and the brightest of its ring from ``_INNER_PX`` out to the highlight ring's inner edge at
+#: most this share of the way from the balls' median ring to the wall (a ball's own surface, where
+#: a gap of wall has dark balls and lit wall).
+_INNER_SHARE = 0.25
+_INNER_PX = 3.0
+
+
+def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
+    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    h, w = frame.shape
+    out = np.full(len(xy), np.nan)
+    for k, (x, y) in enumerate(xy.tolist()):
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        xi, yi = int(round(x)), int(round(y))
+        if reach_px <= xi < w - reach_px and reach_px <= yi < h - reach_px:
+            out[k] = float(frame[yi - reach_px:yi + reach_px + 1, xi - reach_px:xi + reach_px + 1].max()) * scale
+    return out
+
+
 def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r_px: float, hl_off: np.ndarray,
                     levels: dict, *, scale: float, min_signature: float, mask: np.ndarray | None = None,
                     claim_frac: float = 0.6) -> np.ndarray:
@@ -473,10 +551,26 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     z = highlight_signature(frame, c, r_px, scale=scale)
     ring = ring_level(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= min_signature) & (ring <= levels["ring_max"])
+    lighter = (z >= min_signature) & ~ok
+    if lighter.any():
+        # a ball lighter than the clip's first balls (the wall mirrored in it) is still darker
+        # than the wall round it; a bright spot on the wall or a blade has that round it
+        ring_med = levels.get("ring_med", levels["ring_max"])
+        out = ring_level(frame, c[lighter], r_px, scale=scale, inner_frac=1.0 + _OUT_IN_PX / r_px,
+                         ring_frac=1.0 + _OUT_OUT_PX / r_px, q=0.5)
+        ok[lighter] = ring[lighter] <= ring_med + _LIGHTER * (out - ring_med)
     c, z = np.ascontiguousarray(c[ok]), z[ok]
     keep = np.empty(len(c), np.bool_)
     _greedy_kernel(c, np.argsort(-z), lim2, keep)
     return c[keep]
+
+
+#: A ball's ring may be lighter than ``ring_max`` where it is at most this fraction of the way
+#: from the clip's median ring to the level just outside the ball (``_OUT_IN_PX .. _OUT_OUT_PX``
+#: beyond its radius).
+_LIGHTER = 0.5
+_OUT_IN_PX = 2.0
+_OUT_OUT_PX = 5.0
 
 
 #: The highlight's centroid is sought within this many radii of its peak.
@@ -484,7 +578,7 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0):
+                  agree_px=1.0, centroid=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -501,6 +595,10 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     agree_px : float
         A passing fit is taken if its highlight (centroid less ``hl_off``) is
         within this distance [px] of its centre.
+    centroid : callable, optional
+        ``centroid(xy (n, 2)) -> (n, 2)``: the highlight centroids at radius
+        ``r_px`` (:func:`tracking.chamber_highlight.highlight_centroid`, default;
+        the tracker passes one that remembers those of the frame).
 
     Returns
     -------
@@ -521,15 +619,25 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     cold = np.asarray(cold, float)
     out = fit(np.column_stack([c, np.repeat(cold[None, :], len(c), axis=0)]), np.asarray(claims).reshape(-1, 2))
     ok = good(out)
-    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale)
+    hc = highlight_centroid(frame, out[:, :2], r_px, scale=scale) if centroid is None else centroid(out[:, :2])
     ok &= np.hypot(*(hc - out[:, :2] - np.asarray(hl_off, float)).T) <= agree_px
     xy = np.where(ok[:, None], out[:, :2], c)
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
-    return xy, lev, np.where(ok, out[:, COL["rms"]], np.nan)
+    keep = np.ones(len(c), bool)
+    if levels.get("spot_min") is not None and not ok.all():
+        # a ball shown by its highlight alone: the highlight mirrors the light, brighter than the
+        # wall (a gap of lit wall between dark balls and shadows is a bright spot on a dark ring
+        # too, but only as bright as the wall, and no band fit passes there)
+        idx = np.nonzero(~ok)[0]
+        keep[idx] = spot_level(frame, c[idx] + np.asarray(levels["hl_off"], float), scale=scale) >= levels["spot_min"]
+        if levels.get("inner_max") is not None:
+            inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
+            keep[idx] &= inner <= levels["inner_max"]
+    return xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep]
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
-                    scale: float) -> np.ndarray:
+                    scale: float, centroid=None) -> np.ndarray:
     """Each ball's centre from its band fit and its highlight, weighted as :func:`learn_levels` found.
 
     ``xy`` (n, 2): the band fits' centres where ``fitted``, else already the
@@ -537,7 +645,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     highlight's centroid less ``levels["hl_off"]`` (both offsets from the
     outline's centre) are averaged with weight ``levels["w_hl"]`` on the
     latter; rows whose highlight is not found keep the fit.  Returns the new
-    centres (n, 2) [px].
+    centres (n, 2) [px].  ``centroid``: as for :func:`front_centres`.
     """
     from .chamber_highlight import highlight_centroid
 
@@ -545,7 +653,7 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     fitted = np.asarray(fitted, bool)
     if len(xy) == 0:
         return xy.copy()
-    hc = highlight_centroid(frame, xy, r_px, scale=scale) - levels["hl_off"]
+    hc = (highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)) - levels["hl_off"]
     w = float(levels["w_hl"])
     fit_c = xy - levels["fit_off"]
     both = np.where(np.isfinite(hc), w * hc + (1.0 - w) * fit_c, fit_c)

@@ -594,6 +594,64 @@ _CRESCENT_PX = 10
 _LOST = True
 
 
+@njit(cache=True)
+def _patch_scan(labels, stats, cand, f, xy, r, pts, starts_pt, cents, bi, bk, bb):
+    """The pixels of each patch ``cand[q]`` (row-major, frame coordinates) into ``pts``
+    (``starts_pt[q]:starts_pt[q + 1]``), its centroid into ``cents[q]``, and the balls of ``xy``
+    beside it (``blob_pairs``' rule) as ``(bi, bk, bb)`` rows: ball, patch, B.  Returns the rows."""
+    n = 0
+    nb = 0
+    reach = 3.0 * r + 2.0
+    lim = r + 0.5 + f
+    for q in range(cand.shape[0]):
+        k = cand[q]
+        x0 = stats[k, 0]
+        y0 = stats[k, 1]
+        w = stats[k, 2]
+        h = stats[k, 3]
+        starts_pt[q] = n
+        sx = 0.0
+        sy = 0.0
+        for yy in range(h):
+            for xx in range(w):
+                if labels[y0 + yy, x0 + xx] == k:
+                    px = (float(xx + x0) + 0.5) * f - 0.5
+                    py = (float(yy + y0) + 0.5) * f - 0.5
+                    pts[n, 0] = px
+                    pts[n, 1] = py
+                    sx += px
+                    sy += py
+                    n += 1
+        m = n - starts_pt[q]
+        cx = sx / m
+        cy = sy / m
+        cents[q, 0] = cx
+        cents[q, 1] = cy
+        for i in range(xy.shape[0]):
+            if not math.hypot(xy[i, 0] - cx, xy[i, 1] - cy) < reach:
+                continue
+            lo = np.inf
+            hi = -np.inf
+            for t in range(starts_pt[q], n):
+                d = math.hypot(pts[t, 0] - xy[i, 0], pts[t, 1] - xy[i, 1])
+                lo = min(lo, d)
+                hi = max(hi, d)
+            if lo < lim:
+                ux = cx - xy[i, 0]
+                uy = cy - xy[i, 1]
+                nu = max(math.hypot(ux, uy), 1e-9)
+                ux = ux / nu
+                uy = uy / nu
+                s = max(hi - r, 1.0)
+                bi[nb] = i
+                bk[nb] = q
+                bb[nb, 0] = xy[i, 0] + ux * s
+                bb[nb, 1] = xy[i, 1] + uy * s
+                nb += 1
+    starts_pt[cand.shape[0]] = n
+    return nb
+
+
 def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     """Starts of pair fits on dark patches (below ``thr``) that no ball of ``xy`` covers.
 
@@ -646,26 +704,30 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     area_all = stats[:, cv2.CC_STAT_AREA]
     size = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * f
     cand = np.nonzero((area_all >= _CRESCENT_PX) & (area_all <= _BLOB_AREA[1] * disc) & (size <= _BLOB_LONG * r))[0]
-    for k in cand[cand > 0]:
-        area = area_all[k]
-        x0, y0 = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
-        w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
-        yy, xx = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == k)
-        pts = (np.column_stack([xx + x0, yy + y0]).astype(float) + 0.5) * f - 0.5
-        c = pts.mean(axis=0)
-        near = np.nonzero(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) < 3.0 * r + 2.0)[0]
-        if len(near):
-            # the patch's pixels' distances from each ball near it at once: (pixels, balls)
-            d = np.hypot(pts[:, 0, None] - xy[None, near, 0], pts[:, 1, None] - xy[None, near, 1])
-            d_lo = d.min(axis=0)
-            d_hi = d.max(axis=0)
-            for i, lo, hi in zip(near.tolist(), d_lo.tolist(), d_hi.tolist()):
-                if lo < r + 0.5 + f:
-                    u = c - xy[i]
-                    u = u / max(float(np.hypot(*u)), 1e-9)
-                    beside.append((i, xy[i] + u * max(hi - r, 1.0)))
-        if area < _BLOB_AREA[0] * disc:
+    cand = np.ascontiguousarray(cand[cand > 0], dtype=np.int64)
+    if not len(cand):
+        return beside, free
+    big = area_all[cand] >= _BLOB_AREA[0] * disc
+    # the patches' pixels, centroids and the balls beside them in one compiled pass (pixel
+    # coordinates are multiples of half a pixel: their sums, hence the centroids, are exact)
+    cap = int(stats[cand, cv2.CC_STAT_AREA].sum() // (f * f)) + 1
+    pts_all = np.empty((cap, 2))
+    starts_pt = np.empty(len(cand) + 1, np.int64)
+    cents_c = np.empty((len(cand), 2))
+    bi = np.empty(len(xy) * len(cand) + 1, np.int64)
+    bk = np.empty_like(bi)
+    bb = np.empty((len(bi), 2))
+    nb = _patch_scan(labels, np.ascontiguousarray(stats, dtype=np.int64), cand, f, xy, r, pts_all, starts_pt,
+                     cents_c, bi, bk, bb)
+    j = 0
+    for q in range(len(cand)):
+        while j < nb and bk[j] == q:
+            beside.append((int(bi[j]), bb[j].copy()))
+            j += 1
+        if not big[q]:
             continue
+        pts = pts_all[starts_pt[q]:starts_pt[q + 1]]
+        c = cents_c[q]
         cov = np.cov((pts - c).T)
         val, vec = np.linalg.eigh(cov)
         u = vec[:, 1]

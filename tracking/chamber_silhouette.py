@@ -756,6 +756,30 @@ _EXCESS = 0.05
 _PAIR_SHIFT = 0.6
 
 
+@njit(cache=True)
+def _nearest(p, q):
+    """Distance from each point of ``p`` (m, 2) to the nearest of ``q`` (n >= 1, 2), and which
+    (the first of equals; a NaN distance wins, as for ``np.min`` / ``np.argmin``)."""
+    m = p.shape[0]
+    d_min = np.empty(m)
+    d_arg = np.empty(m, np.int64)
+    for k in range(m):
+        best = np.inf
+        arg = 0
+        for i in range(q.shape[0]):
+            d = math.hypot(p[k, 0] - q[i, 0], p[k, 1] - q[i, 1])
+            if math.isnan(d):
+                best = d
+                arg = i
+                break
+            if d < best or i == 0:
+                best = d
+                arg = i
+        d_min[k] = best
+        d_arg[k] = arg
+    return d_min, d_arg
+
+
 def second_outline_ok(share, n, lost):
     """Whether a pair's second ball shows enough outline against the light.
 
@@ -818,10 +842,9 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     pred = np.asarray(predicted, float).reshape(-1, 2)
     if len(pred) and _LOST:
         if n:
-            d = np.hypot(pred[:, None, 0] - found[None, :, 0], pred[:, None, 1] - found[None, :, 1])
-            lost = d.min(axis=1) > 0.5 * r
+            d_min, d_arg = _nearest(np.ascontiguousarray(pred), np.ascontiguousarray(found[:, :2]))
+            lost = d_min > 0.5 * r
         else:
-            d = np.zeros((len(pred), 0))
             lost = np.ones(len(pred), bool)
         bg0 = float(np.median(found[:, 2])) if n else None
         lv0 = float(np.median(found[:, 3])) * tc if n else None
@@ -832,10 +855,20 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
             iy = np.clip(np.rint(pred[:, 1]).astype(int), 0, frame.shape[0] - 1)
             lost &= frame[iy, ix] * scale < bg0 + 0.5 * lv0
         li = np.nonzero(lost)[0]
-        for k in li:
-            if n and d[k].min() < 2.0 * r + 1.0:
-                i = int(np.argmin(d[k]))
-                starts.append([found[i, 0], found[i, 1], pred[k, 0], pred[k, 1], found[i, 2], found[i, 3] * tc])
+        # each lost track's nearest detection, for all of them at once (python floats: the same values)
+        if n and len(li):
+            near_li = (d_min[li] < 2.0 * r + 1.0).tolist()
+            i_li = d_arg[li].tolist()
+        else:
+            near_li = [False] * len(li)
+            i_li = [0] * len(li)
+        fl = found.tolist()
+        pl = pred.tolist()
+        for q, k in enumerate(li.tolist()):
+            if near_li[q]:
+                i = i_li[q]
+                fi = fl[i]
+                starts.append([fi[0], fi[1], pl[k][0], pl[k][1], fi[2], fi[3] * tc])
                 src.append((i, -1))
                 kind.append(1)
             elif bg0 is not None:

@@ -796,6 +796,90 @@ def second_outline_ok(share, n, lost):
         return ((share >= _OUTLINE) & (n >= _OUTLINE_MIN)) | (np.asarray(lost, bool) & ~(share < _OUTLINE_LOST))
 
 
+@njit(cache=True)
+def _place_pairs(order, keep, a_ok, src_i, res, gain, found, rms, lim2, new_rows, new_rms, kept):
+    """:func:`split_pairs`' choice: the pair fits in ``order`` (kept pairs, then first balls alone),
+    each placed unless a centre lands within ``sqrt(lim2)`` of one placed before (its own
+    detection aside) or its detection is taken.  ``found`` and ``rms`` are updated in place, the
+    new rows go into ``new_rows`` / ``new_rms``, ``kept`` marks the pairs placed; returns the
+    number of new rows."""
+    n = found.shape[0]
+    used = np.zeros(n, np.bool_)
+    placed = np.empty((n + 2 * res.shape[0], 2))
+    for k in range(n):
+        placed[k, 0] = found[k, 0]
+        placed[k, 1] = found[k, 1]
+    n_placed = n
+    n_new = 0
+    for j in order:
+        if not (keep[j] or a_ok[j]):
+            break
+        i = src_i[j]
+        if i >= 0 and used[i]:
+            continue
+        hit_a = False
+        hit_b = False
+        for k in range(n_placed):
+            if k == i:
+                continue
+            dx = placed[k, 0] - res[j, 0]
+            dy = placed[k, 1] - res[j, 1]
+            if dx * dx + dy * dy < lim2:
+                hit_a = True
+            dx = placed[k, 0] - res[j, 2]
+            dy = placed[k, 1] - res[j, 3]
+            if dx * dx + dy * dy < lim2:
+                hit_b = True
+        if not keep[j]:
+            # the first ball alone, moved by the pair fit
+            if hit_a:
+                continue
+            used[i] = True
+            found[i, 0] = res[j, 0]
+            found[i, 1] = res[j, 1]
+            placed[i, 0] = res[j, 0]
+            placed[i, 1] = res[j, 1]
+            continue
+        if hit_a or hit_b:
+            continue  # a centre on another ball
+        if i >= 0:
+            used[i] = True
+            found[i, 0] = res[j, 0]
+            found[i, 1] = res[j, 1]
+            found[i, 2] = res[j, 4]
+            found[i, 3] = gain[j]
+            found[i, 4] = res[j, 10]
+            found[i, 5] = res[j, 11]
+            rms[i] = res[j, 6]
+            placed[i, 0] = res[j, 0]
+            placed[i, 1] = res[j, 1]
+        else:
+            new_rows[n_new, 0] = res[j, 0]
+            new_rows[n_new, 1] = res[j, 1]
+            new_rows[n_new, 2] = res[j, 4]
+            new_rows[n_new, 3] = gain[j]
+            new_rows[n_new, 4] = res[j, 10]
+            new_rows[n_new, 5] = res[j, 11]
+            new_rms[n_new] = res[j, 6]
+            n_new += 1
+            placed[n_placed, 0] = res[j, 0]
+            placed[n_placed, 1] = res[j, 1]
+            n_placed += 1
+        new_rows[n_new, 0] = res[j, 2]
+        new_rows[n_new, 1] = res[j, 3]
+        new_rows[n_new, 2] = res[j, 4]
+        new_rows[n_new, 3] = gain[j]
+        new_rows[n_new, 4] = res[j, 10]
+        new_rows[n_new, 5] = res[j, 11]
+        new_rms[n_new] = res[j, 6]
+        n_new += 1
+        placed[n_placed, 0] = res[j, 2]
+        placed[n_placed, 1] = res[j, 3]
+        n_placed += 1
+        kept[j] = True
+    return n_new
+
+
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
                 noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
     """Detections with overlapping pairs of silhouettes fitted as two balls.
@@ -927,57 +1011,20 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     # pairs first (best improvement first), then first balls alone
     rank = res[:, 6] / np.maximum(res[:, 9], 1e-12)
     order = np.lexsort((rank, ~keep, ~(keep | a_ok)))
-    used = np.zeros(n, bool)
-    placed = np.full((n + 2 * len(res), 2), np.inf)
-    placed[:n] = found[:, :2]
+    src_i = np.array([q[0] for q in src], np.int64)
+    new_rows = np.empty((2 * len(res), 6))
+    new_rms = np.empty(2 * len(res))
+    kept = np.zeros(len(res), bool)
+    n_new = _place_pairs(np.ascontiguousarray(order, dtype=np.int64), keep, a_ok, src_i, res, gain, found, rms,
+                         (0.5 * r) ** 2, new_rows, new_rms, kept)
     rows = [found] if n else []
     rr = [rms] if n else []
-    new_rows, new_rms = [], []
-    n_placed = n
-    kept = np.zeros(len(res), bool)
-    lim2 = (0.5 * r) ** 2
-    for j in order:
-        if not (keep[j] or a_ok[j]):
-            break
-        i = src[j][0]
-        if i >= 0 and used[i]:
-            continue
-        ab = res[j, 0:4].reshape(2, 2)
-        d2 = ((placed[:n_placed, None, :] - ab[None]) ** 2).sum(axis=2)
-        if i >= 0:
-            d2[i] = np.inf
-        if not keep[j]:
-            # the first ball alone, moved by the pair fit
-            if (d2[:, 0] < lim2).any():
-                continue
-            used[i] = True
-            found[i, :2] = ab[0]
-            placed[i] = ab[0]
-            continue
-        if (d2 < lim2).any():
-            continue  # a centre on another ball
-        lv = [res[j, 4], gain[j], res[j, 10], res[j, 11]]
-        if i >= 0:
-            used[i] = True
-            found[i] = [ab[0, 0], ab[0, 1], *lv]
-            rms[i] = res[j, 6]
-            placed[i] = ab[0]
-        else:
-            new_rows.append([ab[0, 0], ab[0, 1], *lv])
-            new_rms.append(res[j, 6])
-            placed[n_placed] = ab[0]
-            n_placed += 1
-        new_rows.append([ab[1, 0], ab[1, 1], *lv])
-        new_rms.append(res[j, 6])
-        placed[n_placed] = ab[1]
-        n_placed += 1
-        kept[j] = True
     if log is not None:
         for j in range(len(res)):
             log.append((res[j].copy(), kind[j], bool(kept[j]), starts[j].copy()))
-    if new_rows:
-        rows.append(np.array(new_rows))
-        rr.append(np.array(new_rms))
+    if n_new:
+        rows.append(new_rows[:n_new])
+        rr.append(new_rms[:n_new])
     if not rows:
         return np.zeros((0, 6)), np.zeros(0)
     return np.vstack(rows), np.concatenate(rr)

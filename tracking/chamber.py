@@ -683,12 +683,15 @@ class ChamberTracker:
             self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:
             # silhouettes: overlapping pairs fitted as the union of two discs
-            from .chamber_silhouette import split_pairs
+            from .chamber_silhouette import reduce_frame, split_pairs
 
+            # one reduced copy of the frame for the patch searches of the pairs and the clusters
+            small = reduce_frame(frame)
             found, rms_p = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)),
                                        self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                                        rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE, noise=self.noise,
-                                       inner_frac=self.inner_frac, outer_px=self._outer, log=self.pair_log)
+                                       inner_frac=self.inner_frac, outer_px=self._outer, log=self.pair_log,
+                                       reduced=small)
             if self.clusters:
                 # clusters of three or more overlapping silhouettes: the balls the pairs leave out
                 from .chamber_cluster import add_cluster_balls
@@ -696,7 +699,7 @@ class ChamberTracker:
                 found, _ = add_cluster_balls(frame, found, rms_p, self.template, r_px=self.r, scale=self.scale,
                                              mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
                                              noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
-                                             log=self.cluster_log)
+                                             log=self.cluster_log, reduced=small)
         det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):

@@ -495,19 +495,23 @@ def _paint(img, xy, r_px, f=1, x0=0, y0=0):
         cv2.circle(img, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
 
 
-def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None):
+def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=None):
     """Patches of dark samples (below ``thr``) outside every disc of radius ``r_px + 0.5`` round ``xy``.
 
     Found on a copy of the frame reduced by ``_PATCH_DOWN`` (a quarter of the
     pixels to label).  Returns ``(n, labels, stats)`` of OpenCV's connected
     components, ``labels`` on the reduced copy, ``stats`` (left, top, width,
-    height, area) in frame pixels.
+    height, area) in frame pixels.  ``reduced``: the reduced copy, if the caller has it
+    (``cv2.resize`` of ``frame``, area average).
     """
     import cv2
 
     f = _PATCH_DOWN
     size = (frame.shape[1] // f, frame.shape[0] // f)
-    img = cv2.resize(frame, size, interpolation=cv2.INTER_AREA) if f > 1 else frame
+    if reduced is not None and f > 1 and reduced.shape == (size[1], size[0]):
+        img = reduced  # the caller's copy, reduced as here
+    else:
+        img = cv2.resize(frame, size, interpolation=cv2.INTER_AREA) if f > 1 else frame
     dark = _dark(img, thr, scale)
     if mask is not None:
         dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
@@ -558,7 +562,7 @@ def seed_centre(dark_roi, free_roi, r_px, kernel=None):
 
 
 def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim, gain_range, noise=0.0,
-                      inner_frac=0.6, outer_px=2.5, move=False, log=None):
+                      inner_frac=0.6, outer_px=2.5, move=False, log=None, reduced=None):
     """Detections with the balls of clusters (three or more overlapping silhouettes) added.
 
     Parameters
@@ -578,6 +582,8 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         Gains a kept cluster's level may have (relative to the table's).
     move : bool
         Also move the cluster's detections to the joint fit's centres.
+    reduced : ndarray, optional
+        The frame reduced by ``_PATCH_DOWN`` (``cv2.resize``, area average), if the caller has it.
     log : list, optional
         Appended with ``(seed_xy, result_or_None, kept)`` for each seed tried.
 
@@ -600,7 +606,7 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     bg0 = float(np.median(found[:, 2]))
     lv0 = float(np.median(found[:, 3])) * tc
     thr = bg0 + 0.5 * lv0
-    n, labels, stats = uncovered_patches(frame, thr, found[:, :2], r, scale=scale, mask=mask)
+    n, labels, stats = uncovered_patches(frame, thr, found[:, :2], r, scale=scale, mask=mask, reduced=reduced)
     disc = math.pi * r * r
     kernel = _disc_kernel(r)
     pad = int(math.ceil(2 * r + 2))

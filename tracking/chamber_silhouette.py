@@ -652,7 +652,17 @@ def _patch_scan(labels, stats, cand, f, xy, r, pts, starts_pt, cents, bi, bk, bb
     return nb
 
 
-def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
+def reduce_frame(frame):
+    """The frame reduced by ``_PATCH_DOWN`` (area average), as the patch searches label it."""
+    import cv2
+
+    f = _PATCH_DOWN
+    if f == 1:
+        return frame
+    return cv2.resize(frame, (frame.shape[1] // f, frame.shape[0] // f), interpolation=cv2.INTER_AREA)
+
+
+def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None, reduced=None):
     """Starts of pair fits on dark patches (below ``thr``) that no ball of ``xy`` covers.
 
     Patches are 8-connected, inside ``mask`` and outside every disc of radius
@@ -664,7 +674,8 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     (``_BLOB_AREA`` discs; touching a ball or not) gets two starts ``(A, B)``
     on its major axis, a radius in from either end (or half a pixel either
     side of its centroid if shorter).  Patches longer than ``_BLOB_LONG``
-    radii (blades, the hub) are left alone.
+    radii (blades, the hub) are left alone.  ``reduced``: :func:`reduce_frame` of
+    ``frame`` if the caller has it.
 
     Returns
     -------
@@ -680,7 +691,7 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     if f > 1:
         # the patches on a reduced copy (a quarter of the pixels to label); points are mapped back
         size = (frame.shape[1] // f, frame.shape[0] // f)
-        img = cv2.resize(frame if frame.dtype != np.float32 else frame, size, interpolation=cv2.INTER_AREA)
+        img = reduced if reduced is not None and reduced.shape == (size[1], size[0]) else reduce_frame(frame)
         if mask is not None:
             mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
     if img.dtype == np.uint8 or img.dtype == np.uint16:
@@ -881,7 +892,7 @@ def _place_pairs(order, keep, a_ok, src_i, res, gain, found, rms, lim2, new_rows
 
 
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
-                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
+                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None, reduced=None):
     """Detections with overlapping pairs of silhouettes fitted as two balls.
 
     Parameters
@@ -904,6 +915,8 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         Noise of the samples (scaled units) for the pair fits' robust weights.
     gain_range : (float, float)
         Gains a kept pair's level may have (relative to the table's).
+    reduced : ndarray, optional
+        :func:`reduce_frame` of ``frame``, if the caller has it (else it is made here).
     log : list, optional
         Appended with ``(row, kind, kept, start)`` for each pair tried: its
         row of :func:`fit_pairs`, how it was found (0 a patch beside a
@@ -967,7 +980,7 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         # search did not take for a ball (the union of two discs is no circle)
         bg0 = float(np.median(found[:, 2]))
         lv0 = float(np.median(found[:, 3])) * tc
-        beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask)
+        beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask, reduced=reduced)
         for i, b in beside:
             starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], found[i, 3] * tc])
             src.append((i, -1))
@@ -1030,5 +1043,5 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     return np.vstack(rows), np.concatenate(rr)
 
 
-__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "second_outline_ok",
+__all__ = ["silhouette_look", "reduce_frame", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "second_outline_ok",
            "PAIR_COLUMNS"]

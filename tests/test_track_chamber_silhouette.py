@@ -160,3 +160,19 @@ def test_second_outline_a_lost_tracks_ball_may_have_its_outline_hidden():
     assert second_outline_ok(share, n, np.ones(6, bool)).tolist() == [True, False, True, True, True, True]
     # a new ball needs enough outline pixels, most of them explained
     assert second_outline_ok(share, n, np.zeros(6, bool)).tolist() == [False, False, False, False, True, False]
+
+
+def test_nearest_detection_matches_numpy_with_ties_and_duplicates():
+    from tracking.chamber_silhouette import _nearest
+
+    rng = np.random.default_rng(3)
+    for t in range(40):
+        p = rng.uniform(0, 800, (int(rng.integers(1, 60)), 2))
+        q = rng.uniform(0, 800, (int(rng.integers(1, 60)), 2))
+        if t % 2:
+            p, q = np.round(p / 10), np.round(q / 10)  # many equal distances
+            q = np.vstack([q, q])  # exact duplicates: the first one wins
+        d = np.hypot(p[:, None, 0] - q[None, :, 0], p[:, None, 1] - q[None, :, 1])
+        d_min, d_arg = _nearest(p, q)
+        assert np.array_equal(d_min, d.min(axis=1))
+        assert np.array_equal(d_arg, d.argmin(axis=1))

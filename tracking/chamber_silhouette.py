@@ -776,9 +776,14 @@ def _nearest(p, q):
     d_arg = np.empty(m, np.int64)
     for k in range(m):
         best = np.inf
+        lim2 = np.inf
         arg = 0
         for i in range(q.shape[0]):
-            d = math.hypot(p[k, 0] - q[i, 0], p[k, 1] - q[i, 1])
+            dx = p[k, 0] - q[i, 0]
+            dy = p[k, 1] - q[i, 1]
+            if dx * dx + dy * dy > lim2:
+                continue  # surely farther than the best so far (hypot and the square root agree to 1e-15)
+            d = math.hypot(dx, dy)
             if math.isnan(d):
                 best = d
                 arg = i
@@ -786,6 +791,7 @@ def _nearest(p, q):
             if d < best or i == 0:
                 best = d
                 arg = i
+                lim2 = d * d * (1.0 + 1e-9)
         d_min[k] = best
         d_arg[k] = arg
     return d_min, d_arg

@@ -594,7 +594,75 @@ _CRESCENT_PX = 10
 _LOST = True
 
 
-def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
+@njit(cache=True)
+def _patch_scan(labels, stats, cand, f, xy, r, pts, starts_pt, cents, bi, bk, bb):
+    """The pixels of each patch ``cand[q]`` (row-major, frame coordinates) into ``pts``
+    (``starts_pt[q]:starts_pt[q + 1]``), its centroid into ``cents[q]``, and the balls of ``xy``
+    beside it (``blob_pairs``' rule) as ``(bi, bk, bb)`` rows: ball, patch, B.  Returns the rows."""
+    n = 0
+    nb = 0
+    reach = 3.0 * r + 2.0
+    lim = r + 0.5 + f
+    for q in range(cand.shape[0]):
+        k = cand[q]
+        x0 = stats[k, 0]
+        y0 = stats[k, 1]
+        w = stats[k, 2]
+        h = stats[k, 3]
+        starts_pt[q] = n
+        sx = 0.0
+        sy = 0.0
+        for yy in range(h):
+            for xx in range(w):
+                if labels[y0 + yy, x0 + xx] == k:
+                    px = (float(xx + x0) + 0.5) * f - 0.5
+                    py = (float(yy + y0) + 0.5) * f - 0.5
+                    pts[n, 0] = px
+                    pts[n, 1] = py
+                    sx += px
+                    sy += py
+                    n += 1
+        m = n - starts_pt[q]
+        cx = sx / m
+        cy = sy / m
+        cents[q, 0] = cx
+        cents[q, 1] = cy
+        for i in range(xy.shape[0]):
+            if not math.hypot(xy[i, 0] - cx, xy[i, 1] - cy) < reach:
+                continue
+            lo = np.inf
+            hi = -np.inf
+            for t in range(starts_pt[q], n):
+                d = math.hypot(pts[t, 0] - xy[i, 0], pts[t, 1] - xy[i, 1])
+                lo = min(lo, d)
+                hi = max(hi, d)
+            if lo < lim:
+                ux = cx - xy[i, 0]
+                uy = cy - xy[i, 1]
+                nu = max(math.hypot(ux, uy), 1e-9)
+                ux = ux / nu
+                uy = uy / nu
+                s = max(hi - r, 1.0)
+                bi[nb] = i
+                bk[nb] = q
+                bb[nb, 0] = xy[i, 0] + ux * s
+                bb[nb, 1] = xy[i, 1] + uy * s
+                nb += 1
+    starts_pt[cand.shape[0]] = n
+    return nb
+
+
+def reduce_frame(frame):
+    """The frame reduced by ``_PATCH_DOWN`` (area average), as the patch searches label it."""
+    import cv2
+
+    f = _PATCH_DOWN
+    if f == 1:
+        return frame
+    return cv2.resize(frame, (frame.shape[1] // f, frame.shape[0] // f), interpolation=cv2.INTER_AREA)
+
+
+def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None, reduced=None):
     """Starts of pair fits on dark patches (below ``thr``) that no ball of ``xy`` covers.
 
     Patches are 8-connected, inside ``mask`` and outside every disc of radius
@@ -606,7 +674,8 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     (``_BLOB_AREA`` discs; touching a ball or not) gets two starts ``(A, B)``
     on its major axis, a radius in from either end (or half a pixel either
     side of its centroid if shorter).  Patches longer than ``_BLOB_LONG``
-    radii (blades, the hub) are left alone.
+    radii (blades, the hub) are left alone.  ``reduced``: :func:`reduce_frame` of
+    ``frame`` if the caller has it.
 
     Returns
     -------
@@ -622,7 +691,7 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     if f > 1:
         # the patches on a reduced copy (a quarter of the pixels to label); points are mapped back
         size = (frame.shape[1] // f, frame.shape[0] // f)
-        img = cv2.resize(frame if frame.dtype != np.float32 else frame, size, interpolation=cv2.INTER_AREA)
+        img = reduced if reduced is not None and reduced.shape == (size[1], size[0]) else reduce_frame(frame)
         if mask is not None:
             mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
     if img.dtype == np.uint8 or img.dtype == np.uint16:
@@ -646,26 +715,30 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None):
     area_all = stats[:, cv2.CC_STAT_AREA]
     size = np.maximum(stats[:, cv2.CC_STAT_WIDTH], stats[:, cv2.CC_STAT_HEIGHT]) * f
     cand = np.nonzero((area_all >= _CRESCENT_PX) & (area_all <= _BLOB_AREA[1] * disc) & (size <= _BLOB_LONG * r))[0]
-    for k in cand[cand > 0]:
-        area = area_all[k]
-        x0, y0 = stats[k, cv2.CC_STAT_LEFT], stats[k, cv2.CC_STAT_TOP]
-        w, h = stats[k, cv2.CC_STAT_WIDTH], stats[k, cv2.CC_STAT_HEIGHT]
-        yy, xx = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == k)
-        pts = (np.column_stack([xx + x0, yy + y0]).astype(float) + 0.5) * f - 0.5
-        c = pts.mean(axis=0)
-        near = np.nonzero(np.hypot(xy[:, 0] - c[0], xy[:, 1] - c[1]) < 3.0 * r + 2.0)[0]
-        if len(near):
-            # the patch's pixels' distances from each ball near it at once: (pixels, balls)
-            d = np.hypot(pts[:, 0, None] - xy[None, near, 0], pts[:, 1, None] - xy[None, near, 1])
-            d_lo = d.min(axis=0)
-            d_hi = d.max(axis=0)
-            for i, lo, hi in zip(near.tolist(), d_lo.tolist(), d_hi.tolist()):
-                if lo < r + 0.5 + f:
-                    u = c - xy[i]
-                    u = u / max(float(np.hypot(*u)), 1e-9)
-                    beside.append((i, xy[i] + u * max(hi - r, 1.0)))
-        if area < _BLOB_AREA[0] * disc:
+    cand = np.ascontiguousarray(cand[cand > 0], dtype=np.int64)
+    if not len(cand):
+        return beside, free
+    big = area_all[cand] >= _BLOB_AREA[0] * disc
+    # the patches' pixels, centroids and the balls beside them in one compiled pass (pixel
+    # coordinates are multiples of half a pixel: their sums, hence the centroids, are exact)
+    cap = int(stats[cand, cv2.CC_STAT_AREA].sum() // (f * f)) + 1
+    pts_all = np.empty((cap, 2))
+    starts_pt = np.empty(len(cand) + 1, np.int64)
+    cents_c = np.empty((len(cand), 2))
+    bi = np.empty(len(xy) * len(cand) + 1, np.int64)
+    bk = np.empty_like(bi)
+    bb = np.empty((len(bi), 2))
+    nb = _patch_scan(labels, np.ascontiguousarray(stats, dtype=np.int64), cand, f, xy, r, pts_all, starts_pt,
+                     cents_c, bi, bk, bb)
+    j = 0
+    for q in range(len(cand)):
+        while j < nb and bk[j] == q:
+            beside.append((int(bi[j]), bb[j].copy()))
+            j += 1
+        if not big[q]:
             continue
+        pts = pts_all[starts_pt[q]:starts_pt[q + 1]]
+        c = cents_c[q]
         cov = np.cov((pts - c).T)
         val, vec = np.linalg.eigh(cov)
         u = vec[:, 1]
@@ -694,6 +767,36 @@ _EXCESS = 0.05
 _PAIR_SHIFT = 0.6
 
 
+@njit(cache=True)
+def _nearest(p, q):
+    """Distance from each point of ``p`` (m, 2) to the nearest of ``q`` (n >= 1, 2), and which
+    (the first of equals; a NaN distance wins, as for ``np.min`` / ``np.argmin``)."""
+    m = p.shape[0]
+    d_min = np.empty(m)
+    d_arg = np.empty(m, np.int64)
+    for k in range(m):
+        best = np.inf
+        lim2 = np.inf
+        arg = 0
+        for i in range(q.shape[0]):
+            dx = p[k, 0] - q[i, 0]
+            dy = p[k, 1] - q[i, 1]
+            if dx * dx + dy * dy > lim2:
+                continue  # surely farther than the best so far (hypot and the square root agree to 1e-15)
+            d = math.hypot(dx, dy)
+            if math.isnan(d):
+                best = d
+                arg = i
+                break
+            if d < best or i == 0:
+                best = d
+                arg = i
+                lim2 = d * d * (1.0 + 1e-9)
+        d_min[k] = best
+        d_arg[k] = arg
+    return d_min, d_arg
+
+
 def second_outline_ok(share, n, lost):
     """Whether a pair's second ball shows enough outline against the light.
 
@@ -710,8 +813,92 @@ def second_outline_ok(share, n, lost):
         return ((share >= _OUTLINE) & (n >= _OUTLINE_MIN)) | (np.asarray(lost, bool) & ~(share < _OUTLINE_LOST))
 
 
+@njit(cache=True)
+def _place_pairs(order, keep, a_ok, src_i, res, gain, found, rms, lim2, new_rows, new_rms, kept):
+    """:func:`split_pairs`' choice: the pair fits in ``order`` (kept pairs, then first balls alone),
+    each placed unless a centre lands within ``sqrt(lim2)`` of one placed before (its own
+    detection aside) or its detection is taken.  ``found`` and ``rms`` are updated in place, the
+    new rows go into ``new_rows`` / ``new_rms``, ``kept`` marks the pairs placed; returns the
+    number of new rows."""
+    n = found.shape[0]
+    used = np.zeros(n, np.bool_)
+    placed = np.empty((n + 2 * res.shape[0], 2))
+    for k in range(n):
+        placed[k, 0] = found[k, 0]
+        placed[k, 1] = found[k, 1]
+    n_placed = n
+    n_new = 0
+    for j in order:
+        if not (keep[j] or a_ok[j]):
+            break
+        i = src_i[j]
+        if i >= 0 and used[i]:
+            continue
+        hit_a = False
+        hit_b = False
+        for k in range(n_placed):
+            if k == i:
+                continue
+            dx = placed[k, 0] - res[j, 0]
+            dy = placed[k, 1] - res[j, 1]
+            if dx * dx + dy * dy < lim2:
+                hit_a = True
+            dx = placed[k, 0] - res[j, 2]
+            dy = placed[k, 1] - res[j, 3]
+            if dx * dx + dy * dy < lim2:
+                hit_b = True
+        if not keep[j]:
+            # the first ball alone, moved by the pair fit
+            if hit_a:
+                continue
+            used[i] = True
+            found[i, 0] = res[j, 0]
+            found[i, 1] = res[j, 1]
+            placed[i, 0] = res[j, 0]
+            placed[i, 1] = res[j, 1]
+            continue
+        if hit_a or hit_b:
+            continue  # a centre on another ball
+        if i >= 0:
+            used[i] = True
+            found[i, 0] = res[j, 0]
+            found[i, 1] = res[j, 1]
+            found[i, 2] = res[j, 4]
+            found[i, 3] = gain[j]
+            found[i, 4] = res[j, 10]
+            found[i, 5] = res[j, 11]
+            rms[i] = res[j, 6]
+            placed[i, 0] = res[j, 0]
+            placed[i, 1] = res[j, 1]
+        else:
+            new_rows[n_new, 0] = res[j, 0]
+            new_rows[n_new, 1] = res[j, 1]
+            new_rows[n_new, 2] = res[j, 4]
+            new_rows[n_new, 3] = gain[j]
+            new_rows[n_new, 4] = res[j, 10]
+            new_rows[n_new, 5] = res[j, 11]
+            new_rms[n_new] = res[j, 6]
+            n_new += 1
+            placed[n_placed, 0] = res[j, 0]
+            placed[n_placed, 1] = res[j, 1]
+            n_placed += 1
+        new_rows[n_new, 0] = res[j, 2]
+        new_rows[n_new, 1] = res[j, 3]
+        new_rows[n_new, 2] = res[j, 4]
+        new_rows[n_new, 3] = gain[j]
+        new_rows[n_new, 4] = res[j, 10]
+        new_rows[n_new, 5] = res[j, 11]
+        new_rms[n_new] = res[j, 6]
+        n_new += 1
+        placed[n_placed, 0] = res[j, 2]
+        placed[n_placed, 1] = res[j, 3]
+        n_placed += 1
+        kept[j] = True
+    return n_new
+
+
 def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rms_lim, gain_range,
-                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None):
+                noise=0.0, inner_frac=0.6, outer_px=2.5, log=None, reduced=None):
     """Detections with overlapping pairs of silhouettes fitted as two balls.
 
     Parameters
@@ -734,6 +921,8 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         Noise of the samples (scaled units) for the pair fits' robust weights.
     gain_range : (float, float)
         Gains a kept pair's level may have (relative to the table's).
+    reduced : ndarray, optional
+        :func:`reduce_frame` of ``frame``, if the caller has it (else it is made here).
     log : list, optional
         Appended with ``(row, kind, kept, start)`` for each pair tried: its
         row of :func:`fit_pairs`, how it was found (0 a patch beside a
@@ -756,10 +945,9 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     pred = np.asarray(predicted, float).reshape(-1, 2)
     if len(pred) and _LOST:
         if n:
-            d = np.hypot(pred[:, None, 0] - found[None, :, 0], pred[:, None, 1] - found[None, :, 1])
-            lost = d.min(axis=1) > 0.5 * r
+            d_min, d_arg = _nearest(np.ascontiguousarray(pred), np.ascontiguousarray(found[:, :2]))
+            lost = d_min > 0.5 * r
         else:
-            d = np.zeros((len(pred), 0))
             lost = np.ones(len(pred), bool)
         bg0 = float(np.median(found[:, 2])) if n else None
         lv0 = float(np.median(found[:, 3])) * tc if n else None
@@ -770,10 +958,20 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
             iy = np.clip(np.rint(pred[:, 1]).astype(int), 0, frame.shape[0] - 1)
             lost &= frame[iy, ix] * scale < bg0 + 0.5 * lv0
         li = np.nonzero(lost)[0]
-        for k in li:
-            if n and d[k].min() < 2.0 * r + 1.0:
-                i = int(np.argmin(d[k]))
-                starts.append([found[i, 0], found[i, 1], pred[k, 0], pred[k, 1], found[i, 2], found[i, 3] * tc])
+        # each lost track's nearest detection, for all of them at once (python floats: the same values)
+        if n and len(li):
+            near_li = (d_min[li] < 2.0 * r + 1.0).tolist()
+            i_li = d_arg[li].tolist()
+        else:
+            near_li = [False] * len(li)
+            i_li = [0] * len(li)
+        fl = found.tolist()
+        pl = pred.tolist()
+        for q, k in enumerate(li.tolist()):
+            if near_li[q]:
+                i = i_li[q]
+                fi = fl[i]
+                starts.append([fi[0], fi[1], pl[k][0], pl[k][1], fi[2], fi[3] * tc])
                 src.append((i, -1))
                 kind.append(1)
             elif bg0 is not None:
@@ -788,7 +986,7 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
         # search did not take for a ball (the union of two discs is no circle)
         bg0 = float(np.median(found[:, 2]))
         lv0 = float(np.median(found[:, 3])) * tc
-        beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask)
+        beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask, reduced=reduced)
         for i, b in beside:
             starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], found[i, 3] * tc])
             src.append((i, -1))
@@ -832,61 +1030,24 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     # pairs first (best improvement first), then first balls alone
     rank = res[:, 6] / np.maximum(res[:, 9], 1e-12)
     order = np.lexsort((rank, ~keep, ~(keep | a_ok)))
-    used = np.zeros(n, bool)
-    placed = np.full((n + 2 * len(res), 2), np.inf)
-    placed[:n] = found[:, :2]
+    src_i = np.array([q[0] for q in src], np.int64)
+    new_rows = np.empty((2 * len(res), 6))
+    new_rms = np.empty(2 * len(res))
+    kept = np.zeros(len(res), bool)
+    n_new = _place_pairs(np.ascontiguousarray(order, dtype=np.int64), keep, a_ok, src_i, res, gain, found, rms,
+                         (0.5 * r) ** 2, new_rows, new_rms, kept)
     rows = [found] if n else []
     rr = [rms] if n else []
-    new_rows, new_rms = [], []
-    n_placed = n
-    kept = np.zeros(len(res), bool)
-    lim2 = (0.5 * r) ** 2
-    for j in order:
-        if not (keep[j] or a_ok[j]):
-            break
-        i = src[j][0]
-        if i >= 0 and used[i]:
-            continue
-        ab = res[j, 0:4].reshape(2, 2)
-        d2 = ((placed[:n_placed, None, :] - ab[None]) ** 2).sum(axis=2)
-        if i >= 0:
-            d2[i] = np.inf
-        if not keep[j]:
-            # the first ball alone, moved by the pair fit
-            if (d2[:, 0] < lim2).any():
-                continue
-            used[i] = True
-            found[i, :2] = ab[0]
-            placed[i] = ab[0]
-            continue
-        if (d2 < lim2).any():
-            continue  # a centre on another ball
-        lv = [res[j, 4], gain[j], res[j, 10], res[j, 11]]
-        if i >= 0:
-            used[i] = True
-            found[i] = [ab[0, 0], ab[0, 1], *lv]
-            rms[i] = res[j, 6]
-            placed[i] = ab[0]
-        else:
-            new_rows.append([ab[0, 0], ab[0, 1], *lv])
-            new_rms.append(res[j, 6])
-            placed[n_placed] = ab[0]
-            n_placed += 1
-        new_rows.append([ab[1, 0], ab[1, 1], *lv])
-        new_rms.append(res[j, 6])
-        placed[n_placed] = ab[1]
-        n_placed += 1
-        kept[j] = True
     if log is not None:
         for j in range(len(res)):
             log.append((res[j].copy(), kind[j], bool(kept[j]), starts[j].copy()))
-    if new_rows:
-        rows.append(np.array(new_rows))
-        rr.append(np.array(new_rms))
+    if n_new:
+        rows.append(new_rows[:n_new])
+        rr.append(new_rms[:n_new])
     if not rows:
         return np.zeros((0, 6)), np.zeros(0)
     return np.vstack(rows), np.concatenate(rr)
 
 
-__all__ = ["silhouette_look", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "second_outline_ok",
+__all__ = ["silhouette_look", "reduce_frame", "fit_pairs", "fit_pairs_kernel", "blob_pairs", "split_pairs", "second_outline_ok",
            "PAIR_COLUMNS"]

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from simulator import queue as _queue
+from simulator.cells import insert
 from simulator.kinds import K_BALL
 
 
@@ -81,13 +82,7 @@ def _relabel(cand_kind, cand_p, cell, head, nxt, prv, tree, tree_t, leaf_t, orde
     # cell lists: every list in ascending label
     head[:] = -1
     for i in range(n - 1, -1, -1):
-        c = cell[i]
-        h = head[c]
-        nxt[i] = h
-        prv[i] = -1
-        if h >= 0:
-            prv[h] = i
-        head[c] = i
+        insert(head, nxt, prv, cell, i, cell[i])
     p = tree.size // 2
     for k in range(n):
         leaf_t[k] = tree_t[p + order[k]]

@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .linsolve import eliminate
+from .linsolve import damp, eliminate, take_trial
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -251,13 +251,7 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
     ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True)
     it = 0
     while it < max_iter:
-        big = 0.0
-        for i in range(npar):
-            for j in range(npar):
-                m[i, j] = a[i, j]
-            m[i, i] += lam * a[i, i]
-            m[i, npar] = b[i]
-            big = max(big, abs(a[i, i]))
+        big = damp(a, b, lam, npar, m)
         if not eliminate(m, npar, 1e-13 * big + 1e-300, step):
             lam *= 10.0
             if lam > 1e6:
@@ -273,13 +267,7 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
                        it + 1 < max_iter)
         it += 1
         if ss_t <= ss:
-            for t in range(n):
-                res[t] = rt[t]
-            for i in range(npar):
-                p[i] = trial[i]
-                b[i] = bt[i]
-                for j in range(npar):
-                    a[i, j] = at[i, j]
+            take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)
             if f * sh < 0.02:

@@ -32,7 +32,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .linsolve import eliminate
+from .linsolve import damp, eliminate
 from .refine import _eval as _disk_model
 
 #: Columns of the array returned by :func:`fit_balls`.
@@ -562,14 +562,7 @@ def _solve6(a, b, lam, out, m):
     ``a`` is symmetric positive semi-definite; returns False when a pivot
     vanishes (a parameter the pixels do not determine).
     """
-    big = 0.0
-    for i in range(_NPAR):
-        for k in range(_NPAR):
-            m[i, k] = a[i, k]
-        m[i, i] += lam * a[i, i]
-        m[i, _NPAR] = b[i]
-        big = max(big, abs(a[i, i]))
-    tiny = 1e-13 * big + 1e-300
+    tiny = 1e-13 * damp(a, b, lam, _NPAR, m) + 1e-300
     return eliminate(m, _NPAR, tiny, out)
 
 

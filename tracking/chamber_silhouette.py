@@ -43,7 +43,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .linsolve import eliminate
+from .linsolve import damp, eliminate, take_trial
 
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
@@ -300,13 +300,7 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
 def _solve(a, b, lam, out, pair):
     """(A + lam diag A) x = b by Gaussian elimination with pivoting; B's rows fixed at 0 unless ``pair``."""
     m = np.zeros((_NP, _NP + 1))
-    big = 0.0
-    for i in range(_NP):
-        for k in range(_NP):
-            m[i, k] = a[i, k]
-        m[i, i] += lam * a[i, i]
-        m[i, _NP] = b[i]
-        big = max(big, abs(a[i, i]))
+    big = damp(a, b, lam, _NP, m)
     if not pair:
         # B's centre held: its rows and columns out, its step 0
         for i in (2, 3):
@@ -348,13 +342,7 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
                             it + 1 < max_iter)
         it += 1
         if ss_t <= ss:
-            for t in range(n):
-                res[t] = rt[t]
-            for i in range(_NP):
-                p[i] = trial[i]
-                b[i] = bt[i]
-                for k in range(_NP):
-                    a[i, k] = at[i, k]
+            take_trial(p, trial, a, at, b, bt, res, rt, _NP, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)
             if f * sh < 0.02:

@@ -39,6 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .chamber_silhouette import _look3
 from .linsolve import damp, eliminate, take_trial
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
@@ -72,28 +73,6 @@ _EXCESS = 0.05
 _SHIFT = 0.6
 
 _MAXK = 8  # free balls a kernel call handles
-
-
-@njit(cache=True, inline="always")
-def _look3(tab, half, inv_step, dx, dy):
-    """Bilinear table value and gradient at offset (dx, dy) [px] (0 outside)."""
-    fx = (dx + half) * inv_step
-    fy = (dy + half) * inv_step
-    ix = int(math.floor(fx))
-    iy = int(math.floor(fy))
-    n = tab.shape[0]
-    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
-        return 0.0, 0.0, 0.0
-    ax = fx - ix
-    ay = fy - iy
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w01 = ax * (1.0 - ay)
-    w10 = (1.0 - ax) * ay
-    w11 = ax * ay
-    v0 = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
-    v1 = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
-    v2 = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
-    return v0, v1, v2
 
 
 @njit(cache=True)

@@ -42,7 +42,9 @@ the band fit fails and the vote search does not see them) are found by their
 highlight instead (:mod:`tracking.chamber_front`), which then replaces the vote
 search, and every centre is a weighted mean of the band fit's and the
 highlight's.  A moving track is kept while it could be passing behind another
-ball (two diameters at its speed).
+ball (two diameters at its speed).  Once tracked, the frames of a gap the linker
+bridged are filled where the motion on both sides of it agrees on the path
+(:mod:`tracking.chamber_gaps`).
 
 ``fast=False`` keeps the earlier path: Hough circles in every frame and the
 full disk fit of every candidate (about ten times slower).
@@ -256,12 +258,17 @@ class ChamberTracker:
         Fast path, silhouettes only: a tracked ball's fit that fails only
         because a blade lies behind part of its band is kept where its middle
         is as dark as a ball's (:mod:`tracking.chamber_blade`).
+    fill_gaps : bool
+        :meth:`tracks` fills the frames of a gap the linker bridged (a ball
+        passing behind or in front of another, in a heap, behind a blade) with
+        the path its motion on both sides agrees on (:mod:`tracking.chamber_gaps`);
+        those rows are not detections of that frame.
     """
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
                  subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
-                 clusters=True, blades=True):
+                 clusters=True, blades=True, fill_gaps=True):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -306,6 +313,7 @@ class ChamberTracker:
         self.clusters = bool(clusters)
         self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
         self.blades = bool(blades)
+        self.fill_gaps = bool(fill_gaps)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -900,10 +908,20 @@ class ChamberTracker:
         return np.nonzero(np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r)[0]
 
     def tracks(self, min_length: int = 5):
-        """Linked tracks with at least ``min_length`` detections."""
+        """Linked tracks with at least ``min_length`` detections.
+
+        With ``fill_gaps`` (default), the frames of a gap the linker bridged are
+        filled where the motion on both sides agrees (:mod:`tracking.chamber_gaps`).
+        """
         if self.linker is None:
             return []
-        return [t for t in self.linker.tracks() if len(t.frames) >= min_length]
+        kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length]
+        if not self.fill_gaps:
+            return kept
+        from .chamber_gaps import fill_gaps
+
+        lk = self.linker
+        return fill_gaps(kept, lk.max_gap_long if lk.pass_px is not None else lk.max_gap)
 
 
 def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:

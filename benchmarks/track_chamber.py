@@ -70,8 +70,17 @@ def render(work: Path, n_balls: int, n_frames: int, fps: float, seed: int, video
 
 
 def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> dict:
+    """Recall, precision, centre error and identity switches of ``df`` against ``truth``.
+
+    ``recall_seen_first`` (a diagnostic, not the issue's figure) is the recall when the
+    balls at least ``min_visible`` visible take the detections first: in a backlit view
+    a ball in front of another a few pixels behind it is one dark patch with one
+    detection, which the plain assignment gives to whichever centre is nearer, often
+    the hidden ball's (then the ball in front counts as missed).
+    """
     r = float(truth["r_px"].median())
     tp = fn = fp = 0
+    tp_first = 0
     errs, pairs = [], []
     for f, tg in truth.groupby("frame"):
         dg = df[df["frame"] == f]
@@ -86,6 +95,9 @@ def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> di
         ri, ci = ri[ok], ci[ok]
         seen = vis[ri] >= min_visible
         tp += int(seen.sum())
+        # the same, the balls seen enough taking the detections first (one radius costlier otherwise)
+        rf, cf = linear_sum_assignment(np.where(d < 0.5 * r, d + np.where(vis >= min_visible, 0.0, r)[:, None], 1e6))
+        tp_first += int((vis[rf] >= min_visible)[d[rf, cf] < 0.5 * r].sum())
         fn += int((vis >= min_visible).sum() - seen.sum())
         fp += len(dg) - len(ci)  # detections of no ball at all (partly hidden balls are not false)
         errs.extend(d[ri, ci][seen])
@@ -103,7 +115,8 @@ def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> di
     # hidden ball happens to be matched to the detection of the ball in front of it
     vis = p[p["seen"]]
     e = np.asarray(errs)
-    return {"recall": tp / max(tp + fn, 1), "precision": tp / max(tp + fp, 1),
+    return {"recall": tp / max(tp + fn, 1), "recall_seen_first": tp_first / max(tp + fn, 1),
+            "precision": tp / max(tp + fp, 1),
             "rms_px": float(np.sqrt(np.mean(e**2))) if len(e) else None,
             "median_px": float(np.median(e)) if len(e) else None,
             "id_switches_per_100": 100.0 * switches(vis) / max(len(vis), 1),

@@ -84,3 +84,15 @@ def test_chamber_tracker_fills_the_gaps_of_its_tracks():
         got = tr.tracks(min_length=5)
         assert len(got) == 1  # min_length counts detections, before any filling
         assert got[0].frames == (list(range(9)) if on else fr)
+
+
+def test_fill_gaps_puts_the_line_not_the_cubic_where_the_velocities_differ_a_little():
+    # ends 4 frames apart on x = frame; the measured velocities 1.2 before and 0.8 after (noise):
+    # the Hermite path bends by 0.8 (t - t^2) <= 0.2 px, within the check, and the rows are the line's
+    fr = [0, 1, 2, 6, 7, 8]
+    xs = {0: -0.4, 1: 0.8, 2: 2.0, 6: 6.0, 7: 6.8, 8: 7.6}
+    t = _track(0, fr, [(xs[f], 0.0) for f in fr])
+    (out,) = fill_gaps([t], max_gap=6)
+    assert out.frames == list(range(9))
+    np.testing.assert_allclose(out.x[3:6], [3.0, 4.0, 5.0], atol=1e-9)
+    np.testing.assert_allclose(out.y, 0.0, atol=1e-12)

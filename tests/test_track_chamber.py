@@ -42,7 +42,8 @@ def _score(df, truth):
 
 def test_chamber_recall_precision_and_ids(clip):
     df = track(clip.video_path, mode="chamber", progress=False)
-    assert list(df.columns) == COLUMNS
+    assert list(df.columns) == COLUMNS + ["filled"] and df["filled"].dtype == bool
+    assert df["filled"].mean() < 0.1  # filled rows are the frames of bridged gaps, a few
     truth = pd.read_csv(clip.truth_tracks_path)
     recall, precision, rms, switches = _score(df, truth)
     assert recall >= 0.95 and precision >= 0.98

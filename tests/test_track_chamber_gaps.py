@@ -38,6 +38,7 @@ def test_fill_gaps_fills_a_straight_gap_with_the_positions_of_the_motion():
     np.testing.assert_allclose(np.column_stack([out.x, out.y]), [np.array([100.0, 50.0]) + v * f for f in range(10)],
                                atol=1e-9)
     assert out.r == [9.0] * 10
+    assert out.filled == [False] * 4 + [True] * 3 + [False] * 3  # the filled rows are told apart
     assert (t.frames, t.x) == before  # the linker's track is left as it was
 
 
@@ -65,6 +66,20 @@ def test_fill_gaps_checks_each_gap_on_its_own():
     (out,) = fill_gaps([t], max_gap=6)
     assert out.frames == [0, 1, 2, 3, 4, 5, 6, 7, 10, 11]
     np.testing.assert_allclose(out.x[3:5], [3.0, 4.0])
+    assert [f for f, m in zip(out.frames, out.filled) if m] == [3, 4]
+
+
+def test_tracks_table_flags_the_filled_rows():
+    from tracking.track import COLUMNS, tracks_table
+
+    fr = [0, 1, 2, 5, 6, 7]
+    (filled,) = fill_gaps([_track(0, fr, [(float(f), 0.0) for f in fr])], max_gap=6)
+    plain = _track(1, [0, 1, 2], [(40.0, 0.0)] * 3)
+    df = tracks_table([filled, plain], fps=100.0, height_px=64, filled_column=True)
+    assert list(df.columns) == COLUMNS + ["filled"] and df["filled"].dtype == bool
+    assert sorted(df.loc[df["filled"], "frame"]) == [3, 4]
+    assert not df.loc[df["particle"] == 1, "filled"].any()
+    assert list(tracks_table([filled], fps=100.0, height_px=64).columns) == COLUMNS  # drop mode: no column
 
 
 def test_fill_gaps_rejects_a_bad_max_gap():

@@ -89,7 +89,8 @@ def fill_gaps(tracks, max_gap: int, agree_px: float = _AGREE_PX) -> list:
     list of Track
         The same tracks in the same order; a track with a filled gap is a new
         :class:`Track` (same ``pid``) whose filled frames carry the line's centres
-        and the track's radius.
+        and the track's radius, and whose ``filled`` list marks them (True) apart
+        from the detections (False).
     """
     if int(max_gap) < 1:
         raise ValueError(f"max_gap {max_gap!r}: must be an integer >= 1 (frames)")
@@ -112,19 +113,22 @@ def fill_gaps(tracks, max_gap: int, agree_px: float = _AGREE_PX) -> list:
         if not fills:
             out.append(t)
             continue
-        new = Track(pid=t.pid, s=t.s, model=t.model, bg=t.bg, params=t.params)
+        new = Track(pid=t.pid, s=t.s, model=t.model, bg=t.bg, params=t.params, filled=[])
         r = t.radius
+        was = t.filled if t.filled is not None else [False] * n
         for k in range(n):
             new.frames.append(f[k])
             new.x.append(t.x[k])
             new.y.append(t.y[k])
             new.r.append(t.r[k])
+            new.filled.append(was[k])
             if k in fills:
                 frames, xy = fills[k]
                 new.frames.extend(int(q) for q in frames)
                 new.x.extend(xy[:, 0].tolist())
                 new.y.extend(xy[:, 1].tolist())
                 new.r.extend([r] * len(frames))
+                new.filled.extend([True] * len(frames))
         out.append(new)
     return out
 

@@ -38,6 +38,9 @@ class Track:
     bg: float | None = None
     uncertain: int = 0
     params: np.ndarray | None = None
+    #: per row, whether it was filled in a bridged gap (:mod:`tracking.chamber_gaps`) rather than
+    #: detected; None = every row is a detection
+    filled: list | None = None
     _r_anchor: float | None = None
 
     def add(self, frame: int, x: float, y: float, r: float) -> None:

@@ -2,7 +2,8 @@
 
 ``track(video, ...)`` streams a video through the detector, the sub-pixel
 fit and the linker of the chosen mode and returns the tracks table of
-design.md: one row per detection with ``frame`` (int, 0-based), ``t_s``
+design.md: one row per detection (chamber mode adds the frames of bridged gaps
+where the motion agrees, told apart by a last column ``filled``) with ``frame`` (int, 0-based), ``t_s``
 (``frame / fps``, the middle of the exposure), ``particle`` (int, stable
 along a track), ``x_px``, ``y_px``, ``r_px`` and, given ``px_per_m``, ``x_m``,
 ``y_m`` (``x_m = x_px / S``, ``y_m = (H - 1 - y_px) / S``: y up, origin at the
@@ -51,9 +52,15 @@ def _stream(reader, tracker, active, writer, total, progress, desc, max_frames):
             bar.update(1)
 
 
-def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = None) -> pd.DataFrame:
-    """Build the tracks table from linked tracks (renumbered 0.. in order of first appearance)."""
-    rows_f, rows_p, rows_x, rows_y, rows_r = [], [], [], [], []
+def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = None,
+                 filled_column: bool = False) -> pd.DataFrame:
+    """Build the tracks table from linked tracks (renumbered 0.. in order of first appearance).
+
+    With ``filled_column``, a last column ``filled`` (bool) tells the rows a track
+    was given in a gap the linker bridged (:mod:`tracking.chamber_gaps`) from the
+    detections (False).
+    """
+    rows_f, rows_p, rows_x, rows_y, rows_r, rows_filled = [], [], [], [], [], []
     order = sorted(tracks, key=lambda t: (t.frames[0], t.pid))
     for pid, t in enumerate(order):
         rows_f.extend(t.frames)
@@ -61,6 +68,8 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
         rows_x.extend(t.x)
         rows_y.extend(t.y)
         rows_r.extend(t.r)
+        if filled_column:
+            rows_filled.extend(t.filled if t.filled is not None else [False] * len(t.frames))
     df = pd.DataFrame({
         "frame": np.asarray(rows_f, dtype=np.int64),
         "t_s": np.asarray(rows_f, dtype=np.float64) / fps,
@@ -72,6 +81,8 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
     if px_per_m:
         df["x_m"] = df["x_px"] / px_per_m
         df["y_m"] = (height_px - 1 - df["y_px"]) / px_per_m
+    if filled_column:
+        df["filled"] = np.asarray(rows_filled, dtype=bool)
     return df.sort_values(["frame", "particle"], kind="stable").reset_index(drop=True)
 
 
@@ -129,7 +140,11 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
     Returns
     -------
     pandas.DataFrame
-        Columns ``frame, t_s, particle, x_px, y_px, r_px`` (and ``x_m, y_m``);
+        Columns ``frame, t_s, particle, x_px, y_px, r_px`` (and ``x_m, y_m``); in
+        chamber mode a last column ``filled``: True on the rows of a track in the
+        frames of a gap the linker bridged, where the motion on both sides of it
+        agrees on the path (the ball passing in front of or behind another, in a
+        heap), False on the detections;
         ``attrs`` has ``fps``, ``fps_source``, ``width_px``, ``height_px``,
         ``bit_depth``, ``mode`` and, in drop mode, ``plate_line_px`` and
         ``roll`` (or None), in chamber mode ``drum_px``.
@@ -193,7 +208,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
             raise
         if writer is not None:
             writer.close()
-    df = tracks_table(tracks, info.fps, info.height_px, px_per_m)
+    df = tracks_table(tracks, info.fps, info.height_px, px_per_m, filled_column=(mode == "chamber"))
     if px_per_m:
         attrs["px_per_m"] = float(px_per_m)
     df.attrs.update(attrs)

@@ -165,39 +165,48 @@ def test_bad_starts_shape():
 
 
 def test_normal_equations_match_numpy(rng):
-    """The per-pass sums (look-ups with shared bilinear weights, then the sums) against numpy."""
-    from tracking.chamber_fit import _normal
+    """The per-pass sums (look-ups with shared bilinear weights, then the sums) against numpy.
+
+    Pixels partly beyond the table (the look-up tested per pixel) and all inside it (the
+    flat look-up by the pixels' offsets, :func:`tracking.chamber_fit._index_pixels`).
+    """
+    from tracking.chamber_fit import _index_pixels, _normal
 
     tab, half, step = build_template(PARAMS, step_px=0.125)
     n_tab = tab.shape[0]
     p = np.array([40.37, 51.82, 0.3, 0.9, 0.002, -0.001])  # cx, cy, b, g, bx, by
-    ang, rad = rng.uniform(0, 2 * np.pi, 300), rng.uniform(0.5 * R, R + 6.0, 300)  # some beyond the table
-    xs = np.round(p[0] + rad * np.cos(ang))
-    ys = np.round(p[1] + rad * np.sin(ang))
-    vs = rng.uniform(0, 1, 300)
-    wt = rng.uniform(0.2, 1.0, 300)
-    x0, y0 = 40.0, 52.0
-    for stride in (1, 2):
-        a, b, lk, rb = np.empty((6, 6)), np.empty(6), np.empty((3, 300)), np.full(300, np.nan)
-        ss = _normal(p, xs, ys, vs, wt, 300, stride, x0, y0, tab, half, 1.0 / step, a, b, lk, rb)
-        # naive: bilinear look-up of each pixel's own table position
-        t = np.arange(0, 300, stride)
-        fx, fy = (xs[t] - p[0] + half) / step, (ys[t] - p[1] + half) / step
-        ix, iy = np.floor(fx).astype(int), np.floor(fy).astype(int)
-        inside = (fx >= 0) & (fy >= 0) & (ix < n_tab - 1) & (iy < n_tab - 1)
-        ixc, iyc = np.clip(ix, 0, n_tab - 2), np.clip(iy, 0, n_tab - 2)
-        ax, ay = (fx - ix)[:, None], (fy - iy)[:, None]
-        val = ((1 - ax) * (1 - ay) * tab[iyc, ixc] + ax * (1 - ay) * tab[iyc, ixc + 1]
-               + (1 - ax) * ay * tab[iyc + 1, ixc] + ax * ay * tab[iyc + 1, ixc + 1]) * inside[:, None]
-        ux, uy = xs[t] - x0, ys[t] - y0
-        res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + p[3] * val[:, 0])
-        jac = np.column_stack([-p[3] * val[:, 1], -p[3] * val[:, 2], np.ones(len(t)), val[:, 0], ux, uy])
-        w = wt[t]
-        assert not inside.all()  # the zero outside the table is exercised
-        assert ss == pytest.approx(np.sum(w * res**2), rel=1e-9)
-        assert np.allclose(rb[t], res, rtol=0, atol=1e-12)
-        assert np.allclose(a, jac.T @ (w[:, None] * jac), rtol=1e-9, atol=1e-12)
-        assert np.allclose(b, jac.T @ (w * res), rtol=1e-9, atol=1e-12)
+    for reach, beyond in ((6.0, True), (2.0, False)):
+        ang, rad = rng.uniform(0, 2 * np.pi, 300), rng.uniform(0.5 * R, R + reach, 300)
+        xs = np.round(p[0] + rad * np.cos(ang))
+        ys = np.round(p[1] + rad * np.sin(ang))
+        vs = rng.uniform(0, 1, 300)
+        wt = rng.uniform(0.2, 1.0, 300)
+        x0, y0 = 40.0, 52.0
+        off, box = np.empty(300, np.int64), np.empty(4, np.int64)
+        _index_pixels(xs, ys, 300, int(round(1.0 / step)), n_tab, off, box)
+        assert list(box) == [xs.min(), xs.max(), ys.min(), ys.max()]
+        for stride in (1, 2):
+            a, b, lk, rb = np.empty((6, 6)), np.empty(6), np.empty((3, 300)), np.full(300, np.nan)
+            ss = _normal(p, xs, ys, vs, wt, 300, stride, x0, y0, tab, half, 1.0 / step, a, b, lk, rb,
+                         tab.reshape(-1), off, box)
+            # naive: bilinear look-up of each pixel's own table position
+            t = np.arange(0, 300, stride)
+            fx, fy = (xs[t] - p[0] + half) / step, (ys[t] - p[1] + half) / step
+            ix, iy = np.floor(fx).astype(int), np.floor(fy).astype(int)
+            inside = (fx >= 0) & (fy >= 0) & (ix < n_tab - 1) & (iy < n_tab - 1)
+            ixc, iyc = np.clip(ix, 0, n_tab - 2), np.clip(iy, 0, n_tab - 2)
+            ax, ay = (fx - ix)[:, None], (fy - iy)[:, None]
+            val = ((1 - ax) * (1 - ay) * tab[iyc, ixc] + ax * (1 - ay) * tab[iyc, ixc + 1]
+                   + (1 - ax) * ay * tab[iyc + 1, ixc] + ax * ay * tab[iyc + 1, ixc + 1]) * inside[:, None]
+            ux, uy = xs[t] - x0, ys[t] - y0
+            res = vs[t] - (p[2] + p[4] * ux + p[5] * uy + p[3] * val[:, 0])
+            jac = np.column_stack([-p[3] * val[:, 1], -p[3] * val[:, 2], np.ones(len(t)), val[:, 0], ux, uy])
+            w = wt[t]
+            assert inside.all() != beyond  # the zero outside the table is exercised, and the flat path
+            assert ss == pytest.approx(np.sum(w * res**2), rel=1e-9)
+            assert np.allclose(rb[t], res, rtol=0, atol=1e-12)
+            assert np.allclose(a, jac.T @ (w[:, None] * jac), rtol=1e-9, atol=1e-12)
+            assert np.allclose(b, jac.T @ (w * res), rtol=1e-9, atol=1e-12)
 
 
 def _shadowed_ball(half_deg, direction_deg, r=10.0, size=61):

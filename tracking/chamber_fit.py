@@ -432,18 +432,56 @@ def _front_pixels(img, scale, cnt, cnt_o, only_o, p, r_in, r_front, own_x, own_y
 
 
 @njit(cache=True)
-def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rb):
+def _index_pixels(xs, ys, n, m, nt, off, box):
+    """Each gathered pixel's offset into the flattened table, and the pixels' bounding box.
+
+    ``off[t] = 3 (m ys[t] nt + m xs[t])``: pixel (x, y) of a ball whose pixel
+    (0, 0) reads table sample (iy0, ix0) reads ``3 (iy0 nt + ix0) + off[t]``
+    (:func:`_normal`); ``box = (x_min, x_max, y_min, y_max)`` lets a pass test
+    once whether every look-up is inside the table.
+    """
+    x_lo = y_lo = 1 << 40
+    x_hi = y_hi = -(1 << 40)
+    for t in range(n):
+        x = int(xs[t])
+        y = int(ys[t])
+        off[t] = 3 * (m * y * nt + m * x)
+        x_lo = min(x_lo, x)
+        x_hi = max(x_hi, x)
+        y_lo = min(y_lo, y)
+        y_hi = max(y_hi, y)
+    box[0] = x_lo
+    box[1] = x_hi
+    box[2] = y_lo
+    box[3] = y_hi
+
+
+@njit(cache=True)
+def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rb, flat, off, box):
     """Normal equations (a = J^T W J, b = J^T W res) at p; return the weighted sum of squares.
 
     The (unweighted) residuals go into ``rb`` (every ``stride``-th entry).
     ``lk`` (3, >= n) is scratch: the table's value and gradient at each pixel,
     looked up first, so that the sums (:func:`_accumulate`) run over plain
-    arrays.
+    arrays.  ``flat`` is ``tab`` flattened, ``off`` and ``box`` the pixels'
+    offsets and bounding box (:func:`_index_pixels`): where the whole box
+    reads inside the table, the look-ups index ``flat`` directly (the same
+    samples and arithmetic as the indexed look-up with its bounds tests).
     """
     m = int(round(inv_step))  # table samples per pixel (fit_balls checks it is an integer)
     ix0, iy0, w00, w01, w10, w11 = _grid(half, inv_step, p[0], p[1])
     nt = tab.shape[0]
     q = 0
+    if ix0 + m * box[0] >= 0 and iy0 + m * box[2] >= 0 and ix0 + m * box[1] < nt - 1 and iy0 + m * box[3] < nt - 1:
+        base = 3 * (iy0 * nt + ix0)
+        rs = 3 * nt
+        for t in range(0, n, stride):
+            k = base + off[t]
+            lk[0, q] = w00 * flat[k] + w01 * flat[k + 3] + w10 * flat[k + rs] + w11 * flat[k + rs + 3]
+            lk[1, q] = w00 * flat[k + 1] + w01 * flat[k + 4] + w10 * flat[k + rs + 1] + w11 * flat[k + rs + 4]
+            lk[2, q] = w00 * flat[k + 2] + w01 * flat[k + 5] + w10 * flat[k + rs + 2] + w11 * flat[k + rs + 5]
+            q += 1
+        return _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb)
     for t in range(0, n, stride):
         ix = ix0 + m * int(xs[t])
         iy = iy0 + m * int(ys[t])
@@ -568,9 +606,11 @@ def _solve6(a, b, lam, out, m):
 
 @njit(cache=True)
 def _gn_work(cap):
-    """Scratch of :func:`_gn`: normal equations, trial, step, look-ups (3, cap) and elimination arrays."""
+    """Scratch of :func:`_gn`: normal equations, trial, step, look-ups (3, cap), elimination arrays,
+    and the gathered pixels' table offsets (cap) and bounding box (:func:`_index_pixels`)."""
     return (np.empty((_NPAR, _NPAR)), np.empty(_NPAR), np.empty((_NPAR, _NPAR)), np.empty(_NPAR),
-            np.empty(_NPAR), np.empty(_NPAR), np.empty((3, cap)), np.empty((_NPAR, _NPAR + 1)))
+            np.empty(_NPAR), np.empty(_NPAR), np.empty((3, cap)), np.empty((_NPAR, _NPAR + 1)),
+            np.empty(cap, np.int64), np.zeros(4, np.int64))
 
 
 @njit(cache=True)
@@ -586,7 +626,8 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
     weights changed): the first pass sums them again without looking up.  The
     returned ``looked_up`` says the same of the final ``p``.
     """
-    a, b, at, bt, step, trial, lk, m = work
+    a, b, at, bt, step, trial, lk, m, off, box = work
+    flat = tab.reshape(tab.size)
     lam = 1e-4
     rcur = res
     rtr = rtmp
@@ -594,7 +635,7 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
     if looked_up:
         ss = _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rcur)
     else:
-        ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rcur)
+        ss = _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk, rcur, flat, off, box)
     looked_up = True
     it = 1
     ok = True
@@ -616,7 +657,8 @@ def _gn(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, max_iter, max
             break
         for i in range(_NPAR):
             trial[i] = p[i] + f * step[i]
-        ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk, rtr)
+        ss_t = _normal(trial, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, at, bt, lk, rtr, flat, off,
+                       box)
         it += 1
         looked_up = ss_t <= ss  # the look-ups are the trial's: those at p if it is taken
         if ss_t <= ss:
@@ -695,6 +737,9 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)
+    off, box = work[8], work[9]
+    m_tab = int(round(inv_step))
+    nt = tab.shape[0]
     arc = arc_all.copy()
     n_ok = 0
     for i in range(nb):
@@ -710,6 +755,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
             _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr, arc_all[2], arc)
         # coarse (cold starts only): every other pixel of the band, until the centre settles
         n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
+        _index_pixels(xs, ys, n, m_tab, nt, off, box)
         if n < _MIN_PIX:
             status = TOO_FEW_PIXELS
         elif cold[i]:
@@ -730,6 +776,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
                 _shadow_side(img, scale, cnt, p[0], p[1], r, cur[i, 0], cur[i, 1], excl_r, p[2], arc_thr,
                              arc_all[2], arc)
             n = _gather(img, scale, cnt, p[0], p[1], r_in, r_out, cur[i, 0], cur[i, 1], excl_r, sub, xs, ys, vs, arc)
+            _index_pixels(xs, ys, n, m_tab, nt, off, box)
             if n < _MIN_PIX:
                 status = TOO_FEW_PIXELS
             for t in range(n):
@@ -934,6 +981,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
         frame = frame.astype(np.float32)
     tab, half, step = template
+    tab = np.ascontiguousarray(tab)
     if abs(1.0 / step - round(1.0 / step)) > 1e-9 or abs(half / step - round(half / step)) > 1e-6:
         raise ValueError(f"template: step {step!r} px and half width {half!r} px; the step must be 1/m px "
                          "(m an integer) and the half width a multiple of it, as build_template makes them")

@@ -284,14 +284,23 @@ class Linker:
                 last[ii, 1] = det[jj, 0]
                 last[ii, 2] = det[jj, 1]
                 last[ii, 6] = 0.0
-            for i, j in matched:
-                self.active[i].add(frame, det[j, 0], det[j, 1], det[j, 2])
-                taken[j] = True
-                pairs.append((self.active[i], int(j)))
+            # the detections' values as Python floats, read once (not a numpy scalar per track)
+            xs, ys, rs = det[jj, 0].tolist(), det[jj, 1].tolist(), det[jj, 2].tolist()
+            act = self.active
+            for i, j, x, y, r in zip(ii.tolist(), jj.tolist(), xs, ys, rs):
+                t = act[i]
+                t.frames.append(frame)
+                t.x.append(x)
+                t.y.append(y)
+                t.r.append(r)
+                t.misses = 0
+                pairs.append((t, j))
+            taken[jj] = True
         keep = np.ones(m, bool)
-        for k, t in enumerate(self.active):
-            if t.frames[-1] != frame:
-                t.misses += 1
+        # only the tracks that took no detection miss this frame (and may end)
+        for k in np.nonzero(last[:m, 0] != frame)[0].tolist() if m else ():
+            t = self.active[k]
+            t.misses += 1
             if t.misses > self.max_gap and not (self.pass_px is not None and t.misses <= self.max_gap_long
                                                 and len(t.frames) > 1
                                                 and t.misses * math.hypot(*t.velocity(self.accel)) <= self.pass_px):
@@ -311,11 +320,11 @@ class Linker:
             rows[:, 5] = det[new, 1]
             rows[:, 6] = 1.0
             last = np.vstack([last, rows])
-        for j in new:
+        for j, x, y, r in zip(new.tolist(), det[new, 0].tolist(), det[new, 1].tolist(), det[new, 2].tolist()):
             t = self.new_track()
-            t.add(frame, det[j, 0], det[j, 1], det[j, 2])
+            t.add(frame, x, y, r)
             self.active.append(t)
-            pairs.append((t, int(j)))
+            pairs.append((t, j))
         self._last = last
         return pairs
 

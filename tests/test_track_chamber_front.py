@@ -278,3 +278,48 @@ def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkey
     b = tr._centroids(frame, xy)  # 8 remembered, 4 new
     assert np.array_equal(a, want[:8], equal_nan=True) and np.array_equal(b, want, equal_nan=True)
     assert asked == [8, 4]
+
+
+def _disc_samples(img, cx, cy, r_in, r_out):
+    """Brute force: the samples with r_in^2 <= d^2 < r_out^2 of (cx, cy), row by row."""
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    d2 = (xx - cx) ** 2 + (yy - cy) ** 2
+    return img[(d2 >= r_in**2) & (d2 < r_out**2)]
+
+
+def test_ring_kernels_take_exactly_the_ring_samples():
+    """ring_level, highlight_signature and shadow_sides (each scans only the rows' runs of its ring)
+    against every pixel tested, at fractional centres, near the frame's edges too."""
+    from tracking.chamber_fit import shadow_sides
+    from tracking.chamber_highlight import highlight_signature
+
+    rng = np.random.default_rng(11)
+    img8 = rng.integers(0, 256, (70, 90)).astype(np.uint8)
+    img16 = img8.astype(np.uint16) * 7
+    r = 10.3
+    xy = np.column_stack([rng.uniform(-3, 93, 60), rng.uniform(-3, 73, 60)])
+    xy[:4] = [(0.5, 0.5), (89.2, 35.0), (45.0, 69.7), (44.0, 35.0)]  # corners, edges, exact centre
+    for img, scale in ((img8, 1 / 255), (img16, 1 / 4095)):
+        got = ring_level(img, xy, r, scale=scale, inner_frac=0.45, ring_frac=0.75, q=0.9)
+        sig = highlight_signature(img, xy, r, scale=scale)
+        for k, (cx, cy) in enumerate(xy):
+            ring = _disc_samples(img, cx, cy, 0.45 * r, 0.75 * r) * scale
+            mid = _disc_samples(img, cx, cy, 0.0, 0.45 * r) * scale
+            if len(ring) == 0:
+                assert np.isnan(got[k])
+                continue
+            assert got[k] == pytest.approx(np.quantile(ring, 0.9), abs=1e-12)
+            if len(mid):
+                assert sig[k] == pytest.approx(mid.max() - np.median(ring), abs=1e-12)
+    # shadow side: the mean direction of the dark ring pixels r + 1 .. r + 3.5 out
+    img = np.full((70, 90), 0.8, np.float32)
+    yy, xx = np.mgrid[:70, :90]
+    for cx, cy in ((40.3, 30.6), (3.2, 66.1)):
+        img[:] = 0.8
+        img[(xx - cx) + 0.3 * (yy - cy) > 4] = 0.3  # a dark side
+        ux, uy, _ = shadow_sides(img, [(cx, cy)], r, wall=0.8, thr=0.2, half_angle=0.7)[0]
+        d2 = (xx - cx) ** 2 + (yy - cy) ** 2
+        sel = (d2 >= (r + 1) ** 2) & (d2 <= (r + 3.5) ** 2) & (img < 0.5)
+        d = np.sqrt(d2[sel])
+        v = np.array([((xx[sel] - cx) / d).sum(), ((yy[sel] - cy) / d).sum()])
+        assert (ux, uy) == pytest.approx(tuple(v / np.hypot(*v)), abs=1e-9)

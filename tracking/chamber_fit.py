@@ -291,26 +291,43 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
     for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
         dy = y - cy
         oy = y - own_y
-        for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
-            dx = x - cx
-            d2 = dx * dx + dy * dy
-            if d2 < ri2 or d2 > ro2:
-                continue
-            n_all += 1
-            c = cnt[y, x]
-            if c == 255:
-                continue
-            ox = x - own_x
-            if ox * ox + oy * oy < e2:
-                c -= 1
-            if c > 0:
-                continue
-            n += 1
-            if bg - img[y, x] * scale > thr:
-                k += 1
-                dd = math.sqrt(d2)
-                sx += dx / dd
-                sy += dy / dd
+        # the row's run of the outer disc, a pixel wider each side, less the run surely inside
+        # the inner circle (the test below decides; the pixels and their order are the same)
+        half = math.sqrt(max(ro2 - dy * dy, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half)) - 1)
+        x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
+        in_lo = x_hi + 1
+        in_hi = x_hi
+        if dy * dy < ri2:
+            half_in = math.sqrt(ri2 - dy * dy)
+            a = int(math.floor(cx - half_in)) + 2
+            b = int(math.ceil(cx + half_in)) - 2
+            if a <= b:
+                in_lo = a
+                in_hi = b
+        for seg in range(2):  # left of the inner run, then right of it
+            lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
+            hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
+            for x in range(lo, hi):
+                dx = x - cx
+                d2 = dx * dx + dy * dy
+                if d2 < ri2 or d2 > ro2:
+                    continue
+                n_all += 1
+                c = cnt[y, x]
+                if c == 255:
+                    continue
+                ox = x - own_x
+                if ox * ox + oy * oy < e2:
+                    c -= 1
+                if c > 0:
+                    continue
+                n += 1
+                if bg - img[y, x] * scale > thr:
+                    k += 1
+                    dd = math.sqrt(d2)
+                    sx += dx / dd
+                    sy += dy / dd
     nrm = math.hypot(sx, sy)
     if k < 0.1 * n or nrm <= 0.0:
         arc[2] = 2.0

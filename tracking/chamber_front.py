@@ -61,15 +61,32 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
         n = 0
         for y in range(max(0, int(math.ceil(cy - r_out))), min(h - 1, int(math.floor(cy + r_out))) + 1):
             dy = y - cy
-            for x in range(max(0, int(math.ceil(cx - r_out))), min(w - 1, int(math.floor(cx + r_out))) + 1):
-                dx = x - cx
-                d2 = dx * dx + dy * dy
-                if ri2 <= d2 < ro2 and n < ring.shape[0]:
-                    if use_hist:
-                        hist[int(img[y, x])] += 1
-                    else:
-                        ring[n] = img[y, x] * scale
-                    n += 1
+            # the row's run of the outer disc, a pixel wider each side, less the run surely
+            # inside the inner circle (the test below decides; the order is the same)
+            half = math.sqrt(max(ro2 - dy * dy, 0.0))
+            x_lo = max(0, int(math.ceil(cx - half)) - 1)
+            x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
+            in_lo = x_hi + 1
+            in_hi = x_hi
+            if dy * dy < ri2:
+                half_in = math.sqrt(ri2 - dy * dy)
+                a = int(math.floor(cx - half_in)) + 2
+                b = int(math.ceil(cx + half_in)) - 2
+                if a <= b:
+                    in_lo = a
+                    in_hi = b
+            for seg in range(2):  # left of the inner run, then right of it
+                lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
+                hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
+                for x in range(lo, hi):
+                    dx = x - cx
+                    d2 = dx * dx + dy * dy
+                    if ri2 <= d2 < ro2 and n < ring.shape[0]:
+                        if use_hist:
+                            hist[int(img[y, x])] += 1
+                        else:
+                            ring[n] = img[y, x] * scale
+                        n += 1
         if n == 0:
             out[i] = np.nan
         elif use_hist:

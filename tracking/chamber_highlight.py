@@ -38,7 +38,9 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     n = 0
     for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
         dy = y - cy
-        for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+        # the row's run of the disc, a pixel wider each side (the test below decides)
+        half = math.sqrt(max(ro2 - dy * dy, 0.0))
+        for x in range(max(0, int(math.ceil(cx - half)) - 1), min(w - 1, int(math.floor(cx + half)) + 1) + 1):
             dx = x - cx
             d2 = dx * dx + dy * dy
             if d2 >= ro2:

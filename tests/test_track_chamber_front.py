@@ -323,3 +323,22 @@ def test_ring_kernels_take_exactly_the_ring_samples():
         d = np.sqrt(d2[sel])
         v = np.array([((xx[sel] - cx) / d).sum(), ((yy[sel] - cy) / d).sum()])
         assert (ux, uy) == pytest.approx(tuple(v / np.hypot(*v)), abs=1e-9)
+
+
+def test_spot_level_is_the_brightest_sample_of_the_square():
+    from tracking.chamber_front import spot_level
+
+    rng = np.random.default_rng(12)
+    img = rng.integers(0, 256, (50, 60)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-3, 63, 300), rng.uniform(-3, 53, 300)])
+    xy[:5] = [(2.5, 2.5), (3.5, 10.5), (np.nan, 3.0), (57.5, 47.5), (1.5, 5.0)]  # halves round to even
+    got = spot_level(img, xy, scale=0.5, reach_px=2)
+    for k, (x, y) in enumerate(xy):
+        if not np.isfinite(x):
+            assert np.isnan(got[k])
+            continue
+        xi, yi = int(round(x)), int(round(y))
+        if 2 <= xi < 58 and 2 <= yi < 48:
+            assert got[k] == 0.5 * img[yi - 2:yi + 3, xi - 2:xi + 3].max()
+        else:
+            assert np.isnan(got[k])

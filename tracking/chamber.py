@@ -469,13 +469,26 @@ class ChamberTracker:
         from .chamber_highlight import highlight_centroid
 
         xy = np.asarray(xy, np.float64).reshape(-1, 2)
-        memo = self._hc_memo
-        keys = [(x, y, self.r) for x, y in xy.tolist()]
-        todo = [k for k, key in enumerate(keys) if key not in memo]
-        if todo:
+        if self._hc_memo is None or self._hc_memo[0] != self.r:
+            self._hc_memo = (self.r, np.zeros(0, np.complex128), np.zeros((0, 2)))
+        r, keys, vals = self._hc_memo
+        # each centre as one complex number (both coordinates exactly), looked up in the sorted keys
+        want = np.empty(len(xy), np.complex128)
+        want.real = xy[:, 0]
+        want.imag = xy[:, 1]
+        at = np.minimum(np.searchsorted(keys, want), max(len(keys) - 1, 0))
+        hit = keys[at] == want if len(keys) else np.zeros(len(xy), bool)
+        out = np.empty((len(xy), 2))
+        out[hit] = vals[at[hit]]
+        todo = ~hit
+        if todo.any():
             hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
-            memo.update(zip([keys[k] for k in todo], hc.tolist()))
-        return np.array([memo[key] for key in keys], np.float64).reshape(-1, 2)
+            out[todo] = hc
+            keys = np.concatenate([keys, want[todo]])
+            vals = np.vstack([vals, hc])
+            order = np.argsort(keys, kind="stable")
+            self._hc_memo = (r, keys[order], vals[order])
+        return out
 
     def _lit(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits without the typical ball's highlight (shadows), where it has one."""
@@ -542,7 +555,7 @@ class ChamberTracker:
     def step(self, frame: np.ndarray, i: int) -> None:
         """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
         frame8 = to_uint8(frame, self.bits)
-        self._hc_memo = {}  # highlight centroids of this frame (_centroids)
+        self._hc_memo = None  # highlight centroids of this frame (_centroids)
         if self.linker is None:
             self._setup(frame, frame8)
         lk = self.linker

@@ -521,17 +521,33 @@ _INNER_SHARE = 0.25
 _INNER_PX = 3.0
 
 
-def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
-    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    h, w = frame.shape
-    out = np.full(len(xy), np.nan)
-    for k, (x, y) in enumerate(xy.tolist()):
+@njit(cache=True)
+def _spot_kernel(img, xy, reach, scale, out):
+    h, w = img.shape
+    for k in range(xy.shape[0]):
+        x = xy[k, 0]
+        y = xy[k, 1]
+        out[k] = np.nan
         if not (math.isfinite(x) and math.isfinite(y)):
             continue
-        xi, yi = int(round(x)), int(round(y))
-        if reach_px <= xi < w - reach_px and reach_px <= yi < h - reach_px:
-            out[k] = float(frame[yi - reach_px:yi + reach_px + 1, xi - reach_px:xi + reach_px + 1].max()) * scale
+        xi = int(round(x))  # round half to even, as Python's round
+        yi = int(round(y))
+        if reach <= xi < w - reach and reach <= yi < h - reach:
+            best = img[yi - reach, xi - reach]
+            for yy in range(yi - reach, yi + reach + 1):
+                for xx in range(xi - reach, xi + reach + 1):
+                    if img[yy, xx] > best:
+                        best = img[yy, xx]
+            out[k] = float(best) * scale
+
+
+def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
+    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
+    xy = np.ascontiguousarray(np.asarray(xy, float).reshape(-1, 2))
+    out = np.empty(len(xy))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    _spot_kernel(frame, xy, int(reach_px), float(scale), out)
     return out
 
 

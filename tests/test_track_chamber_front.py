@@ -342,3 +342,17 @@ def test_spot_level_is_the_brightest_sample_of_the_square():
             assert got[k] == 0.5 * img[yi - 2:yi + 3, xi - 2:xi + 3].max()
         else:
             assert np.isnan(got[k])
+
+
+def test_signature_and_centroid_from_one_scan_are_the_separate_ones():
+    from tracking.chamber_highlight import highlight_centroid, highlight_signature, highlight_signature_centroid
+
+    rng = np.random.default_rng(13)
+    img8 = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-2, 82, 80), rng.uniform(-2, 62, 80)])
+    xy[:3] = [(-20.0, 5.0), (100.0, 30.0), (40.0, -15.0)]  # discs wholly outside the frame
+    for img in (img8, img8.astype(np.uint16) * 5, img8.astype(np.float32) / 3):
+        z, hc = highlight_signature_centroid(img, xy, 9.7, scale=0.01)
+        assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
+        assert np.array_equal(hc, highlight_centroid(img, xy, 9.7, scale=0.01), equal_nan=True)
+        assert np.isfinite(z).sum() > 40 and np.isnan(z).sum() > 0  # inside and outside the frame

@@ -469,26 +469,37 @@ class ChamberTracker:
         from .chamber_highlight import highlight_centroid
 
         xy = np.asarray(xy, np.float64).reshape(-1, 2)
-        if self._hc_memo is None or self._hc_memo[0] != self.r:
-            self._hc_memo = (self.r, np.zeros(0, np.complex128), np.zeros((0, 2)))
-        r, keys, vals = self._hc_memo
-        # each centre as one complex number (both coordinates exactly), looked up in the sorted keys
-        want = np.empty(len(xy), np.complex128)
-        want.real = xy[:, 0]
-        want.imag = xy[:, 1]
-        at = np.minimum(np.searchsorted(keys, want), max(len(keys) - 1, 0))
-        hit = keys[at] == want if len(keys) else np.zeros(len(xy), bool)
-        out = np.empty((len(xy), 2))
-        out[hit] = vals[at[hit]]
+        want, out, hit = self._memo_get(xy)
         todo = ~hit
         if todo.any():
             hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
             out[todo] = hc
-            keys = np.concatenate([keys, want[todo]])
-            vals = np.vstack([vals, hc])
-            order = np.argsort(keys, kind="stable")
-            self._hc_memo = (r, keys[order], vals[order])
+            self._memo_put(want[todo], hc)
         return out
+
+    def _memo_get(self, xy):
+        """The centres ``xy`` as complex keys, the memo's centroids of them and which it holds."""
+        if self._hc_memo is None or self._hc_memo[0] != self.r:
+            self._hc_memo = (self.r, np.zeros(0, np.complex128), np.zeros((0, 2)))
+        _, keys, vals = self._hc_memo
+        # each centre as one complex number (both coordinates exactly), looked up in the sorted keys
+        want = np.empty(len(xy), np.complex128)
+        want.real = xy[:, 0]
+        want.imag = xy[:, 1]
+        out = np.empty((len(xy), 2))
+        if len(keys) == 0:
+            return want, out, np.zeros(len(xy), bool)
+        at = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+        hit = keys[at] == want
+        out[hit] = vals[at[hit]]
+        return want, out, hit
+
+    def _memo_put(self, want, hc):
+        r, keys, vals = self._hc_memo
+        keys = np.concatenate([keys, want])
+        vals = np.vstack([vals, hc])
+        order = np.argsort(keys, kind="stable")
+        self._hc_memo = (r, keys[order], vals[order])
 
     def _lit(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits without the typical ball's highlight (shadows), where it has one."""
@@ -498,7 +509,17 @@ class ChamberTracker:
 
         good = good.copy()
         idx = np.nonzero(good)[0]
-        z = highlight_signature(frame, xy[idx], self.r, scale=self.scale)
+        if self._hl_off is None:
+            z = highlight_signature(frame, xy[idx], self.r, scale=self.scale)
+        else:
+            # the highlight test of the fits that pass will want their centroids: from the same scan
+            from .chamber_highlight import highlight_signature_centroid
+
+            pts = np.asarray(xy[idx], np.float64).reshape(-1, 2)
+            want, _, hit = self._memo_get(pts)
+            z, hc = highlight_signature_centroid(frame, pts, self.r, scale=self.scale)
+            if (~hit).any():
+                self._memo_put(want[~hit], hc[~hit])
         good[idx[~(z >= self._hl_min)]] = False
         return self._highlight_agrees(frame, xy, good, starts, out, others)
 

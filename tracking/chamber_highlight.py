@@ -146,6 +146,63 @@ def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring,
             out[i, 1] = sy / sw
 
 
+@njit(cache=True)
+def _both_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, sig, cen, ring, hist):
+    """:func:`_signature_kernel` and :func:`_centroid_kernel` from one scan of each disc."""
+    h, w = img.shape
+    ri2 = (inner_frac * r) ** 2
+    ro = ring_frac * r
+    for i in range(xy.shape[0]):
+        cen[i, 0] = np.nan
+        cen[i, 1] = np.nan
+        best, bx, by, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
+        if n == 0 or best == -np.inf:
+            sig[i] = np.nan
+            _hist_clear(hist)
+            continue
+        med = _ring_median(ring, hist, n, scale)
+        sig[i] = best - med
+        half = 0.5 * (best + med)
+        sw = 0.0
+        sx = 0.0
+        sy = 0.0
+        for y in range(max(0, by - reach), min(h - 1, by + reach) + 1):
+            for x in range(max(0, bx - reach), min(w - 1, bx + reach) + 1):
+                q = img[y, x] * scale - half
+                if q > 0.0:
+                    sw += q
+                    sx += q * x
+                    sy += q * y
+        if sw > 0.0:
+            cen[i, 0] = sx / sw
+            cen[i, 1] = sy / sw
+
+
+def highlight_signature_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                                 inner_frac: float = 0.45, ring_frac: float = 0.75, reach_px: int = 2):
+    """:func:`highlight_signature` and :func:`highlight_centroid` (same arguments) from one scan.
+
+    Returns
+    -------
+    signature : ndarray, shape (n,)
+    centroid : ndarray, shape (n, 2)
+        The same values as the two functions give.
+    """
+    if not 0.0 < inner_frac < ring_frac:
+        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
+    if not r_px > 0:
+        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    sig = np.empty(len(xy))
+    cen = np.empty_like(xy)
+    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
+    _both_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px), sig, cen,
+                 ring, _ring_hist(frame))
+    return sig, cen
+
+
 def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
                        inner_frac: float = 0.45, ring_frac: float = 0.75, reach_px: int = 2) -> np.ndarray:
     """Where the highlight is: the centroid of the brightest spot near each centre.
@@ -211,4 +268,4 @@ def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale
     return out
 
 
-__all__ = ["highlight_signature", "highlight_centroid"]
+__all__ = ["highlight_signature", "highlight_centroid", "highlight_signature_centroid"]

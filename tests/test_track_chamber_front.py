@@ -356,3 +356,19 @@ def test_signature_and_centroid_from_one_scan_are_the_separate_ones():
         assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
         assert np.array_equal(hc, highlight_centroid(img, xy, 9.7, scale=0.01), equal_nan=True)
         assert np.isfinite(z).sum() > 40 and np.isnan(z).sum() > 0  # inside and outside the frame
+
+
+def test_signature_and_ring_from_one_scan_are_the_separate_ones():
+    from tracking.chamber_front import signature_and_ring
+    from tracking.chamber_highlight import highlight_signature
+
+    rng = np.random.default_rng(14)
+    img8 = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-2, 82, 80), rng.uniform(-2, 62, 80)])
+    xy[:2] = [(-20.0, 5.0), (40.0, -5.0)]  # wholly outside; the middle outside, part of the ring in
+    for img in (img8, img8.astype(np.uint16) * 5, img8.astype(np.float32) / 3):
+        for q in (0.5, 0.9):
+            z, ring = signature_and_ring(img, xy, 9.7, scale=0.01, q=q)
+            assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
+            assert np.array_equal(ring, ring_level(img, xy, 9.7, scale=0.01, q=q), equal_nan=True)
+    assert np.isnan(z[0]) and np.isnan(z[1]) and np.isfinite(ring[1])

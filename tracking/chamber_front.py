@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_highlight import _hist_clear, _hist_select, _ring_hist
+from .chamber_highlight import _brightest, _hist_clear, _hist_select, _ring_hist, _ring_median
 
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
@@ -114,6 +114,46 @@ def _hist_quantile(hist, n, q, scale):
     m = rank - f
     lo, hi = _hist_select(hist, int(f - 1))
     return (lo * scale) * (1 - m) + (hi * scale) * m
+
+
+@njit(cache=True)
+def _signature_ring_kernel(img, scale, xy, r, q, sig, ring_q, ring, hist):
+    """Each centre's highlight signature (as ``highlight_signature``) and the ``q`` quantile of the
+    same ring (as :func:`ring_level` with its default radii), from one scan of the disc."""
+    ri2 = (0.45 * r) ** 2
+    ro = 0.75 * r
+    use_hist = hist.shape[0] == 256
+    for i in range(xy.shape[0]):
+        best, _, _, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
+        if n == 0:
+            sig[i] = np.nan
+            ring_q[i] = np.nan
+            _hist_clear(hist)
+            continue
+        ring_q[i] = _hist_quantile(hist, n, q, scale) if use_hist else np.quantile(ring[:n], q)
+        if best == -np.inf:
+            sig[i] = np.nan
+            _hist_clear(hist)
+        else:
+            sig[i] = best - _ring_median(ring, hist, n, scale)
+
+
+def signature_and_ring(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                       q: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """``highlight_signature(frame, xy, r_px)`` and ``ring_level(frame, xy, r_px, q=q)`` (their default
+    radii, 0.45 and 0.75 of ``r_px``: the same ring) from one scan of each disc; the same values."""
+    if not r_px > 0:
+        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    sig = np.empty(len(xy))
+    ring_q = np.empty(len(xy))
+    ring = np.empty(int(4 * (0.75 * r_px + 2) ** 2) + 16)
+    _signature_ring_kernel(frame, float(scale), xy, float(r_px), float(q), sig, ring_q, ring, _ring_hist(frame))
+    return sig, ring_q
 
 
 def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -563,7 +603,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
     Brighter highlights are taken first.
     """
-    from .chamber_highlight import highlight_centroid, highlight_signature
+    from .chamber_highlight import highlight_centroid
 
     pk = highlight_peaks(frame8, r_px, min_level=levels["peak_level"], mask=mask)
     claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
@@ -581,8 +621,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     keep = np.empty(len(c), np.bool_)
     _unclaimed_kernel(c, claims, lim2, keep)
     c = c[keep]
-    z = highlight_signature(frame, c, r_px, scale=scale)
-    ring = ring_level(frame, c, r_px, scale=scale, q=_RING_Q)
+    z, ring = signature_and_ring(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= min_signature) & (ring <= levels["ring_max"])
     lighter = (z >= min_signature) & ~ok
     if lighter.any():

@@ -268,7 +268,7 @@ def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkey
     rng = np.random.default_rng(2)
     frame = rng.integers(0, 256, (80, 90)).astype(np.uint8)
     tr = ChamberTracker(bit_depth=8)
-    tr.r, tr._hc_memo = 6.0, {}
+    tr.r, tr._hc_memo = 6.0, None  # as step() empties it for a new frame
     xy = np.column_stack([rng.uniform(5, 85, 12), rng.uniform(5, 75, 12)])
     want = chl.highlight_centroid(frame, xy, 6.0, scale=tr.scale)
     asked = []

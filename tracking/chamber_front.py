@@ -300,6 +300,16 @@ def _bil(img, scale, x, y):
 def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used):
     step = 0.2
     th = np.empty(n_rays)
+    cth = np.empty(n_rays)  # cos and sin of th (the ray's, computed once)
+    sth = np.empty(n_rays)
+    ray_c = np.empty(n_rays)
+    ray_s = np.empty(n_rays)
+    for k in range(n_rays):
+        t = 2.0 * math.pi * k / n_rays
+        ray_c[k] = math.cos(t)
+        ray_s[k] = math.sin(t)
+    a = np.zeros((3, 3))
+    bvec = np.zeros(3)
     e = np.empty(n_rays)
     res = np.empty(n_rays)
     use = np.empty(n_rays, np.bool_)
@@ -310,8 +320,8 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
             m = 0
             for k in range(n_rays):
                 t = 2.0 * math.pi * k / n_rays
-                c = math.cos(t)
-                s = math.sin(t)
+                c = ray_c[k]
+                s = ray_s[k]
                 if c * arc[0] + s * arc[1] > arc[2]:
                     continue  # the side where the ball's shadow falls
                 lo = _bil(img, scale, cx + 0.9 * rr * c, cy + 0.9 * rr * s)
@@ -325,6 +335,8 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
                     v = _bil(img, scale, cx + (d + step) * c, cy + (d + step) * s)
                     if prev < lv <= v:
                         th[m] = t
+                        cth[m] = c
+                        sth[m] = s
                         e[m] = d + step * (lv - prev) / (v - prev)
                         m += 1
                         break
@@ -338,12 +350,12 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
             dx = dy = 0.0
             R = rr
             for _it in range(4):
-                a = np.zeros((3, 3))
-                bvec = np.zeros(3)
+                a[:, :] = 0.0
+                bvec[:] = 0.0
                 nu = 0
                 for k in range(m):
                     if use[k]:
-                        row = (1.0, math.cos(th[k]), math.sin(th[k]))
+                        row = (1.0, cth[k], sth[k])
                         for p in range(3):
                             bvec[p] += row[p] * e[k]
                             for q in range(3):
@@ -355,7 +367,7 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
                 sol = np.linalg.solve(a, bvec)
                 R, dx, dy = sol[0], sol[1], sol[2]
                 for k in range(m):
-                    res[k] = abs(e[k] - R - dx * math.cos(th[k]) - dy * math.sin(th[k]))
+                    res[k] = abs(e[k] - R - dx * cth[k] - dy * sth[k])
                 lim = max(0.3, 3.0 * np.median(res[:m]))
                 for k in range(m):
                     use[k] = res[k] <= lim

@@ -268,7 +268,7 @@ def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkey
     rng = np.random.default_rng(2)
     frame = rng.integers(0, 256, (80, 90)).astype(np.uint8)
     tr = ChamberTracker(bit_depth=8)
-    tr.r, tr._hc_memo = 6.0, {}
+    tr.r, tr._hc_memo = 6.0, None  # as step() empties it for a new frame
     xy = np.column_stack([rng.uniform(5, 85, 12), rng.uniform(5, 75, 12)])
     want = chl.highlight_centroid(frame, xy, 6.0, scale=tr.scale)
     asked = []
@@ -278,3 +278,97 @@ def test_tracker_remembers_each_centres_highlight_centroid_within_a_frame(monkey
     b = tr._centroids(frame, xy)  # 8 remembered, 4 new
     assert np.array_equal(a, want[:8], equal_nan=True) and np.array_equal(b, want, equal_nan=True)
     assert asked == [8, 4]
+
+
+def _disc_samples(img, cx, cy, r_in, r_out):
+    """Brute force: the samples with r_in^2 <= d^2 < r_out^2 of (cx, cy), row by row."""
+    yy, xx = np.mgrid[:img.shape[0], :img.shape[1]]
+    d2 = (xx - cx) ** 2 + (yy - cy) ** 2
+    return img[(d2 >= r_in**2) & (d2 < r_out**2)]
+
+
+def test_ring_kernels_take_exactly_the_ring_samples():
+    """ring_level, highlight_signature and shadow_sides (each scans only the rows' runs of its ring)
+    against every pixel tested, at fractional centres, near the frame's edges too."""
+    from tracking.chamber_fit import shadow_sides
+    from tracking.chamber_highlight import highlight_signature
+
+    rng = np.random.default_rng(11)
+    img8 = rng.integers(0, 256, (70, 90)).astype(np.uint8)
+    img16 = img8.astype(np.uint16) * 7
+    r = 10.3
+    xy = np.column_stack([rng.uniform(-3, 93, 60), rng.uniform(-3, 73, 60)])
+    xy[:4] = [(0.5, 0.5), (89.2, 35.0), (45.0, 69.7), (44.0, 35.0)]  # corners, edges, exact centre
+    for img, scale in ((img8, 1 / 255), (img16, 1 / 4095)):
+        got = ring_level(img, xy, r, scale=scale, inner_frac=0.45, ring_frac=0.75, q=0.9)
+        sig = highlight_signature(img, xy, r, scale=scale)
+        for k, (cx, cy) in enumerate(xy):
+            ring = _disc_samples(img, cx, cy, 0.45 * r, 0.75 * r) * scale
+            mid = _disc_samples(img, cx, cy, 0.0, 0.45 * r) * scale
+            if len(ring) == 0:
+                assert np.isnan(got[k])
+                continue
+            assert got[k] == pytest.approx(np.quantile(ring, 0.9), abs=1e-12)
+            if len(mid):
+                assert sig[k] == pytest.approx(mid.max() - np.median(ring), abs=1e-12)
+    # shadow side: the mean direction of the dark ring pixels r + 1 .. r + 3.5 out
+    img = np.full((70, 90), 0.8, np.float32)
+    yy, xx = np.mgrid[:70, :90]
+    for cx, cy in ((40.3, 30.6), (3.2, 66.1)):
+        img[:] = 0.8
+        img[(xx - cx) + 0.3 * (yy - cy) > 4] = 0.3  # a dark side
+        ux, uy, _ = shadow_sides(img, [(cx, cy)], r, wall=0.8, thr=0.2, half_angle=0.7)[0]
+        d2 = (xx - cx) ** 2 + (yy - cy) ** 2
+        sel = (d2 >= (r + 1) ** 2) & (d2 <= (r + 3.5) ** 2) & (img < 0.5)
+        d = np.sqrt(d2[sel])
+        v = np.array([((xx[sel] - cx) / d).sum(), ((yy[sel] - cy) / d).sum()])
+        assert (ux, uy) == pytest.approx(tuple(v / np.hypot(*v)), abs=1e-9)
+
+
+def test_spot_level_is_the_brightest_sample_of_the_square():
+    from tracking.chamber_front import spot_level
+
+    rng = np.random.default_rng(12)
+    img = rng.integers(0, 256, (50, 60)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-3, 63, 300), rng.uniform(-3, 53, 300)])
+    xy[:5] = [(2.5, 2.5), (3.5, 10.5), (np.nan, 3.0), (57.5, 47.5), (1.5, 5.0)]  # halves round to even
+    got = spot_level(img, xy, scale=0.5, reach_px=2)
+    for k, (x, y) in enumerate(xy):
+        if not np.isfinite(x):
+            assert np.isnan(got[k])
+            continue
+        xi, yi = int(round(x)), int(round(y))
+        if 2 <= xi < 58 and 2 <= yi < 48:
+            assert got[k] == 0.5 * img[yi - 2:yi + 3, xi - 2:xi + 3].max()
+        else:
+            assert np.isnan(got[k])
+
+
+def test_signature_and_centroid_from_one_scan_are_the_separate_ones():
+    from tracking.chamber_highlight import highlight_centroid, highlight_signature, highlight_signature_centroid
+
+    rng = np.random.default_rng(13)
+    img8 = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-2, 82, 80), rng.uniform(-2, 62, 80)])
+    xy[:3] = [(-20.0, 5.0), (100.0, 30.0), (40.0, -15.0)]  # discs wholly outside the frame
+    for img in (img8, img8.astype(np.uint16) * 5, img8.astype(np.float32) / 3):
+        z, hc = highlight_signature_centroid(img, xy, 9.7, scale=0.01)
+        assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
+        assert np.array_equal(hc, highlight_centroid(img, xy, 9.7, scale=0.01), equal_nan=True)
+        assert np.isfinite(z).sum() > 40 and np.isnan(z).sum() > 0  # inside and outside the frame
+
+
+def test_signature_and_ring_from_one_scan_are_the_separate_ones():
+    from tracking.chamber_front import signature_and_ring
+    from tracking.chamber_highlight import highlight_signature
+
+    rng = np.random.default_rng(14)
+    img8 = rng.integers(0, 256, (60, 80)).astype(np.uint8)
+    xy = np.column_stack([rng.uniform(-2, 82, 80), rng.uniform(-2, 62, 80)])
+    xy[:2] = [(-20.0, 5.0), (40.0, -5.0)]  # wholly outside; the middle outside, part of the ring in
+    for img in (img8, img8.astype(np.uint16) * 5, img8.astype(np.float32) / 3):
+        for q in (0.5, 0.9):
+            z, ring = signature_and_ring(img, xy, 9.7, scale=0.01, q=q)
+            assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
+            assert np.array_equal(ring, ring_level(img, xy, 9.7, scale=0.01, q=q), equal_nan=True)
+    assert np.isnan(z[0]) and np.isnan(z[1]) and np.isfinite(ring[1])

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_highlight import _hist_clear, _hist_select, _ring_hist
+from .chamber_highlight import _brightest, _hist_clear, _hist_select, _ring_hist, _ring_median
 
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
@@ -61,15 +61,32 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
         n = 0
         for y in range(max(0, int(math.ceil(cy - r_out))), min(h - 1, int(math.floor(cy + r_out))) + 1):
             dy = y - cy
-            for x in range(max(0, int(math.ceil(cx - r_out))), min(w - 1, int(math.floor(cx + r_out))) + 1):
-                dx = x - cx
-                d2 = dx * dx + dy * dy
-                if ri2 <= d2 < ro2 and n < ring.shape[0]:
-                    if use_hist:
-                        hist[int(img[y, x])] += 1
-                    else:
-                        ring[n] = img[y, x] * scale
-                    n += 1
+            # the row's run of the outer disc, a pixel wider each side, less the run surely
+            # inside the inner circle (the test below decides; the order is the same)
+            half = math.sqrt(max(ro2 - dy * dy, 0.0))
+            x_lo = max(0, int(math.ceil(cx - half)) - 1)
+            x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
+            in_lo = x_hi + 1
+            in_hi = x_hi
+            if dy * dy < ri2:
+                half_in = math.sqrt(ri2 - dy * dy)
+                a = int(math.floor(cx - half_in)) + 2
+                b = int(math.ceil(cx + half_in)) - 2
+                if a <= b:
+                    in_lo = a
+                    in_hi = b
+            for seg in range(2):  # left of the inner run, then right of it
+                lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
+                hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
+                for x in range(lo, hi):
+                    dx = x - cx
+                    d2 = dx * dx + dy * dy
+                    if ri2 <= d2 < ro2 and n < ring.shape[0]:
+                        if use_hist:
+                            hist[int(img[y, x])] += 1
+                        else:
+                            ring[n] = img[y, x] * scale
+                        n += 1
         if n == 0:
             out[i] = np.nan
         elif use_hist:
@@ -97,6 +114,46 @@ def _hist_quantile(hist, n, q, scale):
     m = rank - f
     lo, hi = _hist_select(hist, int(f - 1))
     return (lo * scale) * (1 - m) + (hi * scale) * m
+
+
+@njit(cache=True)
+def _signature_ring_kernel(img, scale, xy, r, q, sig, ring_q, ring, hist):
+    """Each centre's highlight signature (as ``highlight_signature``) and the ``q`` quantile of the
+    same ring (as :func:`ring_level` with its default radii), from one scan of the disc."""
+    ri2 = (0.45 * r) ** 2
+    ro = 0.75 * r
+    use_hist = hist.shape[0] == 256
+    for i in range(xy.shape[0]):
+        best, _, _, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
+        if n == 0:
+            sig[i] = np.nan
+            ring_q[i] = np.nan
+            _hist_clear(hist)
+            continue
+        ring_q[i] = _hist_quantile(hist, n, q, scale) if use_hist else np.quantile(ring[:n], q)
+        if best == -np.inf:
+            sig[i] = np.nan
+            _hist_clear(hist)
+        else:
+            sig[i] = best - _ring_median(ring, hist, n, scale)
+
+
+def signature_and_ring(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                       q: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """``highlight_signature(frame, xy, r_px)`` and ``ring_level(frame, xy, r_px, q=q)`` (their default
+    radii, 0.45 and 0.75 of ``r_px``: the same ring) from one scan of each disc; the same values."""
+    if not r_px > 0:
+        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    sig = np.empty(len(xy))
+    ring_q = np.empty(len(xy))
+    ring = np.empty(int(4 * (0.75 * r_px + 2) ** 2) + 16)
+    _signature_ring_kernel(frame, float(scale), xy, float(r_px), float(q), sig, ring_q, ring, _ring_hist(frame))
+    return sig, ring_q
 
 
 def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -243,6 +300,16 @@ def _bil(img, scale, x, y):
 def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used):
     step = 0.2
     th = np.empty(n_rays)
+    cth = np.empty(n_rays)  # cos and sin of th (the ray's, computed once)
+    sth = np.empty(n_rays)
+    ray_c = np.empty(n_rays)
+    ray_s = np.empty(n_rays)
+    for k in range(n_rays):
+        t = 2.0 * math.pi * k / n_rays
+        ray_c[k] = math.cos(t)
+        ray_s[k] = math.sin(t)
+    a = np.zeros((3, 3))
+    bvec = np.zeros(3)
     e = np.empty(n_rays)
     res = np.empty(n_rays)
     use = np.empty(n_rays, np.bool_)
@@ -253,8 +320,8 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
             m = 0
             for k in range(n_rays):
                 t = 2.0 * math.pi * k / n_rays
-                c = math.cos(t)
-                s = math.sin(t)
+                c = ray_c[k]
+                s = ray_s[k]
                 if c * arc[0] + s * arc[1] > arc[2]:
                     continue  # the side where the ball's shadow falls
                 lo = _bil(img, scale, cx + 0.9 * rr * c, cy + 0.9 * rr * s)
@@ -268,6 +335,8 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
                     v = _bil(img, scale, cx + (d + step) * c, cy + (d + step) * s)
                     if prev < lv <= v:
                         th[m] = t
+                        cth[m] = c
+                        sth[m] = s
                         e[m] = d + step * (lv - prev) / (v - prev)
                         m += 1
                         break
@@ -281,12 +350,12 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
             dx = dy = 0.0
             R = rr
             for _it in range(4):
-                a = np.zeros((3, 3))
-                bvec = np.zeros(3)
+                a[:, :] = 0.0
+                bvec[:] = 0.0
                 nu = 0
                 for k in range(m):
                     if use[k]:
-                        row = (1.0, math.cos(th[k]), math.sin(th[k]))
+                        row = (1.0, cth[k], sth[k])
                         for p in range(3):
                             bvec[p] += row[p] * e[k]
                             for q in range(3):
@@ -298,7 +367,7 @@ def _edge_kernel(img, scale, xy, r0, min_step, n_rays, rounds, arc, out, n_used)
                 sol = np.linalg.solve(a, bvec)
                 R, dx, dy = sol[0], sol[1], sol[2]
                 for k in range(m):
-                    res[k] = abs(e[k] - R - dx * math.cos(th[k]) - dy * math.sin(th[k]))
+                    res[k] = abs(e[k] - R - dx * cth[k] - dy * sth[k])
                 lim = max(0.3, 3.0 * np.median(res[:m]))
                 for k in range(m):
                     use[k] = res[k] <= lim
@@ -504,17 +573,33 @@ _INNER_SHARE = 0.25
 _INNER_PX = 3.0
 
 
-def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
-    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
-    xy = np.asarray(xy, float).reshape(-1, 2)
-    h, w = frame.shape
-    out = np.full(len(xy), np.nan)
-    for k, (x, y) in enumerate(xy.tolist()):
+@njit(cache=True)
+def _spot_kernel(img, xy, reach, scale, out):
+    h, w = img.shape
+    for k in range(xy.shape[0]):
+        x = xy[k, 0]
+        y = xy[k, 1]
+        out[k] = np.nan
         if not (math.isfinite(x) and math.isfinite(y)):
             continue
-        xi, yi = int(round(x)), int(round(y))
-        if reach_px <= xi < w - reach_px and reach_px <= yi < h - reach_px:
-            out[k] = float(frame[yi - reach_px:yi + reach_px + 1, xi - reach_px:xi + reach_px + 1].max()) * scale
+        xi = int(round(x))  # round half to even, as Python's round
+        yi = int(round(y))
+        if reach <= xi < w - reach and reach <= yi < h - reach:
+            best = img[yi - reach, xi - reach]
+            for yy in range(yi - reach, yi + reach + 1):
+                for xx in range(xi - reach, xi + reach + 1):
+                    if img[yy, xx] > best:
+                        best = img[yy, xx]
+            out[k] = float(best) * scale
+
+
+def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_px: int = 2) -> np.ndarray:
+    """The brightest sample (scaled) within ``reach_px`` (a square) of each point ``(n, 2)`` [px]; nan outside."""
+    xy = np.ascontiguousarray(np.asarray(xy, float).reshape(-1, 2))
+    out = np.empty(len(xy))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    _spot_kernel(frame, xy, int(reach_px), float(scale), out)
     return out
 
 
@@ -530,7 +615,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
     Brighter highlights are taken first.
     """
-    from .chamber_highlight import highlight_centroid, highlight_signature
+    from .chamber_highlight import highlight_centroid
 
     pk = highlight_peaks(frame8, r_px, min_level=levels["peak_level"], mask=mask)
     claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
@@ -548,8 +633,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     keep = np.empty(len(c), np.bool_)
     _unclaimed_kernel(c, claims, lim2, keep)
     c = c[keep]
-    z = highlight_signature(frame, c, r_px, scale=scale)
-    ring = ring_level(frame, c, r_px, scale=scale, q=_RING_Q)
+    z, ring = signature_and_ring(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= min_signature) & (ring <= levels["ring_max"])
     lighter = (z >= min_signature) & ~ok
     if lighter.any():

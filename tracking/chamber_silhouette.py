@@ -138,25 +138,34 @@ def _look3(tab, half, inv_step, dx, dy):
     return v0, v1, v2
 
 
+@njit(cache=True, inline="always", fastmath=True)
+def _look3_at(tab, ix, iy, ax, ay):
+    """:func:`_look3` at table cell ``(ix, iy)`` with the fractions ``(ax, ay)`` given."""
+    n = tab.shape[0]
+    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
+        return 0.0, 0.0, 0.0
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    v0 = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
+    v1 = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
+    v2 = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
+    return v0, v1, v2
+
+
 @njit(cache=True, fastmath=True)
-def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, scr, want_ab=True):
+def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, jac, want_ab=True):
     """Normal equations of the union model at ``p``; returns the sum of squares.
 
     ``want_ab`` False: the sum of squares and residuals only (``a``, ``b`` untouched).
 
     ``pair`` False: B is absent (a single ball; its rows are left at zero).
-    ``wt``: each pixel's weight; the residuals go into ``rb``.  The sums are
-    kept in scalars (registers) over the pixels, each in the same order as an
-    array would be (``scr`` is unused, kept for the signature).
+    ``tab``: the ball's table (:func:`_look3`).  ``wt``: each
+    pixel's weight; the residuals go into ``rb``.  ``jac`` (8, >= n): scratch
+    for the Jacobian's rows, whose weighted products are then summed row by
+    row over the pixels (contiguous runs the compiler vectorises).
     """
-    b0 = a00 = a01 = a02 = a03 = a04 = a05 = a06 = a07 = 0.0
-    b1 = a11 = a12 = a13 = a14 = a15 = a16 = a17 = 0.0
-    b2 = a22 = a23 = a24 = a25 = a26 = a27 = 0.0
-    b3 = a33 = a34 = a35 = a36 = a37 = 0.0
-    b4 = a44 = a45 = a46 = a47 = 0.0
-    b5 = a55 = a56 = a57 = 0.0
-    b6 = a66 = a67 = 0.0
-    b7 = a77 = 0.0
     ss = 0.0
     g = p[5]
     pax = p[0]
@@ -166,13 +175,38 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
     p4 = p[4]
     p6 = p[6]
     p7 = p[7]
+    gt = -g / tc
+    # the pixels are on the integer grid: where the table's step divides a pixel, every pixel
+    # falls at the same fraction of a table cell (per ball), and its cell is an integer offset
+    kst = int(inv_step)
+    fixed = kst == inv_step
+    fax = (half - pax) * inv_step
+    fay = (half - pay) * inv_step
+    fbx = (half - pbx) * inv_step
+    fby = (half - pby) * inv_step
+    iax = int(math.floor(fax))
+    iay = int(math.floor(fay))
+    ibx = int(math.floor(fbx))
+    iby = int(math.floor(fby))
+    aax = fax - iax
+    aay = fay - iay
+    abx = fbx - ibx
+    aby = fby - iby
     for t in range(n):
         xt = xs[t]
         yt = ys[t]
-        la0, la1, la2 = _look3(tab, half, inv_step, xt - pax, yt - pay)
+        if fixed:
+            kx = kst * int(xt)
+            ky = kst * int(yt)
+            la0, la1, la2 = _look3_at(tab, iax + kx, iay + ky, aax, aay)
+        else:
+            la0, la1, la2 = _look3(tab, half, inv_step, xt - pax, yt - pay)
         ua = la0 / tc
         if pair:
-            lb0, lb1, lb2 = _look3(tab, half, inv_step, xt - pbx, yt - pby)
+            if fixed:
+                lb0, lb1, lb2 = _look3_at(tab, ibx + kx, iby + ky, abx, aby)
+            else:
+                lb0, lb1, lb2 = _look3(tab, half, inv_step, xt - pbx, yt - pby)
             ub = lb0 / tc
         else:
             lb0 = lb1 = lb2 = 0.0
@@ -182,117 +216,31 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         uy = yt - y0
         res = vs[t] - (p4 + p6 * ux + p7 * uy + g * s)
         rb[t] = res
-        wq = wt[t]
-        ss += wq * res * res
-        # d/dA: the table's derivative by the pixel offset, with the sign of a centre shift
-        j0 = -g * (1.0 - ub) * la1 / tc
-        j1 = -g * (1.0 - ub) * la2 / tc
-        j2 = -g * (1.0 - ua) * lb1 / tc if pair else 0.0
-        j3 = -g * (1.0 - ua) * lb2 / tc if pair else 0.0
-        j4 = 1.0
-        j5 = s
-        j6 = ux
-        j7 = uy
+        ss += wt[t] * res * res
         if not want_ab:
             continue
-        w0 = wq * j0
-        b0 += w0 * res
-        a00 += w0 * j0
-        a01 += w0 * j1
-        a02 += w0 * j2
-        a03 += w0 * j3
-        a04 += w0 * j4
-        a05 += w0 * j5
-        a06 += w0 * j6
-        a07 += w0 * j7
-        w1 = wq * j1
-        b1 += w1 * res
-        a11 += w1 * j1
-        a12 += w1 * j2
-        a13 += w1 * j3
-        a14 += w1 * j4
-        a15 += w1 * j5
-        a16 += w1 * j6
-        a17 += w1 * j7
-        w2 = wq * j2
-        b2 += w2 * res
-        a22 += w2 * j2
-        a23 += w2 * j3
-        a24 += w2 * j4
-        a25 += w2 * j5
-        a26 += w2 * j6
-        a27 += w2 * j7
-        w3 = wq * j3
-        b3 += w3 * res
-        a33 += w3 * j3
-        a34 += w3 * j4
-        a35 += w3 * j5
-        a36 += w3 * j6
-        a37 += w3 * j7
-        w4 = wq * j4
-        b4 += w4 * res
-        a44 += w4 * j4
-        a45 += w4 * j5
-        a46 += w4 * j6
-        a47 += w4 * j7
-        w5 = wq * j5
-        b5 += w5 * res
-        a55 += w5 * j5
-        a56 += w5 * j6
-        a57 += w5 * j7
-        w6 = wq * j6
-        b6 += w6 * res
-        a66 += w6 * j6
-        a67 += w6 * j7
-        w7 = wq * j7
-        b7 += w7 * res
-        a77 += w7 * j7
+        # d/dA: the table's derivative by the pixel offset, with the sign of a centre shift
+        jac[0, t] = gt * (1.0 - ub) * la1
+        jac[1, t] = gt * (1.0 - ub) * la2
+        jac[2, t] = gt * (1.0 - ua) * lb1
+        jac[3, t] = gt * (1.0 - ua) * lb2
+        jac[4, t] = 1.0
+        jac[5, t] = s
+        jac[6, t] = ux
+        jac[7, t] = uy
     if not want_ab:
         return ss
-    b[0] = b0
-    a[0, 0] = a[0, 0] = a00
-    a[0, 1] = a[1, 0] = a01
-    a[0, 2] = a[2, 0] = a02
-    a[0, 3] = a[3, 0] = a03
-    a[0, 4] = a[4, 0] = a04
-    a[0, 5] = a[5, 0] = a05
-    a[0, 6] = a[6, 0] = a06
-    a[0, 7] = a[7, 0] = a07
-    b[1] = b1
-    a[1, 1] = a[1, 1] = a11
-    a[1, 2] = a[2, 1] = a12
-    a[1, 3] = a[3, 1] = a13
-    a[1, 4] = a[4, 1] = a14
-    a[1, 5] = a[5, 1] = a15
-    a[1, 6] = a[6, 1] = a16
-    a[1, 7] = a[7, 1] = a17
-    b[2] = b2
-    a[2, 2] = a[2, 2] = a22
-    a[2, 3] = a[3, 2] = a23
-    a[2, 4] = a[4, 2] = a24
-    a[2, 5] = a[5, 2] = a25
-    a[2, 6] = a[6, 2] = a26
-    a[2, 7] = a[7, 2] = a27
-    b[3] = b3
-    a[3, 3] = a[3, 3] = a33
-    a[3, 4] = a[4, 3] = a34
-    a[3, 5] = a[5, 3] = a35
-    a[3, 6] = a[6, 3] = a36
-    a[3, 7] = a[7, 3] = a37
-    b[4] = b4
-    a[4, 4] = a[4, 4] = a44
-    a[4, 5] = a[5, 4] = a45
-    a[4, 6] = a[6, 4] = a46
-    a[4, 7] = a[7, 4] = a47
-    b[5] = b5
-    a[5, 5] = a[5, 5] = a55
-    a[5, 6] = a[6, 5] = a56
-    a[5, 7] = a[7, 5] = a57
-    b[6] = b6
-    a[6, 6] = a[6, 6] = a66
-    a[6, 7] = a[7, 6] = a67
-    b[7] = b7
-    a[7, 7] = a[7, 7] = a77
+    for i in range(_NP):
+        bi = 0.0
+        for t in range(n):
+            bi += wt[t] * jac[i, t] * rb[t]
+        b[i] = bi
+        for k in range(i, _NP):
+            aik = 0.0
+            for t in range(n):
+                aik += wt[t] * jac[i, t] * jac[k, t]
+            a[i, k] = aik
+            a[k, i] = aik
     return ss
 
 
@@ -323,9 +271,9 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
     step = np.empty(_NP)
     trial = np.empty(_NP)
     rt = np.empty(n)
-    scr = np.zeros((3, _NP))
+    jac = np.empty((_NP, n))
     lam = 1e-3
-    ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, scr)
+    ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac)
     it = 0
     while it < max_iter:
         if not _solve(a, b, lam, step, pair):
@@ -338,7 +286,7 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         for i in range(_NP):
             trial[i] = p[i] + f * step[i]
         # the last pass's normal equations would not be used: its sum of squares only
-        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, scr,
+        ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,
                             it + 1 < max_iter)
         it += 1
         if ss_t <= ss:

@@ -41,6 +41,7 @@ from numba import njit
 
 from .chamber_silhouette import _look3
 from .linsolve import damp, eliminate, take_trial
+from .patch_labels import label_patches
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -483,8 +484,7 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
     if mask is not None:
         dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
     _paint(dark, xy, r_px, f)
-    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(dark, 8, cv2.CV_32S, cv2.CCL_GRANA)
-    stats = stats.copy()
+    n, labels, stats = label_patches(dark)
     stats[:, :4] *= f
     stats[:, 4] *= f * f
     return n, labels, stats

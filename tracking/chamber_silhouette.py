@@ -44,6 +44,7 @@ import numpy as np
 from numba import njit
 
 from .linsolve import damp, eliminate, take_trial
+from .patch_labels import label_patches
 
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
@@ -642,9 +643,8 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None, reduced=None):
     for x, y in np.rint(xs * 16).astype(np.int64).tolist():
         cv2.circle(dark, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
     # block-based labelling (Grana's BBDT): the same labels, in the same order, as the default
-    # (Spaghetti, also block-based), a third faster here
-    n, labels, stats, cents = cv2.connectedComponentsWithStatsWithAlgorithm(dark, 8, cv2.CV_32S, cv2.CCL_GRANA)
-    stats = stats.copy()
+    # (Spaghetti, also block-based), a third faster here; the boxes and areas in a compiled pass
+    n, labels, stats = label_patches(dark)
     stats[:, cv2.CC_STAT_AREA] *= f * f
     disc = math.pi * r * r
     beside, free = [], []

@@ -1,0 +1,79 @@
+"""Connected patches of a binary image with their bounding boxes and areas.
+
+OpenCV's ``connectedComponentsWithStats`` spends most of its time on the
+statistics (it also sums every patch's centroid); here the labels come from
+the same block-based labelling (Grana's BBDT: the same labels in the same
+order) and the boxes and areas from one compiled pass over them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _box_stats(labels, n):
+    """``(left, top, width, height, area)`` of labels ``0..n-1`` (int32, as OpenCV's stats).
+
+    Each row is taken in runs of one label (the background's are long).
+    """
+    h, w = labels.shape
+    lo_x = np.full(n, w, np.int64)
+    lo_y = np.full(n, -1, np.int64)
+    hi_x = np.full(n, -1, np.int64)
+    hi_y = np.full(n, -1, np.int64)
+    area = np.zeros(n, np.int64)
+    for y in range(h):
+        x = 0
+        while x < w:
+            k = labels[y, x]
+            x1 = x + 1
+            while x1 < w and labels[y, x1] == k:
+                x1 += 1
+            area[k] += x1 - x
+            if x < lo_x[k]:
+                lo_x[k] = x
+            if x1 - 1 > hi_x[k]:
+                hi_x[k] = x1 - 1
+            if lo_y[k] < 0:
+                lo_y[k] = y
+            hi_y[k] = y  # rows come in order
+            x = x1
+    stats = np.empty((n, 5), np.int32)
+    for k in range(n):
+        if area[k] == 0:
+            # OpenCV's row of an empty label (only the background's can be: an image all foreground)
+            stats[k, 0] = -1
+            stats[k, 1] = 2147483647
+            stats[k, 2] = 0
+            stats[k, 3] = 0
+        else:
+            stats[k, 0] = lo_x[k]
+            stats[k, 1] = lo_y[k]
+            stats[k, 2] = hi_x[k] - lo_x[k] + 1
+            stats[k, 3] = hi_y[k] - lo_y[k] + 1
+        stats[k, 4] = area[k]
+    return stats
+
+
+def label_patches(binary):
+    """8-connected patches of ``binary`` (uint8, 0 background).
+
+    Returns
+    -------
+    (n, labels, stats)
+        As the first three of OpenCV's ``connectedComponentsWithStatsWithAlgorithm(binary, 8,
+        CV_32S, CCL_GRANA)``: the number of labels (the background 0 included), the labels
+        (int32, shape of ``binary``) and ``stats`` (n, 5) int32: left, top, width, height, area
+        [pixels of ``binary``].
+    """
+    import cv2
+
+    if binary.dtype != np.uint8 or binary.ndim != 2:
+        raise ValueError(f"binary: a 2-D uint8 image is needed, got dtype {binary.dtype} and shape {binary.shape}")
+    n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    return n, labels, _box_stats(labels, n)
+
+
+__all__ = ["label_patches"]

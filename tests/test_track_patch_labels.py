@@ -41,3 +41,33 @@ def test_boxes_and_areas_of_known_patches():
 def test_rejects_other_types():
     with pytest.raises(ValueError, match="binary"):
         label_patches(np.zeros((4, 4), np.int32))
+
+
+def test_paint_discs_rule_and_edges():
+    from tracking.patch_labels import DISC_REACH_PX, paint_discs
+
+    img = np.ones((40, 50), np.uint8)
+    centres = np.array([[10.25, 12.5], [48.0, 3.0], [-3.0, 30.0]])  # the last two partly off the image
+    paint_discs(img, centres, 6.0)
+    yy, xx = np.mgrid[:40, :50]
+    inside = np.zeros(img.shape, bool)
+    for cx, cy in centres:
+        inside |= (xx - cx) ** 2 + (yy - cy) ** 2 <= (6.0 + DISC_REACH_PX) ** 2
+    np.testing.assert_array_equal(img == 0, inside)
+    with pytest.raises(ValueError, match="r_px"):
+        paint_discs(img, centres, -1.0)
+
+
+def test_paint_discs_close_to_opencv_circle():
+    from tracking.patch_labels import paint_discs
+
+    rng = np.random.default_rng(2)
+    for r in (4.0, 7.5, 14.4):
+        for c in rng.uniform(20, 30, (20, 2)):
+            c16 = np.rint(c * 16)
+            ref = np.ones((60, 60), np.uint8)
+            cv2.circle(ref, (int(c16[0]), int(c16[1])), int(round(r * 16)), 0, -1, lineType=cv2.LINE_8, shift=4)
+            img = np.ones((60, 60), np.uint8)
+            paint_discs(img, c16[None] / 16, round(r * 16) / 16)
+            # a fifth of the rim's pixels at most differ (a radius a pixel off: all of them)
+            assert (img != ref).sum() <= 0.25 * 2 * np.pi * r + 2

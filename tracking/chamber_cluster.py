@@ -41,7 +41,7 @@ from numba import njit
 
 from .chamber_silhouette import _look3
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches
+from .patch_labels import label_patches, paint_discs
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -455,12 +455,9 @@ def _dark(img, thr, scale):
 def _paint(img, xy, r_px, f=1, x0=0, y0=0):
     """Zero the discs of radius ``r_px + 0.5`` round ``xy`` [frame px] in ``img`` (a copy reduced by
     ``f``, or a window from ``(x0, y0)``)."""
-    import cv2
-
     rad = int(round((r_px + 0.5) / f * 16))
     pts = (np.asarray(xy, float).reshape(-1, 2) - (x0, y0) + 0.5) / f - 0.5
-    for x, y in np.rint(pts * 16).astype(np.int64).tolist():
-        cv2.circle(img, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
+    paint_discs(img, np.rint(pts * 16) / 16, rad / 16)
 
 
 def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=None):

@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches
+from .patch_labels import label_patches, paint_discs
 
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
@@ -639,9 +639,8 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None, reduced=None):
         dark &= mask
     xs = (xy + 0.5) / f - 0.5  # centres on the reduced copy
     rad = int(round((r + 0.5) / f * 16))
-    # the centres rounded at once (np.rint rounds halves to even, as round does)
-    for x, y in np.rint(xs * 16).astype(np.int64).tolist():
-        cv2.circle(dark, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
+    # the centres and radius rounded to 1/16 px (np.rint rounds halves to even, as round does)
+    paint_discs(dark, np.rint(xs * 16) / 16, rad / 16)
     # block-based labelling (Grana's BBDT): the same labels, in the same order, as the default
     # (Spaghetti, also block-based), a third faster here; the boxes and areas in a compiled pass
     n, labels, stats = label_patches(dark)

@@ -1,4 +1,4 @@
-"""Connected patches of a binary image with their bounding boxes and areas.
+"""Connected patches of a binary image with their bounding boxes and areas; discs painted out.
 
 OpenCV's ``connectedComponentsWithStats`` spends most of its time on the
 statistics (it also sums every patch's centroid); here the labels come from
@@ -8,8 +8,14 @@ order) and the boxes and areas from one compiled pass over them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
+
+#: A painted disc reaches this far [px] beyond its radius: about as far as OpenCV's filled circle
+#: (a polygon, filled to its edge) for the radii painted here (4-15 px).
+DISC_REACH_PX = 0.35
 
 
 @njit(cache=True)
@@ -76,4 +82,43 @@ def label_patches(binary):
     return n, labels, _box_stats(labels, n)
 
 
-__all__ = ["label_patches"]
+@njit(cache=True)
+def _paint_discs(img, xy, rad, value):
+    h, w = img.shape
+    for j in range(xy.shape[0]):
+        cx = xy[j, 0]
+        cy = xy[j, 1]
+        y_lo = max(0, int(math.ceil(cy - rad)))
+        y_hi = min(h - 1, int(math.floor(cy + rad)))
+        r2 = rad * rad
+        for y in range(y_lo, y_hi + 1):
+            dy2 = (y - cy) ** 2
+            if dy2 > r2:
+                continue
+            half = math.sqrt(r2 - dy2)
+            x_lo = max(0, int(math.ceil(cx - half)))
+            x_hi = min(w - 1, int(math.floor(cx + half)))
+            for x in range(x_lo, x_hi + 1):
+                img[y, x] = value
+
+
+def paint_discs(img, xy, r_px, value=0):
+    """Set the pixels of ``img`` (2-D, in place) within ``r_px + DISC_REACH_PX`` of each centre.
+
+    Parameters
+    ----------
+    img : ndarray, shape (H, W)
+    xy : array_like, shape (n, 2)
+        Centres [px of ``img``]; those off the image paint only what of them is on it.
+    r_px : float
+        Radius [px of ``img``], >= 0.
+    value : scalar
+        What the pixels are set to.
+    """
+    if not r_px >= 0:
+        raise ValueError(f"r_px: {r_px!r}; a radius >= 0 is needed")
+    pts = np.ascontiguousarray(np.asarray(xy, np.float64).reshape(-1, 2))
+    _paint_discs(img, pts, float(r_px) + DISC_REACH_PX, img.dtype.type(value))
+
+
+__all__ = ["label_patches", "paint_discs", "DISC_REACH_PX"]

@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_silhouette import _look3
+from .chamber_silhouette import _look3, _look3_at
 from .linsolve import damp, eliminate, take_trial
 from .patch_labels import label_patches, paint_discs
 
@@ -153,10 +153,23 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
     gy = np.empty(_MAXK)
     jac = np.empty(2 * _MAXK + 4)
     act = np.empty(2 * _MAXK + 4, np.int64)
+    # the pixels are on the integer grid: where the table's step divides a pixel, every pixel falls
+    # at the same fraction of a table cell (per ball), and its cell is an integer offset
+    kst = int(inv_step)
+    fixed = kst == inv_step
+    cell = np.empty((_MAXK, 2), np.int64)
+    frac = np.empty((_MAXK, 2))
+    for j in range(k):
+        for c in range(2):
+            fc = (half - p[2 * j + c]) * inv_step
+            cell[j, c] = int(math.floor(fc))
+            frac[j, c] = fc - cell[j, c]
     ss = 0.0
     for t in range(n):
         xt = xs[t]
         yt = ys[t]
+        kx = kst * int(xt)
+        ky = kst * int(yt)
         prod = hold[t]
         for j in range(k):
             if j == drop:
@@ -164,7 +177,10 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
                 gx[j] = 0.0
                 gy[j] = 0.0
                 continue
-            v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
+            if fixed:
+                v0, v1, v2 = _look3_at(tab, cell[j, 0] + kx, cell[j, 1] + ky, frac[j, 0], frac[j, 1])
+            else:
+                v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
             u[j] = v0 / tc
             gx[j] = v1 / tc
             gy[j] = v2 / tc

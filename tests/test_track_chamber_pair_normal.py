@@ -46,7 +46,7 @@ def test_normal_equations_match_direct_sum(step, pair):
     a = np.empty((8, 8))
     b = np.empty(8)
     rb = np.empty(xs.size)
-    jac = np.empty((8, xs.size))
+    jac = np.empty((9, xs.size))
     ss = _normal_pair(p, xs, ys, vs, wt, xs.size, 46.0, 41.0, tab, half, 1.0 / st, tc, pair, a, b, rb, jac)
     ss_ref, a_ref, b_ref, res_ref = _reference(p, xs, ys, vs, wt, 46.0, 41.0, tab, half, 1.0 / st, tc, pair)
     assert np.abs(a_ref[:4, :4]).max() > 1.0  # the centres are in the pixels' reach

@@ -163,9 +163,9 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
 
     ``pair`` False: B is absent (a single ball; its rows are left at zero).
     ``tab``: the ball's table (:func:`_look3`).  ``wt``: each
-    pixel's weight; the residuals go into ``rb``.  ``jac`` (8, >= n): scratch
-    for the Jacobian's rows, whose weighted products are then summed row by
-    row over the pixels (contiguous runs the compiler vectorises).
+    pixel's weight; the residuals go into ``rb``.  ``jac`` (9, >= n): scratch
+    for the Jacobian's rows (and one weighted), whose products are then summed
+    row by row over the pixels (contiguous runs the compiler vectorises).
     """
     ss = 0.0
     g = p[5]
@@ -232,14 +232,17 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
     if not want_ab:
         return ss
     for i in range(_NP):
+        # row i weighted, in the scratch row
         bi = 0.0
         for t in range(n):
-            bi += wt[t] * jac[i, t] * rb[t]
+            wj = wt[t] * jac[i, t]
+            jac[_NP, t] = wj
+            bi += wj * rb[t]
         b[i] = bi
         for k in range(i, _NP):
             aik = 0.0
             for t in range(n):
-                aik += wt[t] * jac[i, t] * jac[k, t]
+                aik += jac[_NP, t] * jac[k, t]
             a[i, k] = aik
             a[k, i] = aik
     return ss
@@ -272,7 +275,7 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
     step = np.empty(_NP)
     trial = np.empty(_NP)
     rt = np.empty(n)
-    jac = np.empty((_NP, n))
+    jac = np.empty((_NP + 1, n))
     lam = 1e-3
     ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac)
     it = 0

@@ -594,10 +594,13 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     f = _PATCH_DOWN
     grow = np.ones((3, 3), np.uint8)
     new_rows, new_rms = [], []
-    for lab in range(1, n):
-        x0, y0, bw, bh, area = stats[lab]
-        if area < _SEED_AREA or area > _PATCH_MAX_AREA * disc or max(bw, bh) > _PATCH_MAX_LONG * r:
-            continue
+    # the patches of a size to hold missing balls (most are specks), picked at once
+    st = stats.astype(np.int64)
+    fits = (st[:, 4] >= _SEED_AREA) & (st[:, 4] <= _PATCH_MAX_AREA * disc) \
+        & (np.maximum(st[:, 2], st[:, 3]) <= _PATCH_MAX_LONG * r)
+    fits[0] = False
+    for lab in np.nonzero(fits)[0].tolist():
+        x0, y0, bw, bh, area = st[lab].tolist()
         xa, ya = max(0, x0 - pad), max(0, y0 - pad)
         xb, yb = min(w, x0 + bw + pad), min(h, y0 + bh + pad)
         # the window at full size: where a silhouette may be (dark, or outside the drum), and the

@@ -39,8 +39,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_silhouette import _look3
+from .chamber_silhouette import _look3, _look3_at
 from .linsolve import damp, eliminate, take_trial
+from .patch_labels import label_patches, paint_discs
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -152,10 +153,23 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
     gy = np.empty(_MAXK)
     jac = np.empty(2 * _MAXK + 4)
     act = np.empty(2 * _MAXK + 4, np.int64)
+    # the pixels are on the integer grid: where the table's step divides a pixel, every pixel falls
+    # at the same fraction of a table cell (per ball), and its cell is an integer offset
+    kst = int(inv_step)
+    fixed = kst == inv_step
+    cell = np.empty((_MAXK, 2), np.int64)
+    frac = np.empty((_MAXK, 2))
+    for j in range(k):
+        for c in range(2):
+            fc = (half - p[2 * j + c]) * inv_step
+            cell[j, c] = int(math.floor(fc))
+            frac[j, c] = fc - cell[j, c]
     ss = 0.0
     for t in range(n):
         xt = xs[t]
         yt = ys[t]
+        kx = kst * int(xt)
+        ky = kst * int(yt)
         prod = hold[t]
         for j in range(k):
             if j == drop:
@@ -163,7 +177,10 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
                 gx[j] = 0.0
                 gy[j] = 0.0
                 continue
-            v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
+            if fixed:
+                v0, v1, v2 = _look3_at(tab, cell[j, 0] + kx, cell[j, 1] + ky, frac[j, 0], frac[j, 1])
+            else:
+                v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
             u[j] = v0 / tc
             gx[j] = v1 / tc
             gy[j] = v2 / tc
@@ -454,12 +471,9 @@ def _dark(img, thr, scale):
 def _paint(img, xy, r_px, f=1, x0=0, y0=0):
     """Zero the discs of radius ``r_px + 0.5`` round ``xy`` [frame px] in ``img`` (a copy reduced by
     ``f``, or a window from ``(x0, y0)``)."""
-    import cv2
-
     rad = int(round((r_px + 0.5) / f * 16))
     pts = (np.asarray(xy, float).reshape(-1, 2) - (x0, y0) + 0.5) / f - 0.5
-    for x, y in np.rint(pts * 16).astype(np.int64).tolist():
-        cv2.circle(img, (x, y), rad, 0, -1, lineType=cv2.LINE_8, shift=4)
+    paint_discs(img, np.rint(pts * 16) / 16, rad / 16)
 
 
 def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=None):
@@ -483,8 +497,7 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
     if mask is not None:
         dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
     _paint(dark, xy, r_px, f)
-    n, labels, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(dark, 8, cv2.CV_32S, cv2.CCL_GRANA)
-    stats = stats.copy()
+    n, labels, stats = label_patches(dark)
     stats[:, :4] *= f
     stats[:, 4] *= f * f
     return n, labels, stats
@@ -581,10 +594,13 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     f = _PATCH_DOWN
     grow = np.ones((3, 3), np.uint8)
     new_rows, new_rms = [], []
-    for lab in range(1, n):
-        x0, y0, bw, bh, area = stats[lab]
-        if area < _SEED_AREA or area > _PATCH_MAX_AREA * disc or max(bw, bh) > _PATCH_MAX_LONG * r:
-            continue
+    # the patches of a size to hold missing balls (most are specks), picked at once
+    st = stats.astype(np.int64)
+    fits = (st[:, 4] >= _SEED_AREA) & (st[:, 4] <= _PATCH_MAX_AREA * disc) \
+        & (np.maximum(st[:, 2], st[:, 3]) <= _PATCH_MAX_LONG * r)
+    fits[0] = False
+    for lab in np.nonzero(fits)[0].tolist():
+        x0, y0, bw, bh, area = st[lab].tolist()
         xa, ya = max(0, x0 - pad), max(0, y0 - pad)
         xb, yb = min(w, x0 + bw + pad), min(h, y0 + bh + pad)
         # the window at full size: where a silhouette may be (dark, or outside the drum), and the

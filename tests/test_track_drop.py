@@ -161,3 +161,18 @@ def test_early_frames_of_a_shaded_ball_are_fitted_again_once_the_track_settles(c
     err = np.hypot(np.asarray(t.x) - truth.x_px[f].to_numpy(), np.asarray(t.y) - truth.y_px[f].to_numpy())
     # the last frame was fitted normally (from a spoilt velocity); the refitted ones are back
     assert err[:-1].max() < 0.15, err
+
+
+@pytest.mark.parametrize("look,seed", [("frontlit", 1), ("frontlit", 3), ("backlit", 3), ("backlit", 0)])
+def test_light_falling_off_into_the_corners_starts_no_track(tmp_path, look, seed):
+    """Strong vignetting (half the light gone at the corners) on a small frame: a corner's dip
+    in the light passes the candidate search and a shaded disk fits it, but its rim shows no
+    edge. Naive reference: the one rendered ball. Without the rim test, front-lit seeds 1 and 3
+    and backlit seed 3 started one to three tracks in corners."""
+    res = render.render_drop(tmp_path / "v", fps=1000.0, px_per_m=2000.0, width_px=160, height_px=200,
+                             vignette=0.5, duration_s=0.25, drop_height_m=0.04, supersample=1, seed=seed,
+                             look=look, progress=False)
+    df = track(res.video_path, fps=1000.0, px_per_m=2000.0, mode="drop", progress=False)
+    assert df["particle"].nunique() == 1
+    truth, err = _errors(df, res)
+    assert len(df) >= 0.95 * len(truth) and err.max() < 0.5

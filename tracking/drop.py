@@ -66,6 +66,12 @@ _SHADED_GAIN = 0.9
 #: pixels (the rms a fit with no ball would leave): a patch of noise on the
 #: plate fits a small disk with an rms of 0.95-0.97 of its spread, a ball 0.5 or less.
 _MIN_STRUCTURE = 0.8
+#: A new track's rim must show an edge: the upper quartile, over the rim's sectors in
+#: the frame, of the jump between the rings just inside and just outside the fitted rim
+#: (:func:`tracking.rim.rim_contrast`) in units of its standard error. Light falling off
+#: into a frame corner (vignetting) that a shaded disk fits shows 0.7-2.0 (rendered drop
+#: clips, 26 such fits), balls 3.7 (sensor noise 5 % of full scale) to 160.
+_MIN_RIM_Z = 2.7
 #: In a new track's first frames the window search's fit replaces the predicted
 #: one only if its rms is lower by this factor: the two fit different pixel sets
 #: with different robust weights, and in strong noise an rms 1 % lower can
@@ -488,6 +494,8 @@ class DropTracker:
                 continue
             if self.refine and not row[6] < _MIN_STRUCTURE * row[10]:
                 continue  # the fit explains no more than noise: nothing there
+            if self.refine and not self._rim_is_edge(frame, row):
+                continue  # a smooth dip in the light, no edge: nothing there
             t = Track(self._next)
             self._next += 1
             t.add(i, row[0], row[1], row[2])
@@ -500,6 +508,13 @@ class DropTracker:
             if m == "shaded" and self.refine:
                 self._early[t.pid] = {i: frame.copy()}
                 self._lit[t.pid] = _front_lit(frame, row[0], row[1], row[2], t.bg, self.scale)
+
+    def _rim_is_edge(self, frame, row) -> bool:
+        """Whether the fit ``row``'s rim shows an edge (see ``_MIN_RIM_Z``)."""
+        c, se = rim_contrast(frame, row[0], row[1], row[2], n_sectors=_N_SECTORS, scale=self.scale,
+                             plate_line=self.plate)
+        ok = np.isfinite(c) & (se > 0)
+        return bool(ok.sum() >= 4 and np.percentile(np.abs(c[ok]) / se[ok], 75) >= _MIN_RIM_Z)
 
     def _search_window(self, frame, t, px, py, i, sectors=None):
         """Fallback: cheap detection in a window around the prediction."""

@@ -10,7 +10,18 @@ import pytest
 
 cv2 = pytest.importorskip("cv2")
 
+import tracking.png as png_mod  # noqa: E402
 from tracking.png import read_png_gray  # noqa: E402
+
+
+@pytest.fixture(autouse=True, params=["zlib", "libdeflate"])
+def inflater(request, monkeypatch):
+    """Every test with each way of inflating the stream (libdeflate where it is installed)."""
+    if request.param == "zlib":
+        monkeypatch.setattr(png_mod, "_libdeflate", None)
+    else:
+        monkeypatch.setattr(png_mod, "_libdeflate", pytest.importorskip("deflate"))
+    return request.param
 
 
 def _chunk(kind: bytes, data: bytes) -> bytes:
@@ -98,6 +109,7 @@ def test_other_pngs_are_left_to_opencv(tmp_path):
         "transparency": _png(img, [1], extra=[(b"tRNS", b"\x00\x05")]),
         "gamma": _png(img, [1], extra=[(b"gAMA", struct.pack(">I", 45455))]),
         "truncated": _png(img, [1])[:-30],
+        "no image data": _png(img, [1], idat_parts=0),
         "not png": b"GIF89a" + bytes(40),
     }
     for name, data in cases.items():
@@ -124,3 +136,20 @@ def test_frame_folder_reads_through_it(tmp_path):
     with open_video(folder, fps=100.0) as rd:
         got = [f for _, f in rd]
     assert all(np.array_equal(a, b) for a, b in zip(got, frames + [np.repeat(frames[0], 3, axis=1)[:, :40]]))
+
+
+def test_damaged_streams_are_refused(tmp_path):
+    img = np.arange(20 * 16, dtype=np.uint8).reshape(20, 16)
+    good = _png(img, [1], idat_parts=1)
+    at = good.index(b"IDAT") + 4
+    n = struct.unpack(">I", good[at - 8:at - 4])[0]
+    cases = {
+        "checksum": good[:at + n - 1] + bytes([good[at + n - 1] ^ 1]) + good[at + n:],  # adler32's last byte
+        "cut short": _png(img[:-1], [1], idat_parts=1).replace(struct.pack(">II", 16, 19), struct.pack(">II", 16, 20)),
+        "too long": _png(np.vstack([img, img[:1]]), [1], idat_parts=1).replace(struct.pack(">II", 16, 21),
+                                                                             struct.pack(">II", 16, 20)),
+    }
+    for name, data in cases.items():
+        path = tmp_path / f"{name.replace(' ', '_')}.png"
+        path.write_bytes(data)
+        assert read_png_gray(path) is None, name

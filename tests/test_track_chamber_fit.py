@@ -275,3 +275,23 @@ def test_gauss_newton_reuses_the_last_passes_look_ups_when_only_the_weights_chan
     _, _, looked_up = _gn(p, xs, ys, vs, np.ones(n), n, 1, 40.0, 40.0, tab, half, 8.0, 6, 3.0, 10.0, res, rtmp,
                           _gn_work(n))
     assert not looked_up
+
+
+def test_a_widened_table_fits_the_same_and_a_new_table_is_widened_anew(rng):
+    """The float32 table is read through a float64 copy kept for the last table: the same fits as
+    the float64 table given directly, and a second table (not the first's copy) gives its own."""
+    import tracking.chamber_fit as cf
+
+    centres = [(30.3, 31.6), (62.8, 35.1), (45.2, 66.4)]
+    img = _render_model((100, 100), centres, [1.0, 0.9, 1.1], 0.6, rng, 0.01)
+    starts = np.array(centres) + rng.uniform(-0.7, 0.7, (3, 2))
+    tab, half, step = build_template(PARAMS)
+    a = fit_balls(img, starts, (tab, half, step), r_px=R)
+    b = fit_balls(img, starts, (tab.astype(np.float64), half, step), r_px=R)
+    assert np.array_equal(a, b) and (a[:, COL["status"]] == OK).all()
+    assert cf._WIDE_LAST[0]() is tab
+    other = build_template(PARAMS * np.r_[1, 1, 1, 1, 1, 1, 1, 0.5, 1, 1, 1, 1])  # half the shading
+    c = fit_balls(img, starts, other, r_px=R)
+    d = fit_balls(img, starts, (other[0].astype(np.float64), other[1], other[2]), r_px=R)
+    assert np.array_equal(c, d) and not np.array_equal(a, c)
+    assert cf._WIDE_LAST[0]() is other[0]

@@ -514,14 +514,14 @@ def _normal(p, xs, ys, vs, wt, n, stride, x0, y0, tab, half, inv_step, a, b, lk,
     return _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb)
 
 
-@njit(cache=True, fastmath={"reassoc", "nsz", "contract"})
-def _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb):
-    """The sums of :func:`_normal` from the looked-up table values ``lk``.
+@njit(cache=True, inline="always", fastmath={"reassoc", "nsz", "contract"})
+def _sums(p, xs, ys, vs, wt, nq, stride, x0, y0, lk, rb):
+    """The loop of :func:`_accumulate` over ``nq`` pixels ``stride`` apart: its 28 sums.
 
-    The Jacobian row is ``(-g Tx, -g Ty, 1, T, x - x0, y - y0)``; its 21
-    distinct products are summed in scalars (a loop over a 6 x 6 triangle
-    costs several times more per pixel), in any order (the loop vectorises).
-    Every ``stride``-th pixel only.
+    Inlined where it is called: with ``stride`` the constant 1 there the loads
+    are contiguous and the loop vectorises (the reduction reordered, as its
+    fast-math flags allow); with a stride that is a variable it runs pixel by
+    pixel, about four times slower per pixel.
     """
     g = p[3]
     pb = p[2]
@@ -535,7 +535,7 @@ def _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb):
     s44 = s45 = 0.0
     s55 = 0.0
     r0 = r1 = r2 = r3 = r4 = r5 = 0.0
-    for q in range((n + stride - 1) // stride):
+    for q in range(nq):
         t = q * stride
         tv = lk[0, q]
         tx = lk[1, q]
@@ -580,6 +580,27 @@ def _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb):
         r3 += w3 * res
         r4 += w4 * res
         r5 += w5 * res
+    return (ss, s00, s01, s02, s03, s04, s05, s11, s12, s13, s14, s15, s22, s23, s24, s25, s33, s34, s35, s44, s45,
+            s55, r0, r1, r2, r3, r4, r5)
+
+
+@njit(cache=True, fastmath={"reassoc", "nsz", "contract"})
+def _accumulate(p, xs, ys, vs, wt, n, stride, x0, y0, a, b, lk, rb):
+    """The sums of :func:`_normal` from the looked-up table values ``lk``.
+
+    The Jacobian row is ``(-g Tx, -g Ty, 1, T, x - x0, y - y0)``; its 21
+    distinct products are summed in scalars (a loop over a 6 x 6 triangle
+    costs several times more per pixel), in any order (:func:`_sums`: with
+    ``stride`` 1, the fine passes, the loop vectorises).  Every ``stride``-th
+    pixel only.
+    """
+    nq = (n + stride - 1) // stride
+    if stride == 1:
+        sums = _sums(p, xs, ys, vs, wt, nq, 1, x0, y0, lk, rb)
+    else:
+        sums = _sums(p, xs, ys, vs, wt, nq, stride, x0, y0, lk, rb)
+    (ss, s00, s01, s02, s03, s04, s05, s11, s12, s13, s14, s15, s22, s23, s24, s25, s33, s34, s35, s44, s45,
+     s55, r0, r1, r2, r3, r4, r5) = sums
     a[0, 0] = s00
     a[0, 1] = a[1, 0] = s01
     a[0, 2] = a[2, 0] = s02
@@ -888,6 +909,28 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
 
 
 _NO_MASK = np.ones((1, 1), np.uint8)
+#: The last table widened to float64: (weak reference to the given table, the copy).
+_WIDE_LAST = [None, None]
+
+
+def _wide(tab):
+    """``tab`` as a contiguous float64 array (the same values: float32 widens exactly).
+
+    The passes read the table's samples as float64 either way; read from a
+    float64 copy they spare the conversions.  The last table's copy is kept (a
+    tracker fits with one table for the whole clip): a table must not be
+    changed in place once it has been fitted with.
+    """
+    import weakref
+
+    if tab.dtype == np.float64 and tab.flags.c_contiguous:
+        return tab
+    ref, wide = _WIDE_LAST
+    if ref is not None and ref() is tab:
+        return wide
+    wide = np.ascontiguousarray(tab, dtype=np.float64)
+    _WIDE_LAST[0], _WIDE_LAST[1] = weakref.ref(tab), wide
+    return wide
 
 
 def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, scale: float = 1.0,
@@ -998,7 +1041,7 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
         frame = frame.astype(np.float32)
     tab, half, step = template
-    tab = np.ascontiguousarray(tab)
+    tab = _wide(tab)
     if abs(1.0 / step - round(1.0 / step)) > 1e-9 or abs(half / step - round(half / step)) > 1e-6:
         raise ValueError(f"template: step {step!r} px and half width {half!r} px; the step must be 1/m px "
                          "(m an integer) and the half width a multiple of it, as build_template makes them")

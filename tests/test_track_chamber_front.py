@@ -57,6 +57,28 @@ def test_highlight_peaks_at_the_highlights_not_on_the_limbs():
     assert (d.min(axis=1) < 2.5).all()
 
 
+def test_highlight_peaks_are_the_plain_scan_s(rng):
+    """The thresholded candidates' peaks against every pixel tested in turn (:func:`_peak_kernel`),
+    with and without a mask, levels between grey levels and plateaus of equal samples."""
+    import cv2
+
+    from tracking.chamber_front import _MAX_PEAKS, _peak_kernel, _tophat
+
+    img = (rng.uniform(0, 1, (90, 110)) ** 6 * 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (3, 3), 0.8)
+    img[20:23, 30:33] = 200  # a plateau: every sample of it ties
+    mask = np.zeros(img.shape, np.uint8)
+    mask[10:80, 5:100] = 1
+    for level, m in ((3.0, None), (3.5, mask), (12.2, mask), (300.0, None)):
+        got = highlight_peaks(img, 9.0, min_level=level, mask=m)
+        sm, k = _tophat(img, 9.0, 0.45)
+        out = np.empty((_MAX_PEAKS, 2))
+        n = _peak_kernel(sm, max(1.0, level), k // 2, np.ones((1, 1), np.uint8) if m is None else m, m is not None,
+                         out)
+        assert np.array_equal(got, out[:n]), level
+        assert (n > 5) == (level < 100)  # the levels leave peaks to compare (but the last)
+
+
 def test_highlight_balls_in_a_heap_skip_claims_shadows_and_wall_spots():
     # a heap: b1 in front of b0 (centres 1.1 radii apart), b2 touching b1; b3 alone, claimed
     balls = np.array([[60.2, 60.7], [73.3, 63.4], [87.0, 78.1], [30.4, 120.3]])

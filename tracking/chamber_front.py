@@ -193,7 +193,11 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
 
 @njit(cache=True)
 def _peak_kernel(sm, level, half, mask, use_mask, out):
-    """Pixels of ``sm`` at least ``level`` and not below any sample of their square of half width ``half``."""
+    """Pixels of ``sm`` at least ``level`` and not below any sample of their square of half width ``half``.
+
+    Every pixel tested in turn (the plain form; :func:`highlight_peaks` tests only the pixels a
+    threshold leaves, with :func:`_top_kernel`, and finds the same).
+    """
     h, w = sm.shape
     n = 0
     for y in range(h):
@@ -213,6 +217,31 @@ def _peak_kernel(sm, level, half, mask, use_mask, out):
                 out[n, 0] = x
                 out[n, 1] = y
                 n += 1
+    return n
+
+
+@njit(cache=True)
+def _top_kernel(sm, cand, half, out):
+    """:func:`_peak_kernel` on its candidates only: of the pixels ``cand`` (k, 2) (x, y; those at least
+    the level, inside the mask, row by row), those not below any sample of their square."""
+    h, w = sm.shape
+    n = 0
+    for i in range(cand.shape[0]):
+        x = cand[i, 0]
+        y = cand[i, 1]
+        v = sm[y, x]
+        top = True
+        for yy in range(max(0, y - half), min(h, y + half + 1)):
+            for xx in range(max(0, x - half), min(w, x + half + 1)):
+                if sm[yy, xx] > v:
+                    top = False
+                    break
+            if not top:
+                break
+        if top and n < out.shape[0]:
+            out[n, 0] = x
+            out[n, 1] = y
+            n += 1
     return n
 
 
@@ -275,11 +304,22 @@ def highlight_peaks(frame8: np.ndarray, r_px: float, *, min_level: float, mask: 
     """
     if frame8.dtype != np.uint8 or frame8.ndim != 2:
         raise ValueError(f"frame8 of dtype {frame8.dtype} and shape {frame8.shape}: need a 2-d uint8 frame")
+    import cv2
+
     sm, k = _tophat(frame8, r_px, size_frac)
-    use_mask = mask is not None
-    m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _NO_MASK
+    # the candidates (at least the level, inside the mask) in row order, as _peak_kernel scans
+    # them: a threshold and a scan for nonzero pixels (vectorised) instead of a test per pixel
+    level = math.ceil(max(1.0, float(min_level)))  # a grey level v >= min_level is v >= this
+    if level > 255:
+        return np.zeros((0, 2))
+    _, above = cv2.threshold(sm, level - 1, 255, cv2.THRESH_BINARY)
+    if mask is not None:
+        above = cv2.bitwise_and(above, np.ascontiguousarray(mask, dtype=np.uint8))
+    cand = cv2.findNonZero(above)
+    if cand is None:
+        return np.zeros((0, 2))
     out = np.empty((_MAX_PEAKS, 2))
-    n = _peak_kernel(sm, max(1.0, float(min_level)), k // 2, m, use_mask, out)
+    n = _top_kernel(sm, cand.reshape(-1, 2).astype(np.int64), k // 2, out)
     return out[:n].copy()
 
 

@@ -14,13 +14,13 @@ import tracking.png as png_mod  # noqa: E402
 from tracking.png import read_png_gray  # noqa: E402
 
 
-@pytest.fixture(autouse=True, params=["zlib", "libdeflate"])
+@pytest.fixture(autouse=True, params=["zlib", "isal"])
 def inflater(request, monkeypatch):
-    """Every test with each way of inflating the stream (libdeflate where it is installed)."""
+    """Every test with each way of inflating the stream (ISA-L where it is installed)."""
     if request.param == "zlib":
-        monkeypatch.setattr(png_mod, "_libdeflate", None)
+        monkeypatch.setattr(png_mod, "_isal", None)
     else:
-        monkeypatch.setattr(png_mod, "_libdeflate", pytest.importorskip("deflate"))
+        monkeypatch.setattr(png_mod, "_isal", pytest.importorskip("isal.isal_zlib"))
     return request.param
 
 

@@ -11,11 +11,11 @@ and the text, time and pixel-size chunks are allowed); anything else, or
 anything malformed, returns None and the caller reads the file with OpenCV.
 The samples are those OpenCV returns (16-bit ones in the machine's byte order).
 
-Where the ``deflate`` package (libdeflate) is installed, the stream is
+Where the ``isal`` package (Intel's ISA-L) is installed, the stream is
 inflated by it in one call into a buffer of the known size, checksum
-included: 800x800 8-bit frames of the own render (level-1 deflate) take
-1.9-2.0 ms instead of zlib's 4.8-5.1 ms (CPU, one core).  Without it, ``zlib``
-does the same (the samples are the same either way).
+included: an 800x800 8-bit frame of the POV-Ray clips (level-1 deflate) takes
+1.6 ms, against 2.2 ms with libdeflate and 4.9 ms with zlib (CPU, one core).
+Without it, ``zlib`` does the same (the samples are the same either way).
 """
 
 from __future__ import annotations
@@ -26,10 +26,10 @@ import zlib
 import numpy as np
 from numba import njit
 
-try:  # libdeflate: inflates the same stream two to three times faster than zlib
-    import deflate as _libdeflate
+try:  # ISA-L: inflates the same stream about three times faster than zlib
+    from isal import isal_zlib as _isal
 except ImportError:  # pragma: no cover - the package is optional
-    _libdeflate = None
+    _isal = None
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: Chunks that do not change the samples.
@@ -97,14 +97,14 @@ def _unfilter(raw, h, stride, bpp, out):
 def _inflate(parts, size):
     """The zlib stream split over ``parts`` (buffers) inflated: bytes, or None if it is damaged or does not end.
 
-    ``size`` is the length it should inflate to (a longer stream is cut there
-    by libdeflate and fails the caller's length test all the same).
+    ``size`` is the length it should inflate to (the output buffer's size; a
+    stream of another length fails the caller's length test).
     """
-    if _libdeflate is not None:
+    if _isal is not None:
         stream = parts[0] if len(parts) == 1 else b"".join(parts)
         try:
-            return _libdeflate.zlib_decompress(stream, size)
-        except _libdeflate.DeflateError:
+            return _isal.decompress(stream, 15, size)
+        except _isal.error:
             return None
     inflate = zlib.decompressobj()
     out = []

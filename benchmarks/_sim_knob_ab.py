@@ -1,0 +1,122 @@
+"""A/B of one knob of the elastic periodic box, inside one process (not run by make bench).
+
+On a shared machine two runs in turn differ by 10-30 % whatever they run; here the same box is
+built once per value of the knob, all are equilibrated side by side, then they take turns
+(order rotated every round) at chunks of the same simulated time, each timed in CPU seconds.
+Only knobs that change no result can be compared so, and the script checks that: every copy
+must end in the same state (positions, velocities and counters). Knobs:
+
+- ``prefetch``: ``Record.flg[F_PREFETCH]``, the mode of ``simulator.prefetch.prefetch_event``
+  (0 = the loop compiled without prefetch);
+- ``hugepages``: 1/0, numpy's transparent-huge-page advice on or off while the system is built
+  (the engine's buffer, see ``simulator.system._one_buffer``);
+- ``resort``: re-sort every this many events per ball (0 = never, ``simulator.resort``).
+
+Usage:
+
+    .venv/bin/python benchmarks/_sim_knob_ab.py --knob prefetch --values 0 3 [--n 100000]
+        [--phi 0.1] [--chunk 2e5] [--rounds 12]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import time
+
+import numpy as np
+
+
+def _advise_huge_pages(on):
+    """Switch numpy's huge-page advice for large allocations (returns False where there is none)."""
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:  # numpy < 2
+        try:
+            from numpy.core.multiarray import _set_madvise_hugepage
+        except ImportError:
+            return False
+    _set_madvise_hugepage(bool(on))
+    return True
+
+
+def _state_hash(s):
+    pos, vel = s.snapshot()
+    return hashlib.sha1(pos.tobytes() + vel.tobytes() + s.rec.cnt.tobytes()).hexdigest()[:12]
+
+
+def run(knob, values, n, phi, chunk, rounds, seed=1):
+    """Build one box per knob value, equilibrate, time alternating chunks.
+
+    Returns
+    -------
+    dict
+        Per value: CPU ns per ball-ball collision of every chunk (list) and the end state's hash.
+    """
+    from simulator.driver import build_system, warm_up
+    from simulator.kinds import C_BALL_BALL, F_PREFETCH
+    from simulator.scene import load_scene
+
+    warm_up()
+    sc = load_scene({
+        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
+        "balls": {"count": n, "radius_m": 0.0025, "speed_mps": 1.0},
+        "box": {"packing_fraction": phi, "periodic": True},
+        "collapse": {"tc_s": 0.0},
+    })
+    systems = {}
+    for v in values:
+        if knob == "hugepages" and not _advise_huge_pages(v):
+            raise SystemExit("this numpy cannot switch its huge-page advice")
+        s, _ = build_system(sc)
+        if knob == "prefetch":
+            s.rec.flg[F_PREFETCH] = int(v)
+        elif knob == "resort":
+            s.resort_events = int(v * n)
+        systems[v] = s
+    if knob == "hugepages":
+        _advise_huge_pages(True)
+    first = systems[values[0]]
+    t = 0.0
+    while first.rec.cnt[C_BALL_BALL] < 5 * n:  # 5 collisions per ball, untimed
+        t += 0.002
+        for s in systems.values():
+            s.run_to(t)
+    dt = chunk / (first.rec.cnt[C_BALL_BALL] / t)
+    ns = {v: [] for v in values}
+    for r in range(rounds):
+        k = r % len(values)
+        for v in values[k:] + values[:k]:
+            s = systems[v]
+            c0 = int(s.rec.cnt[C_BALL_BALL])
+            p0 = time.process_time()
+            s.run_to(t + dt)
+            ns[v].append((time.process_time() - p0) / (int(s.rec.cnt[C_BALL_BALL]) - c0) * 1e9)
+        t += dt
+    return {v: {"ns_per_collision": ns[v], "state": _state_hash(systems[v])} for v in values}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort"), required=True)
+    ap.add_argument("--values", type=float, nargs="+", required=True)
+    ap.add_argument("--n", type=int, default=100_000)
+    ap.add_argument("--phi", type=float, default=0.1)
+    ap.add_argument("--chunk", type=float, default=2e5, help="collisions per timed chunk")
+    ap.add_argument("--rounds", type=int, default=12)
+    args = ap.parse_args(argv)
+    values = [int(v) if v == int(v) else v for v in args.values]
+    print("load average before:", os.getloadavg())
+    res = run(args.knob, values, args.n, args.phi, args.chunk, args.rounds)
+    for v, r in res.items():
+        x = np.array(r["ns_per_collision"])
+        print(f"{args.knob} = {v}: N = {args.n}, phi = {args.phi}: CPU ns per collision median {np.median(x):.0f}, "
+              f"min {x.min():.0f} ({x.size} chunks); end state {r['state']}")
+    print("load average after:", os.getloadavg())
+    if len({r["state"] for r in res.values()}) != 1:
+        raise SystemExit("the copies ended in different states: this knob changes results")
+
+
+if __name__ == "__main__":
+    main()

@@ -34,6 +34,7 @@ from numba import njit
 
 from .linsolve import damp, eliminate
 from .refine import _eval as _disk_model
+from .ring_rows import row_runs
 
 #: Columns of the array returned by :func:`fit_balls`.
 FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status", "n_front")
@@ -206,19 +207,8 @@ def _gather(img, scale, cnt, cx, cy, r_in, r_out, own_x, own_y, excl_r, sub, xs,
     y_hi = min(h - 1, int(math.floor(cy + r_out)))
     for y in range(y_lo, y_hi + 1):
         dy = y - cy
-        half = math.sqrt(max(ro2 - dy * dy, 0.0))
-        x_lo = max(0, int(math.ceil(cx - half)))
-        x_hi = min(w - 1, int(math.floor(cx + half)))
         # pixels x_in_lo..x_in_hi are inside the inner circle for sure (|dx| < half_in - 1)
-        x_in_lo = x_hi + 1
-        x_in_hi = x_hi
-        if dy * dy < ri2:
-            half_in = math.sqrt(ri2 - dy * dy)
-            a = int(math.floor(cx - half_in)) + 2
-            b = int(math.ceil(cx + half_in)) - 2
-            if a <= b:
-                x_in_lo = a
-                x_in_hi = b
+        x_lo, x_hi, x_in_lo, x_in_hi = row_runs(cx, dy, ro2, ri2, w, 0)
         oy = y - own_y
         x = x_lo
         while x <= x_hi:
@@ -293,18 +283,7 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
         oy = y - own_y
         # the row's run of the outer disc, a pixel wider each side, less the run surely inside
         # the inner circle (the test below decides; the pixels and their order are the same)
-        half = math.sqrt(max(ro2 - dy * dy, 0.0))
-        x_lo = max(0, int(math.ceil(cx - half)) - 1)
-        x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
-        in_lo = x_hi + 1
-        in_hi = x_hi
-        if dy * dy < ri2:
-            half_in = math.sqrt(ri2 - dy * dy)
-            a = int(math.floor(cx - half_in)) + 2
-            b = int(math.ceil(cx + half_in)) - 2
-            if a <= b:
-                in_lo = a
-                in_hi = b
+        x_lo, x_hi, in_lo, in_hi = row_runs(cx, dy, ro2, ri2, w, 1)
         for seg in range(2):  # left of the inner run, then right of it
             lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
             hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1

@@ -35,7 +35,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_highlight import _brightest, _hist_clear, _hist_select, _ring_hist, _ring_median
+from .ring_rows import row_runs
+from .chamber_highlight import disc_args, _brightest, _hist_clear, _hist_select, _ring_hist, _ring_median
 
 
 #: The ring round a highlight is judged by this quantile of its samples: a ball's own
@@ -63,18 +64,7 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
             dy = y - cy
             # the row's run of the outer disc, a pixel wider each side, less the run surely
             # inside the inner circle (the test below decides; the order is the same)
-            half = math.sqrt(max(ro2 - dy * dy, 0.0))
-            x_lo = max(0, int(math.ceil(cx - half)) - 1)
-            x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
-            in_lo = x_hi + 1
-            in_hi = x_hi
-            if dy * dy < ri2:
-                half_in = math.sqrt(ri2 - dy * dy)
-                a = int(math.floor(cx - half_in)) + 2
-                b = int(math.ceil(cx + half_in)) - 2
-                if a <= b:
-                    in_lo = a
-                    in_hi = b
+            x_lo, x_hi, in_lo, in_hi = row_runs(cx, dy, ro2, ri2, w, 1)
             for seg in range(2):  # left of the inner run, then right of it
                 lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
                 hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
@@ -175,13 +165,7 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     ndarray, shape (n,)
         Quantiles in scaled units (nan where the ring is outside the frame).
     """
-    if not 0.0 <= inner_frac < ring_frac:
-        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 <= inner_frac < ring_frac")
-    if not r_px > 0:
-        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
-    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
-        frame = frame.astype(np.float32)
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac, inner_may_be_zero=True)
     out = np.empty(len(xy))
     if not 0.0 <= q <= 1.0:
         raise ValueError(f"q={q!r}: need a quantile in 0 .. 1")
@@ -189,6 +173,18 @@ def ring_level(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float =
     _ring_kernel(frame, float(scale), xy, float(inner_frac * r_px), float(ring_frac * r_px), float(q), out, ring,
                  _ring_hist(frame))
     return out
+
+
+@njit(cache=True, inline="always")
+def _is_top(sm, x, y, half):
+    """Whether no sample of the square of half width ``half`` around pixel (x, y) exceeds it."""
+    h, w = sm.shape
+    v = sm[y, x]
+    for yy in range(max(0, y - half), min(h, y + half + 1)):
+        for xx in range(max(0, x - half), min(w, x + half + 1)):
+            if sm[yy, xx] > v:
+                return False
+    return True
 
 
 @njit(cache=True)
@@ -202,18 +198,9 @@ def _peak_kernel(sm, level, half, mask, use_mask, out):
     n = 0
     for y in range(h):
         for x in range(w):
-            v = sm[y, x]
-            if v < level or (use_mask and mask[y, x] == 0):
+            if sm[y, x] < level or (use_mask and mask[y, x] == 0):
                 continue
-            top = True
-            for yy in range(max(0, y - half), min(h, y + half + 1)):
-                for xx in range(max(0, x - half), min(w, x + half + 1)):
-                    if sm[yy, xx] > v:
-                        top = False
-                        break
-                if not top:
-                    break
-            if top and n < out.shape[0]:
+            if _is_top(sm, x, y, half) and n < out.shape[0]:
                 out[n, 0] = x
                 out[n, 1] = y
                 n += 1
@@ -224,21 +211,11 @@ def _peak_kernel(sm, level, half, mask, use_mask, out):
 def _top_kernel(sm, cand, half, out):
     """:func:`_peak_kernel` on its candidates only: of the pixels ``cand`` (k, 2) (x, y; those at least
     the level, inside the mask, row by row), those not below any sample of their square."""
-    h, w = sm.shape
     n = 0
     for i in range(cand.shape[0]):
         x = cand[i, 0]
         y = cand[i, 1]
-        v = sm[y, x]
-        top = True
-        for yy in range(max(0, y - half), min(h, y + half + 1)):
-            for xx in range(max(0, x - half), min(w, x + half + 1)):
-                if sm[yy, xx] > v:
-                    top = False
-                    break
-            if not top:
-                break
-        if top and n < out.shape[0]:
+        if _is_top(sm, x, y, half) and n < out.shape[0]:
             out[n, 0] = x
             out[n, 1] = y
             n += 1

@@ -118,9 +118,28 @@ def _signature_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring, hist)
             out[i] = best - _ring_median(ring, hist, n, scale)
 
 
+@njit(cache=True, inline="always")
+def _spot_centroid(img, scale, bx, by, reach, half, out, i):
+    """``out[i]``: centroid of the scaled samples above ``half`` (weights: their excess) in the
+    square of half width ``reach`` around pixel (bx, by); left as it is if there is none."""
+    h, w = img.shape
+    sw = 0.0
+    sx = 0.0
+    sy = 0.0
+    for y in range(max(0, by - reach), min(h - 1, by + reach) + 1):
+        for x in range(max(0, bx - reach), min(w - 1, bx + reach) + 1):
+            q = img[y, x] * scale - half
+            if q > 0.0:
+                sw += q
+                sx += q * x
+                sy += q * y
+    if sw > 0.0:
+        out[i, 0] = sx / sw
+        out[i, 1] = sy / sw
+
+
 @njit(cache=True)
 def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring, hist):
-    h, w = img.shape
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
     for i in range(xy.shape[0]):
@@ -131,25 +150,12 @@ def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring,
             _hist_clear(hist)
             continue
         half = 0.5 * (best + _ring_median(ring, hist, n, scale))
-        sw = 0.0
-        sx = 0.0
-        sy = 0.0
-        for y in range(max(0, by - reach), min(h - 1, by + reach) + 1):
-            for x in range(max(0, bx - reach), min(w - 1, bx + reach) + 1):
-                q = img[y, x] * scale - half
-                if q > 0.0:
-                    sw += q
-                    sx += q * x
-                    sy += q * y
-        if sw > 0.0:
-            out[i, 0] = sx / sw
-            out[i, 1] = sy / sw
+        _spot_centroid(img, scale, bx, by, reach, half, out, i)
 
 
 @njit(cache=True)
 def _both_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, sig, cen, ring, hist):
     """:func:`_signature_kernel` and :func:`_centroid_kernel` from one scan of each disc."""
-    h, w = img.shape
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
     for i in range(xy.shape[0]):
@@ -163,19 +169,24 @@ def _both_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, sig, cen, ring
         med = _ring_median(ring, hist, n, scale)
         sig[i] = best - med
         half = 0.5 * (best + med)
-        sw = 0.0
-        sx = 0.0
-        sy = 0.0
-        for y in range(max(0, by - reach), min(h - 1, by + reach) + 1):
-            for x in range(max(0, bx - reach), min(w - 1, bx + reach) + 1):
-                q = img[y, x] * scale - half
-                if q > 0.0:
-                    sw += q
-                    sx += q * x
-                    sy += q * y
-        if sw > 0.0:
-            cen[i, 0] = sx / sw
-            cen[i, 1] = sy / sw
+        _spot_centroid(img, scale, bx, by, reach, half, cen, i)
+
+
+def disc_args(frame, xy, r_px, inner_frac, ring_frac, inner_may_be_zero=False):
+    """The checked arguments of the per-ball disc and ring statistics of this module and of
+    :mod:`tracking.chamber_front`: ``frame`` as uint8, uint16 or float32, ``xy`` as a contiguous
+    (n, 2) float64 array; a ValueError naming the value for a ring that is not ``0 < inner_frac <
+    ring_frac`` (``0 <=`` with ``inner_may_be_zero``) or a radius that is not positive."""
+    lo_ok = inner_frac >= 0.0 if inner_may_be_zero else inner_frac > 0.0
+    if not (lo_ok and inner_frac < ring_frac):
+        need = "0 <= inner_frac < ring_frac" if inner_may_be_zero else "0 < inner_frac < ring_frac"
+        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need {need}")
+    if not r_px > 0:
+        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
+    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    return frame, xy
 
 
 def highlight_signature_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -188,13 +199,7 @@ def highlight_signature_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float,
     centroid : ndarray, shape (n, 2)
         The same values as the two functions give.
     """
-    if not 0.0 < inner_frac < ring_frac:
-        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
-    if not r_px > 0:
-        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
-    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
-        frame = frame.astype(np.float32)
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
     sig = np.empty(len(xy))
     cen = np.empty_like(xy)
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
@@ -220,11 +225,7 @@ def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale:
     ndarray, shape (n, 2)
         Centroids [px] (nan where the disc is outside the frame).
     """
-    if not 0.0 < inner_frac < ring_frac:
-        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
-    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
-        frame = frame.astype(np.float32)
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
     out = np.empty_like(xy)
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
     _centroid_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px), out,
@@ -254,13 +255,7 @@ def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale
     ndarray, shape (n,)
         Signature in scaled sample units (nan where the disc is outside the frame).
     """
-    if not 0.0 < inner_frac < ring_frac:
-        raise ValueError(f"inner_frac={inner_frac!r}, ring_frac={ring_frac!r}: need 0 < inner_frac < ring_frac")
-    if not r_px > 0:
-        raise ValueError(f"r_px={r_px!r}: need a radius > 0 px")
-    xy = np.ascontiguousarray(np.asarray(xy, dtype=np.float64).reshape(-1, 2))
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
-        frame = frame.astype(np.float32)
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
     out = np.empty(len(xy))
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
     _signature_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring,

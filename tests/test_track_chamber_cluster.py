@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from tracking.chamber_cluster import add_cluster_balls, fit_cluster, seed_centre
+from tracking.chamber_cluster import _disc_kernel, add_cluster_balls, fit_cluster, seed_at, seed_centre, seed_distance
 from tracking.chamber_fit import build_template
 
 from test_track_chamber_silhouette import BG, FLAT, LEVEL, R, _silhouettes
@@ -47,6 +47,37 @@ def test_seed_centre_puts_a_disc_on_the_uncovered_part_inside_the_dark():
     # the disc must lie in the dark (a disc centred on the crescent itself would stick out into the light)
     assert np.hypot(x - b[0], y - b[1]) <= 2.5
     assert cov > 0.8 * free.sum()
+
+
+def _seed_by_filter(dark, free, r):
+    """The seed by brute force: the disc's count at every pixel by a convolution, argmax in the dark."""
+    import cv2
+
+    pad = cv2.copyMakeBorder(dark, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    dt = cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
+    cover = cv2.filter2D(free.astype(np.float32), -1, _disc_kernel(r), borderType=cv2.BORDER_CONSTANT)
+    cover[dt < r - 2.0] = 0.0
+    j = int(np.argmax(cover))
+    y, x = divmod(j, cover.shape[1])
+    return float(x), float(y), float(cover[y, x])
+
+
+def test_seed_centre_is_the_convolution_argmax(rng):
+    # random heaps of discs in windows of several sizes (ties of equal counts included: the first wins)
+    for trial in range(40):
+        h, w = rng.integers(20, 90, 2)
+        r = float(rng.uniform(4.0, 15.0))
+        yy, xx = np.mgrid[0:h, 0:w]
+        dark = np.zeros((h, w), np.uint8)
+        for _ in range(rng.integers(1, 5)):
+            cx, cy = rng.uniform(0, w), rng.uniform(0, h)
+            dark[(xx - cx) ** 2 + (yy - cy) ** 2 < (r * rng.uniform(0.8, 1.6)) ** 2] = 1
+        free = dark & (rng.random((h, w)) < rng.uniform(0.3, 1.0)).astype(np.uint8)
+        want = _seed_by_filter(dark, free, r)
+        assert seed_centre(dark, free, r) == want
+        assert seed_at(seed_distance(dark), free, r) == want
+    # nothing deep enough in the dark: the first pixel, count 0
+    assert seed_centre(np.zeros((30, 30), np.uint8), np.ones((30, 30), np.uint8), 5.0) == (0.0, 0.0, 0.0)
 
 
 def test_add_cluster_balls_adds_the_missing_balls_of_a_heap(rng):

@@ -509,6 +509,74 @@ def _disc_kernel(r_px):
     return ((xx * xx + yy * yy) <= r_px * r_px).astype(np.float32)
 
 
+def seed_distance(dark_roi):
+    """Distance [px] from each pixel of a window to the nearest 0 of ``dark_roi`` (float32).
+
+    OpenCV's 5 x 5 chamfer estimate of the Euclidean distance, the window's
+    border counting as dark (the window reaches past the patch).
+    """
+    import cv2
+
+    pad = cv2.copyMakeBorder(dark_roi, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    return cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+
+@njit(cache=True)
+def _best_cover(free, dt, thr, r, pre):
+    """The pixel where a disc of radius ``r`` covers the most of ``free`` with ``dt >= thr`` there.
+
+    ``pre`` (h, w + 1) int64: scratch for each row's running count of ``free``.
+    The count of a disc is summed row by row from those running counts (the
+    disc's pixels are the integer offsets within ``r``, as :func:`_disc_kernel`);
+    pixels with ``dt < thr`` count 0.  Returns ``(x, y, count)``, the first of
+    equal counts in row-major order (as ``np.argmax``); ``(0, 0, 0)`` if none.
+    """
+    h, w = free.shape
+    for y in range(h):
+        pre[y, 0] = 0
+        for x in range(w):
+            pre[y, x + 1] = pre[y, x] + free[y, x]
+    k = int(math.ceil(r))
+    hw = np.empty(2 * k + 1, np.int64)
+    r2 = r * r
+    for dy in range(-k, k + 1):
+        m = -1
+        for dx in range(0, k + 1):
+            if dx * dx + dy * dy <= r2:
+                m = dx
+        hw[dy + k] = m
+    best = -1
+    bx = 0
+    by = 0
+    for y in range(h):
+        for x in range(w):
+            c = 0
+            if dt[y, x] >= thr:
+                for dy in range(-k, k + 1):
+                    yy = y + dy
+                    m = hw[dy + k]
+                    if yy < 0 or yy >= h or m < 0:
+                        continue
+                    x_lo = max(0, x - m)
+                    x_hi = min(w, x + m + 1)
+                    if x_hi > x_lo:
+                        c += pre[yy, x_hi] - pre[yy, x_lo]
+            if c > best:
+                best = c
+                bx = x
+                by = y
+    return bx, by, best
+
+
+def seed_at(dt, free_roi, r_px):
+    """:func:`seed_centre` with the distance to the light (:func:`seed_distance`) already known."""
+    free = np.ascontiguousarray(free_roi, dtype=np.uint8)
+    pre = np.empty((free.shape[0], free.shape[1] + 1), np.int64)
+    x, y, c = _best_cover(free, np.ascontiguousarray(dt, dtype=np.float32), np.float32(r_px - _SEED_SLACK),
+                          float(r_px), pre)
+    return float(x), float(y), float(c)
+
+
 def seed_centre(dark_roi, free_roi, r_px, kernel=None):
     """Where in an image window a ball's disc covers most of ``free_roi`` and lies in ``dark_roi``.
 
@@ -520,25 +588,18 @@ def seed_centre(dark_roi, free_roi, r_px, kernel=None):
         1 at the dark pixels no detection covers.
     r_px : float
         Ball radius [px].
+    kernel : unused
+        (Kept for callers that pass :func:`_disc_kernel`'s disc.)
 
     Returns
     -------
     (x, y, covered)
         The centre in window pixels and how many ``free_roi`` pixels its disc covers
-        (0 where no disc fits in the dark).
+        (0 where no disc fits in the dark): the disc's centre at least
+        ``r_px - _SEED_SLACK`` from the light (:func:`seed_distance`), the first
+        of equal counts in row-major order.
     """
-    import cv2
-
-    if kernel is None:
-        kernel = _disc_kernel(r_px)
-    # the distance to the light; the window's border counts as dark (the window reaches past the patch)
-    pad = cv2.copyMakeBorder(dark_roi, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
-    dt = cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
-    cover = cv2.filter2D(free_roi.astype(np.float32), -1, kernel, borderType=cv2.BORDER_CONSTANT)
-    cover[dt < r_px - _SEED_SLACK] = 0.0
-    j = int(np.argmax(cover))
-    y, x = divmod(j, cover.shape[1])
-    return float(x), float(y), float(cover[y, x])
+    return seed_at(seed_distance(dark_roi), free_roi, r_px)
 
 
 def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim, gain_range, noise=0.0,
@@ -588,7 +649,6 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     thr = bg0 + 0.5 * lv0
     n, labels, stats = uncovered_patches(frame, thr, found[:, :2], r, scale=scale, mask=mask, reduced=reduced)
     disc = math.pi * r * r
-    kernel = _disc_kernel(r)
     pad = int(math.ceil(2 * r + 2))
     h, w = frame.shape
     f = _PATCH_DOWN
@@ -623,10 +683,13 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         free_roi &= cv2.dilate(patch, grow)
         # the patch's missing balls, greedily: each seed where a disc covers most of what is left
         seeds = []
+        dt = None
         for _ in range(_PER_PATCH):
             if int(free_roi.sum()) < _SEED_AREA:
                 break
-            sx, sy, cov = seed_centre(sil_roi, free_roi, r, kernel)
+            if dt is None:
+                dt = seed_distance(sil_roi)  # the same for every seed of the patch
+            sx, sy, cov = seed_at(dt, free_roi, r)
             if cov < _SEED_AREA:
                 break
             seeds.append([sx + xa, sy + ya])
@@ -693,4 +756,5 @@ def _accept(res, free, n_old, allxy, r, rms_lim, gain_range, tc, mask):
     return ok
 
 
-__all__ = ["fit_cluster", "fit_cluster_kernel", "uncovered_patches", "seed_centre", "add_cluster_balls"]
+__all__ = ["fit_cluster", "fit_cluster_kernel", "uncovered_patches", "seed_centre", "seed_at", "seed_distance",
+           "add_cluster_balls"]

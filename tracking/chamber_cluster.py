@@ -139,20 +139,17 @@ def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
 
 
 @njit(cache=True)
-def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want):
-    """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares."""
+def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want, jac):
+    """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares.
+
+    ``jac`` (2 k + 5, >= n): scratch for the Jacobian's rows (and one weighted) when ``want``;
+    each sum of their products runs over the pixels in order, four sums at a time.
+    """
     npar = 2 * k + 4
-    if want:
-        for i in range(npar):
-            b[i] = 0.0
-            for j in range(npar):
-                a[i, j] = 0.0
     g = p[2 * k + 1]
     u = np.empty(_MAXK)
     gx = np.empty(_MAXK)
     gy = np.empty(_MAXK)
-    jac = np.empty(2 * _MAXK + 4)
-    act = np.empty(2 * _MAXK + 4, np.int64)
     # the pixels are on the integer grid: where the table's step divides a pixel, every pixel falls
     # at the same fraction of a table cell (per ball), and its cell is an integer offset
     kst = int(inv_step)
@@ -192,43 +189,63 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
         res[t] = r
         wq = wt[t]
         ss += wq * r * r
-        if not want or wq == 0.0:
+        if not want:
             continue
-        # the parameters this pixel depends on: the centres of the balls whose table reaches it
-        # (most pixels see two or three of the cluster's balls), and the four levels
-        m = 0
+        # the Jacobian's column of this pixel: the centres of the balls whose table reaches it
+        # (most pixels see two or three of the cluster's balls; the others' entries are 0), the
+        # four levels; a pixel of weight 0 adds nothing to the sums
         for j in range(k):
             if gx[j] == 0.0 and gy[j] == 0.0:
+                jac[2 * j, t] = 0.0
+                jac[2 * j + 1, t] = 0.0
                 continue
             # the light the others let through at this pixel: prod over the rest
             rest = hold[t]
             for q in range(k):
                 if q != j:
                     rest *= 1.0 - u[q]
-            act[m] = 2 * j
-            jac[m] = -g * rest * gx[j]
-            act[m + 1] = 2 * j + 1
-            jac[m + 1] = -g * rest * gy[j]
-            m += 2
-        act[m] = 2 * k
-        jac[m] = 1.0
-        act[m + 1] = 2 * k + 1
-        jac[m + 1] = s
-        act[m + 2] = 2 * k + 2
-        jac[m + 2] = ux
-        act[m + 3] = 2 * k + 3
-        jac[m + 3] = uy
-        m += 4
-        for ii in range(m):
-            i = act[ii]
-            wi = wq * jac[ii]
-            b[i] += wi * r
-            for jj in range(ii, m):
-                a[i, act[jj]] += wi * jac[jj]
-    if want:
-        for i in range(npar):
-            for j in range(i):
-                a[i, j] = a[j, i]
+            jac[2 * j, t] = -g * rest * gx[j]
+            jac[2 * j + 1, t] = -g * rest * gy[j]
+        jac[2 * k, t] = 1.0
+        jac[2 * k + 1, t] = s
+        jac[2 * k + 2, t] = ux
+        jac[2 * k + 3, t] = uy
+    if not want:
+        return ss
+    # each entry summed over the pixels in order (zero terms add nothing), four entries at once
+    for i in range(npar):
+        bi = 0.0
+        for t in range(n):
+            wi = wt[t] * jac[i, t]
+            jac[npar, t] = wi
+            bi += wi * res[t]
+        b[i] = bi
+        j = i
+        while j + 3 < npar:
+            s0 = 0.0
+            s1 = 0.0
+            s2 = 0.0
+            s3 = 0.0
+            for t in range(n):
+                wi = jac[npar, t]
+                s0 += wi * jac[j, t]
+                s1 += wi * jac[j + 1, t]
+                s2 += wi * jac[j + 2, t]
+                s3 += wi * jac[j + 3, t]
+            a[i, j] = s0
+            a[i, j + 1] = s1
+            a[i, j + 2] = s2
+            a[i, j + 3] = s3
+            j += 4
+        while j < npar:
+            s0 = 0.0
+            for t in range(n):
+                s0 += jac[npar, t] * jac[j, t]
+            a[i, j] = s0
+            j += 1
+    for i in range(npar):
+        for j in range(i):
+            a[i, j] = a[j, i]
     return ss
 
 
@@ -243,8 +260,9 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
     step = np.empty(npar)
     trial = np.empty(npar)
     rt = np.empty(n)
+    jac = np.empty((npar + 1, n))
     lam = 1e-3
-    ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True)
+    ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True, jac)
     it = 0
     while it < max_iter:
         big = damp(a, b, lam, npar, m)
@@ -260,7 +278,7 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
         for i in range(npar):
             trial[i] = p[i] + f * step[i]
         ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,
-                       it + 1 < max_iter)
+                       it + 1 < max_iter, jac)
         it += 1
         if ss_t <= ss:
             take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
@@ -392,7 +410,7 @@ def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner
         stats[j, 4] = r_own / n_own / abs(p[2 * k + 1]) if n_own > 0 and p[2 * k + 1] != 0.0 else np.nan
         # the same pixels and weights without this ball (the rest as fitted)
         ss0 = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, dummy_a, dummy_b, rt, j,
-                      False)
+                      False, dummy_a)
         stats[j, 5] = math.sqrt(ss0 / sw)
     # the background at the cluster's middle
     p[2 * k] += 0.0

@@ -249,9 +249,11 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
 
 
 @njit(cache=True)
-def _solve(a, b, lam, out, pair):
-    """(A + lam diag A) x = b by Gaussian elimination with pivoting; B's rows fixed at 0 unless ``pair``."""
-    m = np.zeros((_NP, _NP + 1))
+def _solve(a, b, lam, out, pair, m):
+    """(A + lam diag A) x = b by Gaussian elimination with pivoting; B's rows fixed at 0 unless ``pair``.
+
+    ``m`` (_NP, _NP + 1): scratch for the augmented system (written in full).
+    """
     big = damp(a, b, lam, _NP, m)
     if not pair:
         # B's centre held: its rows and columns out, its step 0
@@ -266,21 +268,17 @@ def _solve(a, b, lam, out, pair):
 
 
 @njit(cache=True)
-def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step, res):
-    """Levenberg-Marquardt on ``p`` in place; returns (sum of squares, ok)."""
-    a = np.empty((_NP, _NP))
-    b = np.empty(_NP)
-    at = np.empty((_NP, _NP))
-    bt = np.empty(_NP)
-    step = np.empty(_NP)
-    trial = np.empty(_NP)
-    rt = np.empty(n)
-    jac = np.empty((_NP + 1, n))
+def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step, res, work):
+    """Levenberg-Marquardt on ``p`` in place; returns (sum of squares, ok).
+
+    ``work``: the scratch arrays of :func:`_lm_work` (for at least ``n`` pixels).
+    """
+    a, b, at, bt, step, trial, rt, jac, msys = work
     lam = 1e-3
     ss = _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac)
     it = 0
     while it < max_iter:
-        if not _solve(a, b, lam, step, pair):
+        if not _solve(a, b, lam, step, pair, msys):
             lam *= 10.0
             if lam > 1e6:
                 return ss, False
@@ -304,6 +302,13 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
             if lam > 1e6:
                 break
     return ss, True
+
+
+@njit(cache=True)
+def _lm_work(cap):
+    """Scratch arrays of :func:`_lm` for up to ``cap`` pixels (allocated once per kernel call)."""
+    return (np.empty((_NP, _NP)), np.empty(_NP), np.empty((_NP, _NP)), np.empty(_NP), np.empty(_NP),
+            np.empty(_NP), np.empty(cap), np.empty((_NP + 1, cap)), np.empty((_NP, _NP + 1)))
 
 
 @njit(cache=True)
@@ -333,6 +338,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
     p = np.empty(_NP)
     q = np.empty(_NP)
     near = np.empty((others_all.shape[0], 2))
+    work = _lm_work(cap)
     for i in range(starts.shape[0]):
         for k in range(4):
             p[k] = starts[i, k]
@@ -367,7 +373,8 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
                 break
             for t in range(n):
                 wt[t] = 1.0
-            ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, _PAIR_ITER, 0.3 * r, res)
+            ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, _PAIR_ITER, 0.3 * r, res,
+                         work)
             if not ok:
                 break
         sw = float(n)
@@ -383,7 +390,8 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
                     for t in range(n):
                         u = res[t] / c
                         wt[t] = (1.0 - u * u) ** 2 if abs(u) < 1.0 else 0.0
-                    ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, 2, 0.3 * r, res)
+                    ss, ok = _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, True, 2, 0.3 * r, res,
+                                 work)
                     if not ok:
                         break
                 sw = 0.0
@@ -444,7 +452,8 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
         if ok and sw > 0 and not hopeless:
             for k in range(_NP):
                 q[k] = p[k]
-            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, 3, 0.3 * r, res1)
+            ss1, ok1 = _lm(q, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, False, 3, 0.3 * r, res1,
+                           work)
             if ok1:
                 single = math.sqrt(ss1 / sw)
         out[i, 9] = single

@@ -138,12 +138,31 @@ def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
         hold[t] = f
 
 
+@njit(cache=True, fastmath=True)
+def _sums(jac, wt, res, n, npar, a, b):
+    """``a = J W J^T`` and ``b = J W res`` from the Jacobian's rows ``jac[:npar, :n]`` (row ``npar``:
+    scratch for one weighted row): contiguous runs the compiler vectorises."""
+    for i in range(npar):
+        bi = 0.0
+        for t in range(n):
+            wi = wt[t] * jac[i, t]
+            jac[npar, t] = wi
+            bi += wi * res[t]
+        b[i] = bi
+        for j in range(i, npar):
+            s0 = 0.0
+            for t in range(n):
+                s0 += jac[npar, t] * jac[j, t]
+            a[i, j] = s0
+            a[j, i] = s0
+
+
 @njit(cache=True)
 def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want, jac):
     """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares.
 
-    ``jac`` (2 k + 5, >= n): scratch for the Jacobian's rows (and one weighted) when ``want``;
-    each sum of their products runs over the pixels in order, four sums at a time.
+    ``jac`` (2 k + 5, >= n): scratch for the Jacobian's rows (and one weighted) when ``want``,
+    whose products are summed row by row (:func:`_sums`).
     """
     npar = 2 * k + 4
     g = p[2 * k + 1]
@@ -212,40 +231,7 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
         jac[2 * k + 3, t] = uy
     if not want:
         return ss
-    # each entry summed over the pixels in order (zero terms add nothing), four entries at once
-    for i in range(npar):
-        bi = 0.0
-        for t in range(n):
-            wi = wt[t] * jac[i, t]
-            jac[npar, t] = wi
-            bi += wi * res[t]
-        b[i] = bi
-        j = i
-        while j + 3 < npar:
-            s0 = 0.0
-            s1 = 0.0
-            s2 = 0.0
-            s3 = 0.0
-            for t in range(n):
-                wi = jac[npar, t]
-                s0 += wi * jac[j, t]
-                s1 += wi * jac[j + 1, t]
-                s2 += wi * jac[j + 2, t]
-                s3 += wi * jac[j + 3, t]
-            a[i, j] = s0
-            a[i, j + 1] = s1
-            a[i, j + 2] = s2
-            a[i, j + 3] = s3
-            j += 4
-        while j < npar:
-            s0 = 0.0
-            for t in range(n):
-                s0 += jac[npar, t] * jac[j, t]
-            a[i, j] = s0
-            j += 1
-    for i in range(npar):
-        for j in range(i):
-            a[i, j] = a[j, i]
+    _sums(jac, wt, res, n, npar, a, b)
     return ss
 
 

@@ -71,3 +71,21 @@ def test_paint_discs_close_to_opencv_circle():
             paint_discs(img, c16[None] / 16, round(r * 16) / 16)
             # a fifth of the rim's pixels at most differ (a radius a pixel off: all of them)
             assert (img != ref).sum() <= 0.25 * 2 * np.pi * r + 2
+
+
+def test_reduced_mask_is_the_slice_or_the_nearest_resize_and_follows_the_mask_object():
+    import cv2
+
+    from tracking.patch_labels import reduced_mask
+
+    rng = np.random.default_rng(3)
+    for shape in [(801, 799), (800, 800), (37, 52)]:
+        mask = (rng.random(shape) < 0.7).astype(np.uint8)
+        want_slice = mask[::2, ::2][:shape[0] // 2, :shape[1] // 2]
+        want_nearest = cv2.resize(mask, (shape[1] // 2, shape[0] // 2), interpolation=cv2.INTER_NEAREST)
+        assert np.array_equal(reduced_mask(mask, 2, "slice"), want_slice)
+        assert np.array_equal(reduced_mask(mask, 2, "nearest"), want_nearest)
+        # again: the kept copy; another mask object of the same shape: its own copy
+        assert np.array_equal(reduced_mask(mask, 2, "nearest"), want_nearest)
+        other = 1 - mask
+        assert np.array_equal(reduced_mask(other, 2, "slice"), 1 - want_slice)

@@ -41,7 +41,7 @@ from numba import njit
 
 from .chamber_silhouette import _look3, _look3_at
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches, paint_discs
+from .patch_labels import label_patches, paint_discs, reduced_mask
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -499,7 +499,7 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
         img = cv2.resize(frame, size, interpolation=cv2.INTER_AREA) if f > 1 else frame
     dark = _dark(img, thr, scale)
     if mask is not None:
-        dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
+        dark &= reduced_mask(mask, f, "slice")  # (the same copy every frame)
     _paint(dark, xy, r_px, f)
     n, labels, stats = label_patches(dark)
     stats[:, :4] *= f

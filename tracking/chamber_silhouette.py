@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit
 
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches, paint_discs
+from .patch_labels import label_patches, paint_discs, reduced_mask
 
 #: A pair's centres closer than this [px] are one ball as far as the image tells.
 _MIN_SEP_PX = 1.0
@@ -642,7 +642,7 @@ def blob_pairs(frame, xy, thr, r_px, *, scale=1.0, mask=None, reduced=None):
         size = (frame.shape[1] // f, frame.shape[0] // f)
         img = reduced if reduced is not None and reduced.shape == (size[1], size[0]) else reduce_frame(frame)
         if mask is not None:
-            mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+            mask = reduced_mask(mask, f, "nearest")  # (the same copy every frame)
     if img.dtype == np.uint8 or img.dtype == np.uint16:
         dark = (img < math.ceil(thr / scale)).view(np.uint8)  # integer samples: one pass, no copy
     else:

@@ -63,6 +63,36 @@ def _box_stats(labels, n):
     return stats
 
 
+#: The last reduced copies of a mask (:func:`reduced_mask`): (mask, factor, how) -> copy.
+_REDUCED = {}
+
+
+def reduced_mask(mask, f, how="nearest"):
+    """A mask reduced by the factor ``f``: every ``f``-th sample (``how="slice"``: ``mask[::f, ::f]``
+    cut to ``shape // f``; ``"nearest"``: OpenCV's nearest-neighbour resize to that size).
+
+    The tracker's mask is one array for the whole clip, reduced for every frame: the copy is
+    kept for the last mask object seen (the same object is taken to hold the same samples)
+    and returned again (read-only).
+    """
+    import cv2
+
+    h, w = mask.shape[0] // f, mask.shape[1] // f
+    key = (f, how)
+    hit = _REDUCED.get(key)
+    if hit is not None and hit[0] is mask:
+        return hit[1]
+    if how == "slice":
+        out = np.ascontiguousarray(mask[::f, ::f][:h, :w])
+    elif how == "nearest":
+        out = cv2.resize(mask, (w, h), interpolation=cv2.INTER_NEAREST)
+    else:
+        raise ValueError(f"how={how!r}: 'slice' or 'nearest'")
+    out.flags.writeable = False
+    _REDUCED[key] = (mask, out)
+    return out
+
+
 def label_patches(binary):
     """8-connected patches of ``binary`` (uint8, 0 background).
 
@@ -121,4 +151,4 @@ def paint_discs(img, xy, r_px, value=0):
     _paint_discs(img, pts, float(r_px) + DISC_REACH_PX, img.dtype.type(value))
 
 
-__all__ = ["label_patches", "paint_discs", "DISC_REACH_PX"]
+__all__ = ["label_patches", "paint_discs", "reduced_mask", "DISC_REACH_PX"]

@@ -41,7 +41,7 @@ from numba import njit
 
 from .chamber_silhouette import _look3, _look3_at
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches, paint_discs
+from .patch_labels import label_patches, paint_discs, reduced_mask
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -138,21 +138,37 @@ def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
         hold[t] = f
 
 
+@njit(cache=True, fastmath=True)
+def _sums(jac, wt, res, n, npar, a, b):
+    """``a = J W J^T`` and ``b = J W res`` from the Jacobian's rows ``jac[:npar, :n]`` (row ``npar``:
+    scratch for one weighted row): contiguous runs the compiler vectorises."""
+    for i in range(npar):
+        bi = 0.0
+        for t in range(n):
+            wi = wt[t] * jac[i, t]
+            jac[npar, t] = wi
+            bi += wi * res[t]
+        b[i] = bi
+        for j in range(i, npar):
+            s0 = 0.0
+            for t in range(n):
+                s0 += jac[npar, t] * jac[j, t]
+            a[i, j] = s0
+            a[j, i] = s0
+
+
 @njit(cache=True)
-def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want):
-    """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares."""
+def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want, jac):
+    """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares.
+
+    ``jac`` (2 k + 5, >= n): scratch for the Jacobian's rows (and one weighted) when ``want``,
+    whose products are summed row by row (:func:`_sums`).
+    """
     npar = 2 * k + 4
-    if want:
-        for i in range(npar):
-            b[i] = 0.0
-            for j in range(npar):
-                a[i, j] = 0.0
     g = p[2 * k + 1]
     u = np.empty(_MAXK)
     gx = np.empty(_MAXK)
     gy = np.empty(_MAXK)
-    jac = np.empty(2 * _MAXK + 4)
-    act = np.empty(2 * _MAXK + 4, np.int64)
     # the pixels are on the integer grid: where the table's step divides a pixel, every pixel falls
     # at the same fraction of a table cell (per ball), and its cell is an integer offset
     kst = int(inv_step)
@@ -192,43 +208,30 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
         res[t] = r
         wq = wt[t]
         ss += wq * r * r
-        if not want or wq == 0.0:
+        if not want:
             continue
-        # the parameters this pixel depends on: the centres of the balls whose table reaches it
-        # (most pixels see two or three of the cluster's balls), and the four levels
-        m = 0
+        # the Jacobian's column of this pixel: the centres of the balls whose table reaches it
+        # (most pixels see two or three of the cluster's balls; the others' entries are 0), the
+        # four levels; a pixel of weight 0 adds nothing to the sums
         for j in range(k):
             if gx[j] == 0.0 and gy[j] == 0.0:
+                jac[2 * j, t] = 0.0
+                jac[2 * j + 1, t] = 0.0
                 continue
             # the light the others let through at this pixel: prod over the rest
             rest = hold[t]
             for q in range(k):
                 if q != j:
                     rest *= 1.0 - u[q]
-            act[m] = 2 * j
-            jac[m] = -g * rest * gx[j]
-            act[m + 1] = 2 * j + 1
-            jac[m + 1] = -g * rest * gy[j]
-            m += 2
-        act[m] = 2 * k
-        jac[m] = 1.0
-        act[m + 1] = 2 * k + 1
-        jac[m + 1] = s
-        act[m + 2] = 2 * k + 2
-        jac[m + 2] = ux
-        act[m + 3] = 2 * k + 3
-        jac[m + 3] = uy
-        m += 4
-        for ii in range(m):
-            i = act[ii]
-            wi = wq * jac[ii]
-            b[i] += wi * r
-            for jj in range(ii, m):
-                a[i, act[jj]] += wi * jac[jj]
-    if want:
-        for i in range(npar):
-            for j in range(i):
-                a[i, j] = a[j, i]
+            jac[2 * j, t] = -g * rest * gx[j]
+            jac[2 * j + 1, t] = -g * rest * gy[j]
+        jac[2 * k, t] = 1.0
+        jac[2 * k + 1, t] = s
+        jac[2 * k + 2, t] = ux
+        jac[2 * k + 3, t] = uy
+    if not want:
+        return ss
+    _sums(jac, wt, res, n, npar, a, b)
     return ss
 
 
@@ -243,8 +246,9 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
     step = np.empty(npar)
     trial = np.empty(npar)
     rt = np.empty(n)
+    jac = np.empty((npar + 1, n))
     lam = 1e-3
-    ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True)
+    ss = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True, jac)
     it = 0
     while it < max_iter:
         big = damp(a, b, lam, npar, m)
@@ -260,7 +264,7 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
         for i in range(npar):
             trial[i] = p[i] + f * step[i]
         ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,
-                       it + 1 < max_iter)
+                       it + 1 < max_iter, jac)
         it += 1
         if ss_t <= ss:
             take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
@@ -392,7 +396,7 @@ def fit_cluster_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner
         stats[j, 4] = r_own / n_own / abs(p[2 * k + 1]) if n_own > 0 and p[2 * k + 1] != 0.0 else np.nan
         # the same pixels and weights without this ball (the rest as fitted)
         ss0 = _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, dummy_a, dummy_b, rt, j,
-                      False)
+                      False, dummy_a)
         stats[j, 5] = math.sqrt(ss0 / sw)
     # the background at the cluster's middle
     p[2 * k] += 0.0
@@ -495,7 +499,7 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
         img = cv2.resize(frame, size, interpolation=cv2.INTER_AREA) if f > 1 else frame
     dark = _dark(img, thr, scale)
     if mask is not None:
-        dark &= np.ascontiguousarray(mask[::f, ::f][:size[1], :size[0]])
+        dark &= reduced_mask(mask, f, "slice")  # (the same copy every frame)
     _paint(dark, xy, r_px, f)
     n, labels, stats = label_patches(dark)
     stats[:, :4] *= f
@@ -509,6 +513,74 @@ def _disc_kernel(r_px):
     return ((xx * xx + yy * yy) <= r_px * r_px).astype(np.float32)
 
 
+def seed_distance(dark_roi):
+    """Distance [px] from each pixel of a window to the nearest 0 of ``dark_roi`` (float32).
+
+    OpenCV's 5 x 5 chamfer estimate of the Euclidean distance, the window's
+    border counting as dark (the window reaches past the patch).
+    """
+    import cv2
+
+    pad = cv2.copyMakeBorder(dark_roi, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    return cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
+
+
+@njit(cache=True)
+def _best_cover(free, dt, thr, r, pre):
+    """The pixel where a disc of radius ``r`` covers the most of ``free`` with ``dt >= thr`` there.
+
+    ``pre`` (h, w + 1) int64: scratch for each row's running count of ``free``.
+    The count of a disc is summed row by row from those running counts (the
+    disc's pixels are the integer offsets within ``r``, as :func:`_disc_kernel`);
+    pixels with ``dt < thr`` count 0.  Returns ``(x, y, count)``, the first of
+    equal counts in row-major order (as ``np.argmax``); ``(0, 0, 0)`` if none.
+    """
+    h, w = free.shape
+    for y in range(h):
+        pre[y, 0] = 0
+        for x in range(w):
+            pre[y, x + 1] = pre[y, x] + free[y, x]
+    k = int(math.ceil(r))
+    hw = np.empty(2 * k + 1, np.int64)
+    r2 = r * r
+    for dy in range(-k, k + 1):
+        m = -1
+        for dx in range(0, k + 1):
+            if dx * dx + dy * dy <= r2:
+                m = dx
+        hw[dy + k] = m
+    best = -1
+    bx = 0
+    by = 0
+    for y in range(h):
+        for x in range(w):
+            c = 0
+            if dt[y, x] >= thr:
+                for dy in range(-k, k + 1):
+                    yy = y + dy
+                    m = hw[dy + k]
+                    if yy < 0 or yy >= h or m < 0:
+                        continue
+                    x_lo = max(0, x - m)
+                    x_hi = min(w, x + m + 1)
+                    if x_hi > x_lo:
+                        c += pre[yy, x_hi] - pre[yy, x_lo]
+            if c > best:
+                best = c
+                bx = x
+                by = y
+    return bx, by, best
+
+
+def seed_at(dt, free_roi, r_px):
+    """:func:`seed_centre` with the distance to the light (:func:`seed_distance`) already known."""
+    free = np.ascontiguousarray(free_roi, dtype=np.uint8)
+    pre = np.empty((free.shape[0], free.shape[1] + 1), np.int64)
+    x, y, c = _best_cover(free, np.ascontiguousarray(dt, dtype=np.float32), np.float32(r_px - _SEED_SLACK),
+                          float(r_px), pre)
+    return float(x), float(y), float(c)
+
+
 def seed_centre(dark_roi, free_roi, r_px, kernel=None):
     """Where in an image window a ball's disc covers most of ``free_roi`` and lies in ``dark_roi``.
 
@@ -520,25 +592,18 @@ def seed_centre(dark_roi, free_roi, r_px, kernel=None):
         1 at the dark pixels no detection covers.
     r_px : float
         Ball radius [px].
+    kernel : unused
+        (Kept for callers that pass :func:`_disc_kernel`'s disc.)
 
     Returns
     -------
     (x, y, covered)
         The centre in window pixels and how many ``free_roi`` pixels its disc covers
-        (0 where no disc fits in the dark).
+        (0 where no disc fits in the dark): the disc's centre at least
+        ``r_px - _SEED_SLACK`` from the light (:func:`seed_distance`), the first
+        of equal counts in row-major order.
     """
-    import cv2
-
-    if kernel is None:
-        kernel = _disc_kernel(r_px)
-    # the distance to the light; the window's border counts as dark (the window reaches past the patch)
-    pad = cv2.copyMakeBorder(dark_roi, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
-    dt = cv2.distanceTransform(pad, cv2.DIST_L2, 5)[1:-1, 1:-1]
-    cover = cv2.filter2D(free_roi.astype(np.float32), -1, kernel, borderType=cv2.BORDER_CONSTANT)
-    cover[dt < r_px - _SEED_SLACK] = 0.0
-    j = int(np.argmax(cover))
-    y, x = divmod(j, cover.shape[1])
-    return float(x), float(y), float(cover[y, x])
+    return seed_at(seed_distance(dark_roi), free_roi, r_px)
 
 
 def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim, gain_range, noise=0.0,
@@ -588,7 +653,6 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     thr = bg0 + 0.5 * lv0
     n, labels, stats = uncovered_patches(frame, thr, found[:, :2], r, scale=scale, mask=mask, reduced=reduced)
     disc = math.pi * r * r
-    kernel = _disc_kernel(r)
     pad = int(math.ceil(2 * r + 2))
     h, w = frame.shape
     f = _PATCH_DOWN
@@ -623,10 +687,13 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         free_roi &= cv2.dilate(patch, grow)
         # the patch's missing balls, greedily: each seed where a disc covers most of what is left
         seeds = []
+        dt = None
         for _ in range(_PER_PATCH):
             if int(free_roi.sum()) < _SEED_AREA:
                 break
-            sx, sy, cov = seed_centre(sil_roi, free_roi, r, kernel)
+            if dt is None:
+                dt = seed_distance(sil_roi)  # the same for every seed of the patch
+            sx, sy, cov = seed_at(dt, free_roi, r)
             if cov < _SEED_AREA:
                 break
             seeds.append([sx + xa, sy + ya])
@@ -693,4 +760,5 @@ def _accept(res, free, n_old, allxy, r, rms_lim, gain_range, tc, mask):
     return ok
 
 
-__all__ = ["fit_cluster", "fit_cluster_kernel", "uncovered_patches", "seed_centre", "add_cluster_balls"]
+__all__ = ["fit_cluster", "fit_cluster_kernel", "uncovered_patches", "seed_centre", "seed_at", "seed_distance",
+           "add_cluster_balls"]

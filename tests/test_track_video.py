@@ -120,3 +120,52 @@ def test_reused_buffer_gives_the_same_frames_in_one_array(tmp_path):
     assert len(ids) == 1  # frames 2.. decoded into the array of frame 1
     _, arr = read_frames(path)  # the default: every frame its own array
     assert np.array_equal(arr, np.stack(frames))
+
+
+def test_max_frames_decodes_no_frame_beyond_those_asked_for():
+    """Both the tracking loop and read_frames stop pulling from the reader at the last frame asked
+    for (a reader decodes a frame when it is asked for the next one)."""
+    from tracking.track import _stream
+
+    class Reader:
+        def __init__(self, frames):
+            self.frames, self.pulled = frames, 0
+
+        def __iter__(self):
+            for i, f in enumerate(self.frames):
+                self.pulled += 1
+                yield i, f
+
+    class Tracker:
+        def __init__(self):
+            self.seen = []
+
+        def step(self, frame, i):
+            self.seen.append(i)
+
+    rd, tr = Reader(_frames(6)), Tracker()
+    _stream(iter(rd), tr, lambda: [], None, 3, False, "test", 3)
+    assert tr.seen == [0, 1, 2] and rd.pulled == 3
+    rd, tr = Reader(_frames(2)), Tracker()
+    _stream(iter(rd), tr, lambda: [], None, 2, False, "test", 5)  # fewer frames than asked: all of them
+    assert tr.seen == [0, 1] and rd.pulled == 2
+
+
+def test_read_frames_pulls_only_max_frames(monkeypatch):
+    import contextlib
+
+    import tracking.video as video
+
+    pulled = []
+
+    class Reader:
+        info = "info"
+
+        def __iter__(self):
+            for i, f in enumerate(_frames(6)):
+                pulled.append(i)
+                yield i, f
+
+    monkeypatch.setattr(video, "open_video", lambda path, fps=None: contextlib.nullcontext(Reader()))
+    info, arr = video.read_frames("clip", max_frames=2)
+    assert arr.shape[0] == 2 and pulled == [0, 1]

@@ -50,6 +50,8 @@ def _stream(reader, tracker, active, writer, total, progress, desc, max_frames):
             if writer is not None:
                 writer.write(frame, i, active())
             bar.update(1)
+            if max_frames is not None and i + 1 >= max_frames:
+                break  # the reader is not asked for (and does not decode) one frame more
 
 
 def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = None,

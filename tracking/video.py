@@ -330,6 +330,8 @@ def read_frames(path, fps: float | None = None, max_frames: int | None = None) -
             if max_frames is not None and i >= max_frames:
                 break
             out.append(f)
+            if max_frames is not None and i + 1 >= max_frames:
+                break  # no frame decoded beyond those asked for
         return rd.info, np.stack(out)
 
 

@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_silhouette import _look3, _look3_at
+from .chamber_silhouette import _look3, _look3_at, normal_sums as _sums
 from .linsolve import damp, eliminate, take_trial
 from .patch_labels import label_patches, paint_discs, reduced_mask
 
@@ -136,25 +136,6 @@ def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
             u = _look3(tab, half, inv_step, xs[t] - fixed[j, 0], ys[t] - fixed[j, 1])[0] / tc
             f *= 1.0 - u
         hold[t] = f
-
-
-@njit(cache=True, fastmath=True)
-def _sums(jac, wt, res, n, npar, a, b):
-    """``a = J W J^T`` and ``b = J W res`` from the Jacobian's rows ``jac[:npar, :n]`` (row ``npar``:
-    scratch for one weighted row): contiguous runs the compiler vectorises."""
-    for i in range(npar):
-        bi = 0.0
-        for t in range(n):
-            wi = wt[t] * jac[i, t]
-            jac[npar, t] = wi
-            bi += wi * res[t]
-        b[i] = bi
-        for j in range(i, npar):
-            s0 = 0.0
-            for t in range(n):
-                s0 += jac[npar, t] * jac[j, t]
-            a[i, j] = s0
-            a[j, i] = s0
 
 
 @njit(cache=True)

@@ -139,23 +139,9 @@ def _spot_centroid(img, scale, bx, by, reach, half, out, i):
 
 
 @njit(cache=True)
-def _centroid_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, out, ring, hist):
-    ri2 = (inner_frac * r) ** 2
-    ro = ring_frac * r
-    for i in range(xy.shape[0]):
-        out[i, 0] = np.nan
-        out[i, 1] = np.nan
-        best, bx, by, n = _brightest(img, scale, xy[i, 0], xy[i, 1], ri2, ro, ring, hist)
-        if n == 0 or best == -np.inf:
-            _hist_clear(hist)
-            continue
-        half = 0.5 * (best + _ring_median(ring, hist, n, scale))
-        _spot_centroid(img, scale, bx, by, reach, half, out, i)
-
-
-@njit(cache=True)
 def _both_kernel(img, scale, xy, r, inner_frac, ring_frac, reach, sig, cen, ring, hist):
-    """:func:`_signature_kernel` and :func:`_centroid_kernel` from one scan of each disc."""
+    """Per disc, from one scan: ``sig`` as :func:`_signature_kernel` gives it, and ``cen`` the centroid of the
+    spot above half-way from the ring's median to the brightest sample (:func:`_spot_centroid`)."""
     ri2 = (inner_frac * r) ** 2
     ro = ring_frac * r
     for i in range(xy.shape[0]):
@@ -228,8 +214,8 @@ def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale:
     frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
     out = np.empty_like(xy)
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _centroid_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px), out,
-                     ring, _ring_hist(frame))
+    _both_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), int(reach_px),
+                 np.empty(len(xy)), out, ring, _ring_hist(frame))
     return out
 
 

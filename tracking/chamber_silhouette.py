@@ -124,19 +124,7 @@ def _look3(tab, half, inv_step, dx, dy):
     fy = (dy + half) * inv_step
     ix = int(math.floor(fx))
     iy = int(math.floor(fy))
-    n = tab.shape[0]
-    if ix < 0 or iy < 0 or ix >= n - 1 or iy >= n - 1:
-        return 0.0, 0.0, 0.0
-    ax = fx - ix
-    ay = fy - iy
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w01 = ax * (1.0 - ay)
-    w10 = (1.0 - ax) * ay
-    w11 = ax * ay
-    v0 = w00 * tab[iy, ix, 0] + w01 * tab[iy, ix + 1, 0] + w10 * tab[iy + 1, ix, 0] + w11 * tab[iy + 1, ix + 1, 0]
-    v1 = w00 * tab[iy, ix, 1] + w01 * tab[iy, ix + 1, 1] + w10 * tab[iy + 1, ix, 1] + w11 * tab[iy + 1, ix + 1, 1]
-    v2 = w00 * tab[iy, ix, 2] + w01 * tab[iy, ix + 1, 2] + w10 * tab[iy + 1, ix, 2] + w11 * tab[iy + 1, ix + 1, 2]
-    return v0, v1, v2
+    return _look3_at(tab, ix, iy, fx - ix, fy - iy)
 
 
 @njit(cache=True, inline="always", fastmath=True)
@@ -231,21 +219,28 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         jac[7, t] = uy
     if not want_ab:
         return ss
-    for i in range(_NP):
-        # row i weighted, in the scratch row
+    normal_sums(jac, wt, rb, n, _NP, a, b)
+    return ss
+
+
+@njit(cache=True, fastmath=True)
+def normal_sums(jac, wt, res, n, npar, a, b):
+    """``a = J W J^T`` and ``b = J W res`` from the Jacobian's rows ``jac[:npar, :n]`` (row ``npar``:
+    scratch for one weighted row), each entry summed over the pixels in contiguous runs the
+    compiler vectorises; shared with the cluster fit (:mod:`tracking.chamber_cluster`)."""
+    for i in range(npar):
         bi = 0.0
         for t in range(n):
-            wj = wt[t] * jac[i, t]
-            jac[_NP, t] = wj
-            bi += wj * rb[t]
+            wi = wt[t] * jac[i, t]
+            jac[npar, t] = wi
+            bi += wi * res[t]
         b[i] = bi
-        for k in range(i, _NP):
-            aik = 0.0
+        for j in range(i, npar):
+            s0 = 0.0
             for t in range(n):
-                aik += jac[_NP, t] * jac[k, t]
-            a[i, k] = aik
-            a[k, i] = aik
-    return ss
+                s0 += jac[npar, t] * jac[j, t]
+            a[i, j] = s0
+            a[j, i] = s0
 
 
 @njit(cache=True)

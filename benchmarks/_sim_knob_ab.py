@@ -57,14 +57,10 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
     from simulator.driver import build_system, warm_up
     from simulator.kinds import C_BALL_BALL, F_PREFETCH
     from simulator.scene import load_scene
+    from sim_box import box_scene  # the same box as benchmarks/sim_box.py
 
     warm_up()
-    sc = load_scene({
-        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
-        "balls": {"count": n, "radius_m": 0.0025, "speed_mps": 1.0},
-        "box": {"packing_fraction": phi, "periodic": True},
-        "collapse": {"tc_s": 0.0},
-    })
+    sc = load_scene(box_scene(n, phi, seed))
     systems = {}
     for v in values:
         if knob == "hugepages" and not _advise_huge_pages(v):

@@ -19,18 +19,24 @@ import numpy as np
 from _results import write_result
 
 
+def box_scene(n, phi, seed=1):
+    """The benchmark's scene: ``n`` balls of 2.5 mm at 1 m/s in a periodic box of packing ``phi``,
+    elastic, no gravity."""
+    return {
+        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
+        "balls": {"count": n, "radius_m": 0.0025, "speed_mps": 1.0},
+        "box": {"packing_fraction": phi, "periodic": True},
+        "collapse": {"tc_s": 0.0},
+    }
+
+
 def one(n, phi, n_coll, seed=1):
     from simulator.driver import build_system, warm_up
     from simulator.kinds import C_BALL_BALL, N_CROSS, N_EVENTS, N_STALE
     from simulator.scene import load_scene
 
     warm_up()
-    sc = load_scene({
-        "scene": {"type": "box", "duration_s": 1.0, "seed": seed},
-        "balls": {"count": n, "radius_m": 0.0025, "speed_mps": 1.0},
-        "box": {"packing_fraction": phi, "periodic": True},
-        "collapse": {"tc_s": 0.0},
-    })
+    sc = load_scene(box_scene(n, phi, seed))
     system, _ = build_system(sc)
     # equilibrate (5 collisions per ball), untimed
     t = 0.0

@@ -34,7 +34,7 @@ from numba import njit
 
 from .linsolve import damp, eliminate
 from .refine import _eval as _disk_model
-from .ring_rows import row_runs
+from .ring_rows import row_runs, segment
 
 #: Columns of the array returned by :func:`fit_balls`.
 FAST_COLUMNS = ("x_px", "y_px", "gain", "bg", "bx", "by", "rms", "spread", "n_pix", "n_iter", "status", "n_front")
@@ -285,8 +285,7 @@ def _shadow_side(img, scale, cnt, cx, cy, r, own_x, own_y, excl_r, bg, thr, half
         # the inner circle (the test below decides; the pixels and their order are the same)
         x_lo, x_hi, in_lo, in_hi = row_runs(cx, dy, ro2, ri2, w, 1)
         for seg in range(2):  # left of the inner run, then right of it
-            lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
-            hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
+            lo, hi = segment(seg, x_lo, x_hi, in_lo, in_hi)
             for x in range(lo, hi):
                 dx = x - cx
                 d2 = dx * dx + dy * dy

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .ring_rows import row_runs
+from .ring_rows import row_runs, segment
 from .chamber_highlight import disc_args, _brightest, _hist_clear, _hist_select, _ring_hist, _ring_median
 
 
@@ -66,8 +66,7 @@ def _ring_kernel(img, scale, xy, r_in, r_out, q, out, ring, hist):
             # inside the inner circle (the test below decides; the order is the same)
             x_lo, x_hi, in_lo, in_hi = row_runs(cx, dy, ro2, ri2, w, 1)
             for seg in range(2):  # left of the inner run, then right of it
-                lo = x_lo if seg == 0 else max(x_lo, in_hi + 1)
-                hi = min(in_lo, x_hi + 1) if seg == 0 else x_hi + 1
+                lo, hi = segment(seg, x_lo, x_hi, in_lo, in_hi)
                 for x in range(lo, hi):
                     dx = x - cx
                     d2 = dx * dx + dy * dy

@@ -52,3 +52,12 @@ def row_runs(cx, dy, ro2, ri2, w, pad):
             in_lo = a
             in_hi = b
     return x_lo, x_hi, in_lo, in_hi
+
+
+@njit(cache=True, inline="always")
+def segment(seg, x_lo, x_hi, in_lo, in_hi):
+    """Columns ``lo <= x < hi`` of part ``seg`` of a row's scan (:func:`row_runs`): 0 left of the
+    inner run, 1 right of it; together the outer run less the inner one, in column order."""
+    if seg == 0:
+        return x_lo, min(in_lo, x_hi + 1)
+    return max(x_lo, in_hi + 1), x_hi + 1

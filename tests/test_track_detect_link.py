@@ -3,6 +3,7 @@
 import itertools
 
 import numpy as np
+import pytest
 
 from tracking.chamber import drum_mask, find_drum
 from tracking.detect import find_candidates, find_plate_line, split_blob
@@ -176,3 +177,36 @@ def test_estimate_accel_is_the_median_second_difference_of_runs_without_gaps():
     # too few points, or only short tracks: no estimate
     assert estimate_accel(tracks[:1], min_points=10 ** 6) is None
     assert estimate_accel([t for t in tracks if len(t.frames) < 3]) is None
+
+
+def _young_case(young_max_gap):
+    """A ball seen once at frame 0 (then lost in a heap) and a neighbour 9 px away found from frame 3."""
+    r = 14.5
+    lk = Linker(gate_px=0.6 * r, gate_speed=0.5, max_gap=6, gate_new_px=1.2 * r, pass_px=4.0 * r,
+                young_max_gap=young_max_gap)
+    lk.step(0, np.array([[100.0, 100.0, r]]))
+    lk.step(1, np.zeros((0, 3)))
+    lk.step(2, np.zeros((0, 3)))
+    for f in range(3, 10):
+        lk.step(f, np.array([[109.0 + 2.0 * (f - 3), 100.0, r]]))
+    return {t.frames[0]: t.frames for t in lk.tracks()}
+
+
+def test_a_track_seen_once_does_not_take_a_neighbour_after_two_missed_frames():
+    # a track with no velocity gates 1.2 radii per frame of gap: after three frames it reaches
+    # the neighbour (9 px), which then carries the lost ball's id
+    assert _young_case(None) == {0: [0, 3, 4, 5, 6, 7, 8, 9]}
+    # ended after its second missed frame: the neighbour is a track of its own
+    assert _young_case(1) == {0: [0], 3: [3, 4, 5, 6, 7, 8, 9]}
+
+
+def test_a_track_seen_once_still_bridges_one_missed_frame():
+    r = 14.5
+    lk = Linker(gate_px=0.6 * r, gate_speed=0.5, max_gap=6, gate_new_px=1.2 * r, young_max_gap=1)
+    lk.step(0, np.array([[100.0, 100.0, r]]))
+    lk.step(1, np.zeros((0, 3)))
+    for f in range(2, 6):
+        lk.step(f, np.array([[104.0 + 3.0 * (f - 2), 100.0, r]]))
+    assert [t.frames for t in lk.tracks()] == [[0, 2, 3, 4, 5]]
+    with pytest.raises(ValueError, match="young_max_gap"):
+        Linker(gate_px=1.0, young_max_gap=-1)

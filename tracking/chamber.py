@@ -178,6 +178,12 @@ _HL_TOL_PX = 1.0
 #: A moving ball may be lost (behind another) for as long as it takes to travel this many
 #: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
 _PASS_DIAMETERS = 2.0
+#: In a silhouette (backlit) view a track seen once may miss this many frames (then it ends; a
+#: new track starts where its ball is found again): :class:`tracking.link.Linker`'s ``young_max_gap``.
+#: POV-Ray backlit seed 7 / dev seeds 101, 102 (40 frames): identity switches per 100 0.410 / 0.790
+#: / 1.007 -> 0.337 / 0.788 / 0.797, recall and precision up on all three; not in the front-lit
+#: view, where it cost one switch and 0.2 % of recall.
+_YOUNG_GAP_SILHOUETTE = 1
 #: Front-lit balls found by their highlight (:mod:`tracking.chamber_front`): the offsets of the
 #: highlight and of the band fit from the outline's centre are pooled over this many isolated balls.
 _FRONT_POOL = 150
@@ -721,6 +727,9 @@ class ChamberTracker:
             from .chamber_silhouette import silhouette_look
 
             self._pairs = bool(self.pairs) and silhouette_look(self.template, self.r)
+            # silhouettes: a track seen once in a heap of overlapping balls, not found again
+            # for two frames, would next take a neighbour's detection (its gate has no speed)
+            lk.young_max_gap = _YOUNG_GAP_SILHOUETTE if self._pairs else None
             tab, half, step = self.template
             self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:

@@ -181,10 +181,16 @@ class Linker:
         speed is not known); None: only ``max_gap``.
     max_gap_long : int
         See ``pass_px``.
+    young_max_gap : int, optional
+        Frames a track seen only once may go undetected and still continue;
+        None: ``max_gap``, as any other.  Its speed is not known, so its gate
+        grows by ``gate_new_px`` per frame of gap (after three frames it takes
+        a detection several radii away, a neighbour's as likely as its own).
     """
 
     def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None,
-                 gate_new_px: float | None = None, pass_px: float | None = None, max_gap_long: int = 30):
+                 gate_new_px: float | None = None, pass_px: float | None = None, max_gap_long: int = 30,
+                 young_max_gap: int | None = None):
         self.gate_px = float(gate_px)
         self.gate_new_px = float(gate_new_px) if gate_new_px is not None else float(gate_px)
         self.gate_speed = float(gate_speed)
@@ -193,6 +199,9 @@ class Linker:
             raise ValueError(f"pass_px={pass_px!r}: need a distance > 0 px, or None")
         self.pass_px = None if pass_px is None else float(pass_px)
         self.max_gap_long = max(int(max_gap_long), self.max_gap)
+        if young_max_gap is not None and not int(young_max_gap) >= 0:
+            raise ValueError(f"young_max_gap={young_max_gap!r}: need a number of frames >= 0, or None")
+        self.young_max_gap = None if young_max_gap is None else int(young_max_gap)
         self._fixed_accel = accel
         self.accel = accel if accel is not None else (0.0, 0.0)
         self.active: list[Track] = []
@@ -304,7 +313,10 @@ class Linker:
         for k in np.nonzero(last[:m, 0] != frame)[0].tolist() if m else ():
             t = self.active[k]
             t.misses += 1
-            if t.misses > self.max_gap and not (self.pass_px is not None and t.misses <= self.max_gap_long
+            if len(t.frames) == 1 and self.young_max_gap is not None and t.misses > self.young_max_gap:
+                self.finished.append(t)
+                keep[k] = False
+            elif t.misses > self.max_gap and not (self.pass_px is not None and t.misses <= self.max_gap_long
                                                 and len(t.frames) > 1
                                                 and t.misses * math.hypot(*t.velocity(self.accel)) <= self.pass_px):
                 self.finished.append(t)

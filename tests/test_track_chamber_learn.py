@@ -106,7 +106,9 @@ def test_fit_leaves_each_balls_shadow_side_out(scene):
     assert np.all(side[:, COL["status"]] == OK)
     e_side = np.hypot(*(side[:, :2] - pts).T)
     e_plain = np.hypot(*(plain[:, :2] - pts).T)
-    assert np.sqrt(np.mean(e_side**2)) < 0.15
+    # (0.17: the sector next to the shadows, where the median of these 20 balls goes back and
+    # forth between shadow and wall, no longer counts, and the edge arc left is shorter)
+    assert np.sqrt(np.mean(e_side**2)) < 0.17
     assert np.sqrt(np.mean(e_plain**2)) > 1.6 * np.sqrt(np.mean(e_side**2))
 
 
@@ -151,3 +153,56 @@ def test_nanmedian_of_short_rows_is_numpys():
         if np.isnan(x).all():
             x[0] = 0.5
         assert _nanmedian(x) == np.nanmedian(x)
+
+
+def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0):
+    """Dark balls lit from the upper left (that side's inside brighter, a dark limb), with a dark
+    band 0.8 .. 1.8 px beyond the rim below the ball (a neighbour's rim, a contact shadow) on
+    the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    g = (np.arange(ss) + 0.5) / ss - 0.5
+    yy, xx = np.mgrid[0:h, 0:w]
+    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
+    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    img = np.full(X.shape, 0.5)
+    for (cx, cy), b in zip(centres, banded):
+        if b:
+            d = np.hypot(X - cx, Y - cy)
+            t = np.arctan2(Y - cy, X - cx)
+            img[(d > R + 0.8) & (d < R + 1.8) & (np.abs(t - math.pi / 2) < math.pi / 3)] = 0.08
+    for cx, cy in centres:
+        d = np.hypot(X - cx, Y - cy)
+        lit = np.clip(-((X - cx) + (Y - cy)) / (math.sqrt(2) * R), 0, 1)
+        img = np.where(d < R, 0.1 + 0.1 * lit * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1)), img)
+    return (img.mean(axis=2) + rng.normal(0, noise, (h, w))).astype(np.float32)
+
+
+@pytest.mark.parametrize("r0", [R, R + 0.5, R + 1.0])
+def test_learned_circle_ignores_a_dark_band_beside_the_rim(r0, monkeypatch):
+    """Most balls have something dark just beyond their rim on one side: the median profile
+    there crosses the half level three times, and from a radius estimate too large the crossing
+    nearest it is the band's (the centres and the radius went 0.5-0.9 px wrong).  Only sectors
+    with a clean step count: the edge circle is the balls'."""
+    import tracking.chamber_learn as cl
+
+    rng = np.random.default_rng(11)
+    pts = []
+    while len(pts) < 20:
+        p = rng.uniform(R + 8, 300 - R - 8, 2)
+        if all(np.hypot(*(p - q)) > 2.9 * R for q in pts):
+            pts.append(p)
+    pts = np.array(pts)
+    img = _one_side_lit(pts, rng.random(len(pts)) < 0.7)
+    start = pts + np.array([0.5, 0.4]) + np.random.default_rng(3).normal(0, 0.15, pts.shape)
+
+    def error(got):
+        return abs(got["r_px"] - R), float(np.hypot(*((start - pts).mean(axis=0) + got["offset_px"])))
+
+    dr, dc = error(learn_profile(img, start, r0))
+    assert dr < 0.06 and dc < 0.1
+    # without the clean-step test the band's crossings are taken from a too large start
+    monkeypatch.setattr(cl, "_SHARP_PX", 0.0)
+    dr_old, dc_old = error(learn_profile(img, start, r0))
+    if r0 > R:
+        assert dr_old > 0.4 and dc_old > 0.4

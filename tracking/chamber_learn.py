@@ -13,7 +13,8 @@ shadow and the centres follow it.  Here the table is measured instead:
    shadow falls on some balls' sides only, and a median does not see it);
 2. in each sector the edge is where the profile crosses half-way from the
    ring inside (``0.6 .. 0.9 r``) to the ring outside (``r + 2 .. r + 3.5``);
-   sectors without contrast there (the shadow's side) are left out; a circle
+   sectors without contrast there (the shadow's side), or without a clean
+   step there (the level back and forth around the crossing) are left out; a circle
    ``e = R + dx cos t + dy sin t`` fitted to the edges gives the radius and
    the offset of the centres used from the edge circle's centre, by which
    every centre is moved, and the profile is measured again
@@ -166,7 +167,17 @@ def _edges(prof, r, bin_px):
             continue
         k = idx[np.argmin(np.abs(d[lo + idx] - r))]
         t = q[k] / (q[k] - q[k + 1])
-        edge[s] = d[lo + k] + t * bin_px
+        e = d[lo + k] + t * bin_px
+        if _SHARP_PX > 0:
+            # a clean step only: within _SHARP_PX of the crossing the profile is at the inside's
+            # level (less _STEP_FRAC of the contrast) inside, at the outside's beyond (else
+            # a shadow or a neighbour lies there on many balls, and the crossing is theirs)
+            u = (p - a) / (b - a)
+            ins = (d >= 0.6 * r) & (d <= e - _SHARP_PX) & ~np.isnan(u)
+            out = (d >= e + _SHARP_PX) & (d <= r + 3.5) & ~np.isnan(u)
+            if (u[ins] > _STEP_FRAC).any() or (u[out] < 1.0 - _STEP_FRAC).any():
+                continue
+        edge[s] = e
     return edge, con, out_lv
 
 
@@ -176,6 +187,13 @@ _OUT_TOL = 0.15
 #: ... and its edge from the fitted circle by this much [px] (else the worst is left out, and
 #: the circle fitted again).
 _EDGE_TOL_PX = 0.15
+#: A sector's edge counts only if the profile is within ``_STEP_FRAC`` of the contrast of the
+#: inside's level from ``0.6 r`` to ``_SHARP_PX`` [px] inside the crossing, and of the outside's
+#: from ``_SHARP_PX`` beyond it to ``r + 3.5`` (a clean step: where many balls have a shadow or
+#: a neighbour just beyond their rim, the median profile crosses the half level more than once,
+#: and the crossing nearest a wrong radius estimate is not the ball's).
+_SHARP_PX = 1.0
+_STEP_FRAC = 0.25
 
 
 def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,

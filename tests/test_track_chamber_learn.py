@@ -14,6 +14,16 @@ HL_OFF = np.array([-1.0, -1.5])  # highlight from the centre [px]
 LIGHT = np.array([20.0, 20.0])  # the light's foot: shadows fall away from it
 
 
+def _subpixels(h, w, ss):
+    """x and y of the ``ss`` x ``ss`` sample points of every pixel of an ``h`` x ``w`` image,
+    shape (h, w, ss * ss) each."""
+    g = (np.arange(ss) + 0.5) / ss - 0.5
+    yy, xx = np.mgrid[0:h, 0:w]
+    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
+    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    return X, Y
+
+
 def _steel(shape, centres, shadow_len, rng, noise=0.004, ss=4):
     """Dark balls with limb darkening and a highlight, each with its shadow (a dark disc) beside it.
 
@@ -21,10 +31,7 @@ def _steel(shape, centres, shadow_len, rng, noise=0.004, ss=4):
     from ``LIGHT``; balls are drawn over every shadow.
     """
     h, w = shape
-    g = (np.arange(ss) + 0.5) / ss - 0.5
-    yy, xx = np.mgrid[0:h, 0:w]
-    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
-    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    X, Y = _subpixels(h, w, ss)
     img = np.full(X.shape, 0.5)
     for (cx, cy), L in zip(centres, shadow_len):
         u = np.array([cx, cy]) - LIGHT
@@ -161,10 +168,7 @@ def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0):
     the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
     rng = np.random.default_rng(seed)
     h, w = shape
-    g = (np.arange(ss) + 0.5) / ss - 0.5
-    yy, xx = np.mgrid[0:h, 0:w]
-    X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
-    Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
+    X, Y = _subpixels(h, w, ss)
     img = np.full(X.shape, 0.5)
     for (cx, cy), b in zip(centres, banded):
         if b:

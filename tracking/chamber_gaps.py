@@ -115,7 +115,7 @@ def fill_gaps(tracks, max_gap: int, agree_px: float = _AGREE_PX) -> list:
             continue
         new = Track(pid=t.pid, s=t.s, model=t.model, bg=t.bg, params=t.params, filled=[])
         r = t.radius
-        was = t.filled if t.filled is not None else [False] * n
+        was = t.filled_flags()
         for k in range(n):
             new.frames.append(f[k])
             new.x.append(t.x[k])

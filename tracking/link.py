@@ -43,6 +43,10 @@ class Track:
     filled: list | None = None
     _r_anchor: float | None = None
 
+    def filled_flags(self) -> list:
+        """Per row, whether it was filled in a bridged gap (True) or detected (False)."""
+        return self.filled if self.filled is not None else [False] * len(self.frames)
+
     def add(self, frame: int, x: float, y: float, r: float) -> None:
         self.frames.append(frame)
         self.x.append(x)
@@ -298,14 +302,9 @@ class Linker:
                 last[ii, 6] = 0.0
             # the detections' values as Python floats, read once (not a numpy scalar per track)
             xs, ys, rs = det[jj, 0].tolist(), det[jj, 1].tolist(), det[jj, 2].tolist()
-            act = self.active
             for i, j, x, y, r in zip(ii.tolist(), jj.tolist(), xs, ys, rs):
-                t = act[i]
-                t.frames.append(frame)
-                t.x.append(x)
-                t.y.append(y)
-                t.r.append(r)
-                t.misses = 0
+                t = self.active[i]
+                t.add(frame, x, y, r)
                 pairs.append((t, j))
             taken[jj] = True
         keep = np.ones(m, bool)

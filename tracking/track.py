@@ -71,7 +71,7 @@ def tracks_table(tracks, fps: float, height_px: int, px_per_m: float | None = No
         rows_y.extend(t.y)
         rows_r.extend(t.r)
         if filled_column:
-            rows_filled.extend(t.filled if t.filled is not None else [False] * len(t.frames))
+            rows_filled.extend(t.filled_flags())
     df = pd.DataFrame({
         "frame": np.asarray(rows_f, dtype=np.int64),
         "t_s": np.asarray(rows_f, dtype=np.float64) / fps,

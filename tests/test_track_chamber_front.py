@@ -394,3 +394,25 @@ def test_signature_and_ring_from_one_scan_are_the_separate_ones():
             assert np.array_equal(z, highlight_signature(img, xy, 9.7, scale=0.01), equal_nan=True)
             assert np.array_equal(ring, ring_level(img, xy, 9.7, scale=0.01, q=q), equal_nan=True)
     assert np.isnan(z[0]) and np.isnan(z[1]) and np.isfinite(ring[1])
+
+
+def test_ring_tolerance_of_grey_levels_is_not_zero_where_the_balls_rings_tie():
+    """8-bit balls alike: their rings' quantiles are one grey level, their median absolute
+    deviation 0; the largest ring allowed is still above it by the rounding of a level, so a ball
+    one level lighter (the noise of another frame) is found by its highlight."""
+    from tracking.chamber_front import learn_levels
+
+    balls = np.array([[30.0 + 45.0 * (k % 4), 30.0 + 45.0 * (k // 4)] for k in range(12)])
+    img = _u8(_render((170, 200), balls, rims=False, noise=0.0))
+    levels = learn_levels(img, img, balls, R, HL, scale=1.0 / 255, wall=WALL)
+    assert levels["ring_max"] > levels["ring_med"]
+    assert levels["ring_max"] - levels["ring_med"] < 4.0 / 255  # a few levels, not the wall's share
+    # another frame: one ball a grey level lighter all over (not its highlight), the rest as before
+    lit = img.copy()
+    d = np.hypot(*(np.mgrid[0:170, 0:200][::-1] - balls[5][:, None, None]))
+    lit[(d < R) & (img < 200)] += 1
+    ring = ring_level(lit, balls[5:6], R, scale=1.0 / 255, q=0.9)[0]
+    assert ring > levels["ring_med"]
+    got = highlight_balls(lit, lit, np.delete(balls, 5, axis=0), R, HL, levels, scale=1.0 / 255,
+                          min_signature=0.3)
+    assert len(got) == 1 and np.hypot(*(got[0] - balls[5])) < 0.5

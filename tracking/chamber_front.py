@@ -498,6 +498,10 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         return None
     med = float(np.median(ring))
     mad = 1.4826 * float(np.median(np.abs(ring - med)))
+    if np.issubdtype(frame.dtype, np.integer):
+        # grey levels: a spread below the rounding of one level is not resolved (MAD 0 where most
+        # balls' ring quantiles are one level): at least the rounding error's, a level / sqrt(12)
+        mad = max(mad, scale / math.sqrt(12.0))
     ring_max = med + max(6.0 * mad, 0.0)
     ring_max = min(ring_max, med + 0.25 * (wall - med)) if wall > med else ring_max
     spot_med = float(np.median(spot)) if len(spot) >= 8 else None

@@ -11,8 +11,10 @@ were dropped); the tracks are checked to be the ones ``track`` gives.  A ball at
 one cause, the first that fits:
 
 ``shared``
-    A detection within one radius of the ball is matched to another ball (one
-    detection for two balls).
+    A detection matched to another ball stands for this one too (one detection for two
+    balls): it lies within half a radius of this ball (the score gave it to a ball
+    hidden behind, nearer its centre), or within a radius of it and more than a quarter
+    radius off the other.
 ``pulled``
     The nearest detection is 0.5-1 radius off and matched to no other ball: the fit
     was drawn away (``pull`` says towards what: the nearest neighbour, a blade, the
@@ -39,7 +41,8 @@ whether the top-hat there was below the level or a brighter peak nearby shadowed
 :func:`tracking.chamber_front.highlight_balls`), ``greedy`` (a brighter highlight's ball
 too near), ``spot`` / ``inner`` (the checks of a ball shown by its highlight alone in
 :func:`tracking.chamber_front.front_centres`), ``track_fit`` (a track predicted there,
-its fit rejected: ``fit_why`` lists the tests it failed) or ``unknown``.
+its fit rejected: ``fit_why`` lists the tests it failed) or ``unknown``.  ``hl_ratio`` is the highlight signature at the true centre over the least the
+tracker takes from a ball (below 1: the ball lies in a shadow, its highlight dimmed).
 
 Prints per clip the counts by cause and by stage; ``--list`` also prints every miss with
 its visible fraction, nearest neighbour [radii], distance to the rim [radii] and frame.
@@ -66,6 +69,9 @@ from scipy.optimize import linear_sum_assignment
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
+#: A detection matched to another ball, within a radius of a missed one, stands for both if it is
+#: more than this many radii off its own ball (else it is that ball's alone).
+_SHARED_OFF = 0.25
 CAUSES = ("shared", "pulled", "first_frames", "blade", "rim", "cluster", "other")
 
 
@@ -333,6 +339,7 @@ def classify(clip: Path, n_frames: int, first: int = 2):
     track_len = df.groupby("particle").size()
     rows = []
     m = matches(df, truth)
+    from tracking.chamber_highlight import highlight_signature
     from tracking.detect import to_uint8
 
     for f, (tg, dxy, match_of, dg) in m.items():
@@ -353,14 +360,20 @@ def classify(clip: Path, n_frames: int, first: int = 2):
             bg, bfront, bu = _blade_gap(blades, y_m, z_m, x_m, tj["radius_m"])
             blade_r = bg * S / r
             d_det, j = _nearest(me, dxy)
+            # the highlight at the true centre against the least the tracker takes (below 1: in shadow)
+            hl = float(highlight_signature(frames[f], me[None, :], tr.r, scale=tr.scale)[0] / tr._hl_min) \
+                if tr._hl_min else np.nan
             row = dict(clip=clip.name, frame=int(f), true=int(tg["particle"].iloc[k]), vis=float(vis[k]), nn_r=nn,
                        n_close=n_close, rim_r=rim_r, blade_r=blade_r, blade_front=bfront, det_r=d_det / r,
-                       stage="", why="", pull="", pull_cos=np.nan)
-            if d_det < r and j in taken:
+                       hl_ratio=hl, stage="", why="", pull="", pull_cos=np.nan)
+            other = int(np.nonzero(match_of == j)[0][0]) if j in taken else -1
+            # the detection matched to another ball is this one's too: within half a radius of it
+            # (the score gave it to a ball hidden behind), or between the two (off its own ball)
+            own = np.hypot(*(dxy[j] - txy[other])) / r if other >= 0 else np.inf
+            if other >= 0 and (d_det < 0.5 * r or (d_det < r and own > _SHARED_OFF)):
                 row["cause"] = "shared"
-                other = int(np.nonzero(match_of == j)[0][0])
-                row["why"] = f"det's ball {dn[other]:.2f} r away, vis {vis[other]:.2f}"
-            elif d_det < r:
+                row["why"] = (f"det {own:.2f} r from its ball, that {dn[other]:.2f} r away, vis {vis[other]:.2f}")
+            elif d_det < r and other < 0:
                 row["cause"] = "pulled"
                 v = (dxy[j] - me) / max(d_det, 1e-9)
                 # what lies in the direction the detection was drawn
@@ -451,8 +464,12 @@ def main(argv=None):
         if len(mi):
             pulls = Counter(mi.loc[mi.cause == "pulled", "pull"])
             print("  pulled towards: " + ", ".join(f"{k} {v}" for k, v in pulls.most_common()))
-            st = Counter(mi.loc[mi.stage != "", "stage"])
+            nod = mi.stage != ""
+            st = Counter(mi.loc[nod, "stage"])
             print("  no detection, lost at: " + ", ".join(f"{k} {v}" for k, v in st.most_common()))
+            dim = int((mi.loc[nod, "hl_ratio"] < 1.0).sum())
+            print(f"  no detection, highlight at the true centre below the tracker's least (in shadow): {dim} "
+                  f"of {int(nod.sum())}")
         if args.list and len(mi):
             with pd.option_context("display.width", 250, "display.max_rows", 500, "display.max_colwidth", 90):
                 print(mi.drop(columns=["clip"]).round(2).to_string(index=False))

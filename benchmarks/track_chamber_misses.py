@@ -215,7 +215,7 @@ def _blade_gap(blades, y, z, x, r_m):
             py, pz = sp * c - wp * s, sp * s + wp * c
             vy, vz = py - y, pz - z
             n = math.hypot(vy, vz)
-            best, front, u = d, xl > x - r_m, ((vy / n, -vz / n) if n > 0 else (0.0, 0.0))
+            best, front, u = d, 0.5 * (xl + xh) > x, ((vy / n, -vz / n) if n > 0 else (0.0, 0.0))
     return best, front, u
 
 
@@ -235,6 +235,30 @@ def matches(df, truth):
             match_of[ri[ok]] = ci[ok]
         out[f] = (tg, dxy, match_of, dg)
     return out
+
+
+def detection_kind(k, txy, dxy, match_of, r):
+    """Whether the missed true ball ``k`` has a detection ``"shared"`` with another ball, one
+    ``"pulled"`` off it (0.5-1 radius, matched to no ball) or ``"none"`` within a radius.
+
+    ``txy`` (n, 2) true centres, ``dxy`` (m, 2) detections [px], ``match_of`` (n,) the detection
+    each true ball is matched to (-1: none), ``r`` the radius [px].  Returns the kind and the
+    ball the nearest detection is matched to (-1: none).
+    """
+    if len(dxy) == 0:
+        return "none", -1
+    d = np.hypot(dxy[:, 0] - txy[k, 0], dxy[:, 1] - txy[k, 1])
+    j = int(np.argmin(d))
+    owner = np.nonzero(match_of == j)[0]
+    other = int(owner[0]) if len(owner) else -1
+    if other >= 0:
+        # matched to another ball, and this one's too: within half a radius of it (the score gave
+        # it to a ball hidden behind, nearer its centre), or between the two (off its own ball)
+        own = np.hypot(*(dxy[j] - txy[other])) / r
+        if d[j] < 0.5 * r or (d[j] < r and own > _SHARED_OFF):
+            return "shared", other
+        return "none", other
+    return ("pulled" if d[j] < r else "none"), -1
 
 
 def _nearest(xy, pts):
@@ -347,7 +371,6 @@ def classify(clip: Path, n_frames: int, first: int = 2):
         txy = tg[["x_px", "y_px"]].to_numpy()
         R = rec.rec[f]
         blades = _blade_rects(tj, tj["t0_s"] + f / tj["fps"])
-        taken = set(match_of[match_of >= 0].tolist())
         for k in np.nonzero((vis >= 0.6) & (match_of < 0))[0]:
             me = txy[k]
             dn = np.hypot(*(txy - me).T) / r
@@ -366,14 +389,12 @@ def classify(clip: Path, n_frames: int, first: int = 2):
             row = dict(clip=clip.name, frame=int(f), true=int(tg["particle"].iloc[k]), vis=float(vis[k]), nn_r=nn,
                        n_close=n_close, rim_r=rim_r, blade_r=blade_r, blade_front=bfront, det_r=d_det / r,
                        hl_ratio=hl, stage="", why="", pull="", pull_cos=np.nan)
-            other = int(np.nonzero(match_of == j)[0][0]) if j in taken else -1
-            # the detection matched to another ball is this one's too: within half a radius of it
-            # (the score gave it to a ball hidden behind), or between the two (off its own ball)
-            own = np.hypot(*(dxy[j] - txy[other])) / r if other >= 0 else np.inf
-            if other >= 0 and (d_det < 0.5 * r or (d_det < r and own > _SHARED_OFF)):
+            kind, other = detection_kind(k, txy, dxy, match_of, r)
+            if kind == "shared":
+                own = np.hypot(*(dxy[j] - txy[other])) / r
                 row["cause"] = "shared"
                 row["why"] = (f"det {own:.2f} r from its ball, that {dn[other]:.2f} r away, vis {vis[other]:.2f}")
-            elif d_det < r and other < 0:
+            elif kind == "pulled":
                 row["cause"] = "pulled"
                 v = (dxy[j] - me) / max(d_det, 1e-9)
                 # what lies in the direction the detection was drawn

@@ -101,6 +101,26 @@ def test_chamber_tracker_fills_the_gaps_of_its_tracks():
         assert got[0].frames == (list(range(9)) if on else fr)
 
 
+def test_chamber_tracker_keeps_a_track_the_clips_end_cut_short():
+    """A ball found again in the clip's last frames has no frames left to reach ``min_length``: its
+    track is kept from two detections on if found in every frame since it began; a short track
+    that ended before the last frame, one with a miss, and one detection alone are not."""
+    from tracking.chamber import ChamberTracker
+
+    tr = ChamberTracker(bit_depth=8, drum=None, r_px=9.0)
+    tr.linker = Linker(gate_px=5.0, max_gap=6)
+    tr.linker.finished = [_track(0, list(range(10)), [(50.0 + f, 60.0) for f in range(10)]),
+                          _track(1, [6, 7, 8, 9], [(90.0 + f, 20.0) for f in range(6, 10)]),  # kept
+                          _track(2, [3, 4, 5, 6], [(10.0, 10.0 + f) for f in range(3, 7)]),  # ended at 6
+                          _track(3, [6, 8, 9], [(30.0, 90.0 + f) for f in (6, 8, 9)]),  # missed 7
+                          _track(4, [9], [(70.0, 70.0)]),  # one detection
+                          _track(5, [8, 9], [(120.0 + f, 40.0) for f in (8, 9)])]  # kept
+    tr._last_frame = 9  # as stepping frames 0 .. 9 leaves it
+    assert sorted(t.pid for t in tr.tracks(min_length=5)) == [0, 1, 5]
+    tr._last_frame = 12  # the clip went on: none of the short tracks reached its end
+    assert [t.pid for t in tr.tracks(min_length=5)] == [0]
+
+
 def test_fill_gaps_puts_the_line_not_the_cubic_where_the_velocities_differ_a_little():
     # ends 4 frames apart on x = frame; the measured velocities 1.2 before and 0.8 after (noise):
     # the Hermite path bends by 0.8 (t - t^2) <= 0.2 px, within the check, and the rows are the line's

@@ -205,6 +205,13 @@ _BG_MADS = 6.0
 _BG_TOL_FRAC = 0.4
 
 
+#: :meth:`ChamberTracker.tracks`: a track cut short by the clip's end (begun fewer than
+#: ``min_length`` frames before the last, found in every frame since) is kept from this many
+#: detections on.  POV front-lit dev seed 102 (40 frames): 14 of 135 misses were balls found
+#: again in the last four frames.
+_TAIL_MIN = 2
+
+
 class ChamberTracker:
     """Detect, refine and link many balls per frame; see the module notes.
 
@@ -320,6 +327,7 @@ class ChamberTracker:
         self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
         self.blades = bool(blades)
         self.fill_gaps = bool(fill_gaps)
+        self._last_frame = None  # the last frame stepped (tracks)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -591,6 +599,7 @@ class ChamberTracker:
         """Process frame ``i``: detect (circles plus predictions of the tracks), then link."""
         frame8 = to_uint8(frame, self.bits)
         self._hc_memo = None  # highlight centroids of this frame (_centroids)
+        self._last_frame = i
         if self.linker is None:
             self._setup(frame, frame8)
         lk = self.linker
@@ -951,14 +960,18 @@ class ChamberTracker:
         return np.nonzero(np.hypot(c[:, 0] - self.drum[0], c[:, 1] - self.drum[1]) < self.drum[2] - 0.5 * r)[0]
 
     def tracks(self, min_length: int = 5):
-        """Linked tracks with at least ``min_length`` detections.
+        """Linked tracks with at least ``min_length`` detections (or cut short by the clip's end).
 
         With ``fill_gaps`` (default), the frames of a gap the linker bridged are
         filled where the motion on both sides agrees (:mod:`tracking.chamber_gaps`).
         """
         if self.linker is None:
             return []
-        kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length]
+        # a track the clip's end cut short (begun fewer than min_length frames before it, found in
+        # every frame since) is kept from two detections on: it had no frames left to reach the length
+        end = self._last_frame
+        kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length
+                or (len(t.frames) >= _TAIL_MIN and t.frames[-1] == end and end - t.frames[0] + 1 == len(t.frames))]
         if not self.fill_gaps:
             return kept
         from .chamber_gaps import fill_gaps

@@ -33,7 +33,7 @@ one cause, the first that fits:
 
 For the misses without a detection, ``stage`` says where the ball was lost:
 ``linked_short`` (a detection was made but its track is shorter than five frames),
-``merged`` (a fit near the ball was dropped as a duplicate or by the drum mask),
+``merged`` (a fit near the ball was dropped as a second fit of one ball or by the drum mask),
 ``no_peak`` (no highlight peak near where its highlight should be: ``peak_why`` tells
 whether the top-hat there was below the level or a brighter peak nearby shadowed it),
 ``claimed`` (its highlight lay within 0.6 radii of a ball already found),
@@ -456,7 +456,7 @@ def classify(clip: Path, n_frames: int, first: int = 2):
                                 _nearest(me, _cat(R.get("hb", [])))[0] < 0.5 * r:
                             stage, why = "spot_inner", "dropped in front_centres (spot / inner ring)"
                     else:
-                        stage, why = "unknown", "no highlight search this frame"
+                        stage, why = "unknown", "no highlight pass this frame"
                     if dp < 0.6 * r and fit_why:
                         row["stage"] = "track_fit/" + stage
                         row["why"] = fit_why + " | " + why

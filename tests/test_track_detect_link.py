@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tracking.chamber import drum_mask, find_drum
-from tracking.detect import find_candidates, find_plate_line, split_blob
+from tracking.detect import _grouped_median, _grouped_median_abs, find_candidates, find_plate_line, noise_sigma, split_blob
 from tracking.link import Linker, Track, assign, estimate_accel
 from tracking.synth import ball_image
 
@@ -26,6 +26,35 @@ def test_dark_and_bright_balls_on_uneven_light(rng):
     bright = ball_image((220, 260), balls, background=0.15, ball_level=0.5, highlight=0.5, rim_dark=0.5,
                         noise_sigma=0.02, rng=rng)
     assert _match(find_candidates(bright, downscale=1), balls, 2.0)
+
+
+def test_noise_estimate_follows_the_noise_smoothly_through_one_to_two_levels():
+    # integer images of Gaussian noise 0.8..2.4 levels: the plain median of integer levels
+    # gives 1.48 or 2.97 and nothing between; the grouped one tracks the noise (plus the
+    # rounding's own 1/12 level^2) and grows with it
+    rng = np.random.default_rng(5)
+    sig = np.linspace(0.8, 2.4, 9)
+    est = []
+    for s in sig:
+        img = np.clip(np.rint(100.0 + rng.normal(0.0, s, (400, 400))), 0, 255).astype(np.uint8)
+        est.append(noise_sigma(img))
+    est = np.array(est)
+    assert np.all(np.abs(est / np.sqrt(sig ** 2 + 1 / 12) - 1.0) < 0.08), est  # integer medians: up to 0.45
+    assert np.all(np.diff(est) > 0), est
+    assert noise_sigma(np.full((40, 40), 7, np.uint8)) == pytest.approx(1.4826 * 0.25)
+
+
+def test_grouped_medians_match_densely_sampled_bins(rng):
+    # each integer sample spread evenly over its unit bin, sampled densely: the naive medians
+    counts = rng.integers(0, 30, 12).astype(float)
+    counts[[0, 5]] = 0.0  # empty bins on the way
+    k = np.repeat(np.arange(counts.size), counts.astype(int))
+    u = (np.arange(400) + 0.5) / 400 - 0.5
+    x = (k[:, None] + u[None, :]).ravel()
+    med = _grouped_median(counts)
+    assert med == pytest.approx(np.median(x), abs=2e-3)
+    for c in (med, 3.3, 0.0, 11.7):
+        assert _grouped_median_abs(counts, c) == pytest.approx(np.median(np.abs(x - c)), abs=2e-3)
 
 
 def test_plate_line_with_slope(rng):

@@ -58,11 +58,56 @@ def background(small: np.ndarray, cell_px: int = 8, median_k: int = 7) -> np.nda
     return cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
+def _grouped_median_abs(counts: np.ndarray, centre: float) -> float:
+    """Median of ``|X - centre|`` for integer data spread evenly over its unit bins.
+
+    ``counts[k]`` samples have the value ``k``; each stands for a value uniformly spread
+    over ``[k - 0.5, k + 0.5]``, so the result is continuous in the data (the plain
+    median of integers jumps by whole levels).  The share of samples within ``t`` of
+    ``centre`` is piecewise linear in ``t``, with breaks where ``centre +- t`` meets a bin
+    edge: it is evaluated at those breaks and solved on the segment that holds one half.
+    """
+    edges = np.arange(counts.size + 1, dtype=np.float64) - 0.5
+    cdf = np.concatenate(([0.0], np.cumsum(counts)))  # grouped CDF at the edges, linear between
+    half = 0.5 * cdf[-1]
+    t = np.concatenate(([0.0], np.sort(np.abs(edges - centre))))
+    share = np.interp(centre + t, edges, cdf) - np.interp(centre - t, edges, cdf)
+    i = max(1, int(np.searchsorted(share, half)))
+    return float(t[i - 1] + (half - share[i - 1]) * (t[i] - t[i - 1]) / (share[i] - share[i - 1]))
+
+
+def _grouped_median(counts: np.ndarray) -> float:
+    """Median of integer data (``counts[k]`` samples of value ``k``) spread over unit bins."""
+    c = np.cumsum(counts)
+    half = 0.5 * c[-1]
+    j = int(np.searchsorted(c, half))  # first bin whose cumulative count reaches half
+    below = c[j - 1] if j > 0 else 0
+    return float(j - 0.5 + (half - below) / counts[j])
+
+
 def noise_sigma(diff: np.ndarray) -> float:
-    """Robust standard deviation (1.4826 * median absolute deviation) of an int image."""
+    """Robust standard deviation (1.4826 * median absolute deviation) of an int image.
+
+    Both medians are those of grouped data (each integer level spread over its unit
+    bin), so the estimate moves continuously with the noise: the median of integer
+    levels jumps between 1 and 2 (and the estimate between 1.48 and 2.97) for noise
+    of 1-2 levels, halving or doubling any threshold set from it.
+
+    Parameters
+    ----------
+    diff : ndarray of uint8 or uint16, shape (H, W)
+        Image, sampled every 4th row and column.
+
+    Returns
+    -------
+    float
+        In the image's levels.
+    """
     sub = diff[::4, ::4].ravel()
-    med = np.median(sub)
-    return float(1.4826 * np.median(np.abs(sub - med)))
+    if sub.size == 0:
+        return 0.0
+    counts = np.bincount(sub).astype(np.float64)
+    return float(1.4826 * _grouped_median_abs(counts, _grouped_median(counts)))
 
 
 def find_candidates(frame: np.ndarray, *, bit_depth: int = 8, r_min_px: float = 3.0,

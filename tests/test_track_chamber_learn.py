@@ -1,5 +1,6 @@
 """Chamber mode on front-lit steel: highlight, learned ball table, shadow side left out of the fit."""
 
+import functools
 import math
 
 import numpy as np
@@ -162,10 +163,12 @@ def test_nanmedian_of_short_rows_is_numpys():
         assert _nanmedian(x) == np.nanmedian(x)
 
 
-def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0):
-    """Dark balls lit from the upper left (that side's inside brighter, a dark limb), with a dark
-    band 0.8 .. 1.8 px beyond the rim below the ball (a neighbour's rim, a contact shadow) on
-    the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
+def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0, band_dir=math.pi / 2,
+                  light=(-1.0, -1.0)):
+    """Dark balls lit from the side ``light`` (a direction in the image; that side's inside
+    brighter, a dark limb), with a dark band 0.8 .. 1.8 px beyond the rim within 60 degrees of
+    the direction ``band_dir`` [rad] (a neighbour's rim, a contact shadow; default: below the
+    ball) on the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
     rng = np.random.default_rng(seed)
     h, w = shape
     X, Y = _subpixels(h, w, ss)
@@ -174,12 +177,24 @@ def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0):
         if b:
             d = np.hypot(X - cx, Y - cy)
             t = np.arctan2(Y - cy, X - cx)
-            img[(d > R + 0.8) & (d < R + 1.8) & (np.abs(t - math.pi / 2) < math.pi / 3)] = 0.08
+            off = (t - band_dir + math.pi) % (2 * math.pi) - math.pi
+            img[(d > R + 0.8) & (d < R + 1.8) & (np.abs(off) < math.pi / 3)] = 0.08
+    lx, ly = np.asarray(light, float) / math.hypot(*light)
     for cx, cy in centres:
         d = np.hypot(X - cx, Y - cy)
-        lit = np.clip(-((X - cx) + (Y - cy)) / (math.sqrt(2) * R), 0, 1)
+        lit = np.clip(((X - cx) * lx + (Y - cy) * ly) / R, 0, 1)
         img = np.where(d < R, 0.1 + 0.1 * lit * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1)), img)
     return (img.mean(axis=2) + rng.normal(0, noise, (h, w))).astype(np.float32)
+
+
+def _spread(rng, n=20, size=300):
+    """``n`` ball centres in a ``size`` square, at least 2.9 radii apart."""
+    pts = []
+    while len(pts) < n:
+        p = rng.uniform(R + 8, size - R - 8, 2)
+        if all(np.hypot(*(p - q)) > 2.9 * R for q in pts):
+            pts.append(p)
+    return np.array(pts)
 
 
 @pytest.mark.parametrize("r0", [R, R + 0.5, R + 1.0])
@@ -191,12 +206,7 @@ def test_learned_circle_ignores_a_dark_band_beside_the_rim(r0, monkeypatch):
     import tracking.chamber_learn as cl
 
     rng = np.random.default_rng(11)
-    pts = []
-    while len(pts) < 20:
-        p = rng.uniform(R + 8, 300 - R - 8, 2)
-        if all(np.hypot(*(p - q)) > 2.9 * R for q in pts):
-            pts.append(p)
-    pts = np.array(pts)
+    pts = _spread(rng)
     img = _one_side_lit(pts, rng.random(len(pts)) < 0.7)
     start = pts + np.array([0.5, 0.4]) + np.random.default_rng(3).normal(0, 0.15, pts.shape)
 
@@ -210,3 +220,60 @@ def test_learned_circle_ignores_a_dark_band_beside_the_rim(r0, monkeypatch):
     dr_old, dc_old = error(learn_profile(img, start, r0))
     if r0 > R:
         assert dr_old > 0.4 and dc_old > 0.4
+
+
+@functools.lru_cache(maxsize=None)
+def _banded_scene(seed, band_deg):
+    """20 balls, about 70 % with the dark band beside the rim towards ``band_deg`` [degrees],
+    lit from the other side; the centres as the first frame's fits give them (a common offset,
+    0.15 px at random)."""
+    band = math.radians(band_deg)
+    rng = np.random.default_rng(seed)
+    pts = _spread(rng)
+    banded = rng.random(len(pts)) < 0.7
+    img = _one_side_lit(pts, banded, band_dir=band, light=(-math.cos(band), -math.sin(band)))
+    start = pts + np.array([0.5, 0.4]) + np.random.default_rng(3).normal(0, 0.15, pts.shape)
+    return pts, banded, img, start
+
+
+@pytest.mark.parametrize("band_deg", [90, -30, 200])
+def test_shadow_arc_takes_the_side_without_a_clean_edge(band_deg, monkeypatch):
+    """A band just beyond the rim on most balls leaves the median's outside level (r + 2 ..
+    r + 3.5 px) the wall's, but no clean step in the sectors beside it: those sectors, which the
+    edge circle leaves out, are the shadow side too (before, no side was left out), whatever the
+    side the light comes from."""
+    import tracking.chamber_learn as cl
+
+    band = math.radians(band_deg)
+    pts, banded, img, start = _banded_scene(1, band_deg)
+    ux, uy, half = learn_profile(img, start, R + 0.5)["shadow_arc"]
+    assert abs((math.atan2(uy, ux) - band + math.pi) % (2 * math.pi) - math.pi) < math.radians(40)
+    assert math.radians(30) < half <= math.pi / 2
+    monkeypatch.setattr(cl, "_ARC_UNUSED", False)
+    assert learn_profile(img, start, R + 0.5)["shadow_arc"] is None
+
+
+def test_outline_centres_with_the_learned_shadow_arc(monkeypatch):
+    """The outlines the tracker later measures (:func:`tracking.chamber_front.edge_circles`, the
+    reference of every front-lit centre) leave the learned shadow side out: started 0.3 px towards
+    the band (where the first fits lean), the banded balls' outline centres come out within
+    0.05 px of the truth on average, from whichever side the light comes.  With no side left out
+    the band's crossings pull them up to 0.2 px towards it on some sides (where the outline's
+    trimming keeps them; on the POV-Ray front-lit clip every centre was (+0.08, +0.10) px off)."""
+    import tracking.chamber_learn as cl
+    from tracking.chamber_front import edge_circles
+
+    def biases():
+        out = []
+        for band_deg in (90, 200, -30, 30):
+            pts, banded, img, start = _banded_scene(1, band_deg)
+            band = math.radians(band_deg)
+            lean = pts + 0.3 * np.array([math.cos(band), math.sin(band)])
+            learned = learn_profile(img, start, R + 0.5)
+            circ, _ = edge_circles(img, lean, learned["r_px"], min_step=0.15, shadow_arc=learned["shadow_arc"])
+            out.append(float(np.hypot(*(circ[banded, :2] - pts[banded]).mean(axis=0))))
+        return np.array(out)
+
+    assert biases().max() < 0.05
+    monkeypatch.setattr(cl, "_ARC_UNUSED", False)
+    assert biases().max() > 0.1

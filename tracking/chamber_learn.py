@@ -18,7 +18,10 @@ shadow and the centres follow it.  Here the table is measured instead:
    ``e = R + dx cos t + dy sin t`` fitted to the edges gives the radius and
    the offset of the centres used from the edge circle's centre, by which
    every centre is moved, and the profile is measured again
-   (:func:`learn_profile` does both, ``rounds`` times);
+   (:func:`learn_profile` does both, ``rounds`` times); the longest run of
+   sectors the circle leaves out or whose outside is not the wall's usual
+   level is the side where shadows fall (``shadow_arc``), which the fits and
+   the outlines measured later leave out;
 3. the table is the profile less the median outside level, interpolated to
    the fine grid, with its gradient by finite differences
    (:func:`table_from_profile`).
@@ -194,6 +197,13 @@ _EDGE_TOL_PX = 0.15
 #: and the crossing nearest a wrong radius estimate is not the ball's).
 _SHARP_PX = 1.0
 _STEP_FRAC = 0.25
+#: The shadow side (``shadow_arc``) also takes the sectors the edge circle leaves out.  Every
+#: outline the tracker draws later (the band fits' pixels, :func:`tracking.chamber_front.edge_circles`'
+#: rays) then leaves out the side where a clean edge is not the rule; with only the sectors whose
+#: median outside level is off, a shadow on half the balls was seen by nobody and the outlines of
+#: those balls leaned into it (POV-Ray front-lit seed 7: centres (+0.08, +0.10) px off, towards
+#: the shadows' side).
+_ARC_UNUSED = True
 
 
 def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -231,9 +241,10 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
         ``profile`` (n_sectors, n_bins) [scaled units], ``bin_px``, ``r_px``
         (the edge circle's radius), ``offset_px`` (total shift applied to the
         centres), ``background`` (median outside level), ``sectors_used``,
-        ``shadow_arc`` (``(ux, uy, half_angle_rad)`` of the sectors whose outside
-        is not the far wall's usual level, half a sector wider on each side, or
-        None: the argument of :func:`tracking.chamber_fit.fit_balls`);
+        ``shadow_arc`` (``(ux, uy, half_angle_rad)`` of the longest run of sectors
+        whose outside is not the far wall's usual level or that the edge circle
+        leaves out, half a sector wider on each side, or None: the argument of
+        :func:`tracking.chamber_fit.fit_balls`);
         None when fewer than half the sectors show an edge.
     """
     if n_sectors < 8:
@@ -284,6 +295,11 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
     _, con, out_lv = _edges(prof, r, bin_px)
     med = np.nanmedian(con[used])
     shadow = ~np.isnan(out_lv) & (np.abs(out_lv - np.median(out_lv[used])) > _OUT_TOL * abs(med))
+    if _ARC_UNUSED:
+        # and the sectors the edge circle does not rest on: no clean step there on the typical
+        # ball (a shadow beside the rim on some balls and not on others leaves the median
+        # outside level near the wall's, but the step is not clean), or the edge off the circle
+        shadow |= ~used
     return {"profile": prof, "bin_px": float(bin_px), "r_px": r, "offset_px": shift, "background": bg,
             "sectors_used": used, "shadow_arc": _arc(shadow, theta)}
 

@@ -116,3 +116,40 @@ def test_add_cluster_balls_takes_no_ball_on_a_blade(rng):
                                rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02, log=log)
     assert len(out) == len(found)
     assert log  # the bar's patch was tried, and turned down
+
+
+def _heap(rng):
+    """Ten isolated balls and a heap of seven overlapping discs in two rows (as against the drum's
+    rim): its dark patch is about four discs and six radii long, 260 x 200."""
+    iso = [np.array([25.0 + 50 * (k % 5), 25.0 + 40 * (k // 5)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    c0 = np.array([70.3, 141.6])
+    heap = [c0 + R * np.array([1.3 * k, 0.0]) for k in range(4)] + \
+           [c0 + R * np.array([0.65 + 1.3 * k, 1.1]) for k in range(3)]
+    heap = [h + rng.uniform(-0.5, 0.5, 2) for h in heap]
+    return iso, heap, _silhouettes((200, 260), iso + heap, rng)
+
+
+def test_add_cluster_balls_seeds_a_heap_larger_than_two_discs(rng):
+    """A heap none of whose balls was found: its patch is searched, its balls fitted together."""
+    iso, heap, img = _heap(rng)
+    tab = build_template(FLAT, shaded=False)
+    found = _found(iso)
+    out, _ = add_cluster_balls(img, found, np.full(len(found), 0.01), tab, r_px=R, scale=1.0, mask=None,
+                               rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02)
+    new = out[len(found):, :2]
+    h = np.array(heap)
+    d = np.hypot(new[:, None, 0] - h[None, :, 0], new[:, None, 1] - h[None, :, 1])
+    assert len(new) >= 6  # (the patch was left alone when patches over 2.6 discs were taken for blades)
+    assert (d.min(axis=1) < 0.3).all()  # each added ball is one of the heap's
+    assert len(set(d.argmin(axis=1).tolist())) == len(new)  # ... and a different one
+
+
+def test_add_cluster_balls_leaves_a_whole_blade_alone(rng):
+    """A blade's full length (14 radii of a gray bar two radii wide) among found balls: no ball."""
+    iso = [np.array([25.0 + 50 * (k % 5), 25.0 + 40 * (k // 5)]) + rng.uniform(-2, 2, 2) for k in range(10)]
+    img = _silhouettes((200, 260), iso, rng, bars=[(30.0, 120.0, 30.0 + 14 * R, 120.0 + 2 * R, 0.8)])
+    tab = build_template(FLAT, shaded=False)
+    found = _found(iso)
+    out, _ = add_cluster_balls(img, found, np.full(len(found), 0.01), tab, r_px=R, scale=1.0, mask=None,
+                               rms_lim=0.05, gain_range=(0.4, 2.5), noise=0.02)
+    assert len(out) == len(found)

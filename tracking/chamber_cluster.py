@@ -50,17 +50,21 @@ _SEED_AREA = 40
 _SEED_SLACK = 2.0
 #: The patches are found on a copy of the frame reduced by this factor.
 _PATCH_DOWN = 2
-#: Patches larger than this many discs, or longer than this many radii, are blades or the hub.
-_PATCH_MAX_AREA = 2.6
-_PATCH_MAX_LONG = 4.5
+#: Patches larger than this many discs, or longer than this many radii, are blades or the hub
+#: (a blade of the POV-Ray mill is 14 radii long, its hub 36 discs; a heap of half a dozen
+#: balls against the drum's rim, with a few hidden behind, fits within these).
+_PATCH_MAX_AREA = 12.0
+_PATCH_MAX_LONG = 10.0
 #: Detections within this many radii of a seed are fitted with it (free); those within
 #: ``_HOLD_RADII`` are held (their discs are in the model, their centres fixed).
 _FREE_RADII = 2.0
 _HOLD_RADII = 4.0
 #: At most this many free balls in one cluster fit.
 _MAX_FREE = 7
-#: Seeds per patch (a patch may hold two or three missing balls; they are fitted together).
-_PER_PATCH = 3
+#: Seeds per patch (a heap may hold half a dozen missing balls; they are fitted together, and
+#: each one modelled explains the outline of the others: seeded a few at a time, the fit of
+#: a heap's first seeds has the next balls' dark where their outline should be light).
+_PER_PATCH = _MAX_FREE
 #: Gauss-Newton iterations of a cluster fit, per round (two rounds: pixels taken again).
 _ITER = 6
 #: The fit with the new ball must leave less than this fraction of the rms without it.

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from tracking.chamber_front import (combine_centres, edge_circles, highlight_balls, highlight_peaks,
-                                    offsets_from, ring_level)
+from tracking.chamber_front import (combine_centres, edge_circles, highlight_balls, highlight_offset,
+                                    highlight_peaks, offsets_from, ring_level)
 from tracking.link import Linker
 
 R = 12.0
@@ -15,10 +15,10 @@ HL = np.array([-0.8, -1.1])  # highlight from the centre [px]
 WALL, BALL, SHADOW = 0.5, 0.1, 0.08
 
 
-def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, seed=0):
+def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, seed=0, hl=None):
     """Supersampled frame: wall, shadows (dark discs), balls in the order given (later in front),
-    each ball with a bright rim just inside its edge and a highlight; extra bright ``spots`` on
-    the wall.  Returns float32 in 0..1."""
+    each ball with a bright rim just inside its edge and a highlight (at ``HL`` from its centre,
+    or at ``hl`` (n, 2) per ball); extra bright ``spots`` on the wall.  Returns float32 in 0..1."""
     h, w = shape
     g = (np.arange(ss) + 0.5) / ss - 0.5
     yy, xx = np.mgrid[0:h, 0:w]
@@ -27,12 +27,13 @@ def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, se
     img = np.full(X.shape, WALL)
     for sx, sy in shadows:
         img[(X - sx) ** 2 + (Y - sy) ** 2 < R * R] = SHADOW
-    for cx, cy in balls:
+    offs = np.broadcast_to(HL, np.shape(balls)) if hl is None else np.asarray(hl, float)
+    for (cx, cy), off in zip(balls, offs):
         d = np.hypot(X - cx, Y - cy)
         img = np.where(d < R, BALL + 0.05 * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1)), img)
         if rims:
             img = np.where((d < R) & (d > R - 1.0), 0.35, img)  # grazing reflection at the limb
-        img = np.where(np.hypot(X - cx - HL[0], Y - cy - HL[1]) < 1.8, 0.9, img)
+        img = np.where(np.hypot(X - cx - off[0], Y - cy - off[1]) < 1.8, 0.9, img)
     for sx, sy in spots:
         img = np.where(np.hypot(X - sx, Y - sy) < 1.8, 0.95, img)
     img = img.mean(axis=2) + np.random.default_rng(seed).normal(0, noise, (h, w))
@@ -179,6 +180,80 @@ def test_combine_centres_weights_fit_and_highlight():
 
     assert np.allclose(out[1], highlight_centroid(img, fits[1:], R)[0] - HL, atol=1e-9)
     assert np.allclose(out[1], balls[1], atol=0.3)
+
+
+def _field_samples(rng, n, grad, a=np.array([-0.3, -0.2]), noise=0.25, centre=400.0):
+    """Pooled samples of :func:`outline_samples`' form whose highlight offset is ``a + grad (x - centre)``."""
+    pos = rng.uniform(centre - 300, centre + 300, (n, 2))
+    off = a + (pos - centre) @ np.asarray(grad).T
+    d_all = np.column_stack([off + rng.normal(0, noise, (n, 2)), pos])
+    d_hl = a + rng.normal(0, 0.1, (n // 4, 2))
+    return d_hl, np.zeros((n // 4, 2)), d_all
+
+
+def test_highlight_offset_follows_the_light_across_the_field():
+    """A light at a finite distance: the highlight's offset turns with the ball's place."""
+    rng = np.random.default_rng(5)
+    grad = np.array([[-5e-4, 0.0], [0.0, -6e-4]])  # 0.15-0.18 px over 300 px
+    d_hl, d_fit, d_all = _field_samples(rng, 1500, grad)
+    out = offsets_from(dict(LEVELS), d_hl, d_fit, d_all)
+    assert np.allclose(out["hl_grad"], grad, atol=1e-4)
+    for place in ([120.0, 130.0], [400.0, 400.0], [680.0, 650.0]):
+        want = np.array([-0.3, -0.2]) + (np.array(place) - 400.0) @ grad.T
+        assert np.allclose(highlight_offset(out, np.array([place]))[0], want, atol=0.03), place
+    # the offset and weight of the fitted balls' average are those of the plain samples
+    plain = offsets_from(dict(LEVELS), d_hl, d_fit, d_all[:, :2])
+    for key in ("hl_off", "fit_off", "w_hl"):
+        assert np.array_equal(out[key], plain[key]), key
+    # no gradient in the samples: none fitted (each term under three standard errors)
+    flat = offsets_from(dict(LEVELS), *_field_samples(np.random.default_rng(6), 1500, np.zeros((2, 2))))
+    assert np.array_equal(flat["hl_grad"], np.zeros((2, 2)))
+    assert np.allclose(flat["hl_at"], [-0.3, -0.2], atol=0.03)
+    # samples without their places (two columns), or too few: one offset, as before
+    for lev in (plain, offsets_from(dict(LEVELS), d_hl, d_fit, d_all[:30])):
+        assert np.array_equal(lev["hl_grad"], np.zeros((2, 2)))
+        assert np.allclose(highlight_offset(lev, np.array([[0.0, 0.0], [700.0, 700.0]])), lev["hl_off"])
+
+
+def test_least_absolute_deviations_against_a_linear_program(rng):
+    from scipy.optimize import linprog
+
+    from tracking.chamber_front import _lad
+
+    n = 60
+    cols = np.column_stack([np.ones(n), rng.uniform(-50, 50, (n, 2))])
+    y = cols @ np.array([0.2, 0.01, -0.02]) + rng.standard_t(2, n) * 0.3
+    got = _lad(cols, y)
+    # min sum(u + v) with cols @ b + u - v = y, u, v >= 0
+    k = cols.shape[1]
+    res = linprog(np.r_[np.zeros(k), np.ones(2 * n)], A_eq=np.column_stack([cols, np.eye(n), -np.eye(n)]), b_eq=y,
+                  bounds=[(None, None)] * k + [(0, None)] * (2 * n))
+    best = np.abs(y - cols @ res.x[:k]).sum()
+    assert np.abs(y - cols @ got).sum() <= best * (1 + 1e-3)
+
+
+def test_combine_centres_take_the_highlight_offset_where_the_ball_is():
+    """Balls shown by their highlight alone, far from the samples' middle: the offset there, not the
+    middle's (one offset for the field puts them 0.3 px off)."""
+    grad = np.array([[-2e-3, 0.0], [0.0, -2e-3]])
+    ref = np.array([75.0, 75.0])
+    balls = np.array([[25.3, 24.6], [125.2, 124.7], [30.4, 121.1]])
+    offs = HL + (balls - ref) @ grad.T  # 0.1 px each way from HL
+    img = _render((150, 150), balls, hl=offs * 3.0, rims=False)  # three times: 0.3 px each way
+    lev = dict(LEVELS, hl_grad=3.0 * grad, hl_ref=ref, hl_at=HL * 3.0, hl_off=HL * 3.0)
+    start = balls + np.array([0.4, -0.3])
+    out = combine_centres(img, start, np.zeros(3, bool), R, lev, scale=1.0)
+    from tracking.chamber_highlight import highlight_centroid
+
+    hc = highlight_centroid(img, start, R)
+    assert np.allclose(out, hc - (HL * 3.0 + (hc - ref) @ (3.0 * grad).T), atol=1e-12)
+    # the spot's centroid on the pixel grid is good to about 0.15 px
+    assert np.hypot(*(out - balls).T).max() < 0.2
+    flat = combine_centres(img, start, np.zeros(3, bool), R, dict(LEVELS, hl_off=HL * 3.0), scale=1.0)
+    assert np.hypot(*(flat - balls).T).min() > 0.3
+    # fitted balls average with the one offset, as before
+    both = combine_centres(img, start, np.ones(3, bool), R, dict(lev, w_hl=0.5), scale=1.0)
+    assert np.allclose(both, 0.5 * (hc - HL * 3.0) + 0.5 * start, atol=1e-12)
 
 
 def _linker_run(speed, hidden, pass_px):

@@ -772,12 +772,13 @@ class ChamberTracker:
         the highlight, else the highlight's; ``rms`` of the latter is the
         largest a fit may have (a merged duplicate keeps the fit).
         """
-        from .chamber_front import combine_centres, front_centres, learn_levels, offsets_from, outline_samples
+        from .chamber_front import (combine_centres, empty_samples, front_centres, learn_levels, offsets_from,
+                                    outline_samples)
 
         if self._front is None:
             self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
                                        wall=float(self._cold[0])) or False
-            self._front_pool = (np.zeros((0, 2)),) * 3
+            self._front_pool = empty_samples()
             self._front_calls = 0
         if not self._front:
             return found, rms

@@ -526,18 +526,18 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
     -------
     d_hl, d_fit : ndarray, shape (m, 2)
         Highlight centroid less the outline's centre, and the fit's centre less it [px].
-    d_all : ndarray, shape (k, 2)
-        Highlight centroid less the fit's centre, of every ball of ``xy`` (isolated or not)
-        whose highlight is found [px].
+    d_all : ndarray, shape (k, 4)
+        Highlight centroid less the fit's centre, and the fit's centre, of every ball of
+        ``xy`` (isolated or not) whose highlight is found [px].
     """
     from .chamber_highlight import highlight_centroid
 
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) < 2:
-        return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2))
+        return empty_samples()
     hc_all = highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)
-    d_all = (hc_all - xy)[np.isfinite(hc_all).all(axis=1)]
-    none = (np.zeros((0, 2)), np.zeros((0, 2)), d_all)
+    d_all = np.column_stack([hc_all - xy, xy])[np.isfinite(hc_all).all(axis=1)]
+    none = (*empty_samples()[:2], d_all)
     d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(-1)
     np.fill_diagonal(d2, np.inf)
     iso = np.nonzero(d2.min(axis=1) > (_ISOLATED * r_px) ** 2)[0]
@@ -554,8 +554,13 @@ def outline_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: fl
     return hc[ok] - circ[ok, :2], xy[iso][ok] - circ[ok, :2], d_all
 
 
+def empty_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """No samples yet of :func:`outline_samples` (``d_hl``, ``d_fit``, ``d_all``: the shapes it returns)."""
+    return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 4))
+
+
 def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.ndarray, min_balls: int = 8) -> dict:
-    """``levels`` with ``hl_off``, ``fit_off``, ``w_hl`` and ``n_outline`` from the pooled samples.
+    """``levels`` with ``hl_off``, ``fit_off``, ``w_hl``, ``n_outline``, ``hl_at``, ``hl_grad`` and ``hl_ref``.
 
     ``fit_off`` is the median of :func:`outline_samples`' ``d_fit``,
     ``hl_off`` that of ``d_all`` plus ``fit_off`` (the highlight's offset
@@ -564,9 +569,22 @@ def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.nd
     distance from its offset, isolated balls: it does not depend on the
     neighbours) and the fit's, which does (a ball in a heap is fitted worse),
     from the scatter ``D`` of the two centres' disagreement over all balls
-    (``d_all``): ``s_f^2 = D^2 - s_h^2``, ``w_hl = s_f^2 / D^2``.  With fewer
-    than ``min_balls`` samples ``levels`` is returned unchanged.
+    (``d_all``): ``s_f^2 = D^2 - s_h^2``, ``w_hl = s_f^2 / D^2``.
+
+    A ball shown by its highlight alone has no fit to average with, and its
+    highlight's offset is not one across the field: the light is at a finite
+    distance, so the point of the ball that mirrors it moves with the ball's
+    place (the band fit's centre moves the other way, and their average with
+    ``w_hl`` hardly at all).  With the places of ``d_all`` (its columns 2-3)
+    and at least ``_GRAD_MIN`` samples the highlight's offset from the fit is
+    fitted as ``a + G (x - hl_ref)`` (each component by least absolute
+    deviations, ``hl_ref`` the samples' median place, a term of ``G`` not
+    ``_GRAD_T`` standard errors from 0 left at 0): ``hl_at = a + fit_off``,
+    ``hl_grad = G`` (2, 2) [px / px]; else ``hl_at = hl_off`` and ``G = 0``
+    (:func:`highlight_offset`).  With fewer than ``min_balls`` samples
+    ``levels`` is returned unchanged.
     """
+    d_all = np.asarray(d_all, float)
     if len(d_hl) < min_balls or len(d_all) < min_balls:
         return levels
     out = dict(levels)
@@ -576,11 +594,82 @@ def offsets_from(levels: dict, d_hl: np.ndarray, d_fit: np.ndarray, d_all: np.nd
     # give): in a heap the highlight sits elsewhere on the ball than on an isolated one (the
     # neighbours' mirror images beside it), and most balls, and nearly all that only their
     # highlight shows, are in the heap
-    out["hl_off"] = np.median(d_all, axis=0) + out["fit_off"]
-    dd2 = float(np.median(np.hypot(*(d_all - (out["hl_off"] - out["fit_off"])).T))) ** 2
+    out["hl_off"] = np.median(d_all[:, :2], axis=0) + out["fit_off"]
+    dd2 = float(np.median(np.hypot(*(d_all[:, :2] - (out["hl_off"] - out["fit_off"])).T))) ** 2
     out["w_hl"] = max(dd2 - sh2, 0.0) / max(dd2, 1e-12)
     out["n_outline"] = len(d_hl)
+    if d_all.shape[1] >= 4 and len(d_all) >= _GRAD_MIN:
+        ref = np.median(d_all[:, 2:4], axis=0)
+        a, grad = _affine_offset(d_all[:, :2], d_all[:, 2:4] - ref)
+        out["hl_at"], out["hl_grad"], out["hl_ref"] = a + out["fit_off"], grad, ref
+    else:
+        out["hl_at"], out["hl_grad"], out["hl_ref"] = out["hl_off"].copy(), np.zeros((2, 2)), np.zeros(2)
     return out
+
+
+#: The highlight's offset gets a gradient across the field from this many pooled samples on, ...
+_GRAD_MIN = 40
+#: ... each of its terms where at least this many standard errors from 0.
+_GRAD_T = 3.0
+#: Rounds of reweighting towards least absolute deviations.
+_L1_ROUNDS = 8
+
+
+def _affine_offset(d: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``a`` (2,) and ``G`` (2, 2) with ``d ~ a + pos @ G.T``, each component by least absolute deviations.
+
+    Iteratively reweighted least squares (weights 1 / |residual|, at least
+    1e-3 px); the standard errors of ``G`` from the residuals' median absolute
+    deviation; a term under ``_GRAD_T`` of them is set to 0 and the rest
+    fitted again.  ``d``, ``pos`` (n, 2) [px].
+    """
+    a = np.zeros(2)
+    grad = np.zeros((2, 2))
+    for c in range(2):
+        use = np.ones(2, bool)
+        for _ in range(2):  # fitted, then again without the terms that are not resolved
+            cols = np.column_stack([np.ones(len(d)), pos[:, use]])
+            coef = _lad(cols, d[:, c])
+            res = d[:, c] - cols @ coef
+            sigma = 1.4826 * float(np.median(np.abs(res - np.median(res))))
+            cov = np.linalg.pinv(cols.T @ cols) * sigma ** 2
+            se = np.sqrt(np.maximum(np.diag(cov)[1:], 0.0))
+            t_ok = np.abs(coef[1:]) >= _GRAD_T * np.maximum(se, 1e-15)
+            if t_ok.all():
+                break
+            idx = np.nonzero(use)[0]
+            use[idx[~t_ok]] = False
+            if not use.any():
+                coef = np.array([np.median(d[:, c])])
+                break
+        a[c] = coef[0]
+        grad[c, use] = coef[1:] if use.any() else 0.0
+    return a, grad
+
+
+def _lad(cols: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Least absolute deviations coefficients of ``y ~ cols @ coef`` (reweighted least squares)."""
+    coef = np.linalg.lstsq(cols, y, rcond=None)[0]
+    for _ in range(_L1_ROUNDS):
+        w = 1.0 / np.maximum(np.abs(y - cols @ coef), 1e-3)
+        cw = cols * w[:, None]
+        coef = np.linalg.lstsq(cw.T @ cols, cw.T @ y, rcond=None)[0]
+    return coef
+
+
+def highlight_offset(levels: dict, xy: np.ndarray, hl_off=None) -> np.ndarray:
+    """The highlight's offset from the centre of a ball shown by it alone, at each place ``xy`` (n, 2) [px].
+
+    ``levels["hl_at"]`` plus ``levels["hl_grad"]`` times the place less
+    ``levels["hl_ref"]`` (see :func:`offsets_from`); before those are learned,
+    ``hl_off`` (default ``levels["hl_off"]``) everywhere.  Returns (n, 2) [px].
+    """
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    grad = levels.get("hl_grad")
+    if grad is None:
+        off = np.asarray(levels["hl_off"] if hl_off is None else hl_off, float)
+        return np.broadcast_to(off, xy.shape).copy()
+    return np.asarray(levels["hl_at"], float) + (xy - np.asarray(levels["hl_ref"], float)) @ np.asarray(grad, float).T
 
 
 #: A ball shown by its highlight alone (no band fit passes) needs its highlight's brightest sample
@@ -629,7 +718,8 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     """Ball centres ``(n, 2)`` [px] from the highlights no ball in ``claims`` has.
 
     A highlight (:func:`highlight_peaks` at ``levels["peak_level"]``) gives
-    the centre ``centroid - hl_off``; it is kept if no claim (nor a kept
+    the centre ``centroid - hl_off`` (with the gradient of :func:`highlight_offset`
+    at the centroid); it is kept if no claim (nor a kept
     centre) lies within ``claim_frac * r_px`` of it, its signature
     (:func:`tracking.chamber_highlight.highlight_signature`) is at least
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
@@ -647,7 +737,8 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
         return np.zeros((0, 2))
     # the centroid of the spot: the brightest sample near the peak and its neighbours
     hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
-    c = hc[np.isfinite(hc).all(axis=1)] - np.asarray(hl_off, float)
+    hc = hc[np.isfinite(hc).all(axis=1)]
+    c = hc - highlight_offset(levels, hc, hl_off)
     if len(c) == 0:
         return c
     keep = np.empty(len(c), np.bool_)
@@ -733,7 +824,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         # wall (a gap of lit wall between dark balls and shadows is a bright spot on a dark ring
         # too, but only as bright as the wall, and no band fit passes there)
         idx = np.nonzero(~ok)[0]
-        keep[idx] = spot_level(frame, c[idx] + np.asarray(levels["hl_off"], float), scale=scale) >= levels["spot_min"]
+        keep[idx] = spot_level(frame, c[idx] + highlight_offset(levels, c[idx]), scale=scale) >= levels["spot_min"]
         if levels.get("inner_max") is not None:
             inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
             keep[idx] &= inner <= levels["inner_max"]
@@ -748,8 +839,10 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     highlight's.  A fit's centre less ``levels["fit_off"]`` and its
     highlight's centroid less ``levels["hl_off"]`` (both offsets from the
     outline's centre) are averaged with weight ``levels["w_hl"]`` on the
-    latter; rows whose highlight is not found keep the fit.  Returns the new
-    centres (n, 2) [px].  ``centroid``: as for :func:`front_centres`.
+    latter; rows whose highlight is not found keep the fit.  A row not
+    fitted gets its highlight's centroid less the offset at that place
+    (:func:`highlight_offset`).  Returns the new centres (n, 2) [px].
+    ``centroid``: as for :func:`front_centres`.
     """
     from .chamber_highlight import highlight_centroid
 
@@ -757,11 +850,12 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     fitted = np.asarray(fitted, bool)
     if len(xy) == 0:
         return xy.copy()
-    hc = (highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)) - levels["hl_off"]
+    hc = highlight_centroid(frame, xy, r_px, scale=scale) if centroid is None else centroid(xy)
     w = float(levels["w_hl"])
     fit_c = xy - levels["fit_off"]
-    both = np.where(np.isfinite(hc), w * hc + (1.0 - w) * fit_c, fit_c)
-    return np.where(fitted[:, None], both, np.where(np.isfinite(hc), hc, xy))
+    both = np.where(np.isfinite(hc), w * (hc - levels["hl_off"]) + (1.0 - w) * fit_c, fit_c)
+    alone = hc - highlight_offset(levels, np.where(np.isfinite(hc), hc, xy))
+    return np.where(fitted[:, None], both, np.where(np.isfinite(hc), alone, xy))
 
-__all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "offsets_from", "highlight_balls", "front_centres",
-           "combine_centres"]
+__all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
+           "offsets_from", "highlight_offset", "highlight_balls", "front_centres", "combine_centres"]

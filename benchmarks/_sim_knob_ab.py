@@ -10,7 +10,13 @@ must end in the same state (positions, velocities and counters). Knobs:
   (0 = the loop compiled without prefetch);
 - ``hugepages``: 1/0, numpy's transparent-huge-page advice on or off while the system is built
   (the engine's buffer, see ``simulator.system._one_buffer``);
-- ``resort``: re-sort every this many events per ball (0 = never, ``simulator.resort``).
+- ``resort``: re-sort every this many events per ball (0 = never, ``simulator.resort``);
+- ``cell_width``: the cell width in ball diameters (``System(cell_width_factor=...)``). This one
+  changes the floating-point path (positions are kept relative to cells), so the copies end in
+  different states; they are still the same box, equilibrated alike, and their cost per
+  collision is compared as a statistic. Also printed per value: events, cell crossings and stale
+  events per collision, and balls per stencil (27 cells: the pair tests of a full prediction,
+  from the cell occupancy at the end).
 
 Usage:
 
@@ -46,6 +52,27 @@ def _state_hash(s):
     return hashlib.sha1(pos.tobytes() + vel.tobytes() + s.rec.cnt.tobytes()).hexdigest()[:12]
 
 
+def stencil_balls(grid):
+    """Mean number of balls in the 27 cells around a ball's cell (itself included), from the occupancy.
+
+    Along a non-periodic axis the cells beyond the grid count as empty.
+    """
+    n = tuple(int(k) for k in grid.n)
+    occ = np.bincount(np.asarray(grid.cell), minlength=int(np.prod(n))).reshape(n).astype(np.float64)
+    tot = np.zeros_like(occ)
+    for ox in (-1, 0, 1):
+        for oy in (-1, 0, 1):
+            for oz in (-1, 0, 1):
+                sh = np.roll(occ, (ox, oy, oz), axis=(0, 1, 2))
+                for ax, o in enumerate((ox, oy, oz)):
+                    if o and not grid.periodic[ax]:
+                        idx = [slice(None)] * 3
+                        idx[ax] = 0 if o > 0 else -1
+                        sh[tuple(idx)] = 0.0
+                tot += sh
+    return float((occ * tot).sum() / occ.sum())
+
+
 def run(knob, values, n, phi, chunk, rounds, seed=1):
     """Build one box per knob value, equilibrate, time alternating chunks.
 
@@ -55,7 +82,7 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
         Per value: CPU ns per ball-ball collision of every chunk (list) and the end state's hash.
     """
     from simulator.driver import build_system, warm_up
-    from simulator.kinds import C_BALL_BALL, F_PREFETCH
+    from simulator.kinds import C_BALL_BALL, F_PREFETCH, N_CROSS, N_EVENTS, N_STALE
     from simulator.scene import load_scene
     from sim_box import box_scene  # the same box as benchmarks/sim_box.py
 
@@ -65,7 +92,7 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
     for v in values:
         if knob == "hugepages" and not _advise_huge_pages(v):
             raise SystemExit("this numpy cannot switch its huge-page advice")
-        s, _ = build_system(sc)
+        s, _ = build_system(sc, cell_width_factor=v if knob == "cell_width" else None)
         if knob == "prefetch":
             s.rec.flg[F_PREFETCH] = int(v)
         elif knob == "resort":
@@ -81,21 +108,29 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
             s.run_to(t)
     dt = chunk / (first.rec.cnt[C_BALL_BALL] / t)
     ns = {v: [] for v in values}
+    tally = {v: np.zeros(4, dtype=np.int64) for v in values}  # collisions, events, crossings, stale
     for r in range(rounds):
         k = r % len(values)
         for v in values[k:] + values[:k]:
             s = systems[v]
-            c0 = int(s.rec.cnt[C_BALL_BALL])
+            c0 = s.rec.cnt[[C_BALL_BALL, N_EVENTS, N_CROSS, N_STALE]].copy()
             p0 = time.process_time()
             s.run_to(t + dt)
-            ns[v].append((time.process_time() - p0) / (int(s.rec.cnt[C_BALL_BALL]) - c0) * 1e9)
+            dc = s.rec.cnt[[C_BALL_BALL, N_EVENTS, N_CROSS, N_STALE]] - c0
+            ns[v].append((time.process_time() - p0) / int(dc[0]) * 1e9)
+            tally[v] += dc
         t += dt
-    return {v: {"ns_per_collision": ns[v], "state": _state_hash(systems[v])} for v in values}
+    return {v: {"ns_per_collision": ns[v], "state": _state_hash(systems[v]),
+                "events_per_collision": tally[v][1] / tally[v][0],
+                "crossings_per_collision": tally[v][2] / tally[v][0],
+                "stale_per_collision": tally[v][3] / tally[v][0],
+                "stencil_balls": stencil_balls(systems[v].grid),
+                "cells": int(systems[v].grid.head.size)} for v in values}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort"), required=True)
+    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort", "cell_width"), required=True)
     ap.add_argument("--values", type=float, nargs="+", required=True)
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--phi", type=float, default=0.1)
@@ -109,8 +144,10 @@ def main(argv=None):
         x = np.array(r["ns_per_collision"])
         print(f"{args.knob} = {v}: N = {args.n}, phi = {args.phi}: CPU ns per collision median {np.median(x):.0f}, "
               f"min {x.min():.0f} ({x.size} chunks); end state {r['state']}")
+        print(f"    per collision: events {r['events_per_collision']:.3f}, crossings {r['crossings_per_collision']:.3f}, "
+              f"stale {r['stale_per_collision']:.3f}; {r['cells']} cells, {r['stencil_balls']:.2f} balls per stencil")
     print("load average after:", os.getloadavg())
-    if len({r["state"] for r in res.values()}) != 1:
+    if args.knob != "cell_width" and len({r["state"] for r in res.values()}) != 1:
         raise SystemExit("the copies ended in different states: this knob changes results")
 
 

@@ -88,9 +88,13 @@ def warm_up():
     return _WARM["seconds"]
 
 
-def build_system(scene):
-    """A ready-to-run :class:`simulator.system.System` for a validated scene."""
-    from simulator import initial
+def build_system(scene, cell_width_factor=None):
+    """A ready-to-run :class:`simulator.system.System` for a validated scene.
+
+    ``cell_width_factor``: smallest cell width in ball diameters (``System``); None = the default
+    rule of ``simulator.cells.default_width_factor``.
+    """
+    from simulator import cells, initial
     from simulator.scene import contact_laws
     from simulator.system import System
 
@@ -144,10 +148,12 @@ def build_system(scene):
         per = [False, False, False]
         lo = np.array([-half, -rd, -rd])
         hi = np.array([half, rd, rd])
+    if cell_width_factor is None:
+        cell_width_factor = cells.default_width_factor(n, r, lo, hi)
     if t != "drop" and "positions_m" not in b:
         # label generated balls in cell order: neighbours get nearby indices, so the
         # arrays a prediction reads stay in cache (ids of generated balls are arbitrary)
-        cell = np.floor((pos - lo) / (2.0 * r)).astype(np.int64)
+        cell = np.floor((pos - lo) / (cell_width_factor * 2.0 * r)).astype(np.int64)
         pos = pos[np.lexsort((cell[:, 2], cell[:, 1], cell[:, 0]))]
     if "velocities_mps" in b:
         vel = np.array(b["velocities_mps"], dtype=np.float64)
@@ -167,7 +173,7 @@ def build_system(scene):
         tc_s=c["tc_s"], v_rest_mps=c["v_rest_mps"], v_wake_mps=c["v_wake_mps"],
         cos_support=0.0 if c["support_angle_deg"] == 90.0 else math.cos(math.radians(c["support_angle_deg"])),
         hist_edges_log10=(il[0], il[1], il[2]), log_capacity=100_000 if o["events"] else 0,
-        rotor=rotor if t == "mill" else None,
+        rotor=rotor if t == "mill" else None, cell_width_factor=cell_width_factor,
     ), n_frames
 
 

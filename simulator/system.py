@@ -286,6 +286,10 @@ class System:
         Every output (:meth:`snapshot`, :meth:`event_log`) stays in the caller's ball order;
         the engine's arrays (``balls``, ``grid``, ``sched``, ``walls.rot_push``) are in the
         internal labels: internal ball ``k`` is the caller's ball ``ids[k]``.
+    cell_width_factor : float, optional
+        Smallest cell width in ball diameters (>= 1, ``simulator.cells.make_grid``). Default:
+        ``simulator.cells.default_width_factor``. Changes the floating-point path of a run
+        (positions are kept relative to cells), not its physics.
 
     Attributes
     ----------
@@ -295,7 +299,7 @@ class System:
 
     def __init__(self, pos, vel, radius, mass, grid_lo, grid_hi, periodic, walls, laws, g=0.0,
                  spin=None, q=0.4, tc_s=0.0, v_rest_mps=0.0, v_wake_mps=0.0, cos_support=0.5,
-                 hist_edges_log10=None, log_capacity=0, rotor=None, resort_events=None):
+                 hist_edges_log10=None, log_capacity=0, rotor=None, resort_events=None, cell_width_factor=None):
         pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
         vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
         n = pos.shape[0]
@@ -319,7 +323,10 @@ class System:
             resting=np.zeros(n, dtype=np.int32),
             last_t=np.full(n, -np.inf),
         )
-        self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n)
+        if cell_width_factor is None:
+            cell_width_factor = _cells.default_width_factor(n, radius, grid_lo, grid_hi)
+        self.cell_width_factor = float(cell_width_factor)
+        self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n, width_factor=cell_width_factor)
         gr = self.grid
         _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
         tree, tree_t = _queue.new_tree(n)

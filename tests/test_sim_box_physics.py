@@ -63,10 +63,14 @@ def run_collisions(system, n_coll, chunk):
     return max(overlaps)
 
 
-@pytest.mark.parametrize("phi", [0.1, 0.3])
-def test_elastic_box_against_kinetic_theory(phi):
+@pytest.mark.parametrize("phi,cell_width", [(0.1, None), (0.3, None), (0.1, 1.5)],
+                         ids=["0.1", "0.3", "0.1-cells-1.5-diameters"])
+def test_elastic_box_against_kinetic_theory(phi, cell_width):
+    """Also with cells wider than the default (another floating-point path, the same physics)."""
     sc = box_scene(phi)
-    system, _ = build_system(sc)
+    system, _ = build_system(sc, cell_width_factor=cell_width)
+    if cell_width is not None:
+        assert system.grid.width.min() >= cell_width * SIGMA
     m = system.mass
     box = system.grid.length
     n_density = N / float(np.prod(box))

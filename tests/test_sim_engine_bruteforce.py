@@ -47,8 +47,9 @@ def brute_next(pos, vel, box, periodic, sigma):
     return best
 
 
-@pytest.mark.parametrize("periodic", [True, False], ids=["periodic", "walled"])
-def test_every_collision_is_the_earliest_of_the_system(periodic, rng):
+@pytest.mark.parametrize("periodic,cell_width", [(True, None), (False, None), (True, 1.6), (False, 1.3)],
+                         ids=["periodic", "walled", "periodic-wide-cells", "walled-wide-cells"])
+def test_every_collision_is_the_earliest_of_the_system(periodic, cell_width, rng):
     n = 120
     phi = 0.3 if periodic else 0.2
     box = np.full(3, (n * 4.0 / 3.0 * np.pi * R**3 / phi) ** (1.0 / 3.0))
@@ -58,7 +59,8 @@ def test_every_collision_is_the_earliest_of_the_system(periodic, rng):
     walls = [(WallKind.PLANE, Contact.BALL_WALL, tuple(sgn * np.eye(3)[ax]) + (0.0 if sgn > 0 else -box[ax],))
              for ax in range(3) for sgn in (1.0, -1.0)] if not periodic else []
     laws = [ContactLaw.constant(0.95) for _ in range(N_CONTACT)]
-    s = System(pos, vel, R, 1e-3, np.zeros(3), box, [periodic] * 3, walls, laws, log_capacity=10)
+    s = System(pos, vel, R, 1e-3, np.zeros(3), box, [periodic] * 3, walls, laws, log_capacity=10,
+               cell_width_factor=cell_width)
     args = (s.balls, s.grid, s.sched, s.walls, s.laws, s.rec)
     cnt = s.rec.cnt
     t_prev = 0.0
@@ -78,4 +80,5 @@ def test_every_collision_is_the_earliest_of_the_system(periodic, rng):
             assert s.rec.log_c[k] == Contact.BALL_WALL and s.rec.log_i[k] == i_ref, checked
         cnt[N_LOGGED] = 0
         t_prev = t_ev
-    assert cnt[N_CROSS] > 500 and cnt[N_STALE] > 10  # the other event kinds were exercised
+    # the other event kinds were exercised (wider cells: fewer crossings)
+    assert cnt[N_CROSS] > (500 if cell_width is None else 250) and cnt[N_STALE] > 10

@@ -30,14 +30,14 @@ def box_scene(n, phi, seed=1):
     }
 
 
-def one(n, phi, n_coll, seed=1):
+def one(n, phi, n_coll, seed=1, cell_width=None):
     from simulator.driver import build_system, warm_up
     from simulator.kinds import C_BALL_BALL, N_CROSS, N_EVENTS, N_STALE
     from simulator.scene import load_scene
 
     warm_up()
     sc = load_scene(box_scene(n, phi, seed))
-    system, _ = build_system(sc)
+    system, _ = build_system(sc, cell_width_factor=cell_width)
     # equilibrate (5 collisions per ball), untimed
     t = 0.0
     while system.rec.cnt[C_BALL_BALL] < 5 * n:
@@ -72,6 +72,8 @@ def one(n, phi, n_coll, seed=1):
         "events_per_s": ev / wall,
         "wall_s_per_sim_s": wall / (system.time - t_sim0),
         "ns_per_collision": wall / coll * 1e9,
+        "cpu_ns_per_collision": cpu / coll * 1e9,
+        "cell_width_factor": system.cell_width_factor,
     }
 
 
@@ -80,29 +82,41 @@ def main(argv=None):
     ap.add_argument("--collisions", type=float, default=2e6, help="timed collisions per case")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
     ap.add_argument("--phis", type=float, nargs="+", default=[0.1, 0.3])
+    ap.add_argument("--cell-width", type=float, default=None,
+                    help="cell width in ball diameters (default: simulator.cells.default_width_factor)")
     args = ap.parse_args(argv)
     rows = []
     print("load average before:", os.getloadavg())
     print(f"{'N':>7} {'phi':>4} {'coll/s':>10} {'coll/cpu s':>10} {'events/s':>10} {'cross/coll':>10} "
-          f"{'stale/coll':>10} {'ns/coll':>8} {'wall s/sim s':>12}")
+          f"{'stale/coll':>10} {'ns/coll':>8} {'cpu ns/coll':>11} {'wall s/sim s':>12}")
     for phi in args.phis:
         for n in args.sizes:
-            r = one(n, phi, int(args.collisions))
+            r = one(n, phi, int(args.collisions), cell_width=args.cell_width)
             rows.append(r)
             print(f"{n:>7} {phi:>4} {r['collisions_per_s']:>10.3g} {r['collisions_per_cpu_s']:>10.3g} "
                   f"{r['events_per_s']:>10.3g} "
                   f"{r['cell_crossings'] / r['collisions']:>10.2f} {r['stale'] / r['collisions']:>10.2f} "
-                  f"{r['ns_per_collision']:>8.0f} {r['wall_s_per_sim_s']:>12.3g}", flush=True)
+                  f"{r['ns_per_collision']:>8.0f} {r['cpu_ns_per_collision']:>11.0f} {r['wall_s_per_sim_s']:>12.3g}", flush=True)
     # cost per collision against N: slope of log(ns/coll) vs log N per packing fraction
+    # (wall and CPU), and the CPU cost ratio from one size to the next (a log law gives
+    # log(10 N) / log(N) per decade: x1.25 from 1e4 to 1e5)
     growth = {}
+    growth_cpu = {}
+    steps = {}
     for phi in args.phis:
         sel = [r for r in rows if r["phi"] == phi]
         if len(sel) >= 2:
             x = np.log([r["n"] for r in sel])
-            y = np.log([r["ns_per_collision"] for r in sel])
-            growth[str(phi)] = float(np.polyfit(x, y, 1)[0])
-    print("cost per collision ~ N^k, k =", {k: round(v, 3) for k, v in growth.items()})
-    write_result("sim_box", {"rows": rows, "cost_exponent_vs_n": growth})
+            growth[str(phi)] = float(np.polyfit(x, np.log([r["ns_per_collision"] for r in sel]), 1)[0])
+            growth_cpu[str(phi)] = float(np.polyfit(x, np.log([r["cpu_ns_per_collision"] for r in sel]), 1)[0])
+            steps[str(phi)] = {f"{a['n']}->{b['n']}": b["cpu_ns_per_collision"] / a["cpu_ns_per_collision"]
+                               for a, b in zip(sel, sel[1:])}
+    print("cost per collision ~ N^k, k =", {k: round(v, 3) for k, v in growth.items()},
+          "(wall),", {k: round(v, 3) for k, v in growth_cpu.items()}, "(CPU)")
+    print("CPU cost ratio per step:", {k: {a: round(b, 2) for a, b in v.items()} for k, v in steps.items()})
+    print("load average after:", os.getloadavg())
+    write_result("sim_box", {"rows": rows, "cost_exponent_vs_n": growth, "cpu_cost_exponent_vs_n": growth_cpu,
+                             "cpu_cost_ratio_per_step": steps})
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ must end in the same state (positions, velocities and counters). Knobs:
 - ``hugepages``: 1/0, numpy's transparent-huge-page advice on or off while the system is built
   (the engine's buffer, see ``simulator.system._one_buffer``);
 - ``resort``: re-sort every this many events per ball (0 = never, ``simulator.resort``);
-- ``tile``: the block edge of the cell numbering (``System(cell_tile=...)``, ``simulator.cells``);
 - ``cell_width``: the cell width in ball diameters (``System(cell_width_factor=...)``). This one
   changes the floating-point path (positions are kept relative to cells), so the copies end in
   different states; they are still the same box, equilibrated alike, and their cost per
@@ -59,11 +58,7 @@ def stencil_balls(grid):
     Along a non-periodic axis the cells beyond the grid count as empty.
     """
     n = tuple(int(k) for k in grid.n)
-    # linear cell index (any numbering, simulator.cells) -> row-major position in the (n0, n1, n2) block
-    cx, cy, cz = np.meshgrid(*(np.arange(k) for k in n), indexing="ij")
-    to_rm = np.zeros(grid.head.size, dtype=np.int64)
-    to_rm[grid.off[0][cx.ravel()] + grid.off[1][cy.ravel()] + grid.off[2][cz.ravel()]] = np.arange(cx.size)
-    occ = np.bincount(to_rm[np.asarray(grid.cell)], minlength=int(np.prod(n))).reshape(n).astype(np.float64)
+    occ = np.bincount(np.asarray(grid.cell), minlength=int(np.prod(n))).reshape(n).astype(np.float64)
     tot = np.zeros_like(occ)
     for ox in (-1, 0, 1):
         for oy in (-1, 0, 1):
@@ -97,8 +92,7 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
     for v in values:
         if knob == "hugepages" and not _advise_huge_pages(v):
             raise SystemExit("this numpy cannot switch its huge-page advice")
-        s, _ = build_system(sc, cell_width_factor=v if knob == "cell_width" else None,
-                            cell_tile=v if knob == "tile" else None)
+        s, _ = build_system(sc, cell_width_factor=v if knob == "cell_width" else None)
         if knob == "prefetch":
             s.rec.flg[F_PREFETCH] = int(v)
         elif knob == "resort":
@@ -136,7 +130,7 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort", "tile", "cell_width"), required=True)
+    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort", "cell_width"), required=True)
     ap.add_argument("--values", type=float, nargs="+", required=True)
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--phi", type=float, default=0.1)

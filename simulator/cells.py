@@ -9,14 +9,7 @@ length). Along a non-periodic axis the outermost cells are open to infinity,
 so a ball that leaves the grid's span never crosses into nothing.
 
 The grid itself is plain data (``lo``, ``width``, ``n``, ``periodic``,
-``length``, the numbering ``off`` / ``tiling``), set up by :func:`make_grid`.
-
-Numbering: the linear index of cell ``(cx, cy, cz)`` is ``off[0, cx] + off[1, cy] +
-off[2, cz]`` (:func:`index_of`; :func:`coords` inverts it). With tiles of one cell it is
-row-major, z fastest. With tiles of ``t`` cells per axis (``t`` a power of 2) the cells of
-one ``t^3`` block get consecutive indices (x, y, z within the block, z fastest) and the
-blocks are row-major; the grid is padded to whole blocks (the padding cells stay empty).
-Balls re-labelled in cell order (``simulator.resort``) follow the same numbering.
+``length``), set up by :func:`make_grid`.
 """
 
 from __future__ import annotations
@@ -35,15 +28,13 @@ class Grid(NamedTuple):
     n: np.ndarray  #: (3,) int64 cells per axis
     periodic: np.ndarray  #: (3,) int64, 1 = periodic axis
     length: np.ndarray  #: (3,) span n * width, m (the period along periodic axes)
-    off: np.ndarray  #: (3, m) int64 index offset of each cell coordinate per axis (see the numbering above)
-    tiling: np.ndarray  #: (3,) int64: log2 of the tile edge in cells, tiles along y, tiles along z
-    head: np.ndarray  #: (cells,) int32 first ball per cell (4 bytes: half the lines of 8, see make_grid)
+    head: np.ndarray  #: (n0 n1 n2,) int32 first ball per cell (4 bytes: half the lines of 8, see make_grid)
     nxt: np.ndarray  #: (N,) int32 next ball in the same cell
     prv: np.ndarray  #: (N,) int32 previous ball in the same cell
     cell: np.ndarray  #: (N,) int64 cell of each ball
 
 
-def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_factor=1.0, tile=1):
+def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_factor=1.0):
     """Grid over the box ``[lo, hi]`` with cells >= ``width_factor * diameter``.
 
     Parameters
@@ -62,8 +53,6 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_fa
         Smallest cell width in ball diameters, >= 1. Wider cells mean fewer cells and
         crossings but more balls per stencil. Along a periodic axis too short for 3 cells of
         this width the cells are narrowed to 3 per axis (never below one diameter).
-    tile : int
-        Edge of a block of consecutively numbered cells, in cells (1, 2, 4, ...; 1 = row-major).
 
     Returns
     -------
@@ -96,29 +85,17 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_fa
                 f"periodic box edge {span[ax]:g} m along axis {'xyz'[ax]}: must be at least "
                 f"3 ball diameters ({3 * diameter:g} m)"
             )
-    tile = int(tile)
-    bits = tile.bit_length() - 1
-    if tile < 1 or tile != 1 << bits:
-        raise ValueError(f"cell tile = {tile}: must be a power of 2 (1 = row-major numbering)")
     width = span / n
-    nt = -(-n // tile)  # blocks per axis
-    vol = tile**3
-    off = np.zeros((3, int(nt.max()) * tile), dtype=np.int64)
-    c = np.arange(off.shape[1])
-    for ax, (block, local) in enumerate(((nt[1] * nt[2] * vol, tile * tile), (nt[2] * vol, tile), (vol, 1))):
-        off[ax] = (c // tile) * block + (c % tile) * local
     return Grid(
         lo=lo,
         width=width,
         n=n,
         periodic=per,
         length=width * n,
-        off=off,
-        tiling=np.array([bits, nt[1], nt[2]], dtype=np.int64),
         # ball labels in 4 bytes: the heads of a sparse box are a large array read at random
         # (N = 1e5 at packing 0.1: 5.2e5 cells, 2 MB instead of 4), and three cells of a stencil
         # row share one line more often
-        head=np.full(int(np.prod(nt)) * vol, -1, dtype=np.int32),
+        head=np.full(int(np.prod(n)), -1, dtype=np.int32),
         nxt=np.full(n_balls, -1, dtype=np.int32),
         prv=np.full(n_balls, -1, dtype=np.int32),
         cell=np.full(n_balls, -1, dtype=np.int64),
@@ -164,11 +141,6 @@ def default_width_factor(n_balls, radius, lo, hi):
     return 1.0
 
 
-def default_tile(n_balls):
-    """Cell numbering block edge (``make_grid``'s ``tile``) used when none is asked for: 1."""
-    return 1
-
-
 @njit(cache=True)
 def coord_of(lo, width, n, x, ax):
     """Cell coordinate along ``ax`` of position ``x`` (m), clamped to the grid."""
@@ -181,24 +153,17 @@ def coord_of(lo, width, n, x, ax):
 
 
 @njit(cache=True)
-def index_of(off, cx, cy, cz):
-    """Linear cell index of cell coordinates (``off``: ``Grid.off``)."""
-    return off[0, cx] + off[1, cy] + off[2, cz]
+def index_of(n, cx, cy, cz):
+    """Linear cell index of cell coordinates."""
+    return (cx * n[1] + cy) * n[2] + cz
 
 
 @njit(cache=True)
-def coords(tiling, c):
-    """Cell coordinates of linear index ``c`` (``tiling``: ``Grid.tiling``)."""
-    bits = tiling[0]
-    nt1 = tiling[1]
-    nt2 = tiling[2]
-    block = c >> (3 * bits)
-    local = c & ((1 << (3 * bits)) - 1)
-    m = (1 << bits) - 1
-    tz = block % nt2
-    r = block // nt2
-    return (((r // nt1) << bits) | (local >> (2 * bits)), ((r % nt1) << bits) | ((local >> bits) & m),
-            (tz << bits) | (local & m))
+def coords(n, c):
+    """Cell coordinates of linear index ``c``."""
+    cz = c % n[2]
+    r = c // n[2]
+    return r // n[1], r % n[1], cz
 
 
 @njit(cache=True)
@@ -229,10 +194,10 @@ def remove(head, nxt, prv, cell, i):
 
 
 @njit(cache=True)
-def fill(lo, width, n, off, head, nxt, prv, cell, pos):
+def fill(lo, width, n, head, nxt, prv, cell, pos):
     """List every ball of ``pos`` (N, 3) in its cell (lists must be empty)."""
     for i in range(pos.shape[0]):
         cx = coord_of(lo, width, n, pos[i, 0], 0)
         cy = coord_of(lo, width, n, pos[i, 1], 1)
         cz = coord_of(lo, width, n, pos[i, 2], 2)
-        insert(head, nxt, prv, cell, i, index_of(off, cx, cy, cz))
+        insert(head, nxt, prv, cell, i, index_of(n, cx, cy, cz))

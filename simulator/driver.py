@@ -88,11 +88,11 @@ def warm_up():
     return _WARM["seconds"]
 
 
-def build_system(scene, cell_width_factor=None, cell_tile=None):
+def build_system(scene, cell_width_factor=None):
     """A ready-to-run :class:`simulator.system.System` for a validated scene.
 
-    ``cell_width_factor``: smallest cell width in ball diameters, ``cell_tile``: block edge of
-    the cell numbering (``System``); None = the defaults of ``simulator.cells``.
+    ``cell_width_factor``: smallest cell width in ball diameters (``System``); None = the default
+    rule of ``simulator.cells.default_width_factor``.
     """
     from simulator import cells, initial
     from simulator.scene import contact_laws
@@ -174,7 +174,6 @@ def build_system(scene, cell_width_factor=None, cell_tile=None):
         cos_support=0.0 if c["support_angle_deg"] == 90.0 else math.cos(math.radians(c["support_angle_deg"])),
         hist_edges_log10=(il[0], il[1], il[2]), log_capacity=100_000 if o["events"] else 0,
         rotor=rotor if t == "mill" else None, cell_width_factor=cell_width_factor,
-        cell_tile=cell_tile,
     ), n_frames
 
 

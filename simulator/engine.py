@@ -487,10 +487,12 @@ def stencil(gr, s, c, pax, pdir, inner_shifts=True):
     l0 = gr.length[0]
     l1 = gr.length[1]
     l2 = gr.length[2]
-    off = gr.off
     st_cell = s.st_cell
     st_shift = s.st_shift
-    cx, cy, cz = _cells.coords(gr.tiling, c)
+    cz = c % n2
+    r = c // n2
+    cx = r // n1
+    cy = r % n1
     k = 0
     if 0 < cx < n0 - 1 and 0 < cy < n1 - 1 and 0 < cz < n2 - 1:
         # an inner cell (most of them): no wrap, no shift
@@ -500,11 +502,11 @@ def stencil(gr, s, c, pax, pdir, inner_shifts=True):
             for oy in range(-1, 2):
                 if pax == 1 and oy != pdir:
                     continue
-                base = off[0, cx + ox] + off[1, cy + oy]
+                base = ((cx + ox) * n1 + cy + oy) * n2 + cz
                 for oz in range(-1, 2):
                     if pax == 2 and oz != pdir:
                         continue
-                    st_cell[k] = base + off[2, cz + oz]
+                    st_cell[k] = base + oz
                     if inner_shifts:
                         st_shift[3 * k] = 0.0
                         st_shift[3 * k + 1] = 0.0
@@ -541,7 +543,7 @@ def stencil(gr, s, c, pax, pdir, inner_shifts=True):
                         continue
                     shz = -l2 if ncz < 0 else l2
                     ncz = ncz % n2
-                st_cell[k] = off[0, ncx] + off[1, ncy] + off[2, ncz]
+                st_cell[k] = (ncx * n1 + ncy) * n2 + ncz
                 st_shift[3 * k] = shx
                 st_shift[3 * k + 1] = shy
                 st_shift[3 * k + 2] = shz
@@ -640,7 +642,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     yi = row[i8 + np.uint64(1)] + vyi * dti
     zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
     vzi = vz0 - g * dti
-    cx, cy, cz = _cells.coords(gr.tiling, ci)
+    cx, cy, cz = _cells.coords(gr.n, ci)
     # next cell crossing
     best_cross = INF
     cax = -1
@@ -1240,7 +1242,7 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     advance(b, rec.prm[P_G], i, t)
     ax = s.cross_ax[i]
     d = s.cross_dir[i]
-    cx, cy, cz = _cells.coords(gr.tiling, gr.cell[i])
+    cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
     if ax == 0:
         c = cx + d
     elif ax == 1:
@@ -1260,7 +1262,7 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     else:
         cz = c
     _cells.remove(gr.head, gr.nxt, gr.prv, gr.cell, i)
-    _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.off, cx, cy, cz))
+    _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.n, cx, cy, cz))
     rec.cnt[N_CROSS] += 1
     s.todo[0] = i
     return ax, d

@@ -21,7 +21,6 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from simulator import queue as _queue
-from simulator.cells import coords
 from simulator.kinds import K_BALL, K_CELL
 
 
@@ -48,20 +47,21 @@ def prefetch(typingctx, a, k):
 
 
 @njit(cache=True, inline="always")
-def _heads_box(head, n, off, x0, x1, y0, y1, z0, z1):
+def _heads_box(head, n, x0, x1, y0, y1, z0, z1):
     """Prefetch the cell heads of the cells ``[x0, x1] x [y0, y1] x [z0, z1]`` (coordinates).
 
     A run of cells along z is prefetched at its first and last head (a run of at most three
-    cells spans at most two lines, in either numbering of ``simulator.cells``). Nothing if the
-    box leaves the grid (wrapped cells: rare).
+    cells spans at most two lines). Nothing if the box leaves the grid (wrapped cells: rare).
     """
-    if x0 < 0 or y0 < 0 or z0 < 0 or x1 >= n[0] or y1 >= n[1] or z1 >= n[2]:
+    n1 = n[1]
+    n2 = n[2]
+    if x0 < 0 or y0 < 0 or z0 < 0 or x1 >= n[0] or y1 >= n1 or z1 >= n2:
         return
     for x in range(x0, x1 + 1):
         for y in range(y0, y1 + 1):
-            base = off[0, x] + off[1, y]
-            prefetch(head, base + off[2, z0])
-            prefetch(head, base + off[2, z1])
+            base = (x * n1 + y) * n2
+            prefetch(head, base + z0)
+            prefetch(head, base + z1)
 
 
 @njit(cache=True, inline="always")
@@ -73,10 +73,18 @@ def _leaf(tree_row, w):
 
 
 @njit(cache=True, inline="always")
-def _stencil(head, n, off, tiling, c):
+def _cell_xyz(n, c):
+    """Cell indices (x, y, z) of flat cell ``c`` (z fastest) in a grid of ``n`` cells per axis."""
+    n2 = n[2]
+    r = c // n2
+    return r // n[1], r % n[1], c % n2
+
+
+@njit(cache=True, inline="always")
+def _stencil(head, n, c):
     """Prefetch the cell heads of the 27-cell stencil of cell ``c``."""
-    cx, cy, cz = coords(tiling, c)
-    _heads_box(head, n, off, cx - 1, cx + 1, cy - 1, cy + 1, cz - 1, cz + 1)
+    cx, cy, cz = _cell_xyz(n, c)
+    _heads_box(head, n, cx - 1, cx + 1, cy - 1, cy + 1, cz - 1, cz + 1)
 
 
 @njit(cache=True, inline="always")
@@ -98,12 +106,12 @@ def prefetch_event(b, gr, s, mode, partial, i, kind):
     prefetch ran a few per cent slower; a call with the state tuples cost most of the gain.)
     """
     _prefetch_event(s.tree_row, s.tree_link, s.nb_row, s.ev_kind, s.cand_p, s.cross_ax, s.cross_dir,
-                    gr.cell, gr.head, gr.n, gr.off, gr.tiling, mode, partial, i, kind)
+                    gr.cell, gr.head, gr.n, mode, partial, i, kind)
 
 
 @njit(cache=True, inline="always")
-def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, cell, head, n, off,
-                    tiling, mode, partial, i, kind):
+def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cross_dir, cell, head, n,
+                    mode, partial, i, kind):
     """:func:`prefetch_event` on the arrays it reads."""
     if mode & 1:
         t2, w2 = _queue.runner_up_rows(tree_row, tree_link, cand_p[i] if kind == K_BALL else -1, 4)
@@ -117,12 +125,12 @@ def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cros
         jp = cand_p[i]
         prefetch(nb_row, jp << 3)
         prefetch(ev_kind, jp)
-        _stencil(head, n, off, tiling, cell[i])
-        _stencil(head, n, off, tiling, cell[jp])
+        _stencil(head, n, cell[i])
+        _stencil(head, n, cell[jp])
         _leaf(tree_row, i)
         _leaf(tree_row, jp)
     elif kind == K_CELL:
-        cx, cy, cz = coords(tiling, cell[i])
+        cx, cy, cz = _cell_xyz(n, cell[i])
         ax = cross_ax[i]
         d = cross_dir[i]
         k = 2 * d if partial else d  # the new layer, or the new cell
@@ -142,5 +150,5 @@ def _prefetch_event(tree_row, tree_link, nb_row, ev_kind, cand_p, cross_ax, cros
             else:
                 z0 += 1
                 z1 -= 1
-        _heads_box(head, n, off, x0, x1, y0, y1, z0, z1)
+        _heads_box(head, n, x0, x1, y0, y1, z0, z1)
         _leaf(tree_row, i)

@@ -290,10 +290,6 @@ class System:
         Smallest cell width in ball diameters (>= 1, ``simulator.cells.make_grid``). Default:
         ``simulator.cells.default_width_factor``. Changes the floating-point path of a run
         (positions are kept relative to cells), not its physics.
-    cell_tile : int, optional
-        Cells are numbered in blocks of ``cell_tile^3`` (a power of 2; 1 = row-major,
-        ``simulator.cells``), and the balls are re-labelled in that cell order at the start when
-        it is not 1. No result changes. Default: ``simulator.cells.default_tile``.
 
     Attributes
     ----------
@@ -303,8 +299,7 @@ class System:
 
     def __init__(self, pos, vel, radius, mass, grid_lo, grid_hi, periodic, walls, laws, g=0.0,
                  spin=None, q=0.4, tc_s=0.0, v_rest_mps=0.0, v_wake_mps=0.0, cos_support=0.5,
-                 hist_edges_log10=None, log_capacity=0, rotor=None, resort_events=None, cell_width_factor=None,
-                 cell_tile=None):
+                 hist_edges_log10=None, log_capacity=0, rotor=None, resort_events=None, cell_width_factor=None):
         pos = np.ascontiguousarray(pos, dtype=np.float64).copy()
         vel = np.ascontiguousarray(vel, dtype=np.float64).copy()
         n = pos.shape[0]
@@ -331,13 +326,9 @@ class System:
         if cell_width_factor is None:
             cell_width_factor = _cells.default_width_factor(n, radius, grid_lo, grid_hi)
         self.cell_width_factor = float(cell_width_factor)
-        if cell_tile is None:
-            cell_tile = _cells.default_tile(n)
-        self.cell_tile = int(cell_tile)
-        self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n, width_factor=cell_width_factor,
-                                     tile=cell_tile)
+        self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n, width_factor=cell_width_factor)
         gr = self.grid
-        _cells.fill(gr.lo, gr.width, gr.n, gr.off, gr.head, gr.nxt, gr.prv, gr.cell, pos)
+        _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
         tree, tree_t = _queue.new_tree(n)
         self.sched = Sched(
             cand_t=np.full(n, np.inf),
@@ -462,8 +453,6 @@ class System:
         self.ids = np.arange(n, dtype=np.int64)
         self._sorted = False  # whether ids is not the identity
         predict_all(self.balls, self.grid, self.sched, self.walls, self.rec, 0.0)
-        if self.cell_tile > 1:
-            self.resort()  # the caller's labels follow row-major cells at best
 
     # ---- running
     def run_to(self, t_stop, max_events=2**62):

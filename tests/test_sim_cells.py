@@ -16,13 +16,12 @@ from simulator.system import ContactLaw, System
 R = 0.0025
 
 
-def _system(n, phi, periodic, factor, rng, tile=1):
+def _system(n, phi, periodic, factor, rng):
     box = np.full(3, (n * 4.0 / 3.0 * np.pi * R**3 / phi) ** (1.0 / 3.0))
     pos = rng.uniform(0.0, box, (n, 3))  # overlaps allowed: the lists do not care, and close pairs abound
     laws = [ContactLaw.constant(1.0) for _ in range(N_CONTACT)]
     vel = rng.normal(0.0, 1.0, (n, 3))
-    return System(pos, vel, R, 1e-3, np.zeros(3), box, [periodic] * 3, [], laws, cell_width_factor=factor,
-                  cell_tile=tile), box
+    return System(pos, vel, R, 1e-3, np.zeros(3), box, [periodic] * 3, [], laws, cell_width_factor=factor), box
 
 
 def _close_pairs(pos, box, periodic, dist):
@@ -39,15 +38,13 @@ def _close_pairs(pos, box, periodic, dist):
     return out
 
 
-@pytest.mark.parametrize("factor,tile", [(1.0, 1), (1.25, 1), (1.5, 1), (2.0, 1), (3.5, 1), (1.0, 2), (1.0, 4),
-                                         (1.5, 4)])
+@pytest.mark.parametrize("factor", [1.0, 1.25, 1.5, 2.0, 3.5])
 @pytest.mark.parametrize("periodic", [True, False], ids=["periodic", "walled"])
-def test_stencil_finds_every_close_pair_with_its_image(factor, tile, periodic, rng):
+def test_stencil_finds_every_close_pair_with_its_image(factor, periodic, rng):
     n = 400
-    s, box = _system(n, 0.3, periodic, factor, rng, tile)
+    s, box = _system(n, 0.3, periodic, factor, rng)
     gr, sc = s.grid, s.sched
     pos, _ = s.snapshot()
-    pos = pos[s.ids]  # in the engine's labels (re-labelled in cell order when tiled)
     # cells at least the factor wide, unless a periodic axis had to keep 3 cells
     assert np.all((gr.width >= factor * 2 * R * (1 - 1e-12)) | ((gr.n == 3) & (gr.periodic == 1)))
     assert np.all(gr.width >= 2 * R)
@@ -61,8 +58,7 @@ def test_stencil_finds_every_close_pair_with_its_image(factor, tile, periodic, r
         assert sorted(members) == sorted(np.flatnonzero(np.asarray(gr.cell) == c).tolist())
     cc = np.floor((pos - gr.lo) / gr.width).astype(np.int64).clip(0, gr.n - 1)
     idx = np.asarray(gr.cell)
-    assert np.array_equal(cells.index_of(gr.off, cc[:, 0], cc[:, 1], cc[:, 2]), idx)
-    assert np.array_equal(np.array([cells.coords(gr.tiling, c) for c in idx]), cc)
+    assert np.array_equal(cells.index_of(gr.n, cc[:, 0], cc[:, 1], cc[:, 2]), idx)
     # every pair closer than the narrowest cell (>= a diameter): the stencil's promise
     want = _close_pairs(pos, box, periodic, 0.999 * gr.width.min())
     assert len(want) > 1000
@@ -96,26 +92,3 @@ def test_a_width_below_one_diameter_is_refused_by_name(bad):
     with pytest.raises(ValueError, match="width_factor"):
         _system(50, 0.1, True, bad, rng)
 
-
-@pytest.mark.parametrize("tile", [1, 2, 4, 8])
-def test_numbering_is_one_to_one_and_blocks_are_consecutive(tile):
-    g = cells.make_grid([0, 0, 0], [0.07, 0.05, 0.09], 0.01, [True, False, True], 10, tile=tile)
-    n = g.n
-    cx, cy, cz = np.meshgrid(np.arange(n[0]), np.arange(n[1]), np.arange(n[2]), indexing="ij")
-    idx = cells.index_of(g.off, cx.ravel(), cy.ravel(), cz.ravel())
-    assert len(set(idx.tolist())) == idx.size and idx.min() >= 0 and idx.max() < g.head.size
-    for c, xyz in zip(idx, zip(cx.ravel(), cy.ravel(), cz.ravel())):
-        assert cells.coords(g.tiling, c) == xyz
-    # a block's cells are consecutive: index // tile^3 is the same for the cells of one block
-    blk = (cx.ravel() // tile, cy.ravel() // tile, cz.ravel() // tile)
-    key = (blk[0] * 100 + blk[1]) * 100 + blk[2]
-    for k in np.unique(key):
-        assert np.unique(idx[key == k] // tile**3).size == 1
-    if tile == 1:  # row-major, z fastest
-        assert np.array_equal(idx, np.arange(idx.size))
-
-
-@pytest.mark.parametrize("bad", [0, 3, 6, -4])
-def test_a_tile_that_is_not_a_power_of_two_is_refused(bad):
-    with pytest.raises(ValueError, match="tile"):
-        cells.make_grid([0, 0, 0], [0.1, 0.1, 0.1], 0.01, [True] * 3, 10, tile=bad)

@@ -146,6 +146,12 @@ def main(argv=None):
               f"min {x.min():.0f} ({x.size} chunks); end state {r['state']}")
         print(f"    per collision: events {r['events_per_collision']:.3f}, crossings {r['crossings_per_collision']:.3f}, "
               f"stale {r['stale_per_collision']:.3f}; {r['cells']} cells, {r['stencil_balls']:.2f} balls per stencil")
+    if len(values) > 1:
+        base = np.array(res[values[0]]["ns_per_collision"])
+        for v in values[1:]:
+            ratio = np.array(res[v]["ns_per_collision"]) / base
+            print(f"{args.knob} = {v} / {values[0]}: paired ratio of chunks of one round, median {np.median(ratio):.3f}, "
+                  f"quartiles {np.percentile(ratio, 25):.3f}-{np.percentile(ratio, 75):.3f}")
     print("load average after:", os.getloadavg())
     if args.knob != "cell_width" and len({r["state"] for r in res.values()}) != 1:
         raise SystemExit("the copies ended in different states: this knob changes results")

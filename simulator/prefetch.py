@@ -11,7 +11,14 @@ faults), so no bounds check is made. Numba has no prefetch of its own; this is L
 whose per-ball rows do not fit the cache an event waits on a chain of misses (the popped ball's
 schedule row names its partner and cell, which name the cell heads, which name the neighbours),
 and most links of that chain are known an event ahead or at the event's start. It reads the
-tree and the rows it prefetches from, writes nothing, so no result can change."""
+tree and the rows it prefetches from, writes nothing, so no result can change.
+
+Tried on top of mode 3 without gain (same-state A/B, N = 1e5, paired chunk ratios): at a
+crossing, also the flight row of the ball's collision candidate (whose counter the partial
+prediction reads): packing 0.1 median 0.996 (quartiles 0.975-1.039, 30 rounds), 0.3 1.009;
+after the head prefetches, reading the heads and prefetching the first ball's row of every
+searched cell: 1.043 at 0.1, 1.219 at 0.3 (the wait for the heads moves ahead of work that
+hid it)."""
 
 from __future__ import annotations
 

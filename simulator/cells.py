@@ -128,15 +128,6 @@ def default_width_factor(n_balls, radius, lo, hi):
         Ball radius, m.
     lo, hi : array_like, shape (3,)
         Span of the grid, m.
-
-    Parameters
-    ----------
-    n_balls : int
-        Number of balls.
-    radius : float
-        Ball radius, m.
-    lo, hi : array_like, shape (3,)
-        Span of the grid, m.
     """
     return 1.0
 

@@ -118,7 +118,9 @@ def default_width_factor(n_balls, radius, lo, hi):
     A fit of those rows, cost = a events + b pair tests: a ~ 420 ns per event and b ~ 18 ns
     per pair test at N = 1e4, 750 and 27 ns at 1e5. The crossings a wider cell saves cost
     about what its extra pair tests do at packing 0.1 (optimum near 1.1-1.2, within 2 % of
-    1.0), and far less at 0.3 (0.47 crossings per collision), so no factor helps.
+    1.0), and far less at 0.3 (0.47 crossings per collision), so no factor helps. Checked at
+    that optimum, N = 1e5 packing 0.1, 18 rounds (load 3.9-4.4): chunk time paired with width 1
+    in the same round, median ratio 1.006 at 1.15 (quartiles 0.977-1.028), 1.027 at 1.25.
 
     Parameters
     ----------

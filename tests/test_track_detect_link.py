@@ -239,3 +239,44 @@ def test_a_track_seen_once_still_bridges_one_missed_frame():
     assert [t.frames for t in lk.tracks()] == [[0, 2, 3, 4, 5]]
     with pytest.raises(ValueError, match="young_max_gap"):
         Linker(gate_px=1.0, young_max_gap=-1)
+
+
+def test_fitted_velocity_is_the_least_squares_slope_of_the_last_detections(rng):
+    lk = Linker(gate_px=5.0, accel=(0.01, 0.3), fit_points=4)
+    lk.accel = (0.01, 0.3)
+    for n in (1, 2, 3, 4, 7):
+        t = lk.new_track()
+        f = np.cumsum(rng.integers(1, 3, n))  # gaps of one frame now and then
+        for q in f.tolist():
+            t.add(q, float(rng.uniform(0, 100)), float(rng.uniform(0, 100)), 10.0)
+        lk.active.append(t)
+    vx0, vy0 = rng.normal(size=5), rng.normal(size=5)
+    vx, vy = lk._fit_velocity(vx0, vy0)
+    for i, t in enumerate(lk.active):
+        if len(t.frames) < 3:  # the two-detection velocity is kept
+            assert (vx[i], vy[i]) == (vx0[i], vy0[i])
+            continue
+        tt = np.asarray(t.frames[-4:], float) - t.frames[-1]
+        for v, c, a in ((vx[i], t.x, 0.01), (vy[i], t.y, 0.3)):
+            ref = np.polyfit(tt, np.asarray(c[-4:]) - 0.5 * a * tt**2, 1)[0]
+            assert v == pytest.approx(ref, abs=1e-9)
+    with pytest.raises(ValueError, match="fit_points"):
+        Linker(gate_px=1.0, fit_points=1)
+
+
+def _pulled_case(fit_points):
+    """A ball at 3 px/frame whose last detection is pulled 2 px towards a ball that then shows up."""
+    lk = Linker(gate_px=6.0, gate_speed=0.5, max_gap=3, accel=(0.0, 0.0), fit_points=fit_points)
+    for f, (x, y) in enumerate([(100.0, 50.0), (103.0, 50.0), (106.0, 50.0), (109.0, 50.0), (112.0, 52.0)]):
+        lk.step(f, np.array([[x, y, 10.0]]))
+    # the ball at (115, 50), its neighbour (found for the first time) at (113, 56)
+    lk.step(5, np.array([[113.0, 56.0, 10.0], [115.0, 50.0, 10.0]]))
+    first = [t for t in lk.tracks() if t.frames[0] == 0][0]
+    return first.x[-1], first.y[-1]
+
+
+def test_a_pulled_detection_does_not_send_the_track_onto_the_neighbour():
+    # from the last two detections the prediction is (115, 54): 2.8 px from the neighbour, 4 from the ball
+    assert _pulled_case(2) == (113.0, 56.0)
+    # a line through the last four: (115, 52.6), 2.6 px from the ball
+    assert _pulled_case(4) == (115.0, 50.0)

@@ -184,6 +184,10 @@ _PASS_DIAMETERS = 2.0
 #: / 1.007 -> 0.337 / 0.788 / 0.797, recall and precision up on all three; not in the front-lit
 #: view, where it cost one switch and 0.2 % of recall.
 _YOUNG_GAP_SILHOUETTE = 1
+#: In a silhouette view a track's velocity is fitted to its last this many detections
+#: (:class:`tracking.link.Linker`'s ``fit_points``; 2 elsewhere, where a fit over more raised
+#: the switches of the front-lit clip and of the own render in a replay of their detections).
+_FIT_POINTS_SILHOUETTE = 4
 #: Front-lit balls found by their highlight (:mod:`tracking.chamber_front`): the offsets of the
 #: highlight and of the band fit from the outline's centre are pooled over this many isolated balls.
 _FRONT_POOL = 150
@@ -739,6 +743,9 @@ class ChamberTracker:
             # silhouettes: a track seen once in a heap of overlapping balls, not found again
             # for two frames, would next take a neighbour's detection (its gate has no speed)
             lk.young_max_gap = _YOUNG_GAP_SILHOUETTE if self._pairs else None
+            # silhouettes: a detection of two overlapping balls lies between them; the velocity
+            # from a line through the last few detections is pulled less than from the last two
+            lk.fit_points = _FIT_POINTS_SILHOUETTE if self._pairs else 2
             tab, half, step = self.template
             self._centre_level = float(tab[int(round(half / step)), int(round(half / step)), 0])
         if self._pairs:

@@ -190,11 +190,16 @@ class Linker:
         None: ``max_gap``, as any other.  Its speed is not known, so its gate
         grows by ``gate_new_px`` per frame of gap (after three frames it takes
         a detection several radii away, a neighbour's as likely as its own).
+    fit_points : int
+        The velocity of a track with at least three detections is the slope of a
+        straight line fitted to its last ``fit_points`` detections (after the
+        known acceleration is taken out; see :meth:`_fit_velocity`); 2 (default):
+        from the last two, as :meth:`Track.velocity`.
     """
 
     def __init__(self, gate_px: float, gate_speed: float = 1.0, max_gap: int = 5, accel=None,
                  gate_new_px: float | None = None, pass_px: float | None = None, max_gap_long: int = 30,
-                 young_max_gap: int | None = None):
+                 young_max_gap: int | None = None, fit_points: int = 2):
         self.gate_px = float(gate_px)
         self.gate_new_px = float(gate_new_px) if gate_new_px is not None else float(gate_px)
         self.gate_speed = float(gate_speed)
@@ -206,6 +211,9 @@ class Linker:
         if young_max_gap is not None and not int(young_max_gap) >= 0:
             raise ValueError(f"young_max_gap={young_max_gap!r}: need a number of frames >= 0, or None")
         self.young_max_gap = None if young_max_gap is None else int(young_max_gap)
+        if not int(fit_points) >= 2:
+            raise ValueError(f"fit_points={fit_points!r}: need a number of detections >= 2")
+        self.fit_points = int(fit_points)
         self._fixed_accel = accel
         self.accel = accel if accel is not None else (0.0, 0.0)
         self.active: list[Track] = []
@@ -258,6 +266,8 @@ class Linker:
         dt = f1 - f0
         vx = (x1 - x0) / dt + ax * dt / 2.0
         vy = (y1 - y0) / dt + ay * dt / 2.0
+        if self.fit_points > 2:
+            vx, vy = self._fit_velocity(vx, vy)
         speed = (vx * vx + vy * vy) ** 0.5
         pred = np.empty((m, 2))
         pred[:, 0] = x1 + vx * k + 0.5 * ax * k * k
@@ -267,6 +277,45 @@ class Linker:
         pred[young, 0] = x1[young]
         pred[young, 1] = y1[young]
         return pred, speed, gaps, young
+
+    def _fit_velocity(self, vx: np.ndarray, vy: np.ndarray):
+        """Velocities [px/frame] at the active tracks' last detections, fitted to their last detections.
+
+        For each track with ``n = min(fit_points, len)`` >= 3 detections, the
+        slope of the least-squares line through ``x - a t^2 / 2`` against ``t``
+        (frames before the last detection, ``a`` the acceleration) over its last
+        ``n``; the others keep ``vx``, ``vy`` (shape ``(m,)``, from the last two).
+        In a backlit view the detection of two overlapping silhouettes often lies
+        between the two balls: a velocity from two detections, one of them pulled,
+        sends the prediction onto the neighbour, a fit over a few is pulled less.
+        """
+        k = self.fit_points
+        act = self.active
+        n = np.fromiter((min(len(t.frames), k) for t in act), np.int64, len(act))
+        idx = np.nonzero(n >= 3)[0]
+        if len(idx) == 0:
+            return vx, vy
+        # each track's last k detections, rows padded on the left (weight 0) with its first
+        sel = [act[i] for i in idx.tolist()]
+        pad = (k - n[idx]).tolist()
+        size = len(sel) * k
+
+        def rows(col):
+            return np.fromiter(chain.from_iterable(getattr(t, col)[:1] * p + getattr(t, col)[-k:]
+                                                   for t, p in zip(sel, pad)), np.float64, size).reshape(-1, k)
+
+        f, x, y = rows("frames"), rows("x"), rows("y")
+        w = (np.arange(k)[None, :] >= (k - n[idx])[:, None]).astype(np.float64)
+        t = (f - f[:, -1:]) * w
+        ax, ay = self.accel
+        x = x - 0.5 * ax * t * t
+        y = y - 0.5 * ay * t * t
+        s0, st, stt = w.sum(axis=1), (w * t).sum(axis=1), (w * t * t).sum(axis=1)
+        den = s0 * stt - st * st
+        vx, vy = vx.copy(), vy.copy()
+        vx[idx] = (s0 * (w * t * x).sum(axis=1) - st * (w * x).sum(axis=1)) / den
+        vy[idx] = (s0 * (w * t * y).sum(axis=1) - st * (w * y).sum(axis=1)) / den
+        return vx, vy
 
     def step(self, frame: int, det: np.ndarray, motion=None) -> list:
         """Link the detections ``det`` (rows ``x_px, y_px, r_px, ...``) of ``frame``.

@@ -692,12 +692,17 @@ class ChamberTracker:
             if self._timg is not None:
                 # the circles' and the vote peaks' centres can be a third of a radius off
                 # (compressed frames): move them onto the ball first
-                starts[:, :2] = self._snap(frame, starts[:, :2], _SNAP_NEW * r)
+                from .chamber_snap import snap_starts
+
+                starts[:, :2], score = snap_starts(frame, starts[:, :2], self._timg, _SNAP_NEW * r, mask=self.mask,
+                                                   min_score=_SNAP_MIN_SCORE)
             out = self._fit_fast(frame, starts, others=found[:, :2])
             good = self._good_fast(out)
             if self._timg is not None:
-                # failed: once more from where the correlation peaks near the fit's start
-                good = self._retry(frame, starts, out, good, np.ones(len(out), bool), _SNAP_NEW * r,
+                # failed: once more from where the correlation peaks near the fit's start.  A start
+                # whose correlation showed no clear ball was not moved, so its second correlation
+                # (same start, reach and frame) would show none again: only the others are retried
+                good = self._retry(frame, starts, out, good, score >= _SNAP_MIN_SCORE, _SNAP_NEW * r,
                                    np.vstack([found[:, :2], out[good][:, :2]]))
             good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
             good = self._lit(frame, out[:, :2], good, starts, out, found[:, :2])
@@ -892,11 +897,6 @@ class ChamberTracker:
         med = float(np.median(ref))
         tol = max(_BG_MADS * 1.4826 * float(np.median(np.abs(ref - med))), _BG_TOL_FRAC * self._contrast)
         return np.abs(bg - med) <= tol
-
-    def _snap(self, frame, xy, reach):
-        from .chamber_snap import snap_starts
-
-        return snap_starts(frame, xy, self._timg, reach, mask=self.mask, min_score=_SNAP_MIN_SCORE)[0]
 
     def _retry(self, frame, starts, out, good, which, reach, others):
         """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.

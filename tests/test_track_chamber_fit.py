@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from tracking.chamber_fit import (COL, OK, _solve6, build_template, claim_map, fit_balls)
+from tracking.chamber_fit import (COL, OK, _claims, _solve6, build_template, claim_map, fit_balls)
 from tracking.chamber_search import search_unclaimed
 from tracking.refine import _NP, _eval
 from tracking.synth import ball_image
@@ -76,6 +76,31 @@ def test_claim_map_counts_like_numpy(rng):
     naive = sum(((xx - x) ** 2 + (yy - y) ** 2 < 7.5**2).astype(int) for x, y in cur)
     naive = np.where(mask == 0, 255, naive)
     assert np.array_equal(cnt, naive)
+
+
+def test_claims_of_starts_and_others_count_like_numpy(rng):
+    # the fit's claim maps: every disc of the starts and of the balls found otherwise in
+    # one map, those of the others alone in the second (where the mask is set)
+    h, w = 60, 80
+    cur = rng.uniform([0, 0], [w, h], (9, 2))
+    others = rng.uniform([0, 0], [w, h], (7, 2))
+    mask = (rng.uniform(size=(h, w)) > 0.1).astype(np.uint8)
+    yy, xx = np.mgrid[0:h, 0:w]
+
+    def naive(pts):
+        return sum(((xx - x) ** 2 + (yy - y) ** 2 < 7.5**2).astype(int) for x, y in pts)
+
+    for use_mask in (True, False):
+        cnt = np.empty((h, w), np.uint8)
+        cnt_o = np.full((h, w), 77, np.uint8)
+        _claims(cur, others, 7.5, mask, use_mask, True, cnt, cnt_o)
+        inside = mask != 0 if use_mask else np.ones((h, w), bool)
+        assert np.array_equal(cnt, np.where(inside, naive(np.vstack([cur, others])), 255))
+        assert np.array_equal(cnt_o[inside], naive(others)[inside])
+        kept = np.full((h, w), 77, np.uint8)
+        _claims(cur, others, 7.5, mask, use_mask, False, cnt, kept)
+        assert np.all(kept == 77)
+        assert np.array_equal(cnt, np.where(inside, naive(np.vstack([cur, others])), 255))
 
 
 def test_free_balls_from_offset_starts(rng):

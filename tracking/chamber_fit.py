@@ -155,6 +155,27 @@ def claim_map(shape_h, shape_w, cur, excl_r, mask, use_mask, cnt):
 
 
 @njit(cache=True)
+def _claims(cur, others, excl_r, mask, use_mask, with_others, cnt, cnt_o):
+    """The claim maps of :func:`fit_balls_kernel`: ``cnt`` counts the balls ``cur`` (n, 2) and ``others`` (m, 2).
+
+    With ``with_others``, ``cnt_o`` (H, W) also receives the claims of
+    ``others`` alone wherever the mask is set (255 outside it, like ``cnt``:
+    :func:`_front_pixels` never reads it there).  The counts add, so the
+    others are painted first and copied, then the balls ``cur`` added: each
+    disc is painted once.
+    """
+    claim_map(cnt.shape[0], cnt.shape[1], others, excl_r, mask, use_mask, cnt)
+    if with_others:
+        for y in range(cnt.shape[0]):  # (a loop: an array assignment would copy through a temporary)
+            src = cnt[y]
+            dst = cnt_o[y]
+            for x in range(cnt.shape[1]):
+                dst[x] = src[x]
+    for j in range(cur.shape[0]):
+        _paint(cnt, cur[j, 0], cur[j, 1], excl_r, 1)
+
+
+@njit(cache=True)
 def _paint(cnt, cx, cy, rad, delta):
     """Add ``delta`` to the count of every pixel within ``rad`` of (cx, cy) (255 stays)."""
     h, w = cnt.shape
@@ -743,13 +764,7 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     res = np.empty(cap)
     rtmp = np.empty(cap)
     cur = starts[:, :2].copy()
-    claim_map(img.shape[0], img.shape[1], cur, excl_r, mask, use_mask, cnt)
-    for j in range(others.shape[0]):
-        _paint(cnt, others[j, 0], others[j, 1], excl_r, 1)
-    if front_k > 0.0 and front_only_others:
-        cnt_o[:, :] = 0
-        for j in range(others.shape[0]):
-            _paint(cnt_o, others[j, 0], others[j, 1], excl_r, 1)
+    _claims(cur, others, excl_r, mask, use_mask, front_k > 0.0 and front_only_others, cnt, cnt_o)
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)

@@ -978,7 +978,9 @@ def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:
     if not close.any():
         return np.arange(n)
     dropped = np.zeros(n, bool)
-    for j in np.argsort(out[:, 6]):
+    order = np.argsort(out[:, 6])
+    # a fit with no other near it neither drops one nor is dropped: only the others are visited
+    for j in order[close.any(axis=1)[order]].tolist():
         if not dropped[j]:
             dropped |= close[j]  # a better fit claims its ball; the others near it go
             dropped[j] = False

@@ -248,15 +248,23 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
         f = max_step / sh if sh > max_step else 1.0
         for i in range(npar):
             trial[i] = p[i] + f * step[i]
+        # a step this short ends the fit if it is taken (if not, the normal equations at ``p`` are
+        # used next): the trial's are needed neither way, nor on the last pass
+        last = f * sh < 0.02
         ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,
-                       it + 1 < max_iter, jac)
+                       it + 1 < max_iter and not last, jac)
         it += 1
         if ss_t <= ss:
+            if last:
+                for i in range(npar):
+                    p[i] = trial[i]
+                for t in range(n):
+                    res[t] = rt[t]
+                ss = ss_t
+                break
             take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)
-            if f * sh < 0.02:
-                break
         else:
             lam *= 10.0
             if lam > 1e6:

@@ -282,16 +282,25 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         f = max_step / sh if sh > max_step else 1.0
         for i in range(_NP):
             trial[i] = p[i] + f * step[i]
-        # the last pass's normal equations would not be used: its sum of squares only
+        # a step this short ends the fit if it is taken (and if not, the normal equations at ``p``
+        # are the ones used next): the trial's normal equations are needed neither way, nor on the
+        # last pass; its sum of squares and residuals only
+        last = f * sh < 0.02
         ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,
-                            it + 1 < max_iter)
+                            it + 1 < max_iter and not last)
         it += 1
         if ss_t <= ss:
+            if last:
+                # the fit ends here: its parameters, residuals and sum of squares are what is used
+                for i in range(_NP):
+                    p[i] = trial[i]
+                for t in range(n):
+                    res[t] = rt[t]
+                ss = ss_t
+                break
             take_trial(p, trial, a, at, b, bt, res, rt, _NP, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)
-            if f * sh < 0.02:
-                break
         else:
             lam *= 10.0
             if lam > 1e6:

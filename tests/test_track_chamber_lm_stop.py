@@ -1,0 +1,170 @@
+"""The pair and cluster fits' Levenberg-Marquardt loops against a plain loop.
+
+The compiled loops skip the normal equations of a trial whose step is short
+enough to end the fit (they are not used whether the trial is taken or not).
+The plain loop here, written out step by step from the same compiled pieces,
+builds them on every trial; the parameters, residuals and sum of squares must
+agree, and the short step must have ended the fit (the skipped path was run).
+"""
+
+import numpy as np
+import pytest
+
+from tracking import chamber_cluster as clu
+from tracking import chamber_silhouette as sil
+from tracking.chamber_fit import build_template
+from tracking.chamber_silhouette import _look3
+from tracking.linsolve import damp, eliminate, take_trial
+
+R = 9.0
+FLAT = np.array([0.0, 0.0, R, 0.3, 0.0, 0.0, 0.0, -0.8, 0.0, 0.0, 0.0, 0.0])
+
+
+def _table():
+    tab, half, st = build_template(FLAT, shaded=False, step_px=0.125)
+    tc = float(tab[int(round(half / st)), int(round(half / st)), 0])
+    return tab, half, 1.0 / st, tc
+
+
+def _image(centres, tab, half, inv_step, tc, rng, bg=0.9, level=-0.7):
+    """Pixels of a checkerboard window and the union of the discs at ``centres`` on them, with noise."""
+    yy, xx = np.mgrid[10:70, 10:80]
+    keep = ((xx + yy) & 1) == 0
+    xs = xx[keep].astype(float)
+    ys = yy[keep].astype(float)
+    light = np.ones(xs.size)
+    for cx, cy in centres:
+        u = np.array([_look3(tab, half, inv_step, x - cx, y - cy)[0] / tc for x, y in zip(xs, ys)])
+        light *= 1.0 - u
+    vs = bg + level * (1.0 - light) + rng.normal(0.0, 0.01, xs.size)
+    return xs, ys, vs
+
+
+def _plain_pair(p, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step):
+    """:func:`tracking.chamber_silhouette._lm` with the trial's normal equations built every time."""
+    n = xs.size
+    npar = sil._NP
+    a, b, at, bt = np.empty((npar, npar)), np.empty(npar), np.empty((npar, npar)), np.empty(npar)
+    step, msys = np.empty(npar), np.empty((npar, npar + 1))
+    res, rt, jac = np.empty(n), np.empty(n), np.empty((npar + 1, n))
+    lam = 1e-3
+    ss = sil._normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac)
+    it = 0
+    short = False
+    while it < max_iter:
+        if not sil._solve(a, b, lam, step, pair, msys):
+            lam *= 10.0
+            if lam > 1e6:
+                return ss, False, res, short
+            continue
+        sh = max(abs(step[:4]))
+        f = max_step / sh if sh > max_step else 1.0
+        trial = p + f * step
+        ss_t = sil._normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,
+                                True)
+        it += 1
+        if ss_t <= ss:
+            take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
+            ss = ss_t
+            lam = max(lam * 0.3, 1e-7)
+            if f * sh < 0.02:
+                short = True
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return ss, True, res, short
+
+
+@pytest.mark.parametrize("pair", [True, False])
+def test_pair_lm_matches_plain_loop(pair):
+    tab, half, inv_step, tc = _table()
+    rng = np.random.default_rng(11)
+    xs, ys, vs = _image([(40.3, 38.6), (51.2, 44.1)], tab, half, inv_step, tc, rng)
+    wt = np.ones(xs.size)
+    p0 = np.array([40.9, 38.1, 50.4, 44.8, 0.85, -0.6, 0.0, 0.0])
+    if not pair:
+        p0[2:4] = (200.0, 200.0)  # B absent
+    x0, y0 = 45.0, 41.0
+    for max_iter in (3, 12):
+        p_ref = p0.copy()
+        ss_ref, ok_ref, res_ref, short = _plain_pair(p_ref, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair,
+                                                     max_iter, 0.3 * R)
+        p = p0.copy()
+        res = np.empty(xs.size)
+        ss, ok = sil._lm(p, xs, ys, vs, wt, xs.size, x0, y0, tab, half, inv_step, tc, pair, max_iter, 0.3 * R,
+                         res, sil._lm_work(xs.size))
+        assert ok and ok_ref
+        if max_iter == 12:
+            assert short  # the fit ended on a short step
+        np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
+        assert ss == pytest.approx(ss_ref, rel=1e-9)
+    if pair:
+        np.testing.assert_allclose(p[:4], [40.3, 38.6, 51.2, 44.1], atol=0.05)  # and it found the balls
+
+
+def _plain_cluster(p, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step, tc, max_iter, max_step):
+    """:func:`tracking.chamber_cluster._lm` with the trial's normal equations built every time."""
+    n = xs.size
+    npar = 2 * k + 4
+    a, b, at, bt = np.empty((npar, npar)), np.empty(npar), np.empty((npar, npar)), np.empty(npar)
+    step, m = np.empty(npar), np.empty((npar, npar + 1))
+    res, rt, jac = np.empty(n), np.empty(n), np.empty((npar + 1, n))
+    lam = 1e-3
+    ss = clu._normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True, jac)
+    it = 0
+    short = False
+    while it < max_iter:
+        big = damp(a, b, lam, npar, m)
+        if not eliminate(m, npar, 1e-13 * big + 1e-300, step):
+            lam *= 10.0
+            if lam > 1e6:
+                return ss, False, res, short
+            continue
+        sh = max(abs(step[:2 * k]))
+        f = max_step / sh if sh > max_step else 1.0
+        trial = p + f * step
+        ss_t = clu._normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1, True,
+                           jac)
+        it += 1
+        if ss_t <= ss:
+            take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
+            ss = ss_t
+            lam = max(lam * 0.3, 1e-7)
+            if f * sh < 0.02:
+                short = True
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                break
+    return ss, True, res, short
+
+
+def test_cluster_lm_matches_plain_loop():
+    tab, half, inv_step, tc = _table()
+    rng = np.random.default_rng(12)
+    truth = [(35.2, 38.7), (46.1, 35.3), (44.4, 47.9)]
+    xs, ys, vs = _image(truth, tab, half, inv_step, tc, rng)
+    k = 3
+    wt = np.ones(xs.size)
+    hold = np.ones(xs.size)
+    p0 = np.array([35.9, 38.0, 45.5, 36.0, 45.0, 47.2, 0.85, -0.6, 0.0, 0.0])
+    x0, y0 = 42.0, 40.6
+    for max_iter in (3, 12):
+        p_ref = p0.copy()
+        ss_ref, ok_ref, res_ref, short = _plain_cluster(p_ref, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step,
+                                                        tc, max_iter, 0.3 * R)
+        p = p0.copy()
+        res = np.empty(xs.size)
+        ss, ok = clu._lm(p, k, xs, ys, vs, wt, hold, xs.size, x0, y0, tab, half, inv_step, tc, max_iter, 0.3 * R,
+                         res)
+        assert ok and ok_ref
+        if max_iter == 12:
+            assert short
+        np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
+        assert ss == pytest.approx(ss_ref, rel=1e-9)
+    np.testing.assert_allclose(p[:2 * k], np.ravel(truth), atol=0.05)

@@ -1,10 +1,12 @@
 """The pair and cluster fits' Levenberg-Marquardt loops against a plain loop.
 
 The compiled loops skip the normal equations of a trial whose step is short
-enough to end the fit (they are not used whether the trial is taken or not).
-The plain loop here, written out step by step from the same compiled pieces,
-builds them on every trial; the parameters, residuals and sum of squares must
-agree, and the short step must have ended the fit (the skipped path was run).
+enough to end the fit (they are not used whether the trial is taken or not),
+and sum the Jacobian's rows of a trial only once it is taken.  The plain loop
+here, written out step by step from the same compiled pieces, builds them on
+every trial; the parameters, residuals and sum of squares must agree, the
+short step must have ended the fit and a trial must have been refused (the
+skipped paths were run).
 """
 
 import numpy as np
@@ -17,6 +19,7 @@ from tracking.chamber_silhouette import _look3
 from tracking.linsolve import damp, eliminate, take_trial
 
 R = 9.0
+REFUSED = []  # trials the plain loops refused
 FLAT = np.array([0.0, 0.0, R, 0.3, 0.0, 0.0, 0.0, -0.8, 0.0, 0.0, 0.0, 0.0])
 
 
@@ -71,6 +74,7 @@ def _plain_pair(p, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair, max_it
                 short = True
                 break
         else:
+            REFUSED.append(1)
             lam *= 10.0
             if lam > 1e6:
                 break
@@ -83,26 +87,34 @@ def test_pair_lm_matches_plain_loop(pair):
     rng = np.random.default_rng(11)
     xs, ys, vs = _image([(40.3, 38.6), (51.2, 44.1)], tab, half, inv_step, tc, rng)
     wt = np.ones(xs.size)
-    p0 = np.array([40.9, 38.1, 50.4, 44.8, 0.85, -0.6, 0.0, 0.0])
+    good = np.array([40.9, 38.1, 50.4, 44.8, 0.85, -0.6, 0.0, 0.0])
+    # far off starts: trials are refused on the way
+    poor = np.array([40.8, 38.1, 53.8, 44.5, 0.7, -0.6, 0.0, 0.0]) if pair else \
+        np.array([45.5, 37.2, 200.0, 200.0, 1.4, -0.6, 0.0, 0.0])
     if not pair:
-        p0[2:4] = (200.0, 200.0)  # B absent
+        good = good.copy()
+        good[2:4] = (200.0, 200.0)  # B absent
+    REFUSED.clear()
     x0, y0 = 45.0, 41.0
-    for max_iter in (3, 12):
-        p_ref = p0.copy()
-        ss_ref, ok_ref, res_ref, short = _plain_pair(p_ref, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair,
-                                                     max_iter, 0.3 * R)
-        p = p0.copy()
-        res = np.empty(xs.size)
-        ss, ok = sil._lm(p, xs, ys, vs, wt, xs.size, x0, y0, tab, half, inv_step, tc, pair, max_iter, 0.3 * R,
-                         res, sil._lm_work(xs.size))
-        assert ok and ok_ref
-        if max_iter == 12:
-            assert short  # the fit ended on a short step
-        np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
-        assert ss == pytest.approx(ss_ref, rel=1e-9)
-    if pair:
-        np.testing.assert_allclose(p[:4], [40.3, 38.6, 51.2, 44.1], atol=0.05)  # and it found the balls
+    for p0 in (good, poor):
+        for max_iter in (3, 12):
+            p_ref = p0.copy()
+            ss_ref, ok_ref, res_ref, short = _plain_pair(p_ref, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc,
+                                                         pair, max_iter, 0.3 * R)
+            p = p0.copy()
+            res = np.empty(xs.size)
+            ss, ok = sil._lm(p, xs, ys, vs, wt, xs.size, x0, y0, tab, half, inv_step, tc, pair, max_iter, 0.3 * R,
+                             res, sil._lm_work(xs.size))
+            assert ok == ok_ref
+            np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
+            assert ss == pytest.approx(ss_ref, rel=1e-9)
+            if p0 is good:
+                if max_iter == 12:
+                    assert short  # the fit ended on a short step
+                    if pair:
+                        np.testing.assert_allclose(p[:4], [40.3, 38.6, 51.2, 44.1], atol=0.05)  # found the balls
+    assert REFUSED  # a trial was refused on the way
 
 
 def _plain_cluster(p, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step, tc, max_iter, max_step):
@@ -137,6 +149,7 @@ def _plain_cluster(p, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step, tc, 
                 short = True
                 break
         else:
+            REFUSED.append(1)
             lam *= 10.0
             if lam > 1e6:
                 break
@@ -151,20 +164,24 @@ def test_cluster_lm_matches_plain_loop():
     k = 3
     wt = np.ones(xs.size)
     hold = np.ones(xs.size)
-    p0 = np.array([35.9, 38.0, 45.5, 36.0, 45.0, 47.2, 0.85, -0.6, 0.0, 0.0])
+    good = np.array([35.9, 38.0, 45.5, 36.0, 45.0, 47.2, 0.85, -0.6, 0.0, 0.0])
+    poor = np.array([35.6, 46.1, 55.4, 33.0, 66.9, 47.7, 0.7, -0.5, 0.0, 0.0])  # far off: trials are refused
     x0, y0 = 42.0, 40.6
-    for max_iter in (3, 12):
-        p_ref = p0.copy()
-        ss_ref, ok_ref, res_ref, short = _plain_cluster(p_ref, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step,
-                                                        tc, max_iter, 0.3 * R)
-        p = p0.copy()
-        res = np.empty(xs.size)
-        ss, ok = clu._lm(p, k, xs, ys, vs, wt, hold, xs.size, x0, y0, tab, half, inv_step, tc, max_iter, 0.3 * R,
-                         res)
-        assert ok and ok_ref
-        if max_iter == 12:
-            assert short
-        np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
-        assert ss == pytest.approx(ss_ref, rel=1e-9)
+    REFUSED.clear()
+    for p0 in (poor, good):
+        for max_iter in (3, 12):
+            p_ref = p0.copy()
+            ss_ref, ok_ref, res_ref, short = _plain_cluster(p_ref, k, xs, ys, vs, wt, hold, x0, y0, tab, half,
+                                                            inv_step, tc, max_iter, 0.3 * R)
+            p = p0.copy()
+            res = np.empty(xs.size)
+            ss, ok = clu._lm(p, k, xs, ys, vs, wt, hold, xs.size, x0, y0, tab, half, inv_step, tc, max_iter,
+                             0.3 * R, res)
+            assert ok == ok_ref
+            np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(res, res_ref, rtol=0, atol=1e-9)
+            assert ss == pytest.approx(ss_ref, rel=1e-9)
+            if p0 is good and max_iter == 12:
+                assert short
     np.testing.assert_allclose(p[:2 * k], np.ravel(truth), atol=0.05)
+    assert REFUSED

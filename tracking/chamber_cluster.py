@@ -143,11 +143,12 @@ def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
 
 
 @njit(cache=True)
-def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want, jac):
+def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, drop, want, jac, sums=True):
     """Normal equations of the union model (ball ``drop`` left out if >= 0); the sum of squares.
 
     ``jac`` (2 k + 5, >= n): scratch for the Jacobian's rows (and one weighted) when ``want``,
-    whose products are summed row by row (:func:`_sums`).
+    whose products are summed row by row (:func:`_sums`); ``sums`` False: the rows are left in
+    ``jac``, ``a`` and ``b`` untouched (the caller sums them if it needs them).
     """
     npar = 2 * k + 4
     g = p[2 * k + 1]
@@ -214,7 +215,7 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
         jac[2 * k + 1, t] = s
         jac[2 * k + 2, t] = ux
         jac[2 * k + 3, t] = uy
-    if not want:
+    if not want or not sums:
         return ss
     _sums(jac, wt, res, n, npar, a, b)
     return ss
@@ -250,9 +251,12 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
             trial[i] = p[i] + f * step[i]
         # a step this short ends the fit if it is taken (if not, the normal equations at ``p`` are
         # used next): the trial's are needed neither way, nor on the last pass
+        # ... and those of a trial refused are not used either: the Jacobian's rows are summed
+        # only once the trial is taken
         last = f * sh < 0.02
+        want = it + 1 < max_iter and not last
         ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,
-                       it + 1 < max_iter and not last, jac)
+                       want, jac, False)
         it += 1
         if ss_t <= ss:
             if last:
@@ -262,6 +266,8 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
                     res[t] = rt[t]
                 ss = ss_t
                 break
+            if want:
+                _sums(jac, wt, rt, n, npar, at, bt)
             take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)

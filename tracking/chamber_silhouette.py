@@ -144,10 +144,13 @@ def _look3_at(tab, ix, iy, ax, ay):
 
 
 @njit(cache=True, fastmath=True)
-def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, jac, want_ab=True):
+def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, rb, jac, want_ab=True,
+                 sums=True):
     """Normal equations of the union model at ``p``; returns the sum of squares.
 
     ``want_ab`` False: the sum of squares and residuals only (``a``, ``b`` untouched).
+    ``sums`` False: the Jacobian's rows are left in ``jac`` and ``a``, ``b`` untouched (the caller
+    sums them with :func:`normal_sums` if it needs them).
 
     ``pair`` False: B is absent (a single ball; its rows are left at zero).
     ``tab``: the ball's table (:func:`_look3`).  ``wt``: each
@@ -217,7 +220,7 @@ def _normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a,
         jac[5, t] = s
         jac[6, t] = ux
         jac[7, t] = uy
-    if not want_ab:
+    if not want_ab or not sums:
         return ss
     normal_sums(jac, wt, rb, n, _NP, a, b)
     return ss
@@ -285,9 +288,12 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         # a step this short ends the fit if it is taken (and if not, the normal equations at ``p``
         # are the ones used next): the trial's normal equations are needed neither way, nor on the
         # last pass; its sum of squares and residuals only
+        # ... and those of a trial refused are not used either: the Jacobian's rows are summed
+        # only once the trial is taken
         last = f * sh < 0.02
+        want = it + 1 < max_iter and not last
         ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,
-                            it + 1 < max_iter and not last)
+                            want, False)
         it += 1
         if ss_t <= ss:
             if last:
@@ -298,6 +304,8 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
                     res[t] = rt[t]
                 ss = ss_t
                 break
+            if want:
+                normal_sums(jac, wt, rt, n, _NP, at, bt)
             take_trial(p, trial, a, at, b, bt, res, rt, _NP, n)
             ss = ss_t
             lam = max(lam * 0.3, 1e-7)

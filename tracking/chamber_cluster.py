@@ -249,10 +249,9 @@ def _lm(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, max_iter
         f = max_step / sh if sh > max_step else 1.0
         for i in range(npar):
             trial[i] = p[i] + f * step[i]
-        # a step this short ends the fit if it is taken (if not, the normal equations at ``p`` are
-        # used next): the trial's are needed neither way, nor on the last pass
-        # ... and those of a trial refused are not used either: the Jacobian's rows are summed
-        # only once the trial is taken
+        # a trial's Jacobian rows are summed into normal equations only once it is taken, and not
+        # at all when its step is this short (taken, it ends the fit; refused, the equations at
+        # ``p`` are used next) or on the last pass: its sum of squares and residuals suffice
         last = f * sh < 0.02
         want = it + 1 < max_iter and not last
         ss_t = _normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1,

@@ -285,11 +285,9 @@ def _lm(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, max_iter, m
         f = max_step / sh if sh > max_step else 1.0
         for i in range(_NP):
             trial[i] = p[i] + f * step[i]
-        # a step this short ends the fit if it is taken (and if not, the normal equations at ``p``
-        # are the ones used next): the trial's normal equations are needed neither way, nor on the
-        # last pass; its sum of squares and residuals only
-        # ... and those of a trial refused are not used either: the Jacobian's rows are summed
-        # only once the trial is taken
+        # a trial's Jacobian rows are summed into normal equations only once it is taken, and not
+        # at all when its step is this short (taken, it ends the fit; refused, the equations at
+        # ``p`` are used next) or on the last pass: its sum of squares and residuals suffice
         last = f * sh < 0.02
         want = it + 1 < max_iter and not last
         ss_t = _normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,

@@ -69,6 +69,29 @@ def render(work: Path, n_balls: int, n_frames: int, fps: float, seed: int, video
     return out
 
 
+def match_frame(txy: np.ndarray, dxy: np.ndarray, r: float):
+    """One frame's matching of detections to true balls, as :func:`score` counts it.
+
+    Parameters
+    ----------
+    txy, dxy : ndarray, shape (n, 2) and (m, 2), m >= 1
+        True and detected centres [px].
+    r : float
+        Ball radius [px]; a pair farther apart than ``r / 2`` is no match.
+
+    Returns
+    -------
+    d : ndarray, shape (n, m)
+        Distances [px].
+    ri, ci : ndarray of int
+        The matched pairs (true row, detection row) of the optimal assignment.
+    """
+    d = np.hypot(txy[:, None, 0] - dxy[None, :, 0], txy[:, None, 1] - dxy[None, :, 1])
+    ri, ci = linear_sum_assignment(np.where(d < 0.5 * r, d, 1e6))
+    ok = d[ri, ci] < 0.5 * r
+    return d, ri[ok], ci[ok]
+
+
 def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> dict:
     """Recall, precision, centre error and identity switches of ``df`` against ``truth``.
 
@@ -88,11 +111,7 @@ def score(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6) -> di
         if len(dg) == 0:
             fn += int((vis >= min_visible).sum())
             continue
-        d = np.hypot(tg["x_px"].to_numpy()[:, None] - dg["x_px"].to_numpy()[None, :],
-                     tg["y_px"].to_numpy()[:, None] - dg["y_px"].to_numpy()[None, :])
-        ri, ci = linear_sum_assignment(np.where(d < 0.5 * r, d, 1e6))
-        ok = d[ri, ci] < 0.5 * r
-        ri, ci = ri[ok], ci[ok]
+        d, ri, ci = match_frame(tg[["x_px", "y_px"]].to_numpy(), dg[["x_px", "y_px"]].to_numpy(), r)
         seen = vis[ri] >= min_visible
         tp += int(seen.sum())
         # the same, the balls seen enough taking the detections first (one radius costlier otherwise)

@@ -64,10 +64,12 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
 
 #: A detection matched to another ball, within a radius of a missed one, stands for both if it is
 #: more than this many radii off its own ball (else it is that ball's alone).
@@ -229,10 +231,8 @@ def matches(df, truth):
         dxy = dg[["x_px", "y_px"]].to_numpy()
         match_of = -np.ones(len(tg), int)
         if len(dg):
-            d = np.hypot(txy[:, None, 0] - dxy[None, :, 0], txy[:, None, 1] - dxy[None, :, 1])
-            ri, ci = linear_sum_assignment(np.where(d < 0.5 * r, d, 1e6))
-            ok = d[ri, ci] < 0.5 * r
-            match_of[ri[ok]] = ci[ok]
+            _, ri, ci = match_frame(txy, dxy, r)
+            match_of[ri] = ci
         out[f] = (tg, dxy, match_of, dg)
     return out
 

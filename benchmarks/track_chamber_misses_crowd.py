@@ -46,10 +46,12 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
 
 CAUSES = ("taken", "between", "off", "none")
 
@@ -97,10 +99,9 @@ def classify(df: pd.DataFrame, truth: pd.DataFrame, truth_info: dict, min_visibl
         owner = -np.ones(len(dg), int)
         matched = np.zeros(len(tg), bool)
         if len(dg):
-            ri, ci = linear_sum_assignment(np.where(d < 0.5 * r, d, 1e6))
-            ok = d[ri, ci] < 0.5 * r
-            matched[ri[ok]] = True
-            owner[ci[ok]] = ri[ok]
+            _, ri, ci = match_frame(np.column_stack([tx, ty]), np.column_stack([dx, dy]), r)
+            matched[ri] = True
+            owner[ci] = ri
         dt = np.hypot(tx[:, None] - tx[None, :], ty[:, None] - ty[None, :])
         np.fill_diagonal(dt, np.inf)
         for b in np.nonzero((vis >= min_visible) & ~matched)[0]:

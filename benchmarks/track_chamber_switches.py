@@ -43,10 +43,12 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import linear_sum_assignment
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
+
+from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
 
 CAUSES = ("break", "overlap_kept", "overlap_taken", "pass_behind", "other")
 
@@ -62,12 +64,9 @@ def matches(df: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFrame:
         dg = df[df["frame"] == f]
         if len(dg) == 0:
             continue
-        d = np.hypot(tg["x_px"].to_numpy()[:, None] - dg["x_px"].to_numpy()[None, :],
-                     tg["y_px"].to_numpy()[:, None] - dg["y_px"].to_numpy()[None, :])
-        ri, ci = linear_sum_assignment(np.where(d < 0.5 * r, d, 1e6))
-        ok = d[ri, ci] < 0.5 * r
-        rows.extend(zip([f] * int(ok.sum()), tg["particle"].to_numpy()[ri[ok]], dg["particle"].to_numpy()[ci[ok]],
-                        tg["visible_fraction"].to_numpy()[ri[ok]]))
+        _, ri, ci = match_frame(tg[["x_px", "y_px"]].to_numpy(), dg[["x_px", "y_px"]].to_numpy(), r)
+        rows.extend(zip([f] * len(ri), tg["particle"].to_numpy()[ri], dg["particle"].to_numpy()[ci],
+                        tg["visible_fraction"].to_numpy()[ri]))
     return pd.DataFrame(rows, columns=["frame", "true", "found", "visible"])
 
 

@@ -83,7 +83,7 @@ def main(argv=None):
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10_000, 100_000])
     ap.add_argument("--phis", type=float, nargs="+", default=[0.1, 0.3])
     ap.add_argument("--cell-width", type=float, default=None,
-                    help="cell width in ball diameters (default: simulator.cells.default_width_factor)")
+                    help="cell width in ball diameters (default: simulator.cells.DEFAULT_WIDTH_FACTOR)")
     args = ap.parse_args(argv)
     rows = []
     print("load average before:", os.getloadavg())

@@ -74,9 +74,8 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_fa
     span = hi - lo
     per = np.asarray(periodic, dtype=np.int64)
     n = np.maximum(np.floor(span / (width_factor * diameter)).astype(np.int64), 1)
-    if width_factor != 1.0:
-        # a periodic axis keeps 3 cells where 3 one-diameter cells fit
-        n = np.where(per != 0, np.maximum(n, np.minimum(np.floor(span / diameter).astype(np.int64), 3)), n)
+    # a periodic axis keeps 3 cells where 3 one-diameter cells fit (no change at width_factor 1)
+    n = np.where(per != 0, np.maximum(n, np.minimum(np.floor(span / diameter).astype(np.int64), 3)), n)
     while np.prod(n) > max_cells:
         n = np.maximum(n * 4 // 5, 1)
     for ax in range(3):
@@ -102,36 +101,25 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_fa
     )
 
 
-def default_width_factor(n_balls, radius, lo, hi):
-    """Cell width factor (diameters) used when none is asked for: 1.0, for every size and packing.
-
-    Wider cells trade cell crossings (events) for pair tests. Elastic periodic box, each
-    width its own copy of one equilibrated box, CPU ns per ball-ball collision, median of 12
-    alternating chunks of 2e5 collisions (``benchmarks/_sim_knob_ab.py --knob cell_width``,
-    load 3-5), for widths 1 / 1.25 / 1.5 / 2 diameters:
-
-    - packing 0.1, N = 1e4: 1907 / 1903 / 2324 / 3322 (events per collision 3.80 / 3.27 /
-      2.94 / 2.55; balls per 27-cell stencil 5.8 / 11.5 / 20 / 47);
-    - packing 0.1, N = 1e5: 3346 / 3458 / 3660 (18 chunks; 2 gave 5339);
-    - packing 0.3, N = 1e4: 1193 / 1849 / 2446 / 5266; N = 1e5: 2652 / 3427 / 4652 / 8583.
-
-    A fit of those rows, cost = a events + b pair tests: a ~ 420 ns per event and b ~ 18 ns
-    per pair test at N = 1e4, 750 and 27 ns at 1e5. The crossings a wider cell saves cost
-    about what its extra pair tests do at packing 0.1 (optimum near 1.1-1.2, within 2 % of
-    1.0), and far less at 0.3 (0.47 crossings per collision), so no factor helps. Checked at
-    that optimum, N = 1e5 packing 0.1, 18 rounds (load 3.9-4.4): chunk time paired with width 1
-    in the same round, median ratio 1.006 at 1.15 (quartiles 0.977-1.028), 1.027 at 1.25.
-
-    Parameters
-    ----------
-    n_balls : int
-        Number of balls.
-    radius : float
-        Ball radius, m.
-    lo, hi : array_like, shape (3,)
-        Span of the grid, m.
-    """
-    return 1.0
+#: Cell width factor (diameters) used when none is asked for: 1.0, for every size and packing.
+#:
+#: Wider cells trade cell crossings (events) for pair tests. Elastic periodic box, each
+#: width its own copy of one equilibrated box, CPU ns per ball-ball collision, median of 12
+#: alternating chunks of 2e5 collisions (``benchmarks/_sim_knob_ab.py --knob cell_width``,
+#: load 3-5), for widths 1 / 1.25 / 1.5 / 2 diameters:
+#:
+#: - packing 0.1, N = 1e4: 1907 / 1903 / 2324 / 3322 (events per collision 3.80 / 3.27 /
+#:   2.94 / 2.55; balls per 27-cell stencil 5.8 / 11.5 / 20 / 47);
+#: - packing 0.1, N = 1e5: 3346 / 3458 / 3660 (18 chunks; 2 gave 5339);
+#: - packing 0.3, N = 1e4: 1193 / 1849 / 2446 / 5266; N = 1e5: 2652 / 3427 / 4652 / 8583.
+#:
+#: A fit of those rows, cost = a events + b pair tests: a ~ 420 ns per event and b ~ 18 ns
+#: per pair test at N = 1e4, 750 and 27 ns at 1e5. The crossings a wider cell saves cost
+#: about what its extra pair tests do at packing 0.1 (optimum near 1.1-1.2, within 2 % of
+#: 1.0), and far less at 0.3 (0.47 crossings per collision), so no factor helps. Checked at
+#: that optimum, N = 1e5 packing 0.1, 18 rounds (load 3.9-4.4): chunk time paired with width 1
+#: in the same round, median ratio 1.006 at 1.15 (quartiles 0.977-1.028), 1.027 at 1.25.
+DEFAULT_WIDTH_FACTOR = 1.0
 
 
 @njit(cache=True)

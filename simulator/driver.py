@@ -92,7 +92,7 @@ def build_system(scene, cell_width_factor=None):
     """A ready-to-run :class:`simulator.system.System` for a validated scene.
 
     ``cell_width_factor``: smallest cell width in ball diameters (``System``); None = the default
-    rule of ``simulator.cells.default_width_factor``.
+    ``simulator.cells.DEFAULT_WIDTH_FACTOR``.
     """
     from simulator import cells, initial
     from simulator.scene import contact_laws
@@ -149,7 +149,7 @@ def build_system(scene, cell_width_factor=None):
         lo = np.array([-half, -rd, -rd])
         hi = np.array([half, rd, rd])
     if cell_width_factor is None:
-        cell_width_factor = cells.default_width_factor(n, r, lo, hi)
+        cell_width_factor = cells.DEFAULT_WIDTH_FACTOR
     if t != "drop" and "positions_m" not in b:
         # label generated balls in cell order: neighbours get nearby indices, so the
         # arrays a prediction reads stay in cache (ids of generated balls are arbitrary)

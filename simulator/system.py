@@ -288,7 +288,7 @@ class System:
         internal labels: internal ball ``k`` is the caller's ball ``ids[k]``.
     cell_width_factor : float, optional
         Smallest cell width in ball diameters (>= 1, ``simulator.cells.make_grid``). Default:
-        ``simulator.cells.default_width_factor``. Changes the floating-point path of a run
+        ``simulator.cells.DEFAULT_WIDTH_FACTOR``. Changes the floating-point path of a run
         (positions are kept relative to cells), not its physics.
 
     Attributes
@@ -324,7 +324,7 @@ class System:
             last_t=np.full(n, -np.inf),
         )
         if cell_width_factor is None:
-            cell_width_factor = _cells.default_width_factor(n, radius, grid_lo, grid_hi)
+            cell_width_factor = _cells.DEFAULT_WIDTH_FACTOR
         self.cell_width_factor = float(cell_width_factor)
         self.grid = _cells.make_grid(grid_lo, grid_hi, 2.0 * radius, periodic, n, width_factor=cell_width_factor)
         gr = self.grid

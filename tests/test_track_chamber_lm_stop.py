@@ -43,28 +43,30 @@ def _image(centres, tab, half, inv_step, tc, rng, bg=0.9, level=-0.7):
     return xs, ys, vs
 
 
-def _plain_pair(p, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step):
-    """:func:`tracking.chamber_silhouette._lm` with the trial's normal equations built every time."""
-    n = xs.size
-    npar = sil._NP
+def _plain_lm(p, npar, n_xy, n, normal, solve, max_iter, max_step):
+    """The compiled loops' Levenberg-Marquardt, the trial's normal equations built every time.
+
+    ``normal(p, a, b, res, jac)`` fills the normal equations and residuals at ``p`` and returns the
+    sum of squares; ``solve(a, b, lam, step)`` solves the damped system (False: singular); the step
+    is limited on the first ``n_xy`` parameters (the centres).
+    """
     a, b, at, bt = np.empty((npar, npar)), np.empty(npar), np.empty((npar, npar)), np.empty(npar)
-    step, msys = np.empty(npar), np.empty((npar, npar + 1))
+    step = np.empty(npar)
     res, rt, jac = np.empty(n), np.empty(n), np.empty((npar + 1, n))
     lam = 1e-3
-    ss = sil._normal_pair(p, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac)
+    ss = normal(p, a, b, res, jac)
     it = 0
     short = False
     while it < max_iter:
-        if not sil._solve(a, b, lam, step, pair, msys):
+        if not solve(a, b, lam, step):
             lam *= 10.0
             if lam > 1e6:
                 return ss, False, res, short
             continue
-        sh = max(abs(step[:4]))
+        sh = max(abs(step[:n_xy]))
         f = max_step / sh if sh > max_step else 1.0
         trial = p + f * step
-        ss_t = sil._normal_pair(trial, xs, ys, vs, wt, n, x0, y0, tab, half, inv_step, tc, pair, at, bt, rt, jac,
-                                True)
+        ss_t = normal(trial, at, bt, rt, jac)
         it += 1
         if ss_t <= ss:
             take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
@@ -79,6 +81,21 @@ def _plain_pair(p, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair, max_it
             if lam > 1e6:
                 break
     return ss, True, res, short
+
+
+def _plain_pair(p, xs, ys, vs, wt, x0, y0, tab, half, inv_step, tc, pair, max_iter, max_step):
+    """:func:`tracking.chamber_silhouette._lm` as :func:`_plain_lm`."""
+    npar = sil._NP
+    msys = np.empty((npar, npar + 1))
+
+    def normal(q, a, b, res, jac):
+        return sil._normal_pair(q, xs, ys, vs, wt, xs.size, x0, y0, tab, half, inv_step, tc, pair, a, b, res, jac,
+                                True)
+
+    def solve(a, b, lam, step):
+        return sil._solve(a, b, lam, step, pair, msys)
+
+    return _plain_lm(p, npar, 4, xs.size, normal, solve, max_iter, max_step)
 
 
 @pytest.mark.parametrize("pair", [True, False])
@@ -118,42 +135,19 @@ def test_pair_lm_matches_plain_loop(pair):
 
 
 def _plain_cluster(p, k, xs, ys, vs, wt, hold, x0, y0, tab, half, inv_step, tc, max_iter, max_step):
-    """:func:`tracking.chamber_cluster._lm` with the trial's normal equations built every time."""
-    n = xs.size
+    """:func:`tracking.chamber_cluster._lm` as :func:`_plain_lm`."""
     npar = 2 * k + 4
-    a, b, at, bt = np.empty((npar, npar)), np.empty(npar), np.empty((npar, npar)), np.empty(npar)
-    step, m = np.empty(npar), np.empty((npar, npar + 1))
-    res, rt, jac = np.empty(n), np.empty(n), np.empty((npar + 1, n))
-    lam = 1e-3
-    ss = clu._normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b, res, -1, True, jac)
-    it = 0
-    short = False
-    while it < max_iter:
+    m = np.empty((npar, npar + 1))
+
+    def normal(q, a, b, res, jac):
+        return clu._normal(q, k, xs, ys, vs, wt, hold, xs.size, x0, y0, tab, half, inv_step, tc, a, b, res, -1,
+                           True, jac)
+
+    def solve(a, b, lam, step):
         big = damp(a, b, lam, npar, m)
-        if not eliminate(m, npar, 1e-13 * big + 1e-300, step):
-            lam *= 10.0
-            if lam > 1e6:
-                return ss, False, res, short
-            continue
-        sh = max(abs(step[:2 * k]))
-        f = max_step / sh if sh > max_step else 1.0
-        trial = p + f * step
-        ss_t = clu._normal(trial, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, at, bt, rt, -1, True,
-                           jac)
-        it += 1
-        if ss_t <= ss:
-            take_trial(p, trial, a, at, b, bt, res, rt, npar, n)
-            ss = ss_t
-            lam = max(lam * 0.3, 1e-7)
-            if f * sh < 0.02:
-                short = True
-                break
-        else:
-            REFUSED.append(1)
-            lam *= 10.0
-            if lam > 1e6:
-                break
-    return ss, True, res, short
+        return eliminate(m, npar, 1e-13 * big + 1e-300, step)
+
+    return _plain_lm(p, npar, 2 * k, xs.size, normal, solve, max_iter, max_step)
 
 
 def test_cluster_lm_matches_plain_loop():

@@ -1,8 +1,5 @@
 """The loss frames of the chamber benchmark's switches (benchmarks/track_chamber_losses.py)."""
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -11,19 +8,9 @@ import pytest
 from tracking.link import Linker
 from tracking.track import tracks_table
 
-BENCH = Path(__file__).resolve().parent.parent / "benchmarks"
 
-
-def _mod(name):
-    sys.path.insert(0, str(BENCH))
-    spec = importlib.util.spec_from_file_location(f"bench_{name}", BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_a_track_whose_ball_reaches_a_resting_neighbour_loses_it_to_the_neighbours_track():
-    losses, switches = _mod("track_chamber_losses"), _mod("track_chamber_switches")
+def test_a_track_whose_ball_reaches_a_resting_neighbour_loses_it_to_the_neighbours_track(load_benchmark):
+    losses, switches = load_benchmark("track_chamber_losses"), load_benchmark("track_chamber_switches")
     F = range(6)
     # ball 0 runs at 3 px/frame towards ball 1, resting (10 % visible) at x = 113, r = 10 px
     xs = [100.0 + 3 * f for f in F]

@@ -1,22 +1,12 @@
 """The missed-ball causes of the chamber benchmark (benchmarks/track_chamber_misses.py)."""
 
-import importlib.util
 import math
-from pathlib import Path
 
 import numpy as np
 
 
-def _mod():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "track_chamber_misses.py"
-    spec = importlib.util.spec_from_file_location("bench_track_chamber_misses", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_a_detection_is_shared_pulled_or_a_neighbours_own():
-    mod = _mod()
+def test_a_detection_is_shared_pulled_or_a_neighbours_own(load_benchmark):
+    mod = load_benchmark("track_chamber_misses")
     r = 10.0
     # missed ball 0 with, in turn: a detection on it given to ball 1 hidden behind (0.3 r apart);
     # one between it and ball 1 (0.7 r from it, 0.3 r off ball 1); ball 1's own detection a radius
@@ -37,10 +27,10 @@ def test_a_detection_is_shared_pulled_or_a_neighbours_own():
         assert mod.detection_kind(0, t, dxy, match_of, r) == (kind, other), k
 
 
-def test_blade_gap_against_sampled_outlines(rng):
+def test_blade_gap_against_sampled_outlines(rng, load_benchmark):
     """The gap between a ball's outline and a blade's (a rectangle from root to tip, half thickness
     wide, turned by theta) in the wall plane, against the distance between points sampled on both."""
-    mod = _mod()
+    mod = load_benchmark("track_chamber_misses")
     for _ in range(30):
         th = rng.uniform(0, 2 * math.pi)
         c, s = math.cos(th), math.sin(th)

@@ -1,22 +1,12 @@
 """The chamber benchmark's score: the seen balls take the detections first in ``recall_seen_first``."""
 
-import importlib.util
-from pathlib import Path
 
 import pandas as pd
 import pytest
 
 
-def _score():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "track_chamber.py"
-    spec = importlib.util.spec_from_file_location("bench_track_chamber", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.score
-
-
-def test_a_ball_in_front_keeps_the_detection_its_hidden_neighbour_is_nearer_to():
-    score = _score()
+def test_a_ball_in_front_keeps_the_detection_its_hidden_neighbour_is_nearer_to(load_benchmark):
+    score = load_benchmark("track_chamber").score
     # frame 0: a ball in plain view and one 2 px behind it (5 % visible); the one detection
     # lies 1.5 px from the front ball, 0.5 px from the hidden one.  Frame 1: a lone ball, found.
     truth = pd.DataFrame({"frame": [0, 0, 1], "particle": [0, 1, 2], "x_px": [100.0, 102.0, 200.0],

@@ -1,17 +1,7 @@
 """The identity-switch causes of the chamber benchmark (benchmarks/track_chamber_switches.py)."""
 
-import importlib.util
-from pathlib import Path
 
 import pandas as pd
-
-
-def _mod():
-    path = Path(__file__).resolve().parent.parent / "benchmarks" / "track_chamber_switches.py"
-    spec = importlib.util.spec_from_file_location("bench_track_chamber_switches", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _rows(frames, particle, xy, vis=None, r=10.0):
@@ -19,8 +9,8 @@ def _rows(frames, particle, xy, vis=None, r=10.0):
              "visible_fraction": 1.0 if vis is None else vis[k]} for k, (f, (x, y)) in enumerate(zip(frames, xy))]
 
 
-def test_each_cause_is_told_apart():
-    mod = _mod()
+def test_each_cause_is_told_apart(load_benchmark):
+    mod = load_benchmark("track_chamber_switches")
     F = range(6)
     truth = pd.DataFrame(
         _rows(F, 0, [(100.0, 50.0 + 3 * f) for f in F])                      # alone: its track breaks

@@ -280,3 +280,17 @@ def test_a_pulled_detection_does_not_send_the_track_onto_the_neighbour():
     assert _pulled_case(2) == (113.0, 56.0)
     # a line through the last four: (115, 52.6), 2.6 px from the ball
     assert _pulled_case(4) == (115.0, 50.0)
+
+
+def test_a_frame_whose_detections_are_beyond_every_gate_only_starts_tracks():
+    # the tracked ball vanishes and another appears far away: no pair within a gate
+    lk = Linker(gate_px=2.0, max_gap=1)
+    lk.step(0, np.array([[10.0, 10.0, 3.0]]))
+    lk.step(1, np.array([[11.0, 10.0, 3.0]]))
+    pairs = lk.step(2, np.array([[100.0, 100.0, 3.0], [150.0, 20.0, 3.0]]))
+    assert [(t.pid, j) for t, j in pairs] == [(1, 0), (2, 1)]
+    old = lk.active[0]
+    assert old.pid == 0 and old.frames == [0, 1] and old.misses == 1
+    lk.step(3, np.array([[100.5, 100.0, 3.0], [150.0, 20.5, 3.0]]))
+    assert [t.pid for t in lk.finished] == [0]  # missed twice with max_gap 1: ended
+    assert sorted(t.frames for t in lk.active) == [[2, 3], [2, 3]]

@@ -341,6 +341,7 @@ class Linker:
             # a track seen once has no velocity yet: allow the largest plausible step
             gate[young] = np.maximum(gate[young], self.gate_new_px * gaps[young])
             matched = assign(pred, det[:, :2], gate)
+            ii = jj = np.zeros(0, np.int64)  # no detection within any track's gate: every track misses
             if matched:
                 ii, jj = np.array(matched).T
                 # the last two detections move on by one (a track seen once has a velocity now)

@@ -118,8 +118,10 @@ def relink(rec: dict, fps: float = 1.0, height_px: int = 1, min_length: int = 5,
     for f in frames:
         det = np.asarray(rec["log"][f]["det"], float)
         lk.step(f, det[:, :3] if len(det) else np.zeros((0, 3)))
-    # the tracker's own ending: it reads only these three attributes
-    end = SimpleNamespace(linker=lk, _last_frame=frames[-1] if frames else -1, fill_gaps=True)
+    # the tracker's own ending: it reads only these attributes (its ball radius is the detections')
+    radii = [np.asarray(e["det"], float)[:, 2] for e in rec["log"].values() if len(e["det"])]
+    r_px = float(np.median(np.concatenate(radii))) if radii else 1.0
+    end = SimpleNamespace(linker=lk, _last_frame=frames[-1] if frames else -1, fill_gaps=True, r=r_px)
     tracks = ChamberTracker.tracks(end, min_length=min_length)
     return tracks_table(tracks, fps, height_px, filled_column=True)
 

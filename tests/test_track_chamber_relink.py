@@ -36,7 +36,8 @@ def test_relinking_a_record_gives_the_linkers_own_tracks_and_changes_take_effect
 
     def run():
         lk = _run(dets)
-        tracks = ChamberTracker.tracks(SimpleNamespace(linker=lk, _last_frame=len(dets) - 1, fill_gaps=True))
+        tracks = ChamberTracker.tracks(SimpleNamespace(linker=lk, _last_frame=len(dets) - 1, fill_gaps=True,
+                                                        r=10.0))
         return tracks_table(tracks, 1.0, 1, filled_column=True)
 
     rec = rl.record(run)

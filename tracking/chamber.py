@@ -980,6 +980,10 @@ class ChamberTracker:
         end = self._last_frame
         kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length
                 or (len(t.frames) >= _TAIL_MIN and t.frames[-1] == end and end - t.frames[0] + 1 == len(t.frames))]
+        # a ball found again under a new track, after its track turned away with another ball
+        from .chamber_rejoin import rejoin_tracks
+
+        kept = rejoin_tracks(kept, self.r)
         if not self.fill_gaps:
             return kept
         from .chamber_gaps import fill_gaps

@@ -56,6 +56,16 @@ def test_no_join_when_the_track_stays_on_the_line_or_the_new_one_is_off_it():
     assert _rows(rejoin_tracks([late_a, late_b], R, max_gap=30))[0][0] == list(range(6)) + list(range(30, 36))
 
 
+def test_a_gradual_turn_is_found_at_the_point_where_it_began():
+    # A follows, from frame 6 on, a ball that drifts off X's line by 2 px a frame (0.2 radii)
+    a = _track(0, [(f, 100.0 + 3.0 * f, 50.0 + (2.0 * (f - 5) if f > 5 else 0.0)) for f in range(16)])
+    b = _track(1, [(f, 100.0 + 3.0 * f, 50.0) for f in range(10, 16)])
+    out = _rows(rejoin_tracks([a, b], R))
+    assert out[0][0] == list(range(6)) + list(range(10, 16)) and out[1][0] == list(range(6, 16))
+    # looking at the next detection only, the turn is not seen (it is 0.2 radii off)
+    assert _rows(rejoin_tracks([a, b], R, leave_rows=1)) == _rows([a, b])
+
+
 def test_a_track_that_ended_on_the_line_is_joined_to_the_one_that_goes_on_along_it():
     a = _track(0, [(f, 100.0 + 3.0 * f, 50.0) for f in range(6)])
     b = _track(1, [(f, 100.0 + 3.0 * f, 50.0) for f in range(10, 16)])
@@ -63,7 +73,7 @@ def test_a_track_that_ended_on_the_line_is_joined_to_the_one_that_goes_on_along_
     assert list(out) == [0] and out[0][0] == list(range(6)) + list(range(10, 16))
 
 
-def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line_r=0.15, apart_r=0.6):
+def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line_r=0.15, apart_r=0.6, leave_rows=2):
     """The module's rule written as plain loops, one candidate cut at a time."""
     def line(f, x, y):
         t = np.asarray(f, float) - f[-1]
@@ -91,8 +101,9 @@ def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line
                 if max(np.hypot(p(A.frames[i])[0] - A.x[i], p(A.frames[i])[1] - A.y[i]) for i in seg) > straight_r * r:
                     continue
                 if end < len(A.frames):
-                    q = A.frames[end]
-                    if np.hypot(p(q)[0] - A.x[end], p(q)[1] - A.y[end]) < leave_r * r:
+                    off = [np.hypot(p(A.frames[i])[0] - A.x[i], p(A.frames[i])[1] - A.y[i])
+                           for i in range(end, min(end + leave_rows, len(A.frames)))]
+                    if not (off[0] >= leave_r * r or (off[0] > straight_r * r and max(off) >= leave_r * r)):
                         continue
                 miss = max(np.hypot(p(B.frames[i])[0] - B.x[i], p(B.frames[i])[1] - B.y[i]) for i in range(window))
                 if miss > on_line_r * r:
@@ -135,11 +146,13 @@ def test_matches_the_rule_written_as_plain_loops(rng):
             f0 = int(rng.integers(0, 10))
             v = rng.uniform(-4, 4, 2)
             p0 = rng.uniform(60, 400, 2)
-            rows = [(f, p0[0] + v[0] * (f - f0), p0[1] + v[1] * (f - f0) + (0.3 * (f - f0) ** 2 if k % 2 else 0))
+            rows = [(f, p0[0] + v[0] * (f - f0), p0[1] + v[1] * (f - f0) + (0.3 * (f - f0) ** 2 if k % 2 else 0)
+                     + (2.0 * max(f - f0 - 8, 0) if k == 2 else 0))
                     for f in range(f0, 20)]
             tracks.append(_track(100 + k, rows))
         fast = _rows(rejoin_tracks(tracks, R))
         slow = _naive(tracks, R)
+        assert _rows(rejoin_tracks(tracks, R, leave_rows=1)) == _naive(tracks, R, leave_rows=1), trial
         assert fast == slow, trial
         joined += sum(fast[p][0] != next(t.frames for t in tracks if t.pid == p) for p in fast if p < 100)
     assert joined > 20  # the trials do exercise joins

@@ -15,7 +15,9 @@ The tests, all in pixels of the image and radii of the ball (nothing tuned per c
 - ``A``'s last ``window`` detections before the turn lie on a straight line (free flight:
   at a high-speed camera's frame rate gravity bends it by thousandths of a pixel), each
   within ``straight_r`` radii of it;
-- ``A``'s next detection is at least ``leave_r`` radii off that line (or ``A`` ends there);
+- ``A``'s next detection is at least ``leave_r`` radii off that line, or (a gradual turn:
+  ``A`` follows a ball that drifts away from ``X``) it is off the line by more than
+  ``straight_r`` and one of the next ``leave_rows`` is ``leave_r`` off; or ``A`` ends there;
 - ``B`` begins at most ``max_gap`` frames after that last detection on the line, and its
   first ``window`` detections each lie within ``on_line_r`` radii of the line;
 - in the frames where both have a detection among ``B``'s first ``window``, ``A`` is at
@@ -40,6 +42,8 @@ _MAX_GAP = 15
 _STRAIGHT_R = 0.1
 #: ``A``'s next detection at least this far [radii] off the line: it turned away.
 _LEAVE_R = 0.3
+#: ... or the next detection more than ``_STRAIGHT_R`` off and one of the next this many ``_LEAVE_R`` off.
+_LEAVE_ROWS = 2
 #: ``B``'s first detections each within this distance [radii] of the line.
 _ON_LINE_R = 0.15
 #: ``A`` at least this far [radii] from ``B`` where both are detected in ``B``'s first frames.
@@ -74,7 +78,7 @@ def _segments(f, x, y, tid, window):
 
 def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MAX_GAP,
                   straight_r: float = _STRAIGHT_R, leave_r: float = _LEAVE_R, on_line_r: float = _ON_LINE_R,
-                  apart_r: float = _APART_R) -> list:
+                  apart_r: float = _APART_R, leave_rows: int = _LEAVE_ROWS) -> list:
     """Tracks with each ball's later track joined to the part of another that followed it (module notes).
 
     Parameters
@@ -83,8 +87,9 @@ def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MA
         Linked tracks, detections only (before gaps are filled; left unchanged).
     r_px : float
         Ball radius [px].
-    window, max_gap : int
-        Detections per straight segment; largest frames from the segment's end to ``B``'s start.
+    window, max_gap, leave_rows : int
+        Detections per straight segment; largest frames from the segment's end to ``B``'s
+        start; detections after the segment within which a gradual turn leaves the line.
     straight_r, leave_r, on_line_r, apart_r : float
         The distances of the module notes [radii].
 
@@ -112,7 +117,17 @@ def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MA
     has_next = (last + 1 < len(f_all)) & (tid[nxt] == tid[last])
     dtn = f_all[nxt] - f_all[last]
     off = np.hypot(x_all[nxt] - (x0 + vx * dtn), y_all[nxt] - (y0 + vy * dtn))
-    ok &= ~has_next | (off >= leave_r * r_px)
+    leave = off >= leave_r * r_px
+    if leave_rows > 1:
+        # a gradual turn: off the line from the next detection on, by leave_r within leave_rows
+        far = np.zeros(len(st), bool)
+        for j in range(1, leave_rows + 1):
+            q = np.minimum(last + j, len(f_all) - 1)
+            same = (last + j < len(f_all)) & (tid[q] == tid[last])
+            dq = f_all[q] - f_all[last]
+            far |= same & (np.hypot(x_all[q] - (x0 + vx * dq), y_all[q] - (y0 + vy * dq)) >= leave_r * r_px)
+        leave |= far & (off > straight_r * r_px)
+    ok &= ~has_next | leave
     k = np.nonzero(ok)[0]
     # rows: track, row index after the run (in the track), frame of its last detection, line, velocity
     W = np.column_stack([tid[last[k]], last[k] + 1 - offs[tid[last[k]]], f_all[last[k]], x0[k], y0[k], vx[k], vy[k]])

@@ -76,6 +76,21 @@ def test_seed_centre_is_the_convolution_argmax(rng):
         want = _seed_by_filter(dark, free, r)
         assert seed_centre(dark, free, r) == want
         assert seed_at(seed_distance(dark), free, r) == want
+    # the uncovered part a small box of a larger dark window (most centres lie too far from it to
+    # cover any of it), or empty
+    for trial in range(20):
+        h, w = rng.integers(40, 90, 2)
+        r = float(rng.uniform(4.0, 12.0))
+        yy, xx = np.mgrid[0:h, 0:w]
+        dark = np.zeros((h, w), np.uint8)
+        for _ in range(rng.integers(2, 6)):
+            cx, cy = rng.uniform(0, w), rng.uniform(0, h)
+            dark[(xx - cx) ** 2 + (yy - cy) ** 2 < (r * rng.uniform(1.0, 2.0)) ** 2] = 1
+        x0, y0 = rng.integers(0, w - 5), rng.integers(0, h - 5)
+        box = (xx >= x0) & (xx < x0 + rng.integers(1, 12)) & (yy >= y0) & (yy < y0 + rng.integers(1, 12))
+        free = dark & box.astype(np.uint8) if trial % 5 else np.zeros((h, w), np.uint8)
+        want = _seed_by_filter(dark, free, r)
+        assert seed_at(seed_distance(dark), free, r) == want
     # nothing deep enough in the dark: the first pixel, count 0
     assert seed_centre(np.zeros((30, 30), np.uint8), np.ones((30, 30), np.uint8), 5.0) == (0.0, 0.0, 0.0)
 

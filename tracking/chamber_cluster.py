@@ -534,10 +534,22 @@ def _best_cover(free, dt, thr, r, pre):
     equal counts in row-major order (as ``np.argmax``); ``(0, 0, 0)`` if none.
     """
     h, w = free.shape
+    # the running counts, and the box of the pixels of ``free`` (a disc further than its radius
+    # from the box in x or y covers none of them: its count is 0)
+    fx0 = w
+    fx1 = -1
+    fy0 = h
+    fy1 = -1
     for y in range(h):
         pre[y, 0] = 0
         for x in range(w):
-            pre[y, x + 1] = pre[y, x] + free[y, x]
+            v = free[y, x]
+            pre[y, x + 1] = pre[y, x] + v
+            if v != 0:
+                fx0 = min(fx0, x)
+                fx1 = max(fx1, x)
+                fy0 = min(fy0, y)
+                fy1 = max(fy1, y)
     k = int(math.ceil(r))
     hw = np.empty(2 * k + 1, np.int64)
     r2 = r * r
@@ -547,13 +559,27 @@ def _best_cover(free, dt, thr, r, pre):
             if dx * dx + dy * dy <= r2:
                 m = dx
         hw[dy + k] = m
-    best = -1
+    # pixel (0, 0) counts at least 0, so it is the answer unless a disc covers some of ``free``;
+    # such a disc has its centre within ``k`` of the box: only those centres are counted
+    best = 0
     bx = 0
     by = 0
+    if fx1 < 0:
+        return bx, by, best
+    # the counts of ``free`` in the squares of side 2 k + 1 bound the discs' counts: a centre whose
+    # square holds no more than the best count so far cannot beat it (only a larger count does)
+    sq = np.zeros((h + 1, w + 1), np.int64)
     for y in range(h):
         for x in range(w):
+            sq[y + 1, x + 1] = sq[y, x + 1] + pre[y, x + 1]
+    for y in range(max(0, fy0 - k), min(h, fy1 + k + 1)):
+        y0 = max(0, y - k)
+        y1 = min(h, y + k + 1)
+        for x in range(max(0, fx0 - k), min(w, fx1 + k + 1)):
             c = 0
-            if dt[y, x] >= thr:
+            x0 = max(0, x - k)
+            x1 = min(w, x + k + 1)
+            if dt[y, x] >= thr and sq[y1, x1] - sq[y0, x1] - sq[y1, x0] + sq[y0, x0] > best:
                 for dy in range(-k, k + 1):
                     yy = y + dy
                     m = hw[dy + k]
@@ -703,7 +729,10 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         d = np.min(np.hypot(allxy[:, None, 0] - seeds[None, :, 0], allxy[:, None, 1] - seeds[None, :, 1]), axis=1)
         fr_idx = np.nonzero(d < _FREE_RADII * r + 1.0)[0]
         fr_idx = fr_idx[np.argsort(d[fr_idx])][:_MAX_FREE - len(seeds)]
-        hold = np.setdiff1d(np.nonzero(d < _HOLD_RADII * r + outer_px)[0], fr_idx)
+        # the held ones: near, and not free (ascending, as np.setdiff1d gives them, without its sort)
+        held = d < _HOLD_RADII * r + outer_px
+        held[fr_idx] = False
+        hold = np.nonzero(held)[0]
         free = np.vstack([allxy[fr_idx], seeds])
         res = fit_cluster(frame, free, template, r_px=r, scale=scale, mask=mask, fixed=allxy[hold], bg=bg0,
                           level=lv0, inner_frac=inner_frac, outer_px=outer_px, noise=noise, first=len(fr_idx))

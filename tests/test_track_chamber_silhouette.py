@@ -176,3 +176,35 @@ def test_nearest_detection_matches_numpy_with_ties_and_duplicates():
         d_min, d_arg = _nearest(p, q)
         assert np.array_equal(d_min, d.min(axis=1))
         assert np.array_equal(d_arg, d.argmin(axis=1))
+
+
+def test_ball_shares_one_pass_equals_four_masked_sums():
+    # each ball's own band and outline (counts, weight and residual sums) of a pair fit's pixels,
+    # one pass against the masks one at a time; pixels on the band edges included
+    from tracking.chamber_silhouette import _ball_shares
+
+    rng = np.random.default_rng(5)
+    r, r_out = 11.5, 14.0
+    out = np.empty((2, 5))
+    for t in range(30):
+        a = rng.uniform(30, 40, 2)
+        b = a + rng.uniform(-1.5, 1.5, 2) * r
+        yy, xx = np.mgrid[0:80, 0:80]
+        xs, ys = xx.ravel().astype(float), yy.ravel().astype(float)
+        if t % 3 == 0:  # centres on the grid: distances exactly at the band edges occur
+            a, b = np.round(a), np.round(b) + 0.5
+        wt, res = rng.uniform(0, 1, xs.size), rng.normal(0, 1, xs.size)
+        n = int(rng.integers(xs.size // 2, xs.size))
+        _ball_shares(xs, ys, wt, res, n, a[0], a[1], b[0], b[1], r, r_out, out)
+        for c, (p, o) in enumerate(((a, b), (b, a))):
+            d = (xs[:n] - p[0]) ** 2 + (ys[:n] - p[1]) ** 2
+            do = (xs[:n] - o[0]) ** 2 + (ys[:n] - o[1]) ** 2
+            own = (d < (r - 0.5) ** 2) & (do > (r + 0.5) ** 2)
+            ring = (d > (r + 0.5) ** 2) & (d < r_out * r_out) & (do > (r + 0.5) ** 2)
+            assert out[c, 0] == own.sum() and out[c, 3] == ring.sum()
+            # the sums in pixel order, as a plain loop adds them
+            for col, vals in ((1, wt[:n][own]), (2, res[:n][own]), (4, wt[:n][ring])):
+                acc = 0.0
+                for v in vals.tolist():
+                    acc += v
+                assert out[c, col] == acc

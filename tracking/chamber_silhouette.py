@@ -322,6 +322,61 @@ def _lm_work(cap):
 
 
 @njit(cache=True)
+def _ball_shares(xs, ys, wt, res, n, ax, ay, bx, by, r, r_out, out):
+    """Each ball's own band and outline pixels of a pair fit, in one pass over the ``n`` pixels.
+
+    Row ``c`` of ``out`` (2, 5), ball A (``c`` 0) or B: the count of its own
+    pixels (within ``r - 0.5`` of its centre, beyond ``r + 0.5`` of the
+    other's), the sums of their weights and residuals, the count of its
+    outline pixels (``r + 0.5 .. r_out`` from its centre, beyond ``r + 0.5``
+    of the other's) and the sum of their weights.  Each sum runs over the
+    pixels in their order, as four separate passes (one per ball and kind) would.
+    """
+    lo2 = (r - 0.5) ** 2
+    hi2 = (r + 0.5) ** 2
+    ro2 = r_out * r_out
+    ka = 0
+    wa = 0.0
+    ra = 0.0
+    kao = 0
+    wao = 0.0
+    kb = 0
+    wb = 0.0
+    rb = 0.0
+    kbo = 0
+    wbo = 0.0
+    for t in range(n):
+        da = (xs[t] - ax) ** 2 + (ys[t] - ay) ** 2
+        db = (xs[t] - bx) ** 2 + (ys[t] - by) ** 2
+        if db > hi2:
+            if da < lo2:
+                ka += 1
+                wa += wt[t]
+                ra += res[t]
+            elif da > hi2 and da < ro2:
+                kao += 1
+                wao += wt[t]
+        if da > hi2:
+            if db < lo2:
+                kb += 1
+                wb += wt[t]
+                rb += res[t]
+            elif db > hi2 and db < ro2:
+                kbo += 1
+                wbo += wt[t]
+    out[0, 0] = ka
+    out[0, 1] = wa
+    out[0, 2] = ra
+    out[0, 3] = kao
+    out[0, 4] = wao
+    out[1, 0] = kb
+    out[1, 1] = wb
+    out[1, 2] = rb
+    out[1, 3] = kbo
+    out[1, 4] = wbo
+
+
+@njit(cache=True)
 def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_frac, outer, excl_margin,
                      noise, starts, others_all, out, lazy=False):
     """Fit each pair ``starts[i] = (Ax, Ay, Bx, By, b, G)``; rows of ``out`` (see :func:`fit_pairs`).
@@ -348,6 +403,7 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
     p = np.empty(_NP)
     q = np.empty(_NP)
     near = np.empty((others_all.shape[0], 2))
+    shares = np.empty((2, 5))
     work = _lm_work(cap)
     for i in range(starts.shape[0]):
         for k in range(4):
@@ -424,35 +480,17 @@ def fit_pairs_kernel(img, scale, mask, use_mask, tab, half, step, tc, r, inner_f
         out[i, 11] = p[7]
         # each ball's own pixels (its edge band outside the other's disc): how many, and what
         # share of them the fit explains (weight); a second ball on something else explains few
+        _ball_shares(xs, ys, wt, res, n, p[0], p[1], p[2], p[3], r, r_out, shares)
         for c in range(2):
-            cx = p[2 * c]
-            cy = p[2 * c + 1]
-            ox = p[2 - 2 * c]
-            oy = p[3 - 2 * c]
-            k = 0
-            wsum = 0.0
-            rsum = 0.0
-            for t in range(n):
-                if (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2 < (r - 0.5) ** 2 and \
-                        (xs[t] - ox) ** 2 + (ys[t] - oy) ** 2 > (r + 0.5) ** 2:
-                    k += 1
-                    wsum += wt[t]
-                    rsum += res[t]
+            k = shares[c, 0]
             out[i, 12 + 2 * c] = k
-            out[i, 13 + 2 * c] = wsum / k if k > 0 else np.nan
+            out[i, 13 + 2 * c] = shares[c, 1] / k if k > 0 else np.nan
             # the mean residual there, in units of the level (a blade is lighter than a ball)
-            out[i, 21 + c] = rsum / k / abs(p[5]) if k > 0 and p[5] != 0.0 else np.nan
+            out[i, 21 + c] = shares[c, 2] / k / abs(p[5]) if k > 0 and p[5] != 0.0 else np.nan
             # ... and its outline: the background just outside it (not in the other's disc)
-            k = 0
-            wsum = 0.0
-            for t in range(n):
-                d2 = (xs[t] - cx) ** 2 + (ys[t] - cy) ** 2
-                if d2 > (r + 0.5) ** 2 and d2 < r_out * r_out and \
-                        (xs[t] - ox) ** 2 + (ys[t] - oy) ** 2 > (r + 0.5) ** 2:
-                    k += 1
-                    wsum += wt[t]
+            k = shares[c, 3]
             out[i, 17 + 2 * c] = k
-            out[i, 18 + 2 * c] = wsum / k if k > 0 else np.nan
+            out[i, 18 + 2 * c] = shares[c, 4] / k if k > 0 else np.nan
         out[i, 16] = sw / n if n > 0 else np.nan
         # the same pixels and weights, one ball at A only (B absent): what the pair improves on
         # (``lazy``: not where the first ball's own band or outline already fails split_pairs' tests)

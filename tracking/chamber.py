@@ -55,6 +55,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from .detect import to_uint8
 from .link import Linker
@@ -993,19 +994,30 @@ def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:
     n = len(out)
     if n < 2:
         return np.arange(n)
-    # squared distances written out per axis (np.hypot on the n x n grid costs several times more)
-    close = (out[:, None, 0] - out[None, :, 0]) ** 2 + (out[:, None, 1] - out[None, :, 1]) ** 2 < tol * tol
-    np.fill_diagonal(close, False)
-    if not close.any():
-        return np.arange(n)
-    dropped = np.zeros(n, bool)
     order = np.argsort(out[:, 6])
-    # a fit with no other near it neither drops one nor is dropped: only the others are visited
-    for j in order[close.any(axis=1)[order]].tolist():
-        if not dropped[j]:
-            dropped |= close[j]  # a better fit claims its ball; the others near it go
-            dropped[j] = False
+    dropped = _merge_pass(np.ascontiguousarray(out[:, 0], dtype=np.float64),
+                          np.ascontiguousarray(out[:, 1], dtype=np.float64), order, float(tol) * float(tol))
     return np.nonzero(~dropped)[0]
+
+
+@njit(cache=True)
+def _merge_pass(x, y, order, tol2):
+    """The fits dropped by :func:`_merge_duplicates_idx`'s greedy pass (best rms first, ``order``).
+
+    Two fits are close where ``(x_j - x_k)^2 + (y_j - y_k)^2 < tol2`` (squared distances written
+    out per axis, as the n x n grid of the plain pass has them); a fit not dropped by a better one
+    drops every fit close to it.  A fit with no other near it neither drops one nor is dropped.
+    """
+    n = x.shape[0]
+    dropped = np.zeros(n, np.bool_)
+    for q in range(n):
+        j = order[q]
+        if dropped[j]:
+            continue
+        for k in range(n):
+            if k != j and (x[j] - x[k]) ** 2 + (y[j] - y[k]) ** 2 < tol2:
+                dropped[k] = True  # a better fit claims its ball; the others near it go
+    return dropped
 
 
 __all__ = ["ChamberTracker", "find_drum", "drum_mask", "hough_candidates"]

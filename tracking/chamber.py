@@ -664,6 +664,7 @@ class ChamberTracker:
         found = np.zeros((0, len(cols)))
         rms = np.zeros(0)
         motion = lk.motion(i) if act else None
+        unlit = np.zeros((0, 1))  # front-lit: the tracks' fits refused for their highlight alone
         if act:
             starts = np.empty((len(act), 6))
             starts[:, :2] = motion[0]
@@ -688,7 +689,11 @@ class ChamberTracker:
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
                 good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
+            passed = good
             good = self._lit(frame, out[:, :2], good, starts, out)
+            if self._front:
+                # front-lit: fits refused for their highlight alone, kept if no other finds the ball
+                unlit = out[passed & ~good]
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
         if self.fast_rms_lim is None:
@@ -739,6 +744,8 @@ class ChamberTracker:
             self._search_offset = self._calibrate_search(frame8, found[:, :2])
         if self._hl_off is not None and self.fast_rms_lim is not None:
             found, rms = self._front_balls(frame, frame8, found, rms)
+            if len(unlit) and self._front:
+                found, rms = self._unlit_balls(frame, found, rms, unlit)
         # two fits that ended on one ball: the better one keeps it
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
@@ -814,6 +821,22 @@ class ChamberTracker:
         found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
                                        centroid=lambda c: self._centroids(frame, c))
         return found, rms
+
+    def _unlit_balls(self, frame, found, rms, unlit):
+        """``found`` and ``rms`` with the tracks' fits ``unlit`` (rows of ``fit_balls``) refused only for
+        their highlight, where :func:`tracking.chamber_front.unlit_fits` takes them (balls in shadow).
+
+        Their centres are the fits' less the clip's fit offset (their highlight is not used).
+        """
+        from .chamber_fit import COL
+        from .chamber_front import unlit_fits
+
+        keep = unlit_fits(found[:, :2], unlit[:, :2], self._centroids(frame, unlit[:, :2]), self.r, self._hl_off)
+        if not keep.any():
+            return found, rms
+        add = unlit[keep][:, [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]]
+        add[:, :2] -= self._front["fit_off"]
+        return np.vstack([found, add]), np.concatenate([rms, unlit[keep, COL["rms"]]])
 
     def _try_learned(self, frame, starts, out):
         """First frame: switch to the table learned from the balls found (:mod:`tracking.chamber_learn`)?

@@ -857,5 +857,48 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     alone = hc - highlight_offset(levels, np.where(np.isfinite(hc), hc, xy))
     return np.where(fitted[:, None], both, np.where(np.isfinite(hc), alone, xy))
 
+#: A band fit from a track's prediction that passes the band tests but not the highlight's (a ball
+#: in another's shadow: its highlight dim, its centroid pulled by noise and the shadow's edge) is
+#: kept where its highlight centroid lies within this many radii of where a ball's would be (one
+#: hidden behind a nearer ball sees that ball's highlight, 0.3-0.6 r off) ...
+_UNLIT_HL_R = 0.2
+#: ... and nothing else was found within this many radii of it (elsewhere the ball is shown).
+_UNLIT_FREE_R = 0.5
+
+
+def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float, hl_off: np.ndarray) -> np.ndarray:
+    """Which band fits a track's prediction started, refused only for their highlight, are balls in shadow.
+
+    Parameters
+    ----------
+    found_xy : ndarray, shape (m, 2)
+        Centres [px] of the balls found in the frame (band fits and highlights).
+    xy : ndarray, shape (n, 2)
+        Centres [px] of the fits that passed the band tests and failed the highlight's.
+    hc : ndarray, shape (n, 2)
+        Their highlight centroids [px] (nan: none).
+    r_px : float
+        Ball radius [px].
+    hl_off : ndarray, shape (2,)
+        The highlight's offset from a band fit's centre [px].
+
+    Returns
+    -------
+    keep : ndarray of bool, shape (n,)
+        The fits whose highlight centroid lies within ``_UNLIT_HL_R`` radii of
+        its place (dim, not another ball's) and with no found ball within
+        ``_UNLIT_FREE_R`` radii.
+    """
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    hc = np.asarray(hc, float).reshape(-1, 2)
+    found_xy = np.asarray(found_xy, float).reshape(-1, 2)
+    off = np.hypot(*(hc - xy - np.asarray(hl_off, float)).T)
+    keep = off <= _UNLIT_HL_R * r_px  # nan (no highlight at all) is refused
+    if len(found_xy) and keep.any():
+        d2 = ((xy[:, None, :] - found_xy[None, :, :]) ** 2).sum(axis=2)
+        keep &= ~(d2 < (_UNLIT_FREE_R * r_px) ** 2).any(axis=1)
+    return keep
+
+
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
-           "offsets_from", "highlight_offset", "highlight_balls", "front_centres", "combine_centres"]
+           "offsets_from", "highlight_offset", "highlight_balls", "front_centres", "combine_centres", "unlit_fits"]

@@ -491,3 +491,28 @@ def test_ring_tolerance_of_grey_levels_is_not_zero_where_the_balls_rings_tie():
     got = highlight_balls(lit, lit, np.delete(balls, 5, axis=0), R, HL, levels, scale=1.0 / 255,
                           min_signature=0.3)
     assert len(got) == 1 and np.hypot(*(got[0] - balls[5])) < 0.5
+
+
+def test_unlit_fits_keep_a_shadowed_ball_a_track_predicts_and_no_other_ball():
+    """Band fits that passed and failed only the highlight test (its centroid more than the tracker's
+    1 px from its place): a ball in shadow, its dim highlight's centroid 1.8 px off, is kept; one
+    hidden behind a nearer ball (the centroid is that ball's highlight's), a dark shadow disc
+    with no highlight, and a shadowed ball another detection already shows are not."""
+    from tracking.chamber_front import unlit_fits
+    from tracking.chamber_highlight import highlight_centroid
+
+    dim = HL + np.array([1.8, 0.0])  # a dim highlight, its centroid pulled by the shadow's edge
+    behind, front = (40.0, 40.0), (40.0 + 0.7 * R, 40.0 + 0.2 * R)
+    balls = [(120.0, 40.0), (40.0, 110.0), behind, front]
+    img = _render((150, 170), balls, shadows=[(125.0, 110.0)], hl=[dim, dim, HL, HL])
+    fits = np.array([balls[0], balls[1], behind, (125.0, 110.0)])
+    hc = highlight_centroid(img, fits, R, scale=1.0)
+    off = np.hypot(*(hc - fits - HL).T)
+    # the highlight test refuses the shadowed balls' fits (more than 1 px off) ...
+    assert (off[:2] > 1.0).all() and (off[:2] < 0.2 * R).all()
+    found = np.array([front, (40.5, 110.2)])  # the ball in front and the second shadowed ball are shown
+    keep = unlit_fits(found, fits, hc, R, HL)
+    # ... the first is kept: no other shows it; the others are another's highlight, none, or shown
+    assert keep.tolist() == [True, False, False, False]
+    # without the other detections the second shadowed ball is kept too
+    assert unlit_fits(np.zeros((0, 2)), fits, hc, R, HL).tolist() == [True, True, False, False]

@@ -24,6 +24,12 @@ if
 The centre is then refined by the band fit where that succeeds and agrees
 with the highlight (within ``agree_px``); else the highlight's centre is kept.
 
+A ball in another's shadow has a dim highlight whose centroid the shadow's
+edge and the noise pull 1-3 px off, so the highlight test refuses it: the band
+fit its track's prediction started holds it instead, where its highlight is
+still about where a ball's is and nothing else was found there
+(:func:`unlit_fits`).
+
 Everything compared against is learned from the clip's own confident balls
 (:func:`learn_levels`); no level is fixed per clip.
 """

@@ -122,6 +122,30 @@ def make_grid(lo, hi, diameter, periodic, n_balls, max_cells=4_000_000, width_fa
 DEFAULT_WIDTH_FACTOR = 1.0
 
 
+def stencil_offsets(n):
+    """Linear index offsets of the 27 neighbour cells of a cell away from the grid's faces.
+
+    Parameters
+    ----------
+    n : array_like, shape (3,)
+        Cells per axis.
+
+    Returns
+    -------
+    ndarray, shape (81,), int64
+        The 27 offsets for ``ox``, ``oy``, ``oz`` in -1, 0, 1 (``oz`` fastest), then, for each
+        axis ``a`` and direction ``d`` = -1, +1, the 9 offsets with offset ``d`` along ``a`` at
+        ``27 + 9 (2 a + (d > 0))``, in the same order.
+    """
+    n1, n2 = int(n[1]), int(n[2])
+    full = [(ox, oy, oz) for ox in (-1, 0, 1) for oy in (-1, 0, 1) for oz in (-1, 0, 1)]
+    out = [(ox * n1 + oy) * n2 + oz for ox, oy, oz in full]
+    for ax in range(3):
+        for d in (-1, 1):
+            out += [(o[0] * n1 + o[1]) * n2 + o[2] for o in full if o[ax] == d]
+    return np.array(out, dtype=np.int64)
+
+
 @njit(cache=True)
 def coord_of(lo, width, n, x, ax):
     """Cell coordinate along ``ax`` of position ``x`` (m), clamped to the grid."""

@@ -180,6 +180,8 @@ class Sched(NamedTuple):
     todo: np.ndarray  #: (N + 2,) int64 the balls the current event touched, to re-predict
     st_cell: np.ndarray  #: (27,) int64 scratch: cells of a stencil
     st_shift: np.ndarray  #: (81,) scratch: periodic image shift of each stencil cell (x, y, z at 3 k + axis), m
+    st_off: np.ndarray  #: (81,) int64 cell index offsets of an inner cell's stencil: the 27 cells, then the
+    #: 9 cells of each layer (axis ``a``, direction ``d``) at 27 + 9 (2 a + (d > 0)), in :func:`stencil`'s order
     nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
@@ -647,7 +649,39 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     best_cross = INF
     cax = -1
     cdir = 0
-    for ax in range(3):
+    if g == 0.0:
+        # straight flight: per axis the face ahead, reached after max(distance, 0) / |v|, as
+        # boundary_time computes it (v < 0: -v == |v|), written with selects: the sign of each
+        # velocity component and which axis is crossed first are coin tosses for a branch
+        for ax in range(3):
+            if ax == 0:
+                c = cx
+                x0 = xi
+                v0 = vxi
+            elif ax == 1:
+                c = cy
+                x0 = yi
+                v0 = vyi
+            else:
+                c = cz
+                x0 = zi
+                v0 = vzi
+            lo = gr.lo[ax] + c * gr.width[ax]
+            hi = lo + gr.width[ax]
+            if not gr.periodic[ax]:
+                if c == 0:
+                    lo = -INF
+                if c == gr.n[ax] - 1:
+                    hi = INF
+            up = v0 > 0.0
+            dist = max(hi - x0 if up else x0 - lo, 0.0)
+            tt = np.divide(dist, abs(v0))  # ufunc division: no zero check (v = 0 is not taken)
+            tt = tt if v0 != 0.0 else INF
+            take = tt < best_cross
+            best_cross = tt if take else best_cross
+            cax = ax if take else cax
+            cdir = (1 if up else -1) if take else cdir
+    for ax in range(3 if g != 0.0 else 0):
         if ax == 0:
             c = cx
             x0 = xi
@@ -697,10 +731,6 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             part = -1
     # an inner cell's stencil has no periodic shifts: they are neither written nor read
     inner = 0 < cx < gr.n[0] - 1 and 0 < cy < gr.n[1] - 1 and 0 < cz < gr.n[2] - 1
-    if partial:
-        ncell = stencil(gr, s, ci, pax, pdir, False)
-    else:
-        ncell = stencil(gr, s, ci, -1, 0, False)
     # plain locals: an array fetched from a tuple inside the loop costs a reference count each time
     pos = b.pos
     resting = b.resting
@@ -712,12 +742,33 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     # the stencil's balls as one flat list: the cell heads first (independent loads), then the
     # rest of the few cells that hold more than one ball
     m = 0
-    for kc in range(ncell):
-        j = head[np.uint64(st_cell[kc])]
-        nbj[m] = j
-        nbk[m] = kc
-        if j >= 0:
-            m += 1
+    if inner:
+        # an inner cell's neighbours are its index plus fixed offsets (Sched.st_off, in the order
+        # stencil lists them): no cell coordinates, no wrap tests, no list of cells written
+        off = s.st_off
+        o0 = np.uint64(0)
+        ncell = 27
+        if partial:
+            o0 = np.uint64(27 + 9 * (2 * pax + (1 if pdir > 0 else 0)))
+            ncell = 9
+        cu = np.uint64(ci)
+        for kc in range(ncell):
+            j = head[cu + np.uint64(off[o0 + np.uint64(kc)])]
+            nbj[m] = j
+            nbk[m] = kc
+            if j >= 0:
+                m += 1
+    else:
+        if partial:
+            ncell = stencil(gr, s, ci, pax, pdir, False)
+        else:
+            ncell = stencil(gr, s, ci, -1, 0, False)
+        for kc in range(ncell):
+            j = head[np.uint64(st_cell[kc])]
+            nbj[m] = j
+            nbk[m] = kc
+            if j >= 0:
+                m += 1
     m1 = m
     # unsigned row indices (every listed ball is >= 0): no negative-index fix-up per access, and
     # one C-contiguous block with a fixed 64-byte row, so an access is base + 64 j + constant

@@ -345,6 +345,7 @@ class System:
             todo=np.zeros(n + 2, dtype=np.int64),
             st_cell=np.zeros(27, dtype=np.int64),
             st_shift=np.zeros(81),
+            st_off=_cells.stencil_offsets(self.grid.n),
             nb_j=np.zeros(n + 27, dtype=np.int64),
             nb_k=np.zeros(n + 27, dtype=np.int64),
             nb_row=np.zeros(0),

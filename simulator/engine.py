@@ -465,6 +465,24 @@ def schedule(s, i):
 
 
 @njit(cache=True, inline="always")
+def cell_coords(n, c):
+    """Cell coordinates of linear index ``c`` (as ``cells.coords``), by unsigned 32-bit division.
+
+    A cell index is >= 0 and below 2**32 (``make_grid`` caps the cells at a few million), so the
+    quotients and remainders are those of ``cells.coords``; the signed 64-bit ones of Python's
+    floor division cost a longer divide and sign fix-ups, twice per prediction.
+    """
+    cu = np.uint32(c)
+    n1 = np.uint32(n[1])
+    n2 = np.uint32(n[2])
+    r = cu // n2
+    cz = cu - r * n2
+    cx = r // n1
+    cy = r - cx * n1
+    return np.int64(cx), np.int64(cy), np.int64(cz)
+
+
+@njit(cache=True, inline="always")
 def stencil(gr, s, c, pax, pdir, inner_shifts=True):
     """List the neighbour cells of cell ``c`` into ``s.st_cell`` / ``s.st_shift``.
 
@@ -644,7 +662,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     yi = row[i8 + np.uint64(1)] + vyi * dti
     zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
     vzi = vz0 - g * dti
-    cx, cy, cz = _cells.coords(gr.n, ci)
+    cx, cy, cz = cell_coords(gr.n, ci)
     # next cell crossing
     best_cross = INF
     cax = -1
@@ -1293,7 +1311,7 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     advance(b, rec.prm[P_G], i, t)
     ax = s.cross_ax[i]
     d = s.cross_dir[i]
-    cx, cy, cz = _cells.coords(gr.n, gr.cell[i])
+    cx, cy, cz = cell_coords(gr.n, gr.cell[i])
     if ax == 0:
         c = cx + d
     elif ax == 1:

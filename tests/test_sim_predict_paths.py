@@ -83,3 +83,14 @@ def test_straight_flight_crossing_is_the_earliest_boundary_time(periodic, rng):
         assert sc.cross_ax[i] == ax_best and sc.cross_dir[i] == d_best, i
         never += best == np.inf
     assert never >= n // 17  # the balls at rest (and walled balls heading out of the grid)
+
+
+def test_unsigned_cell_coordinates_match_cells_coords():
+    from simulator.engine import cell_coords
+
+    for n in ([5, 6, 7], [3, 3, 3], [26, 26, 26], [161, 3, 90]):
+        n = np.array(n, dtype=np.int64)
+        for c in range(0, int(np.prod(n)), max(1, int(np.prod(n)) // 5000)):
+            assert cell_coords(n, c) == cells.coords(n, c), (n, c)
+        last = int(np.prod(n)) - 1
+        assert cell_coords(n, last) == cells.coords(n, last) == tuple(int(k) - 1 for k in n)

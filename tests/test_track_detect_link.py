@@ -294,3 +294,56 @@ def test_a_frame_whose_detections_are_beyond_every_gate_only_starts_tracks():
     lk.step(3, np.array([[100.5, 100.0, 3.0], [150.0, 20.5, 3.0]]))
     assert [t.pid for t in lk.finished] == [0]  # missed twice with max_gap 1: ended
     assert sorted(t.frames for t in lk.active) == [[2, 3], [2, 3]]
+
+
+def _plain_history(tracks, k):
+    """Each track's last k detections (frame, x, y), padded on the left with its first: one track at a time."""
+    rows = []
+    for t in tracks:
+        pad = max(k - len(t.frames), 0)
+        rows.append([[float(c[0])] * pad + [float(v) for v in c[-k:]] for c in (t.frames, t.x, t.y)])
+    return np.array(rows, dtype=np.float64).reshape(len(tracks), 3, k)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_kept_history_is_that_of_the_tracks_and_gives_their_fitted_velocities(seed):
+    # balls in free flight, some detections missed, some balls leaving and new ones coming:
+    # the history the linker keeps from frame to frame equals the tracks' own last detections,
+    # and the velocities from it are each track's least-squares slope
+    rng = np.random.default_rng(seed)
+    k = 4
+    lk = Linker(gate_px=3.0, gate_speed=0.5, max_gap=2, accel=(0.0, 0.2), fit_points=k, young_max_gap=1)
+    pos = rng.uniform(20, 480, (25, 2))
+    vel = rng.normal(0, 2, (25, 2))
+    for f in range(40):
+        vel[:, 1] += 0.2
+        pos += vel
+        seen = rng.random(len(pos)) > 0.15
+        det = np.column_stack([pos[seen] + rng.normal(0, 0.2, (seen.sum(), 2)), np.full(seen.sum(), 5.0)])
+        lk.step(f, det)
+        if f % 7 == 6:  # a few balls leave, others come
+            pos[:3] = rng.uniform(20, 480, (3, 2))
+            vel[:3] = rng.normal(0, 2, (3, 2))
+        hf, hx, hy, n = lk._hist
+        ref = _plain_history(lk.active, k)
+        np.testing.assert_array_equal(hf, ref[:, 0])
+        np.testing.assert_array_equal(hx, ref[:, 1])
+        np.testing.assert_array_equal(hy, ref[:, 2])
+        assert n.tolist() == [len(t.frames) for t in lk.active]
+    vx0, vy0 = np.zeros(len(lk.active)), np.zeros(len(lk.active))
+    vx, vy = lk._fit_velocity(vx0, vy0)
+    checked = 0
+    for i, t in enumerate(lk.active):
+        if len(t.frames) < 3:
+            assert (vx[i], vy[i]) == (0.0, 0.0)
+            continue
+        tt = np.asarray(t.frames[-k:], float) - t.frames[-1]
+        for v, c, a in ((vx[i], t.x, 0.0), (vy[i], t.y, 0.2)):
+            assert v == pytest.approx(np.polyfit(tt, np.asarray(c[-k:]) - 0.5 * a * tt**2, 1)[0], abs=1e-9)
+        checked += 1
+    assert checked >= 10
+    # built again from the tracks (as after a change made outside step): the same arrays, bit for bit
+    kept = lk._hist
+    lk._hist = None
+    for a, b in zip(kept, lk._history()):
+        np.testing.assert_array_equal(a, b)

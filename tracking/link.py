@@ -222,6 +222,8 @@ class Linker:
         self._frames_seen = 0
         # the active tracks' last two detections (rows as self.active; see _state)
         self._last = np.zeros((0, 7))
+        # the active tracks' last fit_points detections and numbers of detections (see _history)
+        self._hist = None
 
     def _state(self) -> np.ndarray:
         """Rows ``f1, x1, y1, f0, x0, y0, young`` of the active tracks' last two detections.
@@ -236,6 +238,35 @@ class Linker:
                                     t.y[-2] if len(t.frames) > 1 else t.y[-1], len(t.frames) < 2)
                                    for t in self.active], dtype=np.float64).reshape(len(self.active), 7)
         return self._last
+
+    def _history(self):
+        """The active tracks' last ``fit_points`` detections, for :meth:`_fit_velocity`.
+
+        Returns
+        -------
+        f, x, y : ndarray, shape (m, fit_points)
+            Frame, x [px] and y [px] of each track's last ``fit_points``
+            detections, oldest first; a track with fewer is padded on the left
+            with its first detection.
+        n : ndarray, shape (m,), int
+            Each track's number of detections.
+
+        Kept up to date by :meth:`step`; built again from the tracks if they
+        were changed otherwise (another length, or ``fit_points`` changed).
+        """
+        k, act = self.fit_points, self.active
+        h = self._hist
+        if h is None or len(h[3]) != len(act) or h[0].shape[1] != k:
+            size = len(act) * k
+
+            def rows(col):
+                return np.fromiter(chain.from_iterable(getattr(t, col)[:1] * max(k - len(t.frames), 0)
+                                                       + getattr(t, col)[-k:] for t in act),
+                                   np.float64, size).reshape(len(act), k)
+
+            n = np.fromiter((len(t.frames) for t in act), np.int64, len(act))
+            h = self._hist = (rows("frames"), rows("x"), rows("y"), n)
+        return h
 
     def new_track(self) -> Track:
         t = Track(self._next_id)
@@ -290,21 +321,13 @@ class Linker:
         sends the prediction onto the neighbour, a fit over a few is pulled less.
         """
         k = self.fit_points
-        act = self.active
-        n = np.fromiter((min(len(t.frames), k) for t in act), np.int64, len(act))
+        hf, hx, hy, count = self._history()
+        n = np.minimum(count, k)
         idx = np.nonzero(n >= 3)[0]
         if len(idx) == 0:
             return vx, vy
         # each track's last k detections, rows padded on the left (weight 0) with its first
-        sel = [act[i] for i in idx.tolist()]
-        pad = (k - n[idx]).tolist()
-        size = len(sel) * k
-
-        def rows(col):
-            return np.fromiter(chain.from_iterable(getattr(t, col)[:1] * p + getattr(t, col)[-k:]
-                                                   for t, p in zip(sel, pad)), np.float64, size).reshape(-1, k)
-
-        f, x, y = rows("frames"), rows("x"), rows("y")
+        f, x, y = hf[idx], hx[idx], hy[idx]
         w = (np.arange(k)[None, :] >= (k - n[idx])[:, None]).astype(np.float64)
         t = (f - f[:, -1:]) * w
         ax, ay = self.accel
@@ -335,6 +358,7 @@ class Linker:
         taken = np.zeros(len(det), bool)
         pairs = []
         last = self._state()
+        hist = self._history() if self.fit_points > 2 else None
         if m and len(det):
             pred, speed, gaps, young = self.motion(frame) if motion is None else motion
             gate = self.gate_px + self.gate_speed * speed * gaps
@@ -350,11 +374,26 @@ class Linker:
                 last[ii, 1] = det[jj, 0]
                 last[ii, 2] = det[jj, 1]
                 last[ii, 6] = 0.0
+                if hist is not None:
+                    # and so do the last fit_points
+                    hf, hx, hy, count = hist
+                    for a in (hf, hx, hy):
+                        a[ii, :-1] = a[ii, 1:]
+                    hf[ii, -1] = frame
+                    hx[ii, -1] = det[jj, 0]
+                    hy[ii, -1] = det[jj, 1]
+                    count[ii] += 1
             # the detections' values as Python floats, read once (not a numpy scalar per track)
             xs, ys, rs = det[jj, 0].tolist(), det[jj, 1].tolist(), det[jj, 2].tolist()
+            act = self.active
             for i, j, x, y, r in zip(ii.tolist(), jj.tolist(), xs, ys, rs):
-                t = self.active[i]
-                t.add(frame, x, y, r)
+                t = act[i]
+                # Track.add written out (one call less per track and frame)
+                t.frames.append(frame)
+                t.x.append(x)
+                t.y.append(y)
+                t.r.append(r)
+                t.misses = 0
                 pairs.append((t, j))
             taken[jj] = True
         keep = np.ones(m, bool)
@@ -373,6 +412,8 @@ class Linker:
         if not keep.all():
             self.active = [t for t, k in zip(self.active, keep) if k]
             last = last[keep]
+            if hist is not None:
+                hist = tuple(a[keep] for a in hist)
         new = np.nonzero(~taken)[0]
         if len(new):
             rows = np.empty((len(new), 7))
@@ -384,12 +425,19 @@ class Linker:
             rows[:, 5] = det[new, 1]
             rows[:, 6] = 1.0
             last = np.vstack([last, rows])
+            if hist is not None:
+                k = self.fit_points
+                hist = (np.vstack([hist[0], np.full((len(new), k), float(frame))]),
+                        np.vstack([hist[1], np.repeat(det[new, 0:1], k, axis=1)]),
+                        np.vstack([hist[2], np.repeat(det[new, 1:2], k, axis=1)]),
+                        np.concatenate([hist[3], np.ones(len(new), np.int64)]))
         for j, x, y, r in zip(new.tolist(), det[new, 0].tolist(), det[new, 1].tolist(), det[new, 2].tolist()):
             t = self.new_track()
             t.add(frame, x, y, r)
             self.active.append(t)
             pairs.append((t, j))
         self._last = last
+        self._hist = hist
         return pairs
 
     def tracks(self) -> list[Track]:

@@ -277,3 +277,48 @@ def test_outline_centres_with_the_learned_shadow_arc(monkeypatch):
     assert biases().max() < 0.05
     monkeypatch.setattr(cl, "_ARC_UNUSED", False)
     assert biases().max() > 0.1
+
+
+def test_select_gives_the_sorted_value_and_splits_round_it():
+    """The selection behind the bin medians: the k-th value of a sort, none larger before it, none smaller after."""
+    from tracking.chamber_learn import _select
+
+    rng = np.random.default_rng(11)
+    for n in (1, 2, 3, 15, 16, 17, 40, 200, 1001):
+        for levels in (3, 256, 10 ** 6):
+            a = rng.integers(0, levels, n) / 7.0
+            for k in {0, n // 2, n - 1, int(rng.integers(0, n))}:
+                b = a.copy()
+                got = _select(b, k)
+                assert got == np.sort(a)[k] == b[k]
+                assert np.array_equal(np.sort(b), np.sort(a))  # only reordered
+                assert (b[:k] <= got).all() and (b[k + 1:] >= got).all()
+
+
+def test_compiled_edges_equal_the_numpy_ones():
+    """Edge radius, contrast and outside level per sector: the compiled scan gives numpy's values exactly
+    (steps, noise, gaps, flat sectors, a crossing more than once)."""
+    from tracking.chamber_learn import _edges, _edges_plain
+
+    rng = np.random.default_rng(21)
+    bin_px = 0.1
+    for trial in range(60):
+        r = float(rng.uniform(4.0, 20.0))
+        nb = int(np.ceil((r + 4.0) / bin_px))
+        d = (np.arange(nb) + 0.5) * bin_px
+        n_sec = 16
+        rim = r + rng.normal(0.0, 0.5, n_sec)[:, None]
+        inside, outside = rng.uniform(0.0, 0.4), rng.uniform(0.5, 1.0)
+        if trial % 5 == 0:
+            inside, outside = outside, inside  # a bright ball
+        prof = np.where(d[None, :] < rim, inside, outside) + rng.normal(0.0, rng.choice([0.0, 0.02, 0.2]),
+                                                                         (n_sec, nb))
+        prof = np.round(prof * 64) / 64  # ties, and exact half levels
+        prof[rng.random((n_sec, nb)) < rng.choice([0.0, 0.1, 0.6])] = np.nan
+        prof[rng.integers(0, n_sec)] = np.nan  # a sector without samples
+        prof[rng.integers(0, n_sec)] = 0.5  # a flat one
+        got, ref = _edges(prof, r, bin_px), _edges_plain(prof, r, bin_px)
+        for a, b in zip(got, ref):
+            assert np.array_equal(a, b, equal_nan=True)
+        if trial == 0:
+            assert np.isfinite(got[0]).sum() >= 8  # the test sees edges

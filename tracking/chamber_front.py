@@ -215,11 +215,17 @@ def _peak_kernel(sm, level, half, mask, use_mask, out):
 @njit(cache=True)
 def _top_kernel(sm, cand, half, out):
     """:func:`_peak_kernel` on its candidates only: of the pixels ``cand`` (k, 2) (x, y; those at least
-    the level, inside the mask, row by row), those not below any sample of their square."""
+    the level, inside the mask, row by row), those not below any sample of their square.
+
+    The 3 x 3 neighbours are tested first: on the smoothed top-hat most pixels
+    that are no peak have a brighter one among them, so the full square is
+    scanned for few (the same answer: a brighter sample anywhere in it)."""
     n = 0
     for i in range(cand.shape[0]):
         x = cand[i, 0]
         y = cand[i, 1]
+        if half > 1 and not _is_top(sm, x, y, 1):
+            continue
         if _is_top(sm, x, y, half) and n < out.shape[0]:
             out[n, 0] = x
             out[n, 1] = y

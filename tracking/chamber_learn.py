@@ -63,10 +63,11 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
     """Median of the samples of each bin ``sec * nb + min(dbin, nb - 1)`` into ``prof`` (3 samples at
     least), their number into ``cnt``.
 
-    The samples are first bucketed by bin (a counting sort), then each bin's few
-    are sorted alone: the same medians as sorting all samples by bin and value,
-    in a fraction of the time (a lexsort of some 10^5 samples costs about 20 ms,
-    once per learning round).
+    The samples are first bucketed by bin (a counting sort), then each bin's
+    middle values are selected alone (:func:`_select`): the same medians as
+    sorting all samples by bin and value, in a fraction of the time (a lexsort
+    of some 10^5 samples costs about 20 ms, once per learning round; sorting
+    each bin by insertion about 2 ms).
     """
     n = v.shape[0]
     nk = prof.shape[0]
@@ -87,20 +88,66 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
         m = cnt[k]
         if m >= 3:
             s = buf[start[k]:start[k] + m]
-            _insertion_sort(s)
-            prof[k] = s[m // 2] if m % 2 == 1 else 0.5 * (s[m // 2 - 1] + s[m // 2])
+            hi = _select(s, m // 2)
+            if m % 2 == 1:
+                prof[k] = hi
+            else:
+                lo = s[0]  # the largest of those before the middle: the other middle value
+                for j in range(1, m // 2):
+                    if s[j] > lo:
+                        lo = s[j]
+                prof[k] = 0.5 * (lo + hi)
 
 
 @njit(cache=True)
-def _insertion_sort(a):
-    """Sort ``a`` in place (a bin's few tens of samples: no allocation, few moves)."""
-    for i in range(1, a.shape[0]):
-        v = a[i]
-        j = i - 1
-        while j >= 0 and a[j] > v:
-            a[j + 1] = a[j]
-            j -= 1
-        a[j + 1] = v
+def _select(a, k):
+    """The ``k``-th smallest value of ``a`` (0-based), ``a`` reordered in place so that those before
+    position ``k`` are none larger and those after none smaller (Hoare's selection: the value a
+    sort would put there, in linear time)."""
+    lo = 0
+    hi = a.shape[0] - 1
+    while hi > lo:
+        if hi - lo < 16:
+            # a short run: sorted by insertion
+            for i in range(lo + 1, hi + 1):
+                v = a[i]
+                j = i - 1
+                while j >= lo and a[j] > v:
+                    a[j + 1] = a[j]
+                    j -= 1
+                a[j + 1] = v
+            break
+        # the median of three as pivot
+        mid = (lo + hi) // 2
+        x, y, z = a[lo], a[mid], a[hi]
+        if x > y:
+            x, y = y, x
+        if y > z:
+            y = z
+            if x > y:
+                y = x
+        pivot = y
+        i = lo
+        j = hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                t = a[i]
+                a[i] = a[j]
+                a[j] = t
+                i += 1
+                j -= 1
+        # now a[lo .. j] <= pivot <= a[i .. hi], and any between equal the pivot
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
 
 
 @njit(cache=True)
@@ -145,7 +192,106 @@ def _nanmedian(x):
 
 
 def _edges(prof, r, bin_px):
-    """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level."""
+    """Per sector: edge radius (nan: no clear edge), contrast (inside less outside level), outside level.
+
+    Compiled (:func:`_edges_kernel`); the same values as :func:`_edges_plain`.
+    """
+    prof = np.ascontiguousarray(prof, dtype=np.float64)
+    n_sec, nb = prof.shape
+    edge = np.full(n_sec, np.nan)
+    con = np.full(n_sec, np.nan)
+    out_lv = np.full(n_sec, np.nan)
+    _edges_kernel(prof, float(r), float(bin_px), float(_SHARP_PX), float(_STEP_FRAC), edge, con, out_lv)
+    return edge, con, out_lv
+
+
+@njit(cache=True, inline="always")
+def _sorted_median(v, m):
+    """Median of the first ``m`` (> 0) values of ``v`` (sorted in place), as :func:`_nanmedian`."""
+    s = np.sort(v[:m])
+    return s[m // 2] if m % 2 else (s[m // 2 - 1] + s[m // 2]) / 2
+
+
+@njit(cache=True, inline="always")
+def _sign(x):
+    """``np.sign`` of a number (not nan): 1, -1 or 0 (also for -0.0)."""
+    if x > 0.0:
+        return 1
+    if x < 0.0:
+        return -1
+    return 0
+
+
+@njit(cache=True, error_model="numpy")
+def _edges_kernel(prof, r, bin_px, sharp_px, step_frac, edge, con, out_lv):
+    """:func:`_edges_plain` on flat loops: ``edge``, ``con``, ``out_lv`` (n_sec,) filled where found."""
+    n_sec, nb = prof.shape
+    d = np.empty(nb)
+    for j in range(nb):
+        d[j] = (j + 0.5) * bin_px
+    in_lo, in_hi = 0.6 * r, 0.9 * r
+    out_lo, out_hi = r + 2.0, r + 3.5
+    lo = np.searchsorted(d, 0.8 * r)
+    hi = np.searchsorted(d, r + 2.0)
+    buf = np.empty(nb)
+    for s in range(n_sec):
+        p = prof[s]
+        m = 0
+        for j in range(nb):
+            if d[j] >= in_lo and d[j] <= in_hi and not np.isnan(p[j]):
+                buf[m] = p[j]
+                m += 1
+        if m == 0:
+            continue
+        a = _sorted_median(buf, m)
+        m = 0
+        for j in range(nb):
+            if d[j] >= out_lo and d[j] <= out_hi and not np.isnan(p[j]):
+                buf[m] = p[j]
+                m += 1
+        if m == 0:
+            continue
+        b = _sorted_median(buf, m)
+        con[s] = a - b
+        out_lv[s] = b
+        half = 0.5 * (a + b)
+        # the crossing nearest the radius, searched from 0.8 r out to r + 2 (the first of the nearest)
+        k = -1
+        best = np.inf
+        for j in range(lo, hi - 1):
+            q0 = p[j] - half
+            q1 = p[j + 1] - half
+            if np.isnan(q0) or np.isnan(q1) or _sign(q0) == _sign(q1):
+                continue
+            dist = abs(d[j] - r)
+            if dist < best:
+                best = dist
+                k = j
+        if k < 0:
+            continue
+        q0 = p[k] - half
+        q1 = p[k + 1] - half
+        t = q0 / (q0 - q1)
+        e = d[k] + t * bin_px
+        if sharp_px > 0:
+            clean = True
+            for j in range(nb):
+                u = (p[j] - a) / (b - a)
+                if np.isnan(u):
+                    continue
+                if d[j] >= in_lo and d[j] <= e - sharp_px and u > step_frac:
+                    clean = False
+                    break
+                if d[j] >= e + sharp_px and d[j] <= out_hi and u < 1.0 - step_frac:
+                    clean = False
+                    break
+            if not clean:
+                continue
+        edge[s] = e
+
+
+def _edges_plain(prof, r, bin_px):
+    """:func:`_edges` in numpy, sector by sector (the reference of the compiled form)."""
     n_sec, nb = prof.shape
     d = (np.arange(nb) + 0.5) * bin_px
     inner = (d >= 0.6 * r) & (d <= 0.9 * r)

@@ -279,22 +279,6 @@ def test_outline_centres_with_the_learned_shadow_arc(monkeypatch):
     assert biases().max() > 0.1
 
 
-def test_select_gives_the_sorted_value_and_splits_round_it():
-    """The selection behind the bin medians: the k-th value of a sort, none larger before it, none smaller after."""
-    from tracking.chamber_learn import _select
-
-    rng = np.random.default_rng(11)
-    for n in (1, 2, 3, 15, 16, 17, 40, 200, 1001):
-        for levels in (3, 256, 10 ** 6):
-            a = rng.integers(0, levels, n) / 7.0
-            for k in {0, n // 2, n - 1, int(rng.integers(0, n))}:
-                b = a.copy()
-                got = _select(b, k)
-                assert got == np.sort(a)[k] == b[k]
-                assert np.array_equal(np.sort(b), np.sort(a))  # only reordered
-                assert (b[:k] <= got).all() and (b[k + 1:] >= got).all()
-
-
 def test_compiled_edges_equal_the_numpy_ones():
     """Edge radius, contrast and outside level per sector: the compiled scan gives numpy's values exactly
     (steps, noise, gaps, flat sectors, a crossing more than once)."""
@@ -322,3 +306,20 @@ def test_compiled_edges_equal_the_numpy_ones():
             assert np.array_equal(a, b, equal_nan=True)
         if trial == 0:
             assert np.isfinite(got[0]).sum() >= 8  # the test sees edges
+
+
+def test_compiled_interpolation_equals_numpys():
+    """The table's values from the polar profile: the compiled point-by-point form gives numpy's exactly."""
+    from tracking.chamber_learn import _interpolate, _interpolate_plain
+
+    rng = np.random.default_rng(8)
+    for n_sec, nb, bin_px, half, step in ((16, 40, 0.1, 4.5, 0.125), (12, 97, 0.25, 25.0, 0.5), (16, 3, 1.0, 4.0, 0.25)):
+        prof = rng.normal(size=(n_sec, nb))
+        g = -half + np.arange(int(round(2 * half / step)) + 1) * step
+        u, v = np.meshgrid(g, g)
+        t = np.arctan2(v, u)
+        val = np.empty((len(g), len(g)))
+        _interpolate(prof, g, t, bin_px, val)
+        ref = _interpolate_plain(prof, g, t, bin_px)
+        assert np.array_equal(val, ref)
+        assert (ref == 0).any() and (ref != 0).any()

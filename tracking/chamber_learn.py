@@ -63,11 +63,10 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
     """Median of the samples of each bin ``sec * nb + min(dbin, nb - 1)`` into ``prof`` (3 samples at
     least), their number into ``cnt``.
 
-    The samples are first bucketed by bin (a counting sort), then each bin's
-    middle values are selected alone (:func:`_select`): the same medians as
-    sorting all samples by bin and value, in a fraction of the time (a lexsort
-    of some 10^5 samples costs about 20 ms, once per learning round; sorting
-    each bin by insertion about 2 ms).
+    The samples are first bucketed by bin (a counting sort), then each bin's few
+    are sorted alone: the same medians as sorting all samples by bin and value,
+    in a fraction of the time (a lexsort of some 10^5 samples costs about 20 ms,
+    once per learning round).
     """
     n = v.shape[0]
     nk = prof.shape[0]
@@ -88,66 +87,20 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
         m = cnt[k]
         if m >= 3:
             s = buf[start[k]:start[k] + m]
-            hi = _select(s, m // 2)
-            if m % 2 == 1:
-                prof[k] = hi
-            else:
-                lo = s[0]  # the largest of those before the middle: the other middle value
-                for j in range(1, m // 2):
-                    if s[j] > lo:
-                        lo = s[j]
-                prof[k] = 0.5 * (lo + hi)
+            _insertion_sort(s)
+            prof[k] = s[m // 2] if m % 2 == 1 else 0.5 * (s[m // 2 - 1] + s[m // 2])
 
 
 @njit(cache=True)
-def _select(a, k):
-    """The ``k``-th smallest value of ``a`` (0-based), ``a`` reordered in place so that those before
-    position ``k`` are none larger and those after none smaller (Hoare's selection: the value a
-    sort would put there, in linear time)."""
-    lo = 0
-    hi = a.shape[0] - 1
-    while hi > lo:
-        if hi - lo < 16:
-            # a short run: sorted by insertion
-            for i in range(lo + 1, hi + 1):
-                v = a[i]
-                j = i - 1
-                while j >= lo and a[j] > v:
-                    a[j + 1] = a[j]
-                    j -= 1
-                a[j + 1] = v
-            break
-        # the median of three as pivot
-        mid = (lo + hi) // 2
-        x, y, z = a[lo], a[mid], a[hi]
-        if x > y:
-            x, y = y, x
-        if y > z:
-            y = z
-            if x > y:
-                y = x
-        pivot = y
-        i = lo
-        j = hi
-        while i <= j:
-            while a[i] < pivot:
-                i += 1
-            while a[j] > pivot:
-                j -= 1
-            if i <= j:
-                t = a[i]
-                a[i] = a[j]
-                a[j] = t
-                i += 1
-                j -= 1
-        # now a[lo .. j] <= pivot <= a[i .. hi], and any between equal the pivot
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            break
-    return a[k]
+def _insertion_sort(a):
+    """Sort ``a`` in place (a bin's few tens of samples: no allocation, few moves)."""
+    for i in range(1, a.shape[0]):
+        v = a[i]
+        j = i - 1
+        while j >= 0 and a[j] > v:
+            a[j + 1] = a[j]
+            j -= 1
+        a[j + 1] = v
 
 
 @njit(cache=True)
@@ -474,6 +427,52 @@ def _arc(shadow, theta):
     return float(ux), float(uy), float(half)
 
 
+@njit(cache=True)
+def _interpolate(prof, g, t, bin_px, val):
+    """The profile ``prof`` (n_sec, nb) at the grid points ``(g[j], g[i])`` (direction ``t[i, j]``) into
+    ``val[i, j]``: linear in distance and (circularly) in direction, 0 beyond the last bin; the
+    arithmetic of :func:`_interpolate_plain`, point by point (the same values, without its temporaries)."""
+    n_sec, nb = prof.shape
+    n = g.shape[0]
+    lim = (nb - 0.5) * bin_px
+    for i in range(n):
+        for j in range(n):
+            d = math.hypot(g[j], g[i])
+            if d > lim:
+                val[i, j] = 0.0
+                continue
+            fs = (t[i, j] / (2 * math.pi) * n_sec - 0.5) % n_sec  # sector centres at (s + 0.5) 2 pi / n_sec
+            fl = math.floor(fs)
+            s0 = int(fl) % n_sec
+            s1 = (s0 + 1) % n_sec
+            a = fs - fl
+            fd = min(max(d / bin_px - 0.5, 0.0), nb - 1.0)
+            d0 = int(math.floor(fd))
+            d1 = min(d0 + 1, nb - 1)
+            b = fd - d0
+            val[i, j] = ((1 - a) * ((1 - b) * prof[s0, d0] + b * prof[s0, d1])
+                         + a * ((1 - b) * prof[s1, d0] + b * prof[s1, d1]))
+
+
+def _interpolate_plain(prof, g, t, bin_px):
+    """:func:`_interpolate` in numpy, on whole arrays (the reference of the compiled form)."""
+    n_sec, nb = prof.shape
+    u, v = np.meshgrid(g, g)
+    d = np.hypot(u, v)
+    fs = (t / (2 * math.pi) * n_sec - 0.5) % n_sec
+    s0 = np.floor(fs).astype(int) % n_sec
+    s1 = (s0 + 1) % n_sec
+    a = fs - np.floor(fs)
+    fd = np.clip(d / bin_px - 0.5, 0, nb - 1)
+    d0 = np.floor(fd).astype(int)
+    d1 = np.minimum(d0 + 1, nb - 1)
+    b = fd - d0
+    val = ((1 - a) * ((1 - b) * prof[s0, d0] + b * prof[s0, d1])
+           + a * ((1 - b) * prof[s1, d0] + b * prof[s1, d1]))
+    val[d > (nb - 0.5) * bin_px] = 0.0
+    return val
+
+
 def table_from_profile(learned: dict, *, margin_px: float = 4.0, step_px: float = 0.125):
     """The fine table of :func:`tracking.chamber_fit.build_template` from a learned profile.
 
@@ -504,19 +503,9 @@ def table_from_profile(learned: dict, *, margin_px: float = 4.0, step_px: float 
     n = int(round(2 * half / step_px)) + 1
     g = -half + np.arange(n) * step_px
     u, v = np.meshgrid(g, g)  # first index y
-    d = np.hypot(u, v)
-    t = np.arctan2(v, u)
-    fs = (t / (2 * math.pi) * n_sec - 0.5) % n_sec  # sector centres at (s + 0.5) 2 pi / n_sec
-    s0 = np.floor(fs).astype(int) % n_sec
-    s1 = (s0 + 1) % n_sec
-    a = fs - np.floor(fs)
-    fd = np.clip(d / bin_px - 0.5, 0, nb - 1)
-    d0 = np.floor(fd).astype(int)
-    d1 = np.minimum(d0 + 1, nb - 1)
-    b = fd - d0
-    val = ((1 - a) * ((1 - b) * prof[s0, d0] + b * prof[s0, d1])
-           + a * ((1 - b) * prof[s1, d0] + b * prof[s1, d1]))
-    val[d > (nb - 0.5) * bin_px] = 0.0
+    t = np.arctan2(v, u)  # numpy's (a compiled atan2 differs from it in the last bit)
+    val = np.empty((n, n))
+    _interpolate(np.ascontiguousarray(prof), g, t, float(bin_px), val)
     gy, gx = np.gradient(val, step_px)
     tab = np.empty((n, n, 3), np.float32)
     tab[..., 0] = val

@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/ballmill demo
 
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest
+	$(VENV)/bin/python -m pytest -n 2
 
 test-slow: $(STAMP)
 	$(VENV)/bin/python -m pytest -m slow

@@ -248,6 +248,32 @@ class Record(NamedTuple):
 
 
 @njit(cache=True, inline="always")
+def _axis_cell(gr, ax, cx, cy, cz, xi, yi, zi, vxi, vyi, vzi):
+    """Along axis ``ax``: the ball's position (m), velocity (m/s) and its cell's faces (m); a walled
+    grid's outer cells reach to infinity."""
+    if ax == 0:
+        c = cx
+        x0 = xi
+        v0 = vxi
+    elif ax == 1:
+        c = cy
+        x0 = yi
+        v0 = vyi
+    else:
+        c = cz
+        x0 = zi
+        v0 = vzi
+    lo = gr.lo[ax] + c * gr.width[ax]
+    hi = lo + gr.width[ax]
+    if not gr.periodic[ax]:
+        if c == 0:
+            lo = -INF
+        if c == gr.n[ax] - 1:
+            hi = INF
+    return x0, v0, lo, hi
+
+
+@njit(cache=True, inline="always")
 def state_at(b, g, j, t):
     """Position and velocity of ball ``j`` at time ``t`` (s), from its last update."""
     if b.resting[j]:
@@ -672,25 +698,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         # boundary_time computes it (v < 0: -v == |v|), written with selects: the sign of each
         # velocity component and which axis is crossed first are coin tosses for a branch
         for ax in range(3):
-            if ax == 0:
-                c = cx
-                x0 = xi
-                v0 = vxi
-            elif ax == 1:
-                c = cy
-                x0 = yi
-                v0 = vyi
-            else:
-                c = cz
-                x0 = zi
-                v0 = vzi
-            lo = gr.lo[ax] + c * gr.width[ax]
-            hi = lo + gr.width[ax]
-            if not gr.periodic[ax]:
-                if c == 0:
-                    lo = -INF
-                if c == gr.n[ax] - 1:
-                    hi = INF
+            x0, v0, lo, hi = _axis_cell(gr, ax, cx, cy, cz, xi, yi, zi, vxi, vyi, vzi)
             up = v0 > 0.0
             dist = max(hi - x0 if up else x0 - lo, 0.0)
             tt = np.divide(dist, abs(v0))  # ufunc division: no zero check (v = 0 is not taken)
@@ -700,25 +708,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             cax = ax if take else cax
             cdir = (1 if up else -1) if take else cdir
     for ax in range(3 if g != 0.0 else 0):
-        if ax == 0:
-            c = cx
-            x0 = xi
-            v0 = vxi
-        elif ax == 1:
-            c = cy
-            x0 = yi
-            v0 = vyi
-        else:
-            c = cz
-            x0 = zi
-            v0 = vzi
-        lo = gr.lo[ax] + c * gr.width[ax]
-        hi = lo + gr.width[ax]
-        if not gr.periodic[ax]:
-            if c == 0:
-                lo = -INF
-            if c == gr.n[ax] - 1:
-                hi = INF
+        x0, v0, lo, hi = _axis_cell(gr, ax, cx, cy, cz, xi, yi, zi, vxi, vyi, vzi)
         acc = -g if ax == 2 else 0.0
         tt, d = boundary_time(x0, v0, acc, lo, hi)
         if tt < best_cross:

@@ -103,6 +103,29 @@ def test_claims_of_starts_and_others_count_like_numpy(rng):
         assert np.array_equal(cnt, np.where(inside, naive(np.vstack([cur, others])), 255))
 
 
+def test_paint_adds_and_takes_back_like_numpy(rng):
+    # a fit that moves takes its disc back (-1) and paints it at the new place (+1): counts of
+    # discs reaching past the image's edges, pixels outside the mask (255) left as they are
+    from tracking.chamber_fit import _paint
+
+    h, w = 50, 70
+    mask = rng.uniform(size=(h, w)) > 0.15
+    cnt = np.where(mask, 0, 255).astype(np.uint8)
+    want = cnt.astype(np.int64)
+    yy, xx = np.mgrid[0:h, 0:w]
+    for _ in range(150):
+        x, y = rng.uniform([-8, -8], [w + 8, h + 8])
+        rad = rng.uniform(0.3, 12.0)
+        _paint(cnt, x, y, rad, 1)
+        disc = ((xx - x) ** 2 + (yy - y) ** 2 < rad**2) & mask
+        want[disc] += 1
+        if rng.uniform() < 0.5:
+            _paint(cnt, x, y, rad, -1)
+            want[disc] -= 1
+    assert want[mask].max() >= 3
+    assert np.array_equal(cnt, want.astype(np.uint8))
+
+
 def test_free_balls_from_offset_starts(rng):
     truth = np.array([(40.3, 42.7), (100.6, 45.2), (70.1, 100.4), (130.8, 110.9)])
     gains = [1.0, 0.8, 1.2, 0.9]

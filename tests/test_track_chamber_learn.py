@@ -151,6 +151,56 @@ def test_bin_medians_match_a_sort_by_bin_and_value():
                 assert np.isnan(prof[k])
 
 
+def test_bin_medians_by_level_match_the_sorted_ones():
+    """The counting sort by grey level gives each bin the median of the sort per bin."""
+    from tracking.chamber_learn import _bin_medians, _bin_medians_levels
+
+    rng = np.random.default_rng(4)
+    n_sec, nb = 16, 40
+    for n in (0, 7, 5000, 40000):
+        sec = rng.integers(0, n_sec, n)
+        dbin = rng.integers(0, nb + 5, n)
+        lev = rng.integers(0, 256, n) if n < 40000 else rng.integers(100, 104, n)  # also many ties
+        scale = 1.0 / 255.0
+        want, want_cnt = np.full(n_sec * nb, np.nan), np.zeros(n_sec * nb, np.int64)
+        _bin_medians(sec, dbin, lev * scale, nb, want, want_cnt)
+        got, got_cnt = np.full(n_sec * nb, np.nan), np.zeros(n_sec * nb, np.int64)
+        _bin_medians_levels(sec, dbin, lev, scale, nb, got, got_cnt)
+        assert np.array_equal(got_cnt, want_cnt)
+        assert np.array_equal(got, want, equal_nan=True)
+
+
+def test_profile_of_a_uint8_frame_and_of_some_bins_only(scene):
+    """A uint8 frame's profile (medians by level) is that of the same levels as float32, and a
+    profile of some distance bins holds those bins' medians (the rest nan, count 0)."""
+    from tracking.chamber_learn import _edge_bins, _edges, _profile
+
+    pts, _, img = scene
+    img8 = np.round(img * 255).astype(np.uint8)
+    xy = pts[:12] + 0.3
+    others = pts[12:]
+    reach = R + 4.0
+    args = (xy, R, 1.0 / 255.0, reach, 16, 0.1, others)
+    p8, c8 = _profile(img8, *args)
+    pf, cf = _profile(img8.astype(np.float32), *args)
+    assert np.isfinite(p8).sum() > 1000
+    assert np.array_equal(c8, cf) and np.array_equal(p8, pf, equal_nan=True)
+    k_lo, k_hi = _edge_bins(R, reach, 0.1)
+    assert 0 < k_lo < k_hi < p8.shape[1] - 1
+    for frame in (img8, img):
+        full, cnt = _profile(frame, *args)
+        part, cnt_p = _profile(frame, *args, bins=(k_lo, k_hi))
+        keep = np.zeros(full.shape[1], bool)
+        keep[k_lo:k_hi + 1] = True
+        assert np.array_equal(part[:, keep], full[:, keep], equal_nan=True)
+        assert np.array_equal(cnt_p[:, keep], cnt[:, keep])
+        assert np.isnan(part[:, ~keep]).all() and not cnt_p[:, ~keep].any()
+        # what the learning's rounds read of it: the same edges, contrasts and outside levels
+        e_full, e_part = _edges(full, R, 0.1), _edges(part, R, 0.1)
+        assert np.isfinite(e_full[0]).sum() >= 8
+        assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(e_full, e_part))
+
+
 def test_nanmedian_of_short_rows_is_numpys():
     from tracking.chamber_learn import _nanmedian
 

@@ -180,6 +180,7 @@ def _paint(cnt, cx, cy, rad, delta):
     """Add ``delta`` to the count of every pixel within ``rad`` of (cx, cy) (255 stays)."""
     h, w = cnt.shape
     r2 = rad * rad
+    d8 = np.uint8(delta & 0xFF)  # delta mod 256: c + d8 stored as uint8 is c + delta stored as uint8
     y_lo = max(0, int(math.ceil(cy - rad)))
     y_hi = min(h - 1, int(math.floor(cy + rad)))
     for y in range(y_lo, y_hi + 1):
@@ -193,10 +194,14 @@ def _paint(cnt, cx, cy, rad, delta):
             x_lo += 1
         while x_hi >= x_lo and not ((x_hi - cx) * (x_hi - cx) + dy * dy < r2):
             x_hi -= 1
-        row = cnt[y]
-        for x in range(x_lo, x_hi + 1):
-            c = row[x]
-            row[x] = c if c == 255 else c + delta
+        if x_hi < x_lo:
+            continue
+        # the run as its own slice, indexed from 0: the loop vectorises (about half the time of
+        # indexing the row by column); the same sums, wrapped to uint8 as before
+        run = cnt[y, x_lo:x_hi + 1]
+        for k in range(run.shape[0]):
+            c = run[k]
+            run[k] = c if c == 255 else c + d8
 
 
 @njit(cache=True)

@@ -35,8 +35,12 @@ import numpy as np
 from numba import njit
 
 
-def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others):
-    """Median profile (n_sec, n_bins) (nan where a bin has fewer than 3 samples) and the counts."""
+def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others, bins=None):
+    """Median profile (n_sec, n_bins) (nan where a bin has fewer than 3 samples) and the counts.
+
+    ``bins = (k_lo, k_hi)``: only the samples of the distance bins ``k_lo .. k_hi`` are taken
+    (the others stay nan, count 0; their medians are the same as with all bins); default all.
+    """
     from .chamber_fit import claim_map
 
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
@@ -46,15 +50,21 @@ def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others):
     cnt = np.empty(frame.shape, np.uint8)
     claim_map(frame.shape[0], frame.shape[1], pts, float(r + 1.0), np.ones((1, 1), np.uint8), False, cnt)
     cap = int(len(xy) * (2 * reach + 2) ** 2) + 16
+    nb = int(math.ceil(reach / bin_px))
+    k_lo, k_hi = (0, nb - 1) if bins is None else (int(bins[0]), int(bins[1]))
     sec = np.empty(cap, np.int64)
     dbin = np.empty(cap, np.int64)
     val = np.empty(cap)
-    n = _samples(frame, float(scale), xy, float(reach), float(r + 1.0), cnt, int(n_sec), float(bin_px), sec, dbin,
-                 val)
-    nb = int(math.ceil(reach / bin_px))
+    levels = frame.dtype == np.uint8  # grey levels kept too: the medians by a counting sort
+    lev = np.empty(cap if levels else 0, np.int64)
+    n = _samples(frame, float(scale), xy, float(reach), float(r + 1.0), cnt, int(n_sec), float(bin_px), nb, k_lo,
+                 k_hi, sec, dbin, val, lev)
     prof = np.full(n_sec * nb, np.nan)
     cnt_b = np.zeros(n_sec * nb, np.int64)
-    _bin_medians(sec[:n], dbin[:n], val[:n], nb, prof, cnt_b)
+    if levels:
+        _bin_medians_levels(sec[:n], dbin[:n], lev[:n], float(scale), nb, prof, cnt_b)
+    else:
+        _bin_medians(sec[:n], dbin[:n], val[:n], nb, prof, cnt_b)
     return prof.reshape(n_sec, nb), cnt_b.reshape(n_sec, nb)
 
 
@@ -92,6 +102,50 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
 
 
 @njit(cache=True)
+def _bin_medians_levels(sec, dbin, lev, scale, nb, prof, cnt):
+    """:func:`_bin_medians` of the samples ``lev * scale`` (``lev`` grey levels 0 .. 255): the same medians.
+
+    The samples are ordered by level (a counting sort over the 256 levels),
+    then stably by bin (a counting sort over the bins): each bin's samples
+    come out in ascending order, with no sort per bin.
+    """
+    n = lev.shape[0]
+    nk = prof.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = sec[i] * nb + min(dbin[i], nb - 1)
+        cnt[key[i]] += 1
+    at = np.zeros(257, np.int64)
+    for i in range(n):
+        at[lev[i] + 1] += 1
+    for g in range(256):
+        at[g + 1] += at[g]
+    by_lev = np.empty(n, np.int64)
+    for i in range(n):
+        g = lev[i]
+        by_lev[at[g]] = i
+        at[g] += 1
+    start = np.empty(nk + 1, np.int64)
+    start[0] = 0
+    for k in range(nk):
+        start[k + 1] = start[k] + cnt[k]
+    pos = start[:nk].copy()
+    buf = np.empty(n, np.int64)
+    for q in range(n):
+        i = by_lev[q]
+        buf[pos[key[i]]] = lev[i]
+        pos[key[i]] += 1
+    for k in range(nk):
+        m = cnt[k]
+        if m >= 3:
+            s0 = start[k]
+            if m % 2 == 1:
+                prof[k] = buf[s0 + m // 2] * scale
+            else:
+                prof[k] = 0.5 * (buf[s0 + m // 2 - 1] * scale + buf[s0 + m // 2] * scale)
+
+
+@njit(cache=True)
 def _insertion_sort(a):
     """Sort ``a`` in place (a bin's few tens of samples: no allocation, few moves)."""
     for i in range(1, a.shape[0]):
@@ -104,13 +158,19 @@ def _insertion_sort(a):
 
 
 @njit(cache=True)
-def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, sec, dbin, val):
+def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, nb, k_lo, k_hi, sec, dbin, val, lev):
     """Samples (sector, distance bin, value) within ``reach`` of every centre of ``xy`` that no other
-    centre's disc of ``excl_r`` covers (``cnt``: the claim counts of all centres); returns how many."""
+    centre's disc of ``excl_r`` covers (``cnt``: the claim counts of all centres); returns how many.
+
+    Only samples whose bin ``min(dbin, nb - 1)`` lies in ``k_lo .. k_hi`` are taken (the
+    direction is computed for those alone).  ``lev`` (as long as ``val``, or empty): the
+    samples' grey levels as well.
+    """
     h, w = img.shape
     e2 = excl_r * excl_r
     n = 0
     cap = val.shape[0]
+    with_lev = lev.shape[0] > 0
     for i in range(xy.shape[0]):
         cx = xy[i, 0]
         cy = xy[i, 1]
@@ -126,12 +186,18 @@ def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, sec, dbin, val):
                     c -= 1
                 if c > 0:
                     continue
+                db = int(math.sqrt(d2) / bin_px)
+                k = min(db, nb - 1)
+                if k < k_lo or k > k_hi:
+                    continue
                 if n >= cap:
                     return n
                 t = math.atan2(dy, dx)
                 sec[n] = int((t / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
-                dbin[n] = int(math.sqrt(d2) / bin_px)
+                dbin[n] = db
                 val[n] = img[y, x] * scale
+                if with_lev:
+                    lev[n] = int(img[y, x])
                 n += 1
     return n
 
@@ -142,6 +208,20 @@ def _nanmedian(x):
     v = np.sort(x[~np.isnan(x)])
     m = len(v)
     return v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2
+
+
+def _edge_bins(r, reach, bin_px):
+    """The distance bins :func:`_edges` reads (those centred ``0.6 r .. r + 3.5``), a bin more each side.
+
+    ``(k_lo, k_hi)`` for :func:`_profile`'s ``bins``: the rounds of :func:`learn_profile` need the
+    edges alone, so the samples inside ``0.6 r`` (a fifth of the disc) are not taken there.
+    """
+    nb = int(math.ceil(reach / bin_px))
+    d = (np.arange(nb) + 0.5) * bin_px
+    used = np.flatnonzero((d >= 0.6 * r) & (d <= r + 3.5))
+    if len(used) == 0:
+        return 0, nb - 1
+    return max(int(used[0]) - 1, 0), min(int(used[-1]) + 1, nb - 1)
 
 
 def _edges(prof, r, bin_px):
@@ -357,7 +437,8 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
     used = None
     for _ in range(max(1, int(rounds))):
         reach = r + margin_px
-        prof, _ = _profile(frame, xy + shift, r, scale, reach, n_sectors, bin_px, oth)
+        prof, _ = _profile(frame, xy + shift, r, scale, reach, n_sectors, bin_px, oth,
+                           bins=_edge_bins(r, reach, bin_px))
         edge, con, out_lv = _edges(prof, r, bin_px)
         good = ~np.isnan(edge) & ~np.isnan(con)
         if good.sum() < n_sectors // 2:

@@ -38,3 +38,17 @@ def test_fast_balls_keep_one_id_from_the_first_frame():
         f = t.frames[-1]
         j = owner.pop()
         assert np.hypot(t.x[-1] - truth[f][j, 0], t.y[-1] - truth[f][j, 1]) < 0.3
+
+
+def test_search_offset_measured_when_first_needed():
+    # the first frame's vote peaks against its centres are kept and measured in the first
+    # frame that searches for new balls: the offset of the first frame's data
+    imgs, _ = _frames(3, 2.0)
+    tr = ChamberTracker(r_min_px=8.0, r_max_px=16.0, drum=None)
+    tr.step(imgs[0], 0)
+    frame8, centres = tr._search_ref
+    assert len(centres) == 9 and not tr._front
+    want = tr._calibrate_search(frame8.copy(), centres.copy())
+    tr.step(imgs[1], 1)
+    assert tr._search_ref is None
+    assert np.array_equal(tr._search_offset, want)

@@ -313,6 +313,7 @@ class ChamberTracker:
         self.noise = 0.0
         self._outer = 2.5
         self._search_offset = np.zeros(2)
+        self._search_ref = None  # the first frame and its centres, until the search's offset is measured
         self._band_pix = 0.0
         self._contrast = 0.0
         self.snap = bool(snap)
@@ -702,6 +703,11 @@ class ChamberTracker:
         elif self._front:
             cand = np.zeros((0, 3))  # the highlights show the new balls (_front_balls)
         else:
+            if self._search_ref is not None:
+                # the first frame's vote peaks against its fitted centres (_calibrate_search), measured
+                # where first needed: a front-lit clip finds its new balls by the highlights instead
+                self._search_offset = self._calibrate_search(*self._search_ref)
+                self._search_ref = None
             cand = search_unclaimed(frame8, r, found[:, :2], mask=self.mask)
             cand[:, :2] += self._search_offset
         if len(cand):
@@ -741,7 +747,7 @@ class ChamberTracker:
             good = self._lit(frame, out[:, :2], self._good_fast(out))
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
-            self._search_offset = self._calibrate_search(frame8, found[:, :2])
+            self._search_ref = (frame8.copy(), found[:, :2].copy())  # (the frame may be the reader's buffer)
         if self._hl_off is not None and self.fast_rms_lim is not None:
             found, rms = self._front_balls(frame, frame8, found, rms)
             if len(unlit) and self._front:

@@ -201,6 +201,29 @@ def test_profile_of_a_uint8_frame_and_of_some_bins_only(scene):
         assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(e_full, e_part))
 
 
+def test_sector_without_atan2_is_the_atan2_formulas():
+    """The samples' sectors from the approximate direction equal the atan2 formula's, also at and
+    next to every sector edge, on the axes and at the centre (signed zeros too)."""
+    from tracking.chamber_learn import _sectors_fast, _sectors_plain
+
+    rng = np.random.default_rng(11)
+    dx, dy = rng.uniform(-20, 20, (2, 300000))
+    th = np.repeat(np.arange(-48, 49) * math.pi / 24, 300)  # the edges of 8, 16 and 24 sectors
+    th = th + rng.normal(0, 1e-3, th.shape) * rng.choice([1.0, 1e-6, 1e-12, 0.0], th.shape)
+    rr = rng.uniform(0.5, 20, th.shape)
+    grid = rng.integers(-20, 21, (20000, 2)).astype(float)
+    zeros = np.array([[0.0, 0.0], [-0.0, 0.0], [0.0, -0.0], [-0.0, -0.0], [-3.0, 0.0], [-3.0, -0.0], [3.0, 0.0],
+                      [0.0, 2.0], [0.0, -2.0], [1e-9, -1e-9]])
+    dx = np.concatenate([dx, rr * np.cos(th), grid[:, 0], zeros[:, 0]])
+    dy = np.concatenate([dy, rr * np.sin(th), grid[:, 1], zeros[:, 1]])
+    for n_sec in (8, 16, 24):
+        got, want = np.empty(len(dx), np.int64), np.empty(len(dx), np.int64)
+        _sectors_fast(dx, dy, n_sec, got)
+        _sectors_plain(dx, dy, n_sec, want)
+        assert np.array_equal(got, want)
+        assert set(np.unique(got)) == set(range(n_sec))
+
+
 def test_nanmedian_of_short_rows_is_numpys():
     from tracking.chamber_learn import _nanmedian
 

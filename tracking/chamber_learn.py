@@ -157,13 +157,65 @@ def _insertion_sort(a):
         a[j + 1] = v
 
 
+#: The approximate direction of :func:`_sector` is off by less than 0.00151 rad (|z| <= 1, measured
+#: on 4e6 points); a direction this close [rad] to a sector's edge is taken from atan2 instead.
+_SECTOR_MARGIN = 0.006
+
+
+@njit(cache=True, inline="always")
+def _sector(dx, dy, n_sec):
+    """``int((atan2(dy, dx) / (2 pi) + 1) n_sec) % n_sec``, with atan2 only near a sector's edge.
+
+    The direction is first approximated (the octant's ratio ``z``, |z| <= 1, and
+    ``atan z ~ pi/4 z - z (|z| - 1)(0.2447 + 0.0663 |z|)``, Rajan et al. 2006);
+    where it lies more than ``_SECTOR_MARGIN`` inside a sector, so does the true
+    direction (and atan2's, within an ulp of it): that sector.  Else, and at
+    the centre itself, atan2 and the formula decide, as they always did.
+    """
+    ax = abs(dx)
+    ay = abs(dy)
+    if ax > 1e-6 or ay > 1e-6:
+        if ax >= ay:
+            z = dy / dx
+            az = abs(z)
+            a = 0.7853981633974483 * z - z * (az - 1.0) * (0.2447 + 0.0663 * az)
+            t = a if dx > 0.0 else (a + math.pi if dy >= 0.0 else a - math.pi)
+        else:
+            z = dx / dy
+            az = abs(z)
+            a = 0.7853981633974483 * z - z * (az - 1.0) * (0.2447 + 0.0663 * az)
+            t = (0.5 * math.pi - a) if dy > 0.0 else (-0.5 * math.pi - a)
+        u = (t / (2.0 * math.pi) + 1.0) * n_sec
+        f = math.floor(u)
+        edge = _SECTOR_MARGIN * n_sec / (2.0 * math.pi)  # the margin in sectors
+        if edge < u - f < 1.0 - edge:
+            return int(f) % n_sec
+    t = math.atan2(dy, dx)
+    return int((t / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
+
+
+@njit(cache=True)
+def _sectors_plain(dx, dy, n_sec, out):
+    """The sector formula of :func:`_sector` through atan2 for every point (its reference)."""
+    for i in range(dx.shape[0]):
+        t = math.atan2(dy[i], dx[i])
+        out[i] = int((t / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
+
+
+@njit(cache=True)
+def _sectors_fast(dx, dy, n_sec, out):
+    """:func:`_sector` of every point (tested against :func:`_sectors_plain`)."""
+    for i in range(dx.shape[0]):
+        out[i] = _sector(dx[i], dy[i], n_sec)
+
+
 @njit(cache=True)
 def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, nb, k_lo, k_hi, sec, dbin, val, lev):
     """Samples (sector, distance bin, value) within ``reach`` of every centre of ``xy`` that no other
     centre's disc of ``excl_r`` covers (``cnt``: the claim counts of all centres); returns how many.
 
     Only samples whose bin ``min(dbin, nb - 1)`` lies in ``k_lo .. k_hi`` are taken (the
-    direction is computed for those alone).  ``lev`` (as long as ``val``, or empty): the
+    direction is computed for those alone; its sector by :func:`_sector`).  ``lev`` (as long as ``val``, or empty): the
     samples' grey levels as well.
     """
     h, w = img.shape
@@ -192,8 +244,7 @@ def _samples(img, scale, xy, reach, excl_r, cnt, n_sec, bin_px, nb, k_lo, k_hi, 
                     continue
                 if n >= cap:
                     return n
-                t = math.atan2(dy, dx)
-                sec[n] = int((t / (2.0 * math.pi) + 1.0) * n_sec) % n_sec
+                sec[n] = _sector(dx, dy, n_sec)
                 dbin[n] = db
                 val[n] = img[y, x] * scale
                 if with_lev:

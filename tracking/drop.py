@@ -498,7 +498,7 @@ class DropTracker:
                 continue  # a smooth dip in the light, no edge: nothing there
             t = Track(self._next)
             self._next += 1
-            t.add(i, row[0], row[1], row[2])
+            t.add(i, float(row[0]), float(row[1]), float(row[2]))
             self._sec_used[t.pid] = [False]  # this frame is fitted again (_refit_early) if shaded
             t.s = row[3] if self.refine else 0.7
             t.bg = float(row[4]) if self.refine else None
@@ -774,7 +774,9 @@ class DropTracker:
                 t.uncertain = max(0, t.uncertain - 1)
                 if row is not None:
                     # a streak's fitted radius is not the ball's: keep the known one
-                    t.add(i, row[0], row[1], t.radius if shape[2] and len(t.r) >= 5 else row[2])
+                    # Python floats (the same values): the per-frame arithmetic on them (prediction,
+                    # velocity) is several times cheaper than on numpy scalars
+                    t.add(i, float(row[0]), float(row[1]), t.radius if shape[2] and len(t.r) >= 5 else float(row[2]))
                     self._sec_used.setdefault(t.pid, []).append(sec is not None)
                     if self.refine:
                         t.s = float(row[3])
@@ -804,6 +806,8 @@ class DropTracker:
 
     def _drop_duplicates(self):
         """Two tracks that converged on the same ball: keep the older."""
+        if len(self.active) < 2:
+            return
         keep = []
         for t in sorted(self.active, key=lambda t: t.pid):
             if any(abs(t.x[-1] - k.x[-1]) < 0.5 * t.radius and abs(t.y[-1] - k.y[-1]) < 0.5 * t.radius

@@ -45,6 +45,7 @@ float32) and a scale factor, so nothing is copied or converted per frame.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 from numba import njit
@@ -102,7 +103,26 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
                 nn += 1
     for y in range(y_lo, y_hi + 1):
         dy = y - cy
-        for x in range(x_lo, x_hi + 1):
+        # the row's pixels that can be in the band, with a pixel's margin each way so that
+        # the exact test below decides every pixel it decided before (same pixels, same order);
+        # the ones inside the inner circle are jumped over
+        if abs(dy) > ro + 1e-6:
+            continue
+        half = math.sqrt(max(ro * ro - dy * dy, 0.0)) + 1.0
+        xa = max(x_lo, int(math.ceil(cx - half)))
+        xb = min(x_hi, int(math.floor(cx + half)))
+        skip_a = xb + 1
+        skip_b = xb
+        if abs(dy) < ri - 1.0:
+            hole = math.sqrt(ri * ri - dy * dy) - 1.0
+            skip_a = int(math.ceil(cx - hole))
+            skip_b = int(math.floor(cx + hole))
+        x = xa - 1
+        while x < xb:
+            x += 1
+            if x == skip_a and skip_a <= skip_b:
+                x = skip_b
+                continue
             dx = x - cx
             d = math.sqrt(dx * dx + dy * dy)
             if d > ro or d < ri:
@@ -144,26 +164,23 @@ def _select(img, scale, mask, use_mask, cx, cy, r, inner_frac, outer, cands, sel
     return n
 
 
-@njit(cache=True)
-def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
-    """Model value at (x, y); with ``want_jac`` its gradient goes into row ``t`` of ``jm``.
-
-    Written with few divisions (reciprocals taken once): this runs once per
-    pixel per pass and is most of a fit's time.
+@njit(cache=True, inline="always")
+def _eval_px(cx, cy, r, inv_s, bg, gx, gy, a, lx, ly, q, k, inv_r, x, y, x0, y0, shaded, jm, t, want_jac):
+    """:func:`_eval` on the parameters as scalars, with ``inv_s = 1 / s`` and ``inv_r = 1 / r``
+    taken once by the caller: a loop over pixels then reads no parameter array and divides
+    by neither per pixel (the compiler cannot hoist them: ``jm`` might alias ``p``).
     """
-    dx = x - p[0]
-    dy = y - p[1]
+    dx = x - cx
+    dy = y - cy
     d = math.sqrt(dx * dx + dy * dy)
     if d < 1e-9:
         d = 1e-9
-    r = p[2]
-    inv_s = 1.0 / p[3]
     u = (r - d) * inv_s
     e = 1.0 / (1.0 + math.exp(-_K_LOGISTIC * u))
     g = _K_LOGISTIC * e * (1.0 - e)  # dE/du
-    back = p[4] + p[5] * (x - x0) + p[6] * (y - y0)
+    back = bg + gx * (x - x0) + gy * (y - y0)
     if not shaded:
-        level = p[7]
+        level = a
         if want_jac:
             lg = level * g * inv_s
             inv_d = 1.0 / d
@@ -178,15 +195,10 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
             for i in range(8, _NP):
                 jm[t, i] = 0.0
         return back + e * level
-    inv_r = 1.0 / r
     rho = d * d * inv_r * inv_r
     inside = rho < 1.0 - _SQ_MIN
     w = math.sqrt(1.0 - rho) if inside else math.sqrt(_SQ_MIN)
     sw = math.sqrt(w)
-    lx = p[8]
-    ly = p[9]
-    q = p[10]
-    k = p[11]
     z = (lx * dx + ly * dy) * inv_r + q * w
     bz = _BETA * z
     if bz > 30.0:
@@ -196,7 +208,7 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
         ebz = math.exp(bz)
         sp = math.log1p(ebz) * (1.0 / _BETA)
         sg = ebz / (1.0 + ebz)
-    amb = p[7] + sp
+    amb = a + sp
     lim = 1.0 - k + k * sw
     level = amb * lim
     if want_jac:
@@ -239,10 +251,27 @@ def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
 
 
 @njit(cache=True)
+def _eval(p, x, y, x0, y0, shaded, jm, t, want_jac):
+    """Model value at (x, y); with ``want_jac`` its gradient goes into row ``t`` of ``jm``.
+
+    Written with few divisions (reciprocals taken once): this runs once per
+    pixel per pass and is most of a fit's time (:func:`_jac_res` calls
+    :func:`_eval_px` with the reciprocals taken once per pass).
+    """
+    return _eval_px(p[0], p[1], p[2], 1.0 / p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11],
+                    1.0 / p[2], x, y, x0, y0, shaded, jm, t, want_jac)
+
+
+@njit(cache=True)
 def _jac_res(p, xs, ys, vs, n, x0, y0, shaded, jm, rw):
     """Rows of the Jacobian into ``jm[:n]`` and residuals (data - model) into ``rw[:n]``, unweighted."""
+    cx, cy, r, inv_s = p[0], p[1], p[2], 1.0 / p[3]
+    bg, gx, gy, a = p[4], p[5], p[6], p[7]
+    lx, ly, q, k = p[8], p[9], p[10], p[11]
+    inv_r = 1.0 / r
     for t in range(n):
-        rw[t] = vs[t] - _eval(p, xs[t], ys[t], x0, y0, shaded, jm, t, True)
+        rw[t] = vs[t] - _eval_px(cx, cy, r, inv_s, bg, gx, gy, a, lx, ly, q, k, inv_r, xs[t], ys[t], x0, y0,
+                                 shaded, jm, t, True)
 
 
 @njit(cache=True)
@@ -529,18 +558,41 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors
 
     Returns the number of fits with status OK.
     """
+    return _fit_disks_scratch(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
+                              max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r,
+                              init, has_init, n_sweeps, out, pout, tol, thin, take, lower_in,
+                              np.empty(0))
+
+
+@njit(cache=True)
+def _scratch_rows(cands, outer, max_shift):
+    """Pixels a fit of ``cands`` may collect at most (the size of its scratch arrays)."""
     cap = 64
     for i in range(cands.shape[0]):
         ro = cands[i, 2] + outer + 2.0 * cands[i, 3] + max_shift + 3.0
         c = int(4.0 * ro * ro + 8.0 * ro + 16.0)
         if c > cap:
             cap = c
-    xs = np.empty(cap)
-    ys = np.empty(cap)
-    vs = np.empty(cap)
-    wts = np.empty(cap)
-    jm = np.empty((cap, _NP))
-    rw = np.empty(cap)
+    return cap
+
+
+@njit(cache=True)
+def _fit_disks_scratch(img, scale, mask, use_mask, cands, use_excl, plate, sectors, inner_frac, outer,
+                       max_iter, robust, max_shift, r_max, r_frac_lo, r_frac_hi, s_cap, shaded, fix_r, init,
+                       has_init, n_sweeps, out, pout, tol, thin, take, lower_in, scratch):
+    """:func:`fit_disks_kernel` with its per-pixel work arrays carved from ``scratch`` (1-D float64)
+    when it is long enough, else allocated: a caller fitting one ball per frame keeps one
+    scratch array instead of allocating (and first touching) about 0.3 MB per call."""
+    cap = _scratch_rows(cands, outer, max_shift)
+    need = cap * (_NP + 5)
+    work = scratch if scratch.shape[0] >= need else np.empty(need)
+    jm = work[:cap * _NP].reshape((cap, _NP))
+    o = cap * _NP
+    xs = work[o:o + cap]
+    ys = work[o + cap:o + 2 * cap]
+    vs = work[o + 2 * cap:o + 3 * cap]
+    wts = work[o + 3 * cap:o + 4 * cap]
+    rw = work[o + 4 * cap:o + 5 * cap]
     n_ok = 0
     # neighbours are excluded by their latest estimate: a refined position
     # replaces the start as soon as it is known, and with exclusion the whole
@@ -569,6 +621,33 @@ def fit_disks_kernel(img, scale, mask, use_mask, cands, use_excl, plate, sectors
 _EMPTY_MASK = np.ones((1, 1), np.uint8)
 _NO_PLATE = np.zeros(3)
 _ALL_SECTORS = np.zeros(0, np.uint8)
+_F64 = np.dtype(np.float64)
+#: sample types the kernel reads as they are (others are converted to float32)
+_NATIVE_TYPES = frozenset((np.dtype(np.uint8), np.dtype(np.uint16), np.dtype(np.float32)))
+#: work arrays of the fits (:func:`_fit_disks_scratch`), kept between calls, one per thread: room
+#: for a ball of radius ~30 px; larger fits allocate their own
+_SCRATCH_LEN = 64 * 64 * (_NP + 5)
+_local = threading.local()
+
+
+def _scratch() -> np.ndarray:
+    buf = getattr(_local, "scratch", None)
+    if buf is None:
+        buf = _local.scratch = np.zeros(_SCRATCH_LEN)
+    return buf
+#: the kernel's plate arrays ``(1, y0, slope)``, by line (a tracker passes the same line every frame)
+_PLATES: dict = {}
+
+
+def _plate_array(plate_line) -> np.ndarray:
+    """``(1, y0_px, slope)`` for the kernel, made once per line."""
+    key = (float(plate_line[0]), float(plate_line[1]))
+    arr = _PLATES.get(key)
+    if arr is None:
+        if len(_PLATES) > 64:
+            _PLATES.clear()
+        arr = _PLATES[key] = np.array([1.0, key[0], key[1]])
+    return arr
 
 
 def fit_disks(
@@ -691,40 +770,49 @@ def fit_disks(
     """
     if model not in ("flat", "shaded"):
         raise ValueError(f"model {model!r}: must be 'flat' or 'shaded'")
-    cands = np.asarray(candidates, dtype=np.float64)
+    # the checks and conversions below run once per call, and a tracked ball in drop mode is one
+    # call per frame: they are written to cost little (no copies of arrays already in shape)
+    cands = candidates
+    if not (type(cands) is np.ndarray and cands.dtype == _F64):
+        cands = np.asarray(cands, dtype=np.float64)
     if cands.ndim != 2 or cands.shape[1] not in (3, 4):
         raise ValueError(f"candidates of shape {cands.shape}: need (n, 3) or (n, 4)")
+    n_c = cands.shape[0]
     if cands.shape[1] == 3:
-        cands = np.column_stack([cands, np.full(len(cands), 0.7)])
-    cands = np.ascontiguousarray(cands)
-    out = np.zeros((len(cands), N_FIT))
-    pout = np.zeros((len(cands), _NP))
-    if len(cands) == 0:
+        cands = np.column_stack([cands, np.full(n_c, 0.7)])
+    if not cands.flags.c_contiguous:
+        cands = np.ascontiguousarray(cands)
+    out = np.zeros((n_c, N_FIT))
+    pout = np.zeros((n_c, _NP))
+    if n_c == 0:
         return (out, pout) if return_params else out
     has_init = 0 if init is None else (2 if settle else 1)
     if has_init:
-        init = np.ascontiguousarray(init, dtype=np.float64)
-        if init.shape != (len(cands), _NP):
-            raise ValueError(f"init of shape {init.shape}: need ({len(cands)}, {_NP})")
+        if not (type(init) is np.ndarray and init.dtype == _F64 and init.flags.c_contiguous):
+            init = np.ascontiguousarray(init, dtype=np.float64)
+        if init.shape != (n_c, _NP):
+            raise ValueError(f"init of shape {init.shape}: need ({n_c}, {_NP})")
     else:
         init = pout
-    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+    if frame.dtype not in _NATIVE_TYPES:
         frame = frame.astype(np.float32)
     use_mask = mask is not None
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else _EMPTY_MASK
-    plate = _NO_PLATE if plate_line is None else np.array([1.0, plate_line[0], plate_line[1]])
-    if max_shift_px is None:
-        max_shift_px = float(max(2.0, cands[:, 2].max()))
-    if r_max_px is None:
-        r_max_px = float(3.0 * cands[:, 2].max() + 3.0)
+    plate = _NO_PLATE if plate_line is None else _plate_array(plate_line)
+    if max_shift_px is None or r_max_px is None:
+        r_big = float(cands[0, 2]) if n_c == 1 else float(cands[:, 2].max())
+        if max_shift_px is None:
+            max_shift_px = max(2.0, r_big)
+        if r_max_px is None:
+            r_max_px = 3.0 * r_big + 3.0
     sec = _ALL_SECTORS if sectors is None else np.ascontiguousarray(sectors, dtype=np.uint8)
-    fit_disks_kernel(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate, sec,
-                     float(inner_frac), float(outer_px), int(max_iter), bool(robust),
-                     float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
-                     0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
-                     has_init, int(sweeps), out, pout, float(tol_px),
-                     0.0 if thin_px is None else float(thin_px), 0.0 if take_px is None else float(take_px),
-                     0.0 if lower_rim_px is None or plate_line is None else float(lower_rim_px))
+    _fit_disks_scratch(frame, float(scale), m, use_mask, cands, bool(exclude_neighbours), plate, sec,
+                       float(inner_frac), float(outer_px), int(max_iter), bool(robust),
+                       float(max_shift_px), float(r_max_px), float(r_range[0]), float(r_range[1]),
+                       0.0 if s_max_px is None else float(s_max_px), model == "shaded", bool(fix_radius), init,
+                       has_init, int(sweeps), out, pout, float(tol_px),
+                       0.0 if thin_px is None else float(thin_px), 0.0 if take_px is None else float(take_px),
+                       0.0 if lower_rim_px is None or plate_line is None else float(lower_rim_px), _scratch())
     return (out, pout) if return_params else out
 
 

@@ -101,7 +101,10 @@ def test_avi_rate_above_1000_is_not_trusted(tmp_path):
         assert rd.info.fps == 5000.0 and rd.info.fps_source == "sidecar"
 
 
-def test_reused_buffer_gives_the_same_frames_in_one_array(tmp_path):
+def test_reused_buffer_gives_the_same_frames_in_one_array(tmp_path, monkeypatch):
+    import tracking.video as video
+
+    monkeypatch.setattr(video, "_open_luma_decoder", lambda path, first: None)  # OpenCV's path
     path = tmp_path / "v.mkv"
     w = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*"FFV1"), 500.0, (32, 24),
                         [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_8U, cv2.VIDEOWRITER_PROP_IS_COLOR, 0])
@@ -169,3 +172,67 @@ def test_read_frames_pulls_only_max_frames(monkeypatch):
     monkeypatch.setattr(video, "open_video", lambda path, fps=None: contextlib.nullcontext(Reader()))
     info, arr = video.read_frames("clip", max_frames=2)
     assert arr.shape[0] == 2 and pulled == [0, 1]
+
+
+def _write_video(path, fourcc, frames, depth=cv2.CV_8U):
+    w = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, cv2.VideoWriter_fourcc(*fourcc), 500.0,
+                        (frames[0].shape[1], frames[0].shape[0]),
+                        [cv2.VIDEOWRITER_PROP_DEPTH, depth, cv2.VIDEOWRITER_PROP_IS_COLOR, 0])
+    assert w.isOpened()
+    for f in frames:
+        w.write(f)
+    w.release()
+    return path
+
+
+def _smooth_frames(n=8, h=46, w=70):
+    """Frames a lossy codec keeps some detail of: a moving dark disk on a gradient, with noise
+    (70 px wide: the decoder pads its rows, so the views are strided)."""
+    rng = np.random.default_rng(3)
+    yy, xx = np.mgrid[0:h, 0:w]
+    out = []
+    for k in range(n):
+        img = 120 + 60 * xx / w + rng.normal(0, 4, (h, w))
+        img[(xx - 20 - 3 * k) ** 2 + (yy - 24) ** 2 < 100] = 30
+        out.append(np.clip(img, 0, 255).astype(np.uint8))
+    return out
+
+
+@pytest.mark.parametrize("fourcc,suffix", [("mp4v", "mp4"), ("FFV1", "mkv")])
+def test_luma_views_are_opencvs_frames(tmp_path, fourcc, suffix):
+    """With PyAV, a reuse_buffer reader hands out read-only views of the decoder's luma planes:
+    every frame equal to what the plain (OpenCV) reader gives."""
+    pytest.importorskip("av")
+    path = _write_video(tmp_path / f"v.{suffix}", fourcc, _smooth_frames())
+    _, plain = read_frames(path)
+    with open_video(path) as rd:
+        rd.reuse_buffer = True
+        got = []
+        for i, f in rd:
+            got.append(f.copy())
+            if i >= 1:
+                assert rd._av is not None  # decoded by PyAV
+                assert not f.flags.writeable
+    assert len(got) == len(plain) == 8
+    assert all(np.array_equal(a, b) for a, b in zip(got, plain))
+
+
+def test_luma_decoder_refuses_what_opencv_reads_otherwise(tmp_path):
+    """16-bit video, and a file whose first frame PyAV would not decode to OpenCV's, stay with OpenCV."""
+    pytest.importorskip("av")
+    from tracking.video import _open_luma_decoder
+
+    frames16 = _frames(3, dtype=np.uint16, top=1024)
+    path16 = _write_video(tmp_path / "v16.mkv", "FFV1", frames16, depth=cv2.CV_16U)
+    with open_video(path16) as rd:
+        rd.reuse_buffer = True
+        got = [f.copy() for _, f in rd]
+        assert rd._av is None
+    assert np.array_equal(np.stack(got), np.stack(frames16))
+    path = _write_video(tmp_path / "v.mkv", "FFV1", _smooth_frames(3))
+    with open_video(path) as rd:
+        first = rd._first
+    assert _open_luma_decoder(path, first) is not None
+    other = first.copy()
+    other[0, 0] ^= 1
+    assert _open_luma_decoder(path, other) is None

@@ -17,6 +17,14 @@ Frame rate, in order of precedence:
 The sidecar may also give ``bit_depth``; otherwise 16-bit data are inspected:
 the significant bits are the smallest of 10, 12, 14, 16 that hold the largest
 value of the first frames.
+
+Video files are opened with OpenCV (first frame, size, rate, frame count).  A
+reader in ``reuse_buffer`` mode (drop mode) whose file holds 8-bit planar YUV
+or grey video decodes the frames after the first with PyAV instead, if it is
+installed, and hands out read-only views of the decoder's own luma planes:
+the same samples as OpenCV's single-channel frames (checked on the first
+frame, else OpenCV goes on), without OpenCV's copy of each frame out of the
+decoder (640x800 mp4v: about 0.1 of 0.6 ms per frame).
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ SIDECAR_NAMES = ("video.json",)
 _AVI_MAX_TRUSTED_FPS = 1000.0
 #: How many leading frames decide the bit depth of 16-bit data.
 _BIT_DEPTH_PROBE_FRAMES = 5
+#: Pixel formats whose first plane is the 8-bit luma OpenCV returns as a single-channel frame.
+_LUMA8_FORMATS = frozenset(("yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv444p", "yuvj444p", "gray"))
 
 
 @dataclass
@@ -148,6 +158,51 @@ def _numbered_frames(folder: Path) -> list[Path]:
     return files
 
 
+def _luma_view(frame) -> np.ndarray:
+    """Read-only (H, W) uint8 view of a PyAV video frame's first plane (no copy)."""
+    plane = frame.planes[0]
+    h, w = frame.height, frame.width
+    a = np.frombuffer(plane, np.uint8)
+    if plane.line_size == w:
+        a = a[:h * w].reshape(h, w)
+    else:
+        a = a[:h * plane.line_size].reshape(h, plane.line_size)[:, :w]
+    a.flags.writeable = False  # the decoder may still predict later frames from it
+    return a
+
+
+def _open_luma_decoder(path: Path, first: np.ndarray):
+    """PyAV decoding of ``path`` positioned after its first frame, as ``(container, frames)``;
+    None without PyAV, for a format whose first plane is not 8-bit luma, or when its first
+    frame differs from OpenCV's ``first``."""
+    if first.dtype != np.uint8:
+        return None
+    try:
+        import av
+    except ImportError:
+        return None
+    container = None
+    try:
+        container = av.open(str(path))
+        stream = container.streams.video[0]
+        stream.thread_type = "NONE"  # one thread, as the OpenCV reader
+        stream.codec_context.thread_count = 1
+        frames = container.decode(stream)
+        f0 = next(frames)
+        if f0.format.name not in _LUMA8_FORMATS:
+            container.close()
+            return None
+        a0 = _luma_view(f0)
+        if a0.shape != first.shape or not np.array_equal(a0, first):
+            container.close()
+            return None
+        return container, frames
+    except Exception:  # any trouble: OpenCV reads the file as before
+        if container is not None:
+            container.close()
+        return None
+
+
 class VideoReader:
     """Stream the frames of a video file or a folder of numbered frames.
 
@@ -169,7 +224,9 @@ class VideoReader:
     after the first are decoded into one array, overwritten by the next frame:
     a consumer that keeps a frame must copy it.  That spares allocating and
     first touching a frame-sized array per frame (640x800 mp4: about 0.01-0.05 ms
-    of 0.45-0.5 ms per frame).
+    of 0.45-0.5 ms per frame).  With PyAV installed the frames after the first of
+    8-bit YUV or grey video are instead read-only views of the decoder's pictures
+    (see the module notes): a consumer must not write into them either.
     """
 
     reuse_buffer: bool = False
@@ -189,6 +246,7 @@ class VideoReader:
             raise ValueError(f"--fps {fps}: must be a positive number of frames per second")
         sidecar = _find_sidecar(p)
         self._cap = None
+        self._av = None  # PyAV's container while it decodes (see _open_luma_decoder)
         self._files = None
         if p.is_dir():
             self._files = _numbered_frames(p)
@@ -276,6 +334,9 @@ class VideoReader:
         if self._cap is not None:
             self._cap.release()
             self._cap = None
+        if self._av is not None:
+            self._av.close()
+            self._av = None
 
     def _check(self, index: int, frame: np.ndarray, where) -> np.ndarray:
         frame = _to_gray(frame, where)
@@ -301,6 +362,21 @@ class VideoReader:
         else:
             i = 1
             buf = None
+            luma = _open_luma_decoder(self.info.path, self._first) if self.reuse_buffer else None
+            if luma is not None:
+                self._cap.release()  # PyAV goes on from the second frame
+                self._cap = None
+                self._av, frames = luma
+                while self._av is not None:
+                    try:
+                        fr = next(frames)
+                    except StopIteration:
+                        break
+                    except Exception:  # a damaged packet ends the stream, as OpenCV's failed read
+                        break
+                    yield i, self._check(i, _luma_view(fr), self.info.path)
+                    i += 1
+                return
             while self._cap is not None:
                 ok, img = self._cap.read(buf) if buf is not None else self._cap.read()
                 if not ok or img is None:

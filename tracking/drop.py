@@ -42,6 +42,7 @@ there on its rim only.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 
@@ -248,6 +249,23 @@ def _front_lit(frame, x, y, r, bg, scale):
     yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     inside = (xx - x) ** 2 + (yy - y) ** 2 <= ri * ri
     return bool(inside.any() and frame[y0:y1 + 1, x0:x1 + 1][inside].mean() * scale > bg)
+
+
+@contextmanager
+def _one_cv_thread():
+    """OpenCV on one thread meanwhile: a full-frame scan (640x800 at half size) costs 1.5 ms of
+    CPU on two threads and 1.1 ms on one (the same candidates); drop mode runs on one core."""
+    import cv2
+
+    n = cv2.getNumThreads()
+    if n == 1:
+        yield
+        return
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(n)
 
 
 def _plate_y(plate, x):
@@ -463,8 +481,9 @@ class DropTracker:
     def _scan(self, frame, i):
         self.n_scans += 1
         self._last_scan = i
-        c = find_candidates(frame, bit_depth=self.bits, r_min_px=self.r_min, r_max_px=self.r_max,
-                            downscale=self.downscale)
+        with _one_cv_thread():
+            c = find_candidates(frame, bit_depth=self.bits, r_min_px=self.r_min, r_max_px=self.r_max,
+                                downscale=self.downscale)
         if len(c) == 0:
             return
         keep = []

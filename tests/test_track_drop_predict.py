@@ -70,3 +70,28 @@ def test_without_a_known_acceleration_the_last_two_points_predict():
     t = _track(frames, x, y)
     trk = DropTracker(accel=None, plate_line=None)
     assert trk._predict(t, len(frames)) == t.predict(len(frames), trk.accel)
+
+
+def test_accel_of_tracks_is_link_estimate_accel_exactly():
+    """The drop tracker's plain-Python gravity estimate gives link.estimate_accel's numbers, bit for bit:
+    tracks with gaps, shorter than 3, longer than 60, several at once, too few points."""
+    from tracking.drop import _accel_of_tracks
+    from tracking.link import Track, estimate_accel
+
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        tracks = []
+        for pid in range(int(rng.integers(1, 5))):
+            t = Track(pid)
+            f = int(rng.integers(0, 50))
+            for _ in range(int(rng.integers(1, 90))):
+                f += 1 if rng.random() < 0.9 else int(rng.integers(2, 4))
+                t.add(f, float(rng.normal(300, 50)), float(200 + 0.02 * f * f + rng.normal(0, 0.05)), 12.5)
+            tracks.append(t)
+        want = estimate_accel(tracks)
+        got = _accel_of_tracks(tracks)
+        assert (want is None) == (got is None)
+        if want is not None:
+            assert got[0] == want[0] and got[1] == want[1]
+            assert type(got[0]) is float
+    assert _accel_of_tracks([Track(0)]) is None

@@ -176,3 +176,37 @@ def test_light_falling_off_into_the_corners_starts_no_track(tmp_path, look, seed
     assert df["particle"].nunique() == 1
     truth, err = _errors(df, res)
     assert len(df) >= 0.95 * len(truth) and err.max() < 0.5
+
+
+def test_young_tracks_keep_only_the_window_their_refit_reads(clips, monkeypatch):
+    """A young shaded track keeps of its frames only the pixels around its detection
+    (``_window_copy``): the tracks equal those made with whole frames kept (naive reference),
+    with the early refit and the radius check run."""
+    import tracking.drop as drop
+
+    window_copy = drop._window_copy
+    res = clips["frontlit"]
+    kw = dict(mode="drop", px_per_m=SMALL["px_per_m"], progress=False)
+    runs = {}
+    for name in ("window", "whole"):
+        if name == "whole":
+            monkeypatch.setattr(drop, "_window_copy", lambda frame, x, y, r: frame.copy())
+        made = []
+        real = drop.DropTracker._refit_early
+
+        def spy(self, t, real=real, made=made):
+            made.append(len(self._early.get(t.pid, {})))
+            return real(self, t)
+
+        monkeypatch.setattr(drop.DropTracker, "_refit_early", spy)
+        runs[name] = track(res.video_path, **kw)
+        assert made and made[0] >= 10  # the refit ran on its stored frames
+    pd.testing.assert_frame_equal(runs["window"], runs["whole"], check_exact=True)
+    frame = np.arange(60 * 80, dtype=np.uint16).reshape(60, 80)
+    w = window_copy(frame, 40.0, 30.0, 2.0)
+    half = drop._EARLY_REACH_R * 2.0 + drop._EARLY_REACH_PX
+    yy, xx = np.mgrid[0:60, 0:80]
+    reach = np.maximum(np.abs(xx - 40.0), np.abs(yy - 30.0))
+    assert w.dtype == frame.dtype
+    assert np.array_equal(w[reach <= half], frame[reach <= half])  # all it must keep
+    assert not w[reach > half + 2].any()  # and not much more

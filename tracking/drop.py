@@ -140,6 +140,14 @@ _BLUR_S_FRAC = 0.15
 #: 10.003 px, centres 0.035 / 0.035 px rms.
 _REFIT_EARLY = 15
 
+#: A young shaded track keeps of each of its frames (for that refit) only the pixels within this
+#: many of its radii (+ _EARLY_REACH_PX) of its detection, in a frame-sized array of zeros: the
+#: refit and the radius check read at most ~2 r + 8 px from it (a start within 0.25 r of the
+#: detection, a centre free to move 0.5 r + 1 px, the band reaching r + 3 px + the edge width,
+#: the rim contrast r + 2.2 px).  A whole 640x800 frame copied is 0.1-0.25 ms, 15 times a track.
+_EARLY_REACH_R = 2.5
+_EARLY_REACH_PX = 20.0
+
 #: A shaded ball's held radius is checked against its bounces (:mod:`tracking.contact`): the
 #: centres' shift per pixel of held radius is measured on up to this many of its first
 #: frames fitted with rim sectors (and at least _SENS_MIN of them), each fitted with the
@@ -235,6 +243,18 @@ def _fit_shape(t, model_fix_r, speed):
         # shaded fit shrink onto the lit part of the ball
         return False, (_BLUR_R_MIN, _TRACKED_R_RANGE[1] + _BLUR_R_GROWTH * speed / r), True
     return known, _TRACKED_R_RANGE, False
+
+
+def _window_copy(frame, x, y, r):
+    """``frame``'s pixels within ``_EARLY_REACH_R * r + _EARLY_REACH_PX`` of ``(x, y)`` (a square),
+    zeros elsewhere, in a frame-sized array (np.zeros: the pages left untouched cost nothing)."""
+    half = _EARLY_REACH_R * r + _EARLY_REACH_PX
+    h, w = frame.shape
+    x0, x1 = max(0, int(math.floor(x - half))), min(w, int(math.ceil(x + half)) + 1)
+    y0, y1 = max(0, int(math.floor(y - half))), min(h, int(math.ceil(y + half)) + 1)
+    out = np.zeros(frame.shape, frame.dtype)
+    out[y0:y1, x0:x1] = frame[y0:y1, x0:x1]
+    return out
 
 
 def _front_lit(frame, x, y, r, bg, scale):
@@ -385,7 +405,8 @@ class DropTracker:
         self._passes: dict[int, int] = {}
         #: each track's last fit: rms over the spread of its pixels
         self._rms_frac: dict[int, float] = {}
-        #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
+        #: the pixels around each young shaded track in its frames (_window_copy; a caller may reuse
+        #: its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
         #: per track, per detection: was the fit on part of the rim (sectors)?
         self._sec_used: dict[int, list] = {}
@@ -552,7 +573,7 @@ class DropTracker:
             t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
             if m == "shaded" and self.refine:
-                self._early[t.pid] = {i: frame.copy()}
+                self._early[t.pid] = {i: _window_copy(frame, row[0], row[1], row[2])}
                 self._lit[t.pid] = _front_lit(frame, row[0], row[1], row[2], t.bg, self.scale)
 
     def _rim_is_edge(self, frame, row) -> bool:
@@ -838,7 +859,7 @@ class DropTracker:
                     t.misses += 1
                 if t.pid in self._early:
                     if t.frames[-1] == i:
-                        self._early[t.pid][i] = frame.copy()
+                        self._early[t.pid][i] = _window_copy(frame, t.x[-1], t.y[-1], t.r[-1])
                     if len(t.frames) >= _REFIT_EARLY:
                         self._refit_early(t)
                 (self.finished if t.misses > self.max_gap else still).append(t)

@@ -42,12 +42,13 @@ there on its rim only.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import numpy as np
 
 from .detect import find_candidates, find_plate_line
 from .contact import contact_heights, radius_correction
-from .link import Track, estimate_accel
+from .link import Track
 from .mirror import plate_side_residual
 from .refine import N_FIT, OK, fit_disks
 from .rim import edge_sectors, rim_contrast
@@ -138,6 +139,14 @@ _BLUR_S_FRAC = 0.15
 #: The bounces do (``_SENS_FRAMES``, :mod:`tracking.contact`): 20 / 80 degrees 9.977 /
 #: 10.003 px, centres 0.035 / 0.035 px rms.
 _REFIT_EARLY = 15
+
+#: A young shaded track keeps of each of its frames (for that refit) only the pixels within this
+#: many of its radii (+ _EARLY_REACH_PX) of its detection, in a frame-sized array of zeros: the
+#: refit and the radius check read at most ~2 r + 8 px from it (a start within 0.25 r of the
+#: detection, a centre free to move 0.5 r + 1 px, the band reaching r + 3 px + the edge width,
+#: the rim contrast r + 2.2 px).  A whole 640x800 frame copied is 0.1-0.25 ms, 15 times a track.
+_EARLY_REACH_R = 2.5
+_EARLY_REACH_PX = 20.0
 
 #: A shaded ball's held radius is checked against its bounces (:mod:`tracking.contact`): the
 #: centres' shift per pixel of held radius is measured on up to this many of its first
@@ -236,6 +245,18 @@ def _fit_shape(t, model_fix_r, speed):
     return known, _TRACKED_R_RANGE, False
 
 
+def _window_copy(frame, x, y, r):
+    """``frame``'s pixels within ``_EARLY_REACH_R * r + _EARLY_REACH_PX`` of ``(x, y)`` (a square),
+    zeros elsewhere, in a frame-sized array (np.zeros: the pages left untouched cost nothing)."""
+    half = _EARLY_REACH_R * r + _EARLY_REACH_PX
+    h, w = frame.shape
+    x0, x1 = max(0, int(math.floor(x - half))), min(w, int(math.ceil(x + half)) + 1)
+    y0, y1 = max(0, int(math.floor(y - half))), min(h, int(math.ceil(y + half)) + 1)
+    out = np.zeros(frame.shape, frame.dtype)
+    out[y0:y1, x0:x1] = frame[y0:y1, x0:x1]
+    return out
+
+
 def _front_lit(frame, x, y, r, bg, scale):
     """Is the ball at ``(x, y, r)`` [px] brighter on average inside 0.8 r than its fitted background
     ``bg`` (scaled units): a front-lit ball that mirrors its surroundings, not a silhouette?"""
@@ -248,6 +269,50 @@ def _front_lit(frame, x, y, r, bg, scale):
     yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     inside = (xx - x) ** 2 + (yy - y) ** 2 <= ri * ri
     return bool(inside.any() and frame[y0:y1 + 1, x0:x1 + 1][inside].mean() * scale > bg)
+
+
+def _median_sorted(v):
+    """Median of a sorted list as numpy's: the middle value, or the mean of the two middle ones."""
+    m = len(v)
+    return v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2
+
+
+def _accel_of_tracks(tracks, min_points: int = 6):
+    """:func:`tracking.link.estimate_accel` (median second difference over the last 60 detections
+    of each track, consecutive frames only) for the few tracks of a drop test: the same numbers,
+    in plain Python floats, at about a tenth of its numpy calls' cost (it runs every 20 frames).
+    """
+    ax, ay = [], []
+    for t in tracks:
+        if len(t.frames) < 3:
+            continue
+        f, x, y = t.frames[-60:], t.x[-60:], t.y[-60:]
+        for k in range(len(f) - 2):
+            if f[k + 2] - f[k + 1] == 1 and f[k + 1] - f[k] == 1:
+                ax.append(x[k + 2] - 2 * x[k + 1] + x[k])
+                ay.append(y[k + 2] - 2 * y[k + 1] + y[k])
+    if len(ax) < min_points:
+        return None
+    ax.sort()
+    ay.sort()
+    return float(_median_sorted(ax)), float(_median_sorted(ay))
+
+
+@contextmanager
+def _one_cv_thread():
+    """OpenCV on one thread meanwhile: a full-frame scan (640x800 at half size) costs 1.5 ms of
+    CPU on two threads and 1.1 ms on one (the same candidates); drop mode runs on one core."""
+    import cv2
+
+    n = cv2.getNumThreads()
+    if n == 1:
+        yield
+        return
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(n)
 
 
 def _plate_y(plate, x):
@@ -340,7 +405,8 @@ class DropTracker:
         self._passes: dict[int, int] = {}
         #: each track's last fit: rms over the spread of its pixels
         self._rms_frac: dict[int, float] = {}
-        #: copies of the frames of each young shaded track (a caller may reuse its buffer), by track id
+        #: the pixels around each young shaded track in its frames (_window_copy; a caller may reuse
+        #: its buffer), by track id
         self._early: dict[int, dict[int, np.ndarray]] = {}
         #: per track, per detection: was the fit on part of the rim (sectors)?
         self._sec_used: dict[int, list] = {}
@@ -463,8 +529,9 @@ class DropTracker:
     def _scan(self, frame, i):
         self.n_scans += 1
         self._last_scan = i
-        c = find_candidates(frame, bit_depth=self.bits, r_min_px=self.r_min, r_max_px=self.r_max,
-                            downscale=self.downscale)
+        with _one_cv_thread():
+            c = find_candidates(frame, bit_depth=self.bits, r_min_px=self.r_min, r_max_px=self.r_max,
+                                downscale=self.downscale)
         if len(c) == 0:
             return
         keep = []
@@ -498,7 +565,7 @@ class DropTracker:
                 continue  # a smooth dip in the light, no edge: nothing there
             t = Track(self._next)
             self._next += 1
-            t.add(i, row[0], row[1], row[2])
+            t.add(i, float(row[0]), float(row[1]), float(row[2]))
             self._sec_used[t.pid] = [False]  # this frame is fitted again (_refit_early) if shaded
             t.s = row[3] if self.refine else 0.7
             t.bg = float(row[4]) if self.refine else None
@@ -506,7 +573,7 @@ class DropTracker:
             t.uncertain = 3  # no velocity yet: check the first frames with a window search
             self.active.append(t)
             if m == "shaded" and self.refine:
-                self._early[t.pid] = {i: frame.copy()}
+                self._early[t.pid] = {i: _window_copy(frame, row[0], row[1], row[2])}
                 self._lit[t.pid] = _front_lit(frame, row[0], row[1], row[2], t.bg, self.scale)
 
     def _rim_is_edge(self, frame, row) -> bool:
@@ -691,7 +758,7 @@ class DropTracker:
         if isinstance(self.plate, str):
             self.plate = find_plate_line(frame, bit_depth=self.bits)
         if self._fixed_accel is None and i % 20 == 0:
-            a = estimate_accel(self.active + self.finished[-4:])
+            a = _accel_of_tracks(self.active + self.finished[-4:])
             if a is not None:
                 self.accel = a
                 self._accel_known = True
@@ -774,7 +841,9 @@ class DropTracker:
                 t.uncertain = max(0, t.uncertain - 1)
                 if row is not None:
                     # a streak's fitted radius is not the ball's: keep the known one
-                    t.add(i, row[0], row[1], t.radius if shape[2] and len(t.r) >= 5 else row[2])
+                    # Python floats (the same values): the per-frame arithmetic on them (prediction,
+                    # velocity) is several times cheaper than on numpy scalars
+                    t.add(i, float(row[0]), float(row[1]), t.radius if shape[2] and len(t.r) >= 5 else float(row[2]))
                     self._sec_used.setdefault(t.pid, []).append(sec is not None)
                     if self.refine:
                         t.s = float(row[3])
@@ -790,7 +859,7 @@ class DropTracker:
                     t.misses += 1
                 if t.pid in self._early:
                     if t.frames[-1] == i:
-                        self._early[t.pid][i] = frame.copy()
+                        self._early[t.pid][i] = _window_copy(frame, t.x[-1], t.y[-1], t.r[-1])
                     if len(t.frames) >= _REFIT_EARLY:
                         self._refit_early(t)
                 (self.finished if t.misses > self.max_gap else still).append(t)
@@ -804,6 +873,8 @@ class DropTracker:
 
     def _drop_duplicates(self):
         """Two tracks that converged on the same ball: keep the older."""
+        if len(self.active) < 2:
+            return
         keep = []
         for t in sorted(self.active, key=lambda t: t.pid):
             if any(abs(t.x[-1] - k.x[-1]) < 0.5 * t.radius and abs(t.y[-1] - k.y[-1]) < 0.5 * t.radius

@@ -11,6 +11,8 @@ must end in the same state (positions, velocities and counters). Knobs:
 - ``hugepages``: 1/0, numpy's transparent-huge-page advice on or off while the system is built
   (the engine's buffer, see ``simulator.system._one_buffer``);
 - ``resort``: re-sort every this many events per ball (0 = never, ``simulator.resort``);
+- ``class_tables``: 1/0, a face, edge or corner cell's stencil from its class's offset table
+  (``Sched.cls_off``) or listed by ``engine.stencil`` (the tables dropped after the build);
 - ``cell_width``: the cell width in ball diameters (``System(cell_width_factor=...)``). This one
   changes the floating-point path (positions are kept relative to cells), so the copies end in
   different states; they are still the same box, equilibrated alike, and their cost per
@@ -97,6 +99,8 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
             s.rec.flg[F_PREFETCH] = int(v)
         elif knob == "resort":
             s.resort_events = int(v * n)
+        elif knob == "class_tables" and not v:
+            s.sched = s.sched._replace(cls_off=np.zeros(0, dtype=np.int64), cls_shift=np.zeros(0))
         systems[v] = s
     if knob == "hugepages":
         _advise_huge_pages(True)
@@ -130,7 +134,7 @@ def run(knob, values, n, phi, chunk, rounds, seed=1):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort", "cell_width"), required=True)
+    ap.add_argument("--knob", choices=("prefetch", "hugepages", "resort", "class_tables", "cell_width"), required=True)
     ap.add_argument("--values", type=float, nargs="+", required=True)
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--phi", type=float, default=0.1)

@@ -146,6 +146,66 @@ def stencil_offsets(n):
     return np.array(out, dtype=np.int64)
 
 
+def cell_class(n, cx, cy, cz):
+    """Class of a cell by where it lies along each axis (0: first, 2: last, 1: between): 9 kx + 3 ky + kz.
+
+    Along an axis of at least 3 cells the first and the last cell are distinct; class 13 is an
+    inner cell.
+    """
+    k = [0 if c == 0 else (2 if c == int(m) - 1 else 1) for c, m in zip((cx, cy, cz), n)]
+    return (k[0] * 3 + k[1]) * 3 + k[2]
+
+
+def class_stencil_tables(n, length):
+    """Per cell class, the linear index offsets and periodic image shifts of a fully periodic grid's stencil.
+
+    In a grid periodic along every axis (each with at least 3 cells), the neighbours of a cell
+    on a face, edge or corner are its index plus offsets fixed by its class (:func:`cell_class`):
+    along an axis where the cell is first, the cell before is the last one (offset ``n - 1``
+    along that axis, its balls seen shifted by ``-length``), and where it is last, the cell after
+    is the first one (offset ``-(n - 1)``, shift ``+length``). Entry ``81 k + e`` holds class
+    ``k``'s entry ``e`` in the layout of :func:`stencil_offsets` (the 27 cells, then the 9 of each
+    layer), which is ``engine.stencil``'s order.
+
+    Parameters
+    ----------
+    n : array_like, shape (3,)
+        Cells per axis (each >= 3).
+    length : array_like, shape (3,)
+        Period per axis, m.
+
+    Returns
+    -------
+    off : ndarray, shape (27 * 81,), int64
+        Index offsets.
+    shift : ndarray, shape (3 * 27 * 81,), float64
+        Image shift of each entry, x, y, z at ``3 (81 k + e) + axis``, m.
+    """
+    n = [int(v) for v in n]
+    ln = [float(v) for v in length]
+    full = [(ox, oy, oz) for ox in (-1, 0, 1) for oy in (-1, 0, 1) for oz in (-1, 0, 1)]
+    entries = list(full)
+    for ax in range(3):
+        for d in (-1, 1):
+            entries += [o for o in full if o[ax] == d]
+    off = np.zeros(27 * 81, dtype=np.int64)
+    shift = np.zeros(3 * 27 * 81)
+    for k in range(27):
+        cls = (k // 9, (k // 3) % 3, k % 3)
+        for e, o in enumerate(entries):
+            dc = [0, 0, 0]
+            for ax in range(3):
+                dc[ax] = o[ax]
+                if cls[ax] == 0 and o[ax] == -1:
+                    dc[ax] = n[ax] - 1
+                    shift[3 * (81 * k + e) + ax] = -ln[ax]
+                elif cls[ax] == 2 and o[ax] == 1:
+                    dc[ax] = -(n[ax] - 1)
+                    shift[3 * (81 * k + e) + ax] = ln[ax]
+            off[81 * k + e] = (dc[0] * n[1] + dc[1]) * n[2] + dc[2]
+    return off, shift
+
+
 @njit(cache=True)
 def coord_of(lo, width, n, x, ax):
     """Cell coordinate along ``ax`` of position ``x`` (m), clamped to the grid."""

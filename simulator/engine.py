@@ -182,6 +182,9 @@ class Sched(NamedTuple):
     st_shift: np.ndarray  #: (81,) scratch: periodic image shift of each stencil cell (x, y, z at 3 k + axis), m
     st_off: np.ndarray  #: (81,) int64 cell index offsets of an inner cell's stencil: the 27 cells, then the
     #: 9 cells of each layer (axis ``a``, direction ``d``) at 27 + 9 (2 a + (d > 0)), in :func:`stencil`'s order
+    cls_off: np.ndarray  #: (27 * 81,) int64 the same per cell class (``cells.class_stencil_tables``) of a grid
+    #: periodic along every axis; (0,) otherwise (then a cell off the inner ones is listed by :func:`stencil`)
+    cls_shift: np.ndarray  #: (3 * 27 * 81,) periodic image shift of each ``cls_off`` entry, m; (0,) likewise
     nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
@@ -744,7 +747,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     resting = b.resting
     head = gr.head
     st_cell = s.st_cell
-    st_shift = s.st_shift
+    sh = s.st_shift  # the shifts of the listed balls' cells, at 3 nb_k + axis (the class table's, below)
     nbj = s.nb_j
     nbk = s.nb_k
     # the stencil's balls as one flat list: the cell heads first (independent loads), then the
@@ -764,6 +767,30 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             j = head[cu + np.uint64(off[o0 + np.uint64(kc)])]
             nbj[m] = j
             nbk[m] = kc
+            if j >= 0:
+                m += 1
+    elif s.cls_off.size > 0:
+        # a face, edge or corner cell of a grid periodic along every axis: its index plus the fixed
+        # offsets of its class, the shifts from the class's table (the cells and shifts stencil lists)
+        sh = s.cls_shift
+        n0 = gr.n[0]
+        n1 = gr.n[1]
+        n2 = gr.n[2]
+        kx = 0 if cx == 0 else (2 if cx == n0 - 1 else 1)
+        ky = 0 if cy == 0 else (2 if cy == n1 - 1 else 1)
+        kz = 0 if cz == 0 else (2 if cz == n2 - 1 else 1)
+        e0 = 81 * ((kx * 3 + ky) * 3 + kz)
+        ncell = 27
+        if partial:
+            e0 += 27 + 9 * (2 * pax + (1 if pdir > 0 else 0))
+            ncell = 9
+        off = s.cls_off
+        cu = np.uint64(ci)
+        for kc in range(ncell):
+            e = np.uint64(e0 + kc)
+            j = head[cu + np.uint64(off[e])]
+            nbj[m] = j
+            nbk[m] = e
             if j >= 0:
                 m += 1
     else:
@@ -823,9 +850,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj)
         else:
             ku = np.uint64(3 * kc)
-            pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
-            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
-            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
+            pr[0, mu] = xi - (row[r8] + vxj * dtj + sh[ku])
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + sh[ku + np.uint64(1)])
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + sh[ku + np.uint64(2)])
         pr[3, mu] = vxi - vxj
         pr[4, mu] = vyi - vyj
         pr[5, mu] = vzi - (vzj - g * dtj)
@@ -872,9 +899,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             hor = min(best, best_cross)
             if hor == INF:
                 hor = 1e30
-            shx = 0.0 if inner else st_shift[3 * kc]
-            shy = 0.0 if inner else st_shift[3 * kc + 1]
-            shz = 0.0 if inner else st_shift[3 * kc + 2]
+            shx = 0.0 if inner else sh[3 * kc]
+            shy = 0.0 if inner else sh[3 * kc + 1]
+            shz = 0.0 if inner else sh[3 * kc + 2]
             tt = sphere_static_time(
                 xi - pos[j, 0] - shx,
                 yi - pos[j, 1] - shy,

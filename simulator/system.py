@@ -330,6 +330,10 @@ class System:
         gr = self.grid
         _cells.fill(gr.lo, gr.width, gr.n, gr.head, gr.nxt, gr.prv, gr.cell, pos)
         tree, tree_t = _queue.new_tree(n)
+        if np.all(gr.periodic != 0):
+            cls_off, cls_shift = _cells.class_stencil_tables(gr.n, gr.length)
+        else:  # a walled axis: cells beyond it are left out, which stencil does
+            cls_off, cls_shift = np.zeros(0, dtype=np.int64), np.zeros(0)
         self.sched = Sched(
             cand_t=np.full(n, np.inf),
             cand_kind=np.zeros(n, dtype=np.int32),
@@ -346,6 +350,8 @@ class System:
             st_cell=np.zeros(27, dtype=np.int64),
             st_shift=np.zeros(81),
             st_off=_cells.stencil_offsets(self.grid.n),
+            cls_off=cls_off,
+            cls_shift=cls_shift,
             nb_j=np.zeros(n + 27, dtype=np.int64),
             nb_k=np.zeros(n + 27, dtype=np.int64),
             nb_row=np.zeros(0),

@@ -3,6 +3,10 @@
 - An inner cell's stencil from the fixed offsets (``cells.stencil_offsets``, read by
   ``engine.predict``) lists the cells that ``engine.stencil`` lists, in the same order, for the
   full stencil and for each layer a crossing brings into reach.
+- A face, edge or corner cell of a grid periodic along every axis: its stencil from the offsets
+  and shifts of its class (``cells.class_stencil_tables``) lists the cells and shifts that
+  ``engine.stencil`` lists, in the same order, and a box run with the tables ends bit for bit
+  where one without them (every such cell through ``stencil``) does.
 - The next cell crossing of a ball in straight flight (no gravity), computed with selects in
   ``engine.predict``, is bit for bit the earliest of ``predict.boundary_time`` over the three
   axes, with its axis and direction, in periodic and walled grids and with velocity components
@@ -50,6 +54,61 @@ def test_inner_offsets_list_the_stencils_cells_in_its_order(periodic):
                 o0 = 27 + 9 * (2 * ax + (d > 0))
                 assert np.array_equal(c + off[o0:o0 + 9], sc.st_cell[:9]), (c, ax, d)
     assert inner == 3 * 4 * 5
+
+
+@pytest.mark.parametrize("shape", [[5, 6, 7], [3, 4, 3]])
+def test_class_tables_list_the_stencils_cells_and_shifts_in_its_order(shape):
+    hi = np.array(shape, dtype=float) + 0.5
+    gr = cells.make_grid([0.0, 0.0, 0.0], hi, 1.0, [True] * 3, 1)
+    assert gr.n.tolist() == shape
+    off, shift = cells.class_stencil_tables(gr.n, gr.length)
+    sc = _Scratch(np.zeros(27, dtype=np.int64), np.zeros(81))
+    seen = set()
+    for c in range(gr.head.size):
+        k = cells.cell_class(gr.n, *cells.coords(gr.n, c))
+        seen.add(k)
+        layers = [(-1, 0, 0, 27)] + [(ax, d, 27 + 9 * (2 * ax + (d > 0)), 9) for ax in range(3) for d in (-1, 1)]
+        for ax, d, e0, m in layers:
+            assert stencil(gr, sc, c, ax, d) == m
+            e = 81 * k + e0
+            assert np.array_equal(c + off[e:e + m], sc.st_cell[:m]), (c, ax, d)
+            assert np.array_equal(shift[3 * e:3 * (e + m)], sc.st_shift[:3 * m]), (c, ax, d)
+    assert seen == set(range(27))
+
+
+def _box_state(use_tables, n=1500, phi=0.3, events=60_000):
+    """End state of an elastic periodic box after ``events`` events, its face cells listed by the class
+    tables or by ``engine.stencil``."""
+    from simulator import engine
+
+    rng = np.random.default_rng(3)
+    side = (n * 4.0 / 3.0 * np.pi * R ** 3 / phi) ** (1.0 / 3.0)
+    m = int(np.ceil(n ** (1.0 / 3.0)))
+    g = (np.arange(m) + 0.5) * side / m
+    pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)[:n]
+    vel = rng.normal(0.0, 1.0, (n, 3))
+    laws = [ContactLaw.constant(1.0) for _ in range(N_CONTACT)]
+    s = System(pos, vel, R, 1e-3, np.zeros(3), np.full(3, side), [True] * 3, [], laws)
+    assert s.sched.cls_off.size == 27 * 81
+    if not use_tables:
+        s.sched = s.sched._replace(cls_off=np.zeros(0, dtype=np.int64), cls_shift=np.zeros(0))
+    engine.run_until(s.balls, s.grid, s.sched, s.walls, s.laws, s.rec, np.inf, events)
+    return s
+
+
+def test_class_tables_give_the_stencil_paths_run_bit_for_bit():
+    a = _box_state(True)
+    b = _box_state(False)
+    inner = 0
+    n = a.grid.n
+    for c in np.asarray(a.grid.cell):
+        cx, cy, cz = cells.coords(n, int(c))
+        inner += 0 < cx < n[0] - 1 and 0 < cy < n[1] - 1 and 0 < cz < n[2] - 1
+    assert inner < 0.9 * a.grid.cell.size  # the face cells were visited
+    assert a.rec.cnt[0] > 10_000  # collisions
+    assert np.array_equal(a.rec.cnt, b.rec.cnt)
+    assert np.array_equal(a.sched.nb_link, b.sched.nb_link)
+    assert np.array_equal(a.sched.ev_link, b.sched.ev_link)  # the rows as integers: some slots hold NaN patterns
 
 
 @pytest.mark.parametrize("periodic", [True, False], ids=["periodic", "walled"])

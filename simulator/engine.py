@@ -654,7 +654,7 @@ def predict_resting(b, gr, s, walls, rec, i, t):
 
 
 @njit(cache=True, inline="always")
-def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
+def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False, kcx=-1, kcy=0, kcz=0):
     """Re-predict ball ``i`` at time ``t`` (s): candidate, crossing, schedule.
 
     Parameters
@@ -669,6 +669,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         counter was not in the flight row that the search has just read, reading
         it at once waited on a miss: 2 % of the time of the box at N = 1e4, 10 %
         at 1e5. It is in that row now, and the loop sets it just the same.)
+    kcx, kcy, kcz : int
+        The coordinates of the ball's cell when the caller knows them (``kcx >= 0``: after a
+        crossing, from :func:`cross_cell`), else they are computed (two divisions).
     """
     u3 = np.uint64(3)
     i8 = np.uint64(i) << u3
@@ -691,7 +694,12 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     yi = row[i8 + np.uint64(1)] + vyi * dti
     zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
     vzi = vz0 - g * dti
-    cx, cy, cz = cell_coords(gr.n, ci)
+    if kcx >= 0:
+        cx = kcx
+        cy = kcy
+        cz = kcz
+    else:
+        cx, cy, cz = cell_coords(gr.n, ci)
     # next cell crossing
     best_cross = INF
     cax = -1
@@ -1146,7 +1154,10 @@ def min_image(gr, ax, d):
     """Nearest periodic image of a separation component ``d`` (m) along ``ax``."""
     if gr.periodic[ax]:
         ln = gr.length[ax]
-        d -= ln * np.floor(d / ln + 0.5)
+        # within a quarter period the image is d itself (d / ln + 0.5 lies in (0.25, 0.75), and d - 0.0
+        # is d, a zero's sign included): the division on the collision's critical path is skipped
+        if not abs(d) < 0.25 * ln:
+            d -= ln * np.floor(d / ln + 0.5)
     return d
 
 
@@ -1324,11 +1335,17 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
 
 @njit(cache=True, inline="always")
 def cross_cell(b, gr, s, walls, rec, i, t):
-    """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s)."""
+    """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s).
+
+    Returns the axis and direction of the crossing and the new cell's coordinates.
+    """
     advance(b, rec.prm[P_G], i, t)
-    ax = s.cross_ax[i]
-    d = s.cross_dir[i]
-    cx, cy, cz = cell_coords(gr.n, gr.cell[i])
+    # the event row's fields by unsigned flat index, as schedule reads them
+    i8 = np.uint64(i) << np.uint64(3)
+    i16 = i8 << np.uint64(1)
+    ax = np.int64(s.ev_link[i16 + np.uint64(10)])
+    d = np.int64(s.ev_link[i16 + np.uint64(11)])
+    cx, cy, cz = cell_coords(gr.n, s.bk_link[i8 + np.uint64(6)])
     if ax == 0:
         c = cx + d
     elif ax == 1:
@@ -1351,7 +1368,7 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.n, cx, cy, cz))
     rec.cnt[N_CROSS] += 1
     s.todo[0] = i
-    return ax, d
+    return ax, d, cx, cy, cz
 
 
 # --------------------------------------------------------------------- the loop
@@ -1413,8 +1430,11 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         nt = 1
         pax = -1
         pdir = 0
+        kcx = np.int64(-1)  # the new cell's coordinates after a crossing (-1: not known)
+        kcy = np.int64(0)
+        kcz = np.int64(0)
         if kind == K_CELL:
-            pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
+            pax, pdir, kcx, kcy, kcz = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
             j = np.int64(s.ev_link[i16 + np.uint64(4)])
             if s.nb_link[(np.uint64(j) << np.uint64(4)) + np.uint64(15)] != s.ev_link[i16 + np.uint64(5)]:
@@ -1433,4 +1453,4 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         # the balls the event touched are re-predicted here, at the loop's one call site of predict
         partial = pax >= 0 and rec.flg[F_PARTIAL] != 0
         for k in range(nt):
-            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir, True)
+            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir, True, kcx, kcy, kcz)

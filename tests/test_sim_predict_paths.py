@@ -153,3 +153,59 @@ def test_unsigned_cell_coordinates_match_cells_coords():
             assert cell_coords(n, c) == cells.coords(n, c), (n, c)
         last = int(np.prod(n)) - 1
         assert cell_coords(n, last) == cells.coords(n, last) == tuple(int(k) - 1 for k in n)
+
+
+def test_min_image_within_a_quarter_period_is_the_plain_formula(rng):
+    from numba import njit
+
+    from simulator.engine import min_image
+
+    @njit
+    def images(gr, d):
+        out = np.empty_like(d)
+        for k in range(d.size):
+            out[k] = min_image(gr, k % 3, d[k])
+        return out
+
+    gr = cells.make_grid([0.0, 0.0, 0.0], [0.05, 0.06, 0.07], 0.005, [True] * 3, 1)
+    ln = np.tile(gr.length, 4000)
+    d = rng.uniform(-1.0, 1.0, ln.size) * ln * rng.choice([0.1, 0.25, 0.5, 1.0], ln.size)
+    d[:12] = np.tile([0.25, -0.25, 0.2499999999, -0.0], 3) * ln[:12]
+    d[12:15] = 0.0
+    plain = d - ln * np.floor(d / ln + 0.5)
+    got = images(gr, d)
+    assert np.array_equal(got, plain)
+    assert np.array_equal(np.signbit(got), np.signbit(plain))  # zeros keep their sign
+    assert (np.abs(d) < 0.25 * ln).mean() > 0.3 and (np.abs(d) >= 0.25 * ln).mean() > 0.3
+
+
+@pytest.mark.parametrize("periodic", [True, False], ids=["periodic", "walled"])
+def test_crossing_returns_the_new_cells_coordinates(periodic, rng):
+    from numba import njit
+
+    from simulator.engine import cross_cell
+
+    @njit
+    def cross_all(b, gr, s, walls, rec, idx, out):
+        for k in range(idx.size):
+            i = idx[k]
+            ax, d, cx, cy, cz = cross_cell(b, gr, s, walls, rec, i, s.cross_t[i])
+            out[k, 0] = cx
+            out[k, 1] = cy
+            out[k, 2] = cz
+            out[k, 3] = gr.cell[i]
+
+    n = 300
+    box = np.array([0.04, 0.05, 0.06])
+    pos = rng.uniform(0.0, box, (n, 3))
+    vel = rng.normal(0.0, 1.0, (n, 3))
+    laws = [ContactLaw.constant(1.0) for _ in range(N_CONTACT)]
+    s = System(pos, vel, R, 1e-3, np.zeros(3), box, [periodic] * 3, [], laws)
+    idx = np.flatnonzero(np.isfinite(s.sched.cross_t))
+    before = s.grid.cell[idx].copy()
+    out = np.zeros((idx.size, 4), dtype=np.int64)
+    cross_all(s.balls, s.grid, s.sched, s.walls, s.rec, idx, out)
+    assert idx.size > n // 2
+    assert np.all(out[:, 3] != before)  # every one moved
+    for k in range(idx.size):
+        assert tuple(out[k, :3]) == cells.coords(s.grid.n, int(out[k, 3])), k

@@ -182,6 +182,9 @@ class Sched(NamedTuple):
     st_shift: np.ndarray  #: (81,) scratch: periodic image shift of each stencil cell (x, y, z at 3 k + axis), m
     st_off: np.ndarray  #: (81,) int64 cell index offsets of an inner cell's stencil: the 27 cells, then the
     #: 9 cells of each layer (axis ``a``, direction ``d``) at 27 + 9 (2 a + (d > 0)), in :func:`stencil`'s order
+    cls_off: np.ndarray  #: (27 * 81,) int64 the same per cell class (``cells.class_stencil_tables``) of a grid
+    #: periodic along every axis; (0,) otherwise (then a cell off the inner ones is listed by :func:`stencil`)
+    cls_shift: np.ndarray  #: (3 * 27 * 81,) periodic image shift of each ``cls_off`` entry, m; (0,) likewise
     nb_j: np.ndarray  #: (N + 27,) int64 scratch: the balls of a stencil, as one flat list
     nb_k: np.ndarray  #: (N + 27,) int64 scratch: the stencil cell (shift row) of each listed ball
     nb_row: np.ndarray  #: (8 N,) float64 the rows of a neighbour's flight, flat: ball j at 8 j + (pos 0-2, vel 3-5, t 6)
@@ -651,7 +654,7 @@ def predict_resting(b, gr, s, walls, rec, i, t):
 
 
 @njit(cache=True, inline="always")
-def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
+def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False, kcx=-1, kcy=0, kcz=0):
     """Re-predict ball ``i`` at time ``t`` (s): candidate, crossing, schedule.
 
     Parameters
@@ -666,6 +669,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
         counter was not in the flight row that the search has just read, reading
         it at once waited on a miss: 2 % of the time of the box at N = 1e4, 10 %
         at 1e5. It is in that row now, and the loop sets it just the same.)
+    kcx, kcy, kcz : int
+        The coordinates of the ball's cell when the caller knows them (``kcx >= 0``: after a
+        crossing, from :func:`cross_cell`), else they are computed (two divisions).
     """
     u3 = np.uint64(3)
     i8 = np.uint64(i) << u3
@@ -688,7 +694,12 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     yi = row[i8 + np.uint64(1)] + vyi * dti
     zi = row[i8 + np.uint64(2)] + (vz0 - 0.5 * g * dti) * dti
     vzi = vz0 - g * dti
-    cx, cy, cz = cell_coords(gr.n, ci)
+    if kcx >= 0:
+        cx = kcx
+        cy = kcy
+        cz = kcz
+    else:
+        cx, cy, cz = cell_coords(gr.n, ci)
     # next cell crossing
     best_cross = INF
     cax = -1
@@ -744,7 +755,7 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
     resting = b.resting
     head = gr.head
     st_cell = s.st_cell
-    st_shift = s.st_shift
+    sh = s.st_shift  # the shifts of the listed balls' cells, at 3 nb_k + axis (the class table's, below)
     nbj = s.nb_j
     nbk = s.nb_k
     # the stencil's balls as one flat list: the cell heads first (independent loads), then the
@@ -764,6 +775,30 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             j = head[cu + np.uint64(off[o0 + np.uint64(kc)])]
             nbj[m] = j
             nbk[m] = kc
+            if j >= 0:
+                m += 1
+    elif s.cls_off.size > 0:
+        # a face, edge or corner cell of a grid periodic along every axis: its index plus the fixed
+        # offsets of its class, the shifts from the class's table (the cells and shifts stencil lists)
+        sh = s.cls_shift
+        n0 = gr.n[0]
+        n1 = gr.n[1]
+        n2 = gr.n[2]
+        kx = 0 if cx == 0 else (2 if cx == n0 - 1 else 1)
+        ky = 0 if cy == 0 else (2 if cy == n1 - 1 else 1)
+        kz = 0 if cz == 0 else (2 if cz == n2 - 1 else 1)
+        e0 = 81 * ((kx * 3 + ky) * 3 + kz)
+        ncell = 27
+        if partial:
+            e0 += 27 + 9 * (2 * pax + (1 if pdir > 0 else 0))
+            ncell = 9
+        off = s.cls_off
+        cu = np.uint64(ci)
+        for kc in range(ncell):
+            e = np.uint64(e0 + kc)
+            j = head[cu + np.uint64(off[e])]
+            nbj[m] = j
+            nbk[m] = e
             if j >= 0:
                 m += 1
     else:
@@ -823,9 +858,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj)
         else:
             ku = np.uint64(3 * kc)
-            pr[0, mu] = xi - (row[r8] + vxj * dtj + st_shift[ku])
-            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + st_shift[ku + np.uint64(1)])
-            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + st_shift[ku + np.uint64(2)])
+            pr[0, mu] = xi - (row[r8] + vxj * dtj + sh[ku])
+            pr[1, mu] = yi - (row[r8 + np.uint64(1)] + vyj * dtj + sh[ku + np.uint64(1)])
+            pr[2, mu] = zi - (row[r8 + np.uint64(2)] + (vzj - hg * dtj) * dtj + sh[ku + np.uint64(2)])
         pr[3, mu] = vxi - vxj
         pr[4, mu] = vyi - vyj
         pr[5, mu] = vzi - (vzj - g * dtj)
@@ -872,9 +907,9 @@ def predict(b, gr, s, walls, rec, i, t, partial, pax, pdir, defer_pc=False):
             hor = min(best, best_cross)
             if hor == INF:
                 hor = 1e30
-            shx = 0.0 if inner else st_shift[3 * kc]
-            shy = 0.0 if inner else st_shift[3 * kc + 1]
-            shz = 0.0 if inner else st_shift[3 * kc + 2]
+            shx = 0.0 if inner else sh[3 * kc]
+            shy = 0.0 if inner else sh[3 * kc + 1]
+            shz = 0.0 if inner else sh[3 * kc + 2]
             tt = sphere_static_time(
                 xi - pos[j, 0] - shx,
                 yi - pos[j, 1] - shy,
@@ -1119,7 +1154,10 @@ def min_image(gr, ax, d):
     """Nearest periodic image of a separation component ``d`` (m) along ``ax``."""
     if gr.periodic[ax]:
         ln = gr.length[ax]
-        d -= ln * np.floor(d / ln + 0.5)
+        # within a quarter period the image is d itself (d / ln + 0.5 lies in (0.25, 0.75), and d - 0.0
+        # is d, a zero's sign included): the division on the collision's critical path is skipped
+        if not abs(d) < 0.25 * ln:
+            d -= ln * np.floor(d / ln + 0.5)
     return d
 
 
@@ -1297,11 +1335,17 @@ def collide_wall(b, gr, s, walls, laws, rec, i, w, t):
 
 @njit(cache=True, inline="always")
 def cross_cell(b, gr, s, walls, rec, i, t):
-    """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s)."""
+    """Move ball ``i`` into the neighbouring cell it reaches at ``t`` (s).
+
+    Returns the axis and direction of the crossing and the new cell's coordinates.
+    """
     advance(b, rec.prm[P_G], i, t)
-    ax = s.cross_ax[i]
-    d = s.cross_dir[i]
-    cx, cy, cz = cell_coords(gr.n, gr.cell[i])
+    # the event row's fields by unsigned flat index, as schedule reads them
+    i8 = np.uint64(i) << np.uint64(3)
+    i16 = i8 << np.uint64(1)
+    ax = np.int64(s.ev_link[i16 + np.uint64(10)])
+    d = np.int64(s.ev_link[i16 + np.uint64(11)])
+    cx, cy, cz = cell_coords(gr.n, s.bk_link[i8 + np.uint64(6)])
     if ax == 0:
         c = cx + d
     elif ax == 1:
@@ -1324,7 +1368,7 @@ def cross_cell(b, gr, s, walls, rec, i, t):
     _cells.insert(gr.head, gr.nxt, gr.prv, gr.cell, i, _cells.index_of(gr.n, cx, cy, cz))
     rec.cnt[N_CROSS] += 1
     s.todo[0] = i
-    return ax, d
+    return ax, d, cx, cy, cz
 
 
 # --------------------------------------------------------------------- the loop
@@ -1386,8 +1430,11 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         nt = 1
         pax = -1
         pdir = 0
+        kcx = np.int64(-1)  # the new cell's coordinates after a crossing (-1: not known)
+        kcy = np.int64(0)
+        kcz = np.int64(0)
         if kind == K_CELL:
-            pax, pdir = cross_cell(b, gr, s, walls, rec, i, t)
+            pax, pdir, kcx, kcy, kcz = cross_cell(b, gr, s, walls, rec, i, t)
         elif kind == K_BALL:
             j = np.int64(s.ev_link[i16 + np.uint64(4)])
             if s.nb_link[(np.uint64(j) << np.uint64(4)) + np.uint64(15)] != s.ev_link[i16 + np.uint64(5)]:
@@ -1406,4 +1453,4 @@ def run_until(b, gr, s, walls, laws, rec, t_stop, max_events, pf_mode=None):
         # the balls the event touched are re-predicted here, at the loop's one call site of predict
         partial = pax >= 0 and rec.flg[F_PARTIAL] != 0
         for k in range(nt):
-            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir, True)
+            predict(b, gr, s, walls, rec, s.todo[k], t, partial, pax, pdir, True, kcx, kcy, kcz)

@@ -68,6 +68,30 @@ def _profile(frame, xy, r, scale, reach, n_sec, bin_px, others, bins=None):
     return prof.reshape(n_sec, nb), cnt_b.reshape(n_sec, nb)
 
 
+@njit(cache=True, inline="always")
+def _bin_keys(sec, dbin, nb, cnt):
+    """Each sample's bin ``sec * nb + min(dbin, nb - 1)``, counted into ``cnt`` (length ``n_bins``).
+
+    Returns
+    -------
+    key : ndarray, shape (n,), int64
+        The samples' bins.
+    start : ndarray, shape (n_bins + 1,), int64
+        Where each bin's samples begin once bucketed by bin (the counts' running sum).
+    """
+    n = sec.shape[0]
+    nk = cnt.shape[0]
+    key = np.empty(n, np.int64)
+    for i in range(n):
+        key[i] = sec[i] * nb + min(dbin[i], nb - 1)
+        cnt[key[i]] += 1
+    start = np.empty(nk + 1, np.int64)
+    start[0] = 0
+    for k in range(nk):
+        start[k + 1] = start[k] + cnt[k]
+    return key, start
+
+
 @njit(cache=True)
 def _bin_medians(sec, dbin, v, nb, prof, cnt):
     """Median of the samples of each bin ``sec * nb + min(dbin, nb - 1)`` into ``prof`` (3 samples at
@@ -80,14 +104,7 @@ def _bin_medians(sec, dbin, v, nb, prof, cnt):
     """
     n = v.shape[0]
     nk = prof.shape[0]
-    key = np.empty(n, np.int64)
-    for i in range(n):
-        key[i] = sec[i] * nb + min(dbin[i], nb - 1)
-        cnt[key[i]] += 1
-    start = np.empty(nk + 1, np.int64)
-    start[0] = 0
-    for k in range(nk):
-        start[k + 1] = start[k] + cnt[k]
+    key, start = _bin_keys(sec, dbin, nb, cnt)
     pos = start[:nk].copy()
     buf = np.empty(n)
     for i in range(n):
@@ -111,10 +128,7 @@ def _bin_medians_levels(sec, dbin, lev, scale, nb, prof, cnt):
     """
     n = lev.shape[0]
     nk = prof.shape[0]
-    key = np.empty(n, np.int64)
-    for i in range(n):
-        key[i] = sec[i] * nb + min(dbin[i], nb - 1)
-        cnt[key[i]] += 1
+    key, start = _bin_keys(sec, dbin, nb, cnt)
     at = np.zeros(257, np.int64)
     for i in range(n):
         at[lev[i] + 1] += 1
@@ -125,10 +139,6 @@ def _bin_medians_levels(sec, dbin, lev, scale, nb, prof, cnt):
         g = lev[i]
         by_lev[at[g]] = i
         at[g] += 1
-    start = np.empty(nk + 1, np.int64)
-    start[0] = 0
-    for k in range(nk):
-        start[k + 1] = start[k] + cnt[k]
     pos = start[:nk].copy()
     buf = np.empty(n, np.int64)
     for q in range(n):

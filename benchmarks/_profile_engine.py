@@ -49,6 +49,12 @@ def _queue_updates(tree, tree_t, idx, tt):
 
 
 @njit(cache=True)
+def _queue_row_updates(rows_t, rows_w, idx, tt):
+    for k in range(idx.size):
+        _queue.update_rows(rows_t, rows_w, idx[k], tt[k])
+
+
+@njit(cache=True)
 def _responses(vel, spin, ii, jj, reps, tprm):
     acc = 0.0
     for _ in range(reps):
@@ -118,6 +124,20 @@ def main(argv=None):
     t0 = time.process_time()
     _queue_updates(tree, tree_t, idx, tt)
     qu = (time.process_time() - t0) / m
+    # the engine's path (flat node rows): random times, and ever earlier ones (each a new winner:
+    # a walk to the root, as for the two balls of a collision)
+    nodes = np.zeros((s.tree.size, 2))
+    nodes[:, 0] = s.tree_t
+    nodes.view(np.int64)[:, 1] = s.tree
+    rows_t, rows_w = nodes.reshape(-1), nodes.view(np.int64).reshape(-1)
+    _queue_row_updates(rows_t, rows_w, idx[:10], tt[:10])
+    t0 = time.process_time()
+    _queue_row_updates(rows_t, rows_w, idx, tt)
+    qu_rows = (time.process_time() - t0) / m
+    t_root = sy.time - 1.0 - np.arange(m) * 1e-9
+    t0 = time.process_time()
+    _queue_row_updates(rows_t, rows_w, idx, t_root)
+    qu_root = (time.process_time() - t0) / m
     vel = rng.normal(size=(n, 3))
     ii = rng.integers(0, n, m)
     jj = (ii + 1) % n
@@ -138,6 +158,8 @@ def main(argv=None):
     print(f"partial prediction (after crossing) {part * 1e9:8.0f} ns")
     print(f"full prediction, balls in random order {full_rand * 1e9:5.0f} ns")
     print(f"queue update (random ball)          {qu * 1e9:8.0f} ns")
+    print(f"  on the engine's node rows          {qu_rows * 1e9:8.0f} ns")
+    print(f"  the same, each a new earliest time {qu_root * 1e9:8.0f} ns (a walk to the root)")
     print(f"ball-ball response (smooth)         {resp * 1e9:8.0f} ns")
     print(f"loop: {wall / c * 1e9:.0f} ns per collision; per collision {e / c:.2f} events, "
           f"{x / c:.2f} crossings, {st / c:.2f} stale")

@@ -108,24 +108,31 @@ def update_rows(rows_t, rows_w, i, t):
     ``rows_t[2 k]``, its winner at ``rows_w[2 k + 1]``. Unsigned indices and a fixed row width
     turn every access into base + 16 k (strided views cost a multiply per access), and the
     winner of the four children is picked by selects, not jumps (each comparison is a coin
-    toss). Same result as :func:`update`.
+    toss). The child on the path is not read back from the node just written: its (time,
+    winner) is carried from the level below in registers and put in its place among the three
+    siblings read from memory (the same values, so the same comparisons), so a level waits
+    only on the selects of the one below, not on a store and the load after it (the walk of a
+    collision's balls goes to the root). Same result as :func:`update`.
     """
     u1 = np.uint64(1)
     u2 = np.uint64(2)
     u3 = np.uint64(3)
     node = np.uint64(rows_t.size // 4 + i)
-    rows_t[node << u1] = t
-    node >>= u2
-    while node >= u1:
+    ct = np.float64(t)
+    rows_t[node << u1] = ct
+    cw = rows_w[(node << u1) + u1]
+    while node > u1:
+        c = node & u3  # the place of the path's child among its parent's four
+        node >>= u2
         a = node << u3  # the first child's row, 2 (4 node)
-        t0 = rows_t[a]
-        t1 = rows_t[a + u2]
-        t2 = rows_t[a + np.uint64(4)]
-        t3 = rows_t[a + np.uint64(6)]
-        w0 = rows_w[a + u1]
-        w1 = rows_w[a + u3]
-        w2 = rows_w[a + np.uint64(5)]
-        w3 = rows_w[a + np.uint64(7)]
+        t0 = _sel(c == np.uint64(0), ct, rows_t[a])
+        t1 = _sel(c == u1, ct, rows_t[a + u2])
+        t2 = _sel(c == u2, ct, rows_t[a + np.uint64(4)])
+        t3 = _sel(c == u3, ct, rows_t[a + np.uint64(6)])
+        w0 = _sel(c == np.uint64(0), cw, rows_w[a + u1])
+        w1 = _sel(c == u1, cw, rows_w[a + u3])
+        w2 = _sel(c == u2, cw, rows_w[a + np.uint64(5)])
+        w3 = _sel(c == u3, cw, rows_w[a + np.uint64(7)])
         l01 = t0 <= t1
         ta = _sel(l01, t0, t1)
         wa = _sel(l01, w0, w1)
@@ -141,7 +148,8 @@ def update_rows(rows_t, rows_w, i, t):
             return
         rows_w[b + u1] = w
         rows_t[b] = wt
-        node >>= u2
+        ct = wt
+        cw = w
 
 
 

@@ -73,10 +73,16 @@ def test_without_a_known_acceleration_the_last_two_points_predict():
 
 
 def test_accel_of_tracks_is_link_estimate_accel_exactly():
-    """The drop tracker's plain-Python gravity estimate gives link.estimate_accel's numbers, bit for bit:
-    tracks with gaps, shorter than 3, longer than 60, several at once, too few points."""
-    from tracking.drop import _accel_of_tracks
-    from tracking.link import Track, estimate_accel
+    """The gravity estimate's plain-Python form (a drop test's few tracks) gives its numpy form's
+    numbers, bit for bit: tracks with gaps, shorter than 3, longer than 60, several at once, too few points."""
+    from tracking.link import Track, _accel_arrays, _accel_plain
+
+    def estimate_accel(tracks):
+        tails = [t for t in tracks if len(t.frames) >= 3]
+        return _accel_arrays(tails, 6) if tails else None
+
+    def _accel_of_tracks(tracks):
+        return _accel_plain([t for t in tracks if len(t.frames) >= 3], 6)
 
     rng = np.random.default_rng(5)
     for trial in range(40):

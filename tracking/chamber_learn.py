@@ -307,6 +307,18 @@ def _sorted_median(v, m):
 
 
 @njit(cache=True, inline="always")
+def _band_median(p, d, lo, hi, buf):
+    """Median of the profile values ``p`` (not nan) whose bin distance ``d`` lies in [lo, hi], px;
+    nan if there is none. ``buf`` is scratch of ``p``'s length."""
+    m = 0
+    for j in range(p.shape[0]):
+        if d[j] >= lo and d[j] <= hi and not np.isnan(p[j]):
+            buf[m] = p[j]
+            m += 1
+    return _sorted_median(buf, m) if m else np.nan
+
+
+@njit(cache=True, inline="always")
 def _sign(x):
     """``np.sign`` of a number (not nan): 1, -1 or 0 (also for -0.0)."""
     if x > 0.0:
@@ -330,22 +342,12 @@ def _edges_kernel(prof, r, bin_px, sharp_px, step_frac, edge, con, out_lv):
     buf = np.empty(nb)
     for s in range(n_sec):
         p = prof[s]
-        m = 0
-        for j in range(nb):
-            if d[j] >= in_lo and d[j] <= in_hi and not np.isnan(p[j]):
-                buf[m] = p[j]
-                m += 1
-        if m == 0:
+        a = _band_median(p, d, in_lo, in_hi, buf)
+        if np.isnan(a):
             continue
-        a = _sorted_median(buf, m)
-        m = 0
-        for j in range(nb):
-            if d[j] >= out_lo and d[j] <= out_hi and not np.isnan(p[j]):
-                buf[m] = p[j]
-                m += 1
-        if m == 0:
+        b = _band_median(p, d, out_lo, out_hi, buf)
+        if np.isnan(b):
             continue
-        b = _sorted_median(buf, m)
         con[s] = a - b
         out_lv[s] = b
         half = 0.5 * (a + b)

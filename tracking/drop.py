@@ -48,7 +48,7 @@ import numpy as np
 
 from .detect import find_candidates, find_plate_line
 from .contact import contact_heights, radius_correction
-from .link import Track
+from .link import Track, estimate_accel
 from .mirror import plate_side_residual
 from .refine import N_FIT, OK, fit_disks
 from .rim import edge_sectors, rim_contrast
@@ -269,33 +269,6 @@ def _front_lit(frame, x, y, r, bg, scale):
     yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     inside = (xx - x) ** 2 + (yy - y) ** 2 <= ri * ri
     return bool(inside.any() and frame[y0:y1 + 1, x0:x1 + 1][inside].mean() * scale > bg)
-
-
-def _median_sorted(v):
-    """Median of a sorted list as numpy's: the middle value, or the mean of the two middle ones."""
-    m = len(v)
-    return v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2
-
-
-def _accel_of_tracks(tracks, min_points: int = 6):
-    """:func:`tracking.link.estimate_accel` (median second difference over the last 60 detections
-    of each track, consecutive frames only) for the few tracks of a drop test: the same numbers,
-    in plain Python floats, at about a tenth of its numpy calls' cost (it runs every 20 frames).
-    """
-    ax, ay = [], []
-    for t in tracks:
-        if len(t.frames) < 3:
-            continue
-        f, x, y = t.frames[-60:], t.x[-60:], t.y[-60:]
-        for k in range(len(f) - 2):
-            if f[k + 2] - f[k + 1] == 1 and f[k + 1] - f[k] == 1:
-                ax.append(x[k + 2] - 2 * x[k + 1] + x[k])
-                ay.append(y[k + 2] - 2 * y[k + 1] + y[k])
-    if len(ax) < min_points:
-        return None
-    ax.sort()
-    ay.sort()
-    return float(_median_sorted(ax)), float(_median_sorted(ay))
 
 
 @contextmanager
@@ -758,7 +731,7 @@ class DropTracker:
         if isinstance(self.plate, str):
             self.plate = find_plate_line(frame, bit_depth=self.bits)
         if self._fixed_accel is None and i % 20 == 0:
-            a = _accel_of_tracks(self.active + self.finished[-4:])
+            a = estimate_accel(self.active + self.finished[-4:])
             if a is not None:
                 self.accel = a
                 self._accel_known = True

@@ -88,17 +88,30 @@ class Track:
                 self.y[-1] + vy * k + 0.5 * accel[1] * k * k)
 
 
+#: Up to this many detections (the last 60 of each track) the gravity estimate runs in plain
+#: Python floats (a drop test's few tracks: about a tenth of the numpy calls' cost); above it
+#: in numpy (a chamber's hundreds of tracks).  Both give the same numbers bit for bit.
+_ACCEL_PLAIN_MAX = 400
+
+
 def estimate_accel(tracks, min_points: int = 6) -> tuple[float, float] | None:
     """Median second difference over consecutive detections of all tracks [px/frame^2].
 
     Second differences across a bounce are outliers; the median ignores them.
     Returns None when there are too few.
     """
-    # every track's last 60 detections end to end, in one array per column (one pass of
-    # numpy over all tracks instead of several per track; the same differences)
     tails = [t for t in tracks if len(t.frames) >= 3]
     if not tails:
         return None
+    if sum(min(len(t.frames), 60) for t in tails) <= _ACCEL_PLAIN_MAX:
+        return _accel_plain(tails, min_points)
+    return _accel_arrays(tails, min_points)
+
+
+def _accel_arrays(tails, min_points):
+    """:func:`estimate_accel` of tracks of 3 detections or more, in numpy."""
+    # every track's last 60 detections end to end, in one array per column (one pass of
+    # numpy over all tracks instead of several per track; the same differences)
     lens = np.fromiter((min(len(t.frames), 60) for t in tails), np.int64, len(tails))
     tot = int(lens.sum())
     f = np.fromiter(chain.from_iterable(t.frames[-60:] for t in tails), np.float64, tot)
@@ -111,6 +124,28 @@ def estimate_accel(tracks, min_points: int = 6) -> tuple[float, float] | None:
     if len(ax) < min_points:
         return None
     return float(np.median(ax)), float(np.median(ay))
+
+
+def _median_sorted(v):
+    """Median of a sorted list as numpy's: the middle value, or the mean of the two middle ones."""
+    m = len(v)
+    return v[m // 2] if m % 2 else (v[m // 2 - 1] + v[m // 2]) / 2
+
+
+def _accel_plain(tails, min_points):
+    """:func:`estimate_accel` of tracks of 3 detections or more, in plain Python floats."""
+    ax, ay = [], []
+    for t in tails:
+        f, x, y = t.frames[-60:], t.x[-60:], t.y[-60:]
+        for k in range(len(f) - 2):
+            if f[k + 2] - f[k + 1] == 1 and f[k + 1] - f[k] == 1:
+                ax.append(x[k + 2] - 2 * x[k + 1] + x[k])
+                ay.append(y[k + 2] - 2 * y[k + 1] + y[k])
+    if len(ax) < min_points:
+        return None
+    ax.sort()
+    ay.sort()
+    return float(_median_sorted(ax)), float(_median_sorted(ay))
 
 
 def assign(pred: np.ndarray, det: np.ndarray, gate: np.ndarray):

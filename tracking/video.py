@@ -370,9 +370,7 @@ class VideoReader:
                 while self._av is not None:
                     try:
                         fr = next(frames)
-                    except StopIteration:
-                        break
-                    except Exception:  # a damaged packet ends the stream, as OpenCV's failed read
+                    except Exception:  # its end (StopIteration), or a damaged packet as OpenCV's failed read
                         break
                     yield i, self._check(i, _luma_view(fr), self.info.path)
                     i += 1

@@ -10,6 +10,24 @@ so a ball that leaves the grid's span never crosses into nothing.
 
 The grid itself is plain data (``lo``, ``width``, ``n``, ``periodic``,
 ``length``), set up by :func:`make_grid`.
+
+Why a linked list and not per-cell slots: a neighbour's flight (position,
+velocity, time, next ball, counter) is one 64-byte row of ``Sched.nb_row``, and
+the periodic re-sort (``resort``) numbers the balls in cell order, so the rows
+of a stencil's balls already lie in a few neighbouring lines of a dense block.
+Cells holding copies of their balls' rows in a fixed number of slots (with the
+list as the path for a fuller cell) spread the same rows over every empty cell
+too. Measured on equilibrated elastic boxes, the stencil gather and pair test
+alone (27 cells, inner cells, balls in random order, CPU ns per prediction,
+median of 30 alternating rounds, load 2.0-2.6): packing 0.3, N = 1e4: list 278;
+two slots per cell, branch-free gather 359 (paired ratio 1.28, faster in 5/30);
+two slots, a loop per cell's count 502 (1.80); ball labels in 3 slots per cell
+instead of ``head`` / ``nxt`` 382 (1.38). Packing 0.1, N = 1e4: list 158, slots
+266 (1.69); packing 0.3, N = 1e5: list 379, slots 570 (1.44); N = 1e3, all of
+it in cache: list 207, slots 231 (1.20). Even a list of each ball's stencil
+balls known in advance (no cells at all, its upkeep not counted) gives 229
+(0.82) at N = 1e4 and 480 (1.27) at 1e5: the cell walk itself is about 50 ns
+of a full prediction (~330 ns with its crossing and queue update).
 """
 
 from __future__ import annotations

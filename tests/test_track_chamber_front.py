@@ -516,3 +516,60 @@ def test_unlit_fits_keep_a_shadowed_ball_a_track_predicts_and_no_other_ball():
     assert keep.tolist() == [True, False, False, False]
     # without the other detections the second shadowed ball is kept too
     assert unlit_fits(np.zeros((0, 2)), fits, hc, R, HL).tolist() == [True, True, False, False]
+
+
+def test_brightest_reads_the_runs_of_the_plain_scan(rng):
+    """The disc scan behind the signature and centroid kernels (each row's runs of the disc and of
+    its middle found from their ends) against the plain scan testing every pixel in turn: the same
+    brightest sample and pixel, the same ring samples in the same order, the same grey-level counts."""
+    from numba import njit
+
+    from tracking.chamber_highlight import _brightest
+
+    @njit
+    def scan(img, scale, cx, cy, ri2, ro, ring, hist):
+        return _brightest(img, scale, cx, cy, ri2, ro, ring, hist)
+
+    def plain(img, scale, cx, cy, ri2, ro):
+        h, w = img.shape
+        ro2 = ro * ro
+        best, bx, by, ring = -np.inf, 0, 0, []
+        for y in range(max(0, math.ceil(cy - ro)), min(h - 1, math.floor(cy + ro)) + 1):
+            dy = y - cy
+            half = math.sqrt(max(ro2 - dy * dy, 0.0))
+            for x in range(max(0, math.ceil(cx - half) - 1), min(w - 1, math.floor(cx + half) + 1) + 1):
+                dx = x - cx
+                d2 = dx * dx + dy * dy
+                if d2 >= ro2:
+                    continue
+                v = img[y, x] * scale
+                if d2 < ri2:
+                    if v > best:
+                        best, bx, by = v, x, y
+                else:
+                    ring.append(v)
+        return best, bx, by, ring
+
+    n_ring = 0
+    for t in range(400):
+        h, w = (int(v) for v in rng.integers(1, 30, 2))
+        img = rng.integers(0, 4 if t % 4 == 0 else 256, (h, w)).astype(np.uint8)  # ties too
+        img16 = img.astype(np.uint16) * 3
+        ro = float(rng.choice([0.5, 1.0, math.sqrt(2.0), 2.0, 3.3, 5.0, 7.5, math.sqrt(41.0)]))
+        ri = ro * float(rng.choice([0.0, 0.3, 0.45, 0.6, 1.0, 1.2]))
+        for cx, cy in [(rng.uniform(-4, w + 4), rng.uniform(-4, h + 4)),
+                       (float(rng.integers(-2, w + 2)), float(rng.integers(-2, h + 2))),  # distances exactly ro
+                       (rng.integers(0, w) + 0.5, rng.integers(0, h) + 0.5)]:
+            for im, scale in ((img, 1 / 255), (img16, 1 / 765)):
+                ring = np.empty(int(4 * (ro + 2) ** 2) + 16)
+                hist = np.zeros(256 if im.dtype == np.uint8 else 0, np.int64)
+                best, bx, by, n = scan(im, scale, cx, cy, ri * ri, ro, ring, hist)
+                want = plain(im, scale, cx, cy, ri * ri, ro)
+                assert (best, bx, by) == want[:3] and n == len(want[3])
+                if im.dtype == np.uint8:
+                    got = np.repeat(np.arange(256), hist) * scale
+                    assert np.array_equal(got, np.sort(np.round(np.array(want[3]) / scale).astype(int)) * scale)
+                else:
+                    assert np.array_equal(ring[:n], np.array(want[3]))
+                n_ring += n
+    assert n_ring > 10000

@@ -28,6 +28,12 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     or, with a ``hist`` of 256 bins (uint8 frames), counted by grey level in it
     instead (see :func:`_hist_select`); ``best`` is -inf where no sample of the
     middle lies in the frame.
+
+    Each row's pixels within ``ro`` (the exact test ``dx^2 + dy^2 < ro^2``) are a
+    run, and so are those of the middle (``< ri2``) inside it: both runs are
+    found from their ends (the distance grows with ``|dx|``), then the ring's
+    pixels left of the middle, the middle's and the ring's right of it are read
+    in column order without a test each.
     """
     h, w = img.shape
     ro2 = ro * ro
@@ -36,26 +42,58 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     bx = 0
     by = 0
     n = 0
+    cap = ring.shape[0]
     for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
         dy = y - cy
-        # the row's run of the disc, a pixel wider each side (the test below decides)
-        half = math.sqrt(max(ro2 - dy * dy, 0.0))
-        for x in range(max(0, int(math.ceil(cx - half)) - 1), min(w - 1, int(math.floor(cx + half)) + 1) + 1):
-            dx = x - cx
-            d2 = dx * dx + dy * dy
-            if d2 >= ro2:
-                continue
-            v = img[y, x] * scale
-            if d2 < ri2:
-                if v > best:
-                    best = v
-                    bx = x
-                    by = y
-            elif n < ring.shape[0]:
+        dy2 = dy * dy
+        # the columns scanned: the disc's run by the square root, a pixel wider each side ...
+        half = math.sqrt(max(ro2 - dy2, 0.0))
+        x_lo = max(0, int(math.ceil(cx - half)) - 1)
+        x_hi = min(w - 1, int(math.floor(cx + half)) + 1)
+        # ... less those the exact test refuses at either end
+        while x_lo <= x_hi and not ((x_lo - cx) * (x_lo - cx) + dy2 < ro2):
+            x_lo += 1
+        while x_hi >= x_lo and not ((x_hi - cx) * (x_hi - cx) + dy2 < ro2):
+            x_hi -= 1
+        if x_hi < x_lo:
+            continue
+        # the middle's run within it (i_lo > i_hi: none)
+        i_lo = x_hi + 1
+        i_hi = x_hi
+        if dy2 < ri2:
+            half_in = math.sqrt(ri2 - dy2)
+            a = min(max(x_lo, int(math.ceil(cx - half_in))), x_hi)
+            b = max(min(x_hi, int(math.floor(cx + half_in))), x_lo)
+            while a > x_lo and (a - 1 - cx) * (a - 1 - cx) + dy2 < ri2:
+                a -= 1
+            while a <= x_hi and not ((a - cx) * (a - cx) + dy2 < ri2):
+                a += 1
+            while b < x_hi and (b + 1 - cx) * (b + 1 - cx) + dy2 < ri2:
+                b += 1
+            while b >= a and not ((b - cx) * (b - cx) + dy2 < ri2):
+                b -= 1
+            if a <= b:
+                i_lo = a
+                i_hi = b
+        for x in range(x_lo, min(i_lo, x_hi + 1)):
+            if n < cap:
                 if use_hist:
                     hist[int(img[y, x])] += 1
                 else:
-                    ring[n] = v
+                    ring[n] = img[y, x] * scale
+                n += 1
+        for x in range(i_lo, i_hi + 1):
+            v = img[y, x] * scale
+            if v > best:
+                best = v
+                bx = x
+                by = y
+        for x in range(max(i_hi + 1, x_lo), x_hi + 1):
+            if n < cap:
+                if use_hist:
+                    hist[int(img[y, x])] += 1
+                else:
+                    ring[n] = img[y, x] * scale
                 n += 1
     return best, bx, by, n
 

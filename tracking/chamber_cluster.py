@@ -41,7 +41,7 @@ from numba import njit
 
 from .chamber_silhouette import _look3, _look3_at, normal_sums as _sums
 from .linsolve import damp, eliminate, take_trial
-from .patch_labels import label_patches, paint_discs, reduced_mask
+from .patch_labels import DISC_REACH_PX, _paint_discs, label_patches, paint_discs, reduced_mask
 
 #: A patch of uncovered dark pixels seeds a ball if at least this many pixels (of the frame)
 #: remain after an erosion by one pixel (the slivers along a detection's blurred edge go).
@@ -155,6 +155,7 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
     u = np.empty(_MAXK)
     gx = np.empty(_MAXK)
     gy = np.empty(_MAXK)
+    act = np.empty(_MAXK, np.int64)  # the balls on the table at the pixel (the others' factors are 1)
     # the pixels are on the integer grid: where the table's step divides a pixel, every pixel falls
     # at the same fraction of a table cell (per ball), and its cell is an integer offset
     kst = int(inv_step)
@@ -167,12 +168,15 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
             cell[j, c] = int(math.floor(fc))
             frac[j, c] = fc - cell[j, c]
     ss = 0.0
+    nt = tab.shape[0]
+    z = 0.0 / tc  # a table value of 0 over the centre level (-0.0: the level is negative)
     for t in range(n):
         xt = xs[t]
         yt = ys[t]
         kx = kst * int(xt)
         ky = kst * int(yt)
         prod = hold[t]
+        na = 0
         for j in range(k):
             if j == drop:
                 u[j] = 0.0
@@ -180,13 +184,23 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
                 gy[j] = 0.0
                 continue
             if fixed:
-                v0, v1, v2 = _look3_at(tab, cell[j, 0] + kx, cell[j, 1] + ky, frac[j, 0], frac[j, 1])
+                ix = cell[j, 0] + kx
+                iy = cell[j, 1] + ky
+                if ix < 0 or iy < 0 or ix >= nt - 1 or iy >= nt - 1:
+                    # off the table (its look-up is 0, 0, 0): the same quotients without dividing
+                    u[j] = z
+                    gx[j] = z
+                    gy[j] = z
+                    continue  # (its factor 1 - z is 1: the product is the same without it)
+                v0, v1, v2 = _look3_at(tab, ix, iy, frac[j, 0], frac[j, 1])
             else:
                 v0, v1, v2 = _look3(tab, half, inv_step, xt - p[2 * j], yt - p[2 * j + 1])
             u[j] = v0 / tc
             gx[j] = v1 / tc
             gy[j] = v2 / tc
             prod *= 1.0 - u[j]
+            act[na] = j
+            na += 1
         s = 1.0 - prod
         ux = xt - x0
         uy = yt - y0
@@ -206,7 +220,8 @@ def _normal(p, k, xs, ys, vs, wt, hold, n, x0, y0, tab, half, inv_step, tc, a, b
                 continue
             # the light the others let through at this pixel: prod over the rest
             rest = hold[t]
-            for q in range(k):
+            for e in range(na):
+                q = act[e]
                 if q != j:
                     rest *= 1.0 - u[q]
             jac[2 * j, t] = -g * rest * gx[j]
@@ -505,6 +520,137 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
     return n, labels, stats
 
 
+@njit(cache=True)
+def _window_kernel(img, thr_i, mask, use_mask, labels, lab, f, xa, ya, xb, yb, box, pts, rad, sil_roi, free_roi,
+                   dark_roi, patch):
+    """A patch's window ``[ya:yb, xa:xb]`` of the frame as :func:`add_cluster_balls` takes it.
+
+    ``img``: integer samples, dark where below ``thr_i``.  Fills ``sil_roi``
+    (dark, or outside the mask) and ``free_roi`` (zeros given): the dark
+    pixels inside the mask with the discs ``pts`` (radius ``rad``, window
+    pixels) painted out, eroded by the 3 x 3 square, where the dilated (3 x 3)
+    patch ``lab`` of ``labels`` (the copy reduced by ``f``) is.  As OpenCV's
+    erosion and dilation, the window's border leaves the pixels at it as they
+    are (only the neighbours inside count).  The patch lies in ``box = (x0, y0,
+    x1, y1)`` (frame pixels, ends excluded), so only that box and two pixels
+    round it are worked on.  ``dark_roi`` and ``patch`` (the window's shape,
+    uint8) are scratch.  Returns the count of ``free_roi``.
+    """
+    h = yb - ya
+    w = xb - xa
+    lh, lw = labels.shape
+    for y in range(h):
+        row = img[ya + y, xa:xb]
+        out = sil_roi[y]
+        if use_mask:
+            mrow = mask[ya + y, xa:xb]
+            for x in range(w):
+                out[x] = (row[x] < thr_i) | (mrow[x] == 0)
+        else:
+            for x in range(w):
+                out[x] = row[x] < thr_i
+    # the dark pixels and the patch's where the erosion of the dilated patch's pixels reads them
+    ry0 = max(box[1] - ya - 2, 0)
+    ry1 = min(box[3] - ya + 2, h)
+    rx0 = max(box[0] - xa - 2, 0)
+    rx1 = min(box[2] - xa + 2, w)
+    lxs = np.empty(max(rx1 - rx0, 0), np.int64)
+    for x in range(rx0, rx1):
+        lxs[x - rx0] = (xa + x) // f
+    for y in range(ry0, ry1):
+        ly = (ya + y) // f
+        for x in range(rx0, rx1):
+            d = np.uint8(1) if img[ya + y, xa + x] < thr_i else np.uint8(0)
+            dark_roi[y, x] = d & mask[ya + y, xa + x] if use_mask else d
+            lx = lxs[x - rx0]
+            patch[y, x] = np.uint8(1) if ly < lh and lx < lw and labels[ly, lx] == lab else np.uint8(0)
+    _paint_discs(dark_roi, pts, rad, np.uint8(0))
+    # the 3 x 3 erosion of the dark pixels and dilation of the patch at the pixels of the dilated
+    # patch's box, in two passes (along the rows, then the columns), neighbours inside the window
+    cy0 = max(ry0, box[1] - ya - 1)
+    cy1 = min(ry1, box[3] - ya + 1)
+    cx0 = max(rx0, box[0] - xa - 1)
+    cx1 = min(rx1, box[2] - xa + 1)
+    total = 0
+    if cy1 <= cy0 or cx1 <= cx0:
+        return total
+    hlo = np.empty((ry1 - ry0, cx1 - cx0), np.uint8)
+    hhi = np.empty((ry1 - ry0, cx1 - cx0), np.uint8)
+    for y in range(ry0, ry1):
+        for x in range(cx0, cx1):
+            lo = dark_roi[y, x]
+            hi = patch[y, x]
+            if x > 0:
+                lo = min(lo, dark_roi[y, x - 1])
+                hi = max(hi, patch[y, x - 1])
+            if x + 1 < w:
+                lo = min(lo, dark_roi[y, x + 1])
+                hi = max(hi, patch[y, x + 1])
+            hlo[y - ry0, x - cx0] = lo
+            hhi[y - ry0, x - cx0] = hi
+    for y in range(cy0, cy1):
+        y0 = max(y - 1, 0) - ry0
+        y1 = min(y + 2, h) - ry0
+        for x in range(cx1 - cx0):
+            lo = hlo[y0, x]
+            hi = hhi[y0, x]
+            for yy in range(y0 + 1, y1):
+                lo = min(lo, hlo[yy, x])
+                hi = max(hi, hhi[yy, x])
+            v = lo & hi
+            free_roi[y, x + cx0] = v
+            total += v
+    return total
+
+
+def _window(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, box, xy, r_px):
+    """``(sil_roi, free_roi, count)`` of a patch's window (:func:`_window_kernel`; ``box``: the patch's
+    ``(x0, y0, x1, y1)`` in frame pixels), or None where the samples are not integers (the caller
+    takes the window with numpy and OpenCV, :func:`_window_plain`)."""
+    if frame.dtype != np.uint8 and frame.dtype != np.uint16:
+        return None
+    # the discs as _paint takes them (f = 1, from the window's corner)
+    rad = int(round((r_px + 0.5) * 16))
+    pts = (np.asarray(xy, float).reshape(-1, 2) - (xa, ya) + 0.5) / 1 - 0.5
+    pts = np.ascontiguousarray(np.rint(pts * 16) / 16)
+    shape = (yb - ya, xb - xa)
+    sil_roi = np.empty(shape, np.uint8)
+    free_roi = np.zeros(shape, np.uint8)
+    dark_roi = np.empty(shape, np.uint8)
+    patch = np.empty(shape, np.uint8)
+    use_mask = mask is not None
+    m = mask if use_mask else _NO_MASK
+    total = _window_kernel(frame, math.ceil(thr / scale), m, use_mask, labels, int(lab), _PATCH_DOWN, xa, ya, xb, yb,
+                           np.asarray(box, np.int64), pts, float(rad / 16) + DISC_REACH_PX, sil_roi, free_roi,
+                           dark_roi, patch)
+    return sil_roi, free_roi, int(total)
+
+
+_NO_MASK = np.ones((1, 1), np.uint8)
+
+
+def _window_plain(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, xy, r_px):
+    """:func:`_window`'s ``(sil_roi, free_roi)`` with numpy and OpenCV (any sample type)."""
+    import cv2
+
+    f = _PATCH_DOWN
+    grow = np.ones((3, 3), np.uint8)
+    dark_roi = _dark(frame[ya:yb, xa:xb], thr, scale).copy()
+    sil_roi = dark_roi.copy()
+    if mask is not None:
+        m_roi = mask[ya:yb, xa:xb]
+        dark_roi &= m_roi
+        sil_roi |= (m_roi == 0).view(np.uint8)
+    _paint(dark_roi, xy, r_px, 1, xa, ya)
+    free_roi = cv2.erode(dark_roi, grow)
+    blk = (labels[ya // f:(yb - 1) // f + 1, xa // f:(xb - 1) // f + 1] == lab).view(np.uint8)
+    up = np.repeat(np.repeat(blk, f, axis=0), f, axis=1)[ya - (ya // f) * f:, xa - (xa // f) * f:]
+    patch = np.zeros_like(free_roi)  # (the reduced copy may miss the frame's last odd row or column)
+    patch[:up.shape[0], :up.shape[1]] = up[:yb - ya, :xb - xa]
+    free_roi &= cv2.dilate(patch, grow)
+    return sil_roi, free_roi
+
+
 def _disc_kernel(r_px):
     k = int(math.ceil(r_px))
     yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
@@ -679,8 +825,6 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
     disc = math.pi * r * r
     pad = int(math.ceil(2 * r + 2))
     h, w = frame.shape
-    f = _PATCH_DOWN
-    grow = np.ones((3, 3), np.uint8)
     new_rows, new_rms = [], []
     # the patches of a size to hold missing balls (most are specks), picked at once
     st = stats.astype(np.int64)
@@ -693,27 +837,23 @@ def add_cluster_balls(frame, found, rms, template, *, r_px, scale, mask, rms_lim
         xb, yb = min(w, x0 + bw + pad), min(h, y0 + bh + pad)
         # the window at full size: where a silhouette may be (dark, or outside the drum), and the
         # dark pixels no detection covers (eroded: the slivers along a blurred edge go), in this patch
-        dark_roi = _dark(frame[ya:yb, xa:xb], thr, scale).copy()
-        sil_roi = dark_roi.copy()
-        if mask is not None:
-            m_roi = mask[ya:yb, xa:xb]
-            dark_roi &= m_roi
-            sil_roi |= (m_roi == 0).view(np.uint8)
         allxy = np.vstack([found[:, :2]] + ([np.array(new_rows)[:, :2]] if new_rows else []))
         near = (allxy[:, 0] > xa - r - 2) & (allxy[:, 0] < xb + r + 2) & (allxy[:, 1] > ya - r - 2) \
             & (allxy[:, 1] < yb + r + 2)
-        _paint(dark_roi, allxy[near], r, 1, xa, ya)
-        free_roi = cv2.erode(dark_roi, grow)
-        blk = (labels[ya // f:(yb - 1) // f + 1, xa // f:(xb - 1) // f + 1] == lab).view(np.uint8)
-        up = np.repeat(np.repeat(blk, f, axis=0), f, axis=1)[ya - (ya // f) * f:, xa - (xa // f) * f:]
-        patch = np.zeros_like(free_roi)  # (the reduced copy may miss the frame's last odd row or column)
-        patch[:up.shape[0], :up.shape[1]] = up[:yb - ya, :xb - xa]
-        free_roi &= cv2.dilate(patch, grow)
+        win = _window(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, (x0, y0, x0 + bw, y0 + bh),
+                      allxy[near], r)
+        if win is not None:
+            sil_roi, free_roi, left = win
+        else:
+            sil_roi, free_roi = _window_plain(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, allxy[near], r)
+            left = int(free_roi.sum())
         # the patch's missing balls, greedily: each seed where a disc covers most of what is left
         seeds = []
         dt = None
-        for _ in range(_PER_PATCH):
-            if int(free_roi.sum()) < _SEED_AREA:
+        for q in range(_PER_PATCH):
+            if q > 0:
+                left = int(free_roi.sum())
+            if left < _SEED_AREA:
                 break
             if dt is None:
                 dt = seed_distance(sil_roi)  # the same for every seed of the patch

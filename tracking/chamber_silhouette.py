@@ -938,14 +938,17 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     tc = _centre_level(template)
     starts, src, kind = [], [], []
     pred = np.asarray(predicted, float).reshape(-1, 2)
+    # the detections' typical background and level (the lost tracks' and the patches' starts)
+    bg_med = float(np.median(found[:, 2])) if n else None
+    lv_med = float(np.median(found[:, 3])) * tc if n else None
     if len(pred) and _LOST:
         if n:
             d_min, d_arg = _nearest(np.ascontiguousarray(pred), np.ascontiguousarray(found[:, :2]))
             lost = d_min > 0.5 * r
         else:
             lost = np.ones(len(pred), bool)
-        bg0 = float(np.median(found[:, 2])) if n else None
-        lv0 = float(np.median(found[:, 3])) * tc if n else None
+        bg0 = bg_med
+        lv0 = lv_med
         if bg0 is not None:
             # a ball is dark at its centre, wherever it is: a lost track predicted on the light
             # has no ball there (it left, or never was one)
@@ -979,8 +982,8 @@ def split_pairs(frame, found, rms, predicted, template, *, r_px, scale, mask, rm
     if n >= 8:
         # dark patches no detection covers, of one or two balls' size: an overlapping pair the
         # search did not take for a ball (the union of two discs is no circle)
-        bg0 = float(np.median(found[:, 2]))
-        lv0 = float(np.median(found[:, 3])) * tc
+        bg0 = bg_med
+        lv0 = lv_med
         beside, free = blob_pairs(frame, found[:, :2], bg0 + 0.5 * lv0, r, scale=scale, mask=mask, reduced=reduced)
         for i, b in beside:
             starts.append([found[i, 0], found[i, 1], b[0], b[1], found[i, 2], found[i, 3] * tc])

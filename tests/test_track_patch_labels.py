@@ -4,7 +4,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tracking.patch_labels import label_patches
+from tracking.patch_labels import _box_stats, _box_stats_words, label_patches
 
 
 def _opencv(binary):
@@ -22,6 +22,27 @@ def test_same_as_opencv(share):
     np.testing.assert_array_equal(labels, labels_cv)
     np.testing.assert_array_equal(stats, stats_cv)
     assert stats.dtype == np.int32
+
+
+@pytest.mark.parametrize("share", [0.0, 0.05, 0.5, 1.0])
+@pytest.mark.parametrize("width", [8, 96, 400])
+def test_word_pass_same_as_opencv_and_the_pixel_pass(share, width):
+    # widths a multiple of 8: the background is read eight pixels at a time; sparse discs and
+    # noise give long background runs broken at every offset within a word
+    rng = np.random.default_rng(width)
+    binary = (rng.random((61, width)) < share).astype(np.uint8)
+    for _ in range(6):
+        cv2.circle(binary, (int(rng.integers(0, width)), int(rng.integers(0, 61))), int(rng.integers(1, 9)), 255, -1)
+    n, labels, stats = label_patches(binary)
+    n_cv, labels_cv, stats_cv = _opencv(binary)
+    assert n == n_cv
+    np.testing.assert_array_equal(stats, stats_cv)
+    np.testing.assert_array_equal(_box_stats_words(labels, binary.view(np.uint64), n), _box_stats(labels, n))
+    # a view that is not contiguous takes the pixel pass, with the same result
+    wide = np.zeros((61, 2 * width), np.uint8)
+    wide[:, ::2] = binary
+    n2, labels2, stats2 = label_patches(wide[:, ::2])
+    np.testing.assert_array_equal(stats2, stats_cv)
 
 
 def test_boxes_and_areas_of_known_patches():

@@ -63,6 +63,59 @@ def _box_stats(labels, n):
     return stats
 
 
+@njit(cache=True)
+def _box_stats_words(labels, words, n):
+    """:func:`_box_stats` reading the binary image as 64-bit words (``words``: its rows viewed as
+    uint64, the width a multiple of 8) along the background's runs (label 0, where the image is
+    0): a word of 0 is eight of its pixels at once."""
+    h, w = labels.shape
+    lo_x = np.full(n, w, np.int64)
+    lo_y = np.full(n, -1, np.int64)
+    hi_x = np.full(n, -1, np.int64)
+    hi_y = np.full(n, -1, np.int64)
+    area = np.zeros(n, np.int64)
+    for y in range(h):
+        lrow = labels[y]
+        wrow = words[y]
+        x = 0
+        while x < w:
+            k = lrow[x]
+            x1 = x + 1
+            if k == 0:
+                while x1 < w and (x1 & 7) != 0 and lrow[x1] == 0:
+                    x1 += 1
+                while x1 + 8 <= w and (x1 & 7) == 0 and wrow[x1 >> 3] == 0:
+                    x1 += 8
+                while x1 < w and lrow[x1] == 0:
+                    x1 += 1
+            else:
+                while x1 < w and lrow[x1] == k:
+                    x1 += 1
+            area[k] += x1 - x
+            if x < lo_x[k]:
+                lo_x[k] = x
+            if x1 - 1 > hi_x[k]:
+                hi_x[k] = x1 - 1
+            if lo_y[k] < 0:
+                lo_y[k] = y
+            hi_y[k] = y
+            x = x1
+    stats = np.empty((n, 5), np.int32)
+    for k in range(n):
+        if area[k] == 0:
+            stats[k, 0] = -1
+            stats[k, 1] = 2147483647
+            stats[k, 2] = 0
+            stats[k, 3] = 0
+        else:
+            stats[k, 0] = lo_x[k]
+            stats[k, 1] = lo_y[k]
+            stats[k, 2] = hi_x[k] - lo_x[k] + 1
+            stats[k, 3] = hi_y[k] - lo_y[k] + 1
+        stats[k, 4] = area[k]
+    return stats
+
+
 #: The last reduced copies of a mask (:func:`reduced_mask`): (mask, factor, how) -> copy.
 _REDUCED = {}
 
@@ -109,6 +162,9 @@ def label_patches(binary):
     if binary.dtype != np.uint8 or binary.ndim != 2:
         raise ValueError(f"binary: a 2-D uint8 image is needed, got dtype {binary.dtype} and shape {binary.shape}")
     n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    if binary.shape[1] % 8 == 0 and binary.flags.c_contiguous:
+        # (the background, label 0, is where the image is 0: most of it, eight pixels at a time)
+        return n, labels, _box_stats_words(labels, binary.view(np.uint64), n)
     return n, labels, _box_stats(labels, n)
 
 

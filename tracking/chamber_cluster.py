@@ -521,24 +521,32 @@ def uncovered_patches(frame, thr, xy, r_px, *, scale=1.0, mask=None, reduced=Non
 
 
 @njit(cache=True)
-def _window_kernel(img, thr_i, mask, use_mask, labels, lab, f, xa, ya, xb, yb, box, pts, rad, sil_roi, free_roi,
-                   dark_roi, patch):
+def _window_kernel(img, thr_i, mask, use_mask, labels, lab, f, xa, ya, xb, yb, bx0, by0, bx1, by1, xy, rad):
     """A patch's window ``[ya:yb, xa:xb]`` of the frame as :func:`add_cluster_balls` takes it.
 
-    ``img``: integer samples, dark where below ``thr_i``.  Fills ``sil_roi``
-    (dark, or outside the mask) and ``free_roi`` (zeros given): the dark
-    pixels inside the mask with the discs ``pts`` (radius ``rad``, window
-    pixels) painted out, eroded by the 3 x 3 square, where the dilated (3 x 3)
-    patch ``lab`` of ``labels`` (the copy reduced by ``f``) is.  As OpenCV's
-    erosion and dilation, the window's border leaves the pixels at it as they
-    are (only the neighbours inside count).  The patch lies in ``box = (x0, y0,
-    x1, y1)`` (frame pixels, ends excluded), so only that box and two pixels
-    round it are worked on.  ``dark_roi`` and ``patch`` (the window's shape,
-    uint8) are scratch.  Returns the count of ``free_roi``.
+    ``img``: integer samples, dark where below ``thr_i``.  Returns ``(sil_roi,
+    free_roi, count)``: the dark pixels or those outside the mask, and the dark
+    pixels inside the mask with the discs of radius ``rad`` round ``xy``
+    (frame pixels, rounded to 1/16 from the window's corner as :func:`_paint`
+    does) painted out, eroded by the 3 x 3 square, where the dilated (3 x 3)
+    patch ``lab`` of ``labels`` (the copy reduced by ``f``) is, and their
+    count.  As OpenCV's erosion and dilation, the window's border leaves the
+    pixels at it as they are (only the neighbours inside count).  The patch
+    lies in the box ``bx0 <= x < bx1``, ``by0 <= y < by1`` (frame pixels), so
+    only that box and two pixels round it are worked on.
     """
     h = yb - ya
     w = xb - xa
     lh, lw = labels.shape
+    sil_roi = np.empty((h, w), np.uint8)
+    free_roi = np.zeros((h, w), np.uint8)
+    dark_roi = np.empty((h, w), np.uint8)
+    patch = np.empty((h, w), np.uint8)
+    box = (bx0, by0, bx1, by1)
+    pts = np.empty((xy.shape[0], 2))
+    for j in range(xy.shape[0]):
+        pts[j, 0] = np.rint(((xy[j, 0] - float(xa) + 0.5) / 1.0 - 0.5) * 16.0) / 16.0
+        pts[j, 1] = np.rint(((xy[j, 1] - float(ya) + 0.5) / 1.0 - 0.5) * 16.0) / 16.0
     for y in range(h):
         row = img[ya + y, xa:xb]
         out = sil_roi[y]
@@ -573,7 +581,7 @@ def _window_kernel(img, thr_i, mask, use_mask, labels, lab, f, xa, ya, xb, yb, b
     cx1 = min(rx1, box[2] - xa + 1)
     total = 0
     if cy1 <= cy0 or cx1 <= cx0:
-        return total
+        return sil_roi, free_roi, total
     hlo = np.empty((ry1 - ry0, cx1 - cx0), np.uint8)
     hhi = np.empty((ry1 - ry0, cx1 - cx0), np.uint8)
     for y in range(ry0, ry1):
@@ -600,7 +608,7 @@ def _window_kernel(img, thr_i, mask, use_mask, labels, lab, f, xa, ya, xb, yb, b
             v = lo & hi
             free_roi[y, x + cx0] = v
             total += v
-    return total
+    return sil_roi, free_roi, total
 
 
 def _window(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, box, xy, r_px):
@@ -609,20 +617,12 @@ def _window(frame, thr, scale, mask, labels, lab, xa, ya, xb, yb, box, xy, r_px)
     takes the window with numpy and OpenCV, :func:`_window_plain`)."""
     if frame.dtype != np.uint8 and frame.dtype != np.uint16:
         return None
-    # the discs as _paint takes them (f = 1, from the window's corner)
-    rad = int(round((r_px + 0.5) * 16))
-    pts = (np.asarray(xy, float).reshape(-1, 2) - (xa, ya) + 0.5) / 1 - 0.5
-    pts = np.ascontiguousarray(np.rint(pts * 16) / 16)
-    shape = (yb - ya, xb - xa)
-    sil_roi = np.empty(shape, np.uint8)
-    free_roi = np.zeros(shape, np.uint8)
-    dark_roi = np.empty(shape, np.uint8)
-    patch = np.empty(shape, np.uint8)
+    rad = int(round((r_px + 0.5) * 16))  # the discs' radius as _paint takes it (f = 1)
     use_mask = mask is not None
-    m = mask if use_mask else _NO_MASK
-    total = _window_kernel(frame, math.ceil(thr / scale), m, use_mask, labels, int(lab), _PATCH_DOWN, xa, ya, xb, yb,
-                           np.asarray(box, np.int64), pts, float(rad / 16) + DISC_REACH_PX, sil_roi, free_roi,
-                           dark_roi, patch)
+    sil_roi, free_roi, total = _window_kernel(
+        frame, math.ceil(thr / scale), mask if use_mask else _NO_MASK, use_mask, labels, int(lab), _PATCH_DOWN,
+        xa, ya, xb, yb, int(box[0]), int(box[1]), int(box[2]), int(box[3]),
+        np.ascontiguousarray(np.asarray(xy, np.float64).reshape(-1, 2)), float(rad / 16) + DISC_REACH_PX)
     return sil_roi, free_roi, int(total)
 
 

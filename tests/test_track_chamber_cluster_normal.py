@@ -70,3 +70,23 @@ def test_normal_equations_match_direct_sum(step, k):
     assert ss2 == pytest.approx(_reference(p, k, xs, ys, vs, wt, hold, 46.0, 41.0, tab, half, 1.0 / st, tc, 0)[0],
                                 rel=1e-9)
     assert (a2 == 7.0).all()
+
+
+@pytest.mark.parametrize("step", [0.125, 0.13])
+def test_hold_light_equals_every_ball_looked_up(step):
+    # held balls near, at the table's edge and far: the product skips only factors of exactly 1
+    from tracking.chamber_cluster import _hold_light, _hold_light_plain
+
+    rng = np.random.default_rng(11)
+    tab, half, st = build_template(FLAT, shaded=False, step_px=step)
+    tc = float(tab[int(round(half / st)), int(round(half / st)), 0])
+    xs = rng.integers(0, 80, 400).astype(float)
+    ys = rng.integers(0, 80, 400).astype(float)
+    fixed = np.vstack([rng.uniform(0, 80, (6, 2)), [[xs[0] + half + 1.0, ys[0]], [xs[1] - half, ys[1] + half],
+                                                    [xs[2], ys[2] - half - 0.999]]])
+    hold = np.empty(len(xs))
+    _hold_light(xs, ys, len(xs), fixed, tab, half, 1.0 / st, tc, hold)
+    ref = np.empty(len(xs))
+    _hold_light_plain(xs, ys, len(xs), fixed, tab, half, 1.0 / st, tc, ref)
+    assert np.array_equal(hold, ref)
+    assert np.any(ref < 1.0) and np.any(ref == 1.0)

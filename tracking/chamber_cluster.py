@@ -134,6 +134,28 @@ def _gather(img, scale, mask, use_mask, p, k, fixed, r_in, r_out, xs, ys, vs, ho
 
 @njit(cache=True)
 def _hold_light(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
+    """``hold[t]``: the light the held balls ``fixed`` let through at pixel ``t``.
+
+    A ball further than ``half + 1`` px from the pixel along x or y is off its
+    table there (more than a table cell beyond its edge: the look-up is 0, its
+    factor exactly 1), so it is left out of the product without a look-up.
+    """
+    reach = half + 1.0
+    for t in range(n):
+        f = 1.0
+        for j in range(fixed.shape[0]):
+            dx = xs[t] - fixed[j, 0]
+            dy = ys[t] - fixed[j, 1]
+            if abs(dx) > reach or abs(dy) > reach:
+                continue
+            u = _look3(tab, half, inv_step, dx, dy)[0] / tc
+            f *= 1.0 - u
+        hold[t] = f
+
+
+@njit(cache=True)
+def _hold_light_plain(xs, ys, n, fixed, tab, half, inv_step, tc, hold):
+    """:func:`_hold_light` with every held ball looked up at every pixel (the reference of its test)."""
     for t in range(n):
         f = 1.0
         for j in range(fixed.shape[0]):

@@ -136,9 +136,9 @@ class Recorder:
             return c
 
         def fc(*a, **kw):
-            xy, lev, rms = fc0(*a, **kw)
-            rec.put("fc", xy.copy())
-            return xy, lev, rms
+            res = fc0(*a, **kw)
+            rec.put("fc", res[0].copy())
+            return res
 
         self._patch(Linker, "step", step)
         self._patch(Linker, "motion", motion)

@@ -15,27 +15,30 @@ HL = np.array([-0.8, -1.1])  # highlight from the centre [px]
 WALL, BALL, SHADOW = 0.5, 0.1, 0.08
 
 
-def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, seed=0, hl=None):
+def _render(shape, balls, shadows=(), spots=(), rims=True, ss=4, noise=0.003, seed=0, hl=None, wall=WALL,
+            hl_level=None, spot_level=0.95):
     """Supersampled frame: wall, shadows (dark discs), balls in the order given (later in front),
     each ball with a bright rim just inside its edge and a highlight (at ``HL`` from its centre,
-    or at ``hl`` (n, 2) per ball); extra bright ``spots`` on the wall.  Returns float32 in 0..1."""
+    or at ``hl`` (n, 2) per ball; 0.9 bright, or ``hl_level`` (n,) per ball); extra ``spots``
+    (``spot_level`` bright) on the wall.  Returns float32 in 0..1."""
     h, w = shape
     g = (np.arange(ss) + 0.5) / ss - 0.5
     yy, xx = np.mgrid[0:h, 0:w]
     X = (xx[..., None, None] + g[None, None, None, :]).reshape(h, w, -1)
     Y = (yy[..., None, None] + g[None, None, :, None]).reshape(h, w, -1)
-    img = np.full(X.shape, WALL)
+    img = np.full(X.shape, wall)
     for sx, sy in shadows:
         img[(X - sx) ** 2 + (Y - sy) ** 2 < R * R] = SHADOW
     offs = np.broadcast_to(HL, np.shape(balls)) if hl is None else np.asarray(hl, float)
-    for (cx, cy), off in zip(balls, offs):
+    levels = np.full(len(offs), 0.9) if hl_level is None else np.asarray(hl_level, float)
+    for (cx, cy), off, lev in zip(balls, offs, levels):
         d = np.hypot(X - cx, Y - cy)
         img = np.where(d < R, BALL + 0.05 * np.sqrt(np.clip(1 - (d / R) ** 2, 0, 1)), img)
         if rims:
             img = np.where((d < R) & (d > R - 1.0), 0.35, img)  # grazing reflection at the limb
-        img = np.where(np.hypot(X - cx - off[0], Y - cy - off[1]) < 1.8, 0.9, img)
+        img = np.where(np.hypot(X - cx - off[0], Y - cy - off[1]) < 1.8, lev, img)
     for sx, sy in spots:
-        img = np.where(np.hypot(X - sx, Y - sy) < 1.8, 0.95, img)
+        img = np.where(np.hypot(X - sx, Y - sy) < 1.8, spot_level, img)
     img = img.mean(axis=2) + np.random.default_rng(seed).normal(0, noise, (h, w))
     return np.clip(img, 0, 1).astype(np.float32)
 
@@ -573,3 +576,99 @@ def test_brightest_reads_the_runs_of_the_plain_scan(rng):
                     assert np.array_equal(ring[:n], np.array(want[3]))
                 n_ring += n
     assert n_ring > 10000
+
+
+def test_peak_values_are_the_highlight_peaks_and_their_top_hat(rng):
+    """The peaks down to a low level, those at least a higher level (rounded up) kept, are the
+    peaks at that level in the same order; each value is the smoothed top-hat at its pixel."""
+    import cv2
+
+    from tracking.chamber_front import _tophat, peak_values
+
+    img = cv2.GaussianBlur((rng.uniform(0, 1, (90, 110)) ** 6 * 255).astype(np.uint8), (3, 3), 0.8)
+    pk, val = peak_values(img, 9.0, min_level=3.0)
+    sm, _ = _tophat(img, 9.0, 0.45)
+    assert np.array_equal(val, sm[pk[:, 1].astype(int), pk[:, 0].astype(int)])
+    for level in (3.0, 7.5, 12.0, 30.2):
+        hi = highlight_peaks(img, 9.0, min_level=level)
+        assert len(hi) > 0
+        assert np.array_equal(hi, pk[val >= math.ceil(level)]), level
+
+
+def _dim_scene():
+    """In a shadow (dark wall): a lit ball A (claimed), a ball B in shadow whose highlight is dim,
+    and a dim spot on A's limb (a neighbour's highlight mirrored in it), one radius from A."""
+    a, b = np.array([40.2, 40.6]), np.array([95.3, 47.8])
+    limb = a + np.array([0.95 * R, 0.0])
+    img = _render((100, 140), [a, b], spots=[limb], rims=False, wall=SHADOW, hl_level=[0.9, 0.25],
+                  spot_level=0.25)
+    levels = dict(LEVELS, ring_med=BALL + 0.04, spot_min=WALL + 0.05 * (0.9 - WALL),
+                  inner_max=BALL + 0.04 + 0.25 * (WALL - BALL - 0.04), dim_level=8.0,
+                  dim_spot=BALL + 0.04 + 0.12 * (0.9 - BALL - 0.04), dim_at=HL.copy(), dim_grad=np.zeros((2, 2)),
+                  dim_ref=np.zeros(2))
+    return img, a, b, levels
+
+
+def test_dim_balls_take_a_ball_in_shadow_and_no_spot_on_a_found_balls_limb():
+    from tracking.chamber_front import dim_balls, peak_values
+
+    img, a, b, levels = _dim_scene()
+    pk, val = peak_values(_u8(img), R, min_level=levels["dim_level"])
+    dim = pk[val < levels["peak_level"]]
+    # neither dim highlight reaches the lit balls' level: highlight_balls sees neither
+    assert len(highlight_balls(img, _u8(img), a[None, :], R, HL, levels, scale=1.0, min_signature=0.15)) == 0
+    got = dim_balls(img, dim, a[None, :], R, HL, levels, scale=1.0, min_signature=0.15)
+    assert len(got) == 1 and np.hypot(*(got[0] - b)) < 0.5
+    # the limb's spot passes every test of its own: only its distance from A turns it down
+    near = dim_balls(img, dim, a[None, :], R, HL, levels, scale=1.0, min_signature=0.15, found_frac=0.6)
+    assert len(near) == 2 and np.hypot(near[:, 0] - a[0] - 0.95 * R, near[:, 1] - a[1]).min() < 2.0
+    # a spot as dim as a lit ball's surface is none
+    assert len(dim_balls(img, dim, a[None, :], R, HL, dict(levels, dim_spot=0.3), scale=1.0,
+                         min_signature=0.15)) == 0
+
+
+def test_front_centres_find_a_ball_in_shadow_only_with_dim_highlights():
+    from tracking.chamber_front import front_centres
+
+    img, a, b, levels = _dim_scene()
+
+    def fail(starts, others):  # no band fit passes anywhere
+        from tracking.chamber_fit import N_FAST
+
+        return np.full((len(starts), N_FAST), np.nan)
+
+    def no(rows):
+        return np.zeros(len(rows), bool)
+
+    kw = dict(scale=1.0, min_signature=0.15, mask=None, fit=fail, good=no, cold=np.array([WALL, 1.0, 0.0, 0.0]))
+    xy, lev, rms, dim = front_centres(img, _u8(img), a[None, :], R, HL, levels, with_dim=True, dim_highlights=True,
+                                      **kw)
+    assert len(xy) == 1 and dim.all() and np.isnan(rms).all() and np.hypot(*(xy[0] - b)) < 0.5
+    # without them (the default of the tracker) the ball is not seen, and nothing else is
+    xy0, _, _ = front_centres(img, _u8(img), a[None, :], R, HL, levels, **kw)
+    assert len(xy0) == 0
+    # the centres of dim highlights are kept as they are when combined
+    out = combine_centres(img, xy, np.zeros(1, bool), R, dict(levels, hl_at=HL + 1.0, hl_grad=np.zeros((2, 2)),
+                                                            hl_ref=np.zeros(2)), scale=1.0, final=dim)
+    assert np.array_equal(out, xy)
+
+
+def test_dim_offsets_from_pooled_fits_follow_the_field(rng):
+    from tracking.chamber_front import dim_offset, dim_offsets_from
+
+    grad = np.array([[-0.004, 0.0], [0.0, -0.003]])
+    pos = rng.uniform(20, 780, (300, 2))
+    a = np.array([0.1, 0.2])
+    ref = np.median(pos, axis=0)
+    d = a + (pos - ref) @ grad.T + rng.normal(0, 0.2, pos.shape)
+    lv = dim_offsets_from({"x": 1}, d, pos)
+    assert np.allclose(dim_offset(lv, pos), a + (pos - ref) @ grad.T, atol=0.1)
+    assert dim_offsets_from({"x": 1}, d[:10], pos[:10]) == {"x": 1}  # too few: unchanged
+
+
+def test_tracker_takes_dim_highlights_only_when_asked():
+    from tracking.chamber import ChamberTracker
+
+    assert ChamberTracker.dim_highlights is False
+    assert ChamberTracker().dim_highlights is False
+    assert ChamberTracker(dim_highlights=True).dim_highlights is True

@@ -196,6 +196,11 @@ _FRONT_POOL = 150
 #: balls (each with its own highlight scatter), so the pool would hold a few tens of balls,
 #: whose median offset is off by several hundredths of a pixel (which every centre inherits).
 _FRONT_POOL_EVERY = 5
+#: Front-lit: a dimmed highlight's offset (a ball in shadow, :func:`tracking.chamber_front.dim_balls`)
+#: is learned from this many band fits that passed without their highlight, pooled over the frames,
+#: each with its highlight centroid within this many radii of the outline's centre.
+_DIM_POOL = 200
+_DIM_OFF_R = 0.3
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -281,12 +286,21 @@ class ChamberTracker:
         passing behind or in front of another, in a heap, behind a blade) with
         the path its motion on both sides agrees on (:mod:`tracking.chamber_gaps`);
         those rows are not detections of that frame.
+    dim_highlights : bool or None
+        Front-lit: also take the balls shown by a dimmed highlight alone (balls
+        in another's shadow, :func:`tracking.chamber_front.dim_balls`).  Their
+        centres are 1-1.5 px off (the shadow cuts the highlight), so recall
+        rises and the centre RMS with it; off unless asked for (None: the class
+        attribute ``dim_highlights``, False).
     """
+
+    #: The default of the ``dim_highlights`` argument.
+    dim_highlights = False
 
     def __init__(self, *, bit_depth=8, r_min_px=3.0, r_max_px=80.0, r_px=None, refine=True,
                  downscale=2, drum="auto", inner_frac=None, model="shaded", max_gap=6, fast=True,
                  subsample=2, robust=True, snap=True, learn=True, pass_gap=True, pairs=True,
-                 clusters=True, blades=True, fill_gaps=True):
+                 clusters=True, blades=True, fill_gaps=True, dim_highlights=None):
         self.bits = bit_depth
         self.scale = 1.0 / (2**bit_depth - 1)
         self.r_min = r_min_px
@@ -333,6 +347,8 @@ class ChamberTracker:
         self.cluster_log = None  # a list: each cluster seed tried is appended (diagnostics)
         self.blades = bool(blades)
         self.fill_gaps = bool(fill_gaps)
+        if dim_highlights is not None:
+            self.dim_highlights = bool(dim_highlights)
         self._last_frame = None  # the last frame stepped (tracks)
 
     # -- fitting --------------------------------------------------------------
@@ -806,6 +822,7 @@ class ChamberTracker:
                                        wall=float(self._cold[0])) or False
             self._front_pool = empty_samples()
             self._front_calls = 0
+            self._dim_pool = (np.zeros((0, 2)), np.zeros((0, 2)))
         if not self._front:
             return found, rms
         self._front_calls += 1
@@ -815,17 +832,19 @@ class ChamberTracker:
                                   shadow_arc=self._arc, centroid=lambda c: self._centroids(frame, c))
             self._front_pool = tuple(np.vstack([a, b]) for a, b in zip(self._front_pool, new))
             self._front = offsets_from(self._front, *self._front_pool)
-        xy, levels, fit_rms = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
+        xy, levels, fit_rms, dim = front_centres(frame, frame8, found[:, :2], self.r, self._hl_off, self._front,
                                             scale=self.scale, min_signature=self._hl_min, mask=self.mask,
                                             fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
                                             good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
-                                            centroid=lambda c: self._centroids(frame, c))
+                                            centroid=lambda c: self._centroids(frame, c), with_dim=True,
+                                            dim_highlights=self.dim_highlights)
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
         rms = np.concatenate([rms, np.where(np.isfinite(fit_rms), fit_rms, self.fast_rms_lim)[inside]])
+        final = np.concatenate([np.zeros(len(rms) - len(dim[inside]), bool), dim[inside]])
         found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
-                                       centroid=lambda c: self._centroids(frame, c))
+                                       centroid=lambda c: self._centroids(frame, c), final=final)
         return found, rms
 
     def _unlit_balls(self, frame, found, rms, unlit):
@@ -837,7 +856,16 @@ class ChamberTracker:
         from .chamber_fit import COL
         from .chamber_front import unlit_fits
 
-        keep = unlit_fits(found[:, :2], unlit[:, :2], self._centroids(frame, unlit[:, :2]), self.r, self._hl_off)
+        hc = self._centroids(frame, unlit[:, :2])
+        keep = unlit_fits(found[:, :2], unlit[:, :2], hc, self.r, self._hl_off)
+        if self.dim_highlights and len(self._dim_pool[0]) < _DIM_POOL:
+            # balls in shadow: where their dim highlight is from the outline's centre, pooled
+            from .chamber_front import dim_offsets_from
+
+            d = hc - (unlit[:, :2] - self._front["fit_off"])
+            use = np.isfinite(d).all(axis=1) & (np.hypot(*d.T) <= _DIM_OFF_R * self.r)
+            self._dim_pool = (np.vstack([self._dim_pool[0], d[use]]), np.vstack([self._dim_pool[1], hc[use]]))
+            self._front = dim_offsets_from(self._front, *self._dim_pool)
         if not keep.any():
             return found, rms
         add = unlit[keep][:, [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]]

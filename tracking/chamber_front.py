@@ -28,7 +28,13 @@ A ball in another's shadow has a dim highlight whose centroid the shadow's
 edge and the noise pull 1-3 px off, so the highlight test refuses it: the band
 fit its track's prediction started holds it instead, where its highlight is
 still about where a ball's is and nothing else was found there
-(:func:`unlit_fits`).
+(:func:`unlit_fits`).  Optionally (the tracker's ``dim_highlights``), a ball
+in shadow that no track holds is taken from its dim highlight alone
+(:func:`dim_balls`): a top-hat peak below the lit balls' level, brighter than
+their dark surface, with a dark ring and no found ball within about a
+radius; its offset from the centre is learned from the band fits of balls
+in shadow (:func:`dim_offsets_from`).  The shadow cuts the highlight, so
+these centres are 1-1.5 px off (on the POV-Ray clips).
 
 Everything compared against is learned from the clip's own confident balls
 (:func:`learn_levels`); no level is fixed per clip.
@@ -290,6 +296,16 @@ def highlight_peaks(frame8: np.ndarray, r_px: float, *, min_level: float, mask: 
     size of at least ``min_level`` grey levels are returned (inside ``mask``
     where given).
     """
+    return peak_values(frame8, r_px, min_level=min_level, mask=mask, size_frac=size_frac)[0]
+
+
+def peak_values(frame8: np.ndarray, r_px: float, *, min_level: float, mask: np.ndarray | None = None,
+                size_frac: float = 0.45) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`highlight_peaks` (``(n, 2)`` pixels) and the smoothed top-hat at each ``(n,)`` [grey levels].
+
+    The peaks at a higher level are those of these whose value is at least
+    that level (rounded up), in the same order.
+    """
     if frame8.dtype != np.uint8 or frame8.ndim != 2:
         raise ValueError(f"frame8 of dtype {frame8.dtype} and shape {frame8.shape}: need a 2-d uint8 frame")
     import cv2
@@ -299,16 +315,17 @@ def highlight_peaks(frame8: np.ndarray, r_px: float, *, min_level: float, mask: 
     # them: a threshold and a scan for nonzero pixels (vectorised) instead of a test per pixel
     level = math.ceil(max(1.0, float(min_level)))  # a grey level v >= min_level is v >= this
     if level > 255:
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros(0)
     _, above = cv2.threshold(sm, level - 1, 255, cv2.THRESH_BINARY)
     if mask is not None:
         above = cv2.bitwise_and(above, np.ascontiguousarray(mask, dtype=np.uint8))
     cand = cv2.findNonZero(above)
     if cand is None:
-        return np.zeros((0, 2))
+        return np.zeros((0, 2)), np.zeros(0)
     out = np.empty((_MAX_PEAKS, 2))
     n = _top_kernel(sm, cand.reshape(-1, 2).astype(np.int64), k // 2, out)
-    return out[:n].copy()
+    pk = out[:n].copy()
+    return pk, sm[pk[:, 1].astype(np.int64), pk[:, 0].astype(np.int64)].astype(np.float64)
 
 
 @njit(cache=True, inline="always")
@@ -488,7 +505,11 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
         (scaled: ``_SPOT_SHARE`` of the way from the wall to the balls' median
         highlight's brightest sample; None if that is not above the wall),
         ``inner_max`` (scaled: ``_INNER_SHARE`` of the way from ``ring_med`` to
-        the wall), ``hl_off`` (the given one until :func:`offsets_from` sets it
+        the wall), ``dim_level`` (grey levels: ``_DIM_TOP`` of the balls'
+        median top-hat, the least of a dimmed highlight, :func:`dim_balls`),
+        ``dim_spot`` (scaled: ``_DIM_SPOT_SHARE`` of the way from ``ring_med``
+        to the balls' median highlight's brightest sample; None if that is not
+        above ``ring_med``), ``hl_off`` (the given one until :func:`offsets_from` sets it
         from the outlines of isolated balls), ``fit_off`` (0) and ``w_hl``
         (0: the fit's centre alone); None with fewer than 8 balls.
     """
@@ -519,8 +540,10 @@ def learn_levels(frame: np.ndarray, frame8: np.ndarray, xy: np.ndarray, r_px: fl
     spot_med = float(np.median(spot)) if len(spot) >= 8 else None
     spot_min = wall + _SPOT_SHARE * (spot_med - wall) if spot_med is not None and spot_med > wall else None
     inner_max = med + _INNER_SHARE * (wall - med) if wall > med else None
+    # a ball in another's shadow: its highlight dimmed, still brighter than a lit ball's dark surface
+    dim_spot = med + _DIM_SPOT_SHARE * (spot_med - med) if spot_med is not None and spot_med > med else None
     return {"peak_level": float(np.median(lev)) / 3.0, "ring_max": ring_max, "ring_med": med, "spot_min": spot_min,
-            "inner_max": inner_max,
+            "inner_max": inner_max, "dim_level": float(np.median(lev)) * _DIM_TOP, "dim_spot": dim_spot,
             "hl_off": np.asarray(hl_off, float).copy(), "fit_off": np.zeros(2), "w_hl": 0.0, "n_outline": 0}
 
 
@@ -726,7 +749,7 @@ def spot_level(frame: np.ndarray, xy: np.ndarray, *, scale: float = 1.0, reach_p
 
 def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r_px: float, hl_off: np.ndarray,
                     levels: dict, *, scale: float, min_signature: float, mask: np.ndarray | None = None,
-                    claim_frac: float = 0.6) -> np.ndarray:
+                    claim_frac: float = 0.6, peaks: np.ndarray | None = None) -> np.ndarray:
     """Ball centres ``(n, 2)`` [px] from the highlights no ball in ``claims`` has.
 
     A highlight (:func:`highlight_peaks` at ``levels["peak_level"]``) gives
@@ -735,11 +758,12 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     centre) lies within ``claim_frac * r_px`` of it, its signature
     (:func:`tracking.chamber_highlight.highlight_signature`) is at least
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
-    Brighter highlights are taken first.
+    Brighter highlights are taken first.  ``peaks`` (n, 2): those highlight
+    peaks, if already found.
     """
     from .chamber_highlight import highlight_centroid
 
-    pk = highlight_peaks(frame8, r_px, min_level=levels["peak_level"], mask=mask)
+    pk = highlight_peaks(frame8, r_px, min_level=levels["peak_level"], mask=mask) if peaks is None else peaks
     claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
     lim2 = (claim_frac * r_px) ** 2
     keep = np.empty(len(pk), np.bool_)
@@ -772,6 +796,99 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     return c[keep]
 
 
+def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float, hl_off: np.ndarray,
+              levels: dict, *, scale: float, min_signature: float, claim_frac: float = 0.6,
+              found_frac: float | None = None) -> np.ndarray:
+    """Ball centres ``(n, 2)`` [px] from the dim highlights ``pk`` (n, 2) (top-hat peaks below the level
+    of :func:`highlight_balls`, at least ``levels["dim_level"]``) no ball in ``claims`` has.
+
+    A ball in another's shadow (a heap against the drum's rim) mirrors little
+    light: its top-hat peak is below the least of the lit balls'.  Its
+    highlight is still brighter than a lit ball's dark surface
+    (``levels["dim_spot"]``, the brightest sample near the peak, taken first:
+    it leaves few of the many dim peaks of the wall and the balls' limbs), its
+    signature is at least ``_DIM_SIG * min_signature`` and its ring is as dark
+    as a ball's (``levels["ring_max"]``, no lighter ring allowed), and its
+    centre is at least ``found_frac`` (default ``_DIM_FOUND_R``) radii from every claim (a dim spot
+    nearer a found ball is on that ball's limb, mirroring a neighbour's
+    highlight, or on a ball hidden behind it).  Dim centres less than
+    ``claim_frac`` radii apart: the one with the higher signature is kept.
+    """
+    from .chamber_highlight import highlight_centroid
+
+    pk = np.ascontiguousarray(np.asarray(pk, np.float64).reshape(-1, 2))
+    if levels.get("dim_spot") is None or levels.get("dim_grad") is None or len(pk) == 0:
+        return np.zeros((0, 2))
+    claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
+    lim2 = (claim_frac * r_px) ** 2
+    far2 = ((_DIM_FOUND_R if found_frac is None else found_frac) * r_px) ** 2
+    keep = np.empty(len(pk), np.bool_)
+    _unclaimed_kernel(pk, claims, far2, keep)
+    pk = pk[keep]
+    if len(pk) == 0:
+        return np.zeros((0, 2))
+    pk = pk[spot_level(frame, pk, scale=scale) >= levels["dim_spot"]]
+    if len(pk) == 0:
+        return np.zeros((0, 2))
+    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
+    hc = hc[np.isfinite(hc).all(axis=1)]
+    c = hc - dim_offset(levels, hc)
+    if len(c) == 0:
+        return c
+    keep = np.empty(len(c), np.bool_)
+    _unclaimed_kernel(np.ascontiguousarray(c), claims, far2, keep)
+    c = c[keep]
+    z, ring = signature_and_ring(frame, c, r_px, scale=scale, q=_RING_Q)
+    ok = (z >= _DIM_SIG * min_signature) & (ring <= levels["ring_max"])
+    c, z = np.ascontiguousarray(c[ok]), z[ok]
+    keep = np.empty(len(c), np.bool_)
+    _greedy_kernel(c, np.argsort(-z), lim2, keep)
+    return c[keep]
+
+
+def dim_offset(levels: dict, xy: np.ndarray) -> np.ndarray:
+    """A dimmed highlight's offset from its ball's centre at each place ``xy`` (n, 2) [px]:
+    ``levels["dim_at"]`` plus ``levels["dim_grad"]`` times the place less ``levels["dim_ref"]``
+    (:func:`dim_offsets_from`).  Returns (n, 2) [px]."""
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    return np.asarray(levels["dim_at"], float) + (xy - np.asarray(levels["dim_ref"], float)) \
+        @ np.asarray(levels["dim_grad"], float).T
+
+
+def dim_offsets_from(levels: dict, d: np.ndarray, pos: np.ndarray, min_balls: int = 20) -> dict:
+    """``levels`` with ``dim_at``, ``dim_grad`` and ``dim_ref`` from pooled balls in shadow.
+
+    A dimmed highlight mirrors another, wider light than a lit ball's (what
+    of the light the ball in front leaves): its offset from the centre is not
+    the lit one's and grows across the field.  ``d`` (n, 2): highlight
+    centroid less the outline's centre of band fits that passed and whose
+    highlight did not (a track's prediction started them), ``pos`` (n, 2)
+    their centroids [px]; fitted as :func:`offsets_from` does
+    (``_affine_offset`` about the median place).  Unchanged with fewer than
+    ``min_balls``.
+    """
+    d = np.asarray(d, float).reshape(-1, 2)
+    pos = np.asarray(pos, float).reshape(-1, 2)
+    if len(d) < min_balls:
+        return levels
+    out = dict(levels)
+    ref = np.median(pos, axis=0)
+    a, grad = _affine_offset(d, pos - ref)
+    out["dim_at"], out["dim_grad"], out["dim_ref"] = a, grad, ref
+    return out
+
+
+#: A dimmed highlight (:func:`dim_balls`): its top-hat at least this share of the lit balls' median ...
+_DIM_TOP = 0.1
+#: ... its brightest sample at least this share of the way from the balls' dark ring to their
+#: highlights' brightest ...
+_DIM_SPOT_SHARE = 0.12
+#: ... and its signature at least this share of the least a lit ball's has; its centre at least
+#: this many radii from every ball found.
+_DIM_SIG = 0.7
+_DIM_FOUND_R = 1.1
+
+
 #: A ball's ring may be lighter than ``ring_max`` where it is at most this fraction of the way
 #: from the clip's median ring to the level just outside the ball (``_OUT_IN_PX .. _OUT_OUT_PX``
 #: beyond its radius).
@@ -785,7 +902,7 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0, centroid=None):
+                  agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -815,14 +932,34 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         Levels (the fit's, else ``cold``).
     rms : ndarray, shape (n,)
         The fit's rms, nan where the highlight's centre is kept.
+    dim_highlights : bool
+        Also the balls of :func:`dim_balls` (once ``levels`` holds what they need).
+    dim : ndarray of bool, shape (n,)
+        With ``with_dim`` only: the centres of dimmed highlights
+        (:func:`dim_balls`) no fit refined, final as they are.
     """
     from .chamber_fit import COL
     from .chamber_highlight import highlight_centroid
 
-    c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
-                        min_signature=min_signature, mask=mask)
+    dim = None
+    if dim_highlights and levels.get("dim_spot") is not None and levels.get("dim_grad") is not None \
+            and levels["dim_level"] < levels["peak_level"]:
+        # the peaks down to the dim highlights' level: those at the lit balls' level first
+        pk, val = peak_values(frame8, r_px, min_level=levels["dim_level"], mask=mask)
+        lit = val >= math.ceil(max(1.0, float(levels["peak_level"])))
+        c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
+                            min_signature=min_signature, mask=mask, peaks=pk[lit])
+        d = dim_balls(frame, pk[~lit], np.vstack([np.asarray(claims, float).reshape(-1, 2), c]), r_px,
+                      levels["hl_off"], levels, scale=scale, min_signature=min_signature)
+        dim = np.concatenate([np.zeros(len(c), bool), np.ones(len(d), bool)])
+        c = np.vstack([c, d])
+    else:
+        c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
+                            min_signature=min_signature, mask=mask)
     if len(c) == 0:
-        return c, np.zeros((0, 4)), np.zeros(0)
+        return (c, np.zeros((0, 4)), np.zeros(0)) + ((np.zeros(0, bool),) if with_dim else ())
+    if dim is None:
+        dim = np.zeros(len(c), bool)
     cold = np.asarray(cold, float)
     out = fit(np.column_stack([c, np.repeat(cold[None, :], len(c), axis=0)]), np.asarray(claims).reshape(-1, 2))
     ok = good(out)
@@ -836,15 +973,20 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         # wall (a gap of lit wall between dark balls and shadows is a bright spot on a dark ring
         # too, but only as bright as the wall, and no band fit passes there)
         idx = np.nonzero(~ok)[0]
-        keep[idx] = spot_level(frame, c[idx] + highlight_offset(levels, c[idx]), scale=scale) >= levels["spot_min"]
+        spot = spot_level(frame, c[idx] + highlight_offset(levels, c[idx]), scale=scale)
+        keep[idx] = spot >= levels["spot_min"]
+        if dim[idx].any():
+            # a dimmed highlight (a ball in shadow) is below the wall: it has its own least
+            keep[idx[dim[idx]]] = spot[dim[idx]] >= levels["dim_spot"]
         if levels.get("inner_max") is not None:
             inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
             keep[idx] &= inner <= levels["inner_max"]
-    return xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep]
+    res = (xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep])
+    return res + ((dim[keep] & ~ok[keep]),) if with_dim else res
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
-                    scale: float, centroid=None) -> np.ndarray:
+                    scale: float, centroid=None, final=None) -> np.ndarray:
     """Each ball's centre from its band fit and its highlight, weighted as :func:`learn_levels` found.
 
     ``xy`` (n, 2): the band fits' centres where ``fitted``, else already the
@@ -854,7 +996,8 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     latter; rows whose highlight is not found keep the fit.  A row not
     fitted gets its highlight's centroid less the offset at that place
     (:func:`highlight_offset`).  Returns the new centres (n, 2) [px].
-    ``centroid``: as for :func:`front_centres`.
+    ``centroid``: as for :func:`front_centres`.  Rows ``final`` (bool, n) are
+    kept as they are (the dimmed highlights' centres).
     """
     from .chamber_highlight import highlight_centroid
 
@@ -867,7 +1010,10 @@ def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px:
     fit_c = xy - levels["fit_off"]
     both = np.where(np.isfinite(hc), w * (hc - levels["hl_off"]) + (1.0 - w) * fit_c, fit_c)
     alone = hc - highlight_offset(levels, np.where(np.isfinite(hc), hc, xy))
-    return np.where(fitted[:, None], both, np.where(np.isfinite(hc), alone, xy))
+    out = np.where(fitted[:, None], both, np.where(np.isfinite(hc), alone, xy))
+    if final is not None:
+        out[final] = xy[final]
+    return out
 
 #: A band fit from a track's prediction that passes the band tests but not the highlight's (a ball
 #: in another's shadow: its highlight dim, its centroid pulled by noise and the shadow's edge) is
@@ -913,4 +1059,6 @@ def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float
 
 
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
-           "offsets_from", "highlight_offset", "highlight_balls", "front_centres", "combine_centres", "unlit_fits"]
+           "offsets_from", "highlight_offset", "highlight_balls", "dim_balls", "dim_offset",
+           "dim_offsets_from", "peak_values", "front_centres",
+           "combine_centres", "unlit_fits"]

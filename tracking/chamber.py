@@ -201,6 +201,8 @@ _FRONT_POOL_EVERY = 5
 #: each with its highlight centroid within this many radii of the outline's centre.
 _DIM_POOL = 200
 _DIM_OFF_R = 0.3
+#: ... fitted again each time the pool has grown by this factor (and once full).
+_DIM_REFIT = 1.5
 #: Rough starts are moved onto the ball by correlation with the typical ball
 #: (:mod:`tracking.chamber_snap`) within this reach [radii]: a track seen once (no
 #: velocity) or a new candidate whose fit failed, and every new candidate before its fit ...
@@ -823,6 +825,7 @@ class ChamberTracker:
             self._front_pool = empty_samples()
             self._front_calls = 0
             self._dim_pool = (np.zeros((0, 2)), np.zeros((0, 2)))
+            self._dim_fitted = 0  # the pool's size at the last fit of the dim offsets
         if not self._front:
             return found, rms
         self._front_calls += 1
@@ -865,7 +868,12 @@ class ChamberTracker:
             d = hc - (unlit[:, :2] - self._front["fit_off"])
             use = np.isfinite(d).all(axis=1) & (np.hypot(*d.T) <= _DIM_OFF_R * self.r)
             self._dim_pool = (np.vstack([self._dim_pool[0], d[use]]), np.vstack([self._dim_pool[1], hc[use]]))
-            self._front = dim_offsets_from(self._front, *self._dim_pool)
+            n = len(self._dim_pool[0])
+            if n >= _DIM_REFIT * self._dim_fitted or n >= _DIM_POOL:
+                # fitted again as the pool grows by half (a robust fit per frame costs 2 ms)
+                self._front = dim_offsets_from(self._front, *self._dim_pool)
+                if self._front.get("dim_grad") is not None:
+                    self._dim_fitted = n
         if not keep.any():
             return found, rms
         add = unlit[keep][:, [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]]

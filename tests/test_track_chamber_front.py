@@ -672,3 +672,55 @@ def test_tracker_takes_dim_highlights_only_when_asked():
     assert ChamberTracker.dim_highlights is False
     assert ChamberTracker().dim_highlights is False
     assert ChamberTracker(dim_highlights=True).dim_highlights is True
+
+
+class _Stop(Exception):
+    """Raised by the stand-ins below once they have seen their arguments."""
+
+
+def _two_frames(tmp_path):
+    import cv2
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in range(2):
+        cv2.imwrite(str(folder / f"f{k:03d}.png"), np.full((48, 64), 120, np.uint8))
+    return folder
+
+
+@pytest.mark.parametrize("flag", [False, True])
+def test_track_hands_dim_highlights_to_the_chamber_tracker(tmp_path, monkeypatch, flag):
+    import tracking.chamber as ch
+    from tracking.track import track
+
+    seen = {}
+
+    class Recording:
+        def __init__(self, **kw):
+            seen.update(kw)
+            raise _Stop
+
+    monkeypatch.setattr(ch, "ChamberTracker", Recording)
+    with pytest.raises(_Stop):
+        track(_two_frames(tmp_path), fps=100.0, mode="chamber", dim_highlights=flag, progress=False)
+    assert seen["dim_highlights"] is flag
+
+
+@pytest.mark.parametrize("argv, flag", [([], False), (["--dim-highlights"], True)])
+def test_cli_track_dim_highlights_flag(tmp_path, monkeypatch, argv, flag):
+    import ballmill
+    import tracking.track as tt
+
+    seen = {}
+
+    def recording(video, **kw):
+        seen.update(kw)
+        raise _Stop
+
+    monkeypatch.setattr(tt, "track", recording)
+    out = tmp_path / "tracks.csv"
+    with pytest.raises(_Stop):
+        ballmill.main(["track", str(_two_frames(tmp_path)), "--out", str(out), "--mode", "chamber",
+                       "--fps", "100", *argv])
+    assert seen["dim_highlights"] is flag and seen["mode"] == "chamber"
+    assert not out.exists()

@@ -31,6 +31,9 @@ def register(subparsers) -> None:
                         "from the rim) or 'none' (no mask)")
     p.add_argument("--ball-radius-px", type=float, default=None,
                    help="chamber mode: ball radius in px if known (default: estimated from the first frame)")
+    p.add_argument("--dim-highlights", action="store_true",
+                   help="chamber mode, front-lit: also take balls shown only by a dimmed highlight (in "
+                        "shadow): recall up about half a point, centre RMS up 0.02-0.035 px")
     p.add_argument("--no-refine", action="store_true",
                    help="skip the sub-pixel disk fit (faster, centres good to about half a pixel)")
     p.add_argument("--downscale", type=int, default=2,
@@ -64,7 +67,7 @@ def _handler(args) -> int:
         except ValueError:
             raise ValueError(f"--drum {args.drum}: give X,Y,R in px, 'auto' or 'none'") from None
     df = track(args.video, fps=args.fps, px_per_m=args.px_per_m, mode=args.mode, drum=drum,
-               ball_radius_px=args.ball_radius_px,
+               ball_radius_px=args.ball_radius_px, dim_highlights=args.dim_highlights,
                r_min_px=args.r_min_px, r_max_px=args.r_max_px, refine=not args.no_refine,
                downscale=args.downscale, preview=args.preview, max_frames=args.max_frames,
                progress=False if args.no_progress else None)

@@ -93,7 +93,7 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
           refine: bool = True, downscale: int = 2, inner_frac: float | None = None,
           plate_line="auto", drum="auto", ball_radius_px: float | None = None,
           window_scale: float = 2.5, min_length: int = 5, max_frames: int | None = None,
-          preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
+          dim_highlights: bool = False, preview: str | os.PathLike | None = None, progress: bool | None = None) -> pd.DataFrame:
     """Track balls in a video and return the tracks table.
 
     Parameters
@@ -130,6 +130,11 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
         ball radii (plus twice the ball's displacement per frame).
     drum : "auto", None or (x_px, y_px, r_px)
         Chamber mode: the drum's interior circle; "auto" (default) finds the rim.
+    dim_highlights : bool
+        Chamber mode, front-lit: also take the balls shown only by a dimmed
+        highlight (balls in another's shadow, against the rim or in a heap).
+        Recall rises by about half a point and the centre RMS by 0.02-0.035 px
+        (those centres are about a pixel off); off by default.
     min_length : int
         Tracks with fewer detections are dropped as spurious.
     max_frames : int, optional
@@ -199,7 +204,8 @@ def track(video, *, fps: float | None = None, px_per_m: float | None = None, mod
 
                 tr = ChamberTracker(bit_depth=info.bit_depth, r_min_px=r_min_px, r_max_px=r_max_px,
                                     refine=refine, downscale=downscale, drum=drum, r_px=ball_radius_px,
-                                    inner_frac=0.6 if inner_frac is None else inner_frac)
+                                    inner_frac=0.6 if inner_frac is None else inner_frac,
+                                    dim_highlights=bool(dim_highlights))
                 _stream(rd, tr, lambda: tr.linker.active, writer, total, progress, "track chamber",
                         max_frames)
                 tracks = tr.tracks(min_length=min_length)

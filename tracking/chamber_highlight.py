@@ -21,6 +21,22 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def _ring_run(img, y, x0, x1, scale, ring, hist, use_hist, n):
+    """Take the ring pixels ``x0..x1-1`` of row ``y`` (into ``hist`` or ``ring`` after its ``n``
+    samples, as :func:`_brightest` keeps them); returns the new count (past ``ring``'s size only
+    counted)."""
+    cap = ring.shape[0]
+    for x in range(x0, x1):
+        if n < cap:
+            if use_hist:
+                hist[int(img[y, x])] += 1
+            else:
+                ring[n] = img[y, x] * scale
+            n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
 def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     """Brightest sample within ``sqrt(ri2)`` of (cx, cy), its pixel, and the ring out to ``ro``.
 
@@ -42,7 +58,6 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
     bx = 0
     by = 0
     n = 0
-    cap = ring.shape[0]
     for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
         dy = y - cy
         dy2 = dy * dy
@@ -75,26 +90,14 @@ def _brightest(img, scale, cx, cy, ri2, ro, ring, hist):
             if a <= b:
                 i_lo = a
                 i_hi = b
-        for x in range(x_lo, min(i_lo, x_hi + 1)):
-            if n < cap:
-                if use_hist:
-                    hist[int(img[y, x])] += 1
-                else:
-                    ring[n] = img[y, x] * scale
-                n += 1
+        n = _ring_run(img, y, x_lo, min(i_lo, x_hi + 1), scale, ring, hist, use_hist, n)
         for x in range(i_lo, i_hi + 1):
             v = img[y, x] * scale
             if v > best:
                 best = v
                 bx = x
                 by = y
-        for x in range(max(i_hi + 1, x_lo), x_hi + 1):
-            if n < cap:
-                if use_hist:
-                    hist[int(img[y, x])] += 1
-                else:
-                    ring[n] = img[y, x] * scale
-                n += 1
+        n = _ring_run(img, y, max(i_hi + 1, x_lo), x_hi + 1, scale, ring, hist, use_hist, n)
     return best, bx, by, n
 
 

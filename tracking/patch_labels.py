@@ -18,6 +18,40 @@ from numba import njit
 DISC_REACH_PX = 0.35
 
 
+@njit(cache=True, inline="always")
+def _add_run(lo_x, lo_y, hi_x, hi_y, area, k, x, x1, y):
+    """Book the run ``x..x1-1`` of row ``y`` to label ``k``'s box and area (rows come in order)."""
+    area[k] += x1 - x
+    if x < lo_x[k]:
+        lo_x[k] = x
+    if x1 - 1 > hi_x[k]:
+        hi_x[k] = x1 - 1
+    if lo_y[k] < 0:
+        lo_y[k] = y
+    hi_y[k] = y
+
+
+@njit(cache=True)
+def _stats_table(lo_x, lo_y, hi_x, hi_y, area):
+    """OpenCV's stats rows ``(left, top, width, height, area)`` (int32) from the booked runs."""
+    n = area.shape[0]
+    stats = np.empty((n, 5), np.int32)
+    for k in range(n):
+        if area[k] == 0:
+            # OpenCV's row of an empty label (only the background's can be: an image all foreground)
+            stats[k, 0] = -1
+            stats[k, 1] = 2147483647
+            stats[k, 2] = 0
+            stats[k, 3] = 0
+        else:
+            stats[k, 0] = lo_x[k]
+            stats[k, 1] = lo_y[k]
+            stats[k, 2] = hi_x[k] - lo_x[k] + 1
+            stats[k, 3] = hi_y[k] - lo_y[k] + 1
+        stats[k, 4] = area[k]
+    return stats
+
+
 @njit(cache=True)
 def _box_stats(labels, n):
     """``(left, top, width, height, area)`` of labels ``0..n-1`` (int32, as OpenCV's stats).
@@ -37,30 +71,9 @@ def _box_stats(labels, n):
             x1 = x + 1
             while x1 < w and labels[y, x1] == k:
                 x1 += 1
-            area[k] += x1 - x
-            if x < lo_x[k]:
-                lo_x[k] = x
-            if x1 - 1 > hi_x[k]:
-                hi_x[k] = x1 - 1
-            if lo_y[k] < 0:
-                lo_y[k] = y
-            hi_y[k] = y  # rows come in order
+            _add_run(lo_x, lo_y, hi_x, hi_y, area, k, x, x1, y)
             x = x1
-    stats = np.empty((n, 5), np.int32)
-    for k in range(n):
-        if area[k] == 0:
-            # OpenCV's row of an empty label (only the background's can be: an image all foreground)
-            stats[k, 0] = -1
-            stats[k, 1] = 2147483647
-            stats[k, 2] = 0
-            stats[k, 3] = 0
-        else:
-            stats[k, 0] = lo_x[k]
-            stats[k, 1] = lo_y[k]
-            stats[k, 2] = hi_x[k] - lo_x[k] + 1
-            stats[k, 3] = hi_y[k] - lo_y[k] + 1
-        stats[k, 4] = area[k]
-    return stats
+    return _stats_table(lo_x, lo_y, hi_x, hi_y, area)
 
 
 @njit(cache=True)
@@ -91,29 +104,9 @@ def _box_stats_words(labels, words, n):
             else:
                 while x1 < w and lrow[x1] == k:
                     x1 += 1
-            area[k] += x1 - x
-            if x < lo_x[k]:
-                lo_x[k] = x
-            if x1 - 1 > hi_x[k]:
-                hi_x[k] = x1 - 1
-            if lo_y[k] < 0:
-                lo_y[k] = y
-            hi_y[k] = y
+            _add_run(lo_x, lo_y, hi_x, hi_y, area, k, x, x1, y)
             x = x1
-    stats = np.empty((n, 5), np.int32)
-    for k in range(n):
-        if area[k] == 0:
-            stats[k, 0] = -1
-            stats[k, 1] = 2147483647
-            stats[k, 2] = 0
-            stats[k, 3] = 0
-        else:
-            stats[k, 0] = lo_x[k]
-            stats[k, 1] = lo_y[k]
-            stats[k, 2] = hi_x[k] - lo_x[k] + 1
-            stats[k, 3] = hi_y[k] - lo_y[k] + 1
-        stats[k, 4] = area[k]
-    return stats
+    return _stats_table(lo_x, lo_y, hi_x, hi_y, area)
 
 
 #: The last reduced copies of a mask (:func:`reduced_mask`): (mask, factor, how) -> copy.

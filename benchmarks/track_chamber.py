@@ -159,6 +159,20 @@ def _video(clip: Path) -> Path:
     return clip / json.loads((clip / "truth.json").read_text())["video"]
 
 
+def clip_parser(doc: str) -> argparse.ArgumentParser:
+    """The command line the chamber diagnostics share: rendered CLIPs and ``--frames`` (their first N)."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("clips", nargs="+", type=Path)
+    ap.add_argument("--frames", type=int, default=40)
+    return ap
+
+
+def clip_truth(clip: Path, frames: int) -> pd.DataFrame:
+    """The clip's ``truth_tracks.csv`` rows of its first ``frames`` frames."""
+    truth = pd.read_csv(clip / "truth_tracks.csv")
+    return truth[truth["frame"] < frames]
+
+
 def run_ballmill(clip: Path, n: int, repeats: int = 3):
     video = _video(clip)
     track(video, mode="chamber", max_frames=3, progress=False)  # warm-up (compile)

@@ -38,8 +38,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
-import json
 import sys
 from collections import Counter
 from pathlib import Path
@@ -150,21 +148,19 @@ def loss_kind(switch, df: pd.DataFrame, truth: pd.DataFrame, log: dict, pid_of: 
 
 
 def main(argv=None):
+    from track_chamber import _video, clip_parser, clip_truth
     import track_chamber_switches as sw
 
     from tracking.track import track
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     ap.add_argument("--each", action="store_true")
     args = ap.parse_args(argv)
     total, preds = Counter(), {}
     for clip in args.clips:
-        video = clip / json.loads((clip / "truth.json").read_text())["video"]
+        video = _video(clip)
         df, log = record_linker(lambda: track(video, mode="chamber", max_frames=args.frames, progress=False))
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        truth = truth[truth["frame"] < args.frames]
+        truth = clip_truth(clip, args.frames)
         switches, n = sw.classify(df, truth)
         pid_of = particle_pids(df, log)
         here = Counter()

@@ -36,14 +36,12 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import collections
 import json
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -137,6 +135,7 @@ def refused_kind(end: np.ndarray, txy: np.ndarray, vis: np.ndarray, missed: np.n
 
 
 def main(argv=None):
+    from track_chamber import clip_parser, clip_truth
     import track_chamber as tc
     import track_chamber_misses_crowd as mc
     from track_chamber_undetected import cause, record_steps
@@ -145,14 +144,11 @@ def main(argv=None):
     from tracking.chamber_fit import COL, OK
     from tracking.track import track
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     args = ap.parse_args(argv)
     for clip in args.clips:
         info = json.loads((clip / "truth.json").read_text())
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        truth = truth[truth["frame"] < args.frames]
+        truth = clip_truth(clip, args.frames)
         r = float(truth["r_px"].median())
         limits = {}
         step0 = ch.ChamberTracker._step_fast

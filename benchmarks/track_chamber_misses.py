@@ -55,7 +55,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import json
 import math
 import sys
@@ -69,7 +68,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
+from track_chamber import clip_parser, match_frame  # noqa: E402  (the score's matching, one definition)
 
 #: A detection matched to another ball, within a radius of a missed one, stands for both if it is
 #: more than this many radii off its own ball (else it is that ball's alone).
@@ -358,7 +357,6 @@ def classify(clip: Path, n_frames: int, first: int = 2):
     S = tj["px_per_m"]
     cx, cy = tj["camera"]["centre_px"]
     rim_px = tj["geometry"]["drum_radius_m"] * S
-    drum = tr.drum
     arc = tr._arc
     track_len = df.groupby("particle").size()
     rows = []
@@ -468,9 +466,7 @@ def classify(clip: Path, n_frames: int, first: int = 2):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     ap.add_argument("--first", type=int, default=2, help="frames counted as the clip's first")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--csv", type=Path, help="write every miss to this CSV")

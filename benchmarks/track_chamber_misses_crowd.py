@@ -38,7 +38,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import json
 import math
 import sys
@@ -51,7 +50,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
+from track_chamber import _video, clip_parser, clip_truth, match_frame  # noqa: E402  (the score's matching, one definition)
 
 CAUSES = ("taken", "between", "off", "none")
 
@@ -148,20 +147,15 @@ def report(name: str, m: pd.DataFrame) -> None:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     ap.add_argument("--csv", type=Path, default=None, help="write every miss, one row each")
     args = ap.parse_args(argv)
     from tracking.track import track
 
-    from track_chamber import _video
-
     allm = []
     for clip in args.clips:
         info = json.loads((clip / "truth.json").read_text())
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        truth = truth[truth["frame"] < args.frames]
+        truth = clip_truth(clip, args.frames)
         df = track(_video(clip), mode="chamber", progress=False, max_frames=args.frames)
         m = classify(df, truth, info)
         m.insert(0, "clip", clip.name)

@@ -35,8 +35,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
-import json
 import pickle
 import sys
 from pathlib import Path
@@ -156,14 +154,13 @@ def _value(text: str, r_px: float):
 
 
 def main(argv=None):
+    from track_chamber import _video, clip_parser, clip_truth
     import track_chamber as tc
     import track_chamber_switches as sw
 
     from tracking.track import track
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     ap.add_argument("--work", type=Path, default=Path(os.environ.get("BALLMILL_BENCH_WORK", "bench_work")) / "relink")
     ap.add_argument("--fresh", action="store_true")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -175,11 +172,10 @@ def main(argv=None):
         if key.exists() and not args.fresh:
             rec = pickle.loads(key.read_bytes())
         else:
-            video = clip / json.loads((clip / "truth.json").read_text())["video"]
+            video = _video(clip)
             rec = record(lambda: track(video, mode="chamber", max_frames=args.frames, progress=False))
             key.write_bytes(pickle.dumps(rec))
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        truth = truth[truth["frame"] < args.frames]
+        truth = clip_truth(clip, args.frames)
         r_px = float(truth["r_px"].median())
         base = rec["table"]
         fps = float((base["frame"] / base["t_s"]).median()) if (base["t_s"] > 0).any() else 1.0

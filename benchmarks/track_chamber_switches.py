@@ -36,8 +36,6 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -48,7 +46,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 sys.path.insert(0, str(HERE))
 
-from track_chamber import match_frame  # noqa: E402  (the score's matching, one definition)
+from track_chamber import _video, clip_parser, clip_truth, match_frame  # noqa: E402  (the score's matching, one definition)
 
 CAUSES = ("break", "overlap_kept", "overlap_taken", "pass_behind", "other")
 
@@ -119,15 +117,12 @@ def classify(df: pd.DataFrame, truth: pd.DataFrame, min_visible: float = 0.6, ov
 def main(argv=None):
     from tracking.track import track
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     args = ap.parse_args(argv)
     for clip in args.clips:
-        video = clip / json.loads((clip / "truth.json").read_text())["video"]
+        video = _video(clip)
         df = track(video, mode="chamber", max_frames=args.frames, progress=False)
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        sw, n = classify(df, truth[truth["frame"] < args.frames])
+        sw, n = classify(df, clip_truth(clip, args.frames))
         counts = {c: int((sw["cause"] == c).sum()) for c in CAUSES}
         print(f"{clip.name}: {len(sw)} switches in {n} track-frames ({100.0 * len(sw) / max(n, 1):.3f} per 100): "
               + ", ".join(f"{c} {v}" for c, v in counts.items()), flush=True)

@@ -32,13 +32,11 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import collections
 import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
@@ -124,21 +122,19 @@ def cause(entry: dict, x: np.ndarray, r: float) -> str | None:
 
 
 def main(argv=None):
+    from track_chamber import clip_parser, clip_truth
     import track_chamber as tc
     import track_chamber_switches as sw
 
     from tracking.track import track
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("clips", nargs="+", type=Path)
-    ap.add_argument("--frames", type=int, default=40)
+    ap = clip_parser(__doc__)
     ap.add_argument("--verbose", action="store_true")
     args = ap.parse_args(argv)
     for clip in args.clips:
         df, rec = record_steps(lambda: track(tc._video(clip), mode="chamber", max_frames=args.frames,
                                              progress=False))
-        truth = pd.read_csv(clip / "truth_tracks.csv")
-        truth = truth[truth["frame"] < args.frames]
+        truth = clip_truth(clip, args.frames)
         r = float(truth["r_px"].median())
         xy = {(f, p): np.array((x, y)) for f, p, x, y in
               zip(truth["frame"], truth["particle"], truth["x_px"], truth["y_px"])}

@@ -19,6 +19,13 @@ DISC_REACH_PX = 0.35
 
 
 @njit(cache=True, inline="always")
+def _booking(n, w):
+    """Empty books of labels ``0..n-1`` in an image ``w`` wide: left, top, right, bottom, area."""
+    return (np.full(n, w, np.int64), np.full(n, -1, np.int64), np.full(n, -1, np.int64),
+            np.full(n, -1, np.int64), np.zeros(n, np.int64))
+
+
+@njit(cache=True, inline="always")
 def _add_run(lo_x, lo_y, hi_x, hi_y, area, k, x, x1, y):
     """Book the run ``x..x1-1`` of row ``y`` to label ``k``'s box and area (rows come in order)."""
     area[k] += x1 - x
@@ -59,11 +66,7 @@ def _box_stats(labels, n):
     Each row is taken in runs of one label (the background's are long).
     """
     h, w = labels.shape
-    lo_x = np.full(n, w, np.int64)
-    lo_y = np.full(n, -1, np.int64)
-    hi_x = np.full(n, -1, np.int64)
-    hi_y = np.full(n, -1, np.int64)
-    area = np.zeros(n, np.int64)
+    lo_x, lo_y, hi_x, hi_y, area = _booking(n, w)
     for y in range(h):
         x = 0
         while x < w:
@@ -82,11 +85,7 @@ def _box_stats_words(labels, words, n):
     uint64, the width a multiple of 8) along the background's runs (label 0, where the image is
     0): a word of 0 is eight of its pixels at once."""
     h, w = labels.shape
-    lo_x = np.full(n, w, np.int64)
-    lo_y = np.full(n, -1, np.int64)
-    hi_x = np.full(n, -1, np.int64)
-    hi_y = np.full(n, -1, np.int64)
-    area = np.zeros(n, np.int64)
+    lo_x, lo_y, hi_x, hi_y, area = _booking(n, w)
     for y in range(h):
         lrow = labels[y]
         wrow = words[y]

@@ -237,11 +237,11 @@ def test_nanmedian_of_short_rows_is_numpys():
 
 
 def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0, band_dir=math.pi / 2,
-                  light=(-1.0, -1.0)):
+                  light=(-1.0, -1.0), band_half=math.pi / 3):
     """Dark balls lit from the side ``light`` (a direction in the image; that side's inside
-    brighter, a dark limb), with a dark band 0.8 .. 1.8 px beyond the rim within 60 degrees of
-    the direction ``band_dir`` [rad] (a neighbour's rim, a contact shadow; default: below the
-    ball) on the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
+    brighter, a dark limb), with a dark band 0.8 .. 1.8 px beyond the rim within ``band_half``
+    [rad] (default 60 degrees) of the direction ``band_dir`` [rad] (a neighbour's rim, a contact
+    shadow; default: below the ball) on the balls ``banded``; supersampled ``ss`` x ``ss`` per pixel."""
     rng = np.random.default_rng(seed)
     h, w = shape
     X, Y = _subpixels(h, w, ss)
@@ -251,7 +251,7 @@ def _one_side_lit(centres, banded, shape=(300, 300), ss=4, noise=0.004, seed=0, 
             d = np.hypot(X - cx, Y - cy)
             t = np.arctan2(Y - cy, X - cx)
             off = (t - band_dir + math.pi) % (2 * math.pi) - math.pi
-            img[(d > R + 0.8) & (d < R + 1.8) & (np.abs(off) < math.pi / 3)] = 0.08
+            img[(d > R + 0.8) & (d < R + 1.8) & (np.abs(off) < band_half)] = 0.08
     lx, ly = np.asarray(light, float) / math.hypot(*light)
     for cx, cy in centres:
         d = np.hypot(X - cx, Y - cy)
@@ -307,6 +307,28 @@ def _banded_scene(seed, band_deg):
     img = _one_side_lit(pts, banded, band_dir=band, light=(-math.cos(band), -math.sin(band)))
     start = pts + np.array([0.5, 0.4]) + np.random.default_rng(3).normal(0, 0.15, pts.shape)
     return pts, banded, img, start
+
+
+@pytest.mark.parametrize("r0", [R, R + 0.5])
+def test_learning_from_balls_with_a_clean_edge_on_less_than_half_their_outline(r0):
+    """Half the balls with a dark band beside the rim over 200 degrees (balls in a heap, their
+    neighbours and shadows below and beside them): the median profile there is the band on some
+    bins and the wall on others, a clean step on 7-8 of the 16 sectors only.  Half the sectors
+    required, nothing was learned (the tracker then kept the model's table: POV-Ray front-lit
+    seeds 109 and 110 found 31-44 % of their balls); 7 of 16 give the radius and the centres, and
+    the shadow arc is the middle half of the side without a clean edge (before: none at all)."""
+    rng = np.random.default_rng(11)
+    pts = _spread(rng, n=24)
+    img = _one_side_lit(pts, rng.random(len(pts)) < 0.5, band_half=math.radians(100))
+    start = pts + np.array([0.5, 0.4]) + np.random.default_rng(3).normal(0, 0.15, pts.shape)
+    assert learn_profile(img, start, r0, min_sectors=8) is None
+    got = learn_profile(img, start, r0)
+    assert abs(got["r_px"] - R) < 0.1
+    assert np.hypot(*((start - pts).mean(axis=0) + got["offset_px"])) < 0.15
+    ux, uy, half = got["shadow_arc"]
+    assert abs(math.atan2(uy, ux) - math.pi / 2) < math.radians(25) and half == pytest.approx(math.pi / 2)
+    with pytest.raises(ValueError, match="min_sectors"):
+        learn_profile(img, start, r0, min_sectors=2)
 
 
 @pytest.mark.parametrize("band_deg", [90, -30, 200])

@@ -446,11 +446,18 @@ _STEP_FRAC = 0.25
 #: those balls leaned into it (POV-Ray front-lit seed 7: centres (+0.08, +0.10) px off, towards
 #: the shadows' side).
 _ARC_UNUSED = True
+#: The edge circle needs clean edges in at least this share of the sectors (rounded up: 7 of 16).
+#: Balls in heaps against the drum's rim have neighbours and shadows below and beside them: on
+#: the POV-Ray front-lit clips of simulator seeds 109 and 110 the median profile has a clean step
+#: in 7 of the 16 sectors only, and with half required the learning refused the frame and the
+#: model's table (its radius 0.3-0.6 px too large) found 31-44 % of the balls.
+_MIN_EDGE_SHARE = 0.4
 
 
 def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
                   others: np.ndarray | None = None, margin_px: float = 4.0, n_sectors: int = 16,
-                  bin_px: float = 0.1, rounds: int = 5, min_contrast_frac: float = 0.5):
+                  bin_px: float = 0.1, rounds: int = 5, min_contrast_frac: float = 0.5,
+                  min_sectors: int | None = None):
     """Polar median profile of the balls at ``xy``, re-centred on their edge circle.
 
     Parameters
@@ -476,6 +483,10 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
     min_contrast_frac : float
         A sector's edge counts if its contrast has the sign of the median
         contrast and at least this fraction of its magnitude.
+    min_sectors : int, optional
+        The least number of sectors with a clean edge the edge circle is
+        fitted to (default ``_MIN_EDGE_SHARE`` of ``n_sectors``, rounded up,
+        at least 3).
 
     Returns
     -------
@@ -485,12 +496,17 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
         centres), ``background`` (median outside level), ``sectors_used``,
         ``shadow_arc`` (``(ux, uy, half_angle_rad)`` of the longest run of sectors
         whose outside is not the far wall's usual level or that the edge circle
-        leaves out, half a sector wider on each side, or None: the argument of
+        leaves out, half a sector wider on each side, at most half the circle, or None: the argument of
         :func:`tracking.chamber_fit.fit_balls`);
-        None when fewer than half the sectors show an edge.
+        None when fewer than ``min_sectors`` sectors show an edge.
     """
     if n_sectors < 8:
         raise ValueError(f"n_sectors={n_sectors}: need at least 8")
+    least = max(3, math.ceil(_MIN_EDGE_SHARE * n_sectors)) if min_sectors is None else int(min_sectors)
+    if not 3 <= least <= n_sectors:
+        raise ValueError(f"min_sectors={min_sectors}: need 3 .. n_sectors ({n_sectors})")
+    # the worst sectors are left out of the circle only while more than half of them remain
+    floor = max(least, n_sectors // 2)
     xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
     oth = np.zeros((0, 2)) if others is None else np.asarray(others, dtype=np.float64).reshape(-1, 2)
     r = float(r_px)
@@ -504,7 +520,7 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
                            bins=_edge_bins(r, reach, bin_px))
         edge, con, out_lv = _edges(prof, r, bin_px)
         good = ~np.isnan(edge) & ~np.isnan(con)
-        if good.sum() < n_sectors // 2:
+        if good.sum() < least:
             return None
         med = np.median(con[good])
         # a sector whose outside is not the far wall's usual level (a shadow there, on some
@@ -512,7 +528,7 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
         bg_all = np.median(out_lv[good])
         good &= (np.sign(con) == np.sign(med)) & (np.abs(con) >= min_contrast_frac * abs(med)) \
             & (np.abs(out_lv - bg_all) <= _OUT_TOL * abs(med))
-        if good.sum() < n_sectors // 2:
+        if good.sum() < least:
             return None
         while True:
             # the circle through the edges; the worst sector goes while it is off by more than
@@ -521,7 +537,7 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
             (R, dx, dy), *_ = np.linalg.lstsq(A, edge[good], rcond=None)
             res = np.where(good, np.abs(edge - (R + dx * np.cos(theta) + dy * np.sin(theta))), -1.0)
             worst = int(np.argmax(res))
-            if res[worst] <= _EDGE_TOL_PX or good.sum() <= n_sectors // 2:
+            if res[worst] <= _EDGE_TOL_PX or good.sum() <= floor:
                 break
             good[worst] = False
         shift += (dx, dy)
@@ -548,8 +564,8 @@ def learn_profile(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: floa
 
 
 def _arc(shadow, theta):
-    """The longest circular run of ``shadow`` sectors as ``(ux, uy, half_angle_rad)`` (None: no run,
-    or one longer than half the circle)."""
+    """The longest circular run of ``shadow`` sectors as ``(ux, uy, half_angle_rad)`` (None: no run, or
+    every sector; of a run longer than half the circle its middle half)."""
     m = len(shadow)
     if not shadow.any() or shadow.all():
         return None
@@ -565,7 +581,10 @@ def _arc(shadow, theta):
         else:
             run = []
     if len(best) > m // 2:
-        return None
+        # more than half the outline without a clean edge (balls in heaps): its middle half is
+        # left out, so that every fit still rests on half the outline
+        cut = (len(best) - m // 2) // 2
+        best = best[cut:cut + m // 2]
     ux, uy = np.cos(theta[best]).sum(), np.sin(theta[best]).sum()
     half = min((len(best) / 2 + 0.5) * 2 * math.pi / m, math.pi / 2)
     return float(ux), float(uy), float(half)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tracking.chamber_rejoin import rejoin_tracks
+from tracking.chamber_rejoin import rejoin_tracks, swap_crossings
 from tracking.link import Track
 
 R = 10.0
@@ -73,7 +73,8 @@ def test_a_track_that_ended_on_the_line_is_joined_to_the_one_that_goes_on_along_
     assert list(out) == [0] and out[0][0] == list(range(6)) + list(range(10, 16))
 
 
-def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line_r=0.15, apart_r=0.6, leave_rows=2):
+def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line_r=0.15, apart_r=0.6, leave_rows=2,
+           turns=True):
     """The module's rule written as plain loops, one candidate cut at a time."""
     def line(f, x, y):
         t = np.asarray(f, float) - f[-1]
@@ -81,13 +82,26 @@ def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line
         vy, y0 = np.polyfit(t, y, 1)
         return lambda q: (x0 + vx * (q - f[-1]), y0 + vy * (q - f[-1]))
 
+    def off(T, i, p):
+        return np.hypot(p(T.frames[i])[0] - T.x[i], p(T.frames[i])[1] - T.y[i])
+
     start0 = min(t.frames[0] for t in tracks)
+    # where a B may begin: its first row, and (turns) a straight run entered from off its line
+    entries = [(t.frames[0], False, b, 0) for b, t in enumerate(tracks)]
+    for b, B in enumerate(tracks):
+        for s0 in range(1, len(B.frames) - window + 1) if turns else ():
+            seg = range(s0, s0 + window)
+            if B.frames[s0 + window - 1] - B.frames[s0] > 2 * window:
+                continue
+            p = line([B.frames[i] for i in seg], [B.x[i] for i in seg], [B.y[i] for i in seg])
+            if max(off(B, i, p) for i in seg) <= straight_r * r and off(B, s0 - 1, p) >= leave_r * r:
+                entries.append((B.frames[s0], True, b, s0))
     used, joins = set(), []
-    for b in sorted(range(len(tracks)), key=lambda i: tracks[i].frames[0]):
+    for _, _, b, s0 in sorted(entries):
         B = tracks[b]
-        if b in used or len(B.frames) < window or B.frames[0] == start0:
+        if b in used or len(B.frames) < s0 + window or (s0 == 0 and B.frames[0] == start0):
             continue
-        b0 = B.frames[0]
+        b0 = B.frames[s0]
         best = None
         for a, A in enumerate(tracks):
             if a == b or a in used or A.frames[0] >= b0 - window:
@@ -98,43 +112,65 @@ def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line
                 if not (fl < b0 and b0 - fl <= max_gap) or fl - A.frames[end - window] > 2 * window:
                     continue
                 p = line([A.frames[i] for i in seg], [A.x[i] for i in seg], [A.y[i] for i in seg])
-                if max(np.hypot(p(A.frames[i])[0] - A.x[i], p(A.frames[i])[1] - A.y[i]) for i in seg) > straight_r * r:
+                if max(off(A, i, p) for i in seg) > straight_r * r:
                     continue
                 if end < len(A.frames):
-                    off = [np.hypot(p(A.frames[i])[0] - A.x[i], p(A.frames[i])[1] - A.y[i])
-                           for i in range(end, min(end + leave_rows, len(A.frames)))]
-                    if not (off[0] >= leave_r * r or (off[0] > straight_r * r and max(off) >= leave_r * r)):
+                    o = [off(A, i, p) for i in range(end, min(end + leave_rows, len(A.frames)))]
+                    if not (o[0] >= leave_r * r or (o[0] > straight_r * r and max(o) >= leave_r * r)):
                         continue
-                miss = max(np.hypot(p(B.frames[i])[0] - B.x[i], p(B.frames[i])[1] - B.y[i]) for i in range(window))
+                miss = max(off(B, i, p) for i in range(s0, s0 + window))
                 if miss > on_line_r * r:
                     continue
                 if end < len(A.frames):
                     at = {A.frames[i]: (A.x[i], A.y[i]) for i in range(end, len(A.frames))}
                     d = [np.hypot(at[B.frames[i]][0] - B.x[i], at[B.frames[i]][1] - B.y[i])
-                         for i in range(window) if B.frames[i] in at]
+                         for i in range(s0, s0 + window) if B.frames[i] in at]
                     if not d or min(d) < apart_r * r:
                         continue
                 if best is None or miss < best[0] - 1e-9:
                     best = (miss, a, end)
         if best is not None:
             used |= {best[1], b}
-            joins.append((best[1], best[2], b))
+            joins.append((best[1], best[2], b, s0))
     out = {t.pid: (t.frames, t.x, t.y) for i, t in enumerate(tracks) if i not in used}
-    for a, end, b in joins:
+    extra = max(t.pid for t in tracks) + 1
+    for a, end, b, s0 in joins:
         A, B = tracks[a], tracks[b]
-        out[A.pid] = (A.frames[:end] + B.frames, A.x[:end] + B.x, A.y[:end] + B.y)
+        out[A.pid] = (A.frames[:end] + B.frames[s0:], A.x[:end] + B.x[s0:], A.y[:end] + B.y[s0:])
+        rest = (A.frames[end:], A.x[end:], A.y[end:])
+        if s0 == 0:
+            if end < len(A.frames):
+                out[B.pid] = rest
+            continue
+        head = (B.frames[:s0], B.x[:s0], B.y[:s0])
+        if end < len(A.frames) and head[0][-1] < rest[0][0]:
+            # B's part before its turn goes on with A's rest where B's last motion leads there
+            k = rest[0][0] - head[0][-1]
+            v = ((B.x[s0 - 1] - B.x[s0 - 2]) / (B.frames[s0 - 1] - B.frames[s0 - 2]),
+                 (B.y[s0 - 1] - B.y[s0 - 2]) / (B.frames[s0 - 1] - B.frames[s0 - 2])) if s0 >= 2 else (0.0, 0.0)
+            if np.hypot(B.x[s0 - 1] + v[0] * k - rest[1][0], B.y[s0 - 1] + v[1] * k - rest[2][0]) \
+                    <= 0.5 * r + 0.5 * k * np.hypot(*v):
+                out[B.pid] = tuple(h + q for h, q in zip(head, rest))
+                continue
+        out[B.pid] = head
         if end < len(A.frames):
-            out[B.pid] = (A.frames[end:], A.x[end:], A.y[end:])
+            out[extra] = rest
+            extra += 1
     return {p: (f, np.round(x, 6).tolist(), np.round(y, 6).tolist()) for p, (f, x, y) in out.items()}
 
 
 def test_matches_the_rule_written_as_plain_loops(rng):
-    joined = 0
+    joined = turned = 0
     for trial in range(30):
         tracks = []
         for k in range(3):  # scenes of turned tracks with jitter, times and places drawn at random
             f_turn = int(rng.integers(5, 9))
             a, b = _turn_case(rng, f_turn=f_turn, f_back=f_turn + int(rng.integers(1, 8)), n=20)
+            if rng.random() < 0.5:
+                # B was on another ball W (falling) before it came onto X's line
+                w0 = rng.uniform(-30, 30, 2) + (160.0, 20.0)
+                b = _track(b.pid, [(f, w0[0], w0[1] + 2.0 * f) for f in range(b.frames[0])]
+                           + list(zip(b.frames, b.x, b.y)))
             shift = rng.uniform(-40, 40, 2) + 120.0 * k
             for t in (a, b):
                 t.pid += 10 * k
@@ -153,6 +189,77 @@ def test_matches_the_rule_written_as_plain_loops(rng):
         fast = _rows(rejoin_tracks(tracks, R))
         slow = _naive(tracks, R)
         assert _rows(rejoin_tracks(tracks, R, leave_rows=1)) == _naive(tracks, R, leave_rows=1), trial
+        assert _rows(rejoin_tracks(tracks, R, turns=False)) == _naive(tracks, R, turns=False), trial
         assert fast == slow, trial
+        turned += sum(len(fast[p][0]) != len(next(t.frames for t in tracks if t.pid == p))
+                      for p in fast if p < 100 and p % 10 == 1 and next(t.frames for t in tracks if t.pid == p)[0] == 0)
         joined += sum(fast[p][0] != next(t.frames for t in tracks if t.pid == p) for p in fast if p < 100)
-    assert joined > 20  # the trials do exercise joins
+    assert joined > 20 and turned > 5  # the trials do exercise joins, of turned tracks too
+
+
+def _crossing(exchange=True, f_merge=(8, 12), n=22, shift=(0.0, 0.0), rng=None):
+    """Ball X flies right at 3 px/frame past ball Z (almost still, behind it); their images are one
+    in ``f_merge`` (one detection: X's track has it, Z's has none).  With ``exchange`` the tracks
+    go on each with the other ball."""
+    jit = (lambda: 0.0) if rng is None else (lambda: float(rng.normal(0, 0.05)))
+    sx, sy = shift
+    x = lambda f: (100.0 + 3.0 * f + sx + jit(), 50.0 + 0.5 * f + sy + jit())  # noqa: E731
+    z = lambda f: (130.0 + 0.1 * f + sx + jit(), 55.0 + sy + jit())  # noqa: E731
+    m0, m1 = f_merge
+    a = _track(0, [(f, *x(f)) for f in range(m0)] + [(f, *((np.add(x(f), z(f))) / 2)) for f in range(m0, m1)]
+               + [(f, *(z(f) if exchange else x(f))) for f in range(m1, n)])
+    b = _track(1, [(f, *z(f)) for f in range(m0 - 1)] + [(f, *(x(f) if exchange else z(f))) for f in range(m1, n)])
+    return a, b
+
+
+def test_tracks_exchanged_at_a_crossing_get_their_balls_back():
+    a, b = _crossing()
+    out = _rows(swap_crossings([a, b], R))
+    assert out[0][0] == list(range(22)) and np.allclose(out[0][1][12:], [100.0 + 3.0 * f for f in range(12, 22)])
+    assert np.allclose(out[1][1][-10:], [130.0 + 0.1 * f for f in range(12, 22)])
+    assert a.frames == list(range(22)) and a.x[-1] == 130.0 + 0.1 * 21  # inputs left alone
+    # where each track goes on with its own ball nothing changes
+    a, b = _crossing(exchange=False)
+    assert _rows(swap_crossings([a, b], R)) == _rows([a, b])
+
+
+def test_a_track_that_ends_in_the_contact_takes_the_other_ones_part_on_its_line():
+    # both balls detected up to frame 9 (X passing Z, 0.35 radii apart), then X's track ends
+    # and Z's track goes on with X
+    x = lambda f: (100.0 + 3.0 * f, 50.0 + 0.5 * f)  # noqa: E731
+    a = _track(0, [(f, *x(f)) for f in range(10)])
+    b = _track(1, [(f, 130.0 + 0.1 * f, 55.0) for f in range(10)] + [(f, *x(f)) for f in range(10, 22)])
+    out = _rows(swap_crossings([a, b], R))
+    assert out[0][0] == list(range(22)) and np.allclose(out[0][1], [100.0 + 3.0 * f for f in range(22)])
+    assert out[1][0] == list(range(10))
+
+
+def test_each_crossing_of_a_scene_is_settled_as_it_would_be_alone(rng):
+    changed = 0
+    for trial in range(10):
+        scene, alone = [], {}
+        for k in range(4):
+            pair = _crossing(exchange=bool(rng.integers(0, 2)), f_merge=(int(rng.integers(6, 9)), int(rng.integers(10, 14))),
+                             shift=(200.0 * k, float(rng.uniform(-20, 20))), rng=rng)
+            for i, t in enumerate(pair):
+                t.pid = 2 * k + i
+            alone.update(_rows(swap_crossings(list(pair), R)))
+            scene += list(pair)
+        got = _rows(swap_crossings(scene, R))
+        assert got == alone, trial
+        changed += sum(got[t.pid] != _rows([t])[t.pid] for t in scene)
+    assert changed > 10
+
+
+def test_a_track_turning_onto_the_line_of_one_that_left_it_takes_that_id():
+    # X flies right; its track A turns at frame 6 onto ball Z; track B, on ball W until then,
+    # comes onto X's line at frame 9 (the two tracks crossed): B's part from there is X's
+    a, _ = _turn_case()
+    w = [(f, 160.0, 20.0 + 1.0 * f) for f in range(9)]
+    b = _track(1, w + [(f, 100.0 + 3.0 * f, 50.0) for f in range(9, 16)])
+    out = _rows(rejoin_tracks([a, b], R))
+    assert out[0][0] == list(range(6)) + list(range(9, 16))
+    assert out[1][0] == list(range(9))  # B's own part (A's rest is elsewhere: not where W went)
+    assert out[2][0] == list(range(6, 16))
+    # without turns B is not tried there
+    assert _rows(rejoin_tracks([a, b], R, turns=False)) == _rows([a, b])

@@ -1046,10 +1046,11 @@ class ChamberTracker:
         end = self._last_frame
         kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length
                 or (len(t.frames) >= _TAIL_MIN and t.frames[-1] == end and end - t.frames[0] + 1 == len(t.frames))]
-        # a ball found again under a new track, after its track turned away with another ball
-        from .chamber_rejoin import rejoin_tracks
+        # a ball found again under a new track, after its track turned away with another ball, and
+        # two tracks that went on each with the other ball after their images met
+        from .chamber_rejoin import rejoin_tracks, swap_crossings
 
-        kept = rejoin_tracks(kept, self.r)
+        kept = swap_crossings(rejoin_tracks(kept, self.r), self.r)
         if not self.fill_gaps:
             return kept
         from .chamber_gaps import fill_gaps

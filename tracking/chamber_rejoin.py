@@ -26,9 +26,20 @@ The tests, all in pixels of the image and radii of the ball (nothing tuned per c
 
 Of several candidates the one whose line passes closest to ``B`` is taken; each track
 takes part in one join at most, ``B``'s taken in the order they begin.
+
+``B`` need not be new: a track that comes onto ``A``'s line from another ball (a straight
+run of ``window`` detections whose previous detection lies ``leave_r`` off the run's line)
+is tried as well; ``B``'s part before it keeps ``B``'s id, and goes on with ``A``'s part
+after the turn where that lies where ``B``'s motion leads (the two balls crossed).
+
+:func:`swap_crossings` then exchanges the parts of two tracks after a contact (their
+centres within a radius: one image for two balls) where the straight paths on either side
+say that each track went on with the other ball.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -78,7 +89,7 @@ def _segments(f, x, y, tid, window):
 
 def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MAX_GAP,
                   straight_r: float = _STRAIGHT_R, leave_r: float = _LEAVE_R, on_line_r: float = _ON_LINE_R,
-                  apart_r: float = _APART_R, leave_rows: int = _LEAVE_ROWS) -> list:
+                  apart_r: float = _APART_R, leave_rows: int = _LEAVE_ROWS, turns: bool = True) -> list:
     """Tracks with each ball's later track joined to the part of another that followed it (module notes).
 
     Parameters
@@ -136,18 +147,19 @@ def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MA
     used = np.zeros(len(tracks), bool)
     joins = []
     start0 = first.min()
-    for b in np.argsort(first, kind="stable").tolist():
+    for b, s0 in _entries(st, x0, y0, vx, vy, res, f_all, x_all, y_all, tid, offs, first, window,
+                          straight_r * r_px, leave_r * r_px, turns):
         fb, xb, yb = cols[b]
-        if used[b] or len(fb) < window or fb[0] == start0:
+        if used[b] or len(fb) < s0 + window or (s0 == 0 and fb[0] == start0):
             continue
-        b0 = fb[0]
+        b0 = fb[s0]
         lo, hi = np.searchsorted(W[:, 2], [b0 - max_gap, b0], side="left")
         cand = W[lo:hi]
         ia = cand[:, 0].astype(np.int64)
         cand = cand[(ia != b) & (first[ia] < b0 - window) & ~used[ia]]
         if len(cand) == 0:
             continue
-        fq, xq, yq = fb[:window], xb[:window], yb[:window]
+        fq, xq, yq = fb[s0:s0 + window], xb[s0:s0 + window], yb[s0:s0 + window]
         t = fq[None, :] - cand[:, 2:3]
         miss = np.hypot(cand[:, 3:4] + cand[:, 5:6] * t - xq[None, :], cand[:, 4:5] + cand[:, 6:7] * t - yq[None, :]).max(axis=1)
         best = None
@@ -167,19 +179,245 @@ def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MA
             continue
         a, end = best
         used[a] = used[b] = True
-        joins.append((a, end, b))
+        joins.append((a, end, b, s0))
     out = [t for t, u in zip(tracks, used) if not u]
-    for a, end, b in joins:
+    next_pid = max(t.pid for t in tracks) + 1
+    for a, end, b, s0 in joins:
         A, B = tracks[a], tracks[b]
-        joined = Track(pid=A.pid, s=A.s, model=A.model, bg=A.bg, params=B.params)
-        joined.frames, joined.x, joined.y, joined.r = (A.frames[:end] + B.frames, A.x[:end] + B.x,
-                                                       A.y[:end] + B.y, A.r[:end] + B.r)
-        out.append(joined)
+        out.append(_piece(A, A.pid, A, 0, end, B, s0, len(B.frames), B.params))
+        if s0 == 0:
+            if end < len(A.frames):
+                out.append(_piece(A, B.pid, A, end, len(A.frames), None, 0, 0, A.params))
+            continue
+        # B turned onto A's line from another ball: B's part before the turn keeps B's id and
+        # takes A's part after the turn where that goes on from it (the two balls crossed)
+        if end < len(A.frames) and B.frames[s0 - 1] < A.frames[end] and _goes_on(B, s0, A, end, r_px):
+            out.append(_piece(A, B.pid, B, 0, s0, A, end, len(A.frames), A.params))
+            continue
+        out.append(_piece(A, B.pid, B, 0, s0, None, 0, 0, B.params))
         if end < len(A.frames):
-            rest = Track(pid=B.pid, s=A.s, model=A.model, bg=A.bg, params=A.params)
-            rest.frames, rest.x, rest.y, rest.r = A.frames[end:], A.x[end:], A.y[end:], A.r[end:]
-            out.append(rest)
+            out.append(_piece(A, next_pid, A, end, len(A.frames), None, 0, 0, A.params))
+            next_pid += 1
     return out
 
 
-__all__ = ["rejoin_tracks"]
+def _piece(like, pid, P, p0, p1, Q, q0, q1, params):
+    """A track ``pid`` of rows ``p0:p1`` of ``P`` then rows ``q0:q1`` of ``Q`` (None: none)."""
+    t = Track(pid=pid, s=like.s, model=like.model, bg=like.bg, params=params)
+    t.frames, t.x, t.y, t.r = (list(P.frames[p0:p1]), list(P.x[p0:p1]), list(P.y[p0:p1]), list(P.r[p0:p1]))
+    if Q is not None:
+        t.frames += Q.frames[q0:q1]
+        t.x += Q.x[q0:q1]
+        t.y += Q.y[q0:q1]
+        t.r += Q.r[q0:q1]
+    return t
+
+
+def _goes_on(B, s0, A, end, r_px):
+    """Whether ``A``'s detection ``end`` lies where ``B``'s motion before its row ``s0`` leads.
+
+    Within half a radius plus half the distance ``B`` travels at its last speed (from its
+    last two detections before ``s0``; a track seen once there: not moving) in the frames between.
+    """
+    k = A.frames[end] - B.frames[s0 - 1]
+    vx = vy = 0.0
+    if s0 >= 2:
+        dt = B.frames[s0 - 1] - B.frames[s0 - 2]
+        vx, vy = (B.x[s0 - 1] - B.x[s0 - 2]) / dt, (B.y[s0 - 1] - B.y[s0 - 2]) / dt
+    miss = np.hypot(B.x[s0 - 1] + vx * k - A.x[end], B.y[s0 - 1] + vy * k - A.y[end])
+    return bool(miss <= 0.5 * r_px + 0.5 * k * np.hypot(vx, vy))
+
+
+def _entries(st, x0, y0, vx, vy, res, f, x, y, tid, offs, first, window, straight_px, leave_px, turns):
+    """Where a track ``B`` may begin on another's line: ``(b, row)`` pairs, ordered by their frame.
+
+    Every track's first row; with ``turns``, also each row that begins a straight run of
+    ``window`` detections (each within ``straight_px`` of its line) while the detection before
+    lies at least ``leave_px`` off that line (the track came onto it from another ball).
+    """
+    out = [(float(first[b]), b, 0) for b in range(len(first))]
+    if turns:
+        prev = st - 1
+        ok = (prev >= 0) & (res <= straight_px)
+        ok &= tid[np.maximum(prev, 0)] == tid[st]
+        last = st + window - 1
+        ok &= f[last] - f[st] <= 2 * window
+        k = np.nonzero(ok)[0]
+        dtp = f[prev[k]] - f[last[k]]
+        back = np.hypot(x[prev[k]] - (x0[k] + vx[k] * dtp), y[prev[k]] - (y0[k] + vy[k] * dtp))
+        k = k[back >= leave_px]
+        out += [(float(f[st[j]]), int(tid[st[j]]), int(st[j] - offs[tid[st[j]]])) for j in k.tolist()]
+    out.sort(key=lambda e: (e[0], e[2] > 0, e[1]))
+    return [(b, s0) for _, b, s0 in out]
+
+
+
+#: :func:`swap_crossings`: two tracks are in contact where their centres are closer than this [radii] ...
+_CONTACT_R = 1.0
+#: ... in frames at most this many apart (one contact), and a contact lasts at most this many frames.
+_CONTACT_GAP = 6
+_CONTACT_MAX = 15
+#: A track's part before (after) a contact joins one after (before) it where the line through
+#: the last (first) ``_WINDOW`` detections of each passes the other's within this mean distance [radii] ...
+_JOIN_R = 0.3
+#: The parts are cut after the contact's last frame where the two are closer than this [radii]
+#: or one has no detection (one detection for two balls), else after the two are closest.
+_MERGED_R = 0.3
+#: ... and the two parts' tails exchanged only where that is less than this fraction of the cost as they are.
+_SWAP_RATIO = 0.5
+
+
+def _line_miss(fh, xh, yh, ft, xt, yt):
+    """Mean distance [px] of ``(ft, xt, yt)`` from the least-squares line through ``(fh, xh, yh)``.
+
+    Plain Python floats (lists of a few rows: numpy's calls would cost more than the sums).
+    """
+    n = len(fh)
+    fm, xm, ym = sum(fh) / n, sum(xh) / n, sum(yh) / n
+    den = sum((f - fm) ** 2 for f in fh)
+    vx = sum((f - fm) * (x - xm) for f, x in zip(fh, xh)) / den
+    vy = sum((f - fm) * (y - ym) for f, y in zip(fh, yh)) / den
+    return sum(math.hypot(xm + vx * (f - fm) - x, ym + vy * (f - fm) - y) for f, x, y in zip(ft, xt, yt)) / len(ft)
+
+
+def _merged_until(ca, cb, c0, c1, merged_px):
+    """The last frame in ``c0 .. c1`` where tracks ``ca``, ``cb`` (rows ``f, x, y``) look merged (see ``_MERGED_R``)."""
+    pa = {f: (x, y) for f, x, y in zip(*(v.tolist() for v in ca)) if c0 <= f <= c1}
+    pb = {f: (x, y) for f, x, y in zip(*(v.tolist() for v in cb)) if c0 <= f <= c1}
+    best, best_d, last = c0, np.inf, None
+    for f in np.arange(c0, c1 + 1).tolist():
+        if f not in pa or f not in pb:
+            last = f
+            continue
+        d = float(np.hypot(pa[f][0] - pb[f][0], pa[f][1] - pb[f][1]))
+        if d < merged_px:
+            last = f
+        if d < best_d:
+            best, best_d = f, d
+    return last if last is not None else best
+
+
+def _join_cost(head, tail):
+    """How badly a head and a tail (rows ``f, x, y``) continue one straight path [px]; 0 without a tail."""
+    if tail is None:
+        return 0.0
+    return max(_line_miss(*head, *tail), _line_miss(*tail, *head))
+
+
+def swap_crossings(tracks, r_px: float, window: int = _WINDOW, contact_r: float = _CONTACT_R,
+                   contact_gap: int = _CONTACT_GAP, contact_max: int = _CONTACT_MAX, join_r: float = _JOIN_R,
+                   ratio: float = _SWAP_RATIO, merged_r: float = _MERGED_R, extend: bool = True) -> list:
+    """Tracks whose parts after a contact are exchanged where each goes on the other's straight path.
+
+    Two balls whose images overlap (one in front of the other) leave one detection for two
+    tracks, and the linker may send each track on with the other ball.  For every contact of
+    two tracks (their centres closer than ``contact_r`` radii, in frames at most
+    ``contact_gap`` apart, lasting fewer than ``contact_max`` frames), in time order, the
+    lines through each track's last ``window`` detections before the contact and its first
+    ``window`` after it are compared (the contact's own detections, of the merged image, are
+    left out).  Where one track's part before joins the other's part after on one line
+    within ``join_r`` radii (mean distance, either part's line against the other's rows) and
+    that join misses by less than ``ratio`` times each track's own join, the parts after the
+    last merged frame (see ``merged_r``) are exchanged; where one track ends in the contact,
+    its part after is empty.  Nothing else is used: no image, no radius (the balls of an
+    orthographic view all look alike in size).
+
+    Parameters
+    ----------
+    tracks : list of :class:`tracking.link.Track`
+        Linked tracks (left unchanged).
+    r_px : float
+        Ball radius [px].
+    window : int
+    contact_r, join_r, ratio, merged_r : float
+    contact_gap, contact_max : int
+        See above and the module's constants.
+
+    Returns
+    -------
+    list of Track
+        The tracks in their order, those exchanged replaced by their new versions (same ``pid``).
+    """
+    from scipy.spatial import cKDTree
+
+    if len(tracks) < 2:
+        return list(tracks)
+    cols = [(np.asarray(t.frames, np.float64), np.asarray(t.x, np.float64), np.asarray(t.y, np.float64))
+            for t in tracks]
+    f = np.concatenate([c[0] for c in cols])
+    xy = np.column_stack([np.concatenate([c[1] for c in cols]), np.concatenate([c[2] for c in cols])])
+    tid = np.repeat(np.arange(len(cols)), [len(c[0]) for c in cols])
+    order = np.argsort(f, kind="stable")
+    f, xy, tid = f[order], xy[order], tid[order]
+    bounds = np.nonzero(np.diff(f))[0] + 1
+    close = {}
+    for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(f)]])):
+        if hi - lo < 2:
+            continue
+        for i, j in cKDTree(xy[lo:hi]).query_pairs(contact_r * r_px):
+            a, b = sorted((int(tid[lo + i]), int(tid[lo + j])))
+            close.setdefault((a, b), []).append(f[lo])
+    contacts = []
+    for (a, b), frames in close.items():
+        frames = np.asarray(frames)
+        cuts = np.nonzero(np.diff(frames) > contact_gap)[0] + 1
+        contacts += [(float(g[-1]), float(g[0]), a, b) for g in np.split(frames, cuts) if g[-1] - g[0] < contact_max]
+    # in time order; an exchange moves the rows after it, so later contacts are of the tracks now holding them
+    contacts.sort()
+    out = list(tracks)
+    swaps = []
+
+    def holder(k, frame):
+        for c, a, b in swaps:
+            if frame > c and k in (a, b):
+                k = b if k == a else a
+        return k
+
+    for c1, c0, a, b in contacts:
+        a, b = holder(a, c0), holder(b, c0)
+        if (a, b) != (holder(a, c1), holder(b, c1)) or a == b:
+            continue  # an earlier exchange within this contact
+        if extend:
+            # the contact goes on over the frames next to it where one of the two has no detection
+            fa, fb = cols[a][0], cols[b][0]
+            both = set(fa.tolist()) & set(fb.tolist())
+            lo, hi = max(fa[0], fb[0]), min(fa[-1], fb[-1])
+            while c0 - 1 >= lo and c0 - 1 not in both and c1 - c0 < contact_max:
+                c0 -= 1
+            while c1 + 1 <= hi and c1 + 1 not in both and c1 - c0 < contact_max:
+                c1 += 1
+        heads, tails = [], []
+        for k in (a, b):
+            fk, xk, yk = cols[k]
+            i0 = np.searchsorted(fk, c0, side="left")
+            i1 = np.searchsorted(fk, c1, side="right")
+            h = slice(i0 - window, i0) if i0 >= window else None
+            n_after = len(fk) - i1
+            tl = slice(i1, i1 + window) if n_after >= window else None
+            if h is None or (tl is None and n_after > 0) or fk[i0 - 1] < c0 - 2 * window:
+                break
+            heads.append((fk[h].tolist(), xk[h].tolist(), yk[h].tolist()))
+            tails.append(None if tl is None else (fk[tl].tolist(), xk[tl].tolist(), yk[tl].tolist()))
+        if len(heads) < 2 or (tails[0] is None and tails[1] is None):
+            continue
+        # one sure join across decides: it lies on a line, and neither track as it is does
+        # (each own join costs more than 1 / ratio times it; a track without a part after: none)
+        own = min(_join_cost(heads[k], tails[k]) if tails[k] is not None else np.inf for k in (0, 1))
+        best = min(_join_cost(heads[0], tails[1]) if tails[1] is not None else np.inf,
+                   _join_cost(heads[1], tails[0]) if tails[0] is not None else np.inf)
+        ok = best <= join_r * r_px and best < ratio * own
+        if not ok:
+            continue
+        A, B = out[a], out[b]
+        cut = _merged_until(cols[a], cols[b], c0, c1, merged_r * r_px)
+        ea = int(np.searchsorted(cols[a][0], cut, side="right"))
+        eb = int(np.searchsorted(cols[b][0], cut, side="right"))
+        out[a] = _piece(A, A.pid, A, 0, ea, B, eb, len(B.frames), B.params)
+        out[b] = _piece(B, B.pid, B, 0, eb, A, ea, len(A.frames), A.params)
+        for k in (a, b):
+            cols[k] = tuple(np.asarray(v, np.float64) for v in (out[k].frames, out[k].x, out[k].y))
+        swaps.append((cut, a, b))
+    return out
+
+
+__all__ = ["rejoin_tracks", "swap_crossings"]

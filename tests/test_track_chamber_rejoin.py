@@ -94,9 +94,12 @@ def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line
             if B.frames[s0 + window - 1] - B.frames[s0] > 2 * window:
                 continue
             p = line([B.frames[i] for i in seg], [B.x[i] for i in seg], [B.y[i] for i in seg])
-            if max(off(B, i, p) for i in seg) <= straight_r * r and off(B, s0 - 1, p) >= leave_r * r:
+            if max(off(B, i, p) for i in seg) > straight_r * r:
+                continue
+            before = [off(B, i, p) for i in range(s0 - 1, max(s0 - 1 - leave_rows, -1), -1)]
+            if before[0] >= leave_r * r or (before[0] > straight_r * r and max(before) >= leave_r * r):
                 entries.append((B.frames[s0], True, b, s0))
-    used, joins = set(), []
+    used, joins, runs = set(), [], {}
     for _, _, b, s0 in sorted(entries):
         B = tracks[b]
         if b in used or len(B.frames) < s0 + window or (s0 == 0 and B.frames[0] == start0):
@@ -111,8 +114,11 @@ def _naive(tracks, r, window=4, max_gap=15, straight_r=0.1, leave_r=0.3, on_line
                 fl = A.frames[end - 1]
                 if not (fl < b0 and b0 - fl <= max_gap) or fl - A.frames[end - window] > 2 * window:
                     continue
-                p = line([A.frames[i] for i in seg], [A.x[i] for i in seg], [A.y[i] for i in seg])
-                if max(off(A, i, p) for i in seg) > straight_r * r:
+                if (a, end) not in runs:
+                    p = line([A.frames[i] for i in seg], [A.x[i] for i in seg], [A.y[i] for i in seg])
+                    runs[a, end] = p, max(off(A, i, p) for i in seg)
+                p, res = runs[a, end]
+                if res > straight_r * r:
                     continue
                 if end < len(A.frames):
                     o = [off(A, i, p) for i in range(end, min(end + leave_rows, len(A.frames)))]
@@ -263,3 +269,16 @@ def test_a_track_turning_onto_the_line_of_one_that_left_it_takes_that_id():
     assert out[2][0] == list(range(6, 16))
     # without turns B is not tried there
     assert _rows(rejoin_tracks([a, b], R, turns=False)) == _rows([a, b])
+
+
+def test_a_track_that_slows_onto_the_line_of_one_that_left_it_is_tried_from_there():
+    # S rests at (100, 50); its track A goes away with a ball passing over it at frame 5; track B
+    # comes in on another ball and slows onto S's place over two frames: from frame 10 it is S
+    a = _track(0, [(f, 100.0, 50.0) for f in range(5)] + [(f, 100.0 + 4.0 * (f - 4), 50.0 + 3.0 * (f - 4)) for f in range(5, 16)])
+    inbound = [(4, 76.0, 50.0), (5, 80.0, 50.0), (6, 84.0, 50.0), (7, 88.0, 50.0), (8, 95.0, 50.0), (9, 98.5, 50.0)]
+    b = _track(1, inbound + [(f, 100.0, 50.0) for f in range(10, 16)])
+    # (straight runs within 0.05 radii: the run from frame 9 is not one)
+    out = _rows(rejoin_tracks([a, b], R, straight_r=0.05))
+    assert out[0][0] == list(range(5)) + list(range(10, 16))
+    # with only the detection just before looked at (1.5 px = 0.15 radii off), B is not tried there
+    assert _rows(rejoin_tracks([a, b], R, straight_r=0.05, leave_rows=1)) == _rows([a, b])

@@ -148,7 +148,7 @@ def rejoin_tracks(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MA
     joins = []
     start0 = first.min()
     for b, s0 in _entries(st, x0, y0, vx, vy, res, f_all, x_all, y_all, tid, offs, first, window,
-                          straight_r * r_px, leave_r * r_px, turns):
+                          straight_r * r_px, leave_r * r_px, leave_rows, turns):
         fb, xb, yb = cols[b]
         if used[b] or len(fb) < s0 + window or (s0 == 0 and fb[0] == start0):
             continue
@@ -228,12 +228,14 @@ def _goes_on(B, s0, A, end, r_px):
     return bool(miss <= 0.5 * r_px + 0.5 * k * np.hypot(vx, vy))
 
 
-def _entries(st, x0, y0, vx, vy, res, f, x, y, tid, offs, first, window, straight_px, leave_px, turns):
+def _entries(st, x0, y0, vx, vy, res, f, x, y, tid, offs, first, window, straight_px, leave_px, leave_rows, turns):
     """Where a track ``B`` may begin on another's line: ``(b, row)`` pairs, ordered by their frame.
 
     Every track's first row; with ``turns``, also each row that begins a straight run of
     ``window`` detections (each within ``straight_px`` of its line) while the detection before
-    lies at least ``leave_px`` off that line (the track came onto it from another ball).
+    lies at least ``leave_px`` off that line (the track came onto it from another ball), or
+    more than ``straight_px`` off it with one of the ``leave_rows`` before at least ``leave_px``
+    off (a gradual turn onto it, as ``A``'s turn away is found).
     """
     out = [(float(first[b]), b, 0) for b in range(len(first))]
     if turns:
@@ -243,9 +245,23 @@ def _entries(st, x0, y0, vx, vy, res, f, x, y, tid, offs, first, window, straigh
         last = st + window - 1
         ok &= f[last] - f[st] <= 2 * window
         k = np.nonzero(ok)[0]
-        dtp = f[prev[k]] - f[last[k]]
-        back = np.hypot(x[prev[k]] - (x0[k] + vx[k] * dtp), y[prev[k]] - (y0[k] + vy[k] * dtp))
-        k = k[back >= leave_px]
+
+        def back(j):
+            # distance of the detection j rows before the run from the run's line (inf: another track's)
+            q = st[k] - j
+            same = (q >= 0) & (tid[np.maximum(q, 0)] == tid[st[k]])
+            q = np.maximum(q, 0)
+            dq = f[q] - f[last[k]]
+            return np.where(same, np.hypot(x[q] - (x0[k] + vx[k] * dq), y[q] - (y0[k] + vy[k] * dq)), -np.inf)
+
+        b1 = back(1)
+        came = b1 >= leave_px
+        # a gradual turn onto the line: the detection before off it, one of the leave_rows before far off
+        far = np.zeros(len(k), bool)
+        for j in range(1, leave_rows + 1):
+            far |= back(j) >= leave_px
+        came |= far & (b1 > straight_px)
+        k = k[came]
         out += [(float(f[st[j]]), int(tid[st[j]]), int(st[j] - offs[tid[st[j]]])) for j in k.tolist()]
     out.sort(key=lambda e: (e[0], e[2] > 0, e[1]))
     return [(b, s0) for _, b, s0 in out]

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tracking.chamber_rejoin import rejoin_tracks, swap_crossings
+from tracking.chamber_rejoin import join_bounces, rejoin_tracks, swap_crossings
 from tracking.link import Track
 
 R = 10.0
@@ -282,3 +282,36 @@ def test_a_track_that_slows_onto_the_line_of_one_that_left_it_is_tried_from_ther
     assert out[0][0] == list(range(5)) + list(range(10, 16))
     # with only the detection just before looked at (1.5 px = 0.15 radii off), B is not tried there
     assert _rows(rejoin_tracks([a, b], R, straight_r=0.05, leave_rows=1)) == _rows([a, b])
+
+
+def _bounce(f_hit=11, f_back=12, off=0.0, n=21):
+    """Ball X flies right at 3 px/frame (track A, frames 0-9), bounces at ``f_hit`` out of sight
+    and comes back on another straight path (track B from ``f_back``), ``off`` px off it."""
+    hit = (100.0 + 3.0 * f_hit, 50.0)
+    a = _track(0, [(f, 100.0 + 3.0 * f, 50.0) for f in range(10)])
+    b = _track(1, [(f, hit[0] - 2.0 * (f - f_hit), hit[1] - 3.0 * (f - f_hit) + off) for f in range(f_back, n)])
+    return a, b
+
+
+def test_a_track_that_ends_is_joined_to_the_one_that_begins_where_their_paths_meet():
+    a, b = _bounce()
+    # another ball far off, flying all along: not a partner
+    other = _track(2, [(f, 300.0, 300.0 - 2.0 * f) for f in range(21)])
+    out = _rows(join_bounces([a, b, other], R))
+    assert sorted(out) == [0, 2] and out[0][0] == list(range(10)) + list(range(12, 21))
+    assert out[2] == _rows([other])[2]
+    assert a.frames == list(range(10)) and b.frames == list(range(12, 21))  # inputs left alone
+    # the paths 4 px (0.4 radii) apart where they come closest: not joined
+    a, b = _bounce(off=4.0)
+    assert _rows(join_bounces([a, b], R)) == _rows([a, b])
+    # B begins more frames after A's end than the largest gap
+    a, b = _bounce(f_hit=26, f_back=27, n=35)
+    assert _rows(join_bounces([a, b], R)) == _rows([a, b])
+    assert _rows(join_bounces([a, b], R, max_gap=20))[0][0] == list(range(10)) + list(range(27, 35))
+
+
+def test_no_bounce_join_where_a_track_has_two_partners():
+    a, b = _bounce()
+    # a second track begins on a path through the same point: which one is X cannot be told
+    c = _track(2, [(f, 133.0 + 1.0 * (f - 11), 50.0 + 3.0 * (f - 11)) for f in range(13, 21)])
+    assert _rows(join_bounces([a, b, c], R)) == _rows([a, b, c])

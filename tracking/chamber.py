@@ -1046,17 +1046,19 @@ class ChamberTracker:
         end = self._last_frame
         kept = [t for t in self.linker.tracks() if len(t.frames) >= min_length
                 or (len(t.frames) >= _TAIL_MIN and t.frames[-1] == end and end - t.frames[0] + 1 == len(t.frames))]
-        # a ball found again under a new track, after its track turned away with another ball, and
-        # two tracks that went on each with the other ball after their images met
-        from .chamber_rejoin import rejoin_tracks, swap_crossings
+        # a ball found again under a new track, after its track turned away with another ball or
+        # it bounced out of sight (within the longest gap the linker bridges), and two tracks that
+        # went on each with the other ball after their images met
+        from .chamber_rejoin import join_bounces, rejoin_tracks, swap_crossings
 
-        kept = swap_crossings(rejoin_tracks(kept, self.r), self.r)
+        lk = self.linker
+        gap = lk.max_gap_long if lk.pass_px is not None else lk.max_gap
+        kept = join_bounces(swap_crossings(rejoin_tracks(kept, self.r), self.r), self.r, max_gap=gap)
         if not self.fill_gaps:
             return kept
         from .chamber_gaps import fill_gaps
 
-        lk = self.linker
-        return fill_gaps(kept, lk.max_gap_long if lk.pass_px is not None else lk.max_gap)
+        return fill_gaps(kept, gap)
 
 
 def _merge_duplicates_idx(out: np.ndarray, tol: float) -> np.ndarray:

@@ -34,11 +34,14 @@ after the turn where that lies where ``B``'s motion leads (the two balls crossed
 
 :func:`swap_crossings` then exchanges the parts of two tracks after a contact (their
 centres within a radius: one image for two balls) where the straight paths on either side
-say that each track went on with the other ball.
+say that each track went on with the other ball, and :func:`join_bounces` joins a track that
+ends to the one track that begins where the two straight paths meet (a ball that bounced
+while out of sight).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 
 import numpy as np
@@ -363,24 +366,25 @@ def swap_crossings(tracks, r_px: float, window: int = _WINDOW, contact_r: float 
     f = np.concatenate([c[0] for c in cols])
     xy = np.column_stack([np.concatenate([c[1] for c in cols]), np.concatenate([c[2] for c in cols])])
     tid = np.repeat(np.arange(len(cols)), [len(c[0]) for c in cols])
-    order = np.argsort(f, kind="stable")
-    f, xy, tid = f[order], xy[order], tid[order]
-    bounds = np.nonzero(np.diff(f))[0] + 1
+    # the pairs of detections of one frame closer than contact_r radii: one search over all frames,
+    # the frames spread along a third axis farther apart than that
+    sep = 2.0 * contact_r * r_px
+    pts = np.column_stack([xy, f * sep])
+    ij = cKDTree(pts).query_pairs(contact_r * r_px, output_type="ndarray")
+    ta, tb = np.minimum(tid[ij[:, 0]], tid[ij[:, 1]]), np.maximum(tid[ij[:, 0]], tid[ij[:, 1]])
     close = {}
-    for lo, hi in zip(np.concatenate([[0], bounds]), np.concatenate([bounds, [len(f)]])):
-        if hi - lo < 2:
-            continue
-        for i, j in cKDTree(xy[lo:hi]).query_pairs(contact_r * r_px):
-            a, b = sorted((int(tid[lo + i]), int(tid[lo + j])))
-            close.setdefault((a, b), []).append(f[lo])
+    for a, b, fr in zip(ta.tolist(), tb.tolist(), f[ij[:, 0]].tolist()):
+        if a != b:
+            close.setdefault((a, b), []).append(fr)
     contacts = []
     for (a, b), frames in close.items():
-        frames = np.asarray(frames)
+        frames = np.sort(np.asarray(frames))
         cuts = np.nonzero(np.diff(frames) > contact_gap)[0] + 1
         contacts += [(float(g[-1]), float(g[0]), a, b) for g in np.split(frames, cuts) if g[-1] - g[0] < contact_max]
     # in time order; an exchange moves the rows after it, so later contacts are of the tracks now holding them
     contacts.sort()
     out = list(tracks)
+    fsets = [set(t.frames) for t in tracks]
     swaps = []
 
     def holder(k, frame):
@@ -396,7 +400,7 @@ def swap_crossings(tracks, r_px: float, window: int = _WINDOW, contact_r: float 
         if extend:
             # the contact goes on over the frames next to it where one of the two has no detection
             fa, fb = cols[a][0], cols[b][0]
-            both = set(fa.tolist()) & set(fb.tolist())
+            both = fsets[a] & fsets[b]
             lo, hi = max(fa[0], fb[0]), min(fa[-1], fb[-1])
             while c0 - 1 >= lo and c0 - 1 not in both and c1 - c0 < contact_max:
                 c0 -= 1
@@ -432,8 +436,94 @@ def swap_crossings(tracks, r_px: float, window: int = _WINDOW, contact_r: float 
         out[b] = _piece(B, B.pid, B, 0, eb, A, ea, len(A.frames), A.params)
         for k in (a, b):
             cols[k] = tuple(np.asarray(v, np.float64) for v in (out[k].frames, out[k].x, out[k].y))
+            fsets[k] = set(out[k].frames)
         swaps.append((cut, a, b))
     return out
 
 
-__all__ = ["rejoin_tracks", "swap_crossings"]
+
+#: :func:`join_bounces`: the lines of a track's end and of a later track's start meet within this distance [radii].
+_MEET_R = 0.3
+
+
+def _fit_line(f, x, y):
+    """Least-squares line through rows ``f, x, y`` (arrays): ``(fm, xm, ym, vx, vy, largest residual [px])``."""
+    fm, xm, ym = f.mean(), x.mean(), y.mean()
+    t = f - fm
+    den = (t * t).sum()
+    vx, vy = (t * (x - xm)).sum() / den, (t * (y - ym)).sum() / den
+    return fm, xm, ym, vx, vy, float(np.hypot(xm + vx * t - x, ym + vy * t - y).max())
+
+
+def join_bounces(tracks, r_px: float, window: int = _WINDOW, max_gap: int = _MAX_GAP, straight_r: float = _STRAIGHT_R,
+                 meet_r: float = _MEET_R) -> list:
+    """Tracks with a track that ends joined to one that begins where its ball bounced out of sight.
+
+    A ball that hits another while hidden behind it comes out on another straight path, too far
+    from its track's prediction for the linker: a new track begins.  A track ``A`` that ends before
+    the clip does and a track ``B`` that begins at most ``max_gap`` frames later are joined where
+    the lines through ``A``'s last and ``B``'s first ``window`` detections (each straight within
+    ``straight_r`` radii) pass within ``meet_r`` radii of each other at a frame from ``A``'s last
+    detection to ``B``'s first (the bounce), and each is the only such partner of the other.
+
+    Parameters
+    ----------
+    tracks : list of :class:`tracking.link.Track`
+        Linked tracks (left unchanged).
+    r_px : float
+        Ball radius [px].
+    window, max_gap : int
+    straight_r, meet_r : float
+        See above.
+
+    Returns
+    -------
+    list of Track
+        The tracks in their order, each joined ``A`` replaced by ``A`` then ``B`` (``A``'s
+        ``pid``), its ``B`` left out.
+    """
+    if len(tracks) < 2:
+        return list(tracks)
+    f_lo = min(t.frames[0] for t in tracks)
+    f_hi = max(t.frames[-1] for t in tracks)
+    ends, starts = [], []
+    for i, t in enumerate(tracks):
+        if len(t.frames) < window:
+            continue
+        if t.frames[-1] < f_hi:
+            s = slice(len(t.frames) - window, len(t.frames))
+            ln = _fit_line(*(np.asarray(v[s], np.float64) for v in (t.frames, t.x, t.y)))
+            if ln[5] <= straight_r * r_px and t.frames[-1] - t.frames[-window] <= 2 * window:
+                ends.append((i, t.frames[-1], ln))
+        if t.frames[0] > f_lo:
+            s = slice(0, window)
+            ln = _fit_line(*(np.asarray(v[s], np.float64) for v in (t.frames, t.x, t.y)))
+            if ln[5] <= straight_r * r_px and t.frames[window - 1] - t.frames[0] <= 2 * window:
+                starts.append((i, t.frames[0], ln))
+    starts.sort(key=lambda e: e[1])
+    first = [e[1] for e in starts]
+    pairs = []
+    for a, fa, la in ends:
+        for b, fb, lb in starts[bisect.bisect_left(first, fa + 1):bisect.bisect_right(first, fa + max_gap)]:
+            if a == b:
+                continue
+            k = np.arange(fa, fb + 1, dtype=np.float64)
+            d = np.hypot(la[1] + la[3] * (k - la[0]) - lb[1] - lb[3] * (k - lb[0]),
+                         la[2] + la[4] * (k - la[0]) - lb[2] - lb[4] * (k - lb[0]))
+            if d.min() <= meet_r * r_px:
+                pairs.append((a, b))
+    n_a, n_b = {}, {}
+    for a, b in pairs:
+        n_a[a] = n_a.get(a, 0) + 1
+        n_b[b] = n_b.get(b, 0) + 1
+    out = list(tracks)
+    gone = set()
+    for a, b in pairs:
+        if n_a[a] == 1 and n_b[b] == 1:
+            A, B = tracks[a], tracks[b]
+            out[a] = _piece(A, A.pid, A, 0, len(A.frames), B, 0, len(B.frames), B.params)
+            gone.add(b)
+    return [t for i, t in enumerate(out) if i not in gone]
+
+
+__all__ = ["rejoin_tracks", "swap_crossings", "join_bounces"]

@@ -124,8 +124,10 @@ def main(argv=None) -> None:
         raise SystemExit("povray is not on PATH: the clips cannot be rendered (apt-get install povray)")
     args.work.mkdir(parents=True, exist_ok=True)
     rows = []
-    for seed in parse_seeds(args.seeds):
+    for k, seed in enumerate(parse_seeds(args.seeds)):
         clip = clip_for(args.work, seed, args.look, args.frames)
+        if k == 0:
+            score_clip(clip, 3, args.dim_highlights)  # compiles (or loads) the kernels outside the timing
         row = {"seed": seed, **score_clip(clip, args.frames, args.dim_highlights)}
         rows.append(row)
         print(f"seed {seed}: " + " ".join(f"{k} {row[k]:.4f}" for k, _, _ in BARS)

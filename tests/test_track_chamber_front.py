@@ -724,3 +724,81 @@ def test_cli_track_dim_highlights_flag(tmp_path, monkeypatch, argv, flag):
                        "--fps", "100", *argv])
     assert seen["dim_highlights"] is flag and seen["mode"] == "chamber"
     assert not out.exists()
+
+
+def test_outline_score_is_the_sum_of_the_positive_steps_round_the_circle(rng):
+    """The compiled score equals a plain loop over the rays (bilinear samples, the shadow's side
+    left out, a ray leaving the frame counting nothing)."""
+    from tracking.chamber_front import outline_score
+
+    img = rng.uniform(0, 1, (40, 50)).astype(np.float32)
+
+    def bil(x, y):
+        h, w = img.shape
+        if not (0 <= x < w - 1 and 0 <= y < h - 1):
+            return math.nan
+        ix, iy = int(x), int(y)
+        fx, fy = x - ix, y - iy
+        return ((img[iy, ix] * (1 - fx) + img[iy, ix + 1] * fx) * (1 - fy)
+                + (img[iy + 1, ix] * (1 - fx) + img[iy + 1, ix + 1] * fx) * fy)
+
+    pts = np.column_stack([rng.uniform(-5, 55, 30), rng.uniform(-5, 45, 30)])
+    for arc in (None, (1.0, 2.0, 0.9)):
+        got = outline_score(img, pts, 7.3, scale=2.0, shadow_arc=arc, n_rays=24)
+        for (cx, cy), g in zip(pts, got):
+            want = 0.0
+            for k in range(24):
+                c, s = math.cos(2 * math.pi * k / 24), math.sin(2 * math.pi * k / 24)
+                if arc is not None and (c * 1.0 + s * 2.0) / math.sqrt(5.0) > math.cos(0.9):
+                    continue
+                v = 2.0 * (bil(cx + 7.8 * c, cy + 7.8 * s) - bil(cx + 6.8 * c, cy + 6.8 * s))
+                want += v if v > 0 else 0.0
+            assert g == pytest.approx(want, abs=1e-9)
+
+
+def _shadowed_ball(theta, rho=0.9):
+    """A dark ball in shadow on the wall, its dim highlight ``rho`` px from its centre at angle
+    ``theta``; the wall beside it on the side of a neighbour is in that neighbour's shadow."""
+    b = np.array([50.3, 44.6])
+    hl = rho * np.array([math.cos(theta), math.sin(theta)])
+    img = _render((90, 100), [b], shadows=[b + np.array([-0.9 * R, -0.5 * R])], rims=False, hl=hl[None, :],
+                  hl_level=[0.3])
+    return img, b, hl
+
+
+@pytest.mark.parametrize("theta", [0.3, 1.9, 3.5, 5.0])
+def test_refine_dim_puts_a_ball_in_shadow_on_its_outline(theta):
+    """The old centre (the dim highlight less a field that does not know which side the shadow
+    left lit) is ~0.9 px off; on the outline it is within 0.3 px."""
+    from tracking.chamber_front import refine_dim
+
+    img, b, hl = _shadowed_ball(theta)
+    hc = b + hl  # where the highlight's centroid is; the field says 0
+    assert np.hypot(*(hc - b)) > 0.5
+    got = refine_dim(img, hc[None, :], hc[None, :], R, scale=1.0, contrast=WALL - BALL)
+    assert np.hypot(*(got[0] - b)) < 0.3
+    # no outline anywhere (a flat frame): the centre is left as it was
+    flat = np.full_like(img, BALL)
+    assert np.array_equal(refine_dim(flat, hc[None, :], hc[None, :], R, scale=1.0, contrast=WALL - BALL), hc[None, :])
+
+
+def test_front_centres_move_a_dim_highlights_ball_onto_its_outline_given_the_contrast():
+    from tracking.chamber_front import front_centres
+
+    img, b, hl = _shadowed_ball(1.9)
+    levels = dict(LEVELS, ring_med=BALL + 0.04, spot_min=WALL + 0.05 * (0.9 - WALL),
+                  inner_max=BALL + 0.04 + 0.25 * (WALL - BALL - 0.04), dim_level=8.0,
+                  dim_spot=BALL + 0.04 + 0.12 * (0.9 - BALL - 0.04), dim_at=np.zeros(2), dim_grad=np.zeros((2, 2)),
+                  dim_ref=np.zeros(2))
+
+    def fail(starts, others):
+        from tracking.chamber_fit import N_FAST
+
+        return np.full((len(starts), N_FAST), np.nan)
+
+    kw = dict(scale=1.0, min_signature=0.15, mask=None, fit=fail, good=lambda rows: np.zeros(len(rows), bool),
+              cold=np.array([WALL, 1.0, 0.0, 0.0]), with_dim=True, dim_highlights=True)
+    old, _, _, dim0 = front_centres(img, _u8(img), np.zeros((0, 2)), R, HL, levels, **kw)
+    new, _, _, dim1 = front_centres(img, _u8(img), np.zeros((0, 2)), R, HL, levels, contrast=WALL - BALL, **kw)
+    assert len(old) == len(new) == 1 and dim0.all() and dim1.all()
+    assert np.hypot(*(old[0] - b)) > 0.5 and np.hypot(*(new[0] - b)) < 0.3

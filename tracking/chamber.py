@@ -840,7 +840,8 @@ class ChamberTracker:
                                             fit=lambda st, oth: self._fit_fast(frame, st, others=oth),
                                             good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
                                             centroid=lambda c: self._centroids(frame, c), with_dim=True,
-                                            dim_highlights=self.dim_highlights)
+                                            dim_highlights=self.dim_highlights, contrast=self._contrast,
+                                            shadow_arc=self._arc)
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])

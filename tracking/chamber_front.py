@@ -34,7 +34,9 @@ in shadow that no track holds is taken from its dim highlight alone
 their dark surface, with a dark ring and no found ball within about a
 radius; its offset from the centre is learned from the band fits of balls
 in shadow (:func:`dim_offsets_from`).  The shadow cuts the highlight, so
-these centres are 1-1.5 px off (on the POV-Ray clips).
+these centres are 1-1.5 px off (on the POV-Ray clips); where the tracker
+gives the balls' contrast, each is moved onto the ball's outline
+(:func:`refine_dim`: 1.3 -> ~0.8 px rms there).
 
 Everything compared against is learned from the clip's own confident balls
 (:func:`learn_levels`); no level is fixed per clip.
@@ -42,6 +44,7 @@ Everything compared against is learned from the clip's own confident balls
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -798,7 +801,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
 
 def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float, hl_off: np.ndarray,
               levels: dict, *, scale: float, min_signature: float, claim_frac: float = 0.6,
-              found_frac: float | None = None) -> np.ndarray:
+              found_frac: float | None = None, with_hc: bool = False):
     """Ball centres ``(n, 2)`` [px] from the dim highlights ``pk`` (n, 2) (top-hat peaks below the level
     of :func:`highlight_balls`, at least ``levels["dim_level"]``) no ball in ``claims`` has.
 
@@ -813,12 +816,15 @@ def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float
     nearer a found ball is on that ball's limb, mirroring a neighbour's
     highlight, or on a ball hidden behind it).  Dim centres less than
     ``claim_frac`` radii apart: the one with the higher signature is kept.
+    With ``with_hc``, also the highlights' centroids (n, 2) [px] are returned.
     """
     from .chamber_highlight import highlight_centroid
 
+    none = (np.zeros((0, 2)), np.zeros((0, 2))) if with_hc else np.zeros((0, 2))
+
     pk = np.ascontiguousarray(np.asarray(pk, np.float64).reshape(-1, 2))
     if levels.get("dim_spot") is None or levels.get("dim_grad") is None or len(pk) == 0:
-        return np.zeros((0, 2))
+        return none
     claims = np.ascontiguousarray(np.asarray(claims, np.float64).reshape(-1, 2))
     lim2 = (claim_frac * r_px) ** 2
     far2 = ((_DIM_FOUND_R if found_frac is None else found_frac) * r_px) ** 2
@@ -826,24 +832,161 @@ def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float
     _unclaimed_kernel(pk, claims, far2, keep)
     pk = pk[keep]
     if len(pk) == 0:
-        return np.zeros((0, 2))
+        return none
     pk = pk[spot_level(frame, pk, scale=scale) >= levels["dim_spot"]]
     if len(pk) == 0:
-        return np.zeros((0, 2))
+        return none
     hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
     hc = hc[np.isfinite(hc).all(axis=1)]
     c = hc - dim_offset(levels, hc)
     if len(c) == 0:
-        return c
+        return none
     keep = np.empty(len(c), np.bool_)
     _unclaimed_kernel(np.ascontiguousarray(c), claims, far2, keep)
-    c = c[keep]
+    c, hc = c[keep], hc[keep]
     z, ring = signature_and_ring(frame, c, r_px, scale=scale, q=_RING_Q)
     ok = (z >= _DIM_SIG * min_signature) & (ring <= levels["ring_max"])
-    c, z = np.ascontiguousarray(c[ok]), z[ok]
+    c, z, hc = np.ascontiguousarray(c[ok]), z[ok], hc[ok]
     keep = np.empty(len(c), np.bool_)
     _greedy_kernel(c, np.argsort(-z), lim2, keep)
-    return c[keep]
+    return (c[keep], hc[keep]) if with_hc else c[keep]
+
+
+@njit(cache=True)
+def _outline_score_kernel(img, scale, pts, r, delta, n_rays, arc, out):
+    ray_c = np.empty(n_rays)
+    ray_s = np.empty(n_rays)
+    m = 0
+    for k in range(n_rays):
+        t = 2.0 * math.pi * k / n_rays
+        c = math.cos(t)
+        s = math.sin(t)
+        if c * arc[0] + s * arc[1] > arc[2]:
+            continue  # the side where the ball's shadow falls
+        ray_c[m] = c
+        ray_s[m] = s
+        m += 1
+    for i in range(pts.shape[0]):
+        cx, cy = pts[i, 0], pts[i, 1]
+        acc = 0.0
+        for k in range(m):
+            c = ray_c[k]
+            s = ray_s[k]
+            v = _bil(img, scale, cx + (r + delta) * c, cy + (r + delta) * s) \
+                - _bil(img, scale, cx + (r - delta) * c, cy + (r - delta) * s)
+            if v > 0.0:  # nan (outside the frame) is not
+                acc += v
+        out[i] = acc
+
+
+def outline_score(frame: np.ndarray, pts: np.ndarray, r_px: float, *, scale: float = 1.0, shadow_arc=None,
+                  delta_px: float = 0.5, n_rays: int = 48) -> np.ndarray:
+    """How well a dark disc of radius ``r_px`` centred at each point ``pts`` (m, 2) [px] meets its outline.
+
+    The sum over ``n_rays`` rays of the step out of the disc, the sample
+    ``delta_px`` outside the circle less the one ``delta_px`` inside, where
+    that is positive (darker inside: a ball's limb against the wall or a lit
+    neighbour; a shadow or a neighbour in front gives none).  Rays within
+    ``shadow_arc`` (``(ux, uy, half_angle_rad)``, as :func:`edge_circles`)
+    are not cast.  Returns (m,) in the frame's units times ``scale``.
+    """
+    pts = np.ascontiguousarray(np.asarray(pts, np.float64).reshape(-1, 2))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    arc = np.array([1.0, 0.0, 2.0])
+    if shadow_arc is not None:
+        ux, uy, ha = (float(v) for v in shadow_arc)
+        arc = np.array([ux / math.hypot(ux, uy), uy / math.hypot(ux, uy), math.cos(ha)])
+    out = np.empty(len(pts))
+    _outline_score_kernel(frame, float(scale), pts, float(r_px), float(delta_px), int(n_rays), arc, out)
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _disc_grid(step: float, reach: float, inner: float = 0.0) -> np.ndarray:
+    """Offsets (m, 2) [px] on a square grid of ``step`` within ``inner .. reach`` of 0, the nearest first
+    (read only: one array per argument set)."""
+    g = np.arange(-reach, reach + 1e-9, step)
+    pts = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 2)
+    d = np.hypot(pts[:, 0], pts[:, 1])
+    use = (d <= reach + 1e-9) & (d >= inner - 1e-9)
+    pts = pts[use][np.argsort(d[use], kind="stable")]
+    pts.flags.writeable = False
+    return pts
+
+
+def _best_on_grid(frame, starts, grid, r_px, scale, shadow_arc, pen=None):
+    """For each start (n, 2) [px], the point of ``starts + grid`` (then of the 3 x 3 points half a step
+    round it) with the highest :func:`outline_score` less ``pen`` (a callable of the offsets from the
+    start, or None); where no point has any outline, nan.  Returns (n, 2) [px]."""
+    step = float(np.min(np.abs(grid[np.abs(grid) > 0]))) if (np.abs(grid) > 0).any() else 0.0
+    fine = _disc_grid(0.5 * step, 0.5 * step * math.sqrt(2.0) + 1e-9) if step > 0 else np.zeros((1, 2))
+    best = starts.copy()
+    ok = np.ones(len(starts), bool)
+    for g in (grid, fine):
+        p = best[:, None, :] + g[None, :, :]
+        sc = outline_score(frame, p, r_px, scale=scale, shadow_arc=shadow_arc).reshape(len(p), -1)
+        obj = sc if pen is None else sc - pen(p - starts[:, None, :])
+        k = np.argmax(obj, axis=1)
+        rows = np.arange(len(p))
+        ok &= sc[rows, k] > 0
+        best = p[rows, k]
+    best[~ok] = np.nan
+    return best
+
+
+def refine_dim(frame: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float, *, scale: float,
+               contrast: float, shadow_arc=None) -> np.ndarray:
+    """Centres (n, 2) [px] of balls in shadow, from their outlines and where their dim highlight lies.
+
+    ``xy`` (n, 2): the centres from the highlights' centroids ``hc`` (n, 2)
+    less the field of :func:`dim_offset`.  The shadow leaves a part of the
+    light the ball mirrors, on one side or another, so the highlight lies
+    1-1.5 px from the centre in any direction (on the POV-Ray clips) and the
+    field's centre is 1.3 px off (rms).  Two estimates, averaged:
+
+    * the point within ``_DIM_EDGE_REACH`` px of ``xy`` where the disc meets
+      the ball's outline best (:func:`outline_score`, the shadow's side
+      ``shadow_arc`` left out: the shadow on the wall has an edge of its own);
+    * the point ``_DIM_RING_IN .. _DIM_RING_OUT`` times ``_DIM_RING_R`` radii
+      from the highlight where the outline score (all round) less
+      ``_DIM_RING_W * contrast`` per px squared of its distance off that ring
+      is highest.
+
+    An estimate that finds no outline at all (score 0) is ``xy``.
+    ``contrast``: the balls' contrast against the wall (scaled units).
+    """
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    hc = np.asarray(hc, np.float64).reshape(-1, 2)
+    out = xy.copy()
+    if len(xy) == 0:
+        return out
+    ok = np.isfinite(hc).all(axis=1)
+    if not ok.any():
+        return out
+    ring = _DIM_RING_R * r_px
+    w = _DIM_RING_W * contrast
+    # on a coarse grid, then half a step round the best
+    a = _best_on_grid(frame, xy[ok], _disc_grid(2 * _DIM_GRID_PX, _DIM_EDGE_REACH), r_px, scale, shadow_arc)
+    b = _best_on_grid(frame, hc[ok], _disc_grid(2 * _DIM_GRID_PX, _DIM_RING_OUT * ring, _DIM_RING_IN * ring),
+                      r_px, scale, None, pen=lambda d: w * (np.hypot(d[..., 0], d[..., 1]) - ring) ** 2)
+    a = np.where(np.isfinite(a), a, xy[ok])
+    b = np.where(np.isfinite(b), b, xy[ok])
+    out[ok] = 0.5 * (a + b)
+    return out
+
+
+#: :func:`refine_dim`: candidate centres on a grid of twice this step [px] (then this step round
+#: the best), within this reach [px] of the field's centre ...
+_DIM_GRID_PX = 0.25
+_DIM_EDGE_REACH = 1.0
+#: ... and between these multiples of this many radii from the highlight, each off that ring
+#: penalised by this many times the balls' contrast per px squared (tuned on the front-lit
+#: dev clips: 0.055 radii is 0.8 px there).
+_DIM_RING_R = 0.055
+_DIM_RING_IN = 0.7
+_DIM_RING_OUT = 1.7
+_DIM_RING_W = 0.75
 
 
 def dim_offset(levels: dict, xy: np.ndarray) -> np.ndarray:
@@ -902,7 +1045,7 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False):
+                  agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False, contrast=None, shadow_arc=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -934,6 +1077,10 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         The fit's rms, nan where the highlight's centre is kept.
     dim_highlights : bool
         Also the balls of :func:`dim_balls` (once ``levels`` holds what they need).
+    contrast, shadow_arc : float, tuple, optional
+        With ``contrast`` (the balls' against the wall, scaled units), the
+        centres of dimmed highlights no fit refined are moved onto their
+        outlines (:func:`refine_dim`, the shadow's side ``shadow_arc``).
     dim : ndarray of bool, shape (n,)
         With ``with_dim`` only: the centres of dimmed highlights
         (:func:`dim_balls`) no fit refined, final as they are.
@@ -949,9 +1096,10 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         lit = val >= math.ceil(max(1.0, float(levels["peak_level"])))
         c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
                             min_signature=min_signature, mask=mask, peaks=pk[lit])
-        d = dim_balls(frame, pk[~lit], np.vstack([np.asarray(claims, float).reshape(-1, 2), c]), r_px,
-                      levels["hl_off"], levels, scale=scale, min_signature=min_signature)
+        d, d_hc = dim_balls(frame, pk[~lit], np.vstack([np.asarray(claims, float).reshape(-1, 2), c]), r_px,
+                            levels["hl_off"], levels, scale=scale, min_signature=min_signature, with_hc=True)
         dim = np.concatenate([np.zeros(len(c), bool), np.ones(len(d), bool)])
+        hc_dim = np.vstack([np.full((len(c), 2), np.nan), d_hc])
         c = np.vstack([c, d])
     else:
         c = highlight_balls(frame, frame8, claims, r_px, levels["hl_off"], levels, scale=scale,
@@ -967,6 +1115,9 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     ok &= np.hypot(*(hc - out[:, :2] - np.asarray(hl_off, float)).T) <= agree_px
     xy = np.where(ok[:, None], out[:, :2], c)
     lev = np.where(ok[:, None], out[:, [COL["bg"], COL["gain"], COL["bx"], COL["by"]]], cold[None, :])
+    if contrast is not None and (dim & ~ok).any():
+        idx = np.nonzero(dim & ~ok)[0]
+        xy[idx] = refine_dim(frame, c[idx], hc_dim[idx], r_px, scale=scale, contrast=contrast, shadow_arc=shadow_arc)
     keep = np.ones(len(c), bool)
     if levels.get("spot_min") is not None and not ok.all():
         # a ball shown by its highlight alone: the highlight mirrors the light, brighter than the
@@ -1060,5 +1211,5 @@ def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float
 
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
            "offsets_from", "highlight_offset", "highlight_balls", "dim_balls", "dim_offset",
-           "dim_offsets_from", "peak_values", "front_centres",
+           "dim_offsets_from", "outline_score", "refine_dim", "peak_values", "front_centres",
            "combine_centres", "unlit_fits"]

@@ -802,3 +802,26 @@ def test_front_centres_move_a_dim_highlights_ball_onto_its_outline_given_the_con
     new, _, _, dim1 = front_centres(img, _u8(img), np.zeros((0, 2)), R, HL, levels, contrast=WALL - BALL, **kw)
     assert len(old) == len(new) == 1 and dim0.all() and dim1.all()
     assert np.hypot(*(old[0] - b)) > 0.5 and np.hypot(*(new[0] - b)) < 0.3
+
+
+def test_best_on_grid_is_the_first_best_of_the_outline_scores(rng):
+    """The compiled search equals scoring every candidate with outline_score and taking numpy's
+    argmax of the score less the penalty (nan where the best has no outline)."""
+    import cv2
+
+    from tracking.chamber_front import _disc_grid, best_on_grid, outline_score
+
+    img = cv2.GaussianBlur(rng.uniform(0, 1, (60, 70)).astype(np.float32), (5, 5), 1.5)
+    img[20:40, 25:45] = 0.0  # a flat patch: no outline for a small disc inside it
+    starts = np.vstack([np.column_stack([rng.uniform(5, 65, 20), rng.uniform(5, 55, 20)]), [[35.0, 30.0]]])
+    grid = np.asarray(_disc_grid(0.25, 1.3, 0.4))
+    for pen, arc in ((None, None), (rng.uniform(0, 0.5, len(grid)), (0.3, -1.0, 1.2))):
+        got = best_on_grid(img, starts, grid, 3.0, scale=1.5, shadow_arc=arc, pen=pen)
+        for st, g in zip(starts, got):
+            sc = outline_score(img, st + grid, 3.0, scale=1.5, shadow_arc=arc)
+            k = int(np.argmax(sc - (0.0 if pen is None else pen)))
+            if sc[k] > 0:
+                assert np.array_equal(g, st + grid[k])
+            else:
+                assert np.isnan(g).all()
+    assert np.isnan(best_on_grid(img, [[35.0, 30.0]], grid, 3.0)).all()

@@ -893,10 +893,7 @@ def outline_score(frame: np.ndarray, pts: np.ndarray, r_px: float, *, scale: flo
     pts = np.ascontiguousarray(np.asarray(pts, np.float64).reshape(-1, 2))
     if frame.dtype not in (np.uint8, np.uint16, np.float32):
         frame = frame.astype(np.float32)
-    arc = np.array([1.0, 0.0, 2.0])
-    if shadow_arc is not None:
-        ux, uy, ha = (float(v) for v in shadow_arc)
-        arc = np.array([ux / math.hypot(ux, uy), uy / math.hypot(ux, uy), math.cos(ha)])
+    arc = _arc_args(shadow_arc)
     out = np.empty(len(pts))
     _outline_score_kernel(frame, float(scale), pts, float(r_px), float(delta_px), int(n_rays), arc, out)
     return out
@@ -915,24 +912,70 @@ def _disc_grid(step: float, reach: float, inner: float = 0.0) -> np.ndarray:
     return pts
 
 
-def _best_on_grid(frame, starts, grid, r_px, scale, shadow_arc, pen=None):
-    """For each start (n, 2) [px], the point of ``starts + grid`` (then of the 3 x 3 points half a step
-    round it) with the highest :func:`outline_score` less ``pen`` (a callable of the offsets from the
-    start, or None); where no point has any outline, nan.  Returns (n, 2) [px]."""
-    step = float(np.min(np.abs(grid[np.abs(grid) > 0]))) if (np.abs(grid) > 0).any() else 0.0
-    fine = _disc_grid(0.5 * step, 0.5 * step * math.sqrt(2.0) + 1e-9) if step > 0 else np.zeros((1, 2))
-    best = starts.copy()
-    ok = np.ones(len(starts), bool)
-    for g in (grid, fine):
-        p = best[:, None, :] + g[None, :, :]
-        sc = outline_score(frame, p, r_px, scale=scale, shadow_arc=shadow_arc).reshape(len(p), -1)
-        obj = sc if pen is None else sc - pen(p - starts[:, None, :])
-        k = np.argmax(obj, axis=1)
-        rows = np.arange(len(p))
-        ok &= sc[rows, k] > 0
-        best = p[rows, k]
-    best[~ok] = np.nan
-    return best
+@njit(cache=True)
+def _best_on_grid_kernel(img, scale, starts, grid, pen, r, delta, n_rays, arc, out):
+    ray_c = np.empty(n_rays)
+    ray_s = np.empty(n_rays)
+    m = 0
+    for k in range(n_rays):
+        t = 2.0 * math.pi * k / n_rays
+        c = math.cos(t)
+        s = math.sin(t)
+        if c * arc[0] + s * arc[1] > arc[2]:
+            continue  # the side where the ball's shadow falls
+        ray_c[m] = c
+        ray_s[m] = s
+        m += 1
+    for i in range(starts.shape[0]):
+        best = -np.inf
+        best_sc = 0.0
+        bx = by = np.nan
+        for j in range(grid.shape[0]):
+            cx = starts[i, 0] + grid[j, 0]
+            cy = starts[i, 1] + grid[j, 1]
+            acc = 0.0
+            for k in range(m):
+                c = ray_c[k]
+                s = ray_s[k]
+                v = _bil(img, scale, cx + (r + delta) * c, cy + (r + delta) * s) \
+                    - _bil(img, scale, cx + (r - delta) * c, cy + (r - delta) * s)
+                if v > 0.0:
+                    acc += v
+            if acc - pen[j] > best:
+                best = acc - pen[j]
+                best_sc = acc
+                bx = cx
+                by = cy
+        if best_sc > 0.0:
+            out[i, 0] = bx
+            out[i, 1] = by
+        else:
+            out[i, 0] = np.nan
+            out[i, 1] = np.nan
+
+
+def _arc_args(shadow_arc) -> np.ndarray:
+    """``shadow_arc`` ``(ux, uy, half_angle_rad)`` or None as the kernels take it: ``(ux, uy, cos)``, unit ``u``."""
+    if shadow_arc is None:
+        return np.array([1.0, 0.0, 2.0])
+    ux, uy, ha = (float(v) for v in shadow_arc)
+    return np.array([ux / math.hypot(ux, uy), uy / math.hypot(ux, uy), math.cos(ha)])
+
+
+def best_on_grid(frame: np.ndarray, starts: np.ndarray, grid: np.ndarray, r_px: float, *, scale: float = 1.0,
+                 shadow_arc=None, pen=None, delta_px: float = 0.5, n_rays: int = 48) -> np.ndarray:
+    """For each start (n, 2) [px], the point of ``start + grid`` (m, 2) [px] with the highest
+    :func:`outline_score` less ``pen`` (m,) (0 if None); the first of equals.  Where no point has any
+    outline (score 0), nan.  Returns (n, 2) [px]."""
+    starts = np.ascontiguousarray(np.asarray(starts, np.float64).reshape(-1, 2))
+    grid = np.ascontiguousarray(np.asarray(grid, np.float64).reshape(-1, 2))
+    pen = np.zeros(len(grid)) if pen is None else np.ascontiguousarray(np.asarray(pen, np.float64))
+    if frame.dtype not in (np.uint8, np.uint16, np.float32):
+        frame = frame.astype(np.float32)
+    out = np.empty((len(starts), 2))
+    _best_on_grid_kernel(frame, float(scale), starts, grid, pen, float(r_px), float(delta_px), int(n_rays),
+                         _arc_args(shadow_arc), out)
+    return out
 
 
 def refine_dim(frame: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float, *, scale: float,
@@ -965,19 +1008,19 @@ def refine_dim(frame: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float, *
     if not ok.any():
         return out
     ring = _DIM_RING_R * r_px
-    w = _DIM_RING_W * contrast
-    # on a coarse grid, then half a step round the best
-    a = _best_on_grid(frame, xy[ok], _disc_grid(2 * _DIM_GRID_PX, _DIM_EDGE_REACH), r_px, scale, shadow_arc)
-    b = _best_on_grid(frame, hc[ok], _disc_grid(2 * _DIM_GRID_PX, _DIM_RING_OUT * ring, _DIM_RING_IN * ring),
-                      r_px, scale, None, pen=lambda d: w * (np.hypot(d[..., 0], d[..., 1]) - ring) ** 2)
+    near = _disc_grid(_DIM_GRID_PX, _DIM_EDGE_REACH)
+    around = _disc_grid(_DIM_GRID_PX, _DIM_RING_OUT * ring, _DIM_RING_IN * ring)
+    pen = _DIM_RING_W * contrast * (np.hypot(around[:, 0], around[:, 1]) - ring) ** 2
+    a = best_on_grid(frame, xy[ok], near, r_px, scale=scale, shadow_arc=shadow_arc)
+    b = best_on_grid(frame, hc[ok], around, r_px, scale=scale, pen=pen)
     a = np.where(np.isfinite(a), a, xy[ok])
     b = np.where(np.isfinite(b), b, xy[ok])
     out[ok] = 0.5 * (a + b)
     return out
 
 
-#: :func:`refine_dim`: candidate centres on a grid of twice this step [px] (then this step round
-#: the best), within this reach [px] of the field's centre ...
+#: :func:`refine_dim`: candidate centres on a grid of this step [px], within this reach [px] of the
+#: field's centre ...
 _DIM_GRID_PX = 0.25
 _DIM_EDGE_REACH = 1.0
 #: ... and between these multiples of this many radii from the highlight, each off that ring
@@ -1211,5 +1254,5 @@ def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float
 
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
            "offsets_from", "highlight_offset", "highlight_balls", "dim_balls", "dim_offset",
-           "dim_offsets_from", "outline_score", "refine_dim", "peak_values", "front_centres",
+           "dim_offsets_from", "outline_score", "best_on_grid", "refine_dim", "peak_values", "front_centres",
            "combine_centres", "unlit_fits"]

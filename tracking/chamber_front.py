@@ -853,7 +853,8 @@ def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float
 
 
 @njit(cache=True)
-def _outline_score_kernel(img, scale, pts, r, delta, n_rays, arc, out):
+def _ray_dirs(n_rays, arc):
+    """The unit directions (cos, sin) of ``n_rays`` rays round a circle, those within ``arc`` left out."""
     ray_c = np.empty(n_rays)
     ray_s = np.empty(n_rays)
     m = 0
@@ -866,17 +867,27 @@ def _outline_score_kernel(img, scale, pts, r, delta, n_rays, arc, out):
         ray_c[m] = c
         ray_s[m] = s
         m += 1
+    return ray_c[:m], ray_s[:m]
+
+
+@njit(cache=True, inline="always")
+def _outline_at(img, scale, cx, cy, r, delta, ray_c, ray_s):
+    acc = 0.0
+    for k in range(ray_c.shape[0]):
+        c = ray_c[k]
+        s = ray_s[k]
+        v = _bil(img, scale, cx + (r + delta) * c, cy + (r + delta) * s) \
+            - _bil(img, scale, cx + (r - delta) * c, cy + (r - delta) * s)
+        if v > 0.0:  # nan (outside the frame) is not
+            acc += v
+    return acc
+
+
+@njit(cache=True)
+def _outline_score_kernel(img, scale, pts, r, delta, n_rays, arc, out):
+    ray_c, ray_s = _ray_dirs(n_rays, arc)
     for i in range(pts.shape[0]):
-        cx, cy = pts[i, 0], pts[i, 1]
-        acc = 0.0
-        for k in range(m):
-            c = ray_c[k]
-            s = ray_s[k]
-            v = _bil(img, scale, cx + (r + delta) * c, cy + (r + delta) * s) \
-                - _bil(img, scale, cx + (r - delta) * c, cy + (r - delta) * s)
-            if v > 0.0:  # nan (outside the frame) is not
-                acc += v
-        out[i] = acc
+        out[i] = _outline_at(img, scale, pts[i, 0], pts[i, 1], r, delta, ray_c, ray_s)
 
 
 def outline_score(frame: np.ndarray, pts: np.ndarray, r_px: float, *, scale: float = 1.0, shadow_arc=None,
@@ -914,18 +925,7 @@ def _disc_grid(step: float, reach: float, inner: float = 0.0) -> np.ndarray:
 
 @njit(cache=True)
 def _best_on_grid_kernel(img, scale, starts, grid, pen, r, delta, n_rays, arc, out):
-    ray_c = np.empty(n_rays)
-    ray_s = np.empty(n_rays)
-    m = 0
-    for k in range(n_rays):
-        t = 2.0 * math.pi * k / n_rays
-        c = math.cos(t)
-        s = math.sin(t)
-        if c * arc[0] + s * arc[1] > arc[2]:
-            continue  # the side where the ball's shadow falls
-        ray_c[m] = c
-        ray_s[m] = s
-        m += 1
+    ray_c, ray_s = _ray_dirs(n_rays, arc)
     for i in range(starts.shape[0]):
         best = -np.inf
         best_sc = 0.0
@@ -933,25 +933,14 @@ def _best_on_grid_kernel(img, scale, starts, grid, pen, r, delta, n_rays, arc, o
         for j in range(grid.shape[0]):
             cx = starts[i, 0] + grid[j, 0]
             cy = starts[i, 1] + grid[j, 1]
-            acc = 0.0
-            for k in range(m):
-                c = ray_c[k]
-                s = ray_s[k]
-                v = _bil(img, scale, cx + (r + delta) * c, cy + (r + delta) * s) \
-                    - _bil(img, scale, cx + (r - delta) * c, cy + (r - delta) * s)
-                if v > 0.0:
-                    acc += v
+            acc = _outline_at(img, scale, cx, cy, r, delta, ray_c, ray_s)
             if acc - pen[j] > best:
                 best = acc - pen[j]
                 best_sc = acc
                 bx = cx
                 by = cy
-        if best_sc > 0.0:
-            out[i, 0] = bx
-            out[i, 1] = by
-        else:
-            out[i, 0] = np.nan
-            out[i, 1] = np.nan
+        out[i, 0] = bx if best_sc > 0.0 else np.nan
+        out[i, 1] = by if best_sc > 0.0 else np.nan
 
 
 def _arc_args(shadow_arc) -> np.ndarray:
@@ -1131,7 +1120,7 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     from .chamber_fit import COL
     from .chamber_highlight import highlight_centroid
 
-    dim = None
+    dim = hc_dim = None
     if dim_highlights and levels.get("dim_spot") is not None and levels.get("dim_grad") is not None \
             and levels["dim_level"] < levels["peak_level"]:
         # the peaks down to the dim highlights' level: those at the lit balls' level first

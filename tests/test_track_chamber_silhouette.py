@@ -66,6 +66,30 @@ def test_pair_fit_finds_both_centres_of_an_overlapping_pair(rng, offset_r, angle
         assert out[C[k]] > 0.9, k
 
 
+def test_pair_fit_reads_a_float32_table_as_its_float64_copy(rng):
+    """The float32 table goes to the pair kernel widened (chamber_fit's float64 copy of the last
+    table): the fits of the float32 table read directly, to rounding."""
+    import tracking.chamber_fit as cf
+    from tracking.chamber_silhouette import _centre_level, fit_pairs_kernel
+
+    a = np.array([40.3, 41.6])
+    b = a + 0.6 * R * np.array([math.cos(0.7), math.sin(0.7)])
+    img = _silhouettes((84, 84), [a, b], rng)
+    tab, half, step = build_template(FLAT, shaded=False)
+    assert tab.dtype == np.float32
+    starts = np.array([[*(a + 0.3 * (b - a)), *(b + np.array([1.2, -0.9])), BG, LEVEL],
+                       [*(a - 0.4), *(b + 0.8), BG, LEVEL]])
+    wide = fit_pairs(img, starts, (tab, half, step), r_px=R, noise=0.02)
+    assert cf._WIDE_LAST[0]() is tab
+    narrow = np.full_like(wide, np.nan)
+    fit_pairs_kernel(img, 1.0, np.ones((1, 1), np.uint8), False, tab, float(half), float(step),
+                     _centre_level((tab, half, step)), R, 0.6, 2.5, 1.0, 0.02, starts, np.zeros((0, 2)), narrow,
+                     False)
+    assert (wide[:, C["ok"]] == 1.0).all()
+    assert np.array_equal(np.isnan(wide), np.isnan(narrow))
+    assert np.allclose(wide, narrow, rtol=1e-12, atol=1e-12, equal_nan=True)
+
+
 def test_pair_fit_of_one_ball_puts_the_second_on_it(rng):
     """A single silhouette: the pair fit cannot separate two centres (the tracker's minimum separation)."""
     a = np.array([40.5, 39.8])

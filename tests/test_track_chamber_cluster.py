@@ -37,6 +37,31 @@ def test_cluster_fit_finds_four_overlapping_balls_from_rough_starts(rng):
     assert (res["share_out"] > 0.9).all() and (res["share_own"] > 0.9).all()
 
 
+def test_cluster_fit_reads_a_float32_table_as_its_float64_copy(rng):
+    """The float32 table goes to the cluster kernel widened (chamber_fit's float64 copy of the last
+    table): the fit of the float32 table read directly, to rounding."""
+    import tracking.chamber_fit as cf
+    from tracking.chamber_cluster import fit_cluster_kernel
+
+    _, heap, img = _cluster(rng, 0)
+    tab, half, step = build_template(FLAT, shaded=False)
+    assert tab.dtype == np.float32
+    starts = np.array(heap) + rng.uniform(-2.0, 2.0, (4, 2))
+    fixed = np.array([[heap[0][0] - 2.2 * R, heap[0][1]]])
+    res = fit_cluster(img, starts, (tab, half, step), r_px=R, fixed=fixed, bg=BG, level=LEVEL, noise=0.02, first=1)
+    assert res is not None and cf._WIDE_LAST[0]() is tab
+    k = len(starts)
+    p = np.empty(2 * k + 4)
+    stats = np.full((k, 6), np.nan)
+    tc = float(tab[int(round(half / step)), int(round(half / step)), 0])
+    ok, rms, sw = fit_cluster_kernel(img, 1.0, np.ones((1, 1), np.uint8), False, tab, float(half), float(step), tc, R,
+                                     0.6, 2.5, 0.02, starts, fixed, BG, LEVEL, p, stats, 1)
+    assert ok
+    assert np.allclose(res["xy"], p[:2 * k].reshape(k, 2), rtol=0, atol=1e-9)
+    assert np.isclose(res["rms"], rms, rtol=1e-9, atol=0) and np.isclose(res["n"], sw, rtol=1e-12, atol=0)
+    assert np.allclose(res["rms_without"], stats[:, 5], rtol=1e-9, atol=0, equal_nan=True)
+
+
 def test_seed_centre_puts_a_disc_on_the_uncovered_part_inside_the_dark():
     dark = np.zeros((60, 60), np.uint8)
     yy, xx = np.mgrid[0:60, 0:60]

@@ -39,6 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .chamber_fit import _wide
 from .chamber_silhouette import _look3, _look3_at, normal_sums as _sums
 from .linsolve import damp, eliminate, take_trial
 from .patch_labels import DISC_REACH_PX, _paint_discs, label_patches, paint_discs, reduced_mask
@@ -489,8 +490,10 @@ def fit_cluster(frame, free, template, *, r_px, scale=1.0, mask=None, fixed=None
     m = np.ascontiguousarray(mask, dtype=np.uint8) if use_mask else np.ones((1, 1), np.uint8)
     p = np.empty(2 * k + 4)
     stats = np.full((k, 6), np.nan)
-    ok, rms, sw = fit_cluster_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), tc, float(r_px),
-                                     float(inner_frac), float(outer_px), float(noise), fr, fx, float(bg),
+    # the table read as float64 (the same values, spared a conversion per look-up), the copy the pair
+    # and single fits read: one table in the cache
+    ok, rms, sw = fit_cluster_kernel(frame, float(scale), m, use_mask, _wide(tab), float(half), float(step), tc,
+                                     float(r_px), float(inner_frac), float(outer_px), float(noise), fr, fx, float(bg),
                                      float(level), p, stats, int(first))
     if not ok:
         return None

@@ -9,6 +9,8 @@ as CPU time of this process (``frames_per_s``; everything here runs on one core)
 time (``frames_per_s_wall``, which depends on the machine's load, recorded with the results).
 trackpy runs ``locate`` (diameter a little over the ball's, ``invert`` for silhouettes, the two
 brightest features per frame) and ``link`` (search range one radius, memory 3).
+Formats: frame folders of PNG (lossless, deflated) and TIFF (uncompressed, as high-speed cameras
+export them), mp4 (mp4v, lossy) and mkv (FFV1, lossless).
 """
 
 from __future__ import annotations
@@ -115,7 +117,7 @@ def main(argv=None):
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     r_px = SCENE["radius_m"] * SCENE["px_per_m"]
     looks = ["backlit"] if args.quick else ["backlit", "frontlit"]
-    fmts = ["mp4"] if args.quick else ["png", "mp4", "mkv"]
+    fmts = ["mp4"] if args.quick else ["png", "tiff", "mp4", "mkv"]
     rows = []
     for look in looks:
         for fmt in fmts:

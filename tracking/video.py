@@ -132,12 +132,21 @@ def _read_frame(cv2, path: Path):
     """One frame file's samples as OpenCV reads them (None if unreadable).
 
     Plain greyscale PNG files are decoded by :func:`tracking.png.read_png_gray`
-    (the same samples, about 1.8 ms sooner per 800x800 frame); others by OpenCV.
+    (the same samples, about 1.8 ms sooner per 800x800 frame), plain uncompressed
+    greyscale TIFF files read by :func:`tracking.tiff.read_tiff_gray` (about 0.9 ms
+    sooner per 640x800 frame); others by OpenCV.
     """
-    if path.suffix.lower() == ".png":
+    suffix = path.suffix.lower()
+    if suffix == ".png":
         from .png import read_png_gray
 
         img = read_png_gray(path)
+        if img is not None:
+            return img
+    elif suffix in (".tif", ".tiff"):
+        from .tiff import read_tiff_gray
+
+        img = read_tiff_gray(path)
         if img is not None:
             return img
     return cv2.imread(str(path), cv2.IMREAD_UNCHANGED)

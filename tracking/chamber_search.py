@@ -25,13 +25,13 @@ from .chamber_fit import claim_map
 
 
 @njit(cache=True)
-def _votes(small, keep, r_s, thr, acc):
-    """Gradient votes of the pixels of ``small`` where ``keep`` is set; into ``acc``."""
+def _votes(small, cnt, r_s, thr, acc):
+    """Gradient votes of the pixels of ``small`` where ``cnt`` is 0 (no ball claims them); into ``acc``."""
     h, w = small.shape
     thr2 = thr * thr
     for y in range(1, h - 1):
         for x in range(1, w - 1):
-            if keep[y, x] == 0:
+            if cnt[y, x] != 0:
                 continue
             gx = 0.5 * (float(small[y, x + 1]) - float(small[y, x - 1]))
             gy = 0.5 * (float(small[y + 1, x]) - float(small[y - 1, x]))
@@ -98,6 +98,13 @@ def _peaks(acc, min_votes, min_sep, out):
             cand[nc, 1] = y + sy / max(v, 1e-12)
             cand[nc, 2] = v
             nc += 1
+    return _strongest_apart(cand, nc, min_sep, out)
+
+
+@njit(cache=True)
+def _strongest_apart(cand, nc, min_sep, out):
+    """The rows of ``cand[:nc]`` strongest first, each at least ``min_sep`` from the stronger kept; into ``out``."""
+    cap = out.shape[0]
     order = np.argsort(-cand[:nc, 2])
     n = 0
     s2 = min_sep * min_sep
@@ -120,7 +127,77 @@ def _peaks(acc, min_votes, min_sep, out):
     return n
 
 
+#: Relative margin of the row-sum bound of :func:`_peaks_bounded`: box sums of nine
+#: non-negative votes in two orders differ by far less (about 2e-15 relative).
+_BOUND_MARGIN = 1e-12
+
+
+@njit(cache=True, inline="always")
+def _box_exact(acc, y, x):
+    """The 3 x 3 sum of ``acc`` around (y, x), added in :func:`_peaks`'s order."""
+    s = 0.0
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            s += acc[y + dy, x + dx]
+    return s
+
+
+@njit(cache=True)
+def _peaks_bounded(acc, min_votes, min_sep, out):
+    """:func:`_peaks`, same output, with the box sums bounded by column sums first.
+
+    The votes are non-negative, so a 3 x 3 sum taken as three column sums
+    differs from the one :func:`_peaks` adds pixel by pixel by a few rounding
+    units only: a pixel whose bound is clearly below ``min_votes`` is settled
+    without its exact sum, which is added (and its neighbours') only for the
+    few pixels the bound cannot decide.
+    """
+    h, w = acc.shape
+    col = np.zeros(w)
+    thr = min_votes * (1.0 - _BOUND_MARGIN)
+    cap = out.shape[0]
+    cand = np.empty((cap * 4, 3))
+    nc = 0
+    for y in range(2, h - 2):
+        for x in range(1, w - 1):
+            col[x] = acc[y - 1, x] + acc[y, x] + acc[y + 1, x]
+        for x in range(2, w - 2):
+            if col[x - 1] + col[x] + col[x + 1] < thr:
+                continue
+            v = _box_exact(acc, y, x)
+            if v < min_votes:
+                continue
+            is_max = True
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    if (dy != 0 or dx != 0) and _box_exact(acc, y + dy, x + dx) > v:
+                        is_max = False
+            if not is_max or nc >= cand.shape[0]:
+                continue
+            sx = 0.0
+            sy = 0.0
+            for dy in range(-1, 2):
+                for dx in range(-1, 2):
+                    a = acc[y + dy, x + dx]
+                    sx += a * dx
+                    sy += a * dy
+            cand[nc, 0] = x + sx / max(v, 1e-12)
+            cand[nc, 1] = y + sy / max(v, 1e-12)
+            cand[nc, 2] = v
+            nc += 1
+    return _strongest_apart(cand, nc, min_sep, out)
+
+
 _MASK_CACHE: list = [None, None, None]  # (mask, size, reduced mask) of the last call
+_BUF: dict = {}  # the last call's arrays by size, used again (a fresh array costs its pages' first touch)
+
+
+def _buffer(name: str, shape: tuple, dtype) -> np.ndarray:
+    """A scratch array kept between calls (contents undefined)."""
+    a = _BUF.get(name)
+    if a is None or a.shape != shape:
+        a = _BUF[name] = np.empty(shape, dtype)
+    return a
 
 
 def _reduced_mask(mask: np.ndarray, ws: int, hs: int) -> np.ndarray:
@@ -170,7 +247,8 @@ def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mas
     f = max(1, int(factor))
     h, w = frame8.shape
     hs, ws = h // f, w // f
-    small = cv2.resize(frame8, (ws, hs), interpolation=cv2.INTER_AREA) if f > 1 else frame8
+    small = cv2.resize(frame8, (ws, hs), dst=_buffer("small", (hs, ws), np.uint8),
+                       interpolation=cv2.INTER_AREA) if f > 1 else frame8
     if mask is not None:
         msmall = _reduced_mask(mask, ws, hs) if f > 1 else mask
         use_mask = True
@@ -179,14 +257,14 @@ def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mas
         use_mask = False
     # claims in reduced pixels: a full-size centre X is at (X + 0.5) / f - 0.5 there
     cl = (np.asarray(claims, dtype=np.float64).reshape(-1, 2) + 0.5) / f - 0.5
-    cnt = np.empty((hs, ws), np.uint8)
+    cnt = _buffer("cnt", (hs, ws), np.uint8)
     claim_map(hs, ws, np.ascontiguousarray(cl), float(r_px + claim_margin_px) / f, msmall, use_mask, cnt)
-    keep = (cnt == 0).view(np.uint8)
-    acc = np.zeros((hs, ws))
+    acc = _buffer("acc", (hs, ws), np.float64)
+    acc.fill(0.0)
     r_s = r_px / f
-    _votes(small, keep, float(r_s), float(grad_thr), acc)
+    _votes(small, cnt, float(r_s), float(grad_thr), acc)
     out = np.empty((int(max_found), 3))
-    n = _peaks(acc, float(min_votes_frac * 2.0 * math.pi * r_s), float(r_s), out)
+    n = _peaks_bounded(acc, float(min_votes_frac * 2.0 * math.pi * r_s), float(r_s), out)
     res = out[:n].copy()
     res[:, 0] = (res[:, 0] + 0.5) * f - 0.5
     res[:, 1] = (res[:, 1] + 0.5) * f - 0.5

@@ -1,0 +1,81 @@
+"""Chamber mode's vote peaks: the bounded scan against the plain one, and the kept arrays."""
+
+import math
+
+import numpy as np
+
+from tracking.chamber_search import _peaks, _peaks_bounded, search_unclaimed
+from tracking.synth import ball_image
+
+
+def _both(acc, min_votes, min_sep, cap=64):
+    a = np.full((cap, 3), np.nan)
+    b = np.full((cap, 3), np.nan)
+    na = _peaks(acc, min_votes, min_sep, a)
+    nb = _peaks_bounded(acc, min_votes, min_sep, b)
+    return na, a[:na], nb, b[:nb]
+
+
+def test_bounded_peaks_equal_the_plain_scan(rng):
+    """Sparse votes with planted peaks, plateaus (equal neighbours) and sums right at the threshold."""
+    for trial in range(40):
+        h, w = rng.integers(8, 90, 2)
+        acc = np.zeros((h, w))
+        m = rng.random((h, w)) < rng.uniform(0.02, 0.5)
+        acc[m] = rng.random(m.sum()) * rng.uniform(0.5, 4.0)
+        for _ in range(rng.integers(0, 12)):
+            y, x = rng.integers(0, h), rng.integers(0, w)
+            acc[y, x] += rng.uniform(5.0, 40.0)
+            if rng.random() < 0.5 and x + 1 < w:
+                acc[y, x + 1] = acc[y, x]  # a plateau: two equal box sums side by side
+        # thresholds: typical, and exactly a pixel's box sum as the plain scan adds it
+        thr = [rng.uniform(3.0, 30.0)]
+        ys, xs = np.nonzero(acc[2:-2, 2:-2] > 0)
+        if len(ys):
+            k = rng.integers(len(ys))
+            y, x = ys[k] + 2, xs[k] + 2
+            s = 0.0
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    s += acc[y + dy, x + dx]
+            thr += [s, math.nextafter(s, np.inf), math.nextafter(s, -np.inf)]
+        for t in thr:
+            na, a, nb, b = _both(acc, t, float(rng.uniform(0.5, 8.0)), cap=int(rng.integers(1, 40)))
+            assert na == nb
+            assert np.array_equal(a, b)
+
+
+def test_bounded_peaks_rounding_of_tenths():
+    """Sums of tenths differ with the order of the adds: the margin keeps the plain scan's answer."""
+    acc = np.zeros((9, 9))
+    acc[3:6, 3:6] = 0.1
+    acc[4, 4] = 0.7
+    s = 0.0
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            s += acc[4 + dy, 4 + dx]
+    for t in (s, math.nextafter(s, np.inf), math.nextafter(s, -np.inf), 1.5):
+        na, a, nb, b = _both(acc, t, 1.0)
+        assert na == nb and np.array_equal(a, b)
+    assert _both(acc, s, 1.0)[0] == 1  # the peak is found at its exact sum, as the plain scan does
+    assert _both(acc, math.nextafter(s, np.inf), 1.0)[0] == 0
+
+
+def test_search_kept_arrays_do_not_carry_over(rng):
+    """Frames of two sizes in turn: each call's answer is that of a first call."""
+    def frame(shape, balls):
+        img = ball_image(shape, balls, background=0.7, ball_level=0.2, blur_px=0.5, noise_sigma=0.01, rng=rng)
+        return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+
+    a = frame((160, 170), np.array([(40.0, 40.0, 10.0), (100.0, 45.0, 10.0), (60.0, 110.0, 10.0)]))
+    b = frame((120, 200), np.array([(50.0, 60.0, 10.0), (150.0, 50.0, 10.0)]))
+    none = np.zeros((0, 2))
+    first_a = search_unclaimed(a, 10.0, none)
+    first_b = search_unclaimed(b, 10.0, none)
+    claimed_a = search_unclaimed(a, 10.0, np.array([[40.0, 40.0]]))
+    assert len(first_a) >= 3 and len(first_b) >= 2
+    for _ in range(2):
+        assert np.array_equal(search_unclaimed(b, 10.0, none), first_b)
+        assert np.array_equal(search_unclaimed(a, 10.0, none), first_a)
+        assert np.array_equal(search_unclaimed(a, 10.0, np.array([[40.0, 40.0]])), claimed_a)
+    assert len(claimed_a) == len(first_a) - 1

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 
-from tracking.chamber_search import _peaks, _peaks_bounded, search_unclaimed
+from tracking.chamber_search import _peaks, _peaks_bounded, _votes, search_unclaimed
 from tracking.synth import ball_image
 
 
@@ -79,3 +79,44 @@ def test_search_kept_arrays_do_not_carry_over(rng):
         assert np.array_equal(search_unclaimed(a, 10.0, none), first_a)
         assert np.array_equal(search_unclaimed(a, 10.0, np.array([[40.0, 40.0]])), claimed_a)
     assert len(claimed_a) == len(first_a) - 1
+
+
+def _votes_plain(small, cnt, r_s, thr):
+    """Naive: every unclaimed pixel's gradient in floats, its two votes split bilinearly."""
+    h, w = small.shape
+    acc = np.zeros((h, w))
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            if cnt[y, x] != 0:
+                continue
+            gx = 0.5 * (float(small[y, x + 1]) - float(small[y, x - 1]))
+            gy = 0.5 * (float(small[y + 1, x]) - float(small[y - 1, x]))
+            m2 = gx * gx + gy * gy
+            if m2 < thr * thr:
+                continue
+            m = math.sqrt(m2)
+            ux, uy = gx / m * r_s, gy / m * r_s
+            for sgn in (-1.0, 1.0):
+                vx, vy = x + sgn * ux, y + sgn * uy
+                ix, iy = math.floor(vx), math.floor(vy)
+                if ix < 0 or iy < 0 or ix >= w - 1 or iy >= h - 1:
+                    continue
+                ax, ay = vx - ix, vy - iy
+                acc[iy, ix] += (1.0 - ax) * (1.0 - ay)
+                acc[iy, ix + 1] += ax * (1.0 - ay)
+                acc[iy + 1, ix] += (1.0 - ax) * ay
+                acc[iy + 1, ix + 1] += ax * ay
+    return acc
+
+
+def test_votes_equal_the_plain_float_test(rng):
+    """The whole-level gradient test decides as the float one, at the threshold too."""
+    for thr in (6.0, 5.0, math.sqrt(18.0), 0.5):
+        small = rng.integers(0, 256, (40, 50)).astype(np.uint8)
+        small[10:20] = rng.integers(100, 108, (10, 50))  # gradients near the threshold
+        small[25:30, 5:45] = np.arange(40, dtype=np.uint8) * 6  # a ramp: |gx| exactly 6
+        cnt = (rng.random((40, 50)) < 0.2).astype(np.uint8) * 3
+        acc = np.zeros((40, 50))
+        _votes(small, cnt, 4.5, thr, acc)
+        assert np.array_equal(acc, _votes_plain(small, cnt, 4.5, thr))
+        assert acc.sum() > 0

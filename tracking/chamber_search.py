@@ -29,9 +29,16 @@ def _votes(small, cnt, r_s, thr, acc):
     """Gradient votes of the pixels of ``small`` where ``cnt`` is 0 (no ball claims them); into ``acc``."""
     h, w = small.shape
     thr2 = thr * thr
+    # integer frames: the test below on the whole-level differences first (the same test:
+    # (d / 2)^2 is exact, and scaling both sides by 4 keeps their order)
+    thr2_4 = 4.0 * thr2
     for y in range(1, h - 1):
         for x in range(1, w - 1):
             if cnt[y, x] != 0:
+                continue
+            dx = int(small[y, x + 1]) - int(small[y, x - 1])
+            dy = int(small[y + 1, x]) - int(small[y - 1, x])
+            if float(dx * dx + dy * dy) < thr2_4:
                 continue
             gx = 0.5 * (float(small[y, x + 1]) - float(small[y, x - 1]))
             gy = 0.5 * (float(small[y + 1, x]) - float(small[y - 1, x]))

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from tracking.chamber_cluster import _disc_kernel, add_cluster_balls, fit_cluster, seed_at, seed_centre, seed_distance
 from tracking.chamber_fit import build_template
@@ -37,6 +38,7 @@ def test_cluster_fit_finds_four_overlapping_balls_from_rough_starts(rng):
     assert (res["share_out"] > 0.9).all() and (res["share_own"] > 0.9).all()
 
 
+@pytest.mark.slow  # compiles the kernel a second time, for a float32 table (~20 s)
 def test_cluster_fit_reads_a_float32_table_as_its_float64_copy(rng):
     """The float32 table goes to the cluster kernel widened (chamber_fit's float64 copy of the last
     table): the fit of the float32 table read directly, to rounding."""

@@ -66,6 +66,7 @@ def test_pair_fit_finds_both_centres_of_an_overlapping_pair(rng, offset_r, angle
         assert out[C[k]] > 0.9, k
 
 
+@pytest.mark.slow  # compiles the kernel a second time, for a float32 table (~20 s)
 def test_pair_fit_reads_a_float32_table_as_its_float64_copy(rng):
     """The float32 table goes to the pair kernel widened (chamber_fit's float64 copy of the last
     table): the fits of the float32 table read directly, to rounding."""

@@ -74,11 +74,7 @@ def _peaks(acc, min_votes, min_sep, out):
     box = np.zeros((h, w))
     for y in range(1, h - 1):
         for x in range(1, w - 1):
-            s = 0.0
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    s += acc[y + dy, x + dx]
-            box[y, x] = s
+            box[y, x] = _box_exact(acc, y, x)
     cap = out.shape[0]
     cand = np.empty((cap * 4, 3))
     nc = 0
@@ -94,18 +90,24 @@ def _peaks(acc, min_votes, min_sep, out):
                         is_max = False
             if not is_max or nc >= cand.shape[0]:
                 continue
-            sx = 0.0
-            sy = 0.0
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    a = acc[y + dy, x + dx]
-                    sx += a * dx
-                    sy += a * dy
-            cand[nc, 0] = x + sx / max(v, 1e-12)
-            cand[nc, 1] = y + sy / max(v, 1e-12)
-            cand[nc, 2] = v
+            _add_peak(acc, y, x, v, cand, nc)
             nc += 1
     return _strongest_apart(cand, nc, min_sep, out)
+
+
+@njit(cache=True, inline="always")
+def _add_peak(acc, y, x, v, cand, nc):
+    """Row ``nc`` of ``cand``: the peak at (y, x) of box sum ``v``, placed at the centroid of its 3 x 3 votes."""
+    sx = 0.0
+    sy = 0.0
+    for dy in range(-1, 2):
+        for dx in range(-1, 2):
+            a = acc[y + dy, x + dx]
+            sx += a * dx
+            sy += a * dy
+    cand[nc, 0] = x + sx / max(v, 1e-12)
+    cand[nc, 1] = y + sy / max(v, 1e-12)
+    cand[nc, 2] = v
 
 
 @njit(cache=True)
@@ -181,16 +183,7 @@ def _peaks_bounded(acc, min_votes, min_sep, out):
                         is_max = False
             if not is_max or nc >= cand.shape[0]:
                 continue
-            sx = 0.0
-            sy = 0.0
-            for dy in range(-1, 2):
-                for dx in range(-1, 2):
-                    a = acc[y + dy, x + dx]
-                    sx += a * dx
-                    sy += a * dy
-            cand[nc, 0] = x + sx / max(v, 1e-12)
-            cand[nc, 1] = y + sy / max(v, 1e-12)
-            cand[nc, 2] = v
+            _add_peak(acc, y, x, v, cand, nc)
             nc += 1
     return _strongest_apart(cand, nc, min_sep, out)
 

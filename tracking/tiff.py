@@ -22,6 +22,9 @@ import numpy as np
 _IMAGE_WIDTH, _IMAGE_LENGTH, _BITS, _COMPRESSION, _PHOTOMETRIC = 256, 257, 258, 259, 262
 _STRIP_OFFSETS, _ORIENTATION, _SAMPLES, _ROWS_PER_STRIP, _STRIP_BYTES = 273, 274, 277, 278, 279
 _PLANAR, _PREDICTOR, _SAMPLE_FORMAT = 284, 317, 339
+#: The tags this reader reads (and checks).
+_READ = {_IMAGE_WIDTH, _IMAGE_LENGTH, _BITS, _COMPRESSION, _PHOTOMETRIC, _STRIP_OFFSETS, _ORIENTATION, _SAMPLES,
+         _ROWS_PER_STRIP, _STRIP_BYTES, _PLANAR, _PREDICTOR, _SAMPLE_FORMAT}
 #: Tags that do not change the samples (descriptions, resolution, dates, makers' and EXIF / XMP
 #: blocks, the page's kind, the samples' range).
 _HARMLESS = {254, 255, 266, 269, 270, 271, 272, 280, 281, 282, 283, 285, 286, 287, 296, 297, 305, 306, 315,
@@ -82,9 +85,7 @@ def read_tiff_gray(path) -> np.ndarray | None:
     e = _entries(data, order, ifd)
     if e is None:
         return None
-    known = {_IMAGE_WIDTH, _IMAGE_LENGTH, _BITS, _COMPRESSION, _PHOTOMETRIC, _STRIP_OFFSETS, _ORIENTATION,
-             _SAMPLES, _ROWS_PER_STRIP, _STRIP_BYTES, _PLANAR, _PREDICTOR, _SAMPLE_FORMAT}
-    if any(tag not in known and tag not in _HARMLESS for tag in e):
+    if any(tag not in _READ and tag not in _HARMLESS for tag in e):
         return None
 
     def one(tag, default=None):

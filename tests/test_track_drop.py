@@ -210,3 +210,40 @@ def test_young_tracks_keep_only_the_window_their_refit_reads(clips, monkeypatch)
     assert w.dtype == frame.dtype
     assert np.array_equal(w[reach <= half], frame[reach <= half])  # all it must keep
     assert not w[reach > half + 2].any()  # and not much more
+
+
+def test_silhouette_at_a_bounce_keeps_the_fit_on_the_ball(tmp_path):
+    """Backlit ball at its first bounce (the frame after the contact): within 0.05 px in every frame.
+
+    Before: in the frame after the impact the fit started at the prediction (still at the
+    plate) settled 3.4 px below the ball, its band half on the ball and the pixels that
+    disagreed weighted out, and its rms came out lower than that of the window search's
+    fit on the ball; the two are now judged on the same pixels. Naive reference: the
+    renderer's exact centres.
+    """
+    res = render.render_drop(tmp_path / "bounce", width_px=64, height_px=760, duration_s=0.15, seed=3,
+                             look="backlit", progress=False)
+    df = track(res.video_path, progress=False)
+    truth, err = _errors(df, res)
+    assert df["particle"].nunique() == 1 and len(df) == len(truth)
+    y = truth["y_px"].to_numpy()
+    hit = int(np.argmax(y))  # the frame nearest the contact; the ball rises after it
+    assert 5 < hit < len(y) - 5 and y[hit + 1] < y[hit] - 2.0
+    assert err.max() < 0.05, f"worst {err.max():.3f} px in frame {int(np.argmax(err.to_numpy()))}"
+
+
+def test_ball_leaving_the_view_is_followed_until_a_sliver_remains(tmp_path):
+    """A ball launched sideways out of a narrow frame: no centre reported farther than half a
+    radius outside the frame (such slivers gave fits 1-2 px off), and the frames before are kept."""
+    res = render.render_drop(tmp_path / "out", width_px=120, height_px=400, px_per_m=4000.0,
+                             drop_height_m=0.03, vx_mps=0.6, duration_s=0.12, fps=1500.0, seed=5,
+                             progress=False)
+    df = track(res.video_path, progress=False)
+    truth = pd.read_csv(res.truth_tracks_path)
+    r = float(truth["r_px"].iloc[0])
+    assert df["particle"].nunique() == 1
+    assert df["x_px"].max() <= 120 - 1 + 0.5 * r
+    inside = truth[truth["x_px"] < 120 - 1 - 0.5 * r]  # at least about four fifths of the disk in view
+    assert set(inside["frame"]) <= set(df["frame"])
+    m = df.merge(truth, on="frame", suffixes=("", "_t"))
+    assert np.hypot(m.x_px - m.x_px_t, m.y_px - m.y_px_t).max() < 0.5

@@ -48,6 +48,7 @@ import numpy as np
 
 from .detect import find_candidates, find_plate_line
 from .contact import contact_heights, radius_correction
+from .fit_compare import common_rms
 from .link import Track, estimate_accel
 from .mirror import plate_side_residual
 from .refine import N_FIT, OK, fit_disks
@@ -78,6 +79,13 @@ _MIN_RIM_Z = 2.7
 #: with different robust weights, and in strong noise an rms 1 % lower can
 #: belong to a disk 4 px off on a shaded ball.
 _ALT_GAIN = 0.95
+#: The band a fit takes reaches this far [px] (plus its edge width) outside the rim
+#: (:func:`tracking.refine.fit_disks`'s ``outer_px``); two fits are compared on it.
+_OUTER_PX = 3.0
+#: A fit centred more than this fraction of its radius outside the frame is not reported: the
+#: ball has left the view but for a sliver (less than about a fifth of its disk shows), whose
+#: fit is off by up to 2 px (a ball launched sideways out of the frame).
+_OFF_FRAME_FRAC = 0.5
 #: A fit further than this fraction of the radius (plus 1 px) from the prediction
 #: along the plate is another object: a bounce changes the motion normal to the
 #: plate, and along it only by the friction impulse, a small part of a frame's path.
@@ -286,6 +294,14 @@ def _one_cv_thread():
         yield
     finally:
         cv2.setNumThreads(n)
+
+
+def _off_frame(row, shape):
+    """Is the fitted disk ``row`` (x, y, r first) centred more than ``_OFF_FRAME_FRAC`` of its radius
+    outside the frame (about a fifth of it or less in view)?"""
+    h, w = shape
+    lim = _OFF_FRAME_FRAC * row[2]
+    return row[0] < -lim or row[0] > w - 1 + lim or row[1] < -lim or row[1] > h - 1 + lim
 
 
 def _plate_y(plate, x):
@@ -557,7 +573,11 @@ class DropTracker:
         return bool(ok.sum() >= 4 and np.percentile(np.abs(c[ok]) / se[ok], 75) >= _MIN_RIM_Z)
 
     def _search_window(self, frame, t, px, py, i, sectors=None):
-        """Fallback: cheap detection in a window around the prediction."""
+        """Fallback: cheap detection in a window around the prediction.
+
+        Returns None, or the fit of the candidate nearest the prediction: its row
+        (:data:`tracking.refine.FIT_COLUMNS`), full parameters (None without ``refine``) and start.
+        """
         self.n_fallbacks += 1
         r = t.radius
         vx, vy = t.velocity(self.accel)
@@ -594,11 +614,12 @@ class DropTracker:
             return None
         j = int(np.argmin(np.hypot(c[:, 0] - px, c[:, 1] - py)))
         fixed, r_range, _ = _fit_shape(t, True, math.hypot(vx, vy))
-        out = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
-                        r_range=r_range, fix_radius=fixed, sectors=sectors, lower_rim=self._rim_only_below(t))
+        out, par = self._fit(frame, np.array([[c[j, 0], c[j, 1], r, t.s]]), max_shift=r, model=t.model,
+                             r_range=r_range, fix_radius=fixed, with_params=True, sectors=sectors,
+                             lower_rim=self._rim_only_below(t))
         if out[0, 9] != OK:
             return None
-        return out[0]
+        return out[0], None if par is None else par[0], (float(c[j, 0]), float(c[j, 1]))
 
     def _predict(self, t, i):
         """Centre expected in frame ``i``: see ``_PRED_POINTS``; from the last two detections while
@@ -806,12 +827,15 @@ class DropTracker:
                     # a new track's own fit is trusted unless clearly worse; after a
                     # bounce the prediction is not, and the better fit wins
                     gain = _ALT_GAIN if len(t.frames) < 5 else 1.0
-                    if alt is not None and len(t.frames) >= 2 and not self._along_ok(alt, p):
+                    if alt is not None and len(t.frames) >= 2 and not self._along_ok(alt[0], p):
                         alt = None  # a bounce turns the motion normal to the plate, not along it
-                    if not good or (alt is not None and alt[6] < gain * row[6]):
-                        row = alt  # the fit that explains the pixels clearly better
-                        par = None
+                    if not good:
+                        row, par = (None, None) if alt is None else alt[:2]
+                    elif alt is not None and self._alt_better(frame, t, p, row, par, alt, gain):
+                        row, par = alt[0], alt[1]  # the fit that explains the pixels clearly better
                 t.uncertain = max(0, t.uncertain - 1)
+                if row is not None and _off_frame(row, frame.shape):
+                    row = None  # the ball has (nearly) left the view: no centre to measure
                 if row is not None:
                     # a streak's fitted radius is not the ball's: keep the known one
                     # Python floats (the same values): the per-frame arithmetic on them (prediction,
@@ -843,6 +867,25 @@ class DropTracker:
         if (not self.active) or (i - self._last_scan >= self.rescan_every
                                  and len(self.active) < self.max_balls):
             self._scan(frame, i)
+
+    def _alt_better(self, frame, t, p, row, par, alt, gain):
+        """Does the window search's fit ``alt`` (row, params, start) explain the ball better than
+        the predicted one (``row``, ``par``, started at ``p``)?  Judged on the same pixels, unweighted
+        (:func:`tracking.fit_compare.common_rms`): each fit's own rms is over its own band and
+        robust weights, and a silhouette's fit caught beside the ball (just after a bounce, the
+        prediction still at the plate) can show the lower one.  A shaded ball keeps the fits' own
+        rms: its fits leave out what the model does not describe (rim sectors without an edge, the
+        plate mirrored in its lower half), which the common pixels would put back (in 5 % sensor
+        noise that picked a fit 18 px off)."""
+        a_row, a_par, a_start = alt
+        ra, rb = row[6], a_row[6]
+        if par is not None and a_par is not None and t.model == "flat":
+            inner = self.inner_frac if self.inner_frac is not None else 0.5
+            ca, cb, n = common_rms(frame, par, p[:2], a_par, a_start, scale=self.scale, plate_line=self.plate,
+                                   inner_frac=inner, outer_px=_OUTER_PX + max(par[3], a_par[3]))
+            if n > 0:
+                ra, rb = ca, cb
+        return rb < gain * ra
 
     def _drop_duplicates(self):
         """Two tracks that converged on the same ball: keep the older."""

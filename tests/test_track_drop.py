@@ -247,3 +247,21 @@ def test_ball_leaving_the_view_is_followed_until_a_sliver_remains(tmp_path):
     assert set(inside["frame"]) <= set(df["frame"])
     m = df.merge(truth, on="frame", suffixes=("", "_t"))
     assert np.hypot(m.x_px - m.x_px_t, m.y_px - m.y_px_t).max() < 0.5
+
+
+def test_streaked_silhouette_is_not_fitted_behind_its_streak(tmp_path):
+    """Backlit ball exposed over a whole frame period (streaks up to 3.4 px): every centre within
+    0.05 px of the truth (the middle of the exposure).
+
+    Before: each frame's fit started warm from the last frame's levels and took its robust
+    weights there, so the streak's leading edge was weighted out; the fits fell up to 0.57 px
+    behind (rms 0.20 px) and each prediction carried the lag on. Naive reference: the renderer's
+    exact centres.
+    """
+    res = render.render_drop(tmp_path / "streak", width_px=64, height_px=760, duration_s=0.14, seed=3,
+                             look="backlit", exposure_s=1 / 2000, progress=False)
+    df = track(res.video_path, progress=False)
+    truth, err = _errors(df, res)
+    assert df["particle"].nunique() == 1 and len(df) == len(truth)
+    assert np.abs(np.diff(truth["y_px"])).max() > 3.0  # the ball does streak
+    assert err.max() < 0.05 and np.sqrt(np.mean(err**2)) < 0.02

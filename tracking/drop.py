@@ -82,6 +82,15 @@ _ALT_GAIN = 0.95
 #: The band a fit takes reaches this far [px] (plus its edge width) outside the rim
 #: (:func:`tracking.refine.fit_disks`'s ``outer_px``); two fits are compared on it.
 _OUTER_PX = 3.0
+#: Silhouettes (flat model) are fitted from a cold start every frame, not warm from the previous
+#: frame's levels and edge width: a warm fit takes its robust weights at its start, so pixels a
+#: moving ball's leading edge put off the start's model are weighted out and the fit stays
+#: behind, and the next prediction (from those detections) carries the lag on.  With an exposure
+#: of a whole frame (streaks of 3.5 px) the backlit default drop render was 0.66 px behind for
+#: tens of frames (rms 0.196 px; cold 0.0053); the default 0.0076 -> 0.0040, the benchmark's TIFF
+#: clip 0.0113 -> 0.0074, its mp4 0.0208 -> 0.0157; about 10 % more CPU a frame.  A shaded ball
+#: keeps the warm start (its shading is not found again from a cold start in every frame).
+_COLD_FLAT = True
 #: A fit centred more than this fraction of its radius outside the frame is not reported: the
 #: ball has left the view but for a sliver (less than about a fifth of its disk shows), whose
 #: fit is off by up to 2 px (a ball launched sideways out of the frame).
@@ -778,7 +787,9 @@ class DropTracker:
             if self.refine:
                 for k, (t, p) in enumerate(zip(self.active, preds)):
                     fixed, r_range, blurred = shapes[k]
-                    init = None if t.params is None else t.params[None, :].copy()
+                    # a silhouette is fitted from a cold start (_COLD_FLAT), a shaded ball warm
+                    init = None if t.params is None or (_COLD_FLAT and t.model == "flat") \
+                        else t.params[None, :].copy()
                     if blurred:
                         # a streak has a second, sharper fit at either end: start a
                         # blurred ball with an edge as wide as the smear

@@ -167,7 +167,16 @@ _HL_FRAC = 0.4
 _LEARN_MIN = 20
 _LEARN_GAIN = 1.25
 #: ... and tried only if the model's table passes fewer than this share of the balls learned from.
-_LEARN_SKIP = 0.7
+#: The share of the first frame's balls (plausible gain and pixels, highlight where the balls have
+#: one) whose model fit also passes the residual test falls into two groups: ray-traced front-lit
+#: steel 0.01-0.30 (POV-Ray seeds 7, 101-114), the own render and backlit silhouettes 0.54-0.79
+#: (own render of the seed-7 run 0.60-0.75 over 8 and 12 bits, noise 0.008 and 0.03, motion blur,
+#: mp4, roll; backlit seeds 7, 101-111).  Within the second group the share moves with the noise
+#: and the quantization by a tenth (8-bit own render 0.701, the same scene at 12 bits 0.688): the
+#: threshold lies between the groups, not inside one (at 0.7 the 12-bit and the noisier own
+#: renders took the learned table and the highlight path: centre rms 0.57 / 0.68 px against
+#: 0.17 / 0.16 px with the model's table; backlit seed 111 recall 0.895 against 0.977).
+_LEARN_SKIP = 0.42
 #: With the learned table a fit may leave up to this many times the learning balls' median
 #: share of the pixels' spread (and at least ``_MAX_RMS_SPREAD``).
 _RMS_SPREAD_K = 1.6

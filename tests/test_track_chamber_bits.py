@@ -65,3 +65,31 @@ def test_8_and_12_bit_frames_take_one_path_and_agree(tmp_path):
     rms8 = float(np.sqrt(np.mean(e8[e8 < 0.5 * r] ** 2)))
     rms12 = float(np.sqrt(np.mean(e12[e12 < 0.5 * r] ** 2)))
     assert rms12 <= 1.1 * rms8 + 0.02, (rms8, rms12)
+
+
+def test_radius_from_far_off_circles_is_fitted_again(tmp_path):
+    """Heavy noise (0.03 of full scale): the first frame's circles are 18.5 px round balls of 14.5 px.
+
+    The free-radius fits of the typical ball started there end anywhere between the two (their
+    median 15.0 px, and the model's table then fitted no ball); fitted again from that median,
+    they find the balls' radius.
+    """
+    from data_samples.render import render_chamber
+    from data_samples.synthetic import chamber_tracks
+    from tracking.chamber import ChamberTracker
+    from tracking.video import open_video
+
+    out = tmp_path / "noisy"
+    render_chamber(out, chamber_tracks(150, 1, 2000.0, seed=2), fps=2000.0, seed=2, progress=False, noise_sigma=0.03)
+    with open_video(out / "frames") as rd:
+        tr = ChamberTracker(bit_depth=rd.info.bit_depth)
+        for i, frame in rd:
+            tr.step(frame, i)
+    truth = pd.read_csv(out / "truth_tracks.csv")
+    r_true = float(truth["r_px"].median())
+    assert abs(tr.r - r_true) < 0.15, (tr.r, r_true)
+    assert tr.learned is None
+    c = _centres(tr)
+    vis = truth[truth["visible_fraction"] >= 0.6]
+    e = _nearest(vis[["x_px", "y_px"]].to_numpy(), c)
+    assert (e < 0.5 * r_true).mean() >= 0.7  # (0.79; 0.02 with the radius of the first fits)

@@ -145,6 +145,12 @@ _MAX_BALL_TO_DRUM = 0.15
 _MAX_RMS_SPREAD = 0.35
 #: Balls fitted in full (free radius, all shading parameters) to find the typical ball.
 _N_TYPICAL = 16
+#: ... fitted again from their median radius where that is further than this fraction from the
+#: circles' radius they started at: an own render at noise 0.03 of full scale (synthetic seed 2)
+#: had circles of 18.5 px round balls of 14.5 px, and the median of the first fits was 14.97 px
+#: (the model's table then passed none of the balls); on the benchmark clips the two differ by
+#: 0.1-2.6 %.
+_R_REFIT = 0.05
 #: Gains (relative to the typical ball) a fast fit of a ball may end with.
 _GAIN_RANGE = (0.4, 2.5)
 #: A fast fit needs at least this fraction of a free ball's band pixels (after exclusions and
@@ -436,6 +442,18 @@ class ChamberTracker:
                                  max_shift_px=0.6 * r0, model=self.model, r_range=(0.75, 1.2),
                                  return_params=True, s_max_px=1.2)
             ok = out[:, 9] == OK
+            if ok.sum() >= 1 and not given:
+                r_fit = float(np.median(out[ok, 2]))
+                if abs(r_fit - r0) > _R_REFIT * r_fit:
+                    # the circles' radius was far off (noise): fits started there end anywhere between
+                    # it and the balls' radius, so their median is off too; fitted again from it
+                    cand[ok, :2] = out[ok, :2]
+                    cand[:, 2] = r_fit
+                    out, par = fit_disks(frame, cand, scale=self.scale, mask=self.mask, inner_frac=self.inner_frac,
+                                         max_shift_px=0.6 * r_fit, model=self.model, r_range=(0.75, 1.2),
+                                         return_params=True, s_max_px=1.2)
+                    ok = out[:, 9] == OK
+                    r0 = r_fit
             if ok.sum() >= 1:
                 ok = self._learn_highlight(frame, out, ok, r0)
                 if not given:

@@ -2,7 +2,10 @@
 error and identity switches against truth, side by side with trackpy (locate + link).
 
 Run: .venv/bin/python benchmarks/track_chamber.py [--balls N] [--frames N] [--pov-frames N] [--work DIR]
-Writes benchmarks/results/track_chamber.json and prints a table.
+Writes benchmarks/results/track_chamber.json and prints a table.  With ``--variants [NAME ...]``
+only the own renders of the POV-Ray clips' simulated run are scored (``VARIANTS``: 12-bit, noise
+0.03 of full scale, motion blur over a frame period, mp4, roll; ``--variant-run DIR`` renders
+another run), into benchmarks/results/track_chamber_variants.json.
 
 Clips: the own render (``ballmill render chamber`` has one look, shaded front-lit steel balls)
 as a PNG frame folder and as an mp4 file; and footage the tracker was not built on: POV-Ray
@@ -268,6 +271,46 @@ def render_pov(work: Path, name: str, run: Path, n_frames: int) -> Path:
     return out
 
 
+#: Own renders (``data_samples.chamber.render_chamber``, its one look) of the simulated run behind
+#: the POV-Ray clips, at other bit depths, noise, motion blur, codec and roll (``--variants``):
+#: name -> render options beside the defaults.  "blur" exposes for a whole frame period.
+VARIANTS = {
+    "default": {},
+    "12-bit": {"bit_depth": 12},
+    "noise-0.03": {"noise_sigma": 0.03},
+    "blur": {"exposure_s": 1.0 / POV_RUN["fps"]},
+    "mp4": {"video_format": "mp4"},
+    "roll-20": {"roll_deg": 20.0},
+}
+
+
+def render_variant(work: Path, run: Path, name: str, seed: int = POV_RUN["seed"]) -> Path:
+    """The own render of the simulator ``run`` with the options ``VARIANTS[name]`` (cached in ``work``)."""
+    from data_samples.chamber import render_chamber
+
+    out = work / f"own-{run.name}-{name}"
+    if not (out / "truth.json").exists():
+        t0 = time.time()
+        render_chamber(out, run, force=True, seed=seed, progress=False, **VARIANTS[name])
+        print(f"rendered {out.name} in {time.time() - t0:.0f} s (wall)", flush=True)
+    return out
+
+
+def run_variants(work: Path, names, repeats: int, run: Path | None = None, frames: int = 40) -> list:
+    """ballmill's score rows on the own renders ``names`` of ``run`` (default: the POV-Ray clips' run)."""
+    run = simulate_run(work, frames) if run is None else Path(run)
+    rows = []
+    for name in names:
+        clip = render_variant(work, run, name)
+        truth = pd.read_csv(clip / "truth_tracks.csv")
+        n = int(truth["frame"].max()) + 1
+        df, fps, fps_cpu = run_ballmill(clip, n, repeats)
+        rows.append({"clip": f"own-{run.name}", "variant": name, "frames": n, "frames_per_s": fps,
+                     "frames_per_s_cpu": fps_cpu, **score(df, truth)})
+        print(rows[-1], flush=True)
+    return rows
+
+
 def compare_on(clip: Path, n: int, repeats: int) -> list:
     """ballmill and trackpy (both polarities) on the first ``n`` frames of ``clip``: score rows."""
     truth = pd.read_csv(clip / "truth_tracks.csv")
@@ -338,12 +381,31 @@ def main(argv=None):
     ap.add_argument("--pov-frames", type=int, default=40,
                     help="frames of each POV-Ray clip of the simulated run (0: skip them)")
     ap.add_argument("--work", default=os.environ.get("BALLMILL_BENCH_WORK", "/tmp/ballmill_bench"))
+    ap.add_argument("--variants", nargs="*", metavar="NAME", choices=list(VARIANTS),
+                    help="only the own renders of the POV-Ray clips' simulated run at other bit depths, noise, "
+                         f"blur ... ({', '.join(VARIANTS)}; none named: all), ballmill alone: writes "
+                         "results/track_chamber_variants.json")
+    ap.add_argument("--variant-run", type=Path, default=None,
+                    help="with --variants: render this simulator run folder instead (e.g. a held-out seed)")
     args = ap.parse_args(argv)
     import cv2
 
     cv2.setNumThreads(1)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
+    if args.variants is not None:
+        load0 = os.getloadavg()[0]
+        rows = run_variants(work, args.variants or list(VARIANTS), args.repeats, args.variant_run, args.pov_frames)
+        cols = ["clip", "variant", "frames", "frames_per_s_cpu", "recall", "precision", "rms_px", "median_px",
+                "id_switches_per_100", "tracks"]
+        print(pd.DataFrame(rows)[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        out = HERE / "results" / "track_chamber_variants.json"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        load = os.getloadavg()[0]
+        out.write_text(json.dumps({"load_avg_1min_start": load0, "load_avg_1min": load, "cores": os.cpu_count(),
+                                   "variants": VARIANTS, "results": rows}, indent=1))
+        print(f"\nwrote {out} (machine load average {load0:.1f} at the start, {load:.1f} at the end)")
+        return
     clip = render(work, args.balls, args.frames, args.fps, args.seed)
     truth = pd.read_csv(clip / "truth_tracks.csv")
     load0 = os.getloadavg()[0]

@@ -347,3 +347,17 @@ def test_the_kept_history_is_that_of_the_tracks_and_gives_their_fitted_velocitie
     lk._hist = None
     for a, b in zip(kept, lk._history()):
         np.testing.assert_array_equal(a, b)
+
+
+def test_uint8_view_of_16_bit_frames_is_the_numpy_expression():
+    from tracking.detect import _to_uint8_plain, to_uint8
+
+    rng = np.random.default_rng(11)
+    full = rng.integers(0, 65536, (37, 53)).astype(np.uint16)  # values beyond the depth clip at 255
+    for bits in (8, 10, 12, 14, 16):
+        for frame in (full, full[::2, 1::3], np.asfortranarray(full)):
+            got = to_uint8(frame, bits)
+            assert got.dtype == np.uint8 and got.shape == frame.shape
+            assert np.array_equal(got, _to_uint8_plain(frame, bits)), bits
+    small = rng.integers(0, 256, (5, 6)).astype(np.uint8)
+    assert to_uint8(small, 8) is small

@@ -5,7 +5,8 @@ Run: .venv/bin/python benchmarks/track_chamber.py [--balls N] [--frames N] [--po
 Writes benchmarks/results/track_chamber.json and prints a table.
 
 Clips: the own render (``ballmill render chamber`` has one look, shaded front-lit steel balls)
-as a PNG frame folder and as an mp4 file; and footage the tracker was not built on: POV-Ray
+of synthetic lanes (balls that never overlap) as a PNG frame folder and as an mp4 file, and of
+the simulated mill run below (``own-mill-run-s7``: orthographic, balls heaped at the rim); and footage the tracker was not built on: POV-Ray
 renders (``data_samples.povray_chamber``, front-lit and backlit) of a simulated 150-ball mill
 run at 5000 fps (``POV_RUN``), 40 frames each (rendering both takes about 5 CPU minutes the first
 time; everything is cached in ``--work``).  The tracker's drum finder and start correlation, its
@@ -253,6 +254,50 @@ def simulate_run(work: Path, n_frames: int) -> Path:
     return out
 
 
+#: Name of the own render of the simulated run (``render_own_run``), seed appended.
+OWN_RUN_PREFIX = "own-s"
+
+
+def render_own_run(work: Path, run: Path, n_frames: int, seed: int) -> Path:
+    """The own render (``ballmill render chamber``'s look, orthographic) of a simulated run, cached.
+
+    Unlike :func:`render` (synthetic lanes of balls that never overlap), the balls here are
+    the simulator's: heaped at the drum rim, in front of and behind each other.  Ball radius,
+    drum and rotor come from the run's ``scene.json`` as ``ballmill render chamber --tracks RUN``
+    takes them.
+
+    Parameters
+    ----------
+    work : Path
+        Cache folder; the clip is ``work / f"own-s{seed}"``.
+    run : Path
+        Simulator run folder (``trajectories.parquet``, ``scene.json``).
+    n_frames : int
+        Frames rendered (the run's first ``n_frames``; >= 1).
+    seed : int
+        Seed of the render's sensor noise (the run's simulator seed, by convention).
+
+    Returns
+    -------
+    Path
+        The clip folder; re-rendered only when missing or shorter than ``n_frames``.
+    """
+    from data_samples.chamber import options_from_run, render_chamber
+
+    out = work / f"{OWN_RUN_PREFIX}{seed}"
+    truth = out / "truth.json"
+    if truth.exists() and json.loads(truth.read_text())["frame_count"] >= n_frames:
+        return out
+    tracks = pd.read_parquet(run / "trajectories.parquet")
+    tracks = tracks[tracks["frame"] < n_frames]
+    if len(tracks) == 0:
+        raise ValueError(f"{run}: no trajectory rows in the first {n_frames} frames")
+    t0 = time.time()
+    render_chamber(out, tracks, force=True, seed=seed, progress=False, **options_from_run(run))
+    print(f"rendered {out.name}: {n_frames} frames in {time.time() - t0:.0f} s (wall)", flush=True)
+    return out
+
+
 def render_pov(work: Path, name: str, run: Path, n_frames: int) -> Path:
     """POV-Ray clip ``name`` of ``run`` (cached: re-rendered only if missing or of another length)."""
     from data_samples.povray_chamber import render_povray_chamber
@@ -358,6 +403,12 @@ def main(argv=None):
     # the same clip as an mp4 file (lossy, decoded by a video codec): the peer on the same frames
     mp4 = render(work, args.balls, args.frames, args.fps, args.seed, video_format="mp4")
     rows += [{"clip": "own-frontlit-mp4", **r} for r in compare_on(mp4, args.frames, args.repeats)]
+    # the own look on the simulated run the POV-Ray clips show (heaps and overlaps, unlike the lanes)
+    if args.pov_frames > 0:
+        run = simulate_run(work, args.pov_frames)
+        own = render_own_run(work, run, args.pov_frames, POV_RUN["seed"])
+        rows += [{"clip": f"own-mill-run-s{POV_RUN['seed']}", **r}
+                 for r in compare_on(own, args.pov_frames, args.repeats)]
     knobs = run_knobs(clip, min(args.peer_frames, args.frames), truth) if args.knobs else []
     unseen = []
     if args.pov_frames > 0:

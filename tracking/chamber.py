@@ -176,6 +176,13 @@ _LEARN_ROUNDS = 2
 #: With the learned table, a fit's highlight must be within this distance [px] of where the
 #: learning balls have it from their centres.
 _HL_TOL_PX = 1.0
+#: The highlight's centroid is taken in a square of this half width [px] round its brightest
+#: sample, or of the radius of the clip's highlight (:func:`tracking.chamber_highlight.spot_radius`,
+#: rounded) where that is larger: a broad or clipped highlight is a plateau whose brightest sample
+#: may be anywhere on it (own render, seed 7, isolated balls: centroid 0.72 px rms off the true
+#: centre plus the offset with half width 2, 0.24 with 4, the radius there being 3.6 px; POV-Ray's
+#: pin-point highlights have 1.5-1.6 px and keep 2).
+_HL_REACH_MIN = 2
 #: A moving ball may be lost (behind another) for as long as it takes to travel this many
 #: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
 _PASS_DIAMETERS = 2.0
@@ -340,6 +347,7 @@ class ChamberTracker:
         self.pass_gap = bool(pass_gap)
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
+        self._hl_reach = _HL_REACH_MIN  # half width [px] of the square the highlight's centroid is taken in
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
         self._front = None  # highlight and ring levels of the clip's balls (chamber_front), False: none
         self.pairs = bool(pairs)
@@ -459,7 +467,7 @@ class ChamberTracker:
         ``_HL_ACTIVE`` of it, a fit needs ``_HL_FRAC`` of the median signature
         from now on, and the typical ball is taken from those balls alone.
         """
-        from .chamber_highlight import highlight_signature
+        from .chamber_highlight import highlight_signature, spot_radius
 
         z = highlight_signature(frame, out[ok, :2], r0, scale=self.scale)
         ref = float(np.nanmedian(z)) if np.isfinite(z).any() else 0.0
@@ -469,7 +477,12 @@ class ChamberTracker:
         self._hl_min = _HL_FRAC * ref
         lit = ok.copy()
         lit[np.nonzero(ok)[0]] = z >= self._hl_min
-        return lit if lit.any() else ok
+        lit = lit if lit.any() else ok
+        # how wide the highlight is: its centroid is taken over the whole spot
+        rho = spot_radius(frame, out[lit, :2], r0, scale=self.scale)
+        if np.isfinite(rho):
+            self._hl_reach = max(_HL_REACH_MIN, int(round(rho)))
+        return lit
 
     def _highlight_agrees(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits whose highlight is not where it is on a ball (a fit slid onto a shadow).
@@ -518,7 +531,7 @@ class ChamberTracker:
         want, out, hit = self._memo_get(xy)
         todo = ~hit
         if todo.any():
-            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
+            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale, reach_px=self._hl_reach)
             out[todo] = hc
             self._memo_put(want[todo], hc)
         return out
@@ -563,7 +576,7 @@ class ChamberTracker:
 
             pts = np.asarray(xy[idx], np.float64).reshape(-1, 2)
             want, _, hit = self._memo_get(pts)
-            z, hc = highlight_signature_centroid(frame, pts, self.r, scale=self.scale)
+            z, hc = highlight_signature_centroid(frame, pts, self.r, scale=self.scale, reach_px=self._hl_reach)
             if (~hit).any():
                 self._memo_put(want[~hit], hc[~hit])
         good[idx[~(z >= self._hl_min)]] = False
@@ -822,6 +835,8 @@ class ChamberTracker:
         if self._front is None:
             self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
                                        wall=float(self._cold[0])) or False
+            if self._front:
+                self._front["hl_reach"] = self._hl_reach  # the highlights' centroids (highlight_balls)
             self._front_pool = empty_samples()
             self._front_calls = 0
             self._dim_pool = (np.zeros((0, 2)), np.zeros((0, 2)))
@@ -912,7 +927,7 @@ class ChamberTracker:
             # whatever the fits were drawn to (a shadow beside the ball), learned once
             from .chamber_highlight import highlight_centroid
 
-            hc = highlight_centroid(frame, xy, self.r, scale=self.scale)
+            hc = highlight_centroid(frame, xy, self.r, scale=self.scale, reach_px=self._hl_reach)
             fine = np.isfinite(hc).all(axis=1)
             if fine.sum() >= _LEARN_MIN:
                 off = np.median(hc[fine] - xy[fine], axis=0)

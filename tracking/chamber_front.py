@@ -762,7 +762,8 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     (:func:`tracking.chamber_highlight.highlight_signature`) is at least
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
     Brighter highlights are taken first.  ``peaks`` (n, 2): those highlight
-    peaks, if already found.
+    peaks, if already found.  ``levels["hl_reach"]`` (default 2): the half width
+    [px] of the square the centroid is taken in (the highlight's size).
     """
     from .chamber_highlight import highlight_centroid
 
@@ -775,7 +776,8 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     if len(pk) == 0:
         return np.zeros((0, 2))
     # the centroid of the spot: the brightest sample near the peak and its neighbours
-    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
+    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale,
+                            reach_px=int(levels.get("hl_reach", 2)))
     hc = hc[np.isfinite(hc).all(axis=1)]
     c = hc - highlight_offset(levels, hc, hl_off)
     if len(c) == 0:
@@ -836,7 +838,8 @@ def dim_balls(frame: np.ndarray, pk: np.ndarray, claims: np.ndarray, r_px: float
     pk = pk[spot_level(frame, pk, scale=scale) >= levels["dim_spot"]]
     if len(pk) == 0:
         return none
-    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale)
+    hc = highlight_centroid(frame, pk, _SPOT_FRAC * r_px / 0.45, scale=scale,
+                            reach_px=int(levels.get("hl_reach", 2)))
     hc = hc[np.isfinite(hc).all(axis=1)]
     c = hc - dim_offset(levels, hc)
     if len(c) == 0:

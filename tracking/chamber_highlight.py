@@ -260,6 +260,60 @@ def highlight_centroid(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale:
     return out
 
 
+@njit(cache=True)
+def _spot_area_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring, hist):
+    """Per disc: how many samples within ``ring_frac * r`` of the centre lie above half-way from the
+    ring's median to the brightest sample of the middle (the spot of :func:`_both_kernel`); nan: none."""
+    h, w = img.shape
+    ri2 = (inner_frac * r) ** 2
+    ro = ring_frac * r
+    ro2 = ro * ro
+    for i in range(xy.shape[0]):
+        cx, cy = xy[i, 0], xy[i, 1]
+        best, _, _, n = _brightest(img, scale, cx, cy, ri2, ro, ring, hist)
+        if n == 0 or best == -np.inf:
+            out[i] = np.nan
+            _hist_clear(hist)
+            continue
+        half = 0.5 * (best + _ring_median(ring, hist, n, scale))
+        k = 0
+        for y in range(max(0, int(math.ceil(cy - ro))), min(h - 1, int(math.floor(cy + ro))) + 1):
+            for x in range(max(0, int(math.ceil(cx - ro))), min(w - 1, int(math.floor(cx + ro))) + 1):
+                if (x - cx) * (x - cx) + (y - cy) * (y - cy) < ro2 and img[y, x] * scale > half:
+                    k += 1
+        out[i] = k
+
+
+def spot_radius(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                inner_frac: float = 0.45, ring_frac: float = 0.75) -> float:
+    """How large the balls' highlight is: the radius [px] of a disc of its median area.
+
+    Per ball, the samples within ``ring_frac * r_px`` of its centre above half-way
+    from the ring's median to the brightest sample of the middle (the spot whose
+    centroid :func:`highlight_centroid` takes) are counted; the median count over
+    the balls is the area ``A``, and ``sqrt(A / pi)`` is returned (nan: no ball
+    in the frame).  A pin-point highlight gives 1-2 px; a broad or clipped one
+    (a plateau of equal samples, any of which may be the brightest) more.
+
+    Parameters
+    ----------
+    frame : ndarray, shape (H, W), uint8, uint16 or float32
+    xy : ndarray, shape (n, 2)
+        Centres [px] of balls that show their highlight whole.
+    r_px : float
+        Ball radius [px].
+    scale, inner_frac, ring_frac :
+        As for :func:`highlight_signature`.
+    """
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
+    area = np.empty(len(xy))
+    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
+    _spot_area_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), area, ring,
+                      _ring_hist(frame))
+    area = area[np.isfinite(area)]
+    return float(np.sqrt(np.median(area) / math.pi)) if len(area) else float("nan")
+
+
 def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
                         inner_frac: float = 0.45, ring_frac: float = 0.75) -> np.ndarray:
     """Brightest sample near each centre less the median of the ring around it.
@@ -290,4 +344,4 @@ def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale
     return out
 
 
-__all__ = ["highlight_signature", "highlight_centroid", "highlight_signature_centroid"]
+__all__ = ["highlight_signature", "highlight_centroid", "highlight_signature_centroid", "spot_radius"]

@@ -67,3 +67,46 @@ def test_a_window_as_wide_as_the_spot_finds_its_centre(rng):
     err_n = np.hypot(*(narrow - true).T)
     err_w = np.hypot(*(wide - true).T)
     assert np.sqrt(np.mean(err_w**2)) < 0.2 < np.sqrt(np.mean(err_n**2))
+
+
+def test_alone_whole_refuses_a_ball_near_a_fitted_one_and_a_cut_highlight(rng):
+    from tracking.chamber_front import alone_whole
+
+    frame, xy, r = _balls(rng, 3.0, n=5)
+    frame = frame.copy()
+    # a dark ball in front covers half of ball 2's highlight
+    yy, xx = np.mgrid[0:frame.shape[0], 0:frame.shape[1]]
+    hx, hy = xy[2] + [-3.3, -4.1]
+    frame[np.hypot(xx - (hx - 8.0), yy - hy) < 8.0] = 40
+    area = math.pi * spot_radius(frame, xy[[0, 1, 3, 4]], r, scale=1 / 255) ** 2
+    keep = alone_whole(frame, xy, np.zeros((0, 2)), r, scale=1 / 255, min_spot_px2=0.7 * area)
+    assert keep.tolist() == [True, True, False, True, True]
+    # a ball found by its band fit within a radius: the one shown by its highlight alone is behind it
+    claims = np.array([xy[0] + [0.9 * r, 0.0], xy[4] + [1.1 * r, 0.0]])
+    keep = alone_whole(frame, xy, claims, r, scale=1 / 255, claim_frac=1.0)
+    assert keep.tolist() == [False, True, True, True, True]
+    # neither test asked for: all kept
+    assert alone_whole(frame, xy, claims, r, scale=1 / 255).all()
+
+
+def test_the_model_table_takes_the_highlight_path_where_the_balls_have_a_broad_one(tmp_path):
+    """The own render: the model's table fits its balls (no learned table); they have a broad
+    highlight, so its centroid window widens and the highlight path runs with the offset measured
+    on the model's fits (up-left, where the renderer's light puts it)."""
+    import json
+
+    from data_samples import render, synthetic
+    from tracking.chamber import ChamberTracker
+    from tracking.video import open_video
+
+    tracks = synthetic.chamber_tracks(60, 1, 2000.0, seed=3)
+    res = render.render_chamber(tmp_path / "c", tracks, fps=2000.0, seed=3, progress=False)
+    clip = tmp_path / "c"
+    with open_video(clip / json.loads((clip / "truth.json").read_text())["video"]) as rd:
+        tr = ChamberTracker(bit_depth=rd.info.bit_depth)
+        for i, frame in rd:
+            tr.step(frame, i)
+    assert res is not None and tr.learned is None
+    assert tr._hl_reach == 4 and tr._hl_area == pytest.approx(math.pi * 3.6**2, rel=0.15)
+    assert tr._hl_off is not None and tr._hl_off[0] < -0.15 * tr.r and tr._hl_off[1] < -0.15 * tr.r
+    assert tr._front  # the highlight path's levels were learned

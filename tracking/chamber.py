@@ -183,6 +183,16 @@ _HL_TOL_PX = 1.0
 #: centre plus the offset with half width 2, 0.24 with 4, the radius there being 3.6 px; POV-Ray's
 #: pin-point highlights have 1.5-1.6 px and keep 2).
 _HL_REACH_MIN = 2
+#: Where the highlight is broader than that (:meth:`ChamberTracker._alone_tests`), a ball shown
+#: by its highlight alone needs no ball found by its band fit within this many radii (a ball a
+#: radius behind another is 61 % visible; the broad highlight of one further behind sticks out
+#: beside the one in front) and its spot at least this share of the clip's (a spot cut by a ball
+#: in front puts the centre 1-3 px off).  Own render, seed 7, 40 frames, with the model's table's
+#: highlight path: rms 0.44 -> 0.25 px, recall 0.992 -> 0.984; the lanes clip chamber_150_60_5
+#: 0.58 -> 0 switches per 100 (1.2 radii or a share of 0.6 or 0.8: within 0.01 of recall and
+#: 0.05 px on the five seeds looked at).
+_HL_ALONE_R = 1.0
+_HL_WHOLE = 0.7
 #: A moving ball may be lost (behind another) for as long as it takes to travel this many
 #: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
 _PASS_DIAMETERS = 2.0
@@ -348,6 +358,7 @@ class ChamberTracker:
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
         self._hl_reach = _HL_REACH_MIN  # half width [px] of the square the highlight's centroid is taken in
+        self._hl_area = None  # the highlight's spot [px^2] (chamber_highlight.spot_radius)
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
         self._front = None  # highlight and ring levels of the clip's balls (chamber_front), False: none
         self.pairs = bool(pairs)
@@ -482,6 +493,7 @@ class ChamberTracker:
         rho = spot_radius(frame, out[lit, :2], r0, scale=self.scale)
         if np.isfinite(rho):
             self._hl_reach = max(_HL_REACH_MIN, int(round(rho)))
+            self._hl_area = math.pi * rho * rho
         return lit
 
     def _highlight_agrees(self, frame, xy, good, starts=None, out=None, others=None):
@@ -779,6 +791,8 @@ class ChamberTracker:
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
             self._search_ref = (frame8.copy(), found[:, :2].copy())  # (the frame may be the reader's buffer)
+            if self._hl_min is not None and self._hl_off is None:
+                self._model_highlight(frame, found[:, :2])
         if self._hl_off is not None and self.fast_rms_lim is not None:
             found, rms = self._front_balls(frame, frame8, found, rms)
             if len(unlit) and self._front:
@@ -856,7 +870,7 @@ class ChamberTracker:
                                             good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
                                             centroid=lambda c: self._centroids(frame, c), with_dim=True,
                                             dim_highlights=self.dim_highlights, contrast=self._contrast,
-                                            shadow_arc=self._arc)
+                                            shadow_arc=self._arc, **self._alone_tests())
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
@@ -865,6 +879,19 @@ class ChamberTracker:
         found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
                                        centroid=lambda c: self._centroids(frame, c), final=final)
         return found, rms
+
+    def _alone_tests(self):
+        """The tests of a ball shown by its broad highlight alone (``front_centres`` keywords; none elsewhere).
+
+        Where the highlight is broad (wider than the least centroid window), the
+        highlight of a ball mostly hidden behind another sticks out beside the
+        one in front, and one cut by a ball in front has its centroid pulled by
+        pixels: such a ball is taken only with its spot whole (``_HL_WHOLE`` of
+        the clip's) and no ball found by its band fit within ``_HL_ALONE_R`` radii.
+        """
+        if self._hl_reach <= _HL_REACH_MIN or self._hl_area is None:
+            return {}
+        return {"alone_claim_frac": _HL_ALONE_R, "min_spot_px2": _HL_WHOLE * self._hl_area}
 
     def _unlit_balls(self, frame, found, rms, unlit):
         """``found`` and ``rms`` with the tracks' fits ``unlit`` (rows of ``fit_balls``) refused only for
@@ -983,6 +1010,20 @@ class ChamberTracker:
             # where the highlight is from the learned centre (the edge circle's)
             self._hl_off = off - learned["offset_px"]
         return True
+
+    def _model_highlight(self, frame, xy):
+        """First frame, the model's table kept, the balls with a highlight: where it is from their centres.
+
+        The front-lit balls' highlight path (fits refused where their highlight is
+        not at its place, :meth:`_highlight_agrees`; new balls found by their
+        highlights, :meth:`_front_balls`) runs with the learned table; the model's
+        table needs the highlight's offset from its fits' centres, their median
+        (from ``_LEARN_MIN`` balls on: else the path stays off).
+        """
+        hc = self._centroids(frame, xy)
+        fine = np.isfinite(hc).all(axis=1)
+        if fine.sum() >= _LEARN_MIN:
+            self._hl_off = np.median(hc[fine] - xy[fine], axis=0)
 
     def _usual_background(self, bg, ref):
         """New balls whose fitted background is like that of the balls found (the drum's far wall).

@@ -762,8 +762,7 @@ def highlight_balls(frame: np.ndarray, frame8: np.ndarray, claims: np.ndarray, r
     (:func:`tracking.chamber_highlight.highlight_signature`) is at least
     ``min_signature`` and its ring median at most ``levels["ring_max"]``.
     Brighter highlights are taken first.  ``peaks`` (n, 2): those highlight
-    peaks, if already found.  ``levels["hl_reach"]`` (default 2): the half width
-    [px] of the square the centroid is taken in (the highlight's size).
+    peaks, if already found.
     """
     from .chamber_highlight import highlight_centroid
 
@@ -1080,7 +1079,8 @@ _SPOT_FRAC = 0.2
 
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
-                  agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False, contrast=None, shadow_arc=None):
+                  agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False, contrast=None, shadow_arc=None,
+                  alone_claim_frac=None, min_spot_px2=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -1116,6 +1116,12 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         With ``contrast`` (the balls' against the wall, scaled units), the
         centres of dimmed highlights no fit refined are moved onto their
         outlines (:func:`refine_dim`, the shadow's side ``shadow_arc``).
+    alone_claim_frac : float, optional
+        A ball no band fit refined is dropped where a claim lies within this
+        many radii of it (the highlight of a ball mostly behind that one).
+    min_spot_px2 : float, optional
+        ... and where its spot (:func:`tracking.chamber_highlight.spot_areas`) has
+        fewer samples than this (a highlight cut by a ball in front).
     dim : ndarray of bool, shape (n,)
         With ``with_dim`` only: the centres of dimmed highlights
         (:func:`dim_balls`) no fit refined, final as they are.
@@ -1167,8 +1173,37 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         if levels.get("inner_max") is not None:
             inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
             keep[idx] &= inner <= levels["inner_max"]
+    if (alone_claim_frac is not None or min_spot_px2 is not None) and not ok.all():
+        idx = np.nonzero(~ok & keep)[0]
+        keep[idx] = alone_whole(frame, c[idx], claims, r_px, scale=scale, claim_frac=alone_claim_frac,
+                                min_spot_px2=min_spot_px2)
     res = (xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep])
     return res + ((dim[keep] & ~ok[keep]),) if with_dim else res
+
+
+def alone_whole(frame: np.ndarray, xy: np.ndarray, claims: np.ndarray, r_px: float, *, scale: float = 1.0,
+                claim_frac: float | None = None, min_spot_px2: float | None = None) -> np.ndarray:
+    """Which balls shown by their highlight alone (centres ``xy`` (n, 2) [px]) to keep.
+
+    A ball is refused where a claim (``claims`` (m, 2), balls found by their band
+    fit) lies within ``claim_frac * r_px`` of it (the highlight of a ball mostly
+    behind that one), or where its highlight's spot
+    (:func:`tracking.chamber_highlight.spot_areas`) has fewer than
+    ``min_spot_px2`` samples (a spot cut by a ball in front, whose centroid is
+    not the ball's).  None: that test is not made.  Returns bool (n,).
+    """
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    keep = np.ones(len(xy), bool)
+    cl = np.asarray(claims, float).reshape(-1, 2)
+    if claim_frac is not None and len(cl) and len(xy):
+        d2 = ((xy[:, None, :] - cl[None, :, :]) ** 2).sum(axis=2)
+        keep &= ~(d2 < (claim_frac * r_px) ** 2).any(axis=1)
+    if min_spot_px2 is not None and keep.any():
+        from .chamber_highlight import spot_areas
+
+        idx = np.nonzero(keep)[0]
+        keep[idx] = spot_areas(frame, xy[idx], r_px, scale=scale) >= min_spot_px2
+    return keep
 
 
 def combine_centres(frame: np.ndarray, xy: np.ndarray, fitted: np.ndarray, r_px: float, levels: dict, *,
@@ -1247,4 +1282,4 @@ def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
            "offsets_from", "highlight_offset", "highlight_balls", "dim_balls", "dim_offset",
            "dim_offsets_from", "outline_score", "best_on_grid", "refine_dim", "peak_values", "front_centres",
-           "combine_centres", "unlit_fits"]
+           "combine_centres", "unlit_fits", "alone_whole"]

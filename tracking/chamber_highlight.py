@@ -284,6 +284,17 @@ def _spot_area_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring, hist)
         out[i] = k
 
 
+def spot_areas(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+               inner_frac: float = 0.45, ring_frac: float = 0.75) -> np.ndarray:
+    """Per ball, the samples of its highlight's spot (as :func:`spot_radius` counts them; nan: none)."""
+    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
+    area = np.empty(len(xy))
+    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
+    _spot_area_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), area, ring,
+                      _ring_hist(frame))
+    return area
+
+
 def spot_radius(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
                 inner_frac: float = 0.45, ring_frac: float = 0.75) -> float:
     """How large the balls' highlight is: the radius [px] of a disc of its median area.
@@ -305,11 +316,7 @@ def spot_radius(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float 
     scale, inner_frac, ring_frac :
         As for :func:`highlight_signature`.
     """
-    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
-    area = np.empty(len(xy))
-    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _spot_area_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), area, ring,
-                      _ring_hist(frame))
+    area = spot_areas(frame, xy, r_px, scale=scale, inner_frac=inner_frac, ring_frac=ring_frac)
     area = area[np.isfinite(area)]
     return float(np.sqrt(np.median(area) / math.pi)) if len(area) else float("nan")
 

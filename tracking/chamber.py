@@ -41,7 +41,11 @@ highlight, the balls in heaps (their band lies on neighbours and shadows, so
 the band fit fails and the vote search does not see them) are found by their
 highlight instead (:mod:`tracking.chamber_front`), which then replaces the vote
 search, and every centre is a weighted mean of the band fit's and the
-highlight's.  A moving track is kept while it could be passing behind another
+highlight's.  The model's table gets the same highlight path where its balls
+have a highlight (the own render's, shaded steel lit from the front): a ball in
+front of one nearly hidden behind it is found by its whole highlight, where its
+band, half on the other ball, fails.  The highlight's centroid is taken over a
+window as wide as the clip's highlight.  A moving track is kept while it could be passing behind another
 ball (two diameters at its speed).  Once tracked, the frames of a gap the linker
 bridged are filled where the motion on both sides of it agrees on the path
 (:mod:`tracking.chamber_gaps`).

@@ -41,7 +41,11 @@ highlight, the balls in heaps (their band lies on neighbours and shadows, so
 the band fit fails and the vote search does not see them) are found by their
 highlight instead (:mod:`tracking.chamber_front`), which then replaces the vote
 search, and every centre is a weighted mean of the band fit's and the
-highlight's.  A moving track is kept while it could be passing behind another
+highlight's.  The model's table gets the same highlight path where its balls
+have a highlight (the own render's, shaded steel lit from the front): a ball in
+front of one nearly hidden behind it is found by its whole highlight, where its
+band, half on the other ball, fails.  The highlight's centroid is taken over a
+window as wide as the clip's highlight.  A moving track is kept while it could be passing behind another
 ball (two diameters at its speed).  Once tracked, the frames of a gap the linker
 bridged are filled where the motion on both sides of it agrees on the path
 (:mod:`tracking.chamber_gaps`).
@@ -191,6 +195,23 @@ _LEARN_ROUNDS = 2
 #: With the learned table, a fit's highlight must be within this distance [px] of where the
 #: learning balls have it from their centres.
 _HL_TOL_PX = 1.0
+#: The highlight's centroid is taken in a square of this half width [px] round its brightest
+#: sample, or of the radius of the clip's highlight (:func:`tracking.chamber_highlight.spot_radius`,
+#: rounded) where that is larger: a broad or clipped highlight is a plateau whose brightest sample
+#: may be anywhere on it (own render, seed 7, isolated balls: centroid 0.72 px rms off the true
+#: centre plus the offset with half width 2, 0.24 with 4, the radius there being 3.6 px; POV-Ray's
+#: pin-point highlights have 1.5-1.6 px and keep 2).
+_HL_REACH_MIN = 2
+#: Where the highlight is broader than that (:meth:`ChamberTracker._alone_tests`), a ball shown
+#: by its highlight alone needs no ball found by its band fit within this many radii (a ball a
+#: radius behind another is 61 % visible; the broad highlight of one further behind sticks out
+#: beside the one in front) and its spot at least this share of the clip's (a spot cut by a ball
+#: in front puts the centre 1-3 px off).  Own render, seed 7, 40 frames, with the model's table's
+#: highlight path: rms 0.44 -> 0.25 px, recall 0.992 -> 0.984; the lanes clip chamber_150_60_5
+#: 0.58 -> 0 switches per 100 (1.2 radii or a share of 0.6 or 0.8: within 0.01 of recall and
+#: 0.05 px on the five seeds looked at).
+_HL_ALONE_R = 1.0
+_HL_WHOLE = 0.7
 #: A moving ball may be lost (behind another) for as long as it takes to travel this many
 #: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
 _PASS_DIAMETERS = 2.0
@@ -355,6 +376,8 @@ class ChamberTracker:
         self.pass_gap = bool(pass_gap)
         self.learned = None  # the learned profile, if the tracker uses it
         self._hl_off = None  # the highlight's offset from a ball's centre [px], where it is used
+        self._hl_reach = _HL_REACH_MIN  # half width [px] of the square the highlight's centroid is taken in
+        self._hl_area = None  # the highlight's spot [px^2] (chamber_highlight.spot_radius)
         self._hl_min = None  # smallest highlight signature of a ball (None: the balls have none)
         self._front = None  # highlight and ring levels of the clip's balls (chamber_front), False: none
         self.pairs = bool(pairs)
@@ -486,7 +509,7 @@ class ChamberTracker:
         ``_HL_ACTIVE`` of it, a fit needs ``_HL_FRAC`` of the median signature
         from now on, and the typical ball is taken from those balls alone.
         """
-        from .chamber_highlight import highlight_signature
+        from .chamber_highlight import highlight_signature, spot_radius
 
         z = highlight_signature(frame, out[ok, :2], r0, scale=self.scale)
         ref = float(np.nanmedian(z)) if np.isfinite(z).any() else 0.0
@@ -496,7 +519,13 @@ class ChamberTracker:
         self._hl_min = _HL_FRAC * ref
         lit = ok.copy()
         lit[np.nonzero(ok)[0]] = z >= self._hl_min
-        return lit if lit.any() else ok
+        lit = lit if lit.any() else ok
+        # how wide the highlight is: its centroid is taken over the whole spot
+        rho = spot_radius(frame, out[lit, :2], r0, scale=self.scale)
+        if np.isfinite(rho):
+            self._hl_reach = max(_HL_REACH_MIN, int(round(rho)))
+            self._hl_area = math.pi * rho * rho
+        return lit
 
     def _highlight_agrees(self, frame, xy, good, starts=None, out=None, others=None):
         """``good`` less the fits whose highlight is not where it is on a ball (a fit slid onto a shadow).
@@ -545,7 +574,7 @@ class ChamberTracker:
         want, out, hit = self._memo_get(xy)
         todo = ~hit
         if todo.any():
-            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale)
+            hc = highlight_centroid(frame, xy[todo], self.r, scale=self.scale, reach_px=self._hl_reach)
             out[todo] = hc
             self._memo_put(want[todo], hc)
         return out
@@ -590,7 +619,7 @@ class ChamberTracker:
 
             pts = np.asarray(xy[idx], np.float64).reshape(-1, 2)
             want, _, hit = self._memo_get(pts)
-            z, hc = highlight_signature_centroid(frame, pts, self.r, scale=self.scale)
+            z, hc = highlight_signature_centroid(frame, pts, self.r, scale=self.scale, reach_px=self._hl_reach)
             if (~hit).any():
                 self._memo_put(want[~hit], hc[~hit])
         good[idx[~(z >= self._hl_min)]] = False
@@ -793,6 +822,8 @@ class ChamberTracker:
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
             self._search_ref = (frame8.copy(), found[:, :2].copy())  # (the frame may be the reader's buffer)
+            if self._hl_min is not None and self._hl_off is None:
+                self._model_highlight(frame, found[:, :2])
         if self._hl_off is not None and self.fast_rms_lim is not None:
             found, rms = self._front_balls(frame, frame8, found, rms)
             if len(unlit) and self._front:
@@ -849,6 +880,8 @@ class ChamberTracker:
         if self._front is None:
             self._front = learn_levels(frame, frame8, found[:, :2], self.r, self._hl_off, scale=self.scale,
                                        wall=float(self._cold[0])) or False
+            if self._front:
+                self._front["hl_reach"] = self._hl_reach  # the highlights' centroids (highlight_balls)
             self._front_pool = empty_samples()
             self._front_calls = 0
             self._dim_pool = (np.zeros((0, 2)), np.zeros((0, 2)))
@@ -868,7 +901,7 @@ class ChamberTracker:
                                             good=self._good_fast, cold=self._cold, agree_px=_HL_TOL_PX,
                                             centroid=lambda c: self._centroids(frame, c), with_dim=True,
                                             dim_highlights=self.dim_highlights, contrast=self._contrast,
-                                            shadow_arc=self._arc)
+                                            shadow_arc=self._arc, **self._alone_tests())
         inside = self._inside_idx(xy, self.r)
         found = np.vstack([found, np.column_stack([xy, levels])[inside]])
         fitted = np.concatenate([np.ones(len(rms), bool), np.isfinite(fit_rms[inside])])
@@ -877,6 +910,19 @@ class ChamberTracker:
         found[:, :2] = combine_centres(frame, found[:, :2], fitted, self.r, self._front, scale=self.scale,
                                        centroid=lambda c: self._centroids(frame, c), final=final)
         return found, rms
+
+    def _alone_tests(self):
+        """The tests of a ball shown by its broad highlight alone (``front_centres`` keywords; none elsewhere).
+
+        Where the highlight is broad (wider than the least centroid window), the
+        highlight of a ball mostly hidden behind another sticks out beside the
+        one in front, and one cut by a ball in front has its centroid pulled by
+        pixels: such a ball is taken only with its spot whole (``_HL_WHOLE`` of
+        the clip's) and no ball found by its band fit within ``_HL_ALONE_R`` radii.
+        """
+        if self._hl_reach <= _HL_REACH_MIN or self._hl_area is None:
+            return {}
+        return {"alone_claim_frac": _HL_ALONE_R, "min_spot_px2": _HL_WHOLE * self._hl_area}
 
     def _unlit_balls(self, frame, found, rms, unlit):
         """``found`` and ``rms`` with the tracks' fits ``unlit`` (rows of ``fit_balls``) refused only for
@@ -939,7 +985,7 @@ class ChamberTracker:
             # whatever the fits were drawn to (a shadow beside the ball), learned once
             from .chamber_highlight import highlight_centroid
 
-            hc = highlight_centroid(frame, xy, self.r, scale=self.scale)
+            hc = highlight_centroid(frame, xy, self.r, scale=self.scale, reach_px=self._hl_reach)
             fine = np.isfinite(hc).all(axis=1)
             if fine.sum() >= _LEARN_MIN:
                 off = np.median(hc[fine] - xy[fine], axis=0)
@@ -995,6 +1041,20 @@ class ChamberTracker:
             # where the highlight is from the learned centre (the edge circle's)
             self._hl_off = off - learned["offset_px"]
         return True
+
+    def _model_highlight(self, frame, xy):
+        """First frame, the model's table kept, the balls with a highlight: where it is from their centres.
+
+        The front-lit balls' highlight path (fits refused where their highlight is
+        not at its place, :meth:`_highlight_agrees`; new balls found by their
+        highlights, :meth:`_front_balls`) runs with the learned table; the model's
+        table needs the highlight's offset from its fits' centres, their median
+        (from ``_LEARN_MIN`` balls on: else the path stays off).
+        """
+        hc = self._centroids(frame, xy)
+        fine = np.isfinite(hc).all(axis=1)
+        if fine.sum() >= _LEARN_MIN:
+            self._hl_off = np.median(hc[fine] - xy[fine], axis=0)
 
     def _usual_background(self, bg, ref):
         """New balls whose fitted background is like that of the balls found (the drum's far wall).

@@ -93,12 +93,13 @@ def test_claims_of_starts_and_others_count_like_numpy(rng):
     for use_mask in (True, False):
         cnt = np.empty((h, w), np.uint8)
         cnt_o = np.full((h, w), 77, np.uint8)
-        _claims(cur, others, 7.5, mask, use_mask, True, cnt, cnt_o)
+        _claims(cur, others, np.full(len(cur), 7.5), np.full(len(others), 7.5), mask, use_mask, True, cnt, cnt_o)
         inside = mask != 0 if use_mask else np.ones((h, w), bool)
         assert np.array_equal(cnt, np.where(inside, naive(np.vstack([cur, others])), 255))
         assert np.array_equal(cnt_o[inside], naive(others)[inside])
         kept = np.full((h, w), 77, np.uint8)
-        _claims(cur, others, 7.5, mask, use_mask, False, cnt, kept)
+        _claims(cur, others, np.full(len(cur), 7.5), np.full(len(others), 7.5), mask, use_mask, False, cnt,
+                kept)
         assert np.all(kept == 77)
         assert np.array_equal(cnt, np.where(inside, naive(np.vstack([cur, others])), 255))
 

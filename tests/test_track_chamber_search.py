@@ -120,3 +120,19 @@ def test_votes_equal_the_plain_float_test(rng):
         _votes(small, cnt, 4.5, thr, acc)
         assert np.array_equal(acc, _votes_plain(small, cnt, 4.5, thr))
         assert acc.sum() > 0
+
+
+def test_claims_of_their_own_radii(rng):
+    """Each claim its own radius: the scalar radius's answer where all are equal; a ball of 7 px
+    claimed with a disc of 7 px (not the searched 11 px) leaves its larger neighbour to be found."""
+    img = ball_image((120, 160), np.array([(40.0, 60.0, 7.0), (64.0, 60.0, 11.0), (120.0, 60.0, 11.0)]),
+                     background=0.7, ball_level=0.2, blur_px=0.5, noise_sigma=0.01, rng=rng)
+    img = np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    cl = np.array([[40.0, 60.0], [120.0, 60.0]])
+    same = search_unclaimed(img, 11.0, cl, claims_r=np.full(2, 11.0))
+    assert np.array_equal(same, search_unclaimed(img, 11.0, cl))
+    own = search_unclaimed(img, 11.0, cl, claims_r=np.array([7.0, 11.0]))
+    near = lambda c: len(c) and np.hypot(c[:, 0] - 64.0, c[:, 1] - 60.0).min() < 2.0  # noqa: E731
+    assert near(own)
+    # a claim reaching over its whole rim hides it
+    assert not near(search_unclaimed(img, 11.0, cl, claims_r=np.array([35.0, 11.0])))

@@ -138,33 +138,48 @@ def _at(tab, ix, iy, w00, w01, w10, w11, res):
 
 
 @njit(cache=True)
-def claim_map(shape_h, shape_w, cur, excl_r, mask, use_mask, cnt):
-    """Count, per pixel, the balls within ``excl_r`` of it (255 outside the mask).
-
-    ``cnt`` (H, W) uint8 is filled in place; a ball's own disc is taken off
-    again when its pixels are gathered.
-    """
+def _claim_fill(shape_h, shape_w, mask, use_mask, cnt):
+    """``cnt`` (H, W) uint8 set to 0 inside the mask and 255 outside it (0 everywhere without one)."""
     if use_mask:
         for y in range(shape_h):
             for x in range(shape_w):
                 cnt[y, x] = 0 if mask[y, x] != 0 else 255
     else:
         cnt[:, :] = 0
+
+
+@njit(cache=True)
+def claim_map(shape_h, shape_w, cur, excl_r, mask, use_mask, cnt):
+    """Count, per pixel, the balls within ``excl_r`` of it (255 outside the mask).
+
+    ``cnt`` (H, W) uint8 is filled in place; a ball's own disc is taken off
+    again when its pixels are gathered.
+    """
+    _claim_fill(shape_h, shape_w, mask, use_mask, cnt)
     for i in range(cur.shape[0]):
         _paint(cnt, cur[i, 0], cur[i, 1], excl_r, 1)
 
 
 @njit(cache=True)
-def _claims(cur, others, excl_r, mask, use_mask, with_others, cnt, cnt_o):
+def claim_map_radii(shape_h, shape_w, cur, excl, mask, use_mask, cnt):
+    """:func:`claim_map` with a radius of its own for each ball: ``excl`` (n,) [px]."""
+    _claim_fill(shape_h, shape_w, mask, use_mask, cnt)
+    for i in range(cur.shape[0]):
+        _paint(cnt, cur[i, 0], cur[i, 1], excl[i], 1)
+
+
+@njit(cache=True)
+def _claims(cur, others, excl_c, excl_o, mask, use_mask, with_others, cnt, cnt_o):
     """The claim maps of :func:`fit_balls_kernel`: ``cnt`` counts the balls ``cur`` (n, 2) and ``others`` (m, 2).
 
+    ``excl_c`` (n,) and ``excl_o`` (m,) are the radii of their claims [px].
     With ``with_others``, ``cnt_o`` (H, W) also receives the claims of
     ``others`` alone wherever the mask is set (255 outside it, like ``cnt``:
     :func:`_front_pixels` never reads it there).  The counts add, so the
     others are painted first and copied, then the balls ``cur`` added: each
     disc is painted once.
     """
-    claim_map(cnt.shape[0], cnt.shape[1], others, excl_r, mask, use_mask, cnt)
+    claim_map_radii(cnt.shape[0], cnt.shape[1], others, excl_o, mask, use_mask, cnt)
     if with_others:
         for y in range(cnt.shape[0]):  # (a loop: an array assignment would copy through a temporary)
             src = cnt[y]
@@ -172,7 +187,7 @@ def _claims(cur, others, excl_r, mask, use_mask, with_others, cnt, cnt_o):
             for x in range(cnt.shape[1]):
                 dst[x] = src[x]
     for j in range(cur.shape[0]):
-        _paint(cnt, cur[j, 0], cur[j, 1], excl_r, 1)
+        _paint(cnt, cur[j, 0], cur[j, 1], excl_c[j], 1)
 
 
 @njit(cache=True)
@@ -740,7 +755,7 @@ def _residuals(p, xs, ys, vs, n, x0, y0, tab, half, inv_step, res, lk):
 
 
 @njit(cache=True)
-def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac, outer,
+def fit_balls_kernel(img, scale, mask, use_mask, tabs, kt, half, step, rads, rads_o, inner_frac, outer,
                      excl_margin, starts, cold, others, max_iter, max_shift, tol, robust, noise, reselect, sub,
                      front_k, front_in, front_only_others, front_need, arc_all, arc_local, arc_thr, cnt, cnt_o,
                      out):
@@ -754,14 +769,17 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     the robust weights (0: each fit's own rms).  ``reselect`` [px]: a coarse
     fit that moved further than this from its start takes its band again.  ``cnt`` (H, W) uint8 is scratch for the claim map.  Neighbours are excluded
     by their latest estimate: a ball whose fit moved updates its claim before
-    the next ball is fitted.  Returns the number of fits with status OK.
+    the next ball is fitted.  ``tabs`` (k, n, n, 3): tables of one size and
+    step, ball ``i`` fitted with ``tabs[kt[i]]`` and radius ``rads[i]`` [px]
+    (its band and its claim); ``rads_o`` (m,): the radii of the ``others``.
+    Returns the number of fits with status OK.
     """
     nb = starts.shape[0]
     inv_step = 1.0 / step
-    r_in = inner_frac * r
-    r_out = r + outer
-    excl_r = r + excl_margin
-    cap = int(4.0 * (r_out + 2.0) * (r_out + 2.0)) + 16
+    r_big = 0.0
+    for i in range(nb):
+        r_big = max(r_big, rads[i])
+    cap = int(4.0 * (r_big + outer + 2.0) * (r_big + outer + 2.0)) + 16
     xs = np.empty(cap)
     ys = np.empty(cap)
     vs = np.empty(cap)
@@ -769,16 +787,27 @@ def fit_balls_kernel(img, scale, mask, use_mask, tab, half, step, r, inner_frac,
     res = np.empty(cap)
     rtmp = np.empty(cap)
     cur = starts[:, :2].copy()
-    _claims(cur, others, excl_r, mask, use_mask, front_k > 0.0 and front_only_others, cnt, cnt_o)
+    excl_c = np.empty(nb)
+    for i in range(nb):
+        excl_c[i] = rads[i] + excl_margin
+    excl_o = np.empty(others.shape[0])
+    for j in range(others.shape[0]):
+        excl_o[j] = rads_o[j] + excl_margin
+    _claims(cur, others, excl_c, excl_o, mask, use_mask, front_k > 0.0 and front_only_others, cnt, cnt_o)
     p = np.empty(_NPAR)
     lk = np.empty(3)
     work = _gn_work(cap)
     off, box = work[8], work[9]
     m_tab = int(round(inv_step))
-    nt = tab.shape[0]
+    nt = tabs.shape[1]
     arc = arc_all.copy()
     n_ok = 0
     for i in range(nb):
+        tab = tabs[kt[i]]
+        r = rads[i]
+        r_in = inner_frac * r
+        r_out = r + outer
+        excl_r = excl_c[i]
         xi = starts[i, 0]
         yi = starts[i, 1]
         for k in range(_NPAR):
@@ -940,7 +969,8 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
               front_only_others: bool = False, front_need_px: float = np.inf, shadow_arc=None,
               shadow_local: bool = False,
               shadow_thr: float = 0.0, scratch: np.ndarray | None = None,
-              scratch2: np.ndarray | None = None) -> np.ndarray:
+              scratch2: np.ndarray | None = None, radii: np.ndarray | None = None,
+              table_index: np.ndarray | None = None, others_r: np.ndarray | None = None) -> np.ndarray:
     """Fit the tabulated ball to every start in one frame.
 
     Parameters
@@ -951,9 +981,11 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         linear parameters ``bg, gain, bx, by`` to start from (else ``bg`` 0,
         gain 1, no gradient).
     template : tuple
-        What :func:`build_template` returned.
+        What :func:`build_template` returned, or ``(tables, half_px, step_px)``
+        with ``tables`` of shape (k, n, n, 3): several such tables of one size
+        and step (balls of different radii, see ``table_index``).
     r_px : float
-        Ball radius [px] (the table's).
+        Ball radius [px] (the table's): of every ball where ``radii`` is None.
     scale : float
         Multiplies sample values (``1 / (2**bits - 1)``: the table's units).
     mask : ndarray of uint8, shape (H, W), optional
@@ -1017,6 +1049,13 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         of its own).
     scratch, scratch2 : ndarray of uint8, shape (H, W), optional
         Reused for the claim maps (saves an allocation per frame).
+    radii : ndarray, shape (n,), optional
+        Each start's ball radius [px] (its band and its claim): that of the
+        table it is fitted with.  Default ``r_px`` for all.
+    table_index : ndarray of int, shape (n,), optional
+        With a stack of tables: which one each start is fitted with (default 0).
+    others_r : ndarray, shape (m,), optional
+        Radii of the ``others`` [px] (their claims); default ``r_px``.
 
     Returns
     -------
@@ -1040,6 +1079,13 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
         frame = frame.astype(np.float32)
     tab, half, step = template
     tab = _wide(tab)
+    tabs = tab if tab.ndim == 4 else tab.reshape((1,) + tab.shape)
+    kt = np.zeros(len(st), np.int64) if table_index is None else \
+        np.ascontiguousarray(np.broadcast_to(np.asarray(table_index, np.int64), (len(st),)))
+    if len(kt) and (kt.min() < 0 or kt.max() >= len(tabs)):
+        raise ValueError(f"table_index outside 0 .. {len(tabs) - 1}")
+    rads = np.full(len(st), float(r_px)) if radii is None else \
+        np.ascontiguousarray(np.broadcast_to(np.asarray(radii, np.float64), (len(st),)))
     if abs(1.0 / step - round(1.0 / step)) > 1e-9 or abs(half / step - round(half / step)) > 1e-6:
         raise ValueError(f"template: step {step!r} px and half width {half!r} px; the step must be 1/m px "
                          "(m an integer) and the half width a multiple of it, as build_template makes them")
@@ -1064,7 +1110,9 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     shift = 0.6 * r_px if max_shift_px is None else float(max_shift_px)
     oth = np.zeros((0, 2)) if others is None else np.ascontiguousarray(np.asarray(others, np.float64).reshape(-1, 2))
     cold_arr = np.ascontiguousarray(np.broadcast_to(np.asarray(cold, dtype=np.bool_), (len(st),)))
-    fit_balls_kernel(frame, float(scale), m, use_mask, tab, float(half), float(step), float(r_px),
+    rads_o = np.full(len(oth), float(r_px)) if others_r is None else \
+        np.ascontiguousarray(np.broadcast_to(np.asarray(others_r, np.float64), (len(oth),)))
+    fit_balls_kernel(frame, float(scale), m, use_mask, tabs, kt, float(half), float(step), rads, rads_o,
                      float(inner_frac), float(outer_px), float(excl_margin_px), st, cold_arr, oth, int(max_iter),
                      shift,
                      float(tol_px), bool(robust), float(noise), float(reselect_px), int(subsample), float(front_k),
@@ -1072,4 +1120,4 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     return out
 
 
-__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "shadow_sides", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]
+__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "claim_map_radii", "shadow_sides", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .chamber_fit import claim_map
+from .chamber_fit import claim_map, claim_map_radii
 
 
 @njit(cache=True)
@@ -214,7 +214,8 @@ def _reduced_mask(mask: np.ndarray, ws: int, hs: int) -> np.ndarray:
 
 def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mask: np.ndarray | None = None,
                      claim_margin_px: float = 3.0, factor: int = 2, grad_thr: float = 6.0,
-                     min_votes_frac: float = 0.35, max_found: int = 64) -> np.ndarray:
+                     min_votes_frac: float = 0.35, max_found: int = 64,
+                     claims_r: np.ndarray | None = None) -> np.ndarray:
     """Centres of balls of radius ``r_px`` outside the discs of the ``claims``.
 
     Parameters
@@ -235,6 +236,8 @@ def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mas
         A peak needs this fraction of a full rim's votes.
     max_found : int
         At most this many candidates (the strongest).
+    claims_r : ndarray, shape (m,), optional
+        Each claim's own ball radius [px] (balls of different radii); default ``r_px``.
 
     Returns
     -------
@@ -258,7 +261,11 @@ def search_unclaimed(frame8: np.ndarray, r_px: float, claims: np.ndarray, *, mas
     # claims in reduced pixels: a full-size centre X is at (X + 0.5) / f - 0.5 there
     cl = (np.asarray(claims, dtype=np.float64).reshape(-1, 2) + 0.5) / f - 0.5
     cnt = _buffer("cnt", (hs, ws), np.uint8)
-    claim_map(hs, ws, np.ascontiguousarray(cl), float(r_px + claim_margin_px) / f, msmall, use_mask, cnt)
+    if claims_r is None:
+        claim_map(hs, ws, np.ascontiguousarray(cl), float(r_px + claim_margin_px) / f, msmall, use_mask, cnt)
+    else:
+        rc = (np.asarray(claims_r, np.float64).reshape(-1) + claim_margin_px) / f
+        claim_map_radii(hs, ws, np.ascontiguousarray(cl), np.ascontiguousarray(rc), msmall, use_mask, cnt)
     acc = _buffer("acc", (hs, ws), np.float64)
     acc.fill(0.0)
     r_s = r_px / f

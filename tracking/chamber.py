@@ -216,6 +216,29 @@ _SNAP_MIN_SCORE = 0.7
 _BG_MADS = 6.0
 _BG_TOL_FRAC = 0.4
 
+#: Balls of different image radii (a camera near the wall, :mod:`tracking.chamber_radii`): taken
+#: where the free-radius fits of the first frame's clearest balls scatter by more than this share
+#: of their median (normal-equivalent median absolute deviation; orthographic views 0.1-0.2 %,
+#: a pinhole 0.6 m or 0.3 m from the wall 6 % or 10 %) and the model's table is used (a learned
+#: table's free-radius fits scatter for the model's misfit, not for the balls' sizes) ...
+_MULTI_R_MAD = 0.02
+#: ... with tables for the radii from this to this fraction of the largest of those balls' radii
+_MULTI_R_RANGE = (0.55, 1.1)
+#: ... a new ball's radius fitted within this range of the clip's radius, a tracked ball's
+#: radius sampled again every this many frames (staggered by its id; its radius the median of
+#: its samples) ...
+_MULTI_R_NEW = (0.6, 1.25)
+_MULTI_R_TRACK = (0.85, 1.15)
+_MULTI_R_EVERY = 5
+_MULTI_R_FEW = 4
+#: ... and new balls searched for at radii this ratio apart over the tracked balls' range.
+_MULTI_VOTE_RATIO = 1.12
+#: ... A fit may leave this share of the pixels' spread: the balls far from the camera are
+#: shaded otherwise than the typical ball (their residual is up to twice its; in the render at
+#: 0.6 m, 23 of the first frame's 31 clear balls under 12.5 px had 0.36-0.48 with their centres
+#: 0.01-0.13 px off).
+_MULTI_RMS_SPREAD = 0.5
+
 
 #: :meth:`ChamberTracker.tracks`: a track cut short by the clip's end (begun fewer than
 #: ``min_length`` frames before the last, found in every frame since) is kept from this many
@@ -352,6 +375,9 @@ class ChamberTracker:
         if dim_highlights is not None:
             self.dim_highlights = bool(dim_highlights)
         self._last_frame = None  # the last frame stepped (tracks)
+        self._setup_radii = np.zeros(0)  # the free-radius fits of the first frame's clearest balls
+        self.radius_tables = None  # balls of different radii: their tables (chamber_radii.RadiusTables)
+        self._r_samples = {}  # ... and each track's free-radius samples [px], by its id
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -429,6 +455,7 @@ class ChamberTracker:
             ok = out[:, 9] == OK
             if ok.sum() >= 1:
                 ok = self._learn_highlight(frame, out, ok, r0)
+                self._setup_radii = out[ok, 2].copy()
                 if not given:
                     self.r = float(np.median(out[ok, 2]))
                 self.typical = np.median(par[ok], axis=0)
@@ -644,13 +671,21 @@ class ChamberTracker:
                     t.params = self._last_par[j]
 
     # -- fast path ------------------------------------------------------------
-    def _fit_fast(self, frame, starts, others=None, cold=True, front=True):
+    def _fit_fast(self, frame, starts, others=None, cold=True, front=True, radii=None, others_r=None):
+        """:func:`tracking.chamber_fit.fit_balls` of ``starts``; with balls of different radii
+        (``radius_tables``), each start fitted with the table of the grid radius nearest its
+        ``radii`` entry, and the ``others`` claiming discs of their ``others_r``."""
         from .chamber_fit import fit_balls
 
         if self._scratch is None or self._scratch.shape != frame.shape:
             self._scratch = np.empty(frame.shape, np.uint8)
             self._scratch2 = np.empty(frame.shape, np.uint8)
-        return fit_balls(frame, starts, self.template, r_px=self.r, scale=self.scale, mask=self.mask,
+        template, kw = self.template, {}
+        if self.radius_tables is not None and radii is not None:
+            k = self.radius_tables.index(radii)
+            template = self.radius_tables.template(k)
+            kw = dict(radii=self.radius_tables.radii[k], table_index=k, others_r=others_r)
+        return fit_balls(frame, starts, template, **kw, r_px=self.r, scale=self.scale, mask=self.mask,
                          inner_frac=self.inner_frac, outer_px=self._outer, noise=self.noise, others=others, cold=cold,
                          subsample=self.subsample, robust=self.robust, front_k=_FRONT_K if front else 0.0,
                          front_in_px=_FRONT_IN, front_only_others=others is not None,
@@ -659,14 +694,22 @@ class ChamberTracker:
                          scratch=self._scratch,
                          scratch2=self._scratch2)
 
-    def _good_fast(self, out):
-        """Fits that found a ball: converged, a plausible gain, most of the pixels' spread explained."""
+    def _good_fast(self, out, radii=None):
+        """Fits that found a ball: converged, a plausible gain, most of the pixels' spread explained.
+
+        ``radii`` (n,): the balls' radii [px] where they differ (the share of a band's pixels
+        a fit needs is of its own ball's band).
+        """
         from .chamber_fit import COL, OK as FAST_OK
 
+        band = self._band_pix
+        if self.radius_tables is not None and radii is not None:
+            r = self.radius_tables.radii[self.radius_tables.index(radii)]
+            band = math.pi * ((r + self._outer) ** 2 - (self.inner_frac * r) ** 2)
         good = (out[:, COL["status"]] == FAST_OK) & (out[:, COL["gain"]] > _GAIN_RANGE[0]) \
             & (out[:, COL["gain"]] < _GAIN_RANGE[1]) \
             & (out[:, COL["rms"]] < self._rms_spread * out[:, COL["spread"]]) \
-            & (out[:, COL["n_pix"]] + out[:, COL["n_front"]] > _MIN_PIX_FRAC * self._band_pix)
+            & (out[:, COL["n_pix"]] + out[:, COL["n_front"]] > _MIN_PIX_FRAC * band)
         if self.fast_rms_lim is not None:
             good &= out[:, COL["rms"]] < self.fast_rms_lim
         return good
@@ -682,6 +725,9 @@ class ChamberTracker:
         cols = [COL["x_px"], COL["y_px"], COL["bg"], COL["gain"], COL["bx"], COL["by"]]
         found = np.zeros((0, len(cols)))
         rms = np.zeros(0)
+        multi = self.radius_tables is not None  # balls of different radii: each its own (frad)
+        frad = np.zeros(0)
+        fsamp = np.zeros(0)  # ... and the new free-radius samples of them (NaN: none)
         motion = lk.motion(i) if act else None
         unlit = np.zeros((0, 1))  # front-lit: the tracks' fits refused for their highlight alone
         if act:
@@ -695,8 +741,9 @@ class ChamberTracker:
             inside = self._inside_idx(starts, r)
             starts, cold = starts[inside], cold[inside]
             young = motion[3][inside]
-            out = self._fit_fast(frame, starts, cold=cold)
-            good = self._good_fast(out)
+            trad = np.array([self._track_radius(t) for t in act])[inside] if multi else None
+            out = self._fit_fast(frame, starts, cold=cold, radii=trad)
+            good = self._good_fast(out, trad)
             if self._pairs and self.blades:
                 # silhouettes: a tracked ball in front of a blade (its band half on the blade)
                 from .chamber_blade import on_blade
@@ -707,7 +754,10 @@ class ChamberTracker:
                     & ~motion[3][inside]
             if self._timg is not None:
                 # seen once: the ball moved up to about half a radius from where it was
-                good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2])
+                good = self._retry(frame, starts, out, good, young, _SNAP_YOUNG * r, out[good][:, :2], trad,
+                                   None if trad is None else trad[good])
+            if multi:
+                trad, tsamp = self._update_radii(frame, i, out, good, trad, np.array([act[j].pid for j in inside]))
             passed = good
             good = self._lit(frame, out[:, :2], good, starts, out)
             if self._front:
@@ -715,6 +765,8 @@ class ChamberTracker:
                 unlit = out[passed & ~good]
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
+            if multi:
+                frad, fsamp = trad[good], tsamp[good]
         if self.fast_rms_lim is None:
             # the first frame: every circle is a candidate
             cand = hough_candidates(frame8, 0.8 * r, 1.2 * r, min_dist=1.1 * r)
@@ -726,7 +778,10 @@ class ChamberTracker:
                 # where first needed: a front-lit clip finds its new balls by the highlights instead
                 self._search_offset = self._calibrate_search(*self._search_ref)
                 self._search_ref = None
-            cand = search_unclaimed(frame8, r, found[:, :2], mask=self.mask)
+            if multi and len(frad):
+                cand = self._search_radii(frame8, found[:, :2], frad)
+            else:
+                cand = search_unclaimed(frame8, r, found[:, :2], mask=self.mask)
             cand[:, :2] += self._search_offset
         if len(cand):
             cand = cand[self._inside_idx(cand, r)]
@@ -739,18 +794,26 @@ class ChamberTracker:
 
                 starts[:, :2], score = snap_starts(frame, starts[:, :2], self._timg, _SNAP_NEW * r, mask=self.mask,
                                                    min_score=_SNAP_MIN_SCORE)
-            out = self._fit_fast(frame, starts, others=found[:, :2])
-            good = self._good_fast(out)
+            crad = None
+            if multi:
+                # each candidate's radius: the grid radius whose table fits it best
+                out, crad, csamp = self._new_radii(frame, starts, found[:, :2], frad)
+            else:
+                out = self._fit_fast(frame, starts, others=found[:, :2])
+            good = self._good_fast(out, crad)
             if self._timg is not None:
                 # failed: once more from where the correlation peaks near the fit's start.  A start
                 # whose correlation showed no clear ball was not moved, so its second correlation
                 # (same start, reach and frame) would show none again: only the others are retried
                 good = self._retry(frame, starts, out, good, score >= _SNAP_MIN_SCORE, _SNAP_NEW * r,
-                                   np.vstack([found[:, :2], out[good][:, :2]]))
+                                   np.vstack([found[:, :2], out[good][:, :2]]), crad,
+                                   None if crad is None else np.concatenate([frad, crad[good]]))
             good &= self._usual_background(out[:, COL["bg"]], found[:, 2] if len(found) >= 8 else out[good, COL["bg"]])
             good = self._lit(frame, out[:, :2], good, starts, out, found[:, :2])
             found = np.vstack([found, out[good][:, cols]])
             rms = np.concatenate([rms, out[good, COL["rms"]]])
+            if multi:
+                frad, fsamp = np.concatenate([frad, crad[good]]), np.concatenate([fsamp, csamp[good]])
         if self.fast_rms_lim is None and len(cand) and self.learn and self._try_learned(frame, starts, out):
             # the table measured on this frame's balls describes them better: their fits again
             good = self._lit(frame, out[:, :2], self._good_fast(out))  # (out refitted in place)
@@ -765,6 +828,14 @@ class ChamberTracker:
             good = self._lit(frame, out[:, :2], self._good_fast(out))
             found = out[good][:, cols]
             rms = out[good, COL["rms"]]
+            if self._start_radii():
+                # balls of different radii: each candidate fitted with the table of its own
+                multi = True
+                out, crad, csamp = self._new_radii(frame, starts, np.zeros((0, 2)), np.zeros(0))
+                good = self._lit(frame, out[:, :2], self._good_fast(out, crad))
+                found = out[good][:, cols]
+                rms = out[good, COL["rms"]]
+                frad, fsamp = crad[good], csamp[good]
             self._search_ref = (frame8.copy(), found[:, :2].copy())  # (the frame may be the reader's buffer)
         if self._hl_off is not None and self.fast_rms_lim is not None:
             found, rms = self._front_balls(frame, frame8, found, rms)
@@ -773,6 +844,8 @@ class ChamberTracker:
         # two fits that ended on one ball: the better one keeps it
         keep = _merge_duplicates_idx(np.column_stack([found[:, :2], np.zeros((len(found), 4)), rms]), 0.5 * r)
         found = found[keep]
+        if multi:
+            frad, fsamp = frad[keep], fsamp[keep]
         if self._pairs is None:
             from .chamber_silhouette import silhouette_look
 
@@ -804,10 +877,13 @@ class ChamberTracker:
                                              mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
                                              noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
                                              log=self.cluster_log, reduced=small)
-        det = np.column_stack([found[:, :2], np.full(len(found), r)]) if len(found) else np.zeros((0, 3))
+        det = np.column_stack([found[:, :2], frad if multi else np.full(len(found), r)]) if len(found) \
+            else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track
         for t, j in lk.step(i, det, motion=motion):
             t.params = levels[j]
+            if multi and np.isfinite(fsamp[j]):
+                self._r_samples.setdefault(t.pid, []).append(float(fsamp[j]))
 
     def _front_balls(self, frame, frame8, found, rms):
         """``found`` and ``rms`` with the balls whose highlight alone shows them (:mod:`tracking.chamber_front`).
@@ -969,6 +1045,114 @@ class ChamberTracker:
             self._hl_off = off - learned["offset_px"]
         return True
 
+    # -- balls of different radii (perspective) ---------------------------------
+    def _start_radii(self):
+        """First frame: do the balls differ in radius (:data:`_MULTI_R_MAD`)?  Then set up their tables.
+
+        Only with the model's table (not a learned one) and the fast path; returns whether
+        :attr:`radius_tables` is set.
+        """
+        rr = self._setup_radii
+        if self.learned is not None or self.typical is None or len(rr) < 5:
+            return False
+        med = float(np.median(rr))
+        if not 1.4826 * float(np.median(np.abs(rr - med))) > _MULTI_R_MAD * med:
+            return False
+        from .chamber_radii import RadiusTables
+
+        hi = float(rr.max())
+        self._rms_spread = max(self._rms_spread, _MULTI_RMS_SPREAD)
+        self.radius_tables = RadiusTables(self.typical, _MULTI_R_RANGE[0] * hi, _MULTI_R_RANGE[1] * hi, self.r,
+                                          shaded=self.model == "shaded")
+        return True
+
+    def _free_radii(self, frame, xy, r0, r_range):
+        """Radii and centres of the balls at ``xy`` (n, 2) [px] from the full disk model's fit with
+        the radius free (:func:`tracking.refine.fit_disks`, from the typical ball and radii ``r0``
+        (n,), within ``r_range`` of them); NaN where it fails.
+
+        The table's residual hardly changes with the radius (the centre, the gain and the
+        background gradient make up for a table a pixel too large or too small), the full model's
+        shading terms do not.  Started within a few per cent of the radius, its radius is
+        0.00-0.16 px above the truth on the isolated balls of the perspective render's first frame
+        at 0.6 m (median 0.07; the typical ball's, whose table the clip's radius goes with, is
+        0.06 px above it in the orthographic render); from 15 % off, up to 0.5 px.
+        """
+        from .refine import OK as FULL_OK, fit_disks
+
+        r0 = np.broadcast_to(np.asarray(r0, np.float64), (len(xy),))
+        cand = np.column_stack([xy, r0, np.full(len(xy), 0.7)])
+        out = fit_disks(frame, cand, scale=self.scale, mask=self.mask, exclude_neighbours=True,
+                        inner_frac=self.inner_frac, max_shift_px=0.3 * float(np.max(r0, initial=self.r)),
+                        model=self.model, r_range=r_range, init=np.repeat(self.typical[None, :], len(xy), axis=0),
+                        s_max_px=1.2, sweeps=1)
+        ok = out[:, 9] == FULL_OK
+        return np.where(ok, out[:, 2], np.nan), np.where(ok[:, None], out[:, :2], xy)
+
+    def _new_radii(self, frame, starts, others, others_r):
+        """New balls' fits ``(n, 12)``, radii ``(n,)`` [px] and radius samples ``(n,)`` (NaN: none).
+
+        Each ball's radius is that of the full model's fit with the radius free
+        (:meth:`_free_radii`), whose centre also starts the table's fit with the grid radius
+        nearest it (``starts`` moved there in place); where that fails, the clip's radius.
+        """
+        samp, xy = self._free_radii(frame, starts[:, :2], np.full(len(starts), self.r), _MULTI_R_NEW)
+        # the fit from the clip's radius ends up to 0.5 px off a ball 15 % smaller (its edge width
+        # and shading trade against the radius): again from where it ended
+        again = np.nonzero(np.isfinite(samp))[0]
+        rad = np.where(np.isfinite(samp), samp, self.r)
+        samp2, xy2 = self._free_radii(frame, xy[again], rad[again], _MULTI_R_TRACK)
+        fine = np.isfinite(samp2)
+        samp[again[fine]], xy[again[fine]] = samp2[fine], xy2[fine]
+        rad = np.where(np.isfinite(samp), samp, self.r)
+        starts[:, :2] = xy
+        out = self._fit_fast(frame, starts, others=others, radii=rad, others_r=others_r)
+        return out, rad, samp
+
+    def _track_radius(self, t):
+        """A track's radius [px]: the median of its free-radius samples (else its last detection's)."""
+        smp = self._r_samples.get(t.pid)
+        return float(np.median(smp)) if smp else float(t.r[-1])
+
+    def _update_radii(self, frame, i, out, good, trad, pids):
+        """Every :data:`_MULTI_R_EVERY`-th frame of a track (by its id) whose fit passed: a new
+        free-radius sample (:meth:`_free_radii`, within 15 % of its radius ``trad``).
+
+        Returns the radii (n,) with the new samples in their medians and the samples (n,)
+        (NaN where none).
+        """
+        samp = np.full(len(trad), np.nan)
+        # a track with few samples takes one every frame (a first one may be off)
+        few = np.array([len(self._r_samples.get(int(q), ())) < _MULTI_R_FEW for q in pids], bool)
+        sel = good & (few | ((pids + i) % _MULTI_R_EVERY == 0))
+        if not sel.any():
+            return trad, samp
+        samp[sel], _ = self._free_radii(frame, out[sel, :2], trad[sel], _MULTI_R_TRACK)
+        trad = trad.copy()
+        for j in np.nonzero(sel & np.isfinite(samp))[0]:
+            trad[j] = float(np.median(self._r_samples.get(int(pids[j]), []) + [samp[j]]))
+        return trad, samp
+
+    def _search_radii(self, frame8, claims, claims_r):
+        """:func:`tracking.chamber_search.search_unclaimed` at radii :data:`_MULTI_VOTE_RATIO` apart
+        over the claimed balls' range, each ball claiming the disc of its own radius ``claims_r``;
+        the peaks of all, a peak within half a radius of a stronger one (votes in shares of a
+        full rim) left out."""
+        from .chamber_search import search_unclaimed
+
+        lo, hi = float(claims_r.min()) / 1.05, float(claims_r.max()) * 1.05
+        n = max(1, int(math.ceil(math.log(hi / lo) / math.log(_MULTI_VOTE_RATIO))))
+        found = []
+        for rv in lo * (hi / lo) ** ((np.arange(n) + 0.5) / n):
+            c = search_unclaimed(frame8, float(rv), claims, mask=self.mask, claims_r=claims_r)
+            c[:, 2] /= 2.0 * math.pi * rv
+            found.append(c)
+        cand = np.vstack(found)
+        keep = _merge_duplicates_idx(np.column_stack([cand[:, :2], np.zeros((len(cand), 4)), -cand[:, 2]]),
+                                     0.5 * lo)
+        cand = cand[keep]
+        return cand[np.argsort(-cand[:, 2], kind="stable")][:64]
+
     def _usual_background(self, bg, ref):
         """New balls whose fitted background is like that of the balls found (the drum's far wall).
 
@@ -982,12 +1166,13 @@ class ChamberTracker:
         tol = max(_BG_MADS * 1.4826 * float(np.median(np.abs(ref - med))), _BG_TOL_FRAC * self._contrast)
         return np.abs(bg - med) <= tol
 
-    def _retry(self, frame, starts, out, good, which, reach, others):
+    def _retry(self, frame, starts, out, good, which, reach, others, radii=None, others_r=None):
         """Fits of ``which`` that failed, again from a start moved onto the ball by correlation.
 
         Only starts whose correlation peak shows a clear ball are tried; a retry
         that succeeds replaces its row of ``out`` and its start in ``starts``
-        (both in place).  Returns the new ``good``.
+        (both in place).  Returns the new ``good``.  ``radii`` and ``others_r``:
+        the balls' and the others' radii where they differ (:meth:`_fit_fast`).
         """
         from .chamber_snap import snap_starts
 
@@ -1003,8 +1188,9 @@ class ChamberTracker:
         st = starts[idx].copy()
         st[:, :2] = xy
         st[:, 2:] = self._cold
-        again = self._fit_fast(frame, st, others=others)
-        ok = self._good_fast(again)
+        rad = None if radii is None else radii[idx]
+        again = self._fit_fast(frame, st, others=others, radii=rad, others_r=others_r)
+        ok = self._good_fast(again, rad)
         out[idx[ok]] = again[ok]
         starts[idx[ok]] = st[ok]
         good = good.copy()

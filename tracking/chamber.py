@@ -229,6 +229,12 @@ _MULTI_R_RANGE = (0.55, 1.1)
 #: its samples) ...
 _MULTI_R_NEW = (0.6, 1.25)
 _MULTI_R_TRACK = (0.85, 1.15)
+#: ... a free-radius fit is a sample of the ball's radius only if its residual is below this many
+#: times the median of the first frame's clearest balls: a ball in front of one mostly hidden right
+#: behind it (whose crescent shows) is fitted larger.  In the render at 0.6 m, fits within 0.3 px
+#: of the true radius had a median residual of 0.012 (90 % below 0.024), those further off 0.027
+#: (90 % above 0.017), and the first frame's clearest balls 0.017.
+_MULTI_CLEAN = 1.0
 _MULTI_R_EVERY = 5
 _MULTI_R_FEW = 4
 #: ... and new balls searched for at radii this ratio apart over the tracked balls' range.
@@ -376,6 +382,7 @@ class ChamberTracker:
             self.dim_highlights = bool(dim_highlights)
         self._last_frame = None  # the last frame stepped (tracks)
         self._setup_radii = np.zeros(0)  # the free-radius fits of the first frame's clearest balls
+        self._setup_rms = np.inf  # ... their median residual
         self.radius_tables = None  # balls of different radii: their tables (chamber_radii.RadiusTables)
         self._r_samples = {}  # ... and each track's free-radius samples [px], by its id
 
@@ -456,6 +463,7 @@ class ChamberTracker:
             if ok.sum() >= 1:
                 ok = self._learn_highlight(frame, out, ok, r0)
                 self._setup_radii = out[ok, 2].copy()
+                self._setup_rms = float(np.median(out[ok, 6]))
                 if not given:
                     self.r = float(np.median(out[ok, 2]))
                 self.typical = np.median(par[ok], axis=0)
@@ -1069,7 +1077,8 @@ class ChamberTracker:
     def _free_radii(self, frame, xy, r0, r_range):
         """Radii and centres of the balls at ``xy`` (n, 2) [px] from the full disk model's fit with
         the radius free (:func:`tracking.refine.fit_disks`, from the typical ball and radii ``r0``
-        (n,), within ``r_range`` of them); NaN where it fails.
+        (n,), within ``r_range`` of them); NaN where it fails; and whether each fit is clean (its
+        residual below :data:`_MULTI_CLEAN` times that of the first frame's clearest balls).
 
         The table's residual hardly changes with the radius (the centre, the gain and the
         background gradient make up for a table a pixel too large or too small), the full model's
@@ -1087,7 +1096,8 @@ class ChamberTracker:
                         model=self.model, r_range=r_range, init=np.repeat(self.typical[None, :], len(xy), axis=0),
                         s_max_px=1.2, sweeps=1)
         ok = out[:, 9] == FULL_OK
-        return np.where(ok, out[:, 2], np.nan), np.where(ok[:, None], out[:, :2], xy)
+        clean = ok & (out[:, 6] < _MULTI_CLEAN * self._setup_rms)
+        return np.where(ok, out[:, 2], np.nan), np.where(ok[:, None], out[:, :2], xy), clean
 
     def _new_radii(self, frame, starts, others, others_r):
         """New balls' fits ``(n, 12)``, radii ``(n,)`` [px] and radius samples ``(n,)`` (NaN: none).
@@ -1096,15 +1106,18 @@ class ChamberTracker:
         (:meth:`_free_radii`), whose centre also starts the table's fit with the grid radius
         nearest it (``starts`` moved there in place); where that fails, the clip's radius.
         """
-        samp, xy = self._free_radii(frame, starts[:, :2], np.full(len(starts), self.r), _MULTI_R_NEW)
+        samp, xy, _ = self._free_radii(frame, starts[:, :2], np.full(len(starts), self.r), _MULTI_R_NEW)
         # the fit from the clip's radius ends up to 0.5 px off a ball 15 % smaller (its edge width
         # and shading trade against the radius): again from where it ended
         again = np.nonzero(np.isfinite(samp))[0]
         rad = np.where(np.isfinite(samp), samp, self.r)
-        samp2, xy2 = self._free_radii(frame, xy[again], rad[again], _MULTI_R_TRACK)
+        samp2, xy2, clean2 = self._free_radii(frame, xy[again], rad[again], _MULTI_R_TRACK)
         fine = np.isfinite(samp2)
         samp[again[fine]], xy[again[fine]] = samp2[fine], xy2[fine]
         rad = np.where(np.isfinite(samp), samp, self.r)
+        clean = np.zeros(len(starts), bool)
+        clean[again] = clean2
+        samp = np.where(clean, samp, np.nan)  # (a fit that is not clean gives the radius, no sample)
         starts[:, :2] = xy
         out = self._fit_fast(frame, starts, others=others, radii=rad, others_r=others_r)
         return out, rad, samp
@@ -1127,10 +1140,18 @@ class ChamberTracker:
         sel = good & (few | ((pids + i) % _MULTI_R_EVERY == 0))
         if not sel.any():
             return trad, samp
-        samp[sel], _ = self._free_radii(frame, out[sel, :2], trad[sel], _MULTI_R_TRACK)
+        rs, _, clean = self._free_radii(frame, out[sel, :2], trad[sel], _MULTI_R_TRACK)
+        samp[sel] = np.where(clean, rs, np.nan)
         trad = trad.copy()
         for j in np.nonzero(sel & np.isfinite(samp))[0]:
             trad[j] = float(np.median(self._r_samples.get(int(pids[j]), []) + [samp[j]]))
+        # a track without a clean sample yet (a ball in front of one hidden behind it, whose
+        # crescent makes the fit larger) takes the smallest of its fits' radii
+        rough = np.zeros(len(trad), bool)
+        rough[sel] = ~clean & np.isfinite(rs)
+        for j in np.nonzero(rough)[0]:
+            if not self._r_samples.get(int(pids[j])):
+                trad[j] = min(trad[j], float(rs[np.searchsorted(np.nonzero(sel)[0], j)]))
         return trad, samp
 
     def _search_radii(self, frame8, claims, claims_r):

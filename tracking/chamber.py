@@ -46,6 +46,13 @@ ball (two diameters at its speed).  Once tracked, the frames of a gap the linker
 bridged are filled where the motion on both sides of it agrees on the path
 (:mod:`tracking.chamber_gaps`).
 
+A camera near the wall (a pinhole) shows the balls farther back smaller.  Where
+the first frame's clearest balls differ in radius (and the model's table is
+used), each ball has its own: a new ball's from the full disk model's fit with
+the radius free, a track's the median of such fits now and then, and every
+table fit, claim, search and reported ``r_px`` is the ball's own
+(:mod:`tracking.chamber_radii`: the typical ball tabulated for a grid of radii).
+
 ``fast=False`` keeps the earlier path: Hough circles in every frame and the
 full disk fit of every candidate (about ten times slower).
 """
@@ -222,24 +229,26 @@ _BG_TOL_FRAC = 0.4
 #: a pinhole 0.6 m or 0.3 m from the wall 6 % or 10 %) and the model's table is used (a learned
 #: table's free-radius fits scatter for the model's misfit, not for the balls' sizes) ...
 _MULTI_R_MAD = 0.02
-#: ... with tables for the radii from this to this fraction of the largest of those balls' radii
+#: ... with tables for the radii from this to this fraction of the largest of those balls' radii.
 _MULTI_R_RANGE = (0.55, 1.1)
-#: ... a new ball's radius fitted within this range of the clip's radius, a tracked ball's
-#: radius sampled again every this many frames (staggered by its id; its radius the median of
-#: its samples) ...
+#: A ball's radius is that of the full disk model's fit with the radius free: a new ball's
+#: within this range of the clip's radius, then within the second of where it ended (a tracked
+#: ball's within the second of its radius) ...
 _MULTI_R_NEW = (0.6, 1.25)
 _MULTI_R_TRACK = (0.85, 1.15)
-#: ... a free-radius fit is a sample of the ball's radius only if its residual is below this many
-#: times the median of the first frame's clearest balls: a ball in front of one mostly hidden right
+#: ... such a fit is a sample of the ball's radius only if its residual is below this many times
+#: the median of the first frame's clearest balls: a ball in front of one mostly hidden right
 #: behind it (whose crescent shows) is fitted larger.  In the render at 0.6 m, fits within 0.3 px
 #: of the true radius had a median residual of 0.012 (90 % below 0.024), those further off 0.027
-#: (90 % above 0.017), and the first frame's clearest balls 0.017.
+#: (90 % above 0.017), and the first frame's clearest balls 0.017 ...
 _MULTI_CLEAN = 1.0
-_MULTI_R_EVERY = 5
+#: ... and a track's radius is the median of its samples: one taken in every frame until it has
+#: this many, then every this many-th frame (staggered by the track's id).
 _MULTI_R_FEW = 4
-#: ... and new balls searched for at radii this ratio apart over the tracked balls' range.
+_MULTI_R_EVERY = 5
+#: New balls are searched for at radii this ratio apart over the tracked balls' range.
 _MULTI_VOTE_RATIO = 1.12
-#: ... A fit may leave this share of the pixels' spread: the balls far from the camera are
+#: A fit may leave this share of the pixels' spread: the balls far from the camera are
 #: shaded otherwise than the typical ball (their residual is up to twice its; in the render at
 #: 0.6 m, 23 of the first frame's 31 clear balls under 12.5 px had 0.36-0.48 with their centres
 #: 0.01-0.13 px off).
@@ -263,7 +272,9 @@ class ChamberTracker:
         Radius range for the first frame's search [px].
     r_px : float, optional
         Ball radius [px]; estimated from the first frame if None.  All balls
-        are taken to have this radius in the image (orthographic view).
+        are taken to have this radius in the image (orthographic view) unless
+        the first frame's clearest balls differ in radius (a camera near the
+        wall): then each ball is fitted with its own (:mod:`tracking.chamber_radii`).
     refine : bool
         Fit the disk model (else the Hough centres are used).
     downscale : int
@@ -804,7 +815,7 @@ class ChamberTracker:
                                                    min_score=_SNAP_MIN_SCORE)
             crad = None
             if multi:
-                # each candidate's radius: the grid radius whose table fits it best
+                # each candidate's radius from the full model's fit, then the fit with its table
                 out, crad, csamp = self._new_radii(frame, starts, found[:, :2], frad)
             else:
                 out = self._fit_fast(frame, starts, others=found[:, :2])
@@ -1128,8 +1139,9 @@ class ChamberTracker:
         return float(np.median(smp)) if smp else float(t.r[-1])
 
     def _update_radii(self, frame, i, out, good, trad, pids):
-        """Every :data:`_MULTI_R_EVERY`-th frame of a track (by its id) whose fit passed: a new
-        free-radius sample (:meth:`_free_radii`, within 15 % of its radius ``trad``).
+        """Tracks whose fits ``out`` passed (``good``; radii ``trad``, ids ``pids``): a new
+        free-radius sample (:meth:`_free_radii`) for those with fewer than :data:`_MULTI_R_FEW`
+        and every :data:`_MULTI_R_EVERY`-th frame of the others.
 
         Returns the radii (n,) with the new samples in their medians and the samples (n,)
         (NaN where none).

@@ -1120,4 +1120,5 @@ def fit_balls(frame: np.ndarray, starts: np.ndarray, template, *, r_px: float, s
     return out
 
 
-__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "claim_map_radii", "shadow_sides", "FAST_COLUMNS", "COL", "OK", "NO_BALL"]
+__all__ = ["build_template", "fit_balls", "fit_balls_kernel", "claim_map", "claim_map_radii", "shadow_sides",
+           "FAST_COLUMNS", "COL", "OK", "NO_BALL"]

@@ -12,7 +12,9 @@ time; everything is cached in ``--work``).  The tracker's drum finder and start 
 pixel share of overlapping balls, the highlight test against shadows, the learned ball table,
 the front-lit highlight search of ``tracking.chamber_front``, the linker's passing-behind bridge
 and the backlit clip's pair fits of overlapping silhouettes were mended or added after looking at
-these clips' failures, so they are no longer unseen footage.  Scores count balls at
+these clips' failures, so they are no longer unseen footage.  The own look of the same run through
+a pinhole 0.6 m and 0.3 m in front of the wall (``PERSPECTIVE_M``; balls farther back look smaller,
+down to 0.8 and 0.67 of the nearest) shows the tracker's balls of different radii.  Scores count balls at
 least 60 % visible; a detection matches a true ball within half a radius (optimal
 assignment per frame); an identity switch is a change of the matched track id along a
 true ball's life (between frames where it is at least 60 % visible; ``_all`` counts every
@@ -268,6 +270,21 @@ def render_pov(work: Path, name: str, run: Path, n_frames: int) -> Path:
     return out
 
 
+#: Pinhole distances [m] of the perspective own renders of that run (``ballmill render chamber
+#: --distance-m``): a ball at the far wall looks D / (D + 0.15 m) as large as one at the near wall.
+PERSPECTIVE_M = (0.6, 0.3)
+
+
+def render_perspective(work: Path, run: Path, distance_m: float) -> Path:
+    """The own render of ``run`` through a pinhole ``distance_m`` in front of the wall (cached)."""
+    from data_samples.chamber import render_chamber
+
+    out = work / f"own_persp_{distance_m:g}_{run.name}"
+    if not (out / "truth.json").exists():
+        render_chamber(out, run, seed=POV_RUN["seed"], distance_m=distance_m, force=True, progress=False)
+    return out
+
+
 def compare_on(clip: Path, n: int, repeats: int) -> list:
     """ballmill and trackpy (both polarities) on the first ``n`` frames of ``clip``: score rows."""
     truth = pd.read_csv(clip / "truth_tracks.csv")
@@ -360,7 +377,16 @@ def main(argv=None):
     rows += [{"clip": "own-frontlit-mp4", **r} for r in compare_on(mp4, args.frames, args.repeats)]
     knobs = run_knobs(clip, min(args.peer_frames, args.frames), truth) if args.knobs else []
     unseen = []
+    perspective = []
     if args.pov_frames > 0:
+        # the own look through a pinhole near the wall: balls of different image radii in one clip
+        # (score's match gate is half the clip's median radius: at 0.3 m still more than a third of
+        # the smallest ball's radius)
+        run = simulate_run(work, args.pov_frames)
+        for d in PERSPECTIVE_M:
+            clip_d = render_perspective(work, run, d)
+            perspective += [{"clip": f"own-perspective-{d:g}m", **r}
+                            for r in compare_on(clip_d, args.pov_frames, args.repeats)]
         from data_samples.povray_drop import povray_available
 
         if not povray_available():
@@ -385,6 +411,10 @@ def main(argv=None):
         for r in unseen:
             if r["tool"] == "trackpy":
                 print(f"trackpy {r['clip']}:", r["settings"])
+    if perspective:
+        print(f"\nOwn render of the simulated run through a pinhole {', '.join(f'{d:g}' for d in PERSPECTIVE_M)} m "
+              "in front of the wall (each ball its own image radius)")
+        print(pd.DataFrame(perspective)[cols].to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     if knobs:
         print("\nRun time against error, chamber tracker knobs (same clip)")
         print(pd.DataFrame(knobs).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
@@ -394,7 +424,8 @@ def main(argv=None):
     out.write_text(json.dumps({"balls": args.balls, "fps": args.fps, "seed": args.seed,
                                "load_avg_1min": load, "load_avg_1min_start": load0,
                                "cores": os.cpu_count(), "results": rows, "knobs": knobs,
-                               "povray_run": POV_RUN, "povray_clips": POV_CLIPS, "unseen": unseen}, indent=1))
+                               "povray_run": POV_RUN, "povray_clips": POV_CLIPS, "unseen": unseen,
+                               "perspective_m": PERSPECTIVE_M, "perspective": perspective}, indent=1))
     print(f"\nwrote {out} (machine load average {load0:.1f} at the start, {load:.1f} at the end, "
           f"{os.cpu_count()} cores)")
 

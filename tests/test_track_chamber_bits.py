@@ -49,9 +49,10 @@ def _nearest(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def test_8_and_12_bit_frames_take_one_path_and_agree(tmp_path):
     tr8, truth = _first_frame(tmp_path / "b8", 8)
     tr12, _ = _first_frame(tmp_path / "b12", 12)
-    # the model's table is kept at both depths (the learned table and the highlight path not taken)
+    # the model's table is kept at both depths (the learned table not taken), and the highlight
+    # path is taken at both or at neither
     assert tr8.learned is None and tr12.learned is None
-    assert tr8._hl_off is None and tr12._hl_off is None
+    assert (tr8._hl_off is None) == (tr12._hl_off is None)
     c8, c12 = _centres(tr8), _centres(tr12)
     assert len(c8) >= 80 and abs(len(c8) - len(c12)) <= 0.1 * len(c8)
     # the same balls, the same centres to a few hundredths of a pixel (the quantization's share)

@@ -263,7 +263,7 @@ def simulate_run(work: Path, n_frames: int) -> Path:
 OWN_RUN_PREFIX = "own-s"
 
 
-def render_own_run(work: Path, run: Path, n_frames: int, seed: int) -> Path:
+def render_own_run(work: Path, run: Path, n_frames: int, seed: int, name: str | None = None, **options) -> Path:
     """The own render (``ballmill render chamber``'s look, orthographic) of a simulated run, cached.
 
     Unlike :func:`render` (synthetic lanes of balls that never overlap), the balls here are
@@ -281,24 +281,30 @@ def render_own_run(work: Path, run: Path, n_frames: int, seed: int) -> Path:
         Frames rendered (the run's first ``n_frames``; >= 1).
     seed : int
         Seed of the render's sensor noise (the run's simulator seed, by convention).
+    name : str, optional
+        The clip's folder name in ``work`` (default ``own-s<seed>``).
+    **options
+        Further :func:`data_samples.chamber.render_chamber` options (bit depth, noise, a pinhole
+        ``distance_m`` ...).
 
     Returns
     -------
     Path
-        The clip folder; re-rendered only when missing or shorter than ``n_frames``.
+        The clip folder; re-rendered only when missing or shorter than ``n_frames`` (or than the run).
     """
     from data_samples.chamber import options_from_run, render_chamber
 
-    out = work / f"{OWN_RUN_PREFIX}{seed}"
-    truth = out / "truth.json"
-    if truth.exists() and json.loads(truth.read_text())["frame_count"] >= n_frames:
-        return out
+    out = work / (name or f"{OWN_RUN_PREFIX}{seed}")
     tracks = pd.read_parquet(run / "trajectories.parquet")
     tracks = tracks[tracks["frame"] < n_frames]
     if len(tracks) == 0:
         raise ValueError(f"{run}: no trajectory rows in the first {n_frames} frames")
+    truth = out / "truth.json"
+    # a run shorter than n_frames renders all its frames
+    if truth.exists() and json.loads(truth.read_text())["frame_count"] >= int(tracks["frame"].max()) + 1:
+        return out
     t0 = time.time()
-    render_chamber(out, tracks, force=True, seed=seed, progress=False, **options_from_run(run))
+    render_chamber(out, tracks, force=True, seed=seed, progress=False, **{**options_from_run(run), **options})
     print(f"rendered {out.name}: {n_frames} frames in {time.time() - t0:.0f} s (wall)", flush=True)
     return out
 
@@ -331,16 +337,9 @@ VARIANTS = {
 }
 
 
-def render_variant(work: Path, run: Path, name: str, seed: int = POV_RUN["seed"]) -> Path:
+def render_variant(work: Path, run: Path, name: str, n_frames: int, seed: int = POV_RUN["seed"]) -> Path:
     """The own render of the simulator ``run`` with the options ``VARIANTS[name]`` (cached in ``work``)."""
-    from data_samples.chamber import render_chamber
-
-    out = work / f"own-{run.name}-{name}"
-    if not (out / "truth.json").exists():
-        t0 = time.time()
-        render_chamber(out, run, force=True, seed=seed, progress=False, **VARIANTS[name])
-        print(f"rendered {out.name} in {time.time() - t0:.0f} s (wall)", flush=True)
-    return out
+    return render_own_run(work, run, n_frames, seed, name=f"own-{run.name}-{name}", **VARIANTS[name])
 
 
 def run_variants(work: Path, names, repeats: int, run: Path | None = None, frames: int = 40) -> list:
@@ -348,7 +347,7 @@ def run_variants(work: Path, names, repeats: int, run: Path | None = None, frame
     run = simulate_run(work, frames) if run is None else Path(run)
     rows = []
     for name in names:
-        clip = render_variant(work, run, name)
+        clip = render_variant(work, run, name, frames)
         truth = pd.read_csv(clip / "truth_tracks.csv")
         n = int(truth["frame"].max()) + 1
         df, fps, fps_cpu = run_ballmill(clip, n, repeats)
@@ -363,14 +362,10 @@ def run_variants(work: Path, names, repeats: int, run: Path | None = None, frame
 PERSPECTIVE_M = (0.6, 0.3)
 
 
-def render_perspective(work: Path, run: Path, distance_m: float) -> Path:
+def render_perspective(work: Path, run: Path, distance_m: float, n_frames: int) -> Path:
     """The own render of ``run`` through a pinhole ``distance_m`` in front of the wall (cached)."""
-    from data_samples.chamber import render_chamber
-
-    out = work / f"own_persp_{distance_m:g}_{run.name}"
-    if not (out / "truth.json").exists():
-        render_chamber(out, run, seed=POV_RUN["seed"], distance_m=distance_m, force=True, progress=False)
-    return out
+    return render_own_run(work, run, n_frames, POV_RUN["seed"], name=f"own_persp_{distance_m:g}_{run.name}",
+                          distance_m=distance_m)
 
 
 def compare_on(clip: Path, n: int, repeats: int) -> list:
@@ -497,7 +492,7 @@ def main(argv=None):
         # the smallest ball's radius)
         run = simulate_run(work, args.pov_frames)
         for d in PERSPECTIVE_M:
-            clip_d = render_perspective(work, run, d)
+            clip_d = render_perspective(work, run, d, args.pov_frames)
             perspective += [{"clip": f"own-perspective-{d:g}m", **r}
                             for r in compare_on(clip_d, args.pov_frames, args.repeats)]
         from data_samples.povray_drop import povray_available

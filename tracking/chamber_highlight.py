@@ -287,12 +287,7 @@ def _spot_area_kernel(img, scale, xy, r, inner_frac, ring_frac, out, ring, hist)
 def spot_areas(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
                inner_frac: float = 0.45, ring_frac: float = 0.75) -> np.ndarray:
     """Per ball, the samples of its highlight's spot (as :func:`spot_radius` counts them; nan: none)."""
-    frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
-    area = np.empty(len(xy))
-    ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _spot_area_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), area, ring,
-                      _ring_hist(frame))
-    return area
+    return _per_ball(_spot_area_kernel, frame, xy, r_px, scale, inner_frac, ring_frac)
 
 
 def spot_radius(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -343,11 +338,15 @@ def highlight_signature(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale
     ndarray, shape (n,)
         Signature in scaled sample units (nan where the disc is outside the frame).
     """
+    return _per_ball(_signature_kernel, frame, xy, r_px, scale, inner_frac, ring_frac)
+
+
+def _per_ball(kernel, frame, xy, r_px, scale, inner_frac, ring_frac):
+    """One value per ball from ``kernel`` (the signature's or the spot area's), shape (n,)."""
     frame, xy = disc_args(frame, xy, r_px, inner_frac, ring_frac)
     out = np.empty(len(xy))
     ring = np.empty(int(4 * (ring_frac * r_px + 2) ** 2) + 16)
-    _signature_kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring,
-                      _ring_hist(frame))
+    kernel(frame, float(scale), xy, float(r_px), float(inner_frac), float(ring_frac), out, ring, _ring_hist(frame))
     return out
 
 

@@ -434,6 +434,7 @@ class ChamberTracker:
         self._setup_rms = np.inf  # ... their median residual
         self.radius_tables = None  # balls of different radii: their tables (chamber_radii.RadiusTables)
         self._r_samples = {}  # ... and each track's free-radius samples [px], by its id
+        self._r_median = {}  # ... and their medians [px] (dropped when a sample is added)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, frame, xy, init=None, fix=True, r_range=(0.85, 1.15)):
@@ -962,6 +963,7 @@ class ChamberTracker:
             t.params = levels[j]
             if multi and np.isfinite(fsamp[j]):
                 self._r_samples.setdefault(t.pid, []).append(float(fsamp[j]))
+                self._r_median.pop(t.pid, None)
 
     def _front_balls(self, frame, frame8, found, rms):
         """``found`` and ``rms`` with the balls whose highlight alone shows them (:mod:`tracking.chamber_front`).
@@ -1224,7 +1226,13 @@ class ChamberTracker:
     def _track_radius(self, t):
         """A track's radius [px]: the median of its free-radius samples (else its last detection's)."""
         smp = self._r_samples.get(t.pid)
-        return float(np.median(smp)) if smp else float(t.r[-1])
+        if not smp:
+            return float(t.r[-1])
+        med = self._r_median.get(t.pid)
+        if med is None:
+            # (every frame asks for every track's: most have not changed since)
+            med = self._r_median[t.pid] = float(np.median(smp))
+        return med
 
     def _update_radii(self, frame, i, out, good, trad, pids):
         """Tracks whose fits ``out`` passed (``good``; radii ``trad``, ids ``pids``): a new

@@ -109,9 +109,11 @@ class Recorder:
             rec.put("pred", m[0].copy())
             return m
 
-        def fit_fast(self_, frame, starts, others=None, cold=True, front=True):
-            out = fit0(self_, frame, starts, others=others, cold=cold, front=front)
-            rec.put("fit", (starts[:, :2].copy(), out.copy(), self_._good_fast(out)))
+        def fit_fast(self_, frame, starts, others=None, cold=True, front=True, **kw):
+            out = fit0(self_, frame, starts, others=others, cold=cold, front=front, **kw)
+            rad = kw.get("radii")
+            good = self_._good_fast(out) if rad is None else self_._good_fast(out, rad)
+            rec.put("fit", (starts[:, :2].copy(), out.copy(), good))
             return out
 
         def front_balls(self_, frame, frame8, found, rms):

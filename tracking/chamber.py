@@ -219,6 +219,14 @@ _HL_REACH_MIN = 2
 #: 0.05 px on the five seeds looked at).
 _HL_ALONE_R = 1.0
 _HL_WHOLE = 0.7
+#: ... or, cut to at least this share of it, is taken as cut by a ball in front, centred where the
+#: whole spot would be (:func:`tracking.chamber_front.cut_centres`: the side it is cut on is the
+#: one whose model of the cut disc matches the spot's samples best, the ball dropped where the
+#: other side's matches almost as well).  Own render, 40 frames, seeds 7/101/102/106/108: recall
+#: 0.984/0.981/0.967/0.971/0.968 -> 0.985/0.977/0.976/0.975/0.971, rms 0.25/0.27/0.23/0.23/0.25 ->
+#: 0.26/0.27/0.28/0.25/0.24 px (the cut spots' centres without the side: 1.6 px median off, with
+#: it 0.5; taking the spots uncorrected instead: rms 0.45-0.48 px).
+_HL_CUT_MIN = 0.4
 #: A moving ball may be lost (behind another) for as long as it takes to travel this many
 #: diameters at its speed (:class:`tracking.link.Linker`'s ``pass_px``).
 _PASS_DIAMETERS = 2.0
@@ -1014,11 +1022,14 @@ class ChamberTracker:
         highlight of a ball mostly hidden behind another sticks out beside the
         one in front, and one cut by a ball in front has its centroid pulled by
         pixels: such a ball is taken only with its spot whole (``_HL_WHOLE`` of
-        the clip's) and no ball found by its band fit within ``_HL_ALONE_R`` radii.
+        the clip's) or, cut to at least ``_HL_CUT_MIN`` of it, with its centre where
+        the whole spot's would be, and no ball found by its band fit within
+        ``_HL_ALONE_R`` radii.
         """
         if self._hl_reach <= _HL_REACH_MIN or self._hl_area is None:
             return {}
-        return {"alone_claim_frac": _HL_ALONE_R, "min_spot_px2": _HL_WHOLE * self._hl_area}
+        return {"alone_claim_frac": _HL_ALONE_R, "min_spot_px2": _HL_WHOLE * self._hl_area,
+                "cut_spot": (self._hl_area, _HL_CUT_MIN)}
 
     def _unlit_balls(self, frame, found, rms, unlit):
         """``found`` and ``rms`` with the tracks' fits ``unlit`` (rows of ``fit_balls``) refused only for

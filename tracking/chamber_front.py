@@ -1080,7 +1080,7 @@ _SPOT_FRAC = 0.2
 
 def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_signature, mask, fit, good, cold,
                   agree_px=1.0, centroid=None, with_dim=False, dim_highlights=False, contrast=None, shadow_arc=None,
-                  alone_claim_frac=None, min_spot_px2=None):
+                  alone_claim_frac=None, min_spot_px2=None, cut_spot=None):
     """The balls of :func:`highlight_balls`, each refined by the band fit where it can be.
 
     Parameters
@@ -1122,9 +1122,13 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
     min_spot_px2 : float, optional
         ... and where its spot (:func:`tracking.chamber_highlight.spot_areas`) has
         fewer samples than this (a highlight cut by a ball in front).
+    cut_spot : tuple, optional
+        ``(area_px2, min_frac)``: such a ball whose spot has at least
+        ``min_frac`` of the clip's spot ``area_px2`` is kept instead, centred
+        where its whole spot would be (:func:`cut_centres`).
     dim : ndarray of bool, shape (n,)
         With ``with_dim`` only: the centres of dimmed highlights
-        (:func:`dim_balls`) no fit refined, final as they are.
+        (:func:`dim_balls`) no fit refined, and those of cut spots, final as they are.
     """
     from .chamber_fit import COL
     from .chamber_highlight import highlight_centroid
@@ -1173,12 +1177,86 @@ def front_centres(frame, frame8, claims, r_px, hl_off, levels, *, scale, min_sig
         if levels.get("inner_max") is not None:
             inner = ring_level(frame, c[idx], r_px, scale=scale, inner_frac=_INNER_PX / r_px, ring_frac=0.45, q=_RING_Q)
             keep[idx] &= inner <= levels["inner_max"]
+    cut = np.zeros(len(c), bool)
     if (alone_claim_frac is not None or min_spot_px2 is not None) and not ok.all():
         idx = np.nonzero(~ok & keep)[0]
-        keep[idx] = alone_whole(frame, c[idx], claims, r_px, scale=scale, claim_frac=alone_claim_frac,
-                                min_spot_px2=min_spot_px2)
+        if cut_spot is not None and min_spot_px2 is not None and len(idx):
+            # a spot cut by a ball in front: its centre where the whole spot's would be
+            keep[idx] = alone_whole(frame, c[idx], claims, r_px, scale=scale, claim_frac=alone_claim_frac)
+            idx = idx[keep[idx]]
+            xy[idx], keep[idx], cut[idx] = cut_centres(frame, c[idx], r_px, scale=scale, levels=levels,
+                                                       min_spot_px2=min_spot_px2, cut_spot=cut_spot)
+        else:
+            keep[idx] = alone_whole(frame, c[idx], claims, r_px, scale=scale, claim_frac=alone_claim_frac,
+                                    min_spot_px2=min_spot_px2)
     res = (xy[keep], lev[keep], np.where(ok, out[:, COL["rms"]], np.nan)[keep])
-    return res + ((dim[keep] & ~ok[keep]),) if with_dim else res
+    return res + (((dim | cut)[keep] & ~ok[keep]),) if with_dim else res
+
+
+#: A cut spot's samples lie within this many spot radii of their median ...
+_CUT_REACH = 1.5
+#: ... and its side is taken where the other side's model misses this share of them more.
+_CUT_MARGIN = 0.3
+
+
+def spot_samples(frame: np.ndarray, xy: np.ndarray, r_px: float, *, scale: float = 1.0,
+                 inner_frac: float = 0.45, ring_frac: float = 0.75) -> np.ndarray:
+    """The samples [px] (k, 2) of the highlight's spot of the ball at ``xy`` (2,), as
+    :func:`tracking.chamber_highlight.spot_areas` counts them: within ``ring_frac * r_px``
+    of the centre, above half-way from the ring's median (``inner_frac`` out) to the
+    brightest sample of the middle."""
+    h, w = frame.shape
+    ro = ring_frac * r_px
+    x0, x1 = max(0, int(math.ceil(xy[0] - ro))), min(w - 1, int(math.floor(xy[0] + ro)))
+    y0, y1 = max(0, int(math.ceil(xy[1] - ro))), min(h - 1, int(math.floor(xy[1] + ro)))
+    if x1 < x0 or y1 < y0:
+        return np.zeros((0, 2))
+    gy, gx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+    v = frame[y0:y1 + 1, x0:x1 + 1].astype(np.float64) * scale
+    d2 = (gx - xy[0]) ** 2 + (gy - xy[1]) ** 2
+    mid = d2 < (inner_frac * r_px) ** 2
+    ring = (d2 >= (inner_frac * r_px) ** 2) & (d2 < ro * ro)
+    if not mid.any() or not ring.any():
+        return np.zeros((0, 2))
+    half = 0.5 * (v[mid].max() + np.median(v[ring]))
+    on = (d2 < ro * ro) & (v > half)
+    return np.column_stack([gx[on], gy[on]]).astype(np.float64)
+
+
+def cut_centres(frame, xy, r_px, *, scale, levels, min_spot_px2, cut_spot):
+    """Centres, keep and cut flags of balls shown by their highlight alone (centres ``xy`` (k, 2) [px]).
+
+    A spot of at least ``min_spot_px2`` samples is whole (kept, its centre as
+    given).  A smaller one of at least ``cut_spot[1]`` of the clip's spot
+    ``cut_spot[0]`` [px^2] is taken as cut by a ball in front: the centre is
+    the whole spot's less the highlight's offset, the side it is cut on the
+    one whose model of the cut spot best matches its samples
+    (:func:`tracking.chamber_cut.cut_direction`).  Others are dropped.
+    Returns xy (k, 2), keep (k,), cut (k,).
+    """
+    from .chamber_cut import cut_direction
+    from .chamber_highlight import spot_areas
+
+    area0, min_frac = cut_spot
+    rho = math.sqrt(area0 / math.pi)
+    xy = np.asarray(xy, float).reshape(-1, 2).copy()
+    area = spot_areas(frame, xy, r_px, scale=scale)
+    keep = area >= min_spot_px2
+    cut = np.zeros(len(xy), bool)
+    for j in np.nonzero(~keep & (area >= min_frac * area0))[0]:
+        px = spot_samples(frame, xy[j], r_px, scale=scale)
+        if len(px) < 3:
+            continue
+        # the spot's own samples (not another highlight's within reach): near their median
+        px = px[np.hypot(*(px - np.median(px, axis=0)).T) <= _CUT_REACH * rho]
+        if len(px) < 3:
+            continue
+        s = cut_direction(px, min(1.0, len(px) / area0), rho, min_margin=_CUT_MARGIN)
+        if s is None:
+            continue
+        xy[j] = s - highlight_offset(levels, s[None, :])[0]
+        keep[j] = cut[j] = True
+    return xy, keep, cut
 
 
 def alone_whole(frame: np.ndarray, xy: np.ndarray, claims: np.ndarray, r_px: float, *, scale: float = 1.0,
@@ -1282,4 +1360,4 @@ def unlit_fits(found_xy: np.ndarray, xy: np.ndarray, hc: np.ndarray, r_px: float
 __all__ = ["highlight_peaks", "ring_level", "edge_circles", "learn_levels", "outline_samples", "empty_samples",
            "offsets_from", "highlight_offset", "highlight_balls", "dim_balls", "dim_offset",
            "dim_offsets_from", "outline_score", "best_on_grid", "refine_dim", "peak_values", "front_centres",
-           "combine_centres", "unlit_fits", "alone_whole"]
+           "combine_centres", "unlit_fits", "alone_whole", "cut_centres", "spot_samples"]

@@ -7,7 +7,7 @@ from scipy.optimize import linear_sum_assignment
 
 from tracking.chamber_radii import RadiusTables
 from tracking.chamber_fit import build_template, fit_balls
-from tracking.track import track
+from tracking.track import track, tracks_table
 
 render = pytest.importorskip("data_samples.render")
 synthetic = pytest.importorskip("data_samples.synthetic")
@@ -85,3 +85,55 @@ def test_stacked_tables_fit_like_single_tables(rng):
     b = fit_balls(img, starts, (tab1[0][None], tab1[1], tab1[2]), r_px=9.0, radii=np.full(2, 9.0),
                   table_index=np.zeros(2, int), others_r=np.zeros(0), cold=True)
     assert np.array_equal(a, b)
+
+
+def test_radii_follow_their_balls_through_the_pair_and_cluster_fits():
+    # the silhouettes' pair and cluster fits move, split and add detections; each keeps its
+    # ball's radius (the nearest one before, within reach), a new one the clip's; only an unmoved
+    # one keeps its sample.  Naive reference: a loop over the pairs.
+    from tracking.chamber import _radii_after
+
+    rng = np.random.default_rng(5)
+    before = rng.uniform(0, 200, (12, 2))
+    radii = rng.uniform(8, 12, 12)
+    samples = np.where(rng.random(12) < 0.5, radii + 0.1, np.nan)
+    after = np.vstack([before[:8], before[8:10] + 1.5, rng.uniform(400, 500, (3, 2))])  # 2 moved, 3 new
+    got_r, got_s = _radii_after(after, before, radii, samples, 10.0, 5.0)
+    for k, p in enumerate(after):
+        d = [np.hypot(*(p - q)) for q in before]
+        j = int(np.argmin(d))
+        assert got_r[k] == (radii[j] if d[j] < 5.0 else 10.0)
+        want = samples[j] if d[j] == 0.0 else np.nan
+        assert (np.isnan(got_s[k]) and np.isnan(want)) or got_s[k] == want
+    assert (got_r[10:] == 10.0).all() and np.isnan(got_s[8:]).all()
+    empty_r, empty_s = _radii_after(after, np.zeros((0, 2)), np.zeros(0), np.zeros(0), 10.0, 5.0)
+    assert (empty_r == 10.0).all() and np.isnan(empty_s).all()
+
+
+def test_pinhole_clip_with_the_silhouettes_pair_fits_keeps_each_balls_radius(clip, monkeypatch):
+    # a backlit clip through a pinhole takes the pair fits with balls of different radii.  Forced
+    # here on the front-lit clip, with the pair fit standing in for one that splits a detection
+    # (it adds a second detection 0.2 px beside the first): every detection keeps a radius (before,
+    # the radii no longer lined up with the detections) and the added one takes its ball's
+    import tracking.chamber_silhouette as sil
+    from tracking.chamber import ChamberTracker
+    from tracking.video import open_video
+
+    def split(frame, found, rms, *a, **k):
+        extra = found[:1].copy()
+        extra[:, 0] += 0.2
+        return np.vstack([found, extra]), np.concatenate([rms, rms[:1]])
+
+    monkeypatch.setattr(sil, "split_pairs", split)
+    with open_video(clip.video_path) as rd:
+        tr = ChamberTracker(bit_depth=rd.info.bit_depth, clusters=False)
+        for i, frame in rd:
+            if i == 1:
+                assert tr.radius_tables is not None
+                tr._pairs = True
+            tr.step(frame, i)
+        df = tracks_table(tr.tracks(min_length=3), rd.info.fps, rd.info.height_px)
+    truth = pd.read_csv(clip.truth_tracks_path)
+    assert df["particle"].nunique() >= 0.8 * truth["particle"].nunique()
+    # the radii stay the balls' own, not the clip's one
+    assert df["r_px"].max() / df["r_px"].min() > 1.25

@@ -306,6 +306,25 @@ _MULTI_RMS_SPREAD = 0.5
 _TAIL_MIN = 2
 
 
+def _radii_after(xy, before_xy, radii, samples, r_default, reach_px):
+    """Radii and free-radius samples of the detections ``xy`` that replaced ``before_xy``.
+
+    The pair and cluster fits of silhouettes split, move and add detections; each keeps the
+    radius of the detection it was (the nearest within ``reach_px``), a new one the clip's
+    radius ``r_default``, and only an unmoved one its sample (NaN otherwise).
+    """
+    out_r = np.full(len(xy), float(r_default))
+    out_s = np.full(len(xy), np.nan)
+    if len(xy) and len(before_xy):
+        d = np.hypot(xy[:, None, 0] - before_xy[None, :, 0], xy[:, None, 1] - before_xy[None, :, 1])
+        j = np.argmin(d, axis=1)
+        near = d[np.arange(len(xy)), j] < reach_px
+        out_r[near] = radii[j[near]]
+        same = d[np.arange(len(xy)), j] == 0.0
+        out_s[same] = samples[j[same]]
+    return out_r, out_s
+
+
 class ChamberTracker:
     """Detect, refine and link many balls per frame; see the module notes.
 
@@ -951,6 +970,7 @@ class ChamberTracker:
 
             # one reduced copy of the frame for the patch searches of the pairs and the clusters
             small = reduce_frame(frame)
+            pre_xy = found[:, :2].copy()  # (balls of different radii: each row's radius follows its ball)
             found, rms_p = split_pairs(frame, found, rms[keep], motion[0] if act else np.zeros((0, 2)),
                                        self.template, r_px=self.r, scale=self.scale, mask=self.mask,
                                        rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE, noise=self.noise,
@@ -964,6 +984,8 @@ class ChamberTracker:
                                              mask=self.mask, rms_lim=self.fast_rms_lim, gain_range=_GAIN_RANGE,
                                              noise=self.noise, inner_frac=self.inner_frac, outer_px=self._outer,
                                              log=self.cluster_log, reduced=small)
+            if multi:
+                frad, fsamp = _radii_after(found[:, :2], pre_xy, frad, fsamp, self.r, 0.5 * r)
         det = np.column_stack([found[:, :2], frad if multi else np.full(len(found), r)]) if len(found) \
             else np.zeros((0, 3))
         levels = found[:, 2:].copy()  # rows of a new array: each track's own, no copy per track

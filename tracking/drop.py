@@ -439,8 +439,8 @@ class DropTracker:
     def _judge_mirror(self, frame, t, row, par, sec):
         """Add a fit that left track ``t``'s lower band out to the judgement whether it mirrors
         the plate (:mod:`tracking.mirror`, ``_MIRROR_FRAMES``)."""
-        inner = self.inner_frac if self.inner_frac is not None else 0.6
-        res = plate_side_residual(frame, par, scale=self.scale, plate_line=self.plate, inner_frac=inner,
+        res = plate_side_residual(frame, par, scale=self.scale, plate_line=self.plate,
+                                  inner_frac=self._inner_frac("shaded"),
                                   lower_rim_px=_LOWER_RIM_PX, sectors=sec)
         if not (math.isfinite(res) and row[6] > 0):
             return
@@ -468,7 +468,7 @@ class DropTracker:
             out = np.zeros((len(cands), N_FIT))
             out[:, :3] = cands[:, :3]
             return (out, None) if with_params else out
-        inner = self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
+        inner = self._inner_frac(model)
         out, par = fit_disks(frame, cands, scale=self.scale, plate_line=self.plate,
                              inner_frac=inner, max_shift_px=max_shift, model=model, r_range=r_range,
                              fix_radius=fix_radius, init=init, return_params=True, sectors=sectors,
@@ -879,6 +879,11 @@ class DropTracker:
                                  and len(self.active) < self.max_balls):
             self._scan(frame, i)
 
+    def _inner_frac(self, model):
+        """Inner edge of the fitted band (fraction of the radius): the one given, else 0.6 for a
+        shaded ball (its highlight left out) and 0.5 for a silhouette."""
+        return self.inner_frac if self.inner_frac is not None else (0.6 if model == "shaded" else 0.5)
+
     def _alt_better(self, frame, t, p, row, par, alt, gain):
         """Does the window search's fit ``alt`` (row, params, start) explain the ball better than
         the predicted one (``row``, ``par``, started at ``p``)?  Judged on the same pixels, unweighted
@@ -891,9 +896,8 @@ class DropTracker:
         a_row, a_par, a_start = alt
         ra, rb = row[6], a_row[6]
         if par is not None and a_par is not None and t.model == "flat":
-            inner = self.inner_frac if self.inner_frac is not None else 0.5
             ca, cb, n = common_rms(frame, par, p[:2], a_par, a_start, scale=self.scale, plate_line=self.plate,
-                                   inner_frac=inner, outer_px=_OUTER_PX + max(par[3], a_par[3]))
+                                   inner_frac=self._inner_frac("flat"), outer_px=_OUTER_PX + max(par[3], a_par[3]))
             if n > 0:
                 ra, rb = ca, cb
         return rb < gain * ra

@@ -22,9 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .refine import _NP, _eval, _plate_array
-
-_NO_PLATE = np.zeros(3)
+from .refine import _NO_PLATE, _NP, _eval, _plate_array
 
 
 @njit(cache=True)
